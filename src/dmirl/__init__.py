@@ -1,0 +1,59 @@
+"""dmirl: Distance Minimization IRL — learn state rewards from scored trajectories.
+
+The core (this package's top level) is pure numpy/scipy/scikit-learn:
+
+* :class:`TabularMDP`, :func:`grid_mdp`, :func:`solve`, :func:`policy_values`,
+  :func:`feature_expectations` — the tabular MDP engine (``dmirl.mdp``);
+* :class:`TrajectorySet`, :func:`rollout`, :func:`discounted_feature_sums` —
+  trajectories and their discounted accrued features (``dmirl.trajectories``);
+* :class:`DMIRL` — the estimators (``dmirl.estimators``);
+* :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
+* :func:`learning_score` — the paper's f (``dmirl.evaluation``).
+"""
+
+from .estimators import DMIRL, RankDeficiencyWarning
+from .evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
+from .mdp import (
+    TabularMDP,
+    discounted_occupancy,
+    feature_expectations,
+    grid_mdp,
+    grid_next_states,
+    policy_values,
+    random_mdp,
+    solve,
+)
+from .trajectories import (
+    TrajectorySet,
+    discounted_feature_sums,
+    discounted_visitation,
+    rollout,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "DMIRL",
+    "RankDeficiencyWarning",
+    "SyntheticJudge",
+    "TabularMDP",
+    "TrajectorySet",
+    "discounted_feature_sums",
+    "discounted_occupancy",
+    "discounted_visitation",
+    "feature_expectations",
+    "grid_mdp",
+    "grid_next_states",
+    "learning_score",
+    "linear_ceiling_reward",
+    "multiplicative_noise",
+    "policy_score",
+    "policy_values",
+    "quantise",
+    "random_mdp",
+    "random_policy",
+    "rollout",
+    "solve",
+    "true_scores",
+]

@@ -1,0 +1,175 @@
+"""Input validation at the public boundary.
+
+Every public function of the core validates its arguments once, here, and
+then trusts them. Messages name the argument and the problem and, where
+useful, the offending indices ("scores: 3 values are not finite (at 4, 7,
+9)").
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+import scipy.sparse as sp
+
+__all__ = [
+    "as_float_array",
+    "as_features",
+    "as_int_array",
+    "check_gamma",
+    "check_rng",
+    "describe_indices",
+]
+
+
+def describe_indices(mask_or_indices, limit: int = 5) -> str:
+    """Return ``"at 4, 7, 9"`` for the positions of a boolean mask or index list."""
+    arr = np.asarray(mask_or_indices)
+    if arr.dtype == bool:
+        idx = np.flatnonzero(arr) if arr.ndim == 1 else np.argwhere(arr)
+    else:
+        idx = arr
+    items = [
+        str(tuple(int(v) for v in i)) if np.ndim(i) else str(int(i))
+        for i in idx[:limit]
+    ]
+    more = f" and {len(idx) - limit} more" if len(idx) > limit else ""
+    return "at " + ", ".join(items) + more
+
+
+def check_rng(rng) -> np.random.Generator:
+    """Turn ``rng`` (Generator, int seed, SeedSequence or None) into a Generator."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if rng is None or isinstance(rng, (numbers.Integral, np.random.SeedSequence)):
+        if isinstance(rng, numbers.Integral) and int(rng) < 0:
+            raise ValueError(f"rng: a seed must be non-negative, got {rng}")
+        return np.random.default_rng(rng)
+    if isinstance(rng, np.random.RandomState):
+        raise TypeError(
+            "rng: legacy numpy.random.RandomState is not supported; pass a "
+            "numpy.random.Generator (np.random.default_rng(seed)) or an int seed"
+        )
+    raise TypeError(
+        f"rng: expected a numpy.random.Generator, an int seed or None, got "
+        f"{type(rng).__name__}"
+    )
+
+
+def check_gamma(gamma, name: str = "gamma", allow_one: bool = False) -> float:
+    """Validate a discount factor in [0, 1) (or [0, 1] with ``allow_one``)."""
+    if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
+        raise TypeError(f"{name}: expected a real number, got {type(gamma).__name__}")
+    g = float(gamma)
+    upper_ok = g <= 1.0 if allow_one else g < 1.0
+    if not (np.isfinite(g) and g >= 0.0 and upper_ok):
+        interval = "[0, 1]" if allow_one else "[0, 1)"
+        raise ValueError(f"{name}: must lie in {interval}, got {gamma!r}")
+    return g
+
+
+def _finite_check(arr: np.ndarray, name: str) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        n_bad = int(bad.sum())
+        word = "value is" if n_bad == 1 else "values are"
+        raise ValueError(f"{name}: {n_bad} {word} not finite ({describe_indices(bad)})")
+
+
+def as_float_array(
+    x,
+    name: str,
+    ndim: int | tuple[int, ...] | None = None,
+    shape: tuple | None = None,
+    finite: bool = True,
+) -> np.ndarray:
+    """Return ``x`` as a float64 ndarray after checking dtype, ndim, shape, finiteness.
+
+    ``shape`` may contain None for free dimensions. The input is never
+    modified; a copy is made only when a conversion is needed.
+    """
+    if sp.issparse(x):
+        raise TypeError(f"{name}: expected a dense array, got a scipy.sparse matrix")
+    try:
+        arr = np.asarray(x)
+    except Exception as exc:  # ragged lists and the like
+        raise TypeError(f"{name}: cannot be read as a numeric array ({exc})") from None
+    if arr.dtype == object or not (
+        np.issubdtype(arr.dtype, np.number) or arr.dtype == bool
+    ):
+        raise TypeError(f"{name}: expected numeric values, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.complexfloating):
+        raise TypeError(f"{name}: complex values are not supported")
+    arr = arr.astype(np.float64, copy=False)
+    _check_ndim_shape(arr, name, ndim, shape)
+    if finite:
+        _finite_check(arr, name)
+    return arr
+
+
+def as_int_array(x, name: str, ndim=None, shape=None, low=None, high=None) -> np.ndarray:
+    """Return ``x`` as an int64 ndarray with values in ``[low, high)``.
+
+    Floats that are integral (e.g. read from a CSV) are accepted; other
+    floats, NaN and booleans are rejected.
+    """
+    try:
+        arr = np.asarray(x)
+    except Exception as exc:
+        raise TypeError(f"{name}: cannot be read as an integer array ({exc})") from None
+    if arr.dtype == bool or arr.dtype == object:
+        raise TypeError(f"{name}: expected integers, got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating):
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name}: contains non-finite values "
+                             f"({describe_indices(~np.isfinite(arr))})")
+        if not np.all(arr == np.round(arr)):
+            raise TypeError(f"{name}: expected integers, got non-integral floats "
+                            f"({describe_indices(arr != np.round(arr))})")
+    elif not np.issubdtype(arr.dtype, np.integer):
+        raise TypeError(f"{name}: expected integers, got dtype {arr.dtype}")
+    arr = arr.astype(np.int64, copy=False)
+    _check_ndim_shape(arr, name, ndim, shape)
+    if low is not None and arr.size and arr.min() < low:
+        raise ValueError(f"{name}: values below {low} ({describe_indices(arr < low)})")
+    if high is not None and arr.size and arr.max() >= high:
+        raise ValueError(f"{name}: values must be < {high}, found {int(arr.max())} "
+                         f"({describe_indices(arr >= high)})")
+    return arr
+
+
+def _check_ndim_shape(arr, name, ndim, shape):
+    if ndim is not None:
+        allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if arr.ndim not in allowed:
+            want = " or ".join(f"{d}-D" for d in allowed)
+            raise ValueError(f"{name}: expected a {want} array, got shape {arr.shape}")
+    if shape is not None:
+        if arr.ndim != len(shape) or any(
+            want is not None and got != want for got, want in zip(arr.shape, shape)
+        ):
+            pretty = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+            raise ValueError(f"{name}: expected shape {pretty}, got {arr.shape}")
+
+
+def as_features(features, name: str = "features", n_states: int | None = None):
+    """Validate a feature matrix ``Phi: (S, k)``, dense or scipy.sparse.
+
+    Returns a float64 ndarray, or a float64 CSR matrix for sparse input.
+    A 1-D array is rejected (ambiguous between one state and one feature).
+    """
+    if sp.issparse(features):
+        mat = sp.csr_matrix(features, dtype=np.float64)
+        if mat.ndim != 2:
+            raise ValueError(f"{name}: expected a 2-D matrix")
+        _finite_check(mat.data, f"{name} (stored entries)")
+    else:
+        mat = as_float_array(features, name, ndim=2)
+    if mat.shape[0] == 0 or mat.shape[1] == 0:
+        raise ValueError(f"{name}: expected shape (S, k) with S, k >= 1, got {mat.shape}")
+    if n_states is not None and mat.shape[0] != n_states:
+        raise ValueError(
+            f"{name}: has {mat.shape[0]} rows but the MDP has {n_states} states"
+        )
+    return mat

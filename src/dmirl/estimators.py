@@ -1,0 +1,226 @@
+"""DM-IRL estimators: regress judges' scores on discounted feature sums (SPEC §1).
+
+``DMIRL`` is a scikit-learn regressor whose samples are trajectories: ``X``
+is the ``(r, k)`` matrix ``M`` of discounted accrued features ``psi(tau_i)``
+and ``y`` the scores ``v``. Fitting finds ``w_hat = argmin_w ||M w - v||``
+in one of three norms; the learned state reward is ``Phi @ coef_``.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.utils.validation import check_is_fitted
+
+from ._validation import as_features, as_float_array
+
+__all__ = ["DMIRL", "RankDeficiencyWarning"]
+
+
+class RankDeficiencyWarning(UserWarning):
+    """M has lower rank than the number of features: the reward is not identified."""
+
+
+_METHODS = ("l2", "linf", "lasso")
+_SCALINGS = ("auto", "max", "none")
+
+
+class DMIRL(RegressorMixin, BaseEstimator):
+    """Distance Minimization IRL: ``w_hat = argmin_w ||M w - v||`` (SPEC §1).
+
+    Parameters
+    ----------
+    method : {"l2", "linf", "lasso"}
+        ``"l2"``: least squares, the minimum-norm solution when ``M`` is rank
+        deficient. ``"linf"``: Chebyshev (L-infinity) regression, solved as
+        the linear program ``min t s.t. -t <= M w - v <= t`` (HiGHS); it makes
+        the fit residual ``eps`` of Theorem 1 as small as possible.
+        ``"lasso"``: ``min_w (1 / (2 r)) ||M w - v||_2^2 + alpha ||w||_1``
+        (scikit-learn's scaling, r = number of trajectories), solved exactly,
+        certified by its duality gap, for feature pools much larger than r.
+    alpha : float
+        L1 weight of ``"lasso"`` (1e-3 as in the paper); ignored otherwise.
+    column_scaling : {"auto", "max", "none"}
+        ``"max"`` divides every column of ``M`` by its largest absolute value
+        before fitting (``coef_`` is reported in the original units);
+        ``"auto"`` means ``"max"`` for lasso (the penalty then weighs all
+        features alike) and ``"none"`` otherwise. Centring is never done: the
+        scores' constant offset must stay representable (SPEC §7).
+    tol : float
+        Relative duality-gap tolerance of the lasso solver.
+    max_iter : int
+        Iteration cap of the lasso solver.
+    warn_rank : bool
+        Warn (:class:`RankDeficiencyWarning`) when ``rank(M) < k`` for the
+        ``"l2"`` and ``"linf"`` methods, saying how many trajectories more are
+        needed at least.
+
+    Attributes
+    ----------
+    coef_ : (k,) ndarray
+        ``w_hat``.
+    n_features_in_ : int
+    rank_ : int
+        Numerical rank of ``M``.
+    residual_ : float
+        ``eps = ||M w_hat - v||_inf``, the fit residual of Theorem 1.
+    scale_ : (k,) ndarray
+        Column scales used (ones when unscaled).
+    duality_gap_ : float or None
+        Relative duality gap of the lasso solution (None for other methods).
+    """
+
+    def __init__(self, method="l2", alpha=1e-3, column_scaling="auto", tol=1e-6,
+                 max_iter=1000, warn_rank=True):
+        self.method = method
+        self.alpha = alpha
+        self.column_scaling = column_scaling
+        self.tol = tol
+        self.max_iter = max_iter
+        self.warn_rank = warn_rank
+
+    # -- scikit-learn plumbing ----------------------------------------------
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.sparse = True
+        return tags
+
+    def _check_params(self):
+        if self.method not in _METHODS:
+            raise ValueError(f"method: must be one of {_METHODS}, got {self.method!r}")
+        if self.column_scaling not in _SCALINGS:
+            raise ValueError(f"column_scaling: must be one of {_SCALINGS}, got "
+                             f"{self.column_scaling!r}")
+        if (isinstance(self.alpha, bool) or not isinstance(self.alpha, numbers.Real)
+                or not np.isfinite(self.alpha) or self.alpha < 0):
+            raise ValueError(f"alpha: must be a finite number >= 0, got {self.alpha!r}")
+        if not (isinstance(self.tol, numbers.Real) and self.tol > 0):
+            raise ValueError(f"tol: must be a positive number, got {self.tol!r}")
+        if not (isinstance(self.max_iter, numbers.Integral) and self.max_iter >= 1):
+            raise ValueError(f"max_iter: must be a positive integer, got {self.max_iter!r}")
+
+    @staticmethod
+    def _check_M(M, name="M"):
+        if sp.issparse(M):
+            return as_features(M, name).toarray()
+        arr = as_float_array(M, name, ndim=(1, 2))
+        if arr.ndim == 1:
+            raise ValueError(f"{name}: expected a 2-D (r, k) array of discounted feature "
+                             f"sums, got a 1-D array of shape {arr.shape}; reshape it "
+                             "with .reshape(-1, 1) for a single feature or "
+                             ".reshape(1, -1) for a single trajectory")
+        if arr.shape[0] == 0 or arr.shape[1] == 0:
+            raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got "
+                             f"{arr.shape} (0 samples or 0 features)")
+        return arr
+
+    def fit(self, X, y):
+        """Fit ``w_hat`` to scores.
+
+        Parameters
+        ----------
+        X : (r, k) array
+            ``M``: row i is ``psi(tau_i)`` (see
+            :func:`dmirl.discounted_feature_sums`).
+        y : (r,) array
+            The judge's scores ``v``.
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        M = self._check_M(X, "M")
+        v = as_float_array(y, "scores", ndim=(1, 2))
+        if v.ndim == 2:
+            if v.shape[1] != 1:
+                raise ValueError(f"scores: expected one score per trajectory, shape "
+                                 f"(r,), got {v.shape}")
+            v = v[:, 0]
+        if v.shape[0] != M.shape[0]:
+            raise ValueError(f"scores: got {v.shape[0]} scores for {M.shape[0]} "
+                             "trajectories (rows of M)")
+        r, k = M.shape
+        scaling = self.column_scaling
+        if scaling == "auto":
+            scaling = "max" if self.method == "lasso" else "none"
+        if scaling == "max":
+            scale = np.abs(M).max(axis=0)
+            scale[scale == 0] = 1.0
+        else:
+            scale = np.ones(k)
+        Ms = M / scale
+        self.rank_ = int(np.linalg.matrix_rank(Ms)) if min(r, k) <= 5000 else min(r, k)
+        self.duality_gap_ = None
+        if self.method == "l2":
+            w = np.linalg.lstsq(Ms, v, rcond=None)[0]
+        elif self.method == "linf":
+            w = _chebyshev_fit(Ms, v)
+        else:
+            from ._lasso import lasso
+            res = lasso(Ms, v, float(self.alpha), tol=float(self.tol),
+                        max_iter=int(self.max_iter))
+            w = res.coef
+            self.duality_gap_ = float(res.relative_gap)
+        self.coef_ = w / scale
+        self.scale_ = scale
+        self.n_features_in_ = k
+        self.residual_ = float(np.abs(M @ self.coef_ - v).max())
+        if self.warn_rank and self.method != "lasso" and self.rank_ < k:
+            need = k - self.rank_
+            warnings.warn(
+                f"M has rank {self.rank_} < {k} features: the reward is not identified "
+                f"from these {r} trajectories (the minimum-norm / an arbitrary optimal "
+                f"solution is returned). Score at least {need} more trajectories with "
+                "linearly independent discounted feature sums, or use method='lasso'.",
+                RankDeficiencyWarning, stacklevel=2)
+        return self
+
+    def predict(self, X):
+        """Predicted scores ``M @ coef_``: (r,) for ``X = M (r, k)``."""
+        check_is_fitted(self, "coef_")
+        M = self._check_M(X, "M")
+        if M.shape[1] != self.n_features_in_:
+            raise ValueError(f"M: has {M.shape[1]} features, but DMIRL was fitted with "
+                             f"{self.n_features_in_}")
+        return M @ self.coef_
+
+    def reward(self, features) -> np.ndarray:
+        """The learned state reward ``R_hat = Phi @ coef_``.
+
+        Parameters
+        ----------
+        features : (S, k) array or sparse
+            ``Phi`` of the MDP the reward is used in (possibly another MDP than
+            the one the trajectories came from: the reward transfers).
+
+        Returns
+        -------
+        (S,) ndarray
+        """
+        check_is_fitted(self, "coef_")
+        Phi = as_features(features, "features")
+        if Phi.shape[1] != self.n_features_in_:
+            raise ValueError(f"features: has {Phi.shape[1]} columns, but DMIRL was "
+                             f"fitted with {self.n_features_in_} features")
+        return np.asarray(Phi @ self.coef_).ravel()
+
+
+def _chebyshev_fit(M: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``argmin_w ||M w - v||_inf`` as an LP over ``(w, t)``: min t, |M w - v| <= t."""
+    r, k = M.shape
+    c = np.zeros(k + 1)
+    c[-1] = 1.0
+    ones = np.ones((r, 1))
+    A_ub = np.block([[M, -ones], [-M, -ones]])
+    b_ub = np.concatenate([v, -v])
+    bounds = [(None, None)] * k + [(0, None)]
+    res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"linf fit: the LP solver failed ({res.message})")
+    return res.x[:k]
