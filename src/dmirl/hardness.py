@@ -1,0 +1,602 @@
+"""Targeted feature expectations: the 3-SAT reduction and exact solvers (SPEC §4).
+
+Having a policy produce trajectories with a chosen feature expectation would
+let a learner ask the judge about exactly what it knows least. For
+*deterministic stationary* policies this is strongly NP-hard (the paper's
+hardness result); for *randomised* policies it is a linear program over
+discounted occupancy measures. This module makes both statements executable:
+
+* :func:`cnf_to_mdp` builds the reduction of SPEC §4 from a CNF formula, with
+  target ``mu = 0``; :func:`assignment_from_policy` reads the truth assignment
+  off a policy and :func:`is_satisfied` checks it.
+* :func:`target_policy` finds a policy with a given feature expectation: an LP
+  for randomised policies, an exact MILP (HiGHS branch and bound) for
+  deterministic ones, which either finds one or proves that none exists.
+* :func:`read_dimacs` and :func:`random_3sat` supply formulas.
+
+The reduction
+-------------
+States, with their depth (time step at which they are visited)::
+
+    depth 0   s0                      start state, D = e_{s0}
+    depth 1   C_1 .. C_m              s0 moves uniformly at random to a clause
+    depth 2   L_{j,1} .. L_{j,n_j}    C_j: the action picks one of its literals
+    depth 3   X_1 .. X_n              L_{j,k} moves (no choice) to its variable
+    depth 4   T_i, F_i                X_i: the action picks true or false
+    depth 5+  END                     absorbing, zero features
+
+Features live in R^n (one dimension per variable):
+``phi(L_{j,k}) = +e_i`` for a positive literal of variable i and ``-e_i`` for
+a negated one, ``phi(T_i) = -e_i / gamma^2`` and ``phi(F_i) = +e_i / gamma^2``,
+everything else 0. The factor ``gamma^-2`` compensates the two extra steps
+between a literal state and its truth state, so that for *every* policy
+``mu_gamma(pi) = gamma^2 mu_1(pi)``, where ``mu_1`` is the undiscounted
+(finite, the chain ends after 5 steps) feature expectation of the unscaled
+construction. Hence the target is exactly zero for every gamma in (0, 1) and
+the gamma < 1 problem has the same solutions as the gamma = 1 one.
+
+Component i of ``m mu_1`` sums, over the clauses whose chosen literal is on
+variable i, ``sign(literal) + Pr(F_i) - Pr(T_i)``. For a deterministic policy
+each term is 0 when the chosen literal is true under the choice at X_i and
+``+-2`` otherwise, with one sign per variable (the choice at X_i is global),
+so the mismatches cannot cancel: ``mu = 0`` iff every clause picks a literal
+that the X-choices make true, i.e. iff the formula is satisfiable. A
+randomised policy can always reach ``mu = 0``: whatever the clause choices,
+``Pr(F_i) - Pr(T_i) = -(mean sign of the literals of i that were picked)``
+lies in [-1, 1].
+
+Degenerate clauses: repeated literals in a clause are merged (a choice
+between identical literals is no choice); a clause holding both ``x`` and
+``-x`` is kept (it is always satisfiable and the reduction handles it: the
+policy picks whichever literal is true); clauses with fewer than 3 distinct
+literals have fewer distinct choices (the MDP has ``A = max(2, longest
+clause)`` actions and action ``a`` at ``C_j`` picks literal ``a mod n_j``).
+An empty clause is rejected (the formula is trivially unsatisfiable and no
+policy of any kind could represent it with target 0). Variables that occur in
+no clause keep their states, which no policy reaches.
+"""
+
+from __future__ import annotations
+
+import numbers
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import LinearConstraint, linprog, milp
+
+from ._validation import as_float_array, check_gamma, check_rng
+from .mdp import TabularMDP, _as_policy, feature_expectations, solve
+
+__all__ = [
+    "ReductionLayout",
+    "assignment_from_policy",
+    "cnf_to_mdp",
+    "is_satisfied",
+    "random_3sat",
+    "read_dimacs",
+    "reduction_layout",
+    "target_policy",
+]
+
+
+# ---------------------------------------------------------------------------
+# formulas
+
+
+def _check_clauses(clauses, n_vars=None):
+    """Validate clauses (lists of non-zero signed ints); return (clauses, n_vars)."""
+    if isinstance(clauses, (str, bytes)):
+        raise TypeError("clauses: expected a sequence of clauses (lists of signed ints), "
+                        "got a string; use read_dimacs(path) for a DIMACS file")
+    out = []
+    for j, clause in enumerate(clauses):
+        lits = []
+        for lit in clause:
+            if isinstance(lit, bool) or not isinstance(lit, numbers.Integral):
+                raise TypeError(f"clauses[{j}]: literals must be non-zero integers, "
+                                f"got {lit!r}")
+            if lit == 0:
+                raise ValueError(f"clauses[{j}]: literal 0 is not allowed (0 ends a clause "
+                                 "in DIMACS and is not a variable)")
+            lits.append(int(lit))
+        if not lits:
+            raise ValueError(f"clauses[{j}]: is empty; an empty clause makes the formula "
+                             "trivially unsatisfiable and has no policy representation")
+        out.append(lits)
+    largest = max((abs(l) for c in out for l in c), default=0)
+    if n_vars is None:
+        n_vars = largest
+    else:
+        if isinstance(n_vars, bool) or not isinstance(n_vars, numbers.Integral) or n_vars < 0:
+            raise ValueError(f"n_vars: must be a non-negative integer, got {n_vars!r}")
+        n_vars = int(n_vars)
+        if largest > n_vars:
+            raise ValueError(f"clauses: literal on variable {largest} exceeds "
+                             f"n_vars = {n_vars}")
+    return out, n_vars
+
+
+def _distinct(lits):
+    seen, out = set(), []
+    for lit in lits:
+        if lit not in seen:
+            seen.add(lit)
+            out.append(lit)
+    return out
+
+
+def is_satisfied(clauses, assignment) -> bool:
+    """Whether a truth assignment satisfies every clause.
+
+    Parameters
+    ----------
+    clauses : sequence of sequences of non-zero ints
+        DIMACS-style literals: ``i`` is variable i true, ``-i`` false (1-based).
+    assignment : (n_vars,) bool array
+        ``assignment[i - 1]`` is the value of variable i.
+    """
+    cl, n = _check_clauses(clauses)
+    a = np.asarray(assignment, dtype=bool)
+    if a.ndim != 1 or a.size < n:
+        raise ValueError(f"assignment: expected a 1-D bool array of at least {n} values, "
+                         f"got shape {a.shape}")
+    return all(any(a[abs(l) - 1] == (l > 0) for l in c) for c in cl)
+
+
+def random_3sat(n_vars: int, n_clauses: int, rng=None) -> list[list[int]]:
+    """A uniformly random 3-SAT formula (the usual fixed-clause-length model).
+
+    Each clause draws 3 distinct variables uniformly and negates each with
+    probability 1/2. The satisfiability phase transition is near
+    ``n_clauses / n_vars = 4.26``.
+
+    Returns
+    -------
+    clauses : list of n_clauses lists of 3 signed ints
+    """
+    for name, v, low in (("n_vars", n_vars, 3), ("n_clauses", n_clauses, 0)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < low:
+            raise ValueError(f"{name}: must be an integer >= {low}, got {v!r}")
+    rng = check_rng(rng)
+    out = []
+    for _ in range(int(n_clauses)):
+        var = rng.choice(int(n_vars), size=3, replace=False) + 1
+        sign = np.where(rng.random(3) < 0.5, -1, 1)
+        out.append([int(x) for x in var * sign])
+    return out
+
+
+def read_dimacs(path):
+    """Read a CNF formula in DIMACS format.
+
+    Comment lines (``c ...``) are skipped; the header ``p cnf N M`` gives the
+    number of variables and clauses; clauses are whitespace-separated signed
+    integers terminated by ``0`` and may span lines. A line starting with
+    ``%`` ends the formula (as in the SATLIB benchmark files).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    clauses : list of lists of int
+    n_vars : int
+        From the header (or the largest variable when there is no header).
+
+    Raises
+    ------
+    ValueError
+        On a malformed header or token, a literal beyond the declared number
+        of variables, or a missing final ``0``. A clause count differing from
+        the header only warns.
+    """
+    path = Path(path)
+    text = path.read_text()
+    n_vars = n_clauses = None
+    clauses, current = [], []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        s = line.strip()
+        if not s or s.startswith("c"):
+            continue
+        if s.startswith("%"):
+            break
+        if s.startswith("p"):
+            parts = s.split()
+            if len(parts) != 4 or parts[1] != "cnf":
+                raise ValueError(f"{path}:{lineno}: expected a header 'p cnf N M', got {s!r}")
+            try:
+                n_vars, n_clauses = int(parts[2]), int(parts[3])
+            except ValueError:
+                raise ValueError(f"{path}:{lineno}: header counts must be integers, "
+                                 f"got {s!r}") from None
+            continue
+        for tok in s.split():
+            try:
+                lit = int(tok)
+            except ValueError:
+                raise ValueError(f"{path}:{lineno}: expected an integer literal, "
+                                 f"got {tok!r}") from None
+            if lit == 0:
+                if not current:
+                    raise ValueError(f"{path}:{lineno}: empty clause")
+                clauses.append(current)
+                current = []
+            else:
+                if n_vars is not None and abs(lit) > n_vars:
+                    raise ValueError(f"{path}:{lineno}: literal {lit} exceeds the "
+                                     f"{n_vars} variables of the header")
+                current.append(lit)
+    if current:
+        raise ValueError(f"{path}: the last clause is not terminated by 0")
+    if n_clauses is not None and n_clauses != len(clauses):
+        warnings.warn(f"{path}: the header announces {n_clauses} clauses, "
+                      f"the file holds {len(clauses)}", stacklevel=2)
+    if n_vars is None:
+        n_vars = max((abs(l) for c in clauses for l in c), default=0)
+    return clauses, int(n_vars)
+
+
+# ---------------------------------------------------------------------------
+# the reduction
+
+
+@dataclass(frozen=True)
+class ReductionLayout:
+    """State numbering of :func:`cnf_to_mdp` (all indices are MDP states).
+
+    Attributes
+    ----------
+    start : int
+        ``s0``.
+    clause_states : (m,) int ndarray
+        ``C_j``.
+    literals : tuple of m tuples of int
+        The distinct literals of each clause, in order of first occurrence;
+        action ``a`` at ``C_j`` picks ``literals[j][a % len(literals[j])]``.
+    literal_states : tuple of m (n_j,) int ndarrays
+        ``L_{j,k}``.
+    variable_states, true_states, false_states : (n,) int ndarrays
+        ``X_i``, ``T_i``, ``F_i`` for variable ``i + 1``.
+    end : int
+        The absorbing zero-feature state.
+    n_states, n_actions, n_vars : int
+    """
+
+    start: int
+    clause_states: np.ndarray
+    literals: tuple
+    literal_states: tuple
+    variable_states: np.ndarray
+    true_states: np.ndarray
+    false_states: np.ndarray
+    end: int
+    n_states: int
+    n_actions: int
+    n_vars: int
+
+
+def reduction_layout(clauses, n_vars=None) -> ReductionLayout:
+    """The state layout :func:`cnf_to_mdp` uses for ``clauses`` (see module docs)."""
+    cl, n = _check_clauses(clauses, n_vars)
+    lits = tuple(tuple(_distinct(c)) for c in cl)
+    m = len(lits)
+    nxt = 1 + m
+    lit_states = []
+    for c in lits:
+        lit_states.append(np.arange(nxt, nxt + len(c)))
+        nxt += len(c)
+    X = np.arange(nxt, nxt + n)
+    T = X + n
+    F = X + 2 * n
+    end = nxt + 3 * n
+    n_actions = max([2] + [len(c) for c in lits])
+    return ReductionLayout(0, np.arange(1, 1 + m), lits, tuple(lit_states), X, T, F,
+                           int(end), int(end + 1), int(n_actions), n)
+
+
+def cnf_to_mdp(clauses, gamma: float = 0.9, n_vars=None):
+    """The MDP of the 3-SAT reduction and its target feature expectation (SPEC §4).
+
+    Parameters
+    ----------
+    clauses : sequence of sequences of non-zero ints
+        DIMACS-style literals (``3`` is x3, ``-3`` is not x3).
+    gamma : float in (0, 1)
+        Discount. Features of the truth states are scaled by ``gamma^-2`` so
+        the target stays exactly zero (module docs).
+    n_vars : int, optional
+        Number of variables (default: the largest variable in ``clauses``).
+
+    Returns
+    -------
+    mdp : TabularMDP
+        Stochastic (``s0`` moves uniformly to the clauses), ``A = max(2,
+        longest clause)`` actions, ``n_features = max(n_vars, 1)``, start
+        distribution concentrated on ``s0``. State numbering:
+        :func:`reduction_layout`.
+    target : (n_features,) ndarray
+        The zero vector: a deterministic policy reaches it iff the formula
+        is satisfiable.
+    """
+    g = check_gamma(gamma)
+    if g == 0.0:
+        raise ValueError("gamma: must lie in (0, 1) for the reduction (gamma = 0 sees "
+                         "only the start state)")
+    lay = reduction_layout(clauses, n_vars)
+    S, A, n = lay.n_states, lay.n_actions, lay.n_vars
+    m = len(lay.literals)
+    k = max(n, 1)
+    # next_state[a, s] for every state except s0, whose row is stochastic.
+    nxt = np.tile(np.full(S, lay.end, dtype=np.int64), (A, 1))
+    Phi = np.zeros((S, k))
+    for j, (c, Ls) in enumerate(zip(lay.literals, lay.literal_states)):
+        for a in range(A):
+            nxt[a, lay.clause_states[j]] = Ls[a % len(c)]
+        for lit, L in zip(c, Ls):
+            i = abs(lit) - 1
+            nxt[:, L] = lay.variable_states[i]
+            Phi[L, i] = 1.0 if lit > 0 else -1.0
+    for i in range(n):
+        for a in range(A):
+            nxt[a, lay.variable_states[i]] = (lay.true_states[i] if a % 2 == 0
+                                             else lay.false_states[i])
+        Phi[lay.true_states[i], i] = -1.0 / g ** 2
+        Phi[lay.false_states[i], i] = 1.0 / g ** 2
+    rows = np.arange(S)
+    mats = []
+    for a in range(A):
+        P = sp.lil_matrix((S, S))
+        mask = rows != lay.start
+        P[rows[mask], nxt[a, mask]] = 1.0
+        if m:
+            P[lay.start, lay.clause_states] = 1.0 / m
+        else:
+            P[lay.start, lay.end] = 1.0
+        mats.append(sp.csr_matrix(P))
+    start = np.zeros(S)
+    start[lay.start] = 1.0
+    return TabularMDP(mats, Phi, g, start), np.zeros(k)
+
+
+def assignment_from_policy(policy, clauses, n_vars=None) -> np.ndarray:
+    """Read the truth assignment off a policy of :func:`cnf_to_mdp`.
+
+    Parameters
+    ----------
+    policy : (S,) int array or (S, A) array
+        Deterministic: variable i is true iff the action at ``X_i`` picks
+        ``T_i`` (even action). Stochastic: iff ``Pr(T_i) >= 1/2``.
+    clauses, n_vars
+        As given to :func:`cnf_to_mdp`.
+
+    Returns
+    -------
+    assignment : (n_vars,) bool ndarray
+    """
+    lay = reduction_layout(clauses, n_vars)
+    pol = np.asarray(policy)
+    if pol.shape not in ((lay.n_states,), (lay.n_states, lay.n_actions)):
+        raise ValueError(f"policy: expected shape ({lay.n_states},) or ({lay.n_states}, "
+                         f"{lay.n_actions}) for this formula's MDP, got {pol.shape}")
+    X = lay.variable_states
+    if pol.ndim == 1:
+        return (pol[X] % 2) == 0
+    p_true = pol[X][:, 0::2].sum(axis=1)
+    return p_true >= 0.5
+
+
+# ---------------------------------------------------------------------------
+# targeting by occupancy measures
+
+
+def _distinct_actions(mdp: TabularMDP) -> np.ndarray:
+    """(A, S) bool: action a is the first of its class of identical transition rows.
+
+    Actions whose rows ``P[a][s, :]`` coincide are interchangeable (features
+    are per state), so the programs below only carry one of them.
+    """
+    A, S = mdp.n_actions, mdp.n_states
+    keep = np.ones((A, S), dtype=bool)
+    if mdp.is_deterministic:
+        nxt = mdp.next_state
+        for a in range(1, A):
+            keep[a] = ~np.any(nxt[:a] == nxt[a][None, :], axis=0)
+        return keep
+    P = mdp.P
+    for a in range(1, A):
+        for b in range(a):
+            same = np.asarray(abs(P[a] - P[b]).sum(axis=1)).ravel() <= 1e-15
+            keep[a] &= ~same
+    return keep
+
+
+def _occupancy_program(mdp: TabularMDP):
+    """Columns (state, action) of the occupancy programs and their matrices.
+
+    Returns ``cols_s, cols_a`` (ncols,), the flow matrix ``F`` (S, ncols)
+    with ``F x = D`` expressing ``x(s') = D(s') + gamma sum P(s'|s,a) x(s,a)``
+    summed over actions, and ``G`` (k, ncols) with ``G x = mu``.
+    """
+    keep = _distinct_actions(mdp)
+    cols_a, cols_s = np.nonzero(keep)
+    order = np.lexsort((cols_a, cols_s))
+    cols_s, cols_a = cols_s[order], cols_a[order]
+    S, n = mdp.n_states, cols_s.size
+    E = sp.csr_matrix((np.ones(n), (cols_s, np.arange(n))), shape=(S, n))
+    Pst = mdp._stacked_P()  # (A * S, S)
+    rows = Pst[cols_a * S + cols_s]  # (ncols, S): P(. | s, a) per column
+    F = sp.csr_matrix(E - mdp.gamma * rows.T)
+    Phi = mdp.features
+    G = (Phi.T @ E) if not sp.issparse(Phi) else (Phi.T @ E).toarray()
+    return cols_s, cols_a, F, np.asarray(G)
+
+
+def _policy_from_occupancy(mdp, cols_s, cols_a, x):
+    S, A = mdp.n_states, mdp.n_actions
+    pol = np.zeros((S, A))
+    np.add.at(pol, (cols_s, cols_a), np.maximum(x, 0.0))
+    tot = pol.sum(axis=1)
+    empty = tot <= 1e-14
+    pol[~empty] /= tot[~empty, None]
+    pol[empty] = 0.0
+    pol[empty, 0] = 1.0  # unreached states: any action will do
+    return pol
+
+
+def _max_occupancy(mdp: TabularMDP, sweeps: int = 12) -> np.ndarray:
+    """Upper bounds on the discounted occupancy any policy gives each state (big-M).
+
+    Value iteration for the (S, S) batch of indicator rewards, started from
+    the trivial bound ``1 / (1 - gamma)``: the Bellman operator is monotone and
+    maps that constant to something smaller, so every sweep is again a valid
+    upper bound; no convergence is needed (exact after a few sweeps on
+    layered MDPs such as the reduction).
+    """
+    S, g = mdp.n_states, mdp.gamma
+    top = 1.0 / (1.0 - g)
+    if S > 2000:
+        return np.full(S, top)
+    V = np.full((S, S), top)  # V[s, t]: max occupancy of t starting from s
+    eye = np.eye(S)
+    for _ in range(sweeps):
+        V = eye + g * np.maximum.reduce([P @ V for P in mdp.P])
+    return np.minimum(mdp.start @ V, top) * (1 + 1e-9) + 1e-12
+
+
+def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
+                  atol: float = 1e-7, closest: bool = False,
+                  time_limit: float | None = None):
+    """A policy whose feature expectation equals ``target`` (SPEC §4).
+
+    Randomised (``deterministic=False``): the linear program over discounted
+    occupancy measures ``x(s, a) >= 0``::
+
+        minimise  ||G x - target||_1
+        s.t.      sum_a x(s', a) - gamma sum_{s, a} P(s' | s, a) x(s, a) = D(s')
+
+    with ``G x = sum_{s, a} x(s, a) phi(s) = mu``; the policy is
+    ``pi(a | s) = x(s, a) / sum_a' x(s, a')``. Polynomial (HiGHS).
+
+    Deterministic (``deterministic=False``): the same flow constraints plus
+    binaries ``y(s, a)`` with ``sum_a y(s, a) = 1`` and ``x(s, a) <= U_s
+    y(s, a)`` (``U_s`` the largest occupancy of s under any policy), and
+    ``|G x - target| <= atol / 10`` componentwise; solved exactly by HiGHS
+    branch and bound, which either finds a policy or proves that none
+    exists. Binaries exist only where actions differ, so the search is over
+    the real choices. NP-hard in general (the reduction of
+    :func:`cnf_to_mdp`).
+
+    Every returned policy is re-evaluated with :func:`feature_expectations`.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    target : (k,) array
+        Desired ``mu(pi) = D^T (I - gamma P_pi)^{-1} Phi``.
+    deterministic : bool
+        Search deterministic stationary policies instead of randomised ones.
+    atol : float
+        Accept a policy when ``max |mu(pi) - target| <= atol``.
+    closest : bool
+        When no policy reaches the target, return the policy whose ``mu`` is
+        closest to it in L1 (instead of None).
+    time_limit : float, optional
+        Seconds allowed to the MILP; hitting it raises ``TimeoutError``.
+
+    Returns
+    -------
+    policy : (S,) int ndarray, (S, A) ndarray, or None
+        ``(S,)`` actions when deterministic, ``(S, A)`` probabilities
+        otherwise; None when no policy of that kind has ``mu`` within
+        ``atol`` of the target (and ``closest`` is False).
+    """
+    tgt = as_float_array(target, "target", shape=(mdp.n_features,))
+    if not (np.isfinite(atol) and atol > 0):
+        raise ValueError(f"atol: must be a positive number, got {atol!r}")
+    cols_s, cols_a, F, G = _occupancy_program(mdp)
+    S, k, n = mdp.n_states, mdp.n_features, cols_s.size
+    D = np.asarray(mdp.start, dtype=np.float64)
+    if not deterministic:
+        # variables [x (n), s_plus (k), s_minus (k)]
+        c = np.concatenate([np.zeros(n), np.ones(2 * k)])
+        A_eq = sp.vstack([sp.hstack([F, sp.csr_matrix((S, 2 * k))]),
+                          sp.hstack([sp.csr_matrix(G), -sp.identity(k), sp.identity(k)])],
+                         format="csr")
+        b_eq = np.concatenate([D, tgt])
+        res = linprog(c, A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+        if res.status != 0:
+            raise RuntimeError(f"target_policy: the occupancy LP failed ({res.message})")
+        pol = _policy_from_occupancy(mdp, cols_s, cols_a, res.x[:n])
+        err = np.abs(feature_expectations(mdp, pol) - tgt).max()
+        return pol if (err <= atol or closest) else None
+
+    # deterministic: binaries for states with more than one distinct action
+    n_choice = np.bincount(cols_s, minlength=S)
+    has_bin = n_choice[cols_s] > 1
+    bin_cols = np.flatnonzero(has_bin)
+    nb = bin_cols.size
+    U = _max_occupancy(mdp)
+    # variables [x (n), y (nb), s_plus (k), s_minus (k)]
+    nv = n + nb + 2 * k
+    blocks, lbs, ubs = [], [], []
+    blocks.append(sp.hstack([F, sp.csr_matrix((S, nv - n))]))
+    lbs.append(D); ubs.append(D)
+    band = 0.0 if closest else atol / 10
+    blocks.append(sp.hstack([sp.csr_matrix(G), sp.csr_matrix((k, nb)),
+                             -sp.identity(k), sp.identity(k)]))
+    lbs.append(tgt); ubs.append(tgt)
+    if nb:
+        bin_states = np.unique(cols_s[bin_cols])
+        row_of = np.searchsorted(bin_states, cols_s[bin_cols])
+        one = sp.csr_matrix((np.ones(nb), (row_of, n + np.arange(nb))),
+                            shape=(bin_states.size, nv))
+        blocks.append(one)
+        lbs.append(np.ones(bin_states.size)); ubs.append(np.ones(bin_states.size))
+        link = sp.csr_matrix((np.concatenate([np.ones(nb), -U[cols_s[bin_cols]]]),
+                              (np.concatenate([np.arange(nb)] * 2),
+                               np.concatenate([bin_cols, n + np.arange(nb)]))),
+                             shape=(nb, nv))
+        blocks.append(link)
+        lbs.append(np.full(nb, -np.inf)); ubs.append(np.zeros(nb))
+    A = sp.vstack(blocks, format="csr")
+    cost = np.zeros(nv)
+    if closest:
+        cost[n + nb:] = 1.0
+    upper = np.concatenate([np.full(n, np.inf), np.ones(nb),
+                            np.full(2 * k, np.inf if closest else band / 2)])
+    integrality = np.concatenate([np.zeros(n), np.ones(nb), np.zeros(2 * k)])
+    options = {"disp": False}
+    if time_limit is not None:
+        options["time_limit"] = float(time_limit)
+    res = milp(cost, integrality=integrality,
+               bounds=(np.zeros(nv), upper),
+               constraints=LinearConstraint(A, np.concatenate(lbs), np.concatenate(ubs)),
+               options=options)
+    if res.status == 2:
+        return None
+    if res.status == 1 or (res.status != 0 and res.x is None):
+        raise TimeoutError(f"target_policy: the MILP stopped before a proof "
+                           f"({res.message})")
+    if res.status != 0:
+        raise RuntimeError(f"target_policy: the MILP failed ({res.message})")
+    pol = np.zeros(S, dtype=np.int64)
+    pol[cols_s] = cols_a  # states with one distinct action: that action
+    if nb:
+        y = res.x[n:n + nb]
+        best = np.full(S, -1.0)
+        for col, val in zip(bin_cols, y):  # argmax of y per state
+            s = cols_s[col]
+            if val > best[s]:
+                best[s] = val
+                pol[s] = cols_a[col]
+    err = np.abs(feature_expectations(mdp, pol) - tgt).max()
+    if err <= atol or closest:
+        return pol
+    raise RuntimeError(
+        f"target_policy: the MILP found a policy within its tolerances, but its exact "
+        f"feature expectation is {err:.3g} from the target (> atol = {atol:g}); "
+        "rescale the features or loosen atol")
