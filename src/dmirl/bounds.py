@@ -1,0 +1,546 @@
+"""A-posteriori error bounds of DM-IRL (Theorems 1 and 2, SPEC §4).
+
+Notation (SPEC §1, §4): ``M`` is the ``(r, k)`` matrix of discounted feature
+sums of the scored trajectories, ``v`` the judge's scores, ``v_true = M
+w_true`` the noise-free scores of a reward that is linear in the features,
+``w_hat`` the fitted weights, ``e_true(p) = w_true . p`` and ``e_hat(p) =
+w_hat . p`` the true and learned evaluations of a point ``p`` of feature
+space, ``delta = ||v_true - v||_inf`` the judge's noise and ``eps = ||M w_hat
+- v||_inf`` the fit residual.
+
+Theorem 1 (evaluation error)
+    If ``p = sum_i alpha_i m_i`` with ``alpha_i >= 0``, then
+    ``|e_true(p) - e_hat(p)| <= (sum_i alpha_i) (delta + eps)``; the smallest
+    such sum is :func:`alpha`, a linear program.
+
+Theorem 2 (suboptimality)
+    With ``p* = mu(pi*_{w_true})``, ``p_hat = mu(pi*_{w_hat})`` (optimal
+    policies of the learner's MDP for the true and the learned reward),
+    ``e_true(p*) - e_true(p_hat) <= (alpha(p*) + alpha(p_hat)) (delta +
+    eps)``. Proof: add and subtract ``e_hat(p*)`` and ``e_hat(p_hat)``, use
+    Theorem 1 twice and ``e_hat(p*) <= e_hat(p_hat)`` (p_hat is optimal for
+    w_hat). Inside the convex hull of the rows of M each alpha is at most 1,
+    so the bound is at most ``2 (delta + eps)``.
+
+Negated rows
+    The sign constraint ``alpha_i >= 0`` is what the paper's LP states. When
+    features can be negative, the paper adds every trajectory a second time
+    with its feature sum *and its score* negated, ``(-m_i, -v_i)``: the
+    negated row has the same true score error ``|-v_true_i + v_i|`` and the
+    same residual ``|-m_i w_hat + v_i|``, so delta and eps (and the fitted
+    ``w_hat`` of the l2 and linf fits) are unchanged, and the bound holds with
+    ``alpha = min sum_i |alpha_i|`` over *signed* representations ``p = sum_i
+    alpha_i m_i``. That signed program is always valid and never larger than
+    the sign-constrained one; it is finite for every p in the row space of
+    M. :func:`alpha` uses it when ``nonnegative_features`` is False (the
+    default when ``M`` has a negative entry) and the paper's sign-constrained
+    program otherwise.
+
+Both theorems assume the truth is linear in the features (``v_true = M
+w_true``); with a non-linear truth the representation error adds to delta.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from ._validation import as_float_array, check_rng
+from .mdp import TabularMDP, feature_expectations, solve
+
+__all__ = [
+    "BoundReport",
+    "alpha",
+    "estimate_delta",
+    "evaluation_bound",
+    "in_convex_hull",
+    "propose_policies",
+    "suboptimality_bound",
+]
+
+#: Relative tolerance on ``||M^T alpha - p||_inf`` accepted from the LP solver.
+_REP_RTOL = 1e-7
+
+
+def _as_M(M, name="M"):
+    if sp.issparse(M):
+        M = M.toarray()
+    arr = as_float_array(M, name, ndim=2)
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got {arr.shape}")
+    return arr
+
+
+def _as_point(p, k, name="p"):
+    return as_float_array(p, name, shape=(k,))
+
+
+def alpha(M, p, return_weights: bool = False, nonnegative_features=None):
+    """The smallest total weight representing ``p`` by the rows of ``M`` (Theorem 1).
+
+    Solves (HiGHS)::
+
+        minimise  sum_i alpha_i   s.t.  p = sum_i alpha_i m_i,  alpha_i >= 0
+
+    or, with negated rows (module docs), ``minimise sum_i |alpha_i|`` over
+    signed ``alpha``.
+
+    Parameters
+    ----------
+    M : (r, k) array
+        Row i is ``m_i = psi(tau_i)``.
+    p : (k,) array
+        A point of feature space, e.g. ``mu`` of a policy.
+    return_weights : bool
+        Also return the weights.
+    nonnegative_features : bool, optional
+        True: the paper's sign-constrained LP. False: add the negated rows
+        (signed weights). None (default): True iff every entry of ``M`` is
+        non-negative.
+
+    Returns
+    -------
+    alpha : float
+        ``sum_i |alpha_i|``; ``inf`` when p is not reachable (outside the
+        cone of the rows, or outside the row space of M).
+    weights : (r,) ndarray or None
+        Only with ``return_weights``; negative entries use the negated row;
+        None when alpha is infinite.
+    """
+    A = _as_M(M)
+    r, k = A.shape
+    q = _as_point(p, k)
+    if nonnegative_features is None:
+        nonnegative_features = bool(np.all(A >= 0))
+    rows = A if nonnegative_features else np.vstack([A, -A])
+    scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    res = linprog(np.ones(rows.shape[0]), A_eq=rows.T / scale, b_eq=q / scale,
+                  bounds=(0, None), method="highs")
+    value, weights = np.inf, None
+    if res.status == 0:
+        a = res.x
+        w = a if nonnegative_features else a[:r] - a[r:]
+        # HiGHS works to absolute tolerances: reject representations that miss p.
+        miss = np.abs(A.T @ w - q).max()
+        if miss <= _REP_RTOL * scale * max(1.0, float(np.abs(w).sum())):
+            value, weights = float(np.abs(w).sum()), w
+    elif res.status not in (2,):
+        raise RuntimeError(f"alpha: the LP solver failed ({res.message})")
+    return (value, weights) if return_weights else value
+
+
+def in_convex_hull(M, p) -> bool:
+    """Whether ``p`` lies in the convex hull of the rows of ``M`` (an LP feasibility test).
+
+    Parameters
+    ----------
+    M : (r, k) array
+    p : (k,) array
+
+    Returns
+    -------
+    bool
+        True iff ``p = sum_i beta_i m_i`` with ``beta >= 0``, ``sum beta = 1``
+        (to HiGHS's feasibility tolerance, about 1e-7 relative).
+    """
+    A = _as_M(M)
+    r, k = A.shape
+    q = _as_point(p, k)
+    scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    A_eq = np.vstack([A.T / scale, np.ones((1, r))])
+    b_eq = np.concatenate([q / scale, [1.0]])
+    res = linprog(np.zeros(r), A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+    if res.status == 0:
+        return bool(np.abs(A.T @ res.x - q).max() <= _REP_RTOL * scale * 10)
+    if res.status == 2:
+        return False
+    raise RuntimeError(f"in_convex_hull: the LP solver failed ({res.message})")
+
+
+def _nonneg_scalar(x, name):
+    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x) or x < 0:
+        raise ValueError(f"{name}: must be a finite number >= 0, got {x!r}")
+    return float(x)
+
+
+def _times(a, d):
+    """``a * d`` with ``inf * 0 = inf``: an unreachable point has no bound."""
+    return np.inf if not np.isfinite(a) else a * d
+
+
+def evaluation_bound(M, p, delta: float, eps: float, nonnegative_features=None) -> float:
+    """Theorem 1: ``|e_true(p) - e_hat(p)| <= alpha(p) (delta + eps)``.
+
+    Parameters
+    ----------
+    M : (r, k) array
+    p : (k,) array
+    delta : float >= 0
+        Judge noise ``||v_true - v||_inf``.
+    eps : float >= 0
+        Fit residual ``||M w_hat - v||_inf``.
+    nonnegative_features : bool, optional
+        See :func:`alpha`.
+
+    Returns
+    -------
+    float
+        The bound (``inf`` when p is not representable).
+    """
+    d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
+    return _times(alpha(M, p, nonnegative_features=nonnegative_features), d)
+
+
+def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
+                        nonnegative_features=None) -> float:
+    """Theorem 2: ``e_true(p*) - e_true(p_hat) <= (alpha* + alpha_hat) (delta + eps)``.
+
+    Parameters
+    ----------
+    M : (r, k) array
+    p_hat : (k,) array
+        ``mu`` of the learned policy (optimal for ``w_hat``).
+    delta, eps : float >= 0
+    p_star : (k,) array, optional
+        ``mu`` of the truly optimal policy. Usually unknown: when omitted the
+        bound assumes ``p*`` lies in the convex hull of the rows of M, where
+        ``alpha* <= 1``, and returns ``(1 + alpha_hat) (delta + eps)`` — at
+        most ``2 (delta + eps)`` when ``p_hat`` is in the hull too.
+    nonnegative_features : bool, optional
+        See :func:`alpha`.
+
+    Returns
+    -------
+    float
+    """
+    d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
+    a_hat = alpha(M, p_hat, nonnegative_features=nonnegative_features)
+    a_star = 1.0 if p_star is None else alpha(M, p_star,
+                                               nonnegative_features=nonnegative_features)
+    return _times(a_hat + a_star, d)
+
+
+def estimate_delta(scores, groups) -> float:
+    """Judge-noise estimate from trajectories scored more than once.
+
+    Two scores ``v_a, v_b`` of one trajectory satisfy ``|v_a - v_b| <= 2
+    delta``, so half the largest spread within a group is a *lower* bound on
+    delta: bounds computed with it are estimates, not guarantees.
+
+    Parameters
+    ----------
+    scores : (r,) array
+    groups : (r,) array
+        Equal labels mark scores of the same trajectory.
+
+    Returns
+    -------
+    float or None
+        None when no trajectory was scored twice.
+    """
+    v = as_float_array(scores, "scores", ndim=1)
+    g = np.asarray(groups)
+    if g.shape != v.shape:
+        raise ValueError(f"groups: expected one label per score, shape {v.shape}, "
+                         f"got {g.shape}")
+    _, inv, counts = np.unique(g, return_inverse=True, return_counts=True)
+    if not np.any(counts > 1):
+        return None
+    hi = np.full(counts.size, -np.inf)
+    lo = np.full(counts.size, np.inf)
+    np.maximum.at(hi, inv, v)
+    np.minimum.at(lo, inv, v)
+    return float(((hi - lo)[counts > 1]).max() / 2.0)
+
+
+def _repeat_groups(M):
+    """Labels grouping identical rows of M (the same trajectory scored again)."""
+    _, inv = np.unique(M, axis=0, return_inverse=True)
+    return inv.ravel()
+
+
+@dataclass(frozen=True)
+class BoundReport:
+    """The a-posteriori guarantees of one DM-IRL fit (SPEC §4).
+
+    Build it with :meth:`from_fit`. All bounds are ``alpha (delta + eps)``
+    forms: with ``delta`` unknown, :meth:`to_text` prints them as affine
+    functions of delta.
+
+    Attributes
+    ----------
+    method : str
+        The estimator's method.
+    n_trajectories, n_features, rank : int
+        Shape and rank of M.
+    eps : float
+        Fit residual ``||M w_hat - v||_inf``.
+    delta : float or None
+        Judge noise used in the bounds.
+    delta_source : str
+        ``"given"``, ``"repeats"`` (estimated by :func:`estimate_delta`, a
+        lower bound on the true noise) or ``"unknown"``.
+    mu_hat : (k,) ndarray
+        Feature expectation of the learned policy in the learner's MDP.
+    alpha_hat : float
+        :func:`alpha` of ``mu_hat`` (inf when it is not representable).
+    in_hull : bool
+        Whether ``mu_hat`` lies in the convex hull of the rows of M.
+    evaluation_bound : float or None
+        Theorem 1 at ``mu_hat``: ``|e_true(mu_hat) - e_hat(mu_hat)|`` bound.
+    suboptimality_bound : float or None
+        Theorem 2 assuming the optimum's ``mu`` lies in the hull
+        (``alpha* <= 1``), or with the true ``alpha*`` when ``true_weights``
+        was given.
+    alpha_star : float or None
+        Only with ``true_weights``.
+    true_evaluation_error, true_suboptimality : float or None
+        Only with ``true_weights`` (synthetic studies): the quantities the
+        bounds bound.
+    """
+
+    method: str
+    n_trajectories: int
+    n_features: int
+    rank: int
+    eps: float
+    delta: float | None
+    delta_source: str
+    mu_hat: np.ndarray = field(repr=False)
+    alpha_hat: float
+    in_hull: bool
+    nonnegative_features: bool
+    evaluation_bound: float | None
+    suboptimality_bound: float | None
+    alpha_star: float | None = None
+    true_evaluation_error: float | None = None
+    true_suboptimality: float | None = None
+
+    @classmethod
+    def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
+                 nonnegative_features=False, true_weights=None) -> "BoundReport":
+        """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
+
+        Parameters
+        ----------
+        estimator : DMIRL
+            Fitted on ``(M, v)``.
+        M : (r, k) array
+            The discounted feature sums it was fitted on.
+        v : (r,) array
+            The scores it was fitted on.
+        mdp : TabularMDP
+            The learner's MDP (same feature map, k columns); the learned
+            policy is its optimal policy for ``Phi @ coef_``, ``mu_hat`` its
+            feature expectation from ``mdp.start``.
+        delta : float, optional
+            Judge noise level ``||v_true - v||_inf``. When omitted it is
+            estimated from repeated scores (``groups``, or identical rows of
+            M) if there are any, and left unknown otherwise.
+        groups : (r,) array, optional
+            Labels marking scores of the same trajectory.
+        nonnegative_features : bool or None
+            See :func:`alpha`. The default False uses signed weights (negated
+            rows): always valid, never larger than the paper's
+            sign-constrained alpha, and finite whenever M has full column
+            rank. The sign-constrained program (True) is usually infinite for
+            the optimal policy of a learned reward, whose infinite-horizon mu
+            concentrates on a few features and leaves the cone of short
+            random trajectories (docs/theory.md).
+        true_weights : (k,) array, optional
+            For synthetic studies: ``w_true``; adds ``alpha_star`` and the
+            true errors, and uses ``alpha_star`` in the suboptimality bound.
+        """
+        coef = getattr(estimator, "coef_", None)
+        if coef is None:
+            raise ValueError("estimator: is not fitted (no coef_); call fit(M, v) first")
+        A = _as_M(M)
+        r, k = A.shape
+        scores = as_float_array(v, "v", shape=(r,))
+        if mdp.n_features != k or coef.shape != (k,):
+            raise ValueError(f"mdp: has {mdp.n_features} features but M has {k} columns "
+                             f"and the estimator {coef.shape[0]} weights")
+        if nonnegative_features is None:
+            nonnegative_features = bool(np.all(A >= 0))
+        eps = float(np.abs(A @ coef - scores).max())
+        if delta is not None:
+            delta, source = _nonneg_scalar(delta, "delta"), "given"
+        else:
+            labels = _repeat_groups(A) if groups is None else groups
+            delta = estimate_delta(scores, labels)
+            source = "unknown" if delta is None else "repeats"
+        reward = np.asarray(mdp.features @ coef).ravel()
+        _, pol = solve(mdp, reward)
+        mu_hat = feature_expectations(mdp, pol)
+        a_hat = alpha(A, mu_hat, nonnegative_features=nonnegative_features)
+        hull = in_convex_hull(A, mu_hat)
+        a_star = t_eval = t_sub = None
+        if true_weights is not None:
+            w_true = as_float_array(true_weights, "true_weights", shape=(k,))
+            _, pol_star = solve(mdp, np.asarray(mdp.features @ w_true).ravel())
+            mu_star = feature_expectations(mdp, pol_star)
+            a_star = alpha(A, mu_star, nonnegative_features=nonnegative_features)
+            t_eval = float(abs(w_true @ mu_hat - coef @ mu_hat))
+            t_sub = float(w_true @ mu_star - w_true @ mu_hat)
+        ev = sub = None
+        if delta is not None:
+            ev = _times(a_hat, delta + eps)
+            sub = _times(a_hat + (1.0 if a_star is None else a_star), delta + eps)
+        rank = int(np.linalg.matrix_rank(A)) if min(r, k) <= 5000 else min(r, k)
+        mu_hat = np.array(mu_hat)
+        mu_hat.setflags(write=False)
+        return cls(str(getattr(estimator, "method", "?")), r, k, rank, eps, delta, source,
+                   mu_hat, float(a_hat), bool(hull), bool(nonnegative_features), ev, sub,
+                   None if a_star is None else float(a_star), t_eval, t_sub)
+
+    def to_dict(self) -> dict:
+        """Plain-Python fields (floats may be ``inf``; ``mu_hat`` as a list)."""
+        out = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        out["mu_hat"] = [float(x) for x in self.mu_hat]
+        return out
+
+    def to_text(self) -> str:
+        """A human-readable summary, as ``dmirl learn --bounds`` prints it."""
+        lines = [
+            f"A-posteriori bounds (Theorems 1-2) for the {self.method} fit on "
+            f"{self.n_trajectories} trajectories, {self.n_features} features "
+            f"(rank {self.rank})",
+            f"  fit residual eps = ||M w - v||_inf        {self.eps:.6g}",
+        ]
+        if self.delta is None:
+            lines.append("  judge noise delta                         unknown (pass delta, "
+                         "or score a trajectory twice)")
+        else:
+            note = " (estimated from repeated scores: a lower bound)" \
+                if self.delta_source == "repeats" else ""
+            lines.append(f"  judge noise delta                         {self.delta:.6g}{note}")
+        sign = "alpha >= 0" if self.nonnegative_features else "signed, negated rows"
+        lines.append(f"  alpha_hat of the learned policy's mu     {self.alpha_hat:.6g} ({sign})")
+        lines.append(f"  learned mu inside the hull of M's rows   "
+                     f"{'yes' if self.in_hull else 'no'}")
+        a_star = 1.0 if self.alpha_star is None else self.alpha_star
+        star_note = "assuming the optimum's mu is in the hull (alpha* <= 1)" \
+            if self.alpha_star is None else f"alpha* = {self.alpha_star:.6g}"
+        if not np.isfinite(self.alpha_hat):
+            lines.append("  bounds                                    none: the learned "
+                         "policy's mu is not a combination of the scored trajectories")
+        elif self.delta is None:
+            lines.append(f"  evaluation error   <= {self.alpha_hat:.6g} * (delta + "
+                         f"{self.eps:.6g})")
+            lines.append(f"  suboptimality      <= {self.alpha_hat + a_star:.6g} * (delta + "
+                         f"{self.eps:.6g})   [{star_note}]")
+        else:
+            lines.append(f"  evaluation error   <= {self.evaluation_bound:.6g}")
+            lines.append(f"  suboptimality      <= {self.suboptimality_bound:.6g}   "
+                         f"[{star_note}]")
+        if self.true_suboptimality is not None:
+            lines.append(f"  (true evaluation error {self.true_evaluation_error:.6g}, "
+                         f"true suboptimality {self.true_suboptimality:.6g})")
+        return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------------
+# choosing what to have scored next
+
+
+def _difference_basis(Phi, tol=1e-10):
+    """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where mu's can differ.
+
+    Every occupancy measure has total mass 1 / (1 - gamma), so two policies'
+    feature expectations differ by ``Phi^T z`` with ``sum z = 0``; directions
+    outside this span (e.g. the all-ones direction of class-probability
+    features, which sum to 1 in every state) are the same for every policy.
+    """
+    dense = Phi.toarray() if sp.issparse(Phi) else np.asarray(Phi)
+    C = dense - dense.mean(axis=0)
+    _, s, Vt = np.linalg.svd(C, full_matrices=False)
+    keep = s > tol * max(1.0, s.max() if s.size else 0.0)
+    return Vt[keep].T
+
+
+def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
+                     max_features: int = 2000):
+    """Randomised policies whose feature expectations cover what M covers least.
+
+    The coverage of a unit direction u by the scored trajectories is
+    ``||M u||``; the least-covered directions are the eigenvectors of
+    ``B^T M^T M B`` with the smallest eigenvalues, where B spans the
+    directions in which feature expectations can differ at all (the span of
+    feature differences). For the j-th least-covered direction u (cycling
+    when n exceeds their number, with a random sign and a random mix of the
+    next one for variety), the achievable extent along ``+u`` and ``-u``
+    from the centre ``c = mu(uniform random policy)`` is found by two MDP
+    solves (reward ``+-Phi u``); the side that reaches further is chosen and
+    the target is ``c + reach * extent * u``. The policy is the randomised
+    one whose ``mu`` is L1-closest to that target, from the occupancy LP of
+    :func:`dmirl.hardness.target_policy` — typically a strict mixture, which
+    is why randomisation matters here: aiming a *deterministic* policy at a
+    point is NP-hard (SPEC §4).
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The learner's MDP (its start distribution defines mu).
+    M : (r, k) array
+        Discounted feature sums of the trajectories scored so far.
+    n : int
+        Number of policies.
+    rng : Generator, int or None
+    reach : float in (0, 1]
+        How far towards the boundary of the achievable set to aim.
+    max_features : int
+        Above this k the feature-difference span is not computed (B = I).
+
+    Returns
+    -------
+    policies : list of n (S, A) ndarrays
+        Stochastic policies; roll them out and have the results scored.
+    directions : (n, k) ndarray
+        The unit direction each policy aims at.
+    """
+    from .evaluation import random_policy
+    from .hardness import target_policy
+
+    A = _as_M(M)
+    k = A.shape[1]
+    if mdp.n_features != k:
+        raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"n: must be a positive integer, got {n!r}")
+    if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
+        raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
+    rng = check_rng(rng)
+    B = _difference_basis(mdp.features) if k <= max_features else np.eye(k)
+    if B.shape[1] == 0:
+        raise ValueError("mdp: every state has the same features; all policies have "
+                         "the same feature expectations")
+    MB = A @ B
+    evals, evecs = np.linalg.eigh(MB.T @ MB)  # ascending: least covered first
+    dirs = (B @ evecs).T  # (d, k), unit rows
+    Phi = mdp.features
+    c = feature_expectations(mdp, random_policy(mdp))
+    policies, chosen = [], []
+    d = dirs.shape[0]
+    for j in range(int(n)):
+        u = dirs[j % d].copy()
+        if j >= d:  # another pass: vary the aim inside the least-covered subspace
+            u = u + rng.normal(scale=0.5) * dirs[(j + 1) % d]
+            u /= np.linalg.norm(u)
+        if rng.random() < 0.5:
+            u = -u
+        ext = []
+        for sgn in (1.0, -1.0):
+            _, pol = solve(mdp, sgn * np.asarray(Phi @ u).ravel())
+            ext.append(sgn * (feature_expectations(mdp, pol) - c) @ u)
+        if ext[1] > ext[0]:
+            u, e = -u, ext[1]
+        else:
+            e = ext[0]
+        target = c + reach * max(e, 0.0) * u
+        policies.append(target_policy(mdp, target, closest=True))
+        chosen.append(u)
+    return policies, np.array(chosen)

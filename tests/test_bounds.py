@@ -1,0 +1,431 @@
+"""Tests of dmirl.bounds: the LP of Theorem 1, the bounds of Theorems 1-2, BoundReport."""
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from scipy.spatial import Delaunay
+
+from dmirl import (
+    DMIRL,
+    SyntheticJudge,
+    discounted_feature_sums,
+    feature_expectations,
+    grid_mdp,
+    random_mdp,
+    random_policy,
+    rollout,
+    solve,
+)
+from dmirl.bounds import (
+    BoundReport,
+    alpha,
+    estimate_delta,
+    evaluation_bound,
+    in_convex_hull,
+    propose_policies,
+    suboptimality_bound,
+)
+
+FAST = settings(max_examples=150, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow])
+SLOW = settings(max_examples=2500, deadline=None,
+                suppress_health_check=[HealthCheck.too_slow])
+
+# --------------------------------------------------------------------------
+# independent computations
+
+
+def brute_force_alpha(M, p, signed):
+    """min sum |a| over basic solutions: every optimum of an LP is attained at a
+    vertex, i.e. at a representation using linearly independent rows."""
+    r, k = M.shape
+    best = np.inf
+    for size in range(1, min(r, k) + 1):
+        for rows in itertools.combinations(range(r), size):
+            sub = M[list(rows)].T  # (k, size)
+            if np.linalg.matrix_rank(sub) < size:
+                continue
+            a, *_ = np.linalg.lstsq(sub, p, rcond=None)
+            if np.abs(sub @ a - p).max() > 1e-9 * max(1, np.abs(p).max()):
+                continue
+            if not signed and np.any(a < -1e-12):
+                continue
+            best = min(best, np.abs(a).sum())
+    if np.allclose(p, 0):
+        best = 0.0
+    return best
+
+
+def chebyshev_residual_brute(M, v, trials=2000, rng=0):
+    """Residual of random perturbations around the l2 fit: none may beat linf."""
+    rng = np.random.default_rng(rng)
+    w0 = np.linalg.lstsq(M, v, rcond=None)[0]
+    ws = w0 + rng.normal(scale=0.3, size=(trials, M.shape[1]))
+    return np.abs(ws @ M.T - v).max(axis=1).min()
+
+
+# --------------------------------------------------------------------------
+# alpha and the hull
+
+
+def test_alpha_of_a_row_is_at_most_one_and_weights_reproduce_p():
+    M = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    a, w = alpha(M, np.array([1.0, 1.0]), return_weights=True)
+    assert a == pytest.approx(1.0)
+    np.testing.assert_allclose(M.T @ w, [1.0, 1.0], atol=1e-12)
+    assert alpha(M, np.array([2.0, 0.5])) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_alpha_equals_vertex_enumeration(seed):
+    rng = np.random.default_rng(seed)
+    r, k = rng.integers(1, 6), rng.integers(1, 4)
+    signed = bool(seed % 2)
+    M = rng.random((r, k)) if not signed else rng.normal(size=(r, k))
+    beta = rng.random(r) * (rng.random(r) < 0.6)
+    p = M.T @ (beta if not signed else beta * rng.choice([-1, 1], size=r))
+    got = alpha(M, p, nonnegative_features=not signed)
+    want = brute_force_alpha(M, p, signed)
+    assert got == pytest.approx(want, rel=1e-7, abs=1e-9)
+
+
+def test_alpha_is_inf_outside_the_cone_and_outside_the_row_space():
+    M = np.array([[1.0, 0.0], [1.0, 1.0]])
+    assert alpha(M, np.array([0.0, 1.0])) == np.inf  # needs m2 - m1
+    assert alpha(M, np.array([0.0, 1.0]), nonnegative_features=False) == pytest.approx(2.0)
+    flat = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    assert alpha(flat, np.array([1.0, 1.0, 1e-3]), nonnegative_features=False) == np.inf
+    assert alpha(flat, np.array([1.0, 1.0, 0.0]), return_weights=True)[0] == \
+        pytest.approx(2.0)
+    assert alpha(flat, np.array([1.0, 1.0, 1e-3]), return_weights=True) == (np.inf, None)
+
+
+def test_negated_rows_are_the_default_when_features_are_negative():
+    M = np.array([[1.0, -1.0], [1.0, 1.0]])
+    p = np.array([0.0, -2.0])  # = m1 - m2
+    assert alpha(M, p) == pytest.approx(2.0)
+    assert alpha(M, p, nonnegative_features=True) == np.inf
+
+
+def test_signed_alpha_never_exceeds_the_sign_constrained_one():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        M = rng.random((6, 3))
+        p = M.T @ rng.random(6)
+        assert alpha(M, p, nonnegative_features=False) <= alpha(M, p) + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_in_convex_hull_agrees_with_delaunay(seed):
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(7, 2))
+    tri = Delaunay(M)
+    for q in rng.normal(scale=1.5, size=(30, 2)):
+        inside = tri.find_simplex(q) >= 0
+        # skip points within round-off of the boundary
+        if np.min(np.abs(tri.plane_distance(q))) < 1e-6:
+            continue
+        assert in_convex_hull(M, q) == inside
+
+
+def test_validation_names_the_argument():
+    with pytest.raises(ValueError, match="p: expected shape"):
+        alpha(np.ones((3, 2)), np.ones(3))
+    with pytest.raises(ValueError, match="M: 1 value is not finite"):
+        alpha(np.array([[1.0, np.nan]]), np.ones(2))
+    with pytest.raises(ValueError, match="delta"):
+        evaluation_bound(np.eye(2), np.ones(2), -1.0, 0.0)
+
+
+# --------------------------------------------------------------------------
+# Theorem 1 on random instances
+
+
+def _check_theorem1(seed, r, k, signed, method, noise):
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(r, k)) if signed else rng.random((r, k)) * rng.uniform(0.1, 10)
+    w_true = rng.normal(size=k)
+    v_true = M @ w_true
+    v = v_true + noise * rng.uniform(-1, 1, size=r) * (1 + np.abs(v_true))
+    if method == "any":
+        w_hat = w_true + rng.normal(size=k)  # Theorem 1 holds for every w_hat
+    else:
+        w_hat = DMIRL(method, warn_rank=False).fit(M, v).coef_
+    delta = np.abs(v_true - v).max()
+    eps = np.abs(M @ w_hat - v).max()
+    beta = rng.random(r) * (rng.random(r) < 0.7)
+    if signed:
+        beta = beta * rng.choice([-1.0, 1.0], size=r)
+    p = M.T @ beta
+    bound = evaluation_bound(M, p, delta, eps, nonnegative_features=not signed)
+    error = abs(w_true @ p - w_hat @ p)
+    scale = 1e-7 * (1 + np.abs(p).max()) * (1 + np.abs(w_true).max() + np.abs(w_hat).max())
+    assert np.isfinite(bound)  # p was built from the rows: always representable
+    assert error <= bound + scale
+    return bound, error
+
+
+theorem1_args = dict(
+    seed=st.integers(0, 2**32 - 1), r=st.integers(1, 10), k=st.integers(1, 5),
+    signed=st.booleans(), method=st.sampled_from(["l2", "linf", "any"]),
+    noise=st.sampled_from([0.0, 0.01, 0.5, 2.0]))
+
+
+@FAST
+@given(**theorem1_args)
+def test_theorem1_true_evaluation_error_never_exceeds_bound(seed, r, k, signed, method,
+                                                            noise):
+    _check_theorem1(seed, r, k, signed, method, noise)
+
+
+@pytest.mark.slow
+@SLOW
+@given(**theorem1_args)
+def test_theorem1_bound_holds_on_thousands_of_instances(seed, r, k, signed, method, noise):
+    _check_theorem1(seed, r, k, signed, method, noise)
+
+
+def test_theorem1_bound_is_tight_for_identity_rows():
+    """M = I_k, all noise and all residual pushing one way: equality to 1e-9."""
+    k = 4
+    rng = np.random.default_rng(0)
+    M = np.eye(k)
+    w_true = rng.normal(size=k)
+    delta, eps = 0.3, 0.2
+    v = M @ w_true + delta
+    w_hat = w_true + delta + eps  # residual M w_hat - v = eps in every row
+    p = np.ones(k)
+    assert np.abs(M @ w_hat - v).max() == pytest.approx(eps)
+    bound = evaluation_bound(M, p, delta, eps)
+    error = abs(w_true @ p - w_hat @ p)
+    assert abs(bound - error) <= 1e-9
+    assert bound == pytest.approx(k * (delta + eps), abs=1e-12)
+
+
+def test_theorem1_bound_is_tight_for_a_fitted_estimator():
+    """An exact l2 fit (eps = 0) on square M: the error equals alpha * delta."""
+    k = 3
+    M = np.diag([1.0, 2.0, 4.0])
+    w_true = np.array([1.0, -2.0, 0.5])
+    delta = 0.25
+    v = M @ w_true + delta
+    est = DMIRL("l2").fit(M, v)
+    eps = est.residual_
+    p = np.array([1.0, 2.0, 4.0])  # = m1 + m2 + m3, alpha = 3
+    error = abs(w_true @ p - est.coef_ @ p)
+    assert eps < 1e-12
+    assert abs(evaluation_bound(M, p, delta, eps) - error) <= 1e-9
+
+
+# --------------------------------------------------------------------------
+# Theorem 2 on random MDPs
+
+
+def _check_theorem2(seed, S, A, k, r, T, eta, method, signed):
+    rng = np.random.default_rng(seed)
+    mdp = random_mdp(S, A, k, gamma=0.8, deterministic=bool(seed % 2), rng=rng)
+    w_true = rng.normal(size=k)
+    R = mdp.features @ w_true
+    traj = rollout(mdp, "random", r, T, rng)
+    M = discounted_feature_sums(traj, mdp.features, mdp.gamma)
+    judge = SyntheticJudge(R, mdp.gamma, eta=eta)
+    v = judge.score(traj, rng)
+    delta = np.abs(judge.true_scores(traj) - v).max()
+    est = DMIRL(method, warn_rank=False).fit(M, v)
+    eps = np.abs(M @ est.coef_ - v).max()
+    _, pol_hat = solve(mdp, mdp.features @ est.coef_)
+    _, pol_star = solve(mdp, R)
+    p_hat = feature_expectations(mdp, pol_hat)
+    p_star = feature_expectations(mdp, pol_star)
+    nonneg = not signed
+    bound = suboptimality_bound(M, p_hat, delta, eps, p_star=p_star,
+                                nonnegative_features=nonneg)
+    subopt = w_true @ p_star - w_true @ p_hat
+    assert subopt >= -1e-9  # p_star is optimal
+    tol = 1e-7 * (1 + np.abs(w_true).max() + np.abs(est.coef_).max()) / (1 - mdp.gamma)
+    assert subopt <= bound + tol
+    if nonneg and in_convex_hull(M, p_hat) and in_convex_hull(M, p_star):
+        assert bound <= 2 * (delta + eps) + 1e-7
+    return bound, subopt
+
+
+theorem2_args = dict(
+    seed=st.integers(0, 2**32 - 1), S=st.integers(2, 7), A=st.integers(1, 3),
+    k=st.integers(1, 3), r=st.integers(1, 8), T=st.integers(1, 12),
+    eta=st.sampled_from([0.0, 0.5, 2.0]), method=st.sampled_from(["l2", "linf"]),
+    signed=st.booleans())
+
+
+@FAST
+@given(**theorem2_args)
+def test_theorem2_true_suboptimality_never_exceeds_bound(seed, S, A, k, r, T, eta, method,
+                                                         signed):
+    _check_theorem2(seed, S, A, k, r, T, eta, method, signed)
+
+
+@pytest.mark.slow
+@SLOW
+@given(**theorem2_args)
+def test_theorem2_bound_holds_on_thousands_of_mdps(seed, S, A, k, r, T, eta, method,
+                                                   signed):
+    _check_theorem2(seed, S, A, k, r, T, eta, method, signed)
+
+
+def test_theorem2_bound_is_finite_on_well_covered_instances():
+    """Guard against a vacuous property test: most random instances give a finite bound."""
+    finite = 0
+    for seed in range(40):
+        b, _ = _check_theorem2(seed, 5, 2, 2, 8, 10, 0.5, "l2", True)
+        finite += np.isfinite(b)
+    assert finite >= 35
+
+
+# --------------------------------------------------------------------------
+# linf fits minimise eps
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_linf_fit_has_the_smallest_residual(seed):
+    rng = np.random.default_rng(seed)
+    M = rng.random((12, 4))
+    v = M @ rng.normal(size=4) + rng.normal(scale=0.5, size=12)
+    eps_linf = DMIRL("linf").fit(M, v).residual_
+    eps_l2 = DMIRL("l2").fit(M, v).residual_
+    assert eps_linf <= eps_l2 + 1e-9
+    assert eps_linf <= chebyshev_residual_brute(M, v, rng=seed) + 1e-9
+
+
+# --------------------------------------------------------------------------
+# BoundReport
+
+
+def _grid_setting(seed=0, r=20, eta=0.5, method="l2"):
+    rng = np.random.default_rng(seed)
+    H, W, k = 6, 7, 5
+    Phi = rng.dirichlet(np.ones(k), size=H * W)
+    mdp = grid_mdp(H, W, Phi, 0.9)
+    w_true = rng.normal(size=k)
+    traj = rollout(mdp, "random", r, 30, rng)
+    M = discounted_feature_sums(traj, Phi, mdp.gamma)
+    judge = SyntheticJudge(Phi @ w_true, mdp.gamma, eta=eta)
+    v = judge.score(traj, rng)
+    est = DMIRL(method).fit(M, v)
+    return mdp, w_true, M, v, judge.true_scores(traj), est
+
+
+def test_bound_report_matches_direct_computation_and_bounds_the_truth():
+    mdp, w_true, M, v, v_true, est = _grid_setting()
+    delta = np.abs(v - v_true).max()
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=delta, true_weights=w_true)
+    _, pol = solve(mdp, mdp.features @ est.coef_)
+    mu = feature_expectations(mdp, pol)
+    np.testing.assert_allclose(rep.mu_hat, mu)
+    assert rep.eps == pytest.approx(np.abs(M @ est.coef_ - v).max())
+    assert rep.alpha_hat == pytest.approx(alpha(M, mu, nonnegative_features=False))
+    assert rep.evaluation_bound == pytest.approx(rep.alpha_hat * (delta + rep.eps))
+    assert rep.true_evaluation_error <= rep.evaluation_bound
+    assert rep.true_suboptimality <= rep.suboptimality_bound
+    assert rep.delta_source == "given"
+    text = rep.to_text()
+    assert "eps" in text and "suboptimality" in text and "alpha* =" in text
+    json.dumps(rep.to_dict())
+
+
+def test_bound_report_without_delta_prints_an_affine_bound():
+    mdp, _, M, v, _, est = _grid_setting(seed=1)
+    rep = BoundReport.from_fit(est, M, v, mdp)
+    assert rep.delta is None and rep.delta_source == "unknown"
+    assert rep.evaluation_bound is None
+    assert "* (delta +" in rep.to_text()
+
+
+def test_bound_report_estimates_delta_from_repeated_scores():
+    mdp, _, M, v, _, est = _grid_setting(seed=2)
+    M2 = np.vstack([M, M[:3]])
+    v2 = np.concatenate([v, v[:3] + np.array([0.4, -1.0, 0.2])])
+    est2 = DMIRL("l2").fit(M2, v2)
+    rep = BoundReport.from_fit(est2, M2, v2, mdp)
+    assert rep.delta_source == "repeats"
+    assert rep.delta == pytest.approx(0.5)
+    assert "lower bound" in rep.to_text()
+    groups = np.arange(M2.shape[0])
+    groups[-3:] = [0, 1, 2]
+    assert estimate_delta(v2, groups) == pytest.approx(0.5)
+    assert estimate_delta(v, np.arange(len(v))) is None
+
+
+def test_sign_constrained_report_is_honest_about_unreachable_mu():
+    mdp, _, M, v, v_true, est = _grid_setting(seed=0)
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=1.0, nonnegative_features=True)
+    if not np.isfinite(rep.alpha_hat):
+        assert "none" in rep.to_text()
+    signed = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
+    assert signed.alpha_hat <= rep.alpha_hat + 1e-9
+
+
+def test_bound_report_rejects_mismatched_inputs():
+    mdp, _, M, v, _, est = _grid_setting()
+    with pytest.raises(ValueError, match="v: expected shape"):
+        BoundReport.from_fit(est, M, v[:-1], mdp)
+    with pytest.raises(ValueError, match="not fitted"):
+        BoundReport.from_fit(DMIRL(), M, v, mdp)
+
+
+def test_suboptimality_bound_without_p_star_assumes_the_hull():
+    M = np.eye(2)
+    p = np.array([0.5, 0.5])
+    assert suboptimality_bound(M, p, 0.1, 0.2) == pytest.approx(2 * 0.3)
+
+
+# --------------------------------------------------------------------------
+# propose_policies
+
+
+def test_proposed_policies_reach_further_along_least_covered_direction():
+    mdp, _, M, _, _, _ = _grid_setting(seed=4, r=12)
+    rng = np.random.default_rng(0)
+    pols, dirs = propose_policies(mdp, M, 3, rng=rng)
+    c = feature_expectations(mdp, random_policy(mdp))
+    S, A = mdp.n_states, mdp.n_actions
+    randoms = [rng.dirichlet(np.ones(A), size=S) for _ in range(30)]
+    randoms += [rng.integers(0, A, size=S) for _ in range(30)]
+    for pol, u in zip(pols, dirs):
+        assert pol.shape == (S, A)
+        np.testing.assert_allclose(pol.sum(axis=1), 1.0)
+        assert np.linalg.norm(u) == pytest.approx(1.0)
+        mine = abs((feature_expectations(mdp, pol) - c) @ u)
+        theirs = max(abs((feature_expectations(mdp, q) - c) @ u) for q in randoms)
+        assert mine > theirs
+
+
+def test_proposed_directions_are_the_least_covered_ones():
+    mdp, _, M, _, _, _ = _grid_setting(seed=5, r=15)
+    _, dirs = propose_policies(mdp, M, 1, rng=0)
+    u = dirs[0]
+    # class-probability features sum to one: the all-ones direction is the
+    # same for every policy and must not be proposed
+    assert abs(u.sum()) < 1e-8
+    # no unit direction orthogonal to ones is covered less (random search)
+    rng = np.random.default_rng(1)
+    X = rng.normal(size=(5000, 5))
+    X -= X.mean(axis=1, keepdims=True)
+    X /= np.linalg.norm(X, axis=1, keepdims=True)
+    assert np.linalg.norm(M @ u) <= np.linalg.norm(X @ M.T, axis=1).min() + 1e-9
+
+
+def test_propose_policies_is_reproducible_and_validates():
+    mdp, _, M, _, _, _ = _grid_setting(seed=6, r=10)
+    a, da = propose_policies(mdp, M, 7, rng=3)
+    b, db = propose_policies(mdp, M, 7, rng=3)
+    np.testing.assert_array_equal(da, db)
+    assert len(a) == 7
+    for p, q in zip(a, b):
+        np.testing.assert_array_equal(p, q)
+    with pytest.raises(ValueError, match="n: must be a positive integer"):
+        propose_policies(mdp, M, 0)
+    with pytest.raises(ValueError, match="M: has 3 columns"):
+        propose_policies(mdp, M[:, :3], 1)
