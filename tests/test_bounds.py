@@ -332,7 +332,7 @@ def test_bound_report_matches_direct_computation_and_bounds_the_truth():
     assert rep.delta_source == "given"
     text = rep.to_text()
     assert "eps" in text and "suboptimality" in text and "alpha* =" in text
-    json.dumps(rep.to_dict())
+    json.dumps(rep.to_dict(), allow_nan=False)
 
 
 def test_bound_report_without_delta_prints_an_affine_bound():
@@ -363,6 +363,8 @@ def test_sign_constrained_report_is_honest_about_unreachable_mu():
     rep = BoundReport.from_fit(est, M, v, mdp, delta=1.0, nonnegative_features=True)
     if not np.isfinite(rep.alpha_hat):
         assert "none" in rep.to_text()
+        assert rep.to_dict()["alpha_hat"] is None
+        json.dumps(rep.to_dict(), allow_nan=False)
     signed = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
     assert signed.alpha_hat <= rep.alpha_hat + 1e-9
 

@@ -398,8 +398,14 @@ class BoundReport:
                    None if a_star is None else float(a_star), t_eval, t_sub)
 
     def to_dict(self) -> dict:
-        """Plain-Python fields (floats may be ``inf``; ``mu_hat`` as a list)."""
-        out = {name: getattr(self, name) for name in self.__dataclass_fields__}
+        """Plain-Python, strict-JSON fields: ``mu_hat`` as a list, and infinite
+        values (a point that is not representable) as None, like unknown ones."""
+        out = {}
+        for name in self.__dataclass_fields__:
+            val = getattr(self, name)
+            if isinstance(val, (float, np.floating)):
+                val = float(val) if np.isfinite(val) else None
+            out[name] = val
         out["mu_hat"] = [float(x) for x in self.mu_hat]
         return out
 

@@ -59,6 +59,7 @@ no clause keep their states, which no policy reaches.
 from __future__ import annotations
 
 import numbers
+import time
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -71,13 +72,16 @@ from ._validation import as_float_array, check_gamma, check_rng
 from .mdp import TabularMDP, _as_policy, feature_expectations, solve
 
 __all__ = [
+    "ReductionCheck",
     "ReductionLayout",
     "assignment_from_policy",
+    "check_reduction",
     "cnf_to_mdp",
     "is_satisfied",
     "random_3sat",
     "read_dimacs",
     "reduction_layout",
+    "solve_sat",
     "target_policy",
 ]
 
@@ -600,3 +604,161 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
         f"target_policy: the MILP found a policy within its tolerances, but its exact "
         f"feature expectation is {err:.3g} from the target (> atol = {atol:g}); "
         "rescale the features or loosen atol")
+
+
+# ---------------------------------------------------------------------------
+# an independent SAT oracle and the equivalence check
+
+
+def _dpll(clauses, n_vars):
+    """A small DPLL (unit propagation + branching); for the fallback oracle only."""
+    assign = {}
+
+    def simplify(cls, lit):
+        out = []
+        for c in cls:
+            if lit in c:
+                continue
+            reduced = [l for l in c if l != -lit]
+            if not reduced:
+                return None
+            out.append(reduced)
+        return out
+
+    def search(cls, assign):
+        while True:
+            units = [c[0] for c in cls if len(c) == 1]
+            if not units:
+                break
+            lit = units[0]
+            assign[abs(lit)] = lit > 0
+            cls = simplify(cls, lit)
+            if cls is None:
+                return None
+        if not cls:
+            return assign
+        lit = cls[0][0]
+        for choice in (lit, -lit):
+            reduced = simplify(cls, choice)
+            if reduced is not None:
+                trial = dict(assign)
+                trial[abs(choice)] = choice > 0
+                got = search(reduced, trial)
+                if got is not None:
+                    return got
+        return None
+
+    got = search([list(c) for c in clauses], assign)
+    if got is None:
+        return None
+    return np.array([got.get(i + 1, True) for i in range(n_vars)], dtype=bool)
+
+
+def solve_sat(clauses, n_vars=None, backend: str = "auto"):
+    """Decide a CNF formula with an independent SAT solver.
+
+    Parameters
+    ----------
+    clauses : sequence of sequences of non-zero ints
+    n_vars : int, optional
+    backend : {"auto", "pycosat", "pysat", "dpll"}
+        ``"auto"`` uses pycosat if installed, else python-sat, else the
+        small built-in DPLL. pycosat and python-sat are optional (test)
+        dependencies.
+
+    Returns
+    -------
+    assignment : (n_vars,) bool ndarray, or None when unsatisfiable
+    """
+    cl, n = _check_clauses(clauses, n_vars)
+    if backend not in ("auto", "pycosat", "pysat", "dpll"):
+        raise ValueError(f"backend: must be 'auto', 'pycosat', 'pysat' or 'dpll', "
+                         f"got {backend!r}")
+    if backend in ("auto", "pycosat"):
+        try:
+            import pycosat
+        except ImportError:
+            if backend == "pycosat":
+                raise
+        else:
+            sol = pycosat.solve(cl) if cl else []
+            if sol == "UNSAT":
+                return None
+            a = np.ones(n, dtype=bool)
+            for lit in sol:
+                if abs(lit) <= n:
+                    a[abs(lit) - 1] = lit > 0
+            return a
+    if backend in ("auto", "pysat"):
+        try:
+            from pysat.solvers import Minisat22
+        except ImportError:
+            if backend == "pysat":
+                raise
+        else:
+            with Minisat22(bootstrap_with=cl) as solver:
+                if not solver.solve():
+                    return None
+                model = solver.get_model() or []
+            a = np.ones(n, dtype=bool)
+            for lit in model:
+                if abs(lit) <= n:
+                    a[abs(lit) - 1] = lit > 0
+            return a
+    return _dpll(cl, n)
+
+
+@dataclass(frozen=True)
+class ReductionCheck:
+    """Outcome of :func:`check_reduction` on one formula.
+
+    Attributes
+    ----------
+    satisfiable : bool
+        The SAT solver's verdict.
+    deterministic_found : bool
+        Whether the exact search found a deterministic policy with mu = 0.
+    assignment_ok : bool or None
+        Whether the assignment read off that policy satisfies the formula
+        (None when no policy was found).
+    randomised_found : bool
+        Whether the occupancy LP reached mu = 0 (it always should).
+    agrees : bool
+        ``deterministic_found == satisfiable`` and, when found, the
+        assignment satisfies the formula and the LP succeeded.
+    time_deterministic, time_randomised : float
+        Seconds spent in each search.
+    n_states : int
+    """
+
+    satisfiable: bool
+    deterministic_found: bool
+    assignment_ok: bool | None
+    randomised_found: bool
+    agrees: bool
+    time_deterministic: float
+    time_randomised: float
+    n_states: int
+
+
+def check_reduction(clauses, gamma: float = 0.9, n_vars=None,
+                    backend: str = "auto") -> ReductionCheck:
+    """Run the reduction on one formula and compare with a SAT solver (SPEC §4).
+
+    Builds :func:`cnf_to_mdp`, searches a deterministic policy with mu = 0
+    (exact MILP) and a randomised one (LP), and checks the deterministic
+    answer against :func:`solve_sat` and the read-off assignment against
+    the formula.
+    """
+    cl, n = _check_clauses(clauses, n_vars)
+    mdp, target = cnf_to_mdp(cl, gamma, n)
+    t0 = time.perf_counter()
+    det = target_policy(mdp, target, deterministic=True)
+    t1 = time.perf_counter()
+    rnd = target_policy(mdp, target)
+    t2 = time.perf_counter()
+    sat = solve_sat(cl, n, backend) is not None
+    ok = None if det is None else is_satisfied(cl, assignment_from_policy(det, cl, n))
+    agrees = ((det is not None) == sat) and ok is not False and rnd is not None
+    return ReductionCheck(bool(sat), det is not None, ok, rnd is not None, bool(agrees),
+                          t1 - t0, t2 - t1, mdp.n_states)
