@@ -335,3 +335,19 @@ def test_stochastic_assignment_reads_the_majority():
     pol = np.full((mdp.n_states, mdp.n_actions), 1 / 3)
     pol[lay.variable_states] = [[0.7, 0.3, 0.0], [0.2, 0.8, 0.0], [0.5, 0.5, 0.0]]
     np.testing.assert_array_equal(assignment_from_policy(pol, clauses), [True, False, True])
+
+
+def test_builtin_dpll_agrees_with_pycosat():
+    from dmirl.hardness import solve_sat
+    for clauses in _random_formulas(80, seed=3, n_hi=10):
+        got = solve_sat(clauses, backend="dpll")
+        assert (got is not None) == sat_oracle(clauses)
+        if got is not None:
+            assert is_satisfied(clauses, got)
+
+
+def test_check_reduction_record():
+    from dmirl.hardness import check_reduction
+    res = check_reduction([[1, 2, -3], [-1, 2, 3]], gamma=0.8)
+    assert res.satisfiable and res.deterministic_found and res.assignment_ok
+    assert res.randomised_found and res.agrees and res.n_states == 1 + 2 + 6 + 9 + 1
