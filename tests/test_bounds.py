@@ -313,7 +313,7 @@ def _grid_setting(seed=0, r=20, eta=0.5, method="l2"):
     M = discounted_feature_sums(traj, Phi, mdp.gamma)
     judge = SyntheticJudge(Phi @ w_true, mdp.gamma, eta=eta)
     v = judge.score(traj, rng)
-    est = DMIRL(method).fit(M, v)
+    est = DMIRL(method, warn_rank=False).fit(M, v)
     return mdp, w_true, M, v, judge.true_scores(traj), est
 
 
@@ -431,3 +431,11 @@ def test_propose_policies_is_reproducible_and_validates():
         propose_policies(mdp, M, 0)
     with pytest.raises(ValueError, match="M: has 3 columns"):
         propose_policies(mdp, M[:, :3], 1)
+
+
+def test_propose_policies_with_a_large_pool_aims_into_the_null_space():
+    mdp, _, M, _, _, _ = _grid_setting(seed=7, r=3)
+    pols, dirs = propose_policies(mdp, M, 2, rng=0, max_features=2)
+    np.testing.assert_allclose(M @ dirs.T, 0, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1)
+    assert len(pols) == 2

@@ -468,6 +468,24 @@ def _difference_basis(Phi, tol=1e-10):
     return Vt[keep].T
 
 
+def _null_directions(A, n, rng):
+    """n random unit directions in the null space of A (r, k), k large.
+
+    With more features than trajectories every null-space direction has
+    coverage zero, so random ones are as good as any; computed with the
+    small (r, r) Gram matrix, never a (k, k) one.
+    """
+    G = A @ A.T
+    Z = rng.normal(size=(n, A.shape[1]))
+    coef = np.linalg.lstsq(G, A @ Z.T, rcond=None)[0]  # (r, n)
+    Z = Z - (A.T @ coef).T
+    norms = np.linalg.norm(Z, axis=1, keepdims=True)
+    if np.any(norms < 1e-12):
+        raise ValueError("M: has full column rank; pass max_features >= k to rank "
+                         "covered directions")
+    return Z / norms
+
+
 def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
                      max_features: int = 2000):
     """Randomised policies whose feature expectations cover what M covers least.
@@ -499,7 +517,9 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
     reach : float in (0, 1]
         How far towards the boundary of the achievable set to aim.
     max_features : int
-        Above this k the feature-difference span is not computed (B = I).
+        Above this k (large feature pools, k > r) the directions are random
+        unit vectors of the null space of M, all of which have coverage 0;
+        the (k, k) eigenproblem and the feature-difference span are skipped.
 
     Returns
     -------
@@ -520,13 +540,16 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
     if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
         raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
     rng = check_rng(rng)
-    B = _difference_basis(mdp.features) if k <= max_features else np.eye(k)
-    if B.shape[1] == 0:
-        raise ValueError("mdp: every state has the same features; all policies have "
-                         "the same feature expectations")
-    MB = A @ B
-    evals, evecs = np.linalg.eigh(MB.T @ MB)  # ascending: least covered first
-    dirs = (B @ evecs).T  # (d, k), unit rows
+    if k <= max_features:
+        B = _difference_basis(mdp.features)
+        if B.shape[1] == 0:
+            raise ValueError("mdp: every state has the same features; all policies have "
+                             "the same feature expectations")
+        MB = A @ B
+        evals, evecs = np.linalg.eigh(MB.T @ MB)  # ascending: least covered first
+        dirs = (B @ evecs).T  # (d, k), unit rows
+    else:
+        dirs = _null_directions(A, int(n), rng)
     Phi = mdp.features
     c = feature_expectations(mdp, random_policy(mdp))
     policies, chosen = [], []
