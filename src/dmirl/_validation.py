@@ -74,7 +74,8 @@ def _finite_check(arr: np.ndarray, name: str) -> None:
     if bad.any():
         n_bad = int(bad.sum())
         word = "value is" if n_bad == 1 else "values are"
-        raise ValueError(f"{name}: {n_bad} {word} not finite ({describe_indices(bad)})")
+        raise ValueError(f"{name}: {n_bad} {word} not finite (NaN or inf) "
+                         f"({describe_indices(bad)})")
 
 
 def as_float_array(

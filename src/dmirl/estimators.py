@@ -15,9 +15,9 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 from sklearn.base import BaseEstimator, RegressorMixin
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._validation import as_features, as_float_array
+from ._validation import _finite_check, as_features
 
 __all__ = ["DMIRL", "RankDeficiencyWarning"]
 
@@ -85,11 +85,6 @@ class DMIRL(RegressorMixin, BaseEstimator):
         self.warn_rank = warn_rank
 
     # -- scikit-learn plumbing ----------------------------------------------
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.sparse = True
-        return tags
-
     def _check_params(self):
         if self.method not in _METHODS:
             raise ValueError(f"method: must be one of {_METHODS}, got {self.method!r}")
@@ -104,20 +99,45 @@ class DMIRL(RegressorMixin, BaseEstimator):
         if not (isinstance(self.max_iter, numbers.Integral) and self.max_iter >= 1):
             raise ValueError(f"max_iter: must be a positive integer, got {self.max_iter!r}")
 
-    @staticmethod
-    def _check_M(M, name="M"):
-        if sp.issparse(M):
-            return as_features(M, name).toarray()
-        arr = as_float_array(M, name, ndim=(1, 2))
-        if arr.ndim == 1:
-            raise ValueError(f"{name}: expected a 2-D (r, k) array of discounted feature "
-                             f"sums, got a 1-D array of shape {arr.shape}; reshape it "
-                             "with .reshape(-1, 1) for a single feature or "
-                             ".reshape(1, -1) for a single trajectory")
-        if arr.shape[0] == 0 or arr.shape[1] == 0:
-            raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got "
-                             f"{arr.shape} (0 samples or 0 features)")
-        return arr
+    def _validate(self, X, y=None, reset=True):
+        """scikit-learn's conversions and checks, then ours for finiteness.
+
+        Errors name the argument as the user knows it: ``M`` for X (the
+        discounted feature sums) and ``scores`` for y.
+        """
+        if reset and y is None:
+            raise ValueError("scores: DMIRL requires y to be passed, but the target y "
+                             "is None (pass one score per trajectory)")
+        if y is not None:
+            try:
+                y_float = np.asarray(y, dtype=np.float64)
+            except (TypeError, ValueError):
+                y_float = None  # let scikit-learn explain what is wrong
+            if y_float is not None:
+                _finite_check(y_float, "scores")
+        try:
+            if reset:
+                M, v = validate_data(self, X, y, dtype=np.float64, y_numeric=True,
+                                     accept_sparse=False, ensure_all_finite=False,
+                                     reset=True)
+            else:
+                M = validate_data(self, X, dtype=np.float64, accept_sparse=False,
+                                  ensure_all_finite=False, reset=False)
+                v = None
+        except TypeError as exc:
+            if "sparse" in str(exc):  # densify: M is r x k with r small
+                return self._validate(X.toarray(), y, reset)
+            raise TypeError(f"M: {exc}") from None
+        except ValueError as exc:
+            msg = str(exc)
+            if "inconsistent numbers of samples" in msg:
+                raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
+                                 f"{np.shape(X)[0]} trajectories (rows of M)") from None
+            raise ValueError(f"M: {msg}") from None
+        _finite_check(M, "M")
+        if v is not None:
+            _finite_check(v, "scores")
+        return M, v
 
     def fit(self, X, y):
         """Fit ``w_hat`` to scores.
@@ -135,16 +155,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         self
         """
         self._check_params()
-        M = self._check_M(X, "M")
-        v = as_float_array(y, "scores", ndim=(1, 2))
-        if v.ndim == 2:
-            if v.shape[1] != 1:
-                raise ValueError(f"scores: expected one score per trajectory, shape "
-                                 f"(r,), got {v.shape}")
-            v = v[:, 0]
-        if v.shape[0] != M.shape[0]:
-            raise ValueError(f"scores: got {v.shape[0]} scores for {M.shape[0]} "
-                             "trajectories (rows of M)")
+        M, v = self._validate(X, y)
         r, k = M.shape
         scaling = self.column_scaling
         if scaling == "auto":
@@ -157,6 +168,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         Ms = M / scale
         self.rank_ = int(np.linalg.matrix_rank(Ms)) if min(r, k) <= 5000 else min(r, k)
         self.duality_gap_ = None
+        self.n_iter_ = 1
         if self.method == "l2":
             w = np.linalg.lstsq(Ms, v, rcond=None)[0]
         elif self.method == "linf":
@@ -167,9 +179,9 @@ class DMIRL(RegressorMixin, BaseEstimator):
                         max_iter=int(self.max_iter))
             w = res.coef
             self.duality_gap_ = float(res.relative_gap)
+            self.n_iter_ = int(res.n_iter)
         self.coef_ = w / scale
         self.scale_ = scale
-        self.n_features_in_ = k
         self.residual_ = float(np.abs(M @ self.coef_ - v).max())
         if self.warn_rank and self.method != "lasso" and self.rank_ < k:
             need = k - self.rank_
@@ -184,10 +196,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
     def predict(self, X):
         """Predicted scores ``M @ coef_``: (r,) for ``X = M (r, k)``."""
         check_is_fitted(self, "coef_")
-        M = self._check_M(X, "M")
-        if M.shape[1] != self.n_features_in_:
-            raise ValueError(f"M: has {M.shape[1]} features, but DMIRL was fitted with "
-                             f"{self.n_features_in_}")
+        M, _ = self._validate(X, reset=False)
         return M @ self.coef_
 
     def reward(self, features) -> np.ndarray:

@@ -1,0 +1,120 @@
+import warnings
+
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from sklearn.model_selection import GridSearchCV, cross_val_score
+from sklearn.utils.estimator_checks import check_estimator
+
+import dmirl
+from dmirl.estimators import DMIRL, RankDeficiencyWarning
+
+
+def _linear_instance(seed=0, k=5, r=30, S=200, T=40, gamma=0.9):
+    rng = np.random.default_rng(seed)
+    Phi = rng.random((S, k))
+    w = rng.normal(size=k) * 3
+    trajs = rng.integers(0, S, size=(r, T))
+    M = dmirl.discounted_feature_sums(trajs, Phi, gamma)
+    return Phi, w, M, M @ w
+
+
+@pytest.mark.parametrize("method", ["l2", "linf"])
+def test_well_specified_instance_recovers_w_to_1e8(method):
+    Phi, w, M, v = _linear_instance()
+    est = DMIRL(method=method).fit(M, v)
+    np.testing.assert_allclose(est.coef_, w, atol=1e-8)
+    assert est.rank_ == 5 and est.residual_ < 1e-8
+
+
+def test_recovered_reward_scores_f_one_on_a_grid():
+    rng = np.random.default_rng(3)
+    Phi = rng.random((100, 4))
+    w = np.array([5.0, -2.0, 1.0, -4.0])
+    mdp = dmirl.grid_mdp(10, 10, Phi, 0.95)
+    trajs = dmirl.rollout(mdp, "random", 8, 30, rng=1)
+    v = dmirl.true_scores(trajs, Phi @ w, 0.95)
+    est = DMIRL().fit(dmirl.discounted_feature_sums(trajs, Phi, 0.95), v)
+    assert dmirl.learning_score(mdp, Phi @ w, est.reward(Phi)) == pytest.approx(1.0)
+
+
+def test_linf_residual_equals_lp_optimum_and_beats_l2():
+    rng = np.random.default_rng(1)
+    M = rng.random((25, 4))
+    v = rng.normal(size=25)
+    lin = DMIRL(method="linf").fit(M, v)
+    l2 = DMIRL(method="l2").fit(M, v)
+    # independent LP on (w+, w-, t) in standard non-negative form
+    k = 4
+    c = np.r_[np.zeros(2 * k), 1.0]
+    A = np.block([[M, -M, -np.ones((25, 1))], [-M, M, -np.ones((25, 1))]])
+    ref = linprog(c, A_ub=A, b_ub=np.r_[v, -v], bounds=(0, None), method="highs-ipm")
+    assert lin.residual_ == pytest.approx(ref.fun, rel=1e-7)
+    assert lin.residual_ <= l2.residual_ + 1e-12
+
+
+def test_l2_is_minimum_norm_least_squares_when_rank_deficient():
+    rng = np.random.default_rng(2)
+    M = rng.random((3, 6))
+    v = rng.normal(size=3)
+    with pytest.warns(RankDeficiencyWarning, match="3 more trajectories"):
+        est = DMIRL().fit(M, v)
+    np.testing.assert_allclose(est.coef_, np.linalg.pinv(M) @ v, atol=1e-10)
+
+
+def test_rank_warning_can_be_silenced():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        DMIRL(warn_rank=False).fit(np.ones((2, 3)), np.ones(2))
+
+
+def test_max_column_scaling_reports_coef_in_original_units():
+    Phi, w, M, v = _linear_instance(seed=4)
+    Ms = M * np.array([1e3, 1, 1e-3, 1, 1])
+    est = DMIRL(column_scaling="max").fit(Ms, v)
+    np.testing.assert_allclose(Ms @ est.coef_, v, atol=1e-8)
+    assert not np.allclose(est.scale_, 1)
+
+
+def test_predict_and_reward():
+    Phi, w, M, v = _linear_instance(seed=5)
+    est = DMIRL().fit(M, v)
+    np.testing.assert_allclose(est.predict(M), v, atol=1e-8)
+    np.testing.assert_allclose(est.reward(Phi), Phi @ w, atol=1e-8)
+    with pytest.raises(ValueError, match="fitted with 5"):
+        est.reward(Phi[:, :3])
+
+
+def test_works_in_grid_search_and_cross_validation():
+    Phi, w, M, v = _linear_instance(seed=6, r=40)
+    v = v + np.random.default_rng(0).normal(scale=0.1, size=40)
+    gs = GridSearchCV(DMIRL(), {"method": ["l2", "linf"]}, cv=4).fit(M, v)
+    assert gs.best_params_["method"] in ("l2", "linf")
+    scores = cross_val_score(DMIRL(method="linf"), M, v, cv=5)
+    assert np.all(scores > 0.9)
+
+
+def test_passes_scikit_learn_estimator_checks():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RankDeficiencyWarning)
+        check_estimator(DMIRL())
+        check_estimator(DMIRL(method="linf"))
+
+
+def test_bad_input_is_named_and_not_mutated():
+    M = np.ones((4, 2))
+    v = np.arange(4.0)
+    M0, v0 = M.copy(), v.copy()
+    with pytest.raises(ValueError, match="scores: got 3 scores for 4 trajectories"):
+        DMIRL().fit(M, v[:3])
+    with pytest.raises(ValueError, match=r"scores: 1 value is not finite \(NaN or inf\)"):
+        DMIRL().fit(M, np.array([0, 1, np.nan, 2]))
+    with pytest.raises(ValueError, match="M: 1 value is not finite"):
+        DMIRL().fit(np.array([[1, np.inf], [0, 1]]), np.ones(2))
+    with pytest.raises(ValueError, match="method"):
+        DMIRL(method="l1").fit(M, v)
+    with pytest.raises(ValueError, match="alpha"):
+        DMIRL(method="lasso", alpha=-1).fit(M, v)
+    DMIRL(warn_rank=False).fit(M, v)
+    np.testing.assert_array_equal(M, M0)
+    np.testing.assert_array_equal(v, v0)
