@@ -1,0 +1,209 @@
+"""Core benchmarks: dmirl's solver and estimators against peers timed in the same run.
+
+    python benchmarks/bench_core.py [--quick] [--skip-scale]
+
+Prints medians (ms) and ratios. Targets (issue 2):
+  * single solve on the 45 x 30 grid (gamma 0.95), values within 1e-8 of an
+    exact solve: >= 10x faster than pymdptoolbox's ValueIteration.run();
+  * 100 rewards in one batched call vs 100 sequential pymdptoolbox runs: >= 10x;
+  * 1000 x 1000 grid: solve + feature_expectations + a DM-IRL fit on 1,000
+    trajectories of length 100: < 30 s and < 4 GB peak memory;
+  * DMIRL(lasso) on 30 x 63,000: < 100 ms at a relative duality gap <= 1e-6,
+    faster than scikit-learn's Lasso and LassoLars reaching the same objective
+    (see benchmarks/bench_lasso.py for the full comparison);
+  * feature_expectations with Phi (1350, 63000): one adjoint solve, compared
+    with solving for all 63,000 right-hand sides.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+import dmirl
+
+
+def median_time(fn, repeat=15, warmup=2):
+    for _ in range(warmup):
+        fn()
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t)
+    return statistics.median(ts)
+
+
+def row(name, ours, peer=None, peer_name=""):
+    if peer is None:
+        print(f"| {name} | {ours * 1e3:.3f} | | |")
+    else:
+        print(f"| {name} | {ours * 1e3:.3f} | {peer_name} {peer * 1e3:.3f} | "
+              f"**{peer / ours:.1f}x** |")
+
+
+def grid_problem(seed=0, H=30, W=45, k=5):
+    rng = np.random.default_rng(seed)
+    Phi = rng.dirichlet(np.ones(k) * 0.3, size=H * W)
+    mdp = dmirl.grid_mdp(H, W, Phi, 0.95)
+    return mdp, Phi, rng
+
+
+def bench_solve(repeat):
+    import mdptoolbox.mdp as mt
+
+    mdp, Phi, rng = grid_problem()
+    R = Phi @ np.array([10.0, 1.0, 0.0, -5.0, -10.0])
+    P = list(mdp.P)
+    V, pol = dmirl.solve(mdp, R)
+    exact = spla.spsolve(sp.csc_matrix(sp.identity(mdp.n_states) - 0.95 *
+                                       mdp.transition_matrix(pol)), R)
+    err = np.abs(V - exact).max()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+
+        def peer():
+            vi = mt.ValueIteration(P, R, 0.95)
+            t = time.perf_counter()
+            vi.run()
+            return time.perf_counter() - t, vi
+
+        peer()
+        peer_times = [peer()[0] for _ in range(repeat)]
+        vi = peer()[1]
+    t_ours = median_time(lambda: dmirl.solve(mdp, R), repeat)
+    t_peer = statistics.median(peer_times)
+    peer_err = np.abs(np.array(vi.V) - V).max()
+    print(f"\nsolve, 45 x 30 grid, gamma 0.95: our max |V - exact solve| = {err:.1e}; "
+          f"pymdptoolbox's V (its default span stop) is off by up to {peer_err:.2g}")
+    row("solve, 1 reward", t_ours, t_peer, "pymdptoolbox run()")
+
+    n = 100
+    RR = Phi @ rng.normal(size=(5, n)) * 5
+    VB, _ = dmirl.solve(mdp, RR)
+    t_batch = median_time(lambda: dmirl.solve(mdp, RR), max(3, repeat // 3), 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        tb = []
+        for j in range(n):
+            vi = mt.ValueIteration(P, RR[:, j], 0.95)
+            t = time.perf_counter()
+            vi.run()
+            tb.append(time.perf_counter() - t)
+    row(f"solve, {n} rewards batched vs {n} sequential runs", t_batch, sum(tb),
+        "pymdptoolbox")
+
+
+def bench_feature_expectations(repeat):
+    mdp, _, rng = grid_problem(1)
+    k = 63_000
+    Phi = rng.random((mdp.n_states, k), dtype=np.float32).astype(np.float64)
+    big = mdp.with_features(Phi)
+    pol = rng.integers(0, 4, size=mdp.n_states)
+    t_adj = median_time(lambda: dmirl.feature_expectations(big, pol), max(3, repeat // 3), 1)
+    A = sp.csc_matrix(sp.identity(mdp.n_states) - 0.95 * mdp.transition_matrix(pol))
+
+    def all_rhs():
+        return mdp.start @ spla.splu(A).solve(Phi)
+
+    t_all = median_time(all_rhs, 3, 1)
+    np.testing.assert_allclose(dmirl.feature_expectations(big, pol), all_rhs(), rtol=1e-9)
+    print("\nfeature_expectations, Phi (1350, 63000):")
+    row("adjoint solve (ours)", t_adj, t_all, "63,000 right-hand sides")
+
+
+def bench_lasso(repeat):
+    try:
+        from dmirl._lasso import lasso  # noqa: F401
+    except ImportError:
+        print("\nlasso: dmirl._lasso not available in this build; skipped")
+        return
+    from sklearn.linear_model import LassoLars
+
+    rng = np.random.default_rng(0)
+    r, p = 30, 63_000
+    X = rng.gamma(0.5, size=(r, p))
+    X /= X.max(axis=0)
+    w = np.zeros(p)
+    w[rng.choice(p, 8, replace=False)] = rng.normal(size=8) * 10
+    y = X @ w + rng.normal(scale=0.1, size=r)
+    est = dmirl.DMIRL(method="lasso", alpha=1e-3, tol=1e-6)
+    t_ours = median_time(lambda: est.fit(X, y), repeat, 1)
+    gap = est.duality_gap_
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ll = LassoLars(alpha=1e-3, fit_intercept=False)
+        t_ll = median_time(lambda: ll.fit(X, y), max(3, repeat // 3), 1)
+
+    def obj(c):
+        return 0.5 / r * np.sum((y - X @ c) ** 2) + 1e-3 * np.abs(c).sum()
+
+    print(f"\nDMIRL(lasso), 30 x 63,000 dense non-negative: relative gap {gap:.1e}, "
+          f"objective {obj(est.coef_):.10g} vs LassoLars {obj(ll.coef_):.10g}")
+    row("DMIRL(lasso) fit", t_ours, t_ll, "LassoLars")
+
+
+def bench_scale():
+    code = r"""
+import resource, time, numpy as np, dmirl
+rng = np.random.default_rng(0)
+H = W = 1000
+S = H * W
+t0 = time.perf_counter()
+Phi = rng.dirichlet(np.ones(5) * 0.3, size=S)
+R = Phi @ np.array([10.0, 1.0, 0.0, -5.0, -10.0])
+mdp = dmirl.grid_mdp(H, W, Phi, 0.95)
+t1 = time.perf_counter(); V, pol = dmirl.solve(mdp, R); t_solve = time.perf_counter() - t1
+t1 = time.perf_counter(); mu = dmirl.feature_expectations(mdp, pol); t_mu = time.perf_counter() - t1
+t1 = time.perf_counter()
+trajs = dmirl.rollout(mdp, "random", 1000, 100, rng=1)
+M = dmirl.discounted_feature_sums(trajs, Phi, 0.95)
+v = dmirl.true_scores(trajs, R, 0.95)
+est = dmirl.DMIRL().fit(M, v)
+t_fit = time.perf_counter() - t1
+total = time.perf_counter() - t0
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(f"{t_solve:.2f} {t_mu:.2f} {t_fit:.2f} {total:.2f} {peak:.0f}")
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    t_solve, t_mu, t_fit, total, peak = map(float, out)
+    print("\n1000 x 1000 grid (10^6 states), in a fresh process:")
+    print(f"| solve | {t_solve * 1e3:.0f} | | |")
+    print(f"| feature_expectations | {t_mu * 1e3:.0f} | | |")
+    print(f"| rollout 1,000 x 100 + psi + DMIRL fit | {t_fit * 1e3:.0f} | | |")
+    print(f"| total wall (incl. building features and MDP) | {total * 1e3:.0f} | target "
+          f"30000 | {'met' if total < 30 else 'NOT met'} |")
+    print(f"| peak memory (MB) | {peak:.0f} | target 4096 | "
+          f"{'met' if peak < 4096 else 'NOT met'} |")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--skip-scale", action="store_true", help="skip the 10^6-state run")
+    args = ap.parse_args()
+    repeat = 5 if args.quick else 21
+    print(f"dmirl {dmirl.__version__}, numpy {np.__version__}, python "
+          f"{sys.version.split()[0]}")
+    print("| benchmark | ours (ms, median) | peer (ms, median) | ratio |")
+    print("| --- | --- | --- | --- |")
+    if not args.skip_scale:
+        # first: a child's peak RSS (ru_maxrss) starts from its parent's
+        bench_scale()
+    bench_solve(repeat)
+    bench_feature_expectations(repeat)
+    bench_lasso(repeat)
+
+
+if __name__ == "__main__":
+    main()
