@@ -86,7 +86,8 @@ def main(argv=None):
                 rep, M, v = one_run(mdp, w_true, r, eta, args.length,
                                     np.random.default_rng(seed))
                 records.append((eta, r, rep.evaluation_bound, rep.true_evaluation_error,
-                                rep.suboptimality_bound, rep.true_suboptimality))
+                                rep.suboptimality_bound, rep.true_suboptimality,
+                                rep.alpha_hat, rep.in_hull, rep.alpha_star))
                 eps_pairs.append((rep.eps, DMIRL("linf", warn_rank=False).fit(M, v)
                                   .residual_))
     rec = np.array(records, dtype=float)
@@ -102,6 +103,10 @@ def main(argv=None):
           f"{np.median(rec[finite, 2] / np.maximum(rec[finite, 3], 1e-12)):.3g}, "
           f"suboptimality "
           f"{np.median(rec[finite, 4] / np.maximum(rec[finite, 5], 1e-12)):.3g}")
+    q = np.percentile(rec[finite, 6], [10, 50, 90])
+    print(f"  alpha_hat (signed): 10/50/90% {q[0]:.3g} / {q[1]:.3g} / {q[2]:.3g}; "
+          f"alpha* median {np.median(rec[finite, 8]):.3g}; learned mu in the hull of M's "
+          f"rows in {int(rec[:, 7].sum())} of {len(rec)} runs")
     print(f"  eps: linf <= l2 in {int(np.sum(eps[:, 1] <= eps[:, 0] + 1e-9))} of "
           f"{len(eps)} fits; median eps l2 {np.median(eps[:, 0]):.3g}, "
           f"linf {np.median(eps[:, 1]):.3g}")
@@ -134,39 +139,43 @@ def main(argv=None):
 
     args.img.mkdir(parents=True, exist_ok=True)
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
-    colors = plt.cm.viridis(np.linspace(0, 0.9, len(ETAS)))
-    for ax, (b, t, name) in zip(axes, [(2, 3, "evaluation error |e_true - e_hat| at mu_hat"),
-                                       (4, 5, "suboptimality e_true(p*) - e_true(p_hat)")]):
-        for eta, col in zip(ETAS, colors):
+    noisy = ETAS[1:]  # eta = 0: bound and error are both round-off (~1e-13)
+    colors = plt.cm.viridis(np.linspace(0.15, 0.9, len(noisy)))
+    floor = 1e-4
+    for ax, (b, t, title, what) in zip(axes, [
+            (2, 3, "Theorem 1 at the learned policy's mu", "evaluation error"),
+            (4, 5, "Theorem 2", "suboptimality")]):
+        for eta, col in zip(noisy, colors):
             sel = finite & (rec[:, 0] == eta)
-            ax.scatter(np.maximum(rec[sel, t], 1e-6), rec[sel, b], s=8, color=col,
+            ax.scatter(np.maximum(rec[sel, t], floor), rec[sel, b], s=8, color=col,
                        label=f"eta = {eta:g}", alpha=0.7)
-        lo = 1e-6
         hi = np.nanmax(rec[finite, b]) * 2
-        ax.plot([lo, hi], [lo, hi], "k--", lw=1, label="bound = true")
+        ax.plot([floor, hi], [floor, hi], "k--", lw=1, label="bound = true")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.set_xlabel(f"true {name.split(' ')[0]} (floored at 1e-6)")
-        ax.set_ylabel("a-posteriori bound")
-        ax.set_title(name, fontsize=9)
-        ax.grid(True, which="both", alpha=0.3)
+        ax.set_xlabel(f"true {what}")
+        ax.set_ylabel(f"a-posteriori bound on the {what}")
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, alpha=0.3)
     axes[0].legend(fontsize=7, loc="lower right")
-    fig.suptitle(f"Theorems 1-2 on a 20x20 grid, 5 features, l2 fits, {len(rec)} runs: "
-                 "every point lies above the diagonal", fontsize=10)
+    n_noisy = int(np.sum(finite & (rec[:, 0] > 0)))
+    fig.suptitle(f"Bounds vs truth on a 20x20 grid, 5 features, l2 fits, {n_noisy} noisy "
+                 "runs: every point lies above the diagonal\n(true values below "
+                 f"{floor:g}, mostly exact zeros, are drawn at {floor:g})", fontsize=10)
     fig.tight_layout()
     fig.savefig(args.img / "theory-bounds.png", dpi=120)
 
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for eta, col in zip(ETAS, colors):
+    for eta, col in zip(noisy, colors):
         med_b = [np.median(rec[(rec[:, 0] == eta) & (rec[:, 1] == r) & finite, 4])
                  for r in RS]
         med_t = [np.median(rec[(rec[:, 0] == eta) & (rec[:, 1] == r) & finite, 5])
                  for r in RS]
         ax.plot(RS, med_b, "o-", color=col, label=f"bound, eta = {eta:g}")
-        ax.plot(RS, np.maximum(med_t, 1e-6), "x:", color=col)
+        ax.plot(RS, np.maximum(med_t, floor), "x:", color=col)
     ax.set_yscale("log")
     ax.set_xlabel("number of random trajectories r")
-    ax.set_ylabel("suboptimality (median over trials)")
+    ax.set_ylabel(f"suboptimality (median over trials, floored at {floor:g})")
     ax.set_title("Theorem 2 bound (solid) vs true suboptimality (dotted)", fontsize=10)
     ax.legend(fontsize=7)
     ax.grid(True, which="both", alpha=0.3)
