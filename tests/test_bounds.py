@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from scipy.spatial import Delaunay
+from scipy.spatial import ConvexHull, Delaunay
 
 from dmirl import (
     DMIRL,
@@ -124,10 +124,11 @@ def test_in_convex_hull_agrees_with_delaunay(seed):
     rng = np.random.default_rng(seed)
     M = rng.normal(size=(7, 2))
     tri = Delaunay(M)
+    facets = ConvexHull(M).equations  # (n_facets, 3): normal . q + offset <= 0 inside
     for q in rng.normal(scale=1.5, size=(30, 2)):
         inside = tri.find_simplex(q) >= 0
         # skip points within round-off of the boundary
-        if np.min(np.abs(tri.plane_distance(q))) < 1e-6:
+        if abs((facets[:, :2] @ q + facets[:, 2]).max()) < 1e-6:
             continue
         assert in_convex_hull(M, q) == inside
 

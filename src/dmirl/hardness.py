@@ -485,7 +485,7 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
     with ``G x = sum_{s, a} x(s, a) phi(s) = mu``; the policy is
     ``pi(a | s) = x(s, a) / sum_a' x(s, a')``. Polynomial (HiGHS).
 
-    Deterministic (``deterministic=False``): the same flow constraints plus
+    Deterministic (``deterministic=True``): the same flow constraints plus
     binaries ``y(s, a)`` with ``sum_a y(s, a) = 1`` and ``x(s, a) <= U_s
     y(s, a)`` (``U_s`` the largest occupancy of s under any policy), and
     ``|G x - target| <= atol / 10`` componentwise; solved exactly by HiGHS
