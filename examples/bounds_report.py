@@ -35,7 +35,7 @@ from dmirl import (
     learning_score,
     rollout,
 )
-from dmirl.bounds import BoundReport, _difference_basis, propose_policies
+from dmirl.bounds import BoundReport, _difference_basis, alpha, propose_policies
 
 ETAS = (0.0, 0.25, 0.5, 1.0, 2.0)
 RS = (5, 9, 15, 20, 30)
@@ -87,7 +87,8 @@ def main(argv=None):
                                     np.random.default_rng(seed))
                 records.append((eta, r, rep.evaluation_bound, rep.true_evaluation_error,
                                 rep.suboptimality_bound, rep.true_suboptimality,
-                                rep.alpha_hat, rep.in_hull, rep.alpha_star))
+                                rep.alpha_hat, rep.in_hull, rep.alpha_star,
+                                alpha(M, rep.mu_hat, nonnegative_features=True)))
                 eps_pairs.append((rep.eps, DMIRL("linf", warn_rank=False).fit(M, v)
                                   .residual_))
     rec = np.array(records, dtype=float)
@@ -107,6 +108,8 @@ def main(argv=None):
     print(f"  alpha_hat (signed): 10/50/90% {q[0]:.3g} / {q[1]:.3g} / {q[2]:.3g}; "
           f"alpha* median {np.median(rec[finite, 8]):.3g}; learned mu in the hull of M's "
           f"rows in {int(rec[:, 7].sum())} of {len(rec)} runs")
+    print(f"  sign-constrained (paper's) alpha_hat finite in "
+          f"{int(np.isfinite(rec[:, 9]).sum())} of {len(rec)} runs")
     print(f"  eps: linf <= l2 in {int(np.sum(eps[:, 1] <= eps[:, 0] + 1e-9))} of "
           f"{len(eps)} fits; median eps l2 {np.median(eps[:, 0]):.3g}, "
           f"linf {np.median(eps[:, 1]):.3g}")

@@ -44,7 +44,7 @@ def register(sub) -> None:
     red.add_argument("file", type=Path, metavar="FILE.cnf", help="DIMACS CNF formula")
     red.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
     red.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                     help="give up the exact search after this long")
+                     help="give up the exact search after this long (exit code 3)")
     red.set_defaults(func=_reduce)
 
     chk = hsub.add_parser(
@@ -75,7 +75,12 @@ def _reduce(args) -> int:
     print(f"  MDP: {mdp.n_states} states, {mdp.n_actions} actions, "
           f"{mdp.n_features} features, gamma {mdp.gamma:g}; target mu = 0")
     t0 = time.perf_counter()
-    det = target_policy(mdp, target, deterministic=True, time_limit=args.time_limit)
+    try:
+        det = target_policy(mdp, target, deterministic=True, time_limit=args.time_limit)
+    except TimeoutError:
+        print(f"  deterministic policy with mu = 0: undecided, the exact search hit "
+              f"--time-limit {args.time_limit:g} s")
+        return 3
     t1 = time.perf_counter()
     rnd = target_policy(mdp, target)
     t2 = time.perf_counter()
