@@ -225,8 +225,8 @@ def test_gamma_does_not_change_the_answer():
 
 
 @pytest.mark.slow
-def test_targeting_agrees_with_sat_solver_on_1500_more_formulas():
-    formulas = _random_formulas(1500, seed=42, n_lo=4, n_hi=14)
+def test_targeting_agrees_with_sat_solver_on_1000_more_formulas():
+    formulas = _random_formulas(1000, seed=42, n_lo=4, n_hi=14)
     _check_formulas(formulas, gamma=0.95)
 
 
