@@ -239,24 +239,27 @@ def crown_mask(shape, boxes, open_ground) -> np.ndarray:
     return ndimage.binary_fill_holes(out)
 
 
-def assign_shadows(labels, shadow, fixed, not_source=None) -> np.ndarray:
-    """Give every cast-shadow pixel the class of the nearest sunlit pixel.
+def assign_shadows(labels, shadow, fixed, casters=None, caster_class=None, not_source=None) -> np.ndarray:
+    """Assign cast-shadow pixels to what casts them, or else to what they lie on.
 
-    Rule (docs/terrain.md, "shadows"): shadow is not a class. A shadow pixel that
-    an annotation already decides (``fixed``: on the road polygon, inside a tree
-    crown) keeps its class. Every other shadow pixel takes the class of the
-    nearest (Euclidean) pixel that is either sunlit or ``fixed``, excluding
-    ``not_source`` pixels. So a shadow is split between what casts it and what
-    it lies on: the part next to a crown is the crown's shaded side and lower
-    branches (tree), the part reaching into open ground is that ground.
+    Rule (docs/terrain.md, "shadows"): shadow is not a class.
+    1. A shadow pixel that an annotation already decides (``fixed``: on the road
+       polygon, inside a tree crown) keeps its class.
+    2. A connected shadow region (8-connected) that touches a ``casters`` pixel
+       (a tree: the only tall objects in these scenes) was cast by it and gets
+       ``caster_class``.
+    3. Any other shadow pixel takes the class of the nearest (Euclidean) pixel
+       that is sunlit or ``fixed`` and not ``not_source``.
 
     Parameters
     ----------
     labels : (H, W) int
     shadow, fixed : (H, W) bool
+    casters : (H, W) bool, optional
+    caster_class : int, optional
     not_source : (H, W) bool, optional
-        Pixels that may not pass their class on (the road: a shadow on the verge
-        is verge, not road).
+        Pixels that may not pass their class on by rule 3 (the road: a shadow on
+        the verge is verge, not road).
 
     Returns
     -------
@@ -264,6 +267,14 @@ def assign_shadows(labels, shadow, fixed, not_source=None) -> np.ndarray:
     """
     labels = np.array(labels, copy=True)
     todo = shadow & ~fixed
+    if casters is not None and todo.any():
+        comp, n = ndimage.label(todo, structure=np.ones((3, 3), bool))
+        touch = np.zeros(n + 1, bool)
+        touch[np.unique(comp[ndimage.binary_dilation(casters, iterations=1) & todo])] = True
+        touch[0] = False
+        cast = touch[comp]
+        labels[cast] = caster_class
+        todo &= ~cast
     source = ~todo
     if not_source is not None:
         source &= ~not_source
@@ -354,7 +365,8 @@ def label_image(image, *, tree_boxes=(), road_polygons=(), shrub_zones=(), dirt_
     labels[deadwood & ~road] = DIRT
     labels[crowns] = TREE
     labels[road] = ROAD
-    return assign_shadows(labels, shadow, fixed=road | crowns, not_source=road)
+    return assign_shadows(labels, shadow, fixed=road | crowns, casters=(labels == TREE) & ~shadow,
+                          caster_class=TREE, not_source=road)
 
 
 #: Colour thresholds of the labelling rules (YCbCr, 0..255); see docs/terrain.md.
