@@ -393,7 +393,7 @@ def load_voc_boxes(path) -> np.ndarray:
     """``(n, 4)`` ``xmin, ymin, xmax, ymax`` of the objects of a Pascal-VOC .xml file."""
     import xml.etree.ElementTree as ET
 
-    root = ET.parse(Path(path)).getroot()
+    root = ET.parse(path).getroot()
     out = []
     for obj in root.iter("object"):
         bb = obj.find("bndbox")

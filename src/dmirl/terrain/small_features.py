@@ -20,7 +20,7 @@ from sklearn.mixture import GaussianMixture
 
 from .labels import CLASS_NAMES, ycbcr
 
-__all__ = ["ColourModel", "fit_colour_model", "training_patches", "patch_pixels", "small_features"]
+__all__ = ["ColourModel", "fit_colour_model", "training_patches", "patch_pixels", "pixel_posteriors", "small_features"]
 
 
 def training_patches(name: str) -> dict:
@@ -46,13 +46,26 @@ def patch_pixels(images: dict, patches) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
+def _mixture_loglik(gm, x) -> np.ndarray:
+    """log p(x) of a fitted full-covariance GaussianMixture (same value as ``score_samples``,
+    written out because sklearn's is ~10x slower on a few hundred thousand colours)."""
+    d = x.shape[1]
+    comp = []
+    for w, mu, Lp in zip(gm.weights_, gm.means_, gm.precisions_cholesky_):
+        z = (x - mu) @ Lp
+        comp.append(np.log(w) + np.log(np.diag(Lp)).sum() - 0.5 * d * np.log(2 * np.pi)
+                    - 0.5 * np.einsum("ij,ij->i", z, z))
+    return np.logaddexp.reduce(np.stack(comp, axis=1), axis=1)
+
+
 @dataclass(frozen=True)
 class ColourModel:
     """One fitted Gaussian mixture in YCbCr per class, and the class priors.
 
     Attributes
     ----------
-    mixtures : tuple of k fitted ``sklearn.mixture.GaussianMixture``
+    mixtures : tuple of k fitted ``sklearn.mixture.GaussianMixture`` (or None for a class
+        that has no model: its posterior is 0)
     priors : (k,) ndarray, sums to 1
     class_names : tuple of k str
     """
@@ -64,7 +77,10 @@ class ColourModel:
     def log_likelihoods(self, rgb) -> np.ndarray:
         """``(n, k)`` log p(x | c) of ``(n, 3)`` RGB pixels."""
         x = ycbcr(np.asarray(rgb).reshape(-1, 3))
-        return np.stack([m.score_samples(x) for m in self.mixtures], axis=1)
+        # A class without a mixture (absent from a bring-your-own label map) has
+        # likelihood 0 everywhere.
+        return np.stack([np.full(len(x), -np.inf) if m is None else _mixture_loglik(m, x)
+                         for m in self.mixtures], axis=1)
 
     def posteriors(self, rgb) -> np.ndarray:
         """``(n, k)`` class posteriors p(c | x) of ``(n, 3)`` RGB pixels (rows sum to 1)."""
@@ -93,7 +109,7 @@ def fit_colour_model(images: dict, patches: dict, n_components: int = 2, priors=
         if len(x) < 10 * n_components:
             raise ValueError(f"patches: class {c!r} has only {len(x)} training pixels")
         gm = GaussianMixture(n_components, covariance_type="full", reg_covar=1e-2,
-                             random_state=int(gen.integers(2**31 - 1)))
+                             init_params="k-means++", random_state=int(gen.integers(2**31 - 1)))
         mixtures.append(gm.fit(x))
     k = len(CLASS_NAMES)
     priors = np.full(k, 1.0 / k) if priors is None else np.asarray(priors, float) / np.sum(priors)
@@ -104,7 +120,13 @@ def pixel_posteriors(image, model: ColourModel) -> np.ndarray:
     """``(H, W, k)`` float32 class posteriors of every pixel."""
     image = np.asarray(image)
     H, W = image.shape[:2]
-    return model.posteriors(image.reshape(-1, 3)).astype(np.float32).reshape(H, W, -1)
+    # Aerial images repeat colours a lot: evaluate the mixtures once per distinct colour.
+    flat = image.reshape(-1, 3).astype(np.int32)
+    code = (flat[:, 0] << 16) | (flat[:, 1] << 8) | flat[:, 2]
+    uniq, inverse = np.unique(code, return_inverse=True)
+    rgb = np.stack([uniq >> 16, (uniq >> 8) & 255, uniq & 255], axis=1)
+    post = model.posteriors(rgb).astype(np.float32)
+    return post[inverse.ravel()].reshape(H, W, -1)
 
 
 def small_features(image, model: ColourModel, cell: int = 25) -> np.ndarray:
