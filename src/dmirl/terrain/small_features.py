@@ -47,15 +47,26 @@ def patch_pixels(images: dict, patches) -> np.ndarray:
 
 
 def _mixture_loglik(gm, x) -> np.ndarray:
-    """log p(x) of a fitted full-covariance GaussianMixture (same value as ``score_samples``,
-    written out because sklearn's is ~10x slower on a few hundred thousand colours)."""
-    d = x.shape[1]
+    """log p(x) of a fitted full-covariance GaussianMixture at ``(n, d)`` points ``x``.
+
+    Same value as ``gm.score_samples(x)``; written out column by column (the points
+    as d contiguous rows, the precision Cholesky factor upper triangular) because
+    that is several times faster on the few hundred thousand colours of an image.
+    """
+    xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
+    d = xt.shape[0]
     comp = []
     for w, mu, Lp in zip(gm.weights_, gm.means_, gm.precisions_cholesky_):
-        z = (x - mu) @ Lp
-        comp.append(np.log(w) + np.log(np.diag(Lp)).sum() - 0.5 * d * np.log(2 * np.pi)
-                    - 0.5 * np.einsum("ij,ij->i", z, z))
-    return np.logaddexp.reduce(np.stack(comp, axis=1), axis=1)
+        xc = [xt[i] - mu[i] for i in range(d)]
+        q = np.zeros(xt.shape[1])
+        for j in range(d):
+            z = xc[0] * Lp[0, j]
+            for i in range(1, d):
+                if Lp[i, j] != 0.0:
+                    z += xc[i] * Lp[i, j]
+            q += z * z
+        comp.append(np.log(w) + np.log(np.diag(Lp)).sum() - 0.5 * d * np.log(2 * np.pi) - 0.5 * q)
+    return np.logaddexp.reduce(np.stack(comp, axis=0), axis=0)
 
 
 @dataclass(frozen=True)

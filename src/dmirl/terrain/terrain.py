@@ -74,7 +74,7 @@ class Terrain:
         self.height = image.shape[0] // self.cell
         self.width = image.shape[1] // self.cell
         self.gamma = float(gamma)
-        self.colour_model = colour_model
+        self._colour_model = colour_model  # a ColourModel, or a callable making one on first use
         self._parent = _parent  # (Terrain, state indices into it) for halves
         self._cols = _cols
         self._features = {}
@@ -83,6 +83,13 @@ class Terrain:
     def __repr__(self):
         return (f"Terrain({self.name!r}, {self.height} x {self.width} cells of {self.cell} px, "
                 f"S = {self.n_states}, gamma = {self.gamma})")
+
+    @property
+    def colour_model(self):
+        """The small pool's :class:`~dmirl.terrain.small_features.ColourModel` (or None)."""
+        if callable(self._colour_model):
+            self._colour_model = self._colour_model()
+        return self._colour_model
 
     @property
     def n_states(self) -> int:
@@ -149,7 +156,7 @@ class Terrain:
     def with_gamma(self, gamma) -> "Terrain":
         """The same terrain with another discount (features are shared, not recomputed)."""
         t = Terrain(self.name, self.image, self.labels, self.cell_reward, self.cell, gamma,
-                    self.colour_model, self._parent, self._cols)
+                    self._colour_model, self._parent, self._cols)
         t._features = self._features
         return t
 
@@ -188,7 +195,7 @@ class Terrain:
             lab = None if self.labels is None else _readonly(self.labels[:, px])
             rew = _readonly(self.cell_reward.reshape(self.height, self.width)[:, c0:c1].ravel())
             out.append(Terrain(f"{self.name}-{tag}", img, lab, rew, self.cell, self.gamma,
-                               self.colour_model, _parent=root, _cols=(base + c0, base + c1)))
+                               self._colour_model, _parent=root, _cols=(base + c0, base + c1)))
         return tuple(out)
 
 
@@ -261,7 +268,7 @@ def _colour_model_from_labels(image, labels, per_class, rng) -> ColourModel:
             mixtures.append(None)
             continue
         idx = gen.choice(idx, size=min(per_class, len(idx)), replace=False)
-        gm = GaussianMixture(2, covariance_type="full", reg_covar=1e-2,
+        gm = GaussianMixture(2, covariance_type="full", reg_covar=1e-2, init_params="k-means++",
                              random_state=int(gen.integers(2**31 - 1)))
         mixtures.append(gm.fit(L.ycbcr(pix[idx])))
     k = len(L.CLASS_NAMES)
@@ -343,10 +350,11 @@ def build(image, labels=None, cell_reward=None, cell: int = DEFAULT_CELL, *, gam
         if not np.all(np.isfinite(reward)):
             bad = np.flatnonzero(~np.isfinite(reward))
             raise ValueError(f"cell_reward: {len(bad)} values are not finite (at {bad[:5].tolist()})")
+    # The mixtures are fitted on first use of the small pool (patch errors surface then).
     if patches is not None:
-        model = fit_colour_model({"image": image}, patches, rng=rng)
+        model = functools.partial(fit_colour_model, {"image": image}, patches, rng=rng)
     elif lab is not None:
-        model = _colour_model_from_labels(image, lab, 2000, rng)
+        model = functools.partial(_colour_model_from_labels, image, lab, 2000, rng)
     else:
         model = None
     return Terrain(name, _readonly(image), lab, _readonly(reward), cell, gamma, model)
