@@ -9,13 +9,18 @@ terrain generator.
 """
 
 from .labels import CLASS_NAMES, CLASS_REWARDS, PALETTE, cell_rewards, read_label_png, write_label_png
-from .terrain import DEFAULT_CELL, DEFAULT_GAMMA, Terrain, available, build, load
+from .terrain import (DEFAULT_CELL, DEFAULT_GAMMA, Terrain, available, build, load, read_cell_rewards,
+                      read_image, save, from_files)
 
 __all__ = [
     "Terrain",
     "load",
     "build",
     "available",
+    "save",
+    "from_files",
+    "read_image",
+    "read_cell_rewards",
     "CLASS_NAMES",
     "CLASS_REWARDS",
     "PALETTE",

@@ -18,7 +18,8 @@ from ..mdp import TabularMDP, grid_mdp
 from . import labels as L
 from .small_features import ColourModel, fit_colour_model, pixel_posteriors, training_patches
 
-__all__ = ["Terrain", "load", "build", "available", "DEFAULT_GAMMA", "DEFAULT_CELL"]
+__all__ = ["Terrain", "load", "build", "available", "save", "from_files", "read_image", "read_cell_rewards",
+           "DEFAULT_GAMMA", "DEFAULT_CELL"]
 
 #: Discount used by the experiments (SPEC §7: gamma 0.95, trajectory length 50).
 DEFAULT_GAMMA = 0.95
@@ -358,3 +359,139 @@ def build(image, labels=None, cell_reward=None, cell: int = DEFAULT_CELL, *, gam
     else:
         model = None
     return Terrain(name, _readonly(image), lab, _readonly(reward), cell, gamma, model)
+
+
+# ---------------------------------------------------------------------- files
+def read_image(path) -> np.ndarray:
+    """Read an image file as ``(H, W, 3)`` uint8 RGB (alpha dropped, grey expanded)."""
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGB"))
+
+
+def read_cell_rewards(path, height: int, width: int) -> np.ndarray:
+    """Read true cell rewards from a CSV file, as ``(S,)`` in row-major order.
+
+    Accepted layouts: a ``state,reward`` table with a header (every state once, any
+    order), or ``height`` rows of ``width`` numbers (the grid as it looks), or one
+    number per line (row-major).
+    """
+    import csv
+
+    with open(path, newline="") as fh:
+        rows = [[c.strip() for c in r] for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    if not rows:
+        raise ValueError(f"{path}: the file is empty")
+    S = height * width
+    header = None
+    try:
+        [float(c) for c in rows[0]]
+    except ValueError:
+        header, rows = [c.lower() for c in rows[0]], rows[1:]
+    try:
+        data = [[float(c) for c in r] for r in rows]
+    except ValueError:
+        raise ValueError(f"{path}: non-numeric values below the header") from None
+    if header is not None and "reward" in header:
+        r_col = header.index("reward")
+        if "state" not in header:
+            raise ValueError(f"{path}: a 'reward' column needs a 'state' column")
+        s_col = header.index("state")
+        state = np.array([d[s_col] for d in data])
+        if len(state) != S or not np.array_equal(np.sort(state), np.arange(S)):
+            raise ValueError(f"{path}: the state column must list every state 0..{S - 1} once "
+                             f"({height} x {width} cells), got {len(state)} rows")
+        out = np.empty(S)
+        out[state.astype(int)] = [d[r_col] for d in data]
+        return out
+    widths = {len(r) for r in data}
+    if len(widths) != 1:
+        raise ValueError(f"{path}: rows have different numbers of values {sorted(widths)}")
+    arr = np.array(data)
+    if arr.shape in ((height, width), (S, 1)):
+        return arr.ravel()
+    raise ValueError(f"{path}: expected {height} rows of {width} values, or {S} values one per "
+                     f"line, or a state,reward table; got {arr.shape[0]} x {arr.shape[1]}")
+
+
+def from_files(image, labels=None, cell_reward=None, cell: int = DEFAULT_CELL, *,
+               gamma: float = DEFAULT_GAMMA, name=None) -> Terrain:
+    """:func:`build` from files: an image, and a label-map PNG or a cell-reward CSV.
+
+    Parameters
+    ----------
+    image : path
+        Any RGB image Pillow reads.
+    labels : path, optional
+        Label map PNG in :data:`~dmirl.terrain.labels.PALETTE` (palette or RGB).
+    cell_reward : path, optional
+        CSV read by :func:`read_cell_rewards` (exactly one of ``labels``, ``cell_reward``).
+    """
+    from pathlib import Path
+
+    img = read_image(image)
+    name = Path(image).stem if name is None else name
+    if (labels is None) == (cell_reward is None):
+        raise ValueError("labels, cell_reward: give exactly one of them")
+    if labels is not None:
+        return build(img, labels=L.read_label_png(labels), cell=cell, gamma=gamma, name=name)
+    H, W = img.shape[:2]
+    if cell < 1 or H % cell or W % cell:
+        build(img, cell_reward=np.zeros(1), cell=cell)  # raises the size error
+    return build(img, cell_reward=read_cell_rewards(cell_reward, H // cell, W // cell), cell=cell,
+                 gamma=gamma, name=name)
+
+
+def save(terrain: Terrain, out_dir, *, expanded: bool = False, cache_dir=None) -> dict:
+    """Write a terrain's cell rewards, features and metadata to ``out_dir``.
+
+    Files: ``cell_reward.csv`` (``state,row,col,reward``), ``features_small.npy``
+    (``(S, 5)``, when a colour model exists), ``features_expanded.npy`` (with
+    ``expanded``), ``labels.png`` (palette, when labelled) and ``terrain.json``
+    (grid size, cell, gamma, class names and rewards, class fractions, files).
+    The feature files are what ``dmirl learn --features`` reads, with ``--grid
+    HEIGHTxWIDTH``.
+
+    Returns
+    -------
+    meta : dict, the content of ``terrain.json``.
+    """
+    from pathlib import Path
+
+    from ..io import write_csv_columns, write_json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    S = terrain.n_states
+    rows, cols = np.divmod(np.arange(S), terrain.width)
+    write_csv_columns(out / "cell_reward.csv",
+                      {"state": np.arange(S), "row": rows, "col": cols, "reward": terrain.cell_reward})
+    files = ["cell_reward.csv"]
+    if terrain.colour_model is not None:
+        np.save(out / "features_small.npy", np.asarray(terrain.features("small")))
+        files.append("features_small.npy")
+    if expanded:
+        X = terrain.features("expanded", cache_dir=cache_dir)
+        np.save(out / "features_expanded.npy", np.asarray(X))
+        files.append("features_expanded.npy")
+    meta = {
+        "name": terrain.name,
+        "height": terrain.height,
+        "width": terrain.width,
+        "grid": f"{terrain.height}x{terrain.width}",
+        "cell": terrain.cell,
+        "n_states": S,
+        "gamma": terrain.gamma,
+        "class_names": list(terrain.class_names),
+        "class_rewards": terrain.class_rewards.tolist(),
+        "state_order": "row-major: state = row * width + col",
+    }
+    if terrain.labels is not None:
+        L.write_label_png(out / "labels.png", terrain.labels)
+        files.append("labels.png")
+        frac = np.bincount(terrain.labels.ravel(), minlength=len(terrain.class_names)) / terrain.labels.size
+        meta["class_fractions"] = dict(zip(terrain.class_names, frac.round(6).tolist()))
+    meta["files"] = files + ["terrain.json"]
+    write_json(out / "terrain.json", meta)
+    return meta

@@ -1,0 +1,82 @@
+"""``dmirl terrain build`` and ``dmirl terrain show``: a door onto :mod:`dmirl.terrain`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = ["register"]
+
+
+def register(sub) -> None:
+    """Add the ``terrain`` command group (``build``, ``show``) to an argparse subparsers object."""
+    p = sub.add_parser("terrain", help="build or show a terrain (image + labels -> rewards, features)",
+                       description="Terrain navigation domains: build one from your own image, or "
+                                   "draw a panel of a shipped or built one.")
+    tsub = p.add_subparsers(dest="terrain_command", metavar="SUBCOMMAND")
+
+    b = tsub.add_parser(
+        "build", help="cut an image into cells and write cell rewards, features and metadata",
+        description="Make a terrain from an RGB image and a per-pixel label map (a PNG in the "
+                    "palette of docs/terrain.md) or a per-cell reward CSV, and write "
+                    "cell_reward.csv, features_small.npy (with labels), labels.png and "
+                    "terrain.json to --out (formats: docs/terrain.md).")
+    b.add_argument("image", type=Path, help="RGB image (PNG, JPEG, ...)")
+    src = b.add_mutually_exclusive_group(required=True)
+    src.add_argument("--labels", type=Path, help="per-pixel label map PNG (palette of docs/terrain.md)")
+    src.add_argument("--cell-reward", type=Path, metavar="CSV",
+                     help="true reward per cell: state,reward table or the grid as rows")
+    b.add_argument("--cell", type=int, default=25, help="cell side in pixels (default 25)")
+    b.add_argument("--gamma", type=float, default=0.95, help="discount recorded with the terrain (default 0.95)")
+    b.add_argument("--expanded", action="store_true", help="also write the expanded feature pool")
+    b.add_argument("--out", type=Path, required=True, metavar="DIR")
+    b.set_defaults(func=_build)
+
+    s = tsub.add_parser("show", help="write a PNG panel: image, labels, reward, features",
+                        description="Draw a shipped terrain (yell-road, yell-meadow) or a directory "
+                                    "written by 'dmirl terrain build' as a PNG panel.")
+    s.add_argument("name", help="shipped terrain name, or IMAGE with --labels")
+    s.add_argument("--labels", type=Path, help="label map PNG, when NAME is an image file")
+    s.add_argument("--cell", type=int, default=25)
+    s.add_argument("--no-expanded", action="store_true", help="skip the expanded-pool panel")
+    s.add_argument("--out", type=Path, required=True, metavar="FILE.png")
+    s.set_defaults(func=_show)
+    p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+
+
+def _terrain_from_files(image_path, labels_path, reward_path, cell, gamma):
+    from .. import terrain as T
+
+    return T.from_files(image_path, labels=labels_path, cell_reward=reward_path, cell=cell, gamma=gamma)
+
+
+def _build(args) -> int:
+    from .. import terrain as T
+
+    t = _terrain_from_files(args.image, args.labels, args.cell_reward, args.cell, args.gamma)
+    meta = T.save(t, args.out, expanded=args.expanded)
+    r = t.cell_reward
+    print(f"terrain {t.name}: {t.height} x {t.width} cells of {t.cell} px (S = {t.n_states})")
+    print(f"cell reward: min {r.min():.3g}, mean {r.mean():.3g}, max {r.max():.3g}")
+    if "class_fractions" in meta:
+        print("classes: " + ", ".join(f"{k} {v:.1%}" for k, v in meta["class_fractions"].items()))
+    print(f"wrote {', '.join(meta['files'])} to {args.out}")
+    print(f"learn on it: dmirl learn --features {args.out / 'features_small.npy'} --grid {meta['grid']} ...")
+    return 0
+
+
+def _show(args) -> int:
+    from .. import terrain as T
+    from ..terrain.show import show
+
+    if args.name in T.available():
+        t = T.load(args.name)
+    elif Path(args.name).is_file():
+        if args.labels is None:
+            raise ValueError("--labels: needed when NAME is an image file")
+        t = _terrain_from_files(Path(args.name), args.labels, None, args.cell, 0.95)
+    else:
+        raise ValueError(f"NAME: {args.name!r} is neither a shipped terrain "
+                         f"({', '.join(T.available())}) nor an image file")
+    show(t, args.out, expanded=not args.no_expanded)
+    print(f"wrote {args.out}")
+    return 0
