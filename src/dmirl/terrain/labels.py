@@ -39,6 +39,9 @@ __all__ = [
     "crown_mask",
     "assign_shadows",
     "label_image",
+    "overlay",
+    "load_voc_boxes",
+    "DEFAULT_THRESHOLDS",
 ]
 
 CLASS_NAMES = ("road", "grass", "dirt", "shrub", "tree")
@@ -207,8 +210,8 @@ def crown_mask(shape, boxes, open_ground) -> np.ndarray:
 
     Rule (docs/terrain.md, "tree"): a crown seen from above is round, so its
     pixels are those inside the ellipse inscribed in the box; of these, the ones
-    that look like sunlit open ground (``open_ground``: herbaceous cover between
-    crowns, deadwood, road) are removed, isolated specks are dropped by a binary
+    that look like sunlit open ground (``open_ground``: grass-green herbaceous
+    cover, the road) are removed, isolated specks are dropped by a binary
     opening and holes are filled. Self-shadow inside the ellipse stays tree.
 
     Parameters
@@ -350,10 +353,9 @@ def label_image(image, *, tree_boxes=(), road_polygons=(), shrub_zones=(), dirt_
         on_dead[0] = False
         is_tree = touches | (area >= t["tree_area"])
         is_dirt = on_dead & ~is_tree
-        is_shrub = ~is_tree & (area >= t["shrub_area"])
+        is_shrub = ~is_tree & ~is_dirt & (area >= t["shrub_area"])
         is_shrub[0] = is_tree[0] = False
         labels[is_shrub[comp]] = SHRUB
-        is_shrub &= ~is_dirt
         labels[is_dirt[comp]] = DIRT
         labels[is_tree[comp]] = TREE
     zone = np.zeros((H, W), bool)
@@ -376,10 +378,10 @@ DEFAULT_THRESHOLDS = {
     "dead_y": 190.0,  # luma at least this ...
     "dead_chroma": 14.0,  # ... with chroma at most this: deadwood / bare soil (achromatic, bright)
     "herb_green": -23.0,  # 5x5-mean (Cb - 128) + (Cr - 128) below this: grass-green herbaceous cover
-    "shrub_area": 40,  # woody blobs (outside boxes) of at least this many pixels are shrub ...
-    "shrub_cb": -14.0,  # in a shrubland zone, 5x5-mean Cb - 128 at least this: shrub canopy
-    "unboxed_woody": True,  # off where the boxes are complete and the grass is not lime-green
+    "unboxed_woody": True,  # the unboxed-woody rule; off where boxes are complete, grass not lime-green
+    "shrub_area": 40,  # unboxed woody blobs of at least this many pixels are shrub ...
     "tree_area": 400,  # ... and of at least this many (about 2 m across) an unannotated tree
+    "shrub_cb": -14.0,  # in a shrubland zone, 5x5-mean Cb - 128 at least this: shrub canopy
 }
 
 

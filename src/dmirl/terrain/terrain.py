@@ -78,7 +78,8 @@ class Terrain:
         self._colour_model = colour_model  # a ColourModel, or a callable making one on first use
         self._parent = _parent  # (Terrain, state indices into it) for halves
         self._cols = _cols
-        self._features = {}
+        self._features = {}  # expanded pool (big: kept per instance)
+        self._small = {}  # small pool and pixel posteriors (shared by loads of a shipped terrain)
         self._mdp = None
 
     def __repr__(self):
@@ -113,12 +114,14 @@ class Terrain:
         Returns
         -------
         Phi : (S, k) ndarray, rows in row-major cell order. Computed once per
-            terrain and kept (read-only). Halves of a terrain return the rows of
+            terrain and kept (read-only; the small pool of a shipped terrain is
+            shared by all its loads). Halves of a terrain return the rows of
             the whole terrain's features (one shared feature map).
         """
         if kind not in ("small", "expanded"):
             raise ValueError(f"kind: expected 'small' or 'expanded', got {kind!r}")
-        if kind not in self._features:
+        store = self._small if kind == "small" else self._features
+        if kind not in store:
             if self._parent is not None:
                 phi = self._parent.features(kind, cache_dir=cache_dir)[self._state_index()]
             elif kind == "small":
@@ -130,8 +133,8 @@ class Terrain:
                 from .expanded import expanded_features
 
                 phi = expanded_features(self.image, self.cell, cache_dir=cache_dir)
-            self._features[kind] = _readonly(phi) if isinstance(phi, np.ndarray) else phi
-        return self._features[kind]
+            store[kind] = _readonly(phi) if isinstance(phi, np.ndarray) else phi
+        return store[kind]
 
     def pixel_posteriors(self) -> np.ndarray:
         """``(H, W, 5)`` float32 class posteriors of every pixel under the colour model (cached).
@@ -139,13 +142,13 @@ class Terrain:
         The small pool is their cell means; their argmax is the colour model's pixel
         classification (compared with ``labels`` in docs/terrain.md).
         """
-        if "pixel_posteriors" not in self._features:
+        if "pixel_posteriors" not in self._small:
             if self.colour_model is None:
                 raise ValueError(
                     f"terrain {self.name!r}: no colour model for the small pool; pass labels "
                     "or training patches to build()")
-            self._features["pixel_posteriors"] = _readonly(pixel_posteriors(self.image, self.colour_model))
-        return self._features["pixel_posteriors"]
+            self._small["pixel_posteriors"] = _readonly(pixel_posteriors(self.image, self.colour_model))
+        return self._small["pixel_posteriors"]
 
     @property
     def mdp(self) -> TabularMDP:
@@ -158,7 +161,7 @@ class Terrain:
         """The same terrain with another discount (features are shared, not recomputed)."""
         t = Terrain(self.name, self.image, self.labels, self.cell_reward, self.cell, gamma,
                     self._colour_model, self._parent, self._cols)
-        t._features = self._features
+        t._features, t._small = self._features, self._small
         return t
 
     # ------------------------------------------------------------ geometry
@@ -246,12 +249,13 @@ def load(name: str = "yell-road", gamma: float = DEFAULT_GAMMA) -> Terrain:
     image, labels = _shipped_image(name), _shipped_labels(name)
     reward = _readonly(L.cell_rewards(labels, DEFAULT_CELL))
     t = Terrain(name, image, labels, reward, DEFAULT_CELL, gamma, _shipped_colour_model(name))
-    # Features do not depend on gamma: every load of a shipped terrain shares them.
-    t._features = _SHIPPED_FEATURES.setdefault(name, {})
+    # The small pool does not depend on gamma: every load of a shipped terrain shares it.
+    # (The expanded pool, 341 MB, is kept per Terrain; its extractor caches it on disk.)
+    t._small = _SHIPPED_SMALL.setdefault(name, {})
     return t
 
 
-_SHIPPED_FEATURES: dict = {}
+_SHIPPED_SMALL: dict = {}
 
 
 # -------------------------------------------------------------------------- build
