@@ -14,6 +14,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.interpolate import CubicSpline
 
+from .._validation import check_rng
 from .labels import DIRT, GRASS, ROAD, SHRUB, TREE
 
 __all__ = ["generate", "procedural_terrain"]
@@ -26,14 +27,6 @@ _COLOUR = {
     SHRUB: ((140, 150, 120), 16.0),
     TREE: ((70, 95, 60), 18.0),
 }
-
-
-def _check_rng(rng):
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if rng is None or isinstance(rng, (int, np.integer)):
-        return np.random.default_rng(rng)
-    raise TypeError(f"rng: expected a numpy Generator, an int seed or None, got {type(rng).__name__}")
 
 
 def _value_noise(shape, scale_px, rng):
@@ -72,7 +65,7 @@ def generate(height: int, width: int, cell: int = 25, rng=None, *, n_roads=None,
     image : (height * cell, width * cell, 3) uint8
     labels : (height * cell, width * cell) uint8, classes road, grass, dirt, shrub, tree
     """
-    rng = _check_rng(rng)
+    rng = check_rng(rng)
     height, width, cell = int(height), int(width), int(cell)
     if min(height, width, cell) < 1:
         raise ValueError(f"height, width, cell: must be positive, got {height}, {width}, {cell}")
@@ -175,7 +168,7 @@ def procedural_terrain(height: int = 30, width: int = 45, cell: int = 25, rng=No
     """
     from .terrain import build
 
-    rng = _check_rng(rng)
+    rng = check_rng(rng)
     image, labels = generate(height, width, cell, rng, **kwargs)
     return build(image, labels=labels, cell=cell, gamma=gamma, name=f"procedural-{height}x{width}",
                  rng=rng)

@@ -18,6 +18,7 @@ import numpy as np
 from scipy.special import softmax
 from sklearn.mixture import GaussianMixture
 
+from .._validation import check_rng
 from .labels import CLASS_NAMES, ycbcr
 
 __all__ = ["ColourModel", "fit_colour_model", "training_patches", "patch_pixels", "pixel_posteriors", "small_features"]
@@ -113,7 +114,7 @@ def fit_colour_model(images: dict, patches: dict, n_components: int = 2, priors=
     rng : Generator, int or None
         Seeds the mixtures' k-means initialisation.
     """
-    gen = np.random.default_rng(rng)
+    gen = check_rng(rng)
     mixtures = []
     for c in CLASS_NAMES:
         x = ycbcr(patch_pixels(images, patches[c]))

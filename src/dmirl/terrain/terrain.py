@@ -14,6 +14,7 @@ from importlib import resources
 
 import numpy as np
 
+from .._validation import check_gamma, check_rng
 from ..mdp import TabularMDP, grid_mdp
 from . import labels as L
 from .small_features import ColourModel, fit_colour_model, pixel_posteriors, training_patches
@@ -74,7 +75,7 @@ class Terrain:
         self.cell = int(cell)
         self.height = image.shape[0] // self.cell
         self.width = image.shape[1] // self.cell
-        self.gamma = float(gamma)
+        self.gamma = check_gamma(gamma)
         self._colour_model = colour_model  # a ColourModel, or a callable making one on first use
         self._parent = _parent  # (Terrain, state indices into it) for halves
         self._cols = _cols
@@ -263,7 +264,7 @@ def _colour_model_from_labels(image, labels, per_class, rng) -> ColourModel:
     """Fit the class mixtures on a seeded sample of labelled pixels (bring-your-own terrains)."""
     from sklearn.mixture import GaussianMixture
 
-    gen = np.random.default_rng(rng)
+    gen = check_rng(rng)
     pix = image.reshape(-1, 3)
     lab = labels.ravel()
     mixtures = []
