@@ -32,8 +32,10 @@ def register(sub) -> None:
     b.set_defaults(func=_build)
 
     s = tsub.add_parser("show", help="write a PNG panel: image, labels, reward, features",
-                        description="Draw a shipped terrain (yell-road, yell-meadow) or a directory "
-                                    "written by 'dmirl terrain build' as a PNG panel.")
+                        description="Draw a shipped terrain (yell-road, yell-meadow), or an image "
+                                    "with its --labels, as a PNG panel: image, labels, true "
+                                    "reward, the five small features and the expanded pool's "
+                                    "first principal components.")
     s.add_argument("name", help="shipped terrain name, or IMAGE with --labels")
     s.add_argument("--labels", type=Path, help="label map PNG, when NAME is an image file")
     s.add_argument("--cell", type=int, default=25)
