@@ -276,7 +276,8 @@ class BoundReport:
     method : str
         The estimator's method.
     n_trajectories, n_features, rank : int
-        Shape and rank of M.
+        Shape and rank of M (one row per score: a trajectory scored twice
+        counts twice).
     eps : float
         Fit residual ``||M w_hat - v||_inf``.
     delta : float or None
@@ -413,7 +414,7 @@ class BoundReport:
         """A human-readable summary, as ``dmirl learn --bounds`` prints it."""
         lines = [
             f"A-posteriori bounds (Theorems 1-2) for the {self.method} fit on "
-            f"{self.n_trajectories} trajectories, {self.n_features} features "
+            f"{self.n_trajectories} scores, {self.n_features} features "
             f"(rank {self.rank})",
             f"  fit residual eps = ||M w - v||_inf        {self.eps:.6g}",
         ]
