@@ -30,9 +30,7 @@ from dmirl import (
     DMIRL,
     SyntheticJudge,
     discounted_feature_sums,
-    feature_expectations,
     grid_mdp,
-    learning_score,
     rollout,
 )
 from dmirl.bounds import BoundReport, _difference_basis, alpha, propose_policies

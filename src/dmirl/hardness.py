@@ -69,7 +69,7 @@ import scipy.sparse as sp
 from scipy.optimize import LinearConstraint, linprog, milp
 
 from ._validation import as_float_array, check_gamma, check_rng
-from .mdp import TabularMDP, _as_policy, feature_expectations, solve
+from .mdp import TabularMDP, feature_expectations
 
 __all__ = [
     "ReductionCheck",
