@@ -28,12 +28,12 @@ def features(image):
     return expanded_features(image, CELL, cache_dir=False)
 
 
-def test_default_layout_adds_up_to_64208_columns():
+def test_default_layout_adds_up_to_63056_columns():
     layout = expanded_feature_layout(25)
     sizes = {name: block.size for name, block in layout.items()}
     assert sizes == {"gabor_mean": 40 * 281, "gabor_std": 40 * 281, "hist_joint": 31 * 512,
-                     "hist_marginal": 264 * 96, "gist": 512}
-    assert sum(sizes.values()) == 64208
+                     "hist_marginal": 252 * 96, "gist": 512}
+    assert sum(sizes.values()) == 63056
     start = 0
     for block in layout.values():  # contiguous, in order
         assert block.columns.start == start

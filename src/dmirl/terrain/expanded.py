@@ -4,7 +4,7 @@ SPEC §5 and the paper's "Expanded Feature Pool": Gabor filter outputs (8
 orientations x 5 scales), colour histograms at several spatial granularities
 and 512 GIST features, for LASSO DM-IRL when features vastly outnumber scored
 trajectories. With the default parameters and 25 px cells the pool has
-**64,208** columns, in five named blocks (:func:`expanded_feature_layout`):
+**63,056** columns, in five named blocks (:func:`expanded_feature_layout`):
 
 ==============  ======================================  ==================
 block           what                                    columns
@@ -12,7 +12,7 @@ block           what                                    columns
 gabor_mean      40 filters x 281 regions, mean |g * Y|  40 x 281 = 11,240
 gabor_std       40 filters x 281 regions, std |g * Y|   40 x 281 = 11,240
 hist_joint      31 regions x (8 x 8 x 8) YCbCr bins     31 x 512 = 15,872
-hist_marginal   264 regions x 3 channels x 32 bins      264 x 96 = 25,344
+hist_marginal   252 regions x 3 channels x 32 bins      252 x 96 = 24,192
 gist            4 scales x 8 orientations x 4 x 4       512
 ==============  ======================================  ==================
 
@@ -20,9 +20,11 @@ Regions (:func:`dmirl.terrain.histograms.region_set`) are windows of
 ``w x w`` cells centred on the cell, each cut into ``n x n`` sub-blocks, with
 repeats removed: Gabor regions are the cell at ``n = 1..5`` (55), the 3 x 3
 window at ``n = 1, 3, 15`` (209 new: 5 px blocks over the neighbourhood) and
-the 5 x 5 window at ``n = 1, 5`` (17 new); marginal histograms use the first
-two (264); joint histograms the cell at ``n = 1, 2`` (5), the 3 x 3 window at
-``n = 1, 3`` (9 new) and the 5 x 5 window at ``n = 1, 5`` (17 new). Border
+the 5 x 5 window at ``n = 1, 5`` (17 new); marginal histograms the same
+without the cell's uneven splits ``n = 2, 3, 4`` (26 + 209 + 17 = 252: every
+edge on a 5 px grid, which keeps their counting table small); joint
+histograms the cell at ``n = 1, 2`` (5), the 3 x 3 window at ``n = 1, 3``
+(9 new) and the 5 x 5 window at ``n = 1, 5`` (17 new). Border
 cells see a mirrored neighbourhood. GIST is computed on each cell's 3 x 3-cell
 neighbourhood, block-averaged down to ``cell x cell`` pixels.
 
@@ -99,7 +101,7 @@ class ExpandedParams:
     joint_bins: int = 8
     joint_regions: tuple = ((1, (1, 2)), (3, (1, 3)), (5, (1, 5)))
     marginal_bins: int = 32
-    marginal_regions: tuple = ((1, (1, 2, 3, 4, 5)), (3, (1, 3, 15)))
+    marginal_regions: tuple = ((1, (1, 5)), (3, (1, 3, 15)), (5, (1, 5)))
     ycbcr_ranges: tuple = DEFAULT_RANGES
     gist_window: int = 3
 
@@ -164,9 +166,9 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
     --------
     >>> layout = expanded_feature_layout(25)
     >>> sum(b.size for b in layout.values())
-    64208
+    63056
     >>> layout["gist"].columns
-    slice(63696, 64208, None)
+    slice(62544, 63056, None)
     """
     cell = _check_cell(cell)
     p = params or ExpandedParams()
@@ -289,7 +291,7 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
         :data:`FEATURE_VERSION`, and are written atomically (temporary file,
         then rename).
     dtype : float32 or float64
-        Dtype of the result (float32 halves the memory: 347 MB for the
+        Dtype of the result (float32 halves the memory: 341 MB for the
         default terrain).
     params : ExpandedParams, optional
         Pool parameters; defaults to ``ExpandedParams()``.
@@ -301,7 +303,7 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
     features : (S, D) ndarray
         ``S = (H // cell) * (W // cell)``, row ``s = row * (W // cell) + col``
         (the state order of ``dmirl.mdp.grid_mdp``); ``D`` and the column
-        blocks as in :func:`expanded_feature_layout` (64,208 by default).
+        blocks as in :func:`expanded_feature_layout` (63,056 by default).
         Finite and non-negative.
     """
     cell = _check_cell(cell)

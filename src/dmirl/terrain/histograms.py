@@ -34,6 +34,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
+import scipy.sparse as sp
 
 __all__ = [
     "RegionSet",
@@ -195,9 +196,19 @@ class RegionPooler:
         self.cuts_x = np.unique(x_edges)
         iy = np.searchsorted(self.cuts_y, y_edges)
         ix = np.searchsorted(self.cuts_x, x_edges)
-        # broadcast over (n_rows, n_cols, R): state s = r * n_cols + c
-        self._y0, self._y1 = iy[:, None, :, 0], iy[:, None, :, 1]
-        self._x0, self._x1 = ix[None, :, :, 0], ix[None, :, :, 1]
+        # corners as flat indices into the (ny + 1, nx + 1) summed-area table,
+        # shape (S, R) with state s = r * n_cols + c
+        width = self.cuts_x.size
+        y0, y1 = iy[:, None, :, 0] * width, iy[:, None, :, 1] * width
+        x0, x1 = ix[None, :, :, 0], ix[None, :, :, 1]
+        n_states, n_regions = n_rows * n_cols, regions.n_regions
+        self._corner_index = [np.ascontiguousarray(np.broadcast_to(a, (n_rows, n_cols, n_regions))
+                                                   .reshape(n_states, n_regions))
+                              for a in (y1 + x1, y0 + x1, y1 + x0, y0 + x0)]
+        # 0/1 matrices summing pixel rows / columns into elementary blocks
+        by = np.repeat(np.arange(self.cuts_y.size - 1), np.diff(self.cuts_y))
+        bx = np.repeat(np.arange(self.cuts_x.size - 1), np.diff(self.cuts_x))
+        self._row_blocks = (by, bx)
 
     @property
     def n_states(self) -> int:
@@ -215,38 +226,49 @@ class RegionPooler:
         cy, cx = self.cuts_y, self.cuts_x
         return values[cy[0]:cy[-1], cx[0]:cx[-1]]
 
-    def _corners(self, table, r):
-        """(n_rows, n_cols[, B]) sums of region ``r`` for every cell."""
-        y0, y1 = self._y0[:, :, r], self._y1[:, :, r]
-        x0, x1 = self._x0[:, :, r], self._x1[:, :, r]
-        return table[y1, x1] - table[y0, x1] - table[y1, x0] + table[y0, x0]
+    def _block_matrices(self, dtype):
+        by, bx = self._row_blocks
+        rows = sp.csr_matrix((np.ones(by.size, dtype), (by, np.arange(by.size))),
+                             shape=(self.cuts_y.size - 1, by.size))
+        cols = sp.csc_matrix((np.ones(bx.size, dtype), (np.arange(bx.size), bx)),
+                             shape=(bx.size, self.cuts_x.size - 1))
+        return rows, cols
 
     def _gather(self, table, out=None, scale=None):
+        """(S, R[, B]) region sums from a summed-area table, optionally into ``out``."""
+        flat = table.reshape((-1,) + table.shape[2:])
+        i11, i01, i10, i00 = self._corner_index
+        if table.ndim == 2:
+            return flat[i11] - flat[i01] - flat[i10] + flat[i00]
         n_regions = self.regions.n_regions
         if out is None:
             out = np.empty((self.n_states, n_regions) + table.shape[2:], dtype=table.dtype)
         for r in range(n_regions):
-            vals = self._corners(table, r).reshape((self.n_states,) + table.shape[2:])
+            vals = (np.take(flat, i11[:, r], axis=0) - np.take(flat, i01[:, r], axis=0)
+                    - np.take(flat, i10[:, r], axis=0) + np.take(flat, i00[:, r], axis=0))
             if scale is not None:
-                vals = vals * scale[r]
+                vals *= scale[r]
             out[:, r] = vals
         return out
 
     def sums(self, values: np.ndarray) -> np.ndarray:
-        """(S, R) or (S, R, B) float64 region sums of a (H', W'[, B]) map.
+        """(S, R) float64 region sums of a (H', W') map.
 
         Pixels are summed into elementary blocks in the map's own precision
-        (a block holds a few pixels), the summed-area table is float64.
+        (a block holds a few pixels, summed by two sparse 0/1 matrix products),
+        the summed-area table is float64.
         """
         values = np.asarray(values)
         self._check(values.shape, "values")
-        cy, cx = self.cuts_y, self.cuts_x
-        blocks = np.add.reduceat(self._span(values), cy[:-1] - cy[0], axis=0)
-        blocks = np.add.reduceat(blocks, cx[:-1] - cx[0], axis=1)
-        table = _summed_area(blocks, np.float64)
-        out = (table[self._y1, self._x1] - table[self._y0, self._x1]
-               - table[self._y1, self._x0] + table[self._y0, self._x0])
-        return out.reshape((self.n_states,) + out.shape[2:])
+        if values.ndim != 2:
+            raise ValueError(f"values: expected a 2-D map, got shape {values.shape}")
+        if values.dtype.kind != "f":
+            values = values.astype(np.float64)
+        if getattr(self, "_matrices", None) is None or self._matrices[0].dtype != values.dtype:
+            self._matrices = self._block_matrices(values.dtype)
+        rows, cols = self._matrices
+        blocks = np.asarray((rows @ self._span(values)) @ cols)
+        return self._gather(_summed_area(blocks, np.float64))
 
     def _count_table(self, bins, n_bins, dtype):
         bins = np.asarray(bins)
@@ -259,8 +281,7 @@ class RegionPooler:
         if span.size and (span.min() < 0 or span.max() >= n_bins):
             raise ValueError(f"bins: indices must lie in 0..{n_bins - 1}")
         # elementary block of every pixel row and column, then one bincount
-        by = np.repeat(np.arange(cy.size - 1), np.diff(cy))
-        bx = np.repeat(np.arange(cx.size - 1), np.diff(cx))
+        by, bx = self._row_blocks
         nbx = cx.size - 1
         block = by[:, None] * (nbx * n_bins) + bx[None, :] * n_bins
         index = block[..., None] + span if span.ndim == 3 else block + span
@@ -308,9 +329,8 @@ def region_sums(values: np.ndarray, regions: RegionSet, n_rows: int, n_cols: int
 
     Parameters
     ----------
-    values : (H + 2 pad, W + 2 pad) or (H + 2 pad, W + 2 pad, B) array
-        A per-pixel map of the padded image (``H = n_rows * cell``), with
-        optional trailing channels.
+    values : (H + 2 pad, W + 2 pad) array
+        A per-pixel map of the padded image (``H = n_rows * cell``).
     regions : RegionSet
         Rectangles relative to each cell.
     n_rows, n_cols : int
@@ -320,7 +340,7 @@ def region_sums(values: np.ndarray, regions: RegionSet, n_rows: int, n_cols: int
 
     Returns
     -------
-    sums : (S, R) or (S, R, B) float64 ndarray
+    sums : (S, R) float64 ndarray
         ``sums[s, i]`` is the sum of ``values`` over region ``i`` of cell ``s``
         (row-major cell order). Divide by ``regions.areas`` for means.
     """
