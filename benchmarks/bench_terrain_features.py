@@ -56,7 +56,7 @@ def _stage_breakdown(image):
     import dmirl.terrain.expanded as ex
     from dmirl.terrain.histograms import RegionPooler
 
-    totals: dict[str, float] = {}
+    totals: dict[str, tuple] = {}
     originals = {}
 
     def wrap(owner, name, label):
@@ -64,11 +64,12 @@ def _stage_breakdown(image):
         originals[(owner, name)] = fn
 
         def timed(*args, **kwargs):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             try:
                 return fn(*args, **kwargs)
             finally:
-                totals[label] = totals.get(label, 0.0) + time.perf_counter() - t0
+                wall, cpu = totals.get(label, (0.0, 0.0))
+                totals[label] = (wall + time.perf_counter() - t0, cpu + time.process_time() - c0)
 
         setattr(owner, name, timed)
 
@@ -76,12 +77,13 @@ def _stage_breakdown(image):
     wrap(RegionPooler, "histogram_fractions", "colour histograms (joint + marginal)")
     wrap(ex, "gist_batch", "GIST (1350 patches, batched FFT)")
     try:
-        _, wall, _ = _timed(lambda: ex.expanded_features(image, 25, cache_dir=False))
+        _, wall, cpu = _timed(lambda: ex.expanded_features(image, 25, cache_dir=False))
     finally:
         for (owner, name), fn in originals.items():
             setattr(owner, name, fn)
-    totals["Gabor FFT filtering + rest"] = wall - sum(totals.values())
-    return wall, totals
+    totals["Gabor FFT filtering + the rest"] = (wall - sum(v[0] for v in totals.values()),
+                                                cpu - sum(v[1] for v in totals.values()))
+    return (wall, cpu), totals
 
 
 def main(argv=None):
@@ -149,7 +151,7 @@ def main(argv=None):
             label += ", est. from 1 orientation/scale"
         rows.append((label, spatial, spatial, float("nan")))
 
-    stage_wall, stages = _stage_breakdown(image)
+    (stage_wall, stage_cpu), stages = _stage_breakdown(image)
 
     print()
     print(f"| measurement | median wall (s) | min wall (s) | median CPU (s) |")
@@ -159,11 +161,14 @@ def main(argv=None):
         print(f"| {name} | {med:.2f} | {low:.2f} | {cpu_text} |")
     if spatial is not None:
         print(f"\nGabor speed-up, FFT over spatial skimage: {spatial / fft_median:.0f}x")
-    print(f"\nstages of one cold run ({stage_wall:.2f} s wall):")
-    for name, seconds in stages.items():
-        print(f"  {name:<45s} {seconds:6.2f} s")
+    print(f"\nstages of one cold run ({stage_wall:.2f} s wall, {stage_cpu:.2f} s CPU):")
+    print(f"| stage | wall (s) | CPU (s) |")
+    print(f"|---|---:|---:|")
+    for name, (wall, cpu) in stages.items():
+        print(f"| {name} | {wall:.2f} | {cpu:.2f} |")
     target = statistics.median(walls)
-    print(f"\ntarget: cold expanded pool under 10 s -> {'met' if target < 10 else 'NOT met'} "
+    print(f"\nload average after the run: {os.getloadavg()[0]:.1f}")
+    print(f"target: cold expanded pool under 10 s -> {'met' if target < 10 else 'NOT met'} "
           f"({target:.2f} s median of {args.repeats})")
 
 

@@ -192,3 +192,8 @@ def test_bad_cell_and_dtype_are_rejected(image):
         expanded_features(image, 0, cache_dir=False)
     with pytest.raises(ValueError, match="dtype"):
         expanded_features(image, CELL, cache_dir=False, dtype=np.int32)
+
+
+def test_too_small_cell_names_the_parameter():
+    with pytest.raises(ValueError, match="cell=4"):
+        expanded_feature_layout(4)

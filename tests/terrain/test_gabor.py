@@ -82,3 +82,10 @@ def test_errors_name_the_argument():
         gabor_bank(0)
     with pytest.raises(ValueError, match="dtype"):
         gabor_responses(np.zeros((8, 8)), gabor_bank(), dtype=np.int32)
+
+
+def test_kernels_are_outer_products_of_their_factors():
+    bank = gabor_bank()
+    for kernel, (ky, kx) in zip(bank.kernels(), bank.factors()):
+        np.testing.assert_allclose(np.outer(ky, kx), kernel, rtol=0,
+                                   atol=1e-14 * np.abs(kernel).max())

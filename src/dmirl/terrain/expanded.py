@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from .gabor import DEFAULT_FREQUENCIES, gabor_bank, gabor_magnitudes
-from .gist import GIST_DIM, N_BLOCKS, N_ORIENTATIONS, N_SCALES, gist_batch
+from .gist import N_BLOCKS, N_ORIENTATIONS, N_SCALES, gist_batch
 from .histograms import DEFAULT_RANGES, RegionPooler, RegionSet, joint_bins, pad_image, \
     quantize, region_set, rgb_to_ycbcr
 
@@ -172,9 +172,15 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
     """
     cell = _check_cell(cell)
     p = params or ExpandedParams()
-    g_regions = region_set(cell, p.gabor_regions)
-    j_regions = region_set(cell, p.joint_regions)
-    m_regions = region_set(cell, p.marginal_regions)
+    regions = {}
+    for name in ("gabor_regions", "joint_regions", "marginal_regions"):
+        try:
+            regions[name] = region_set(cell, getattr(p, name))
+        except ValueError as exc:
+            raise ValueError(f"params.{name} with cell={cell}: {exc}; the default regions "
+                             "need cells of at least 5 px") from None
+    g_regions, j_regions = regions["gabor_regions"], regions["joint_regions"]
+    m_regions = regions["marginal_regions"]
     n_scales, n_orient = len(p.gabor_frequencies), int(p.gabor_orientations)
     specs = [
         ("gabor_mean", (n_scales, n_orient, g_regions.n_regions),

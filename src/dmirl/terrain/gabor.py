@@ -7,8 +7,10 @@ parametrisation: frequency in cycles per pixel, orientation ``theta``,
 octave bandwidth, support of ``n_stds`` standard deviations), and
 :func:`gabor_responses` returns exactly what ``skimage.filters.gabor`` returns
 (real and imaginary parts with ``mode='reflect'``), but computed with one FFT of
-the image and one per kernel instead of a spatial convolution per part, which
-is far faster for the bank's larger kernels (see ``benchmarks/``).
+the image and one inverse FFT per kernel instead of a spatial convolution per
+part, which is far faster for the bank's larger kernels (see ``benchmarks/``).
+The kernels have rank one (:func:`gabor_factors`), so their spectra cost two
+1-D FFTs each.
 
 Orientation convention: with ``x`` the column and ``y`` the row coordinate
 (rows grow downwards), the kernel of orientation ``theta`` oscillates along
@@ -28,6 +30,7 @@ __all__ = [
     "GaborBank",
     "gabor_bank",
     "gabor_kernel",
+    "gabor_factors",
     "gabor_responses",
     "gabor_magnitudes",
     "DEFAULT_FREQUENCIES",
@@ -48,6 +51,34 @@ def _sigma_for_bandwidth(frequency: float, bandwidth: float) -> float:
     """
     b = float(bandwidth)
     return math.sqrt(math.log(2.0) / 2.0) / math.pi * (2.0 ** b + 1) / (2.0 ** b - 1) / frequency
+
+
+def gabor_factors(frequency: float, theta: float = 0.0, bandwidth: float = 1.0,
+                  n_stds: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel of :func:`gabor_kernel` as an outer product ``ky[:, None] * kx``.
+
+    An isotropic Gaussian envelope and a plane-wave carrier both factor into a
+    function of ``y`` times a function of ``x``, and the support is square, so
+    the truncated kernel has rank one. Its 2-D DFT is then the outer product of
+    two 1-D DFTs, which is how :func:`gabor_responses` builds the kernel
+    spectra.
+
+    Returns
+    -------
+    ky, kx : (2 r + 1,) complex128 ndarrays
+        ``ky[y + r] = exp(-y^2 / (2 sigma^2)) exp(2 pi i f y sin theta)`` and
+        ``kx[x + r] = exp(-x^2 / (2 sigma^2)) exp(2 pi i f x cos theta) / (2 pi sigma^2)``.
+    """
+    if not 0.0 < frequency <= 0.5:
+        raise ValueError(f"frequency: must lie in (0, 0.5] cycles per pixel, got {frequency}")
+    sigma = _sigma_for_bandwidth(frequency, bandwidth)
+    c, s = math.cos(theta), math.sin(theta)
+    r = math.ceil(max(abs(n_stds * sigma * c), abs(n_stds * sigma * s), 1.0))
+    t = np.arange(-r, r + 1, dtype=np.float64)
+    envelope = np.exp(-t * t / (2.0 * sigma * sigma))
+    ky = envelope * np.exp(2j * math.pi * frequency * s * t)
+    kx = envelope * np.exp(2j * math.pi * frequency * c * t) / (2.0 * math.pi * sigma * sigma)
+    return ky, kx
 
 
 def gabor_kernel(frequency: float, theta: float = 0.0, bandwidth: float = 1.0,
@@ -115,6 +146,11 @@ class GaborBank:
         return [gabor_kernel(f, t, self.bandwidth, self.n_stds)
                 for f in self.frequencies for t in self.thetas]
 
+    def factors(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Separable factors ``(ky, kx)`` of the kernels (:func:`gabor_factors`)."""
+        return [gabor_factors(f, t, self.bandwidth, self.n_stds)
+                for f in self.frequencies for t in self.thetas]
+
 
 def gabor_bank(n_orientations: int = 8, frequencies=DEFAULT_FREQUENCIES,
                bandwidth: float = 1.0, n_stds: float = 3.0) -> GaborBank:
@@ -133,26 +169,12 @@ def gabor_bank(n_orientations: int = 8, frequencies=DEFAULT_FREQUENCIES,
                      float(n_stds))
 
 
-def _fft_plan(shape, kernels):
-    radius = max(max(k.shape) // 2 for k in kernels)
-    fft_shape = tuple(sfft.next_fast_len(n + 2 * radius) for n in shape)
-    return radius, fft_shape
-
-
-def _kernel_spectrum(kernel: np.ndarray, fft_shape, cdtype, workers) -> np.ndarray:
-    """FFT of a centred kernel zero-padded to ``fft_shape`` (centre at [0, 0]).
-
-    Only the kernel's ``2 r + 1`` rows are non-zero, so the row transforms are
-    taken on those rows alone before the full column transform.
-    """
-    r = kernel.shape[0] // 2
-    rows = np.arange(-r, r + 1) % fft_shape[0]
-    cols = np.arange(-r, r + 1) % fft_shape[1]
-    strip = np.zeros((kernel.shape[0], fft_shape[1]), dtype=cdtype)
-    strip[:, cols] = kernel
-    embedded = np.zeros(fft_shape, dtype=cdtype)
-    embedded[rows] = sfft.fft(strip, axis=1, workers=workers, overwrite_x=True)
-    return sfft.fft(embedded, axis=0, workers=workers, overwrite_x=True)
+def _factor_spectrum(factor: np.ndarray, n: int) -> np.ndarray:
+    """Length-``n`` DFT of a centred 1-D factor (centre moved to index 0)."""
+    r = factor.shape[0] // 2
+    embedded = np.zeros(n, dtype=np.complex128)
+    embedded[np.arange(-r, r + 1) % n] = factor
+    return sfft.fft(embedded)
 
 
 def _iter_responses(gray, bank, dtype, workers):
@@ -163,17 +185,21 @@ def _iter_responses(gray, bank, dtype, workers):
     if rdtype not in (np.float32, np.float64):
         raise ValueError(f"dtype: must be float32 or float64, got {rdtype}")
     cdtype = np.complex64 if rdtype == np.float32 else np.complex128
-    kernels = bank.kernels()
-    radius, fft_shape = _fft_plan(gray.shape, kernels)
+    factors = bank.factors()
+    radius = max(ky.shape[0] // 2 for ky, _ in factors)
     h, w = gray.shape
+    fft_shape = tuple(sfft.next_fast_len(n + 2 * radius) for n in (h, w))
     padded = np.zeros(fft_shape, dtype=rdtype)
     padded[:h + 2 * radius, :w + 2 * radius] = np.pad(gray.astype(rdtype), radius,
                                                       mode="symmetric")
-    spectrum = sfft.fft2(padded, workers=workers)
-    for kernel in kernels:
-        k_hat = _kernel_spectrum(kernel.astype(cdtype), fft_shape, cdtype, workers)
-        k_hat *= spectrum
-        full = sfft.ifft2(k_hat, workers=workers, overwrite_x=True)
+    spectrum = sfft.fft2(padded, workers=workers).astype(cdtype, copy=False)
+    for ky, kx in factors:
+        # rank-one kernel: its 2-D spectrum is an outer product of 1-D spectra
+        col = _factor_spectrum(ky, fft_shape[0]).astype(cdtype)
+        row = _factor_spectrum(kx, fft_shape[1]).astype(cdtype)
+        product = spectrum * col[:, None]
+        product *= row[None, :]
+        full = sfft.ifft2(product, workers=workers, overwrite_x=True)
         yield full[radius:radius + h, radius:radius + w]
 
 
