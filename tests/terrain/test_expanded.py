@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import dmirl.terrain.expanded as expanded_module
-from dmirl.terrain.expanded import (ExpandedParams, default_cache_dir, expanded_feature_layout,
-                                    expanded_features)
+from dmirl.terrain.expanded import (ExpandedParams, default_cache_dir, describe_feature,
+                                    expanded_feature_layout, expanded_features)
 from dmirl.terrain.gabor import gabor_bank, gabor_responses
 from dmirl.terrain.gist import gist
 from dmirl.terrain.histograms import pad_image, rgb_to_ycbcr
@@ -197,3 +197,18 @@ def test_bad_cell_and_dtype_are_rejected(image):
 def test_too_small_cell_names_the_parameter():
     with pytest.raises(ValueError, match="cell=4"):
         expanded_feature_layout(4)
+
+
+def test_describe_feature_names_block_and_indices():
+    layout = expanded_feature_layout(25)
+    g = layout["gabor_std"]
+    j = g.columns.start + np.ravel_multi_index((2, 4, 0), g.shape)
+    assert describe_feature(j) == "gabor_std: scale 2 (8.0 px), orientation 4 (90 deg), cell"
+    h = layout["hist_marginal"]
+    r = h.regions.labels.index((3, 3, 0, 2))
+    j = h.columns.start + np.ravel_multi_index((r, 1, 7), h.shape)
+    assert describe_feature(j) == "hist_marginal: Cb bin 7, 3x3 window block (0, 2) of 3x3"
+    assert describe_feature(layout["hist_joint"].columns.start + 9).startswith(
+        "hist_joint: bin (Y 0, Cb 1, Cr 1), cell")
+    with pytest.raises(ValueError, match="column"):
+        describe_feature(63056)

@@ -58,6 +58,7 @@ __all__ = [
     "FeatureBlock",
     "expanded_features",
     "expanded_feature_layout",
+    "describe_feature",
     "default_cache_dir",
     "FEATURE_VERSION",
 ]
@@ -207,6 +208,52 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
                                     axes, regions, text)
         start += size
     return layout
+
+
+def _region_text(regions: RegionSet, i: int) -> str:
+    window, split, a, b = regions.labels[i]
+    where = "cell" if window == 1 else f"{window}x{window} window"
+    return where if split == 1 else f"{where} block ({a}, {b}) of {split}x{split}"
+
+
+def describe_feature(column: int, cell: int = 25, params: ExpandedParams | None = None) -> str:
+    """Human-readable meaning of one column of :func:`expanded_features`.
+
+    Useful for reading which features a sparse (LASSO) fit selected.
+
+    Examples
+    --------
+    >>> describe_feature(0)
+    'gabor_mean: scale 0 (4.0 px), orientation 0 (0 deg), cell'
+    >>> describe_feature(63055)
+    'gist: scale 3, orientation 7 (158 deg), block (3, 3)'
+    """
+    p = params or ExpandedParams()
+    layout = expanded_feature_layout(cell, p)
+    total = layout["gist"].columns.stop
+    if isinstance(column, bool) or not isinstance(column, (int, np.integer)) \
+            or not 0 <= column < total:
+        raise ValueError(f"column: must be an integer in 0..{total - 1}, got {column!r}")
+    for block in layout.values():
+        if block.columns.start <= column < block.columns.stop:
+            break
+    idx = np.unravel_index(int(column) - block.columns.start, block.shape)
+    idx = tuple(int(v) for v in idx)
+    n_orient = block.shape[1] if block.name in ("gabor_mean", "gabor_std", "gist") else None
+    if block.name in ("gabor_mean", "gabor_std"):
+        s, o, r = idx
+        wavelength = 1.0 / p.gabor_frequencies[s]
+        return (f"{block.name}: scale {s} ({wavelength:.1f} px), orientation {o} "
+                f"({round(180 * o / n_orient)} deg), {_region_text(block.regions, r)}")
+    if block.name == "hist_joint":
+        r, y, cb, cr = idx
+        return f"hist_joint: bin (Y {y}, Cb {cb}, Cr {cr}), {_region_text(block.regions, r)}"
+    if block.name == "hist_marginal":
+        r, ch, b = idx
+        return (f"hist_marginal: {('Y', 'Cb', 'Cr')[ch]} bin {b}, "
+                f"{_region_text(block.regions, r)}")
+    s, o, a, b = idx
+    return f"gist: scale {s}, orientation {o} ({round(180 * o / n_orient)} deg), block ({a}, {b})"
 
 
 def default_cache_dir() -> Path:
