@@ -212,3 +212,15 @@ def test_describe_feature_names_block_and_indices():
         "hist_joint: bin (Y 0, Cb 1, Cr 1), cell")
     with pytest.raises(ValueError, match="column"):
         describe_feature(63056)
+
+
+@pytest.mark.parametrize("params, message", [
+    (ExpandedParams(gist_window=2), "gist_window"),
+    (ExpandedParams(joint_bins=0), "joint_bins"),
+    (ExpandedParams(ycbcr_ranges=((0, 256), (64, 64), (64, 192))), "ycbcr_ranges"),
+])
+def test_bad_params_are_rejected(params, message):
+    with pytest.raises(ValueError, match=message):
+        expanded_feature_layout(25, params)
+    with pytest.raises(TypeError, match="params"):
+        expanded_feature_layout(25, {"joint_bins": 4})

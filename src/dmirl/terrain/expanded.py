@@ -146,6 +146,24 @@ def _check_cell(cell) -> int:
     return int(cell)
 
 
+def _check_params(p) -> None:
+    if not isinstance(p, ExpandedParams):
+        raise TypeError(f"params: expected ExpandedParams, got {type(p).__name__}")
+    for name, low, high in (("joint_bins", 1, 64), ("marginal_bins", 1, 4096),
+                            ("gist_window", 1, 99), ("gabor_orientations", 1, 360)):
+        value = getattr(p, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                or not low <= value <= high:
+            raise ValueError(f"params.{name}: must be an integer in {low}..{high}, got {value!r}")
+    if p.gist_window % 2 == 0:
+        raise ValueError(f"params.gist_window: must be odd, got {p.gist_window}")
+    if len(p.ycbcr_ranges) != 3 or any(not lo < hi for lo, hi in p.ycbcr_ranges):
+        raise ValueError(f"params.ycbcr_ranges: expected three (lo, hi) pairs with lo < hi, "
+                         f"got {p.ycbcr_ranges!r}")
+    if len(p.gabor_frequencies) < 1:
+        raise ValueError("params.gabor_frequencies: need at least one scale")
+
+
 def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
                             ) -> dict[str, FeatureBlock]:
     """Named column blocks of :func:`expanded_features`, in column order.
@@ -173,6 +191,7 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
     """
     cell = _check_cell(cell)
     p = params or ExpandedParams()
+    _check_params(p)
     regions = {}
     for name in ("gabor_regions", "joint_regions", "marginal_regions"):
         try:
@@ -345,7 +364,8 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
         then rename).
     dtype : float32 or float64
         Dtype of the result (float32 halves the memory: 341 MB for the
-        default terrain).
+        default terrain). The FFTs run in float32 either way; region sums
+        and histograms are accumulated in float64 or exactly.
     params : ExpandedParams, optional
         Pool parameters; defaults to ``ExpandedParams()``.
     workers : int, optional
@@ -365,8 +385,6 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
     if dtype not in (np.float32, np.float64):
         raise ValueError(f"dtype: must be float32 or float64, got {dtype}")
     p = params or ExpandedParams()
-    if not isinstance(p, ExpandedParams):
-        raise TypeError(f"params: expected ExpandedParams, got {type(p).__name__}")
     layout = expanded_feature_layout(cell, p)
     n_rows, n_cols = arr.shape[0] // cell, arr.shape[1] // cell
     n_states = n_rows * n_cols
@@ -397,8 +415,6 @@ def _block_view(out: np.ndarray, block: FeatureBlock, shape: tuple) -> np.ndarra
 def _compute(arr, cell, n_rows, n_cols, layout, p, dtype, workers) -> np.ndarray:
     n_states = n_rows * n_cols
     gist_window = int(p.gist_window)
-    if gist_window < 1 or gist_window % 2 == 0:
-        raise ValueError(f"params.gist_window: must be a positive odd number, got {gist_window}")
     blocks = layout.values()
     pad = max([b.regions.margin for b in blocks if b.regions is not None]
               + [(gist_window // 2) * cell])
