@@ -8,9 +8,14 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   trajectories and their discounted accrued features (``dmirl.trajectories``);
 * :class:`DMIRL` — the estimators (``dmirl.estimators``);
 * :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
-* :func:`learning_score` — the paper's f (``dmirl.evaluation``).
+* :func:`learning_score` — the paper's f (``dmirl.evaluation``);
+* ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
+* ``dmirl.hardness`` — the 3-SAT reduction and policy targeting.
+
+The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
 
+from . import bounds, hardness
 from .estimators import DMIRL, RankDeficiencyWarning
 from .evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
