@@ -1,8 +1,10 @@
 """Reading and writing the files practitioners bring (formats: docs/formats.md).
 
-This module sits beside the doors (CLI, judge app): it turns files into the
-core's arrays and back, with errors that name the file, the column and the
-offending rows. The core never imports it.
+Part of the ground floor, but kept apart from the algorithms: it turns files
+into the core's arrays and back, with errors that name the file, the column
+and the offending rows. It imports only core types; the algorithm modules
+(mdp, trajectories, estimators, ...) never import it, while the terrain floor
+and the doors (CLI, judge app) do.
 """
 
 from __future__ import annotations
