@@ -6,7 +6,19 @@ import pytest
 import scipy.sparse as sp
 
 import dmirl
+from dmirl import _fast
 from dmirl.mdp import GRID_ACTIONS, discounted_occupancy, grid_next_states, random_mdp
+
+
+@pytest.fixture(autouse=True, params=["compiled", "numpy"])
+def solver_path(request, monkeypatch):
+    """Run every test here on both deterministic paths: numba kernels and pure numpy."""
+    if request.param == "compiled":
+        if not _fast.available():
+            pytest.skip("numba is not installed (the 'fast' extra)")
+    else:
+        monkeypatch.setattr(_fast, "available", lambda: False)
+    return request.param
 
 
 def _dense_P(mdp):
@@ -87,6 +99,20 @@ def test_deterministic_and_sparse_forms_give_the_same_answers():
     np.testing.assert_allclose(Vd, Vs, atol=1e-9)
     np.testing.assert_allclose(dmirl.feature_expectations(det, pd),
                                dmirl.feature_expectations(sto, ps), atol=1e-9)
+
+
+def test_both_solver_paths_agree_exactly_on_grids():
+    rng = np.random.default_rng(5)
+    mdp = dmirl.grid_mdp(12, 17, rng.random((204, 4)), 0.97)
+    R = rng.normal(size=(204, 6))
+    R[:, 0] = 1.0  # all ties
+    V1, p1 = dmirl.solve(mdp, R)
+    from dmirl.mdp import _solve_deterministic
+    scale = np.abs(R).max(axis=0) / 0.03
+    V2, p2 = _solve_deterministic(mdp.next_state, R, 0.97, 1e-10 * scale, 1e-12 * scale,
+                                  10_000)
+    np.testing.assert_allclose(V1, V2, atol=1e-9)
+    np.testing.assert_array_equal(p1, p2)
 
 
 def test_batched_solve_equals_column_by_column():

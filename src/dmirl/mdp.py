@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import _fast
 from ._validation import (
     as_features,
     as_float_array,
@@ -469,6 +470,10 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     S, n = R.shape
 
     if mdp.is_deterministic:
+        if _fast.available():
+            out = _fast.solve_deterministic_compiled(mdp._next_state, R, gamma, tie_tol)
+            if out is not None:
+                return _shape_out(*out, was_1d)
         V, pol = _solve_deterministic(mdp._next_state, R, gamma, tol * scale, tie_tol,
                                       max_iter)
         return _shape_out(V, pol, was_1d)
