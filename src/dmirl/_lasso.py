@@ -263,8 +263,14 @@ def duality_gap(X, y, coef, alpha):
 # the restricted problem: LARS/homotopy on a small Gram matrix
 
 
-def _homotopy(G, b, n, alpha, max_steps):
-    """LASSO path on a small working set, from ``alpha_max`` down to ``alpha``.
+class _Path:
+    """LARS/homotopy path (lasso modification) on a growing working set.
+
+    The working set ``W`` is append-only, so positions stay valid when columns
+    are added.  Every segment of the path is recorded so that (i) the solution
+    at any penalty above the current end can be read off, and (ii) when columns
+    are added, the path is resumed from the first point where one of them would
+    have joined, instead of being recomputed from ``alpha_max``.
 
     Parameters
     ----------
@@ -273,101 +279,181 @@ def _homotopy(G, b, n, alpha, max_steps):
     b : (m,) ndarray
         ``X_W^T y``.
     n : int
-        Number of rows (objective scaling).
-    alpha : float
-        Target penalty.
-    max_steps : int
-
-    Returns
-    -------
-    active : (a,) int ndarray
-        Positions (into ``W``) of the final active set.
-    w : (a,) ndarray
-        Their weights.
+        Number of rows (objective scaling ``1 / (2 n)``).
     """
-    m = b.shape[0]
-    c = b / n
-    j0 = int(np.argmax(np.abs(c)))
-    lam = float(abs(c[j0]))
-    if lam <= alpha:
-        return np.zeros(0, dtype=np.intp), np.zeros(0)
-    # The active set is at most n columns, so its Gram inverse is kept
-    # explicitly and updated by blocks (O(a^2) per event; a fresh factorisation
-    # would cost more in call overhead than in flops at this size).
-    active = np.array([j0], dtype=np.intp)
-    Ginv = np.array([[1.0 / G[j0, j0]]])
-    w = np.zeros(1)
-    signs = np.array([np.sign(c[j0])])
-    excluded = np.zeros(m, dtype=bool)  # active, just dropped, or degenerate
-    excluded[j0] = True
-    tiny = np.finfo(float).eps * 16
-    dropped = -1
-    for _ in range(max_steps):
-        # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
-        d = n * (Ginv @ signs)
-        a = G[:, active] @ d / n  # rate of decrease of c; a_A = s_A
-        # Step to penalty alpha, to the next join and to the next drop.
-        gamma = lam - alpha
-        event, idx = 0, -1
+
+    _TINY = np.finfo(float).eps * 16
+
+    def __init__(self, G, b, n):
+        self.n = n
+        self.G = G
+        self.b = b
+        self._reset()
+
+    def _reset(self):
+        # Segment k starts at penalty lams[k] with state (active, signs, w, Ginv),
+        # moves w_A by +g * d for a decrease g of the penalty, and has length gams[k].
+        self.hist = []
+        c = self.b / self.n
+        j0 = int(np.argmax(np.abs(c)))
+        self.lam = float(abs(c[j0]))
+        self.lam0 = self.lam
+        # The active set holds at most n columns, so its Gram inverse is kept
+        # explicitly and updated by blocks: O(a^2) per event, and cheaper in
+        # call overhead than refactorising at this size.
+        self.active = np.array([j0], dtype=np.intp)
+        self.signs = np.array([np.sign(c[j0])])
+        self.w = np.zeros(1)
+        self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
+        self.excluded = np.zeros(self.b.shape[0], dtype=bool)
+        self.excluded[j0] = True
+        self.dropped = -1
+        self.c = c
+        if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
+            self.active = self.active[:0]
+            self.signs, self.w = self.signs[:0], self.w[:0]
+            self.Ginv = np.zeros((0, 0))
+
+    def _join(self, j):
+        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+        G = self.G
+        gA = G[self.active, j]
+        v = self.Ginv @ gA
+        schur = G[j, j] - gA @ v
+        self.excluded[j] = True
+        if not schur > 1e-12 * G[j, j]:
+            # Column dependent on the active set (not in general position): skip
+            # it; the outer duality-gap certificate still judges the result.
+            return False
+        a = self.active.size
+        new = np.empty((a + 1, a + 1))
+        new[:a, :a] = self.Ginv + np.outer(v, v) / schur
+        new[:a, a] = new[a, :a] = -v / schur
+        new[a, a] = 1.0 / schur
+        self.Ginv = new
+        self.active = np.append(self.active, j)
+        self.signs = np.append(self.signs, np.sign(self.c[j]))
+        self.w = np.append(self.w, 0.0)
+        return True
+
+    def _drop(self, k):
+        self.dropped = int(self.active[k])  # stays excluded for one step
+        keep = np.arange(self.active.size) != k
+        e = self.Ginv[keep, k]
+        self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
+        self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
+
+    def _refresh(self):
+        # Correlations from scratch, to stop rounding drift along the path.
+        self.c = (self.b - self.w @ self.G[self.active]) / self.n
+
+    def run(self, alpha, max_steps):
+        """Follow the path down to penalty ``alpha``; returns steps taken."""
+        n, G, tiny = self.n, self.G, self._TINY
+        steps = 0
+        while self.lam > alpha and self.active.size and steps < max_steps:
+            steps += 1
+            lam = self.lam
+            # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
+            d = n * (self.Ginv @ self.signs)
+            a = d @ G[self.active] / n  # rate of decrease of c; a_A = s_A
+            gamma, event, idx = lam - alpha, 0, -1
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g1 = (lam - self.c) / (1.0 - a)
+                g2 = (lam + self.c) / (1.0 + a)
+                gd = -self.w / d
+            g = np.minimum(np.where(g1 > tiny * lam, g1, np.inf),
+                           np.where(g2 > tiny * lam, g2, np.inf))
+            g[self.excluded] = np.inf
+            if self.dropped >= 0:
+                # A column that just left has |c_j| = lam; it must not re-enter
+                # at once through rounding (it left because its weight hit 0).
+                self.excluded[self.dropped] = False
+                self.dropped = -1
+            j = int(np.argmin(g))
+            if g[j] < gamma:
+                gamma, event, idx = float(g[j]), 1, j
+            gd = np.where(gd > 0, gd, np.inf)
+            k = int(np.argmin(gd))
+            if gd[k] < gamma:
+                gamma, event, idx = float(gd[k]), 2, k
+            self.hist.append((lam, self.active, self.signs, self.w, self.Ginv, d, gamma))
+            self.w = self.w + gamma * d
+            self.lam = lam - gamma
+            if event == 1:
+                self.c = self.c - gamma * a
+                self._join(idx)
+            elif event == 2:
+                self._drop(idx)
+            self._refresh()
+        return steps
+
+    def at(self, alpha):
+        """Active positions and weights at penalty ``alpha >= self.lam``."""
+        if alpha >= self.lam0 or not self.hist and self.active.size == 0:
+            return np.zeros(0, dtype=np.intp), np.zeros(0)
+        if alpha <= self.lam:
+            return self.active, self.w
+        for lam, active, signs, w, Ginv, d, gamma in reversed(self.hist):
+            if lam >= alpha:
+                return active, w + (lam - alpha) * d
+        raise AssertionError("unreachable: alpha above the path start")
+
+    def extend(self, G, b):
+        """Add columns (positions ``m_old:``) and resume where the first would join.
+
+        ``G`` and ``b`` are the Gram matrix and ``X^T y`` of the enlarged set,
+        whose leading block is the old one.
+        """
+        m_old, n = self.b.shape[0], self.n
+        self.G, self.b = G, b
+        self.excluded = np.append(self.excluded, np.zeros(b.shape[0] - m_old, dtype=bool))
+        V = np.arange(m_old, b.shape[0])
+        bV = b[V] / n
+        if not self.hist or np.max(np.abs(bV)) > self.lam0:
+            self._reset()
+            return
+        K = len(self.hist)
+        Wd = np.zeros((K, m_old))
+        Dd = np.zeros((K, m_old))
+        lams = np.empty(K)
+        gams = np.empty(K)
+        for k, (lam, active, signs, w, Ginv, d, gamma) in enumerate(self.hist):
+            Wd[k, active] = w
+            Dd[k, active] = d
+            lams[k], gams[k] = lam, gamma
+        GV = G[m_old:, :m_old]
+        cV = bV[None, :] - Wd @ GV.T / n  # (K, |V|) correlations at segment starts
+        aV = Dd @ GV.T / n  # their rates of decrease
         with np.errstate(divide="ignore", invalid="ignore"):
-            g1 = (lam - c) / (1.0 - a)
-            g2 = (lam + c) / (1.0 + a)
-        g = np.minimum(np.where(g1 > tiny * lam, g1, np.inf),
-                       np.where(g2 > tiny * lam, g2, np.inf))
-        g[excluded] = np.inf
-        if dropped >= 0:
-            # A column that just left has |c_j| = lam; it must not re-enter at
-            # once through rounding (it left because its weight crossed zero).
-            excluded[dropped] = False
-            dropped = -1
-        j = int(np.argmin(g))
-        if g[j] < gamma:
-            gamma, event, idx = float(g[j]), 1, j
-        with np.errstate(divide="ignore", invalid="ignore"):
-            gd = -w / d
-        k = int(np.argmin(np.where(gd > 0, gd, np.inf)))
-        if gd[k] > 0 and gd[k] < gamma:
-            gamma, event, idx = float(gd[k]), 2, k
-        w = w + gamma * d
-        lam -= gamma
-        if event == 0:
-            break
-        if event == 1:
-            gA = G[active, idx]
-            v = Ginv @ gA
-            schur = G[idx, idx] - gA @ v
-            if not schur > 1e-12 * G[idx, idx]:
-                # Column dependent on the active set (not in general position):
-                # skip it for this solve; the outer certificate still judges.
-                excluded[idx] = True
-                c = (b - G[:, active] @ w) / n
-                continue
-            a_ = len(active)
-            new = np.empty((a_ + 1, a_ + 1))
-            new[:a_, :a_] = Ginv + np.outer(v, v) / schur
-            new[:a_, a_] = new[a_, :a_] = -v / schur
-            new[a_, a_] = 1.0 / schur
-            Ginv = new
-            active = np.append(active, idx)
-            excluded[idx] = True
-            c = (b - G[:, active[:-1]] @ w) / n
-            signs = np.append(signs, np.sign(c[idx]))
-            w = np.append(w, 0.0)
-        else:
-            dropped = int(active[idx])
-            keep = np.arange(len(active)) != idx
-            e = Ginv[keep, idx]
-            Ginv = Ginv[np.ix_(keep, keep)] - np.outer(e, e) / Ginv[idx, idx]
-            active, signs, w = active[keep], signs[keep], w[keep]
-            if active.size == 0:
-                # Cannot happen for a drop at lam > alpha in exact arithmetic.
-                break
-            # excluded[dropped] stays True for exactly one step (see above).
-            c = (b - G[:, active] @ w) / n
-            continue
-        # Refresh the correlations from scratch to stop rounding drift.
-        c = (b - G[:, active] @ w) / n
-    return active, w
+            g1 = (lams[:, None] - cV) / (1.0 - aV)
+            g2 = (lams[:, None] + cV) / (1.0 + aV)
+        lo = -self._TINY * lams[:, None]
+        hi = gams[:, None] * (1 + self._TINY)
+        g1 = np.where((g1 >= lo) & (g1 <= hi), g1, np.inf)
+        g2 = np.where((g2 >= lo) & (g2 <= hi), g2, np.inf)
+        g = np.minimum(g1, g2)
+        rows = np.flatnonzero(np.isfinite(g).any(axis=1))
+        if rows.size == 0:
+            self._reset()  # no crossing found through rounding: start afresh
+            return
+        k = int(rows[0])
+        j = int(np.argmin(g[k]))
+        gamma = max(float(g[k, j]), 0.0)
+        lam, active, signs, w, Ginv, d, _ = self.hist[k]
+        # Keep the part of segment k above the crossing, drop everything below.
+        del self.hist[k:]
+        if gamma > 0:
+            self.hist.append((lam, active, signs, w, Ginv, d, gamma))
+        self.lam = lam - gamma
+        self.active, self.signs, self.Ginv = active, signs, Ginv
+        self.w = w + gamma * d
+        self.excluded[:] = False
+        self.excluded[active] = True
+        self.dropped = -1
+        self._refresh()
+        self._join(m_old + j)
+        self._refresh()
 
 
 def _polish(XA, y, signs, n, alpha):
@@ -400,31 +486,40 @@ def _columns(X, idx):
 # public solvers
 
 
-def _solve(X, y, alpha, tol, max_iter, w0, c_y, n_init):
-    """Working-set loop on validated inputs; returns a LassoResult."""
-    n, p = X.shape
-    if w0 is not None and np.any(w0):
-        W = np.flatnonzero(w0)
-    else:
-        W = np.zeros(0, dtype=np.intp)
-    # Seed with the columns most correlated with y (the first ones on the path).
-    k = min(p, n_init)
-    top = np.argpartition(-np.abs(c_y), k - 1)[:k] if k < p else np.arange(p)
-    W = np.union1d(W, top)
-    n_add = max(n, 10)
-    coef = np.zeros(p)
-    primal = gap = np.inf
-    it = 0
-    converged = False
-    support = np.zeros(0, dtype=np.intp)
-    w_sup = np.zeros(0)
-    for it in range(1, max_iter + 1):
-        XW = _columns(X, W)
-        G = XW.T @ XW
-        bW = XW.T @ y
-        pos, w = _homotopy(G, bW, n, alpha, max_steps=20 * n + 10 * W.size)
+_N_INIT = 2  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+
+
+class _WorkingSet:
+    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them."""
+
+    def __init__(self, X, y, idx):
+        self.X, self.y, self.n = X, y, X.shape[0]
+        self.idx = np.asarray(idx, dtype=np.intp)
+        self.XW = _columns(X, self.idx)
+        self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
+        self.member = np.zeros(X.shape[1], dtype=bool)
+        self.member[self.idx] = True
+
+    def add(self, new):
+        XV = _columns(self.X, new)
+        cross = self.XW.T @ XV
+        G = np.block([[self.path.G, cross], [cross.T, XV.T @ XV]])
+        b = np.concatenate([self.path.b, XV.T @ self.y])
+        self.idx = np.concatenate([self.idx, new])
+        self.XW = np.hstack([self.XW, XV])
+        self.member[new] = True
+        self.path.extend(G, b)
+
+    def certify(self, alpha):
+        """Solution at ``alpha`` read off the path, polished, with its certificate.
+
+        Returns ``(support, w, c, primal, gap)`` with ``c = X^T r / n`` on all
+        columns.
+        """
+        X, y, n = self.X, self.y, self.n
+        pos, w = self.path.at(alpha)
         if pos.size:
-            XA = XW[:, pos]
+            XA = self.XW[:, pos]
             wp = _polish(XA, y, np.sign(w), n, alpha)
             if wp is not None:
                 w = wp
@@ -432,33 +527,59 @@ def _solve(X, y, alpha, tol, max_iter, w0, c_y, n_init):
         else:
             r = y.copy()
         keep = w != 0
-        support, w_sup = W[pos[keep]], w[keep]
-        c = _xt(X, r) / n
+        support, w = self.idx[pos[keep]], w[keep]
+        c = np.asarray(_xt(X, r)).ravel() / n
+        primal, gap = _gap(r, w, c[support], float(np.max(np.abs(c))), alpha, n)
+        return support, w, c, primal, gap
+
+    def violators(self, c, alpha, n_add):
+        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``."""
         absc = np.abs(c)
-        c_inf = float(absc.max())
-        primal, gap = _gap(r, w_sup, c[support], c_inf, alpha, n)
+        absc[self.member] = 0.0
+        viol = np.flatnonzero(absc > alpha)
+        if viol.size > n_add:
+            viol = viol[np.argpartition(-absc[viol], n_add - 1)[:n_add]]
+        return viol
+
+
+def _initial_set(c_y, n, w0, n_init):
+    """Seed: the columns most correlated with ``y`` (first on the path) and the
+    support of a warm start."""
+    p = c_y.shape[0]
+    k = min(p, n_init)
+    top = np.argpartition(-np.abs(c_y), k - 1)[:k] if k < p else np.arange(p)
+    if w0 is not None and np.any(w0):
+        top = np.union1d(top, np.flatnonzero(w0))
+    return top
+
+
+def _solve_on(ws, alpha, tol, max_iter, n_add):
+    """Working-set loop for one penalty; returns a LassoResult."""
+    n, p = ws.X.shape
+    max_steps = 50 * n + 10 * ws.idx.size
+    it = 0
+    converged = False
+    for it in range(1, max_iter + 1):
+        ws.path.run(alpha, max_steps)
+        support, w, c, primal, gap = ws.certify(alpha)
         if gap <= tol * primal:
             converged = True
             break
-        # Add the strongest violators of |c_j| <= alpha outside W.
-        absc[W] = 0.0
-        viol = np.flatnonzero(absc > alpha)
+        viol = ws.violators(c, alpha, n_add)
         if viol.size == 0:
-            # The restricted solution is not accurate enough to certify; nothing
-            # else can be gained by growing W.
+            # Nothing outside W violates, so the restricted solution is simply
+            # not accurate enough to certify; growing W cannot help.
             break
-        if viol.size > n_add:
-            viol = viol[np.argpartition(-absc[viol], n_add - 1)[:n_add]]
-        W = np.union1d(W, viol)
+        ws.add(viol)
     order = np.argsort(support)
-    support, w_sup = support[order], w_sup[order]
-    coef[support] = w_sup
-    rel = gap / primal if primal > 0 else 0.0
+    support, w = support[order], w[order]
+    coef = np.zeros(p)
+    coef[support] = w
     return LassoResult(
         coef=coef,
         objective=float(primal),
         duality_gap=float(gap),
-        relative_gap=float(rel),
+        relative_gap=float(gap / primal) if primal > 0 else 0.0,
         n_iter=it,
         active=support,
         converged=converged,
@@ -530,7 +651,8 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
         if not np.all(np.isfinite(w0)):
             raise ValueError("coef_init: contains values that are not finite")
     c_y = np.asarray(_xt(X, y)).ravel()
-    res = _solve(X, y, alpha, tol, max_iter, w0, c_y, n_init=2 * n)
+    ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
+    res = _solve_on(ws, alpha, tol, max_iter, max(n, 10))
     if not res.converged:
         _warn(res, alpha, tol)
     return res
@@ -567,15 +689,16 @@ def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
     coefs = np.zeros((p, alphas.size))
     stats = np.zeros((4, alphas.size))
     conv = np.zeros(alphas.size, dtype=bool)
-    w0 = None
+    # One path serves every penalty: run it down to the smallest, read each
+    # solution off it, and grow the working set where a certificate fails.
+    ws = _WorkingSet(X, y, _initial_set(c_y, n, None, _N_INIT * n))
     for i, a in enumerate(alphas):
-        res = _solve(X, y, a, tol, int(max_iter), w0, c_y, n_init=2 * n)
+        res = _solve_on(ws, a, tol, int(max_iter), max(n, 10))
         if not res.converged:
             _warn(res, a, tol)
         coefs[:, i] = res.coef
         stats[:, i] = res.objective, res.duality_gap, res.relative_gap, res.n_iter
         conv[i] = res.converged
-        w0 = res.coef
     return LassoPathResult(
         alphas=alphas,
         coefs=coefs,
