@@ -1,0 +1,269 @@
+"""Tests for the exact LASSO solver (``dmirl._lasso``), against scikit-learn and
+against the optimality conditions written out independently of the solver."""
+
+import warnings
+
+import numpy as np
+import pytest
+import scipy.sparse
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.linear_model import Lasso, LassoLars
+
+from dmirl._lasso import (
+    LassoConvergenceWarning,
+    alpha_max,
+    duality_gap,
+    lasso,
+    lasso_path,
+)
+
+
+def _problem(n, p, seed, kind="gamma", k=5, noise=0.01):
+    rng = np.random.default_rng(seed)
+    if kind == "gamma":
+        X = rng.gamma(0.5, size=(n, p))
+        X /= X.max(axis=0)
+    elif kind == "uniform":
+        X = rng.uniform(size=(n, p))
+        X /= X.max(axis=0)
+    else:
+        X = rng.standard_normal((n, p))
+    w = np.zeros(p)
+    support = rng.choice(p, size=min(k, p), replace=False)
+    w[support] = rng.uniform(1, 5, size=support.size) * rng.choice([-1, 1], support.size)
+    y = X @ w + noise * rng.standard_normal(n)
+    return X, y, w
+
+
+def _objective(X, y, w, alpha):
+    """The objective written out directly, (1 / 2n) ||y - X w||^2 + alpha ||w||_1."""
+    n = X.shape[0]
+    r = y - X @ w
+    return r @ r / (2 * n) + alpha * np.abs(w).sum()
+
+
+def _sklearn_cd(X, y, alpha):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        return Lasso(alpha=alpha, fit_intercept=False, tol=1e-14, max_iter=200_000).fit(X, y).coef_
+
+
+def _sklearn_lars(X, y, alpha):
+    return LassoLars(alpha=alpha, fit_intercept=False, max_iter=10_000).fit(X, y).coef_
+
+
+@pytest.mark.parametrize(
+    "n, p, alpha_frac, seed",
+    [(20, 10, 0.1, 0), (20, 50, 0.05, 1), (15, 120, 0.01, 2), (40, 40, 0.2, 3), (10, 300, 0.02, 4)],
+)
+def test_objective_matches_sklearn_lasso_and_lassolars(n, p, alpha_frac, seed):
+    X, y, _ = _problem(n, p, seed)
+    alpha = alpha_frac * np.max(np.abs(X.T @ y)) / n
+    res = lasso(X, y, alpha, tol=1e-10)
+    ours = _objective(X, y, res.coef, alpha)
+    assert res.objective == pytest.approx(ours, rel=1e-12)
+    for peer in (_sklearn_cd(X, y, alpha), _sklearn_lars(X, y, alpha)):
+        theirs = _objective(X, y, peer, alpha)
+        # Ours can only be lower (it is certified optimal to 1e-10).
+        assert ours <= theirs * (1 + 1e-10)
+        assert ours == pytest.approx(theirs, rel=1e-8)
+    # Columns drawn from a continuous law are in general position: the solution
+    # is unique, so the weights agree too.
+    np.testing.assert_allclose(res.coef, _sklearn_lars(X, y, alpha), atol=1e-7, rtol=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_kkt_conditions_hold_on_the_output(seed):
+    n, p = 25, 400
+    X, y, _ = _problem(n, p, seed, kind="uniform")
+    alpha = 1e-3 * np.max(np.abs(X.T @ y)) / n
+    res = lasso(X, y, alpha, tol=1e-10)
+    c = X.T @ (y - X @ res.coef) / n
+    assert np.all(np.abs(c) <= alpha * (1 + 1e-8))
+    nz = res.coef != 0
+    np.testing.assert_allclose(c[nz], alpha * np.sign(res.coef[nz]), rtol=1e-7)
+    np.testing.assert_array_equal(res.active, np.flatnonzero(nz))
+    # With p >> n and a tiny alpha the solution interpolates with at most n columns.
+    assert res.active.size <= n
+
+
+@pytest.mark.parametrize("factor", [1.0, 1.5, 100.0])
+def test_zero_solution_at_and_above_alpha_max(factor):
+    X, y, _ = _problem(12, 60, 5)
+    amax = np.max(np.abs(X.T @ y)) / 12
+    assert alpha_max(X, y) == pytest.approx(amax, rel=1e-14)
+    res = lasso(X, y, factor * amax)
+    assert not res.coef.any()
+    assert res.active.size == 0
+    assert res.converged and res.duality_gap == 0.0
+    assert res.objective == pytest.approx(y @ y / 24, rel=1e-14)
+
+
+def test_just_below_alpha_max_one_feature_enters():
+    X, y, _ = _problem(12, 60, 6)
+    amax = np.max(np.abs(X.T @ y)) / 12
+    res = lasso(X, y, 0.999 * amax, tol=1e-10)
+    np.testing.assert_array_equal(res.active, [np.argmax(np.abs(X.T @ y))])
+
+
+def test_exact_sparse_recovery_on_a_well_specified_instance():
+    rng = np.random.default_rng(7)
+    n, p = 60, 500
+    X = rng.standard_normal((n, p))
+    w_true = np.zeros(p)
+    support = np.array([3, 77, 200, 451])
+    w_true[support] = [2.0, -3.0, 1.5, 4.0]
+    y = X @ w_true
+    alpha = 1e-6
+    # tol 1e-8: with noise-free y the residual is ~1e-5 and rounding in
+    # r = y - X w (~eps ||y||) limits the relative gap to ~1e-10.
+    res = lasso(X, y, alpha, tol=1e-8)
+    np.testing.assert_array_equal(res.active, support)
+    # On the support, X_S^T (y - X_S w_S) = n alpha sign(w_S): the bias is exactly
+    # n alpha (X_S^T X_S)^{-1} sign(w_S), computed here by a dense solve.
+    XS = X[:, support]
+    expected = w_true[support] - n * alpha * np.linalg.solve(XS.T @ XS, np.sign(w_true[support]))
+    np.testing.assert_allclose(res.coef[support], expected, rtol=1e-9)
+
+
+def test_duality_gap_matches_textbook_dual():
+    X, y, _ = _problem(15, 80, 8)
+    n = 15
+    alpha = 0.01
+    rng = np.random.default_rng(0)
+    w = rng.standard_normal(80) * (rng.uniform(size=80) < 0.2)
+    primal, gap, rel = duality_gap(X, y, w, alpha)
+    r = y - X @ w
+    theta = r / max(1.0, np.max(np.abs(X.T @ r)) / (n * alpha))
+    assert np.max(np.abs(X.T @ theta)) <= n * alpha * (1 + 1e-12)  # dual feasible
+    dual = y @ theta / n - theta @ theta / (2 * n)
+    assert primal == pytest.approx(_objective(X, y, w, alpha), rel=1e-13)
+    assert gap == pytest.approx(primal - dual, rel=1e-9)
+    assert rel == pytest.approx(gap / primal, rel=1e-13)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(2, 12),
+    p=st.integers(1, 60),
+    seed=st.integers(0, 2**31 - 1),
+    frac=st.floats(1e-4, 1.2),
+    kind=st.sampled_from(["gamma", "uniform", "normal"]),
+    tol=st.sampled_from([1e-6, 1e-9]),
+)
+def test_duality_gap_is_nonnegative_and_within_tol(n, p, seed, frac, kind, tol):
+    X, y, _ = _problem(n, p, seed, kind=kind)
+    amax = np.max(np.abs(X.T @ y)) / n
+    if amax == 0:
+        return
+    alpha = frac * amax
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LassoConvergenceWarning)
+        res = lasso(X, y, alpha, tol=tol)
+    assert res.converged
+    assert 0.0 <= res.duality_gap
+    assert res.relative_gap <= tol
+    # The certificate is an upper bound on the distance to the optimum: an
+    # independent solver cannot beat the objective by more than the gap.
+    theirs = _objective(X, y, _sklearn_lars(X, y, alpha), alpha)
+    assert res.objective - theirs <= res.duality_gap + 1e-12 * res.objective
+
+
+def test_degenerate_duplicate_columns_reach_the_optimal_objective():
+    X, y, _ = _problem(10, 20, 9)
+    X = np.hstack([X, X[:, :5]])  # exact duplicates: the weights are not unique
+    alpha = 0.01 * np.max(np.abs(X.T @ y)) / 10
+    res = lasso(X, y, alpha, tol=1e-9)
+    assert res.converged
+    theirs = _objective(X, y, _sklearn_cd(X, y, alpha), alpha)
+    assert res.objective == pytest.approx(theirs, rel=1e-8)
+
+
+def test_float32_and_sparse_inputs_give_the_float64_solution():
+    X, y, _ = _problem(15, 200, 10)
+    X32 = X.astype(np.float32)
+    alpha = 0.01
+    ref = lasso(X32.astype(np.float64), y, alpha, tol=1e-10)
+    res32 = lasso(X32, y.astype(np.float32), alpha, tol=1e-10)
+    np.testing.assert_allclose(res32.coef, ref.coef, atol=1e-6)
+    Xs = scipy.sparse.csr_matrix(np.where(X32 > 0.3, X32, 0).astype(np.float64))
+    dense = lasso(Xs.toarray(), y, alpha, tol=1e-10)
+    sparse = lasso(Xs, y, alpha, tol=1e-10)
+    np.testing.assert_allclose(sparse.coef, dense.coef, atol=1e-10)
+    assert sparse.relative_gap <= 1e-10
+
+
+def test_inputs_are_not_modified():
+    X, y, _ = _problem(10, 40, 11)
+    X0, y0 = X.copy(), y.copy()
+    w0 = np.zeros(40)
+    w0[3] = 1.0
+    lasso(X, y, 0.01, coef_init=w0)
+    np.testing.assert_array_equal(X, X0)
+    np.testing.assert_array_equal(y, y0)
+    assert w0[3] == 1.0 and np.count_nonzero(w0) == 1
+
+
+def test_warm_start_reaches_the_same_solution():
+    X, y, _ = _problem(20, 300, 12)
+    cold = lasso(X, y, 1e-3, tol=1e-10)
+    rng = np.random.default_rng(1)
+    warm = lasso(X, y, 1e-3, tol=1e-10, coef_init=rng.standard_normal(300))
+    np.testing.assert_allclose(warm.coef, cold.coef, atol=1e-8)
+
+
+def test_lasso_path_matches_single_solves():
+    X, y, _ = _problem(20, 500, 13, kind="uniform")
+    amax = np.max(np.abs(X.T @ y)) / 20
+    alphas = amax * np.array([1e-3, 0.5, 1e-2, 2.0, 0.1])
+    path = lasso_path(X, y, alphas, tol=1e-10)
+    np.testing.assert_array_equal(path.alphas, np.sort(alphas)[::-1])
+    assert path.coefs.shape == (500, 5)
+    assert path.converged.all() and np.all(path.relative_gaps <= 1e-10)
+    for i, a in enumerate(path.alphas):
+        single = lasso(X, y, a, tol=1e-10)
+        np.testing.assert_allclose(path.coefs[:, i], single.coef, atol=1e-8)
+        assert path.objectives[i] == pytest.approx(single.objective, rel=1e-9)
+    assert not path.coefs[:, 0].any()  # 2 alpha_max
+
+
+def test_warns_when_it_cannot_reach_tol():
+    # Many columns that join the path late, and a single working-set iteration.
+    X, y, _ = _problem(30, 3000, 14, kind="uniform", k=30)
+    with pytest.warns(LassoConvergenceWarning, match="relative duality gap"):
+        res = lasso(X, y, 1e-4, max_iter=1)
+    assert not res.converged and res.relative_gap > 1e-6
+    assert issubclass(LassoConvergenceWarning, ConvergenceWarning)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"X": np.full((3, 4), np.nan)}, "X: 12 values are not finite"),
+        ({"y": np.array([1.0, np.inf, 2.0])}, r"y: 1 values are not finite \(at 1\)"),
+        ({"y": np.ones(4)}, "y: has 4 values but X has 3 rows"),
+        ({"y": np.ones((3, 1))}, "y: expected a 1-D"),
+        ({"X": np.ones(3)}, "X: expected a 2-D"),
+        ({"alpha": -1.0}, "alpha: must be positive"),
+        ({"alpha": 0.0}, "alpha: must be positive"),
+        ({"alpha": np.nan}, "alpha: must be finite"),
+        ({"tol": 0.0}, "tol: must be a positive number"),
+        ({"max_iter": 0}, "max_iter: must be >= 1"),
+        ({"coef_init": np.ones(5)}, r"coef_init: expected shape \(4,\)"),
+    ],
+)
+def test_bad_input_raises_value_error_naming_the_argument(kwargs, match):
+    args = {"X": np.ones((3, 4)), "y": np.ones(3), "alpha": 0.1}
+    args.update(kwargs)
+    X, y, alpha = args.pop("X"), args.pop("y"), args.pop("alpha")
+    with pytest.raises(ValueError, match=match):
+        lasso(X, y, alpha, **args)
+
+
+def test_bad_path_alphas_raise():
+    with pytest.raises(ValueError, match="alphas: must be positive"):
+        lasso_path(np.ones((3, 4)), np.ones(3), [0.1, -1.0])
+    with pytest.raises(ValueError, match="alphas: expected at least one"):
+        lasso_path(np.ones((3, 4)), np.ones(3), [])
