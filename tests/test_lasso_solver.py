@@ -97,7 +97,7 @@ def test_zero_solution_at_and_above_alpha_max(factor):
     res = lasso(X, y, factor * amax)
     assert not res.coef.any()
     assert res.active.size == 0
-    assert res.converged and res.duality_gap == 0.0
+    assert res.converged and res.duality_gap <= 1e-15 * res.objective
     assert res.objective == pytest.approx(y @ y / 24, rel=1e-14)
 
 

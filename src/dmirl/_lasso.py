@@ -196,8 +196,16 @@ def _check_tol(tol):
 
 
 def _xt(X, v):
-    """``X^T v`` for dense or sparse ``X``."""
-    return X.T @ v
+    """``X^T v`` for dense or sparse ``X``.
+
+    Dense: a row-streaming ``einsum`` rather than BLAS ``gemv``.  For (30, 63000)
+    both take about 0.3-0.6 ms on an idle 2-core machine, but threaded ``gemv``
+    slows down 5-30x when the cores are shared (measured 5-25 ms per product
+    under load), while the single-threaded loop stays at ~0.6 ms.
+    """
+    if scipy.sparse.issparse(X):
+        return X.T @ v
+    return np.einsum("ij,i->j", X, v)
 
 
 def _gap(r, w_nz, c, c_inf, alpha, n):
@@ -354,9 +362,12 @@ class _Path:
         while self.lam > alpha and self.active.size and steps < max_steps:
             steps += 1
             lam = self.lam
+            GA = G[self.active]
+            # Correlations from scratch each step, to stop rounding drift.
+            self.c = (self.b - self.w @ GA) / n
             # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
             d = n * (self.Ginv @ self.signs)
-            a = d @ G[self.active] / n  # rate of decrease of c; a_A = s_A
+            a = d @ GA / n  # rate of decrease of c; a_A = s_A
             gamma, event, idx = lam - alpha, 0, -1
             with np.errstate(divide="ignore", invalid="ignore"):
                 g1 = (lam - self.c) / (1.0 - a)
@@ -385,7 +396,6 @@ class _Path:
                 self._join(idx)
             elif event == 2:
                 self._drop(idx)
-            self._refresh()
         return steps
 
     def at(self, alpha):
@@ -486,7 +496,8 @@ def _columns(X, idx):
 # public solvers
 
 
-_N_INIT = 2  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+_N_INIT = 30  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+_N_ADD = 3  # columns added per working-set iteration: _N_ADD * n
 
 
 class _WorkingSet:
@@ -652,7 +663,7 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
             raise ValueError("coef_init: contains values that are not finite")
     c_y = np.asarray(_xt(X, y)).ravel()
     ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
-    res = _solve_on(ws, alpha, tol, max_iter, max(n, 10))
+    res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n)
     if not res.converged:
         _warn(res, alpha, tol)
     return res
@@ -693,7 +704,7 @@ def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
     # solution off it, and grow the working set where a certificate fails.
     ws = _WorkingSet(X, y, _initial_set(c_y, n, None, _N_INIT * n))
     for i, a in enumerate(alphas):
-        res = _solve_on(ws, a, tol, int(max_iter), max(n, 10))
+        res = _solve_on(ws, a, tol, int(max_iter), _N_ADD * n)
         if not res.converged:
             _warn(res, a, tol)
         coefs[:, i] = res.coef
