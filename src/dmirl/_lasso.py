@@ -271,6 +271,29 @@ def duality_gap(X, y, coef, alpha):
 # the restricted problem: LARS/homotopy on a small Gram matrix
 
 
+# A column joins the active set only if its squared sine with the span of the
+# active columns exceeds this (below it the Gram inverse is rounding noise; the
+# column is skipped and the duality gap judges the result).
+_COLLINEAR = 1e-9
+
+
+def _join_steps(lam, c, a, separate=False):
+    """Decrease of the penalty at which each inactive column reaches the boundary.
+
+    Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
+    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` *from inside*,
+    i.e. moving outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0``
+    for the lower).  Columns sitting on the boundary (ties, common with
+    duplicated or max-scaled columns) and moving outwards join at ``g = 0``.
+    """
+    slack = 1e-10 * lam
+    up, lo = 1.0 - a, 1.0 + a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g1 = np.where((up > 0) & (lam - c > -slack), np.maximum(lam - c, 0.0) / up, np.inf)
+        g2 = np.where((lo > 0) & (lam + c > -slack), np.maximum(lam + c, 0.0) / lo, np.inf)
+    return (g1, g2) if separate else np.minimum(g1, g2)
+
+
 class _Path:
     """LARS/homotopy path (lasso modification) on a growing working set.
 
@@ -315,6 +338,7 @@ class _Path:
         self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded = np.zeros(self.b.shape[0], dtype=bool)
         self.excluded[j0] = True
+        self.skipped = []
         self.dropped = -1
         self.c = c
         if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
@@ -329,10 +353,13 @@ class _Path:
         v = self.Ginv @ gA
         schur = G[j, j] - gA @ v
         self.excluded[j] = True
-        if not schur > 1e-12 * G[j, j]:
-            # Column dependent on the active set (not in general position): skip
-            # it; the outer duality-gap certificate still judges the result.
+        if self.active.size >= self.n or not schur > _COLLINEAR * G[j, j]:
+            # Column dependent on the active set (|A| = n already, or columns
+            # not in general position): skip it until the active
+            # set changes; the outer duality-gap certificate judges the result.
+            self.skipped.append(j)
             return False
+        self._unskip()
         a = self.active.size
         new = np.empty((a + 1, a + 1))
         new[:a, :a] = self.Ginv + np.outer(v, v) / schur
@@ -344,8 +371,15 @@ class _Path:
         self.w = np.append(self.w, 0.0)
         return True
 
+    def _unskip(self):
+        for j in self.skipped:
+            self.excluded[j] = False
+        self.skipped = []
+
     def _drop(self, k):
+        self._unskip()
         self.dropped = int(self.active[k])  # stays excluded for one step
+        self.dropped_sign = self.signs[k]
         keep = np.arange(self.active.size) != k
         e = self.Ginv[keep, k]
         self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
@@ -369,18 +403,19 @@ class _Path:
             d = n * (self.Ginv @ self.signs)
             a = d @ GA / n  # rate of decrease of c; a_A = s_A
             gamma, event, idx = lam - alpha, 0, -1
-            with np.errstate(divide="ignore", invalid="ignore"):
-                g1 = (lam - self.c) / (1.0 - a)
-                g2 = (lam + self.c) / (1.0 + a)
-                gd = -self.w / d
-            g = np.minimum(np.where(g1 > tiny * lam, g1, np.inf),
-                           np.where(g2 > tiny * lam, g2, np.inf))
-            g[self.excluded] = np.inf
+            g1, g2 = _join_steps(lam, self.c, a, separate=True)
             if self.dropped >= 0:
-                # A column that just left has |c_j| = lam; it must not re-enter
-                # at once through rounding (it left because its weight hit 0).
-                self.excluded[self.dropped] = False
+                # A column that just left sits on the boundary of its old sign;
+                # it must not re-enter there through rounding (it left because
+                # its weight hit 0), but may still reach the opposite boundary.
+                j, sj = self.dropped, self.dropped_sign
+                self.excluded[j] = False
+                (g1 if sj > 0 else g2)[j] = np.inf
                 self.dropped = -1
+            g = np.minimum(g1, g2)
+            g[self.excluded] = np.inf
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gd = -self.w / d
             j = int(np.argmin(g))
             if g[j] < gamma:
                 gamma, event, idx = float(g[j]), 1, j
@@ -435,14 +470,8 @@ class _Path:
         GV = G[m_old:, :m_old]
         cV = bV[None, :] - Wd @ GV.T / n  # (K, |V|) correlations at segment starts
         aV = Dd @ GV.T / n  # their rates of decrease
-        with np.errstate(divide="ignore", invalid="ignore"):
-            g1 = (lams[:, None] - cV) / (1.0 - aV)
-            g2 = (lams[:, None] + cV) / (1.0 + aV)
-        lo = -self._TINY * lams[:, None]
-        hi = gams[:, None] * (1 + self._TINY)
-        g1 = np.where((g1 >= lo) & (g1 <= hi), g1, np.inf)
-        g2 = np.where((g2 >= lo) & (g2 <= hi), g2, np.inf)
-        g = np.minimum(g1, g2)
+        g = _join_steps(lams[:, None], cV, aV)
+        g[g > gams[:, None] * (1 + self._TINY)] = np.inf
         rows = np.flatnonzero(np.isfinite(g).any(axis=1))
         if rows.size == 0:
             self._reset()  # no crossing found through rounding: start afresh
@@ -460,6 +489,7 @@ class _Path:
         self.w = w + gamma * d
         self.excluded[:] = False
         self.excluded[active] = True
+        self.skipped = []
         self.dropped = -1
         self._refresh()
         self._join(m_old + j)
