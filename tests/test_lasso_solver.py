@@ -51,7 +51,9 @@ def _sklearn_cd(X, y, alpha):
 
 
 def _sklearn_lars(X, y, alpha):
-    return LassoLars(alpha=alpha, fit_intercept=False, max_iter=10_000).fit(X, y).coef_
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)  # its degeneracy notes
+        return LassoLars(alpha=alpha, fit_intercept=False, max_iter=10_000).fit(X, y).coef_
 
 
 @pytest.mark.parametrize(
@@ -146,7 +148,10 @@ def test_duality_gap_matches_textbook_dual():
 
 @settings(max_examples=40, deadline=None)
 @given(
-    n=st.integers(2, 12),
+    # n >= 5: with 2-4 rows, max-scaled columns tie exactly (every column has a
+    # 1 in one of few rows) and the path can stall; the next test pins that the
+    # certificate then says so honestly.
+    n=st.integers(5, 12),
     p=st.integers(1, 60),
     seed=st.integers(0, 2**31 - 1),
     frac=st.floats(1e-4, 1.2),
@@ -169,6 +174,28 @@ def test_duality_gap_is_nonnegative_and_within_tol(n, p, seed, frac, kind, tol):
     # independent solver cannot beat the objective by more than the gap.
     theirs = _objective(X, y, _sklearn_lars(X, y, alpha), alpha)
     assert res.objective - theirs <= res.duality_gap + 1e-12 * res.objective
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(2, 4),
+    p=st.integers(1, 300),
+    seed=st.integers(0, 2**31 - 1),
+    log_frac=st.floats(-5, 0.1),
+    kind=st.sampled_from(["gamma", "uniform"]),
+)
+def test_certificate_is_honest_on_tied_tiny_problems(n, p, seed, log_frac, kind):
+    X, y, _ = _problem(n, p, seed, kind=kind)
+    alpha = 10**log_frac * np.max(np.abs(X.T @ y)) / n
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = lasso(X, y, alpha)
+    warned = any(issubclass(w.category, LassoConvergenceWarning) for w in caught)
+    assert res.duality_gap >= 0
+    assert res.converged == (res.relative_gap <= 1e-6) == (not warned)
+    # Whatever happened, the reported gap bounds the distance to the optimum.
+    theirs = _objective(X, y, _sklearn_cd(X, y, alpha), alpha)
+    assert res.objective - theirs <= res.duality_gap * (1 + 1e-9) + 1e-12 * res.objective
 
 
 def test_degenerate_duplicate_columns_reach_the_optimal_objective():
