@@ -294,3 +294,25 @@ def test_bad_path_alphas_raise():
         lasso_path(np.ones((3, 4)), np.ones(3), [0.1, -1.0])
     with pytest.raises(ValueError, match="alphas: expected at least one"):
         lasso_path(np.ones((3, 4)), np.ones(3), [])
+
+
+@pytest.mark.parametrize(
+    "X, y",
+    [(np.zeros((3, 4)), np.ones(3)), (np.ones((3, 4)), np.zeros(3)), (np.ones((1, 1)), np.ones(1))],
+)
+def test_trivial_problems(X, y):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = lasso(X, y, 0.1)
+    if X.any() and y.any():  # 1 x 1: w = y / x - n alpha / x^2 = 0.9
+        np.testing.assert_allclose(res.coef, [0.9])
+    else:
+        assert not res.coef.any()
+    assert res.converged
+
+
+def test_zero_column_is_never_selected():
+    X, y, _ = _problem(8, 30, 15)
+    X[:, 4] = 0.0
+    res = lasso(X, y, 1e-4, tol=1e-9)
+    assert res.coef[4] == 0.0 and res.converged

@@ -332,19 +332,19 @@ class _Path:
         # The active set holds at most n columns, so its Gram inverse is kept
         # explicitly and updated by blocks: O(a^2) per event, and cheaper in
         # call overhead than refactorising at this size.
-        self.active = np.array([j0], dtype=np.intp)
-        self.signs = np.array([np.sign(c[j0])])
-        self.w = np.zeros(1)
-        self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded = np.zeros(self.b.shape[0], dtype=bool)
-        self.excluded[j0] = True
         self.skipped = []
         self.dropped = -1
         self.c = c
         if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
-            self.active = self.active[:0]
-            self.signs, self.w = self.signs[:0], self.w[:0]
-            self.Ginv = np.zeros((0, 0))
+            self.active = np.zeros(0, dtype=np.intp)
+            self.signs, self.w, self.Ginv = np.zeros(0), np.zeros(0), np.zeros((0, 0))
+            return
+        self.active = np.array([j0], dtype=np.intp)
+        self.signs = np.array([np.sign(c[j0])])
+        self.w = np.zeros(1)
+        self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
+        self.excluded[j0] = True
 
     def _join(self, j):
         """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
@@ -391,7 +391,7 @@ class _Path:
 
     def run(self, alpha, max_steps):
         """Follow the path down to penalty ``alpha``; returns steps taken."""
-        n, G, tiny = self.n, self.G, self._TINY
+        n, G = self.n, self.G
         steps = 0
         while self.lam > alpha and self.active.size and steps < max_steps:
             steps += 1
