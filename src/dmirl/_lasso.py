@@ -14,16 +14,31 @@ Objective (scikit-learn's scaling, no intercept)::
 Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
 ``n``-dimensional space.
 
-1. Start from a small working set ``W`` (the columns most correlated with ``y``,
-   or the support of ``coef_init``).
-2. Solve the LASSO restricted to ``W`` exactly by the LARS/homotopy path (Efron et
-   al. 2004, lasso modification) from ``alpha_max(W)`` down to ``alpha``, on the
-   small Gram matrix ``X_W^T X_W``; then polish the coefficients of the final
-   active set ``A`` with signs ``s`` from a QR factorisation of ``X_A`` (the
+1. Start from a working set ``W`` of the ``30 n`` columns most correlated with
+   ``y`` (plus the support of ``coef_init``).
+2. Follow the LARS/homotopy path (Efron et al. 2004, lasso modification) of the
+   LASSO restricted to ``W``, from ``alpha_max(W)`` down to ``alpha``, on the small
+   Gram matrix ``X_W^T X_W``; the active set has at most ``n`` columns, so the
+   inverse of its Gram block is updated by blocks at each join or drop.  Every
+   segment of the path is recorded.  The weights of the final active set ``A``
+   with signs ``s`` are then polished from a QR factorisation of ``X_A`` (the
    stationarity equations ``X_A^T (y - X_A w_A) = n alpha s``).
 3. One product ``c = X^T r / n`` over all ``p`` columns gives the duality gap
-   (below).  Stop when ``gap <= tol * P(w)``; otherwise add the columns violating
-   ``|c_j| <= alpha`` most strongly to ``W`` and repeat.
+   (below).  Stop when ``gap <= tol * P(w)``.  Otherwise add the ``3 n`` columns
+   violating ``|c_j| <= alpha`` most strongly to ``W`` and resume the recorded
+   path at the first point where one of them would have joined (exact: the path
+   on the larger set coincides with the old one up to that point), then repeat.
+
+Every step is vectorised over the working set; the only loops are over path
+events and working-set iterations.  On 30 x 63,000 problems this takes 1-5
+working-set iterations and 100-400 path events (see the benchmark), against ~80
+for the full-problem LARS path, each of which would cost an ``X^T u`` product.
+
+Degenerate inputs.  Columns that are (nearly) linearly dependent on the active
+set (duplicates, or any column once ``|A| = n``) are skipped while the active set
+is unchanged.  With very few rows (2-4) and max-scaled columns, exact ties can
+still stall the path; the certificate then reports it (``converged=False`` and a
+:class:`LassoConvergenceWarning`), it never overstates convergence.
 
 Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
 residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
