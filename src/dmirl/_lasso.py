@@ -14,7 +14,7 @@ Objective (scikit-learn's scaling, no intercept)::
 Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
 ``n``-dimensional space.
 
-1. Start from a working set ``W`` of the ``30 n`` columns most correlated with
+1. Start from a working set ``W`` of the ``10 n`` columns most correlated with
    ``y`` (plus the support of ``coef_init``).
 2. Follow the LARS/homotopy path (Efron et al. 2004, lasso modification) of the
    LASSO restricted to ``W``, from ``alpha_max(W)`` down to ``alpha``, on the small
@@ -28,17 +28,23 @@ Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
    violating ``|c_j| <= alpha`` most strongly to ``W`` and resume the recorded
    path at the first point where one of them would have joined (exact: the path
    on the larger set coincides with the old one up to that point), then repeat.
+   The same check is made, without the gap, at 8 penalties spaced geometrically
+   between ``alpha_max`` and ``alpha`` on the way down, so that columns enter
+   ``W`` roughly in path order and resumes happen near the end of the path.
 
 Every step is vectorised over the working set; the only loops are over path
-events and working-set iterations.  On 30 x 63,000 problems this takes 1-5
-working-set iterations and 100-400 path events (see the benchmark), against ~80
-for the full-problem LARS path, each of which would cost an ``X^T u`` product.
+events and working-set iterations.  On 30 x 63,000 problems this takes 1-2
+working-set iterations (plus the 8 checks) and 90-220 path events on the small
+Gram matrix, against 60-100 steps of the full-problem LARS path, each of which
+costs an ``X^T u`` product over all p columns.
 
 Degenerate inputs.  Columns that are (nearly) linearly dependent on the active
 set (duplicates, or any column once ``|A| = n``) are skipped while the active set
 is unchanged.  With very few rows (2-4) and max-scaled columns, exact ties can
-still stall the path; the certificate then reports it (``converged=False`` and a
-:class:`LassoConvergenceWarning`), it never overstates convergence.
+still stall the path (about 1 in 150 random instances with n <= 8; none seen
+with n = 30); the path is then re-run once from ``alpha_max`` and, if that fails
+too, the certificate reports it (``converged=False`` and a
+:class:`LassoConvergenceWarning`): it never overstates convergence.
 
 Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
 residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
@@ -541,7 +547,8 @@ def _columns(X, idx):
 # public solvers
 
 
-_N_INIT = 30  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+_N_INIT = 10  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+_N_CHECK = 8  # intermediate penalties checked on the way to alpha
 _N_ADD = 3  # columns added per working-set iteration: _N_ADD * n
 
 
@@ -565,6 +572,12 @@ class _WorkingSet:
         self.XW = np.hstack([self.XW, XV])
         self.member[new] = True
         self.path.extend(G, b)
+
+    def correlations(self, alpha):
+        """``X^T r / n`` on all columns for the path's (unpolished) solution."""
+        pos, w = self.path.at(alpha)
+        r = self.y - self.XW[:, pos] @ w
+        return np.asarray(_xt(self.X, r)).ravel() / self.n
 
     def certify(self, alpha):
         """Solution at ``alpha`` read off the path, polished, with its certificate.
@@ -609,12 +622,25 @@ def _initial_set(c_y, n, w0, n_init):
     return top
 
 
-def _solve_on(ws, alpha, tol, max_iter, n_add):
-    """Working-set loop for one penalty; returns a LassoResult."""
+def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
+    """Working-set loop for one penalty; returns a LassoResult.
+
+    With ``n_checkpoints`` > 0 the path first stops at that many penalties
+    spaced geometrically between the current end of the path and ``alpha``, and
+    adds the violators found there (one ``X^T r`` product each): columns then
+    enter the working set roughly in path order, so the path is resumed near
+    its end rather than near its start.
+    """
     n, p = ws.X.shape
     max_steps = 50 * n + 10 * ws.idx.size
+    if n_checkpoints and ws.path.lam > alpha:
+        for a in np.geomspace(ws.path.lam, alpha, n_checkpoints + 2)[1:-1]:
+            ws.path.run(a, max_steps)
+            viol = ws.violators(ws.correlations(a), a, n_add)
+            if viol.size:
+                ws.add(viol)
     it = 0
-    converged = False
+    converged = restarted = False
     for it in range(1, max_iter + 1):
         ws.path.run(alpha, max_steps)
         support, w, c, primal, gap = ws.certify(alpha)
@@ -623,9 +649,14 @@ def _solve_on(ws, alpha, tol, max_iter, n_add):
             break
         viol = ws.violators(c, alpha, n_add)
         if viol.size == 0:
-            # Nothing outside W violates, so the restricted solution is simply
-            # not accurate enough to certify; growing W cannot help.
-            break
+            # Nothing outside W violates: the restricted path went wrong
+            # (rounding at ties, or a resume next to a degenerate point).
+            # Follow the path on W once more from alpha_max, without resumes.
+            if restarted:
+                break
+            restarted = True
+            ws.path._reset()
+            continue
         ws.add(viol)
     order = np.argsort(support)
     support, w = support[order], w[order]
@@ -708,7 +739,7 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
             raise ValueError("coef_init: contains values that are not finite")
     c_y = np.asarray(_xt(X, y)).ravel()
     ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
-    res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n)
+    res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n, _N_CHECK)
     if not res.converged:
         _warn(res, alpha, tol)
     return res
