@@ -94,13 +94,19 @@ def _trajectory_features(rng, height=45, width=30, length=50, gamma=0.95, chunk=
     return _scaled(X)
 
 
-def _median_time(fn, runs):
+CPU = {}  # name -> median CPU seconds of the process (robust when cores are shared)
+
+
+def _median_time(fn, runs, name=None):
     fn()  # warm-up
-    ts = []
+    ts, cs = [], []
     for _ in range(runs):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         ts.append(time.perf_counter() - t)
+        cs.append(time.process_time() - c)
+    if name:
+        CPU[name] = float(np.median(cs))
     return float(np.median(ts)), out
 
 
@@ -140,12 +146,13 @@ def main(argv=None):
               f"alpha_max = {np.max(np.abs(X.T @ y)) / N:.3g}")
         rows = []
 
-        t_ours, res = _median_time(lambda: lasso(X, y, ALPHA), args.runs)
+        t_ours, res = _median_time(lambda: lasso(X, y, ALPHA), args.runs, "ours")
         rows.append(("dmirl lasso (tol 1e-6)", t_ours, res.coef, f"{res.n_iter} ws-iter"))
         target = res.objective * (1 + 1e-6)
 
         t_lars, lars = _median_time(
-            lambda: LassoLars(alpha=ALPHA, fit_intercept=False).fit(X, y), args.peer_runs
+            lambda: LassoLars(alpha=ALPHA, fit_intercept=False).fit(X, y), args.peer_runs,
+            "lars",
         )
         rows.append(("sklearn LassoLars", t_lars, lars.coef_, f"{lars.n_iter_} steps"))
 
@@ -175,6 +182,8 @@ def main(argv=None):
         t_path, path = _median_time(lambda: lasso_path(X, y, alphas), max(3, args.runs // 2))
         print(f"{'dmirl lasso_path (20 alphas to 1e-3)':38s} {t_path * 1e3:8.1f}ms "
               f"max rel.gap {path.relative_gaps.max():.1e}")
+        print(f"CPU time (process_time medians): ours {CPU['ours'] * 1e3:.1f} ms, "
+              f"LassoLars {CPU['lars'] * 1e3:.1f} ms ({CPU['lars'] / CPU['ours']:.1f}x)")
         summary.append((kind, t_ours, t_lars / t_ours, t_cd / t_ours, ok))
 
     print("\nsummary: problem, ours (ms), LassoLars / ours, CD-to-same-objective / ours")
