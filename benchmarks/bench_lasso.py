@@ -35,6 +35,7 @@ import warnings
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Lasso, LassoLars
+from threadpoolctl import threadpool_limits
 
 from dmirl._lasso import duality_gap, lasso, lasso_path
 
@@ -156,6 +157,15 @@ def main(argv=None):
         )
         rows.append(("sklearn LassoLars", t_lars, lars.coef_, f"{lars.n_iter_} steps"))
 
+        def lars_1thread():
+            # Same BLAS setting as ours (dmirl limits BLAS to 1 thread per solve).
+            with threadpool_limits(1, user_api="blas"):
+                return LassoLars(alpha=ALPHA, fit_intercept=False).fit(X, y)
+
+        t_lars1, lars1 = _median_time(lars_1thread, args.peer_runs, "lars1")
+        rows.append(("sklearn LassoLars (1 BLAS thread)", t_lars1, lars1.coef_,
+                     f"{lars1.n_iter_} steps"))
+
         def cd_default():
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConvergenceWarning)
@@ -183,10 +193,12 @@ def main(argv=None):
         print(f"{'dmirl lasso_path (20 alphas to 1e-3)':38s} {t_path * 1e3:8.1f}ms "
               f"max rel.gap {path.relative_gaps.max():.1e}")
         print(f"CPU time (process_time medians): ours {CPU['ours'] * 1e3:.1f} ms, "
-              f"LassoLars {CPU['lars'] * 1e3:.1f} ms ({CPU['lars'] / CPU['ours']:.1f}x)")
-        summary.append((kind, t_ours, t_lars / t_ours, t_cd / t_ours, ok))
+              f"LassoLars {CPU['lars'] * 1e3:.1f} ms ({CPU['lars'] / CPU['ours']:.1f}x), "
+              f"LassoLars 1 thread {CPU['lars1'] * 1e3:.1f} ms "
+              f"({CPU['lars1'] / CPU['ours']:.1f}x)")
+        summary.append((kind, t_ours, min(t_lars, t_lars1) / t_ours, t_cd / t_ours, ok))
 
-    print("\nsummary: problem, ours (ms), LassoLars / ours, CD-to-same-objective / ours")
+    print("\nsummary: problem, ours (ms), best LassoLars / ours, CD-to-same-objective / ours")
     for kind, t, r1, r2, ok in summary:
         print(f"  {kind:10s} {t * 1e3:7.1f} ms   {r1:6.1f}x   {'>' if not ok else ''}{r2:.0f}x")
 
