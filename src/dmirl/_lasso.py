@@ -1,0 +1,828 @@
+"""Exact LASSO for few rows and many columns, certified by a duality gap.
+
+The DM-IRL LASSO variant (SPEC §1, §7) fits ``r`` (about 30) scores with a pool of
+``k`` (about 63,000) non-negative features at ``alpha = 1e-3``.  At an ``alpha`` this
+small the solution interpolates the scores with about ``r`` features, and
+coordinate descent stalls far from it (SPEC §7: scikit-learn's ``Lasso`` at default
+settings stops at ``max_iter`` with ~2,000 non-zeros and a poor reward).  This
+module solves the problem exactly instead.
+
+Objective (scikit-learn's scaling, no intercept)::
+
+    P(w) = 1 / (2 n) * ||y - X w||_2^2 + alpha * ||w||_1,        X : (n, p)
+
+Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
+``n``-dimensional space.
+
+1. Start from a working set ``W`` of the ``10 n`` columns most correlated with
+   ``y`` (plus the support of ``coef_init``).
+2. Follow the LARS/homotopy path (Efron et al. 2004, lasso modification) of the
+   LASSO restricted to ``W``, from ``alpha_max(W)`` down to ``alpha``, on the small
+   Gram matrix ``X_W^T X_W``; the active set has at most ``n`` columns, so the
+   inverse of its Gram block is updated by blocks at each join or drop.  Every
+   segment of the path is recorded.  The weights of the final active set ``A``
+   with signs ``s`` are then polished from a QR factorisation of ``X_A`` (the
+   stationarity equations ``X_A^T (y - X_A w_A) = n alpha s``).
+3. One product ``c = X^T r / n`` over all ``p`` columns gives the duality gap
+   (below).  Stop when ``gap <= tol * P(w)``.  Otherwise add the ``3 n`` columns
+   violating ``|c_j| <= alpha`` most strongly to ``W`` and resume the recorded
+   path at the first point where one of them would have joined (exact: the path
+   on the larger set coincides with the old one up to that point), then repeat.
+   The same check is made, without the gap, at 8 penalties spaced geometrically
+   between ``alpha_max`` and ``alpha`` on the way down, so that columns enter
+   ``W`` roughly in path order and resumes happen near the end of the path.
+
+Every step is vectorised over the working set; the only loops are over path
+events and working-set iterations.  On 30 x 63,000 problems this takes 1-2
+working-set iterations (plus the 8 checks) and 90-220 path events on the small
+Gram matrix, against 60-100 steps of the full-problem LARS path, each of which
+costs an ``X^T u`` product over all p columns.
+
+Degenerate inputs.  Columns that are (nearly) linearly dependent on the active
+set (duplicates, or any column once ``|A| = n``) are skipped while the active set
+is unchanged.  With very few rows (2-4) and max-scaled columns, exact ties can
+still stall the path (about 1 in 150 random instances with n <= 8; none seen
+with n = 30); the path is then re-run once from ``alpha_max`` and, if that fails
+too, the certificate reports it (``converged=False`` and a
+:class:`LassoConvergenceWarning`): it never overstates convergence.
+
+Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
+residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
+
+    theta = r / s,        s = max(1, ||c||_inf / alpha),
+
+with dual objective ``D(theta) = (1 / n) y^T theta - 1 / (2 n) ||theta||^2``.
+Substituting ``y = X w + r`` gives the gap in a form free of cancellation
+(both terms are non-negative)::
+
+    gap = P(w) - D(theta) = ||r||^2 / (2 n) * (1 - 1 / s)^2
+                            + (alpha * ||w||_1 - w^T c / s).
+
+The relative gap reported and tested against ``tol`` is ``gap / P(w)``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+from sklearn.exceptions import ConvergenceWarning
+
+__all__ = [
+    "LassoConvergenceWarning",
+    "LassoPathResult",
+    "LassoResult",
+    "alpha_max",
+    "duality_gap",
+    "lasso",
+    "lasso_path",
+]
+
+
+class LassoConvergenceWarning(ConvergenceWarning):
+    """The LASSO solver stopped before reaching the requested relative gap.
+
+    A subclass of scikit-learn's ``ConvergenceWarning`` so that the usual
+    ``warnings.filterwarnings`` calls for scikit-learn also catch it.
+    """
+
+
+@dataclass(frozen=True)
+class LassoResult:
+    """Solution of one LASSO problem with its optimality certificate.
+
+    Attributes
+    ----------
+    coef : (p,) ndarray
+        The weights ``w``.
+    objective : float
+        Primal objective ``P(w) = ||y - X w||^2 / (2 n) + alpha ||w||_1``.
+    duality_gap : float
+        ``P(w) - D(theta) >= 0`` for the scaled-residual dual point (module
+        docstring); an upper bound on ``P(w) - min P``.
+    relative_gap : float
+        ``duality_gap / objective`` (0 when both are 0).
+    n_iter : int
+        Working-set iterations (each costs one ``X^T r`` product).
+    active : (m,) int ndarray
+        Sorted indices of the non-zero weights.
+    converged : bool
+        Whether ``relative_gap <= tol``.
+    """
+
+    coef: np.ndarray
+    objective: float
+    duality_gap: float
+    relative_gap: float
+    n_iter: int
+    active: np.ndarray
+    converged: bool
+
+
+@dataclass(frozen=True)
+class LassoPathResult:
+    """Solutions for several penalties, from the largest to the smallest.
+
+    Attributes
+    ----------
+    alphas : (q,) ndarray
+        The penalties, sorted in decreasing order.
+    coefs : (p, q) ndarray
+        Column ``i`` holds the weights for ``alphas[i]`` (scikit-learn's layout).
+    objectives, duality_gaps, relative_gaps : (q,) ndarray
+        Certificates per penalty, as in :class:`LassoResult`.
+    n_iter : (q,) int ndarray
+        Working-set iterations per penalty.
+    converged : (q,) bool ndarray
+        Whether each solution reached ``relative_gap <= tol``.
+    """
+
+    alphas: np.ndarray
+    coefs: np.ndarray
+    objectives: np.ndarray
+    duality_gaps: np.ndarray
+    relative_gaps: np.ndarray
+    n_iter: np.ndarray
+    converged: np.ndarray
+
+
+# --------------------------------------------------------------------------------------
+# validation
+
+
+def _check_X_y(X, y):
+    if scipy.sparse.issparse(X):
+        if X.ndim != 2:
+            raise ValueError(f"X: expected a 2-D matrix, got {X.ndim} dimensions")
+        X = scipy.sparse.csc_array(X, dtype=np.float64)
+        data = X.data
+    else:
+        X = np.asarray(X)
+        if X.ndim != 2:
+            raise ValueError(f"X: expected a 2-D (n, p) array, got shape {X.shape}")
+        if not (np.issubdtype(X.dtype, np.floating) or np.issubdtype(X.dtype, np.integer)
+                or X.dtype == bool):
+            raise TypeError(f"X: expected a numeric array, got dtype {X.dtype}")
+        X = np.asarray(X, dtype=np.float64)
+        data = X
+    if X.shape[0] == 0 or X.shape[1] == 0:
+        raise ValueError(f"X: expected at least one row and one column, got shape {X.shape}")
+    bad = ~np.isfinite(data)
+    if bad.any():
+        raise ValueError(f"X: {int(bad.sum())} values are not finite")
+    y = np.asarray(y)
+    if not (np.issubdtype(y.dtype, np.floating) or np.issubdtype(y.dtype, np.integer)):
+        raise TypeError(f"y: expected a numeric array, got dtype {y.dtype}")
+    y = np.asarray(y, dtype=np.float64)
+    if y.ndim != 1:
+        raise ValueError(f"y: expected a 1-D (n,) array, got shape {y.shape}")
+    if y.shape[0] != X.shape[0]:
+        raise ValueError(
+            f"y: has {y.shape[0]} values but X has {X.shape[0]} rows (shape mismatch)"
+        )
+    bad = np.flatnonzero(~np.isfinite(y))
+    if bad.size:
+        where = ", ".join(map(str, bad[:10])) + (", ..." if bad.size > 10 else "")
+        raise ValueError(f"y: {bad.size} values are not finite (at {where})")
+    return X, y
+
+
+def _check_alpha(alpha, name="alpha"):
+    try:
+        alpha = float(alpha)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected a real number, got {alpha!r}") from None
+    if not np.isfinite(alpha):
+        raise ValueError(f"{name}: must be finite, got {alpha}")
+    if alpha <= 0:
+        raise ValueError(
+            f"{name}: must be positive, got {alpha} (alpha = 0 is least squares, "
+            "whose solution is not unique when p > n)"
+        )
+    return alpha
+
+
+def _check_tol(tol):
+    tol = float(tol)
+    if not (np.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol: must be a positive number, got {tol}")
+    return tol
+
+
+# --------------------------------------------------------------------------------------
+# BLAS threads
+
+_CONTROLLER = []
+
+
+def _single_threaded_blas():
+    """Context limiting BLAS to one thread for the duration of a solve.
+
+    All BLAS work here is on tiny matrices (n x |W|, |A| x |A|), where threads
+    only add synchronisation; when the cores are shared, OpenBLAS threads that
+    spin between calls made a 30 x 63,000 solve 2.5x slower in wall time and
+    CPU time (measured: 106 ms -> 43 ms wall, 77 ms -> 29 ms CPU).  The limit is
+    process-wide while it lasts (threadpoolctl, a scikit-learn dependency).
+    """
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - scikit-learn always ships it
+        return contextlib.nullcontext()
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
+
+# --------------------------------------------------------------------------------------
+# certificates
+
+
+def _xt(X, v):
+    """``X^T v`` for dense or sparse ``X``.
+
+    Dense: a row-streaming ``einsum`` rather than BLAS ``gemv``.  For (30, 63000)
+    both take about 0.3-0.6 ms on an idle 2-core machine, but threaded ``gemv``
+    slows down 5-30x when the cores are shared (measured 5-25 ms per product
+    under load), while the single-threaded loop stays at ~0.6 ms.
+    """
+    if scipy.sparse.issparse(X):
+        return X.T @ v
+    return np.einsum("ij,i->j", X, v)
+
+
+def _gap(r, w_nz, c, c_inf, alpha, n):
+    """Objective, duality gap of the scaled-residual dual point (module docstring)."""
+    rr = float(r @ r)
+    l1 = float(np.abs(w_nz).sum())
+    primal = rr / (2 * n) + alpha * l1
+    s = max(1.0, c_inf / alpha)
+    gap = rr / (2 * n) * (1.0 - 1.0 / s) ** 2 + (alpha * l1 - float(w_nz @ c) / s)
+    # Each term is >= 0 in exact arithmetic; clip rounding noise.
+    return primal, max(gap, 0.0)
+
+
+def alpha_max(X, y):
+    """Smallest penalty for which ``w = 0`` solves the LASSO.
+
+    Parameters
+    ----------
+    X : (n, p) array or sparse matrix
+    y : (n,) array
+
+    Returns
+    -------
+    float
+        ``||X^T y||_inf / n``.
+    """
+    X, y = _check_X_y(X, y)
+    return float(np.max(np.abs(_xt(X, y)))) / X.shape[0]
+
+
+def duality_gap(X, y, coef, alpha):
+    """Certify any weights: primal objective, duality gap and relative gap.
+
+    Parameters
+    ----------
+    X : (n, p) array or sparse matrix
+    y : (n,) array
+    coef : (p,) array
+        Weights to certify.
+    alpha : float
+        Penalty, > 0.
+
+    Returns
+    -------
+    objective, gap, relative_gap : float
+        ``P(coef)``, ``P(coef) - D(theta)`` with the dual point
+        ``theta = r / max(1, ||X^T r||_inf / (n alpha))`` (module docstring), and
+        their ratio.
+    """
+    X, y = _check_X_y(X, y)
+    alpha = _check_alpha(alpha)
+    coef = np.asarray(coef, dtype=np.float64)
+    if coef.shape != (X.shape[1],):
+        raise ValueError(f"coef: expected shape ({X.shape[1]},), got {coef.shape}")
+    n = X.shape[0]
+    r = y - X @ coef
+    c = _xt(X, r) / n
+    primal, gap = _gap(r, coef, c, float(np.max(np.abs(c))), alpha, n)
+    return primal, gap, (gap / primal if primal > 0 else 0.0)
+
+
+# --------------------------------------------------------------------------------------
+# the restricted problem: LARS/homotopy on a small Gram matrix
+
+
+# A column joins the active set only if its squared sine with the span of the
+# active columns exceeds this (below it the Gram inverse is rounding noise; the
+# column is skipped and the duality gap judges the result).
+_COLLINEAR = 1e-9
+
+
+def _join_steps(lam, c, a, separate=False):
+    """Decrease of the penalty at which each inactive column reaches the boundary.
+
+    Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
+    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` *from inside*,
+    i.e. moving outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0``
+    for the lower).  Columns sitting on the boundary (ties, common with
+    duplicated or max-scaled columns) and moving outwards join at ``g = 0``.
+    """
+    slack = 1e-10 * lam
+    up, lo = 1.0 - a, 1.0 + a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g1 = np.where((up > 0) & (lam - c > -slack), np.maximum(lam - c, 0.0) / up, np.inf)
+        g2 = np.where((lo > 0) & (lam + c > -slack), np.maximum(lam + c, 0.0) / lo, np.inf)
+    return (g1, g2) if separate else np.minimum(g1, g2)
+
+
+class _Path:
+    """LARS/homotopy path (lasso modification) on a growing working set.
+
+    The working set ``W`` is append-only, so positions stay valid when columns
+    are added.  Every segment of the path is recorded so that (i) the solution
+    at any penalty above the current end can be read off, and (ii) when columns
+    are added, the path is resumed from the first point where one of them would
+    have joined, instead of being recomputed from ``alpha_max``.
+
+    Parameters
+    ----------
+    G : (m, m) ndarray
+        Gram matrix ``X_W^T X_W``.
+    b : (m,) ndarray
+        ``X_W^T y``.
+    n : int
+        Number of rows (objective scaling ``1 / (2 n)``).
+    """
+
+    _TINY = np.finfo(float).eps * 16
+
+    def __init__(self, G, b, n):
+        self.n = n
+        self.G = G
+        self.b = b
+        self._reset()
+
+    def _reset(self):
+        # Segment k starts at penalty lams[k] with state (active, signs, w, Ginv),
+        # moves w_A by +g * d for a decrease g of the penalty, and has length gams[k].
+        self.hist = []
+        c = self.b / self.n
+        j0 = int(np.argmax(np.abs(c)))
+        self.lam = float(abs(c[j0]))
+        self.lam0 = self.lam
+        # The active set holds at most n columns, so its Gram inverse is kept
+        # explicitly and updated by blocks: O(a^2) per event, and cheaper in
+        # call overhead than refactorising at this size.
+        self.excluded = np.zeros(self.b.shape[0], dtype=bool)
+        self.skipped = []
+        self.dropped = -1
+        self.c = c
+        if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
+            self.active = np.zeros(0, dtype=np.intp)
+            self.signs, self.w, self.Ginv = np.zeros(0), np.zeros(0), np.zeros((0, 0))
+            return
+        self.active = np.array([j0], dtype=np.intp)
+        self.signs = np.array([np.sign(c[j0])])
+        self.w = np.zeros(1)
+        self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
+        self.excluded[j0] = True
+
+    def _join(self, j):
+        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+        G = self.G
+        gA = G[self.active, j]
+        v = self.Ginv @ gA
+        schur = G[j, j] - gA @ v
+        self.excluded[j] = True
+        if self.active.size >= self.n or not schur > _COLLINEAR * G[j, j]:
+            # Column dependent on the active set (|A| = n already, or columns
+            # not in general position): skip it until the active
+            # set changes; the outer duality-gap certificate judges the result.
+            self.skipped.append(j)
+            return False
+        self._unskip()
+        a = self.active.size
+        new = np.empty((a + 1, a + 1))
+        new[:a, :a] = self.Ginv + np.outer(v, v) / schur
+        new[:a, a] = new[a, :a] = -v / schur
+        new[a, a] = 1.0 / schur
+        self.Ginv = new
+        self.active = np.append(self.active, j)
+        self.signs = np.append(self.signs, np.sign(self.c[j]))
+        self.w = np.append(self.w, 0.0)
+        return True
+
+    def _unskip(self):
+        for j in self.skipped:
+            self.excluded[j] = False
+        self.skipped = []
+
+    def _drop(self, k):
+        self._unskip()
+        self.dropped = int(self.active[k])  # stays excluded for one step
+        self.dropped_sign = self.signs[k]
+        keep = np.arange(self.active.size) != k
+        e = self.Ginv[keep, k]
+        self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
+        self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
+
+    def _refresh(self):
+        # Correlations from scratch, to stop rounding drift along the path.
+        self.c = (self.b - self.w @ self.G[self.active]) / self.n
+
+    def run(self, alpha, max_steps):
+        """Follow the path down to penalty ``alpha``; returns steps taken."""
+        n, G = self.n, self.G
+        steps = 0
+        while self.lam > alpha and self.active.size and steps < max_steps:
+            steps += 1
+            lam = self.lam
+            GA = G[self.active]
+            # Correlations from scratch each step, to stop rounding drift.
+            self.c = (self.b - self.w @ GA) / n
+            # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
+            d = n * (self.Ginv @ self.signs)
+            a = d @ GA / n  # rate of decrease of c; a_A = s_A
+            gamma, event, idx = lam - alpha, 0, -1
+            g1, g2 = _join_steps(lam, self.c, a, separate=True)
+            if self.dropped >= 0:
+                # A column that just left sits on the boundary of its old sign;
+                # it must not re-enter there through rounding (it left because
+                # its weight hit 0), but may still reach the opposite boundary.
+                j, sj = self.dropped, self.dropped_sign
+                self.excluded[j] = False
+                (g1 if sj > 0 else g2)[j] = np.inf
+                self.dropped = -1
+            g = np.minimum(g1, g2)
+            g[self.excluded] = np.inf
+            with np.errstate(divide="ignore", invalid="ignore"):
+                gd = -self.w / d
+            j = int(np.argmin(g))
+            if g[j] < gamma:
+                gamma, event, idx = float(g[j]), 1, j
+            gd = np.where(gd > 0, gd, np.inf)
+            k = int(np.argmin(gd))
+            if gd[k] < gamma:
+                gamma, event, idx = float(gd[k]), 2, k
+            self.hist.append((lam, self.active, self.signs, self.w, self.Ginv, d, gamma))
+            self.w = self.w + gamma * d
+            self.lam = lam - gamma
+            if event == 1:
+                self.c = self.c - gamma * a
+                self._join(idx)
+            elif event == 2:
+                self._drop(idx)
+        return steps
+
+    def at(self, alpha):
+        """Active positions and weights at penalty ``alpha >= self.lam``."""
+        if alpha >= self.lam0 or not self.hist and self.active.size == 0:
+            return np.zeros(0, dtype=np.intp), np.zeros(0)
+        if alpha <= self.lam:
+            return self.active, self.w
+        for lam, active, signs, w, Ginv, d, gamma in reversed(self.hist):
+            if lam >= alpha:
+                return active, w + (lam - alpha) * d
+        raise AssertionError("unreachable: alpha above the path start")
+
+    def extend(self, G, b):
+        """Add columns (positions ``m_old:``) and resume where the first would join.
+
+        ``G`` and ``b`` are the Gram matrix and ``X^T y`` of the enlarged set,
+        whose leading block is the old one.
+        """
+        m_old, n = self.b.shape[0], self.n
+        self.G, self.b = G, b
+        self.excluded = np.append(self.excluded, np.zeros(b.shape[0] - m_old, dtype=bool))
+        V = np.arange(m_old, b.shape[0])
+        bV = b[V] / n
+        if not self.hist or np.max(np.abs(bV)) > self.lam0:
+            self._reset()
+            return
+        K = len(self.hist)
+        Wd = np.zeros((K, m_old))
+        Dd = np.zeros((K, m_old))
+        lams = np.empty(K)
+        gams = np.empty(K)
+        for k, (lam, active, signs, w, Ginv, d, gamma) in enumerate(self.hist):
+            Wd[k, active] = w
+            Dd[k, active] = d
+            lams[k], gams[k] = lam, gamma
+        GV = G[m_old:, :m_old]
+        cV = bV[None, :] - Wd @ GV.T / n  # (K, |V|) correlations at segment starts
+        aV = Dd @ GV.T / n  # their rates of decrease
+        g = _join_steps(lams[:, None], cV, aV)
+        g[g > gams[:, None] * (1 + self._TINY)] = np.inf
+        rows = np.flatnonzero(np.isfinite(g).any(axis=1))
+        if rows.size == 0:
+            self._reset()  # no crossing found through rounding: start afresh
+            return
+        k = int(rows[0])
+        j = int(np.argmin(g[k]))
+        gamma = max(float(g[k, j]), 0.0)
+        lam, active, signs, w, Ginv, d, _ = self.hist[k]
+        # Keep the part of segment k above the crossing, drop everything below.
+        del self.hist[k:]
+        if gamma > 0:
+            self.hist.append((lam, active, signs, w, Ginv, d, gamma))
+        self.lam = lam - gamma
+        self.active, self.signs, self.Ginv = active, signs, Ginv
+        self.w = w + gamma * d
+        self.excluded[:] = False
+        self.excluded[active] = True
+        self.skipped = []
+        self.dropped = -1
+        self._refresh()
+        self._join(m_old + j)
+        self._refresh()
+
+
+def _polish(XA, y, signs, n, alpha):
+    """Stationarity on a fixed active set, from a QR factorisation of ``X_A``.
+
+    Solves ``X_A^T (y - X_A w) = n alpha s`` with ``X_A = Q R``:
+    ``R^T z = s`` then ``R w = Q^T y - n alpha z``.  Returns None if ``X_A`` is
+    rank deficient or the signs do not agree (the path weights are then kept).
+    """
+    if XA.shape[1] == 0 or XA.shape[1] > XA.shape[0]:
+        return None
+    Q, R = np.linalg.qr(XA)
+    diag = np.abs(np.diag(R))
+    if diag.min() <= 1e-13 * diag.max():
+        return None
+    z = scipy.linalg.solve_triangular(R, signs, trans="T", check_finite=False)
+    w = scipy.linalg.solve_triangular(R, Q.T @ y - n * alpha * z, check_finite=False)
+    if np.any(np.sign(w) != signs):
+        return None
+    return w
+
+
+def _columns(X, idx):
+    if scipy.sparse.issparse(X):
+        return X[:, idx].toarray()
+    return X[:, idx]
+
+
+# --------------------------------------------------------------------------------------
+# public solvers
+
+
+_N_INIT = 10  # initial working set: _N_INIT * n columns (benchmarks/bench_lasso.py)
+_N_CHECK = 8  # intermediate penalties checked on the way to alpha
+_N_ADD = 3  # columns added per working-set iteration: _N_ADD * n
+
+
+class _WorkingSet:
+    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them."""
+
+    def __init__(self, X, y, idx):
+        self.X, self.y, self.n = X, y, X.shape[0]
+        self.idx = np.asarray(idx, dtype=np.intp)
+        self.XW = _columns(X, self.idx)
+        self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
+        self.member = np.zeros(X.shape[1], dtype=bool)
+        self.member[self.idx] = True
+
+    def add(self, new):
+        XV = _columns(self.X, new)
+        cross = self.XW.T @ XV
+        G = np.block([[self.path.G, cross], [cross.T, XV.T @ XV]])
+        b = np.concatenate([self.path.b, XV.T @ self.y])
+        self.idx = np.concatenate([self.idx, new])
+        self.XW = np.hstack([self.XW, XV])
+        self.member[new] = True
+        self.path.extend(G, b)
+
+    def correlations(self, alpha):
+        """``X^T r / n`` on all columns for the path's (unpolished) solution."""
+        pos, w = self.path.at(alpha)
+        r = self.y - self.XW[:, pos] @ w
+        return np.asarray(_xt(self.X, r)).ravel() / self.n
+
+    def certify(self, alpha):
+        """Solution at ``alpha`` read off the path, polished, with its certificate.
+
+        Returns ``(support, w, c, primal, gap)`` with ``c = X^T r / n`` on all
+        columns.
+        """
+        X, y, n = self.X, self.y, self.n
+        pos, w = self.path.at(alpha)
+        if pos.size:
+            XA = self.XW[:, pos]
+            wp = _polish(XA, y, np.sign(w), n, alpha)
+            if wp is not None:
+                w = wp
+            r = y - XA @ w
+        else:
+            r = y.copy()
+        keep = w != 0
+        support, w = self.idx[pos[keep]], w[keep]
+        c = np.asarray(_xt(X, r)).ravel() / n
+        primal, gap = _gap(r, w, c[support], float(np.max(np.abs(c))), alpha, n)
+        return support, w, c, primal, gap
+
+    def violators(self, c, alpha, n_add):
+        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``."""
+        absc = np.abs(c)
+        absc[self.member] = 0.0
+        viol = np.flatnonzero(absc > alpha)
+        if viol.size > n_add:
+            viol = viol[np.argpartition(-absc[viol], n_add - 1)[:n_add]]
+        return viol
+
+
+def _initial_set(c_y, n, w0, n_init):
+    """Seed: the columns most correlated with ``y`` (first on the path) and the
+    support of a warm start."""
+    p = c_y.shape[0]
+    k = min(p, n_init)
+    top = np.argpartition(-np.abs(c_y), k - 1)[:k] if k < p else np.arange(p)
+    if w0 is not None and np.any(w0):
+        top = np.union1d(top, np.flatnonzero(w0))
+    return top
+
+
+def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
+    """Working-set loop for one penalty; returns a LassoResult.
+
+    With ``n_checkpoints`` > 0 the path first stops at that many penalties
+    spaced geometrically between the current end of the path and ``alpha``, and
+    adds the violators found there (one ``X^T r`` product each): columns then
+    enter the working set roughly in path order, so the path is resumed near
+    its end rather than near its start.
+    """
+    n, p = ws.X.shape
+    max_steps = 50 * n + 10 * ws.idx.size
+    if n_checkpoints and ws.path.lam > alpha:
+        for a in np.geomspace(ws.path.lam, alpha, n_checkpoints + 2)[1:-1]:
+            ws.path.run(a, max_steps)
+            viol = ws.violators(ws.correlations(a), a, n_add)
+            if viol.size:
+                ws.add(viol)
+    it = 0
+    converged = restarted = False
+    for it in range(1, max_iter + 1):
+        ws.path.run(alpha, max_steps)
+        support, w, c, primal, gap = ws.certify(alpha)
+        if gap <= tol * primal:
+            converged = True
+            break
+        viol = ws.violators(c, alpha, n_add)
+        if viol.size == 0:
+            # Nothing outside W violates: the restricted path went wrong
+            # (rounding at ties, or a resume next to a degenerate point).
+            # Follow the path on W once more from alpha_max, without resumes.
+            if restarted:
+                break
+            restarted = True
+            ws.path._reset()
+            continue
+        ws.add(viol)
+    order = np.argsort(support)
+    support, w = support[order], w[order]
+    coef = np.zeros(p)
+    coef[support] = w
+    return LassoResult(
+        coef=coef,
+        objective=float(primal),
+        duality_gap=float(gap),
+        relative_gap=float(gap / primal) if primal > 0 else 0.0,
+        n_iter=it,
+        active=support,
+        converged=converged,
+    )
+
+
+def _warn(res, alpha, tol, stacklevel=3):
+    warnings.warn(
+        f"lasso: alpha={alpha:g} stopped after {res.n_iter} working-set iterations "
+        f"at relative duality gap {res.relative_gap:.3g} > tol={tol:g}",
+        LassoConvergenceWarning,
+        stacklevel=stacklevel,
+    )
+
+
+def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
+    """Solve the LASSO exactly and certify the solution with a duality gap.
+
+    Minimises ``||y - X w||^2 / (2 n) + alpha * ||w||_1`` (scikit-learn's
+    ``Lasso`` scaling; no intercept: centre ``y`` and ``X`` yourself if you need
+    one -- DM-IRL does not, SPEC §7) by a working-set loop around an exact
+    homotopy on the working set (module docstring).  Built for ``n << p``.
+
+    Parameters
+    ----------
+    X : (n, p) array or scipy.sparse matrix
+        Design matrix (for DM-IRL: ``M``, rows ``psi(tau_i)``, SPEC §1).  Converted
+        to float64 (float32 and integer input accepted); never modified.
+    y : (n,) array
+        Targets (the scores ``v``).
+    alpha : float
+        Penalty, > 0.  ``w = 0`` is optimal for ``alpha >= alpha_max(X, y)``.
+    tol : float, default 1e-6
+        Required relative duality gap ``gap / P(w)``.
+    max_iter : int, default 50
+        Maximum working-set iterations (each costs one ``X^T r`` product).
+    coef_init : (p,) array, optional
+        Warm start: its support seeds the working set.
+
+    Returns
+    -------
+    LassoResult
+        Weights, objective, duality gap, relative gap, iterations, support and
+        whether ``relative_gap <= tol``.
+
+    Warns
+    -----
+    LassoConvergenceWarning
+        If the relative gap is still above ``tol`` when the loop stops.
+
+    Notes
+    -----
+    The solution is unique when the columns are in general position (for
+    instance, drawn from a continuous distribution); it then has at most ``n``
+    non-zeros.
+    """
+    X, y = _check_X_y(X, y)
+    alpha = _check_alpha(alpha)
+    tol = _check_tol(tol)
+    max_iter = int(max_iter)
+    if max_iter < 1:
+        raise ValueError(f"max_iter: must be >= 1, got {max_iter}")
+    n, p = X.shape
+    w0 = None
+    if coef_init is not None:
+        w0 = np.asarray(coef_init, dtype=np.float64)
+        if w0.shape != (p,):
+            raise ValueError(f"coef_init: expected shape ({p},), got {w0.shape}")
+        if not np.all(np.isfinite(w0)):
+            raise ValueError("coef_init: contains values that are not finite")
+    with _single_threaded_blas():
+        c_y = np.asarray(_xt(X, y)).ravel()
+        ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
+        res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n, _N_CHECK)
+    if not res.converged:
+        _warn(res, alpha, tol)
+    return res
+
+
+def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
+    """Solve the LASSO for several penalties with warm starts.
+
+    Parameters
+    ----------
+    X : (n, p) array or scipy.sparse matrix
+    y : (n,) array
+    alphas : (q,) array_like
+        Penalties, each > 0; solved from the largest to the smallest, each warm
+        started from the previous solution's support.
+    tol, max_iter
+        As in :func:`lasso`, per penalty.
+
+    Returns
+    -------
+    LassoPathResult
+        ``alphas`` sorted in decreasing order and ``coefs`` of shape ``(p, q)``.
+    """
+    X, y = _check_X_y(X, y)
+    tol = _check_tol(tol)
+    alphas = np.asarray(alphas, dtype=np.float64).ravel()
+    if alphas.size == 0:
+        raise ValueError("alphas: expected at least one penalty")
+    for a in alphas:
+        _check_alpha(a, name="alphas")
+    alphas = np.sort(alphas)[::-1]
+    with _single_threaded_blas():
+        return _path(X, y, alphas, tol, int(max_iter))
+
+
+def _path(X, y, alphas, tol, max_iter):
+    n, p = X.shape
+    c_y = np.asarray(_xt(X, y)).ravel()
+    coefs = np.zeros((p, alphas.size))
+    stats = np.zeros((4, alphas.size))
+    conv = np.zeros(alphas.size, dtype=bool)
+    # One path serves every penalty: run it down to the smallest, read each
+    # solution off it, and grow the working set where a certificate fails.
+    ws = _WorkingSet(X, y, _initial_set(c_y, n, None, _N_INIT * n))
+    for i, a in enumerate(alphas):
+        res = _solve_on(ws, a, tol, max_iter, _N_ADD * n)
+        if not res.converged:
+            _warn(res, a, tol, stacklevel=4)
+        coefs[:, i] = res.coef
+        stats[:, i] = res.objective, res.duality_gap, res.relative_gap, res.n_iter
+        conv[i] = res.converged
+    return LassoPathResult(
+        alphas=alphas,
+        coefs=coefs,
+        objectives=stats[0],
+        duality_gaps=stats[1],
+        relative_gaps=stats[2],
+        n_iter=stats[3].astype(int),
+        converged=conv,
+    )
