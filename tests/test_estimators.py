@@ -118,3 +118,54 @@ def test_bad_input_is_named_and_not_mutated():
     DMIRL(warn_rank=False).fit(M, v)
     np.testing.assert_array_equal(M, M0)
     np.testing.assert_array_equal(v, v0)
+
+
+def _sparse_instance(seed=0, r=30, k=400, support=(3, 17, 250)):
+    rng = np.random.default_rng(seed)
+    S = 300
+    Phi = rng.random((S, k))
+    w = np.zeros(k)
+    w[list(support)] = [6.0, -4.0, 3.0]
+    trajs = rng.integers(0, S, size=(r, 30))
+    M = dmirl.discounted_feature_sums(trajs, Phi, 0.9)
+    return M, M @ w, w
+
+
+def test_lasso_zeroes_irrelevant_features_on_a_sparse_instance():
+    M, v, w = _sparse_instance()
+    est = DMIRL(method="lasso", alpha=1e-2).fit(M, v)
+    support = np.flatnonzero(w)
+    off = np.setdiff1d(np.arange(w.size), support)
+    assert np.all(est.coef_[support] != 0)
+    # most irrelevant weights are exactly zero, the rest are tiny
+    assert np.count_nonzero(est.coef_[off]) <= M.shape[0]
+    assert np.abs(est.coef_[off]).sum() < 0.05 * np.abs(w).sum()
+    assert est.duality_gap_ <= 1e-6
+
+
+def test_lasso_objective_matches_scikit_learn_lasso_lars():
+    from sklearn.linear_model import LassoLars
+
+    M, v, _ = _sparse_instance(seed=1)
+    scale = np.abs(M).max(axis=0)
+    est = DMIRL(method="lasso", alpha=1e-3).fit(M, v)
+    ref = LassoLars(alpha=1e-3, fit_intercept=False).fit(M / scale, v)
+
+    def objective(c):  # in the scaled space the estimator solves
+        return 0.5 / len(v) * np.sum((v - (M / scale) @ c) ** 2) + 1e-3 * np.abs(c).sum()
+
+    assert objective(est.coef_ * scale) == pytest.approx(objective(ref.coef_), rel=1e-6)
+
+
+def test_alpha_is_tunable_by_grid_search_on_scores():
+    M, v, _ = _sparse_instance(seed=2, r=40)
+    v = v + np.random.default_rng(0).normal(scale=0.5, size=v.size)
+    gs = GridSearchCV(DMIRL(method="lasso"), {"alpha": [1e-3, 1e-2, 1e-1]}, cv=4).fit(M, v)
+    assert gs.best_params_["alpha"] in (1e-3, 1e-2, 1e-1)
+    assert np.isfinite(gs.best_score_)
+
+
+def test_lasso_passes_scikit_learn_estimator_checks():
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_estimator(DMIRL(method="lasso", alpha=1e-2))
