@@ -169,3 +169,27 @@ def test_lasso_passes_scikit_learn_estimator_checks():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         check_estimator(DMIRL(method="lasso", alpha=1e-2))
+
+
+@pytest.mark.parametrize("shape, rank", [((30, 500), 30), ((30, 500), 7), ((200, 6), 4),
+                                         ((5, 5), 5)])
+def test_rank_matches_numpy_matrix_rank(shape, rank):
+    from dmirl.estimators import _numerical_rank
+
+    rng = np.random.default_rng(rank)
+    r, k = shape
+    M = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, k))
+    sv = np.linalg.svd(M, compute_uv=False)
+    tol = sv[0] * np.sqrt(max(M.shape) * np.finfo(float).eps)
+    assert _numerical_rank(M) == np.linalg.matrix_rank(M, tol=tol) == rank
+
+
+def test_rank_counts_a_nearly_dependent_direction_as_missing():
+    from dmirl.estimators import _numerical_rank
+
+    rng = np.random.default_rng(0)
+    M = rng.normal(size=(40, 4))
+    M[:, 3] = M[:, 2] + 1e-9 * rng.normal(size=40)
+    assert _numerical_rank(M) == 3
+    M[:, 3] = M[:, 2] + 1e-3 * rng.normal(size=40)
+    assert _numerical_rank(M) == 4

@@ -66,7 +66,8 @@ class DMIRL(RegressorMixin, BaseEstimator):
         ``w_hat``.
     n_features_in_ : int
     rank_ : int
-        Numerical rank of ``M``.
+        Numerical rank of ``M`` (singular values above ``sqrt(max(r, k) * eps)``
+        times the largest).
     residual_ : float
         ``eps = ||M w_hat - v||_inf``, the fit residual of Theorem 1.
     scale_ : (k,) ndarray
@@ -166,7 +167,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         else:
             scale = np.ones(k)
         Ms = M / scale
-        self.rank_ = int(np.linalg.matrix_rank(Ms)) if min(r, k) <= 5000 else min(r, k)
+        self.rank_ = _numerical_rank(Ms)
         self.duality_gap_ = None
         self.n_iter_ = 1
         if self.method == "l2":
@@ -218,6 +219,28 @@ class DMIRL(RegressorMixin, BaseEstimator):
             raise ValueError(f"features: has {Phi.shape[1]} columns, but DMIRL was "
                              f"fitted with {self.n_features_in_} features")
         return np.asarray(Phi @ self.coef_).ravel()
+
+
+def _numerical_rank(M: np.ndarray) -> int:
+    """Numerical rank of M: the number of singular values above ``sigma_max * tau``.
+
+    ``tau = sqrt(max(r, k) * eps)``. The singular values come from the
+    eigenvalues of the small Gram matrix (``M M^T`` or ``M^T M``, whichever is
+    smaller), which costs O(r^2 k) with a single BLAS thread instead of an SVD
+    of a wide M; squaring limits the resolvable relative singular values to
+    about sqrt(eps), hence this tolerance (looser than numpy's ``matrix_rank``):
+    directions weaker than ``tau`` times the strongest count as missing, which
+    is what the rank-deficiency warning is for.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        G = M @ M.T if M.shape[0] <= M.shape[1] else M.T @ M
+        lam = np.linalg.eigvalsh(G)
+    if lam.size == 0 or lam[-1] <= 0:
+        return 0
+    tau2 = max(M.shape) * np.finfo(float).eps
+    return int(np.sum(lam > lam[-1] * tau2))
 
 
 def _chebyshev_fit(M: np.ndarray, v: np.ndarray) -> np.ndarray:
