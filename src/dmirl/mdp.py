@@ -434,11 +434,17 @@ def _greedy(Q: np.ndarray, tie_tol: np.ndarray) -> np.ndarray:
 def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     """Optimal values and a deterministic optimal policy for state reward(s).
 
-    Value iteration with MacQueen's bounds gives a near-optimal policy; Howard
-    policy iteration with exact evaluation (pointer doubling on deterministic
-    MDPs, sparse LU otherwise) then finishes the job, so the returned values
-    are those of the returned policy, which is optimal (no action improves it
-    by more than the tie tolerance). Batched over the columns of ``reward``.
+    Howard policy iteration with exact policy evaluation, so the returned
+    values are those of the returned policy, which is optimal (no action
+    improves any state by more than the tie tolerance). Batched over the
+    columns of ``reward``.
+
+    * Deterministic MDPs: with numba (the ``fast`` extra) each evaluation is an
+      O(S) walk of the policy's functional graph (:mod:`dmirl._fast`);
+      otherwise a few value-iteration sweeps warm-start policy iteration whose
+      evaluations use pointer doubling, in pure numpy.
+    * Stochastic MDPs: value iteration with MacQueen's bounds to ``tol``, then
+      policy iteration with sparse LU evaluations.
 
     Parameters
     ----------
@@ -446,8 +452,9 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     reward : (S,) or (S, n) array
         State reward(s); n rewards are solved in one vectorised call.
     tol : float
-        Stopping tolerance of the value-iteration phase (MacQueen bound on
-        the sup-norm error), relative to ``max|R| / (1 - gamma)``. Ties between
+        Stopping tolerance of the value-iteration warm start (MacQueen bound
+        on the sup-norm error), relative to ``max|R| / (1 - gamma)``; the
+        result is exact whatever it is. Ties between
         actions within ``1e-12 * max|R| / (1 - gamma)`` are broken towards the
         lowest action index, so equal rewards give reproducible policies.
     max_iter : int
