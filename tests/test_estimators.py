@@ -193,3 +193,14 @@ def test_rank_counts_a_nearly_dependent_direction_as_missing():
     assert _numerical_rank(M) == 3
     M[:, 3] = M[:, 2] + 1e-3 * rng.normal(size=40)
     assert _numerical_rank(M) == 4
+
+
+def test_lasso_ignores_all_zero_columns_exactly():
+    M, v, _ = _sparse_instance(seed=3, k=120, support=(3, 17, 100))
+    padded = np.zeros((M.shape[0], 300))
+    cols = np.arange(0, 300, 2)[:120]
+    padded[:, cols] = M
+    a = DMIRL(method="lasso", alpha=1e-2).fit(M, v)
+    b = DMIRL(method="lasso", alpha=1e-2).fit(padded, v)
+    np.testing.assert_allclose(b.coef_[cols], a.coef_, atol=1e-10)
+    assert np.all(np.delete(b.coef_, cols) == 0)

@@ -145,3 +145,16 @@ def test_rollout_rejects_bad_arguments():
         dmirl.rollout(mdp, "greedy", 3, 2)
     with pytest.raises(ValueError, match="start_states"):
         dmirl.rollout(mdp, "random", 2, 2, start_states=[0, 9])
+
+
+def test_psi_of_a_float32_pool_is_float64_and_matches_the_definition():
+    rng = np.random.default_rng(4)
+    Phi = rng.random((50, 7)).astype(np.float32)
+    trajs = [rng.integers(0, 50, size=9) for _ in range(4)]
+    M = dmirl.discounted_feature_sums(trajs, Phi, 0.9)
+    assert M.dtype == np.float64
+    np.testing.assert_allclose(M, _loop_psi(trajs, Phi.astype(np.float64), 0.9), atol=1e-12)
+    with pytest.raises(ValueError, match="not finite"):
+        bad = Phi.copy()
+        bad[3, 2] = np.nan
+        dmirl.discounted_feature_sums(trajs, bad, 0.9)

@@ -154,10 +154,13 @@ def _check_ndim_shape(arr, name, ndim, shape):
             raise ValueError(f"{name}: expected shape {pretty}, got {arr.shape}")
 
 
-def as_features(features, name: str = "features", n_states: int | None = None):
+def as_features(features, name: str = "features", n_states: int | None = None,
+                keep_float32: bool = False):
     """Validate a feature matrix ``Phi: (S, k)``, dense or scipy.sparse.
 
-    Returns a float64 ndarray, or a float64 CSR matrix for sparse input.
+    Returns a float64 ndarray, or a float64 CSR matrix for sparse input; with
+    ``keep_float32`` a dense float32 array is checked but not copied (callers
+    that only read a few rows convert those).
     A 1-D array is rejected (ambiguous between one state and one feature).
     """
     if sp.issparse(features):
@@ -165,6 +168,10 @@ def as_features(features, name: str = "features", n_states: int | None = None):
         if mat.ndim != 2:
             raise ValueError(f"{name}: expected a 2-D matrix")
         _finite_check(mat.data, f"{name} (stored entries)")
+    elif keep_float32 and isinstance(features, np.ndarray) and features.dtype == np.float32:
+        mat = features
+        _check_ndim_shape(mat, name, 2, None)
+        _finite_check(mat, name)
     else:
         mat = as_float_array(features, name, ndim=2)
     if mat.shape[0] == 0 or mat.shape[1] == 0:

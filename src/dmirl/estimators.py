@@ -176,9 +176,17 @@ class DMIRL(RegressorMixin, BaseEstimator):
             w = _chebyshev_fit(Ms, v)
         else:
             from ._lasso import lasso
-            res = lasso(Ms, v, float(self.alpha), tol=float(self.tol),
-                        max_iter=int(self.max_iter))
-            w = res.coef
+            # Columns that are zero in every trajectory have weight 0 at the
+            # optimum; leaving them out of the solve changes nothing but time
+            # (a third of the expanded terrain pool is zero on a few walks).
+            used = np.flatnonzero(np.any(Ms != 0, axis=0))
+            w = np.zeros(k)
+            if used.size:
+                res = lasso(Ms[:, used], v, float(self.alpha), tol=float(self.tol),
+                            max_iter=int(self.max_iter))
+                w[used] = res.coef
+            else:
+                res = lasso(np.zeros((r, 1)), v, float(self.alpha), tol=float(self.tol))
             self.duality_gap_ = float(res.relative_gap)
             self.n_iter_ = int(res.n_iter)
         self.coef_ = w / scale

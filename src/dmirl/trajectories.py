@@ -259,10 +259,22 @@ def discounted_feature_sums(trajectories, features, gamma: float) -> np.ndarray:
         sparse discounted-visitation matrix times ``Phi``: no Python loop over
         time steps or trajectories.
     """
-    Phi = as_features(features, "features")
+    Phi = as_features(features, "features", keep_float32=True)
     Z = discounted_visitation(trajectories, Phi.shape[0], gamma)
-    M = Z @ Phi
-    return M.toarray() if sp.issparse(M) else np.asarray(M)
+    # Only the visited states' rows of Phi matter: gather them (and convert a
+    # float32 pool to float64 only there) instead of touching all S rows.
+    visited = np.unique(Z.indices)
+    Zv = Z[:, visited]
+    if sp.issparse(Phi):
+        return np.asarray((Zv @ Phi[visited]).toarray())
+    # A block of columns at a time (about 16 MB): for a 63,000-column pool this
+    # avoids a (visited, k) copy, and float32 pools are converted block by block.
+    M = np.empty((Z.shape[0], Phi.shape[1]))
+    step = max(1, (1 << 21) // max(1, visited.size))
+    for j in range(0, Phi.shape[1], step):
+        block = np.asarray(Phi[visited, j:j + step], dtype=np.float64)
+        M[:, j:j + step] = Zv @ block
+    return M
 
 
 def _sample_categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
