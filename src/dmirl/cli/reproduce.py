@@ -1,0 +1,97 @@
+"""``dmirl reproduce``: regenerate the paper's Figures 1b, 1c, 1d and 2c (a door).
+
+Parses the options, loads the figure configs, calls
+:func:`dmirl.experiments.run` and writes ``FIG.csv``, ``FIG.png``, ``FIG.md``
+(and ``FIG.json``) into ``--out``. No algorithm lives here.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+
+__all__ = ["register"]
+
+
+def register(subparsers) -> None:
+    """Add the ``reproduce`` command to the ``dmirl`` parser."""
+    from ..experiments.config import available_figures
+    figures = available_figures()
+    p = subparsers.add_parser(
+        "reproduce",
+        help="reproduce the paper's figures (1b, 1c, 1d, 2c) with plots and tables",
+        description="Run the sweeps behind the paper's Figures 1b, 1c, 1d and 2c on a "
+                    "terrain and write FIG.csv (one row per run), FIG.png and FIG.md "
+                    "(our numbers beside the paper's) into --out. A figure is a TOML "
+                    "config (dmirl/experiments/configs); FIGURE may also be the path "
+                    "of your own config file.",
+    )
+    p.add_argument("figure", metavar="FIGURE",
+                   help=f"one of {', '.join(figures)}, 'all', or a path to a .toml config")
+    p.add_argument("--terrain", default=None,
+                   help="terrain name passed to dmirl.terrain.load (default: the config's, "
+                        "yell-road)")
+    p.add_argument("--trials", type=int, default=None,
+                   help="number of trials (default: the paper's, from the config)")
+    p.add_argument("--quick", action="store_true",
+                   help="a small smoke run: 2 trials, a few counts and levels")
+    p.add_argument("--seed", type=int, default=None, help="base seed (default 0)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="parallel workers (-1 = all cores); results do not depend on it")
+    p.add_argument("--backend", choices=("loky", "dask"), default="loky",
+                   help="loky processes on this machine, or a Dask cluster")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of an existing Dask scheduler (with --backend dask)")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output directory (default ./results)")
+    p.add_argument("--progress", dest="progress", action="store_const", const=True,
+                   default=None, help="always show the progress bar")
+    p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
+                   help="never show the progress bar (default: only on a terminal)")
+    p.set_defaults(func=_reproduce)
+
+
+def _reproduce(args) -> int:
+    from ..experiments import available_figures, load_config, run, write_outputs
+    from ..experiments.report import target_rows
+    from . import UsageError
+
+    names = available_figures() if args.figure == "all" else (args.figure,)
+    if args.figure != "all" and args.figure not in available_figures() and \
+            not args.figure.endswith(".toml"):
+        raise UsageError(f"FIGURE: unknown figure {args.figure!r}; choose one of "
+                         f"{', '.join(available_figures())}, 'all', or a .toml path")
+    if args.trials is not None and args.trials < 1:
+        raise UsageError(f"--trials: must be >= 1, got {args.trials}")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.scheduler is not None and args.backend != "dask":
+        raise UsageError("--scheduler: only meaningful with --backend dask")
+    configs = []
+    for name in names:
+        cfg = load_config(name)
+        if args.quick:
+            cfg = cfg.quick_version()
+        configs.append(cfg.with_overrides(terrain=args.terrain, trials=args.trials,
+                                          seed=args.seed))
+    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and sys.argv[0].endswith("dmirl") else None
+    total = 0.0
+    for cfg in configs:
+        result = run(cfg, jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
+                     progress=args.progress)
+        paths = write_outputs(result, args.out, command=command)
+        total += result.wall_time
+        base = ", ".join(f"{k} {v:.3f}" for k, v in result.baselines.items())
+        print(f"{cfg.figure}: {len(result.rows)} runs in {result.wall_time:.1f} s "
+              f"({base}) -> {paths['csv'].parent / cfg.figure}.{{csv,png,md}}")
+        for t in target_rows(result):
+            if t["mean"] is None:
+                continue
+            lv = f"{t['level']:g}"
+            verdict = "met" if t["met"] else "NOT met"
+            print(f"  {lv:>5} / n = {t['n']:>2}: f = {t['mean']:.3f} ± {t['se']:.3f} "
+                  f"(paper {t['relation']} {t['paper']:.2f}: {verdict})")
+    if len(configs) > 1:
+        print(f"total: {total:.1f} s")
+    return 0

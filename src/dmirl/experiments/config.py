@@ -1,0 +1,443 @@
+"""Experiment configurations: a figure is data (TOML) read into frozen dataclasses.
+
+One :class:`ExperimentConfig` describes everything a figure of the paper
+varies (SPEC §5): the terrain and feature pool, the demonstrators and the
+trajectory length, the judge's corruption (noise level ``eta`` or number of
+quantisation ``bins``), the estimator, the trajectory counts and the trials,
+and the numbers the paper states for it. :func:`dmirl.experiments.run`
+executes any config; adding a figure means adding a TOML file.
+
+The shipped configs live in ``dmirl/experiments/configs/*.toml`` and are
+listed by :func:`available_figures`. The file format, section by section::
+
+    figure = "fig1c"              # the name used in file names and the CLI
+    title = "..."                 # the plot title
+    x = "n_trajectories"          # or "level": what the plot's x axis shows
+    band = "se"                   # "se" error bars or "sd" shaded band
+
+    [terrain]
+    name = "yell-road"            # dmirl.terrain.load name
+    features = "small"            # or "expanded"
+    gamma = 0.95
+    split = "none"                # or "halves": learn on the left, score on the right
+
+    [trajectories]
+    demonstrators = "random"      # or "transfer" (the three of SPEC §5)
+    length = 50                   # states per trajectory
+    counts = [5, 10, 30]          # or {start = 5, stop = 30, step = 1}
+    nested = true                 # a trial's first n trajectories (learning curve)
+
+    [judge]
+    condition = "eta"             # or "bins"
+    levels = [0, 0.5, 2]
+    bin_range = "possible"        # bins only: "possible" or "observed"
+
+    [estimator]
+    method = "l2"                 # "l2" | "linf" | "lasso"
+    alpha = 1e-3
+    column_scaling = "auto"
+
+    [trials]
+    count = 20
+    seed = 0
+
+    [quick]                       # overrides for --quick smoke runs
+    trials = 2
+    counts = [5, 30]
+    levels = [0, 2]
+
+    [[paper]]                     # the paper's stated numbers, shown beside ours
+    level = 2
+    n_trajectories = 9
+    relation = ">="               # ">=", ">", "~" (about)
+    value = 0.80
+    statement = "about 0.8 with eta = 2 after 9 trajectories"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+try:  # Python >= 3.11
+    import tomllib as _toml
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as _toml
+
+__all__ = [
+    "EstimatorConfig",
+    "ExperimentConfig",
+    "JudgeConfig",
+    "PaperTarget",
+    "TerrainConfig",
+    "TrajectoryConfig",
+    "TrialConfig",
+    "available_figures",
+    "load_config",
+    "parse_config",
+]
+
+_FEATURE_POOLS = ("small", "expanded")
+_SPLITS = ("none", "halves")
+_DEMONSTRATORS = ("random", "transfer")
+_CONDITIONS = ("eta", "bins")
+_BIN_RANGES = ("possible", "observed")
+_METHODS = ("l2", "linf", "lasso")
+_SCALINGS = ("auto", "max", "none")
+_RELATIONS = (">=", ">", "~", "<=", "<")
+_X_AXES = ("n_trajectories", "level")
+_BANDS = ("se", "sd")
+
+
+class ConfigError(ValueError):
+    """A config file or mapping is malformed; the message names the key."""
+
+
+def _need(mapping: Mapping, key: str, where: str):
+    if key not in mapping:
+        raise ConfigError(f"{where}: missing required key {key!r}")
+    return mapping[key]
+
+
+def _choice(value, allowed, name):
+    if value not in allowed:
+        raise ConfigError(f"{name}: must be one of {allowed}, got {value!r}")
+    return value
+
+
+def _pos_int(value, name, minimum=1):
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ConfigError(f"{name}: must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _real(value, name, low=None, high=None, high_open=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{name}: must be a finite number, got {value!r}")
+    value = float(value)
+    if low is not None and value < low:
+        raise ConfigError(f"{name}: must be >= {low}, got {value}")
+    if high is not None and (value >= high if high_open else value > high):
+        raise ConfigError(f"{name}: must be {'<' if high_open else '<='} {high}, got {value}")
+    return value
+
+
+def _check_unknown(mapping: Mapping, allowed, where: str):
+    unknown = sorted(set(mapping) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+    """Which terrain, feature pool, discount and split (SPEC §5, §7)."""
+
+    name: str = "yell-road"
+    features: str = "small"
+    gamma: float = 0.95
+    split: str = "none"
+
+    def __post_init__(self):
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"terrain.name: must be a non-empty string, got {self.name!r}")
+        _choice(self.features, _FEATURE_POOLS, "terrain.features")
+        object.__setattr__(self, "gamma", _real(self.gamma, "terrain.gamma", 0.0, 1.0,
+                                                high_open=True))
+        _choice(self.split, _SPLITS, "terrain.split")
+
+
+@dataclass(frozen=True)
+class TrajectoryConfig:
+    """Who demonstrates, how long, and how many trajectories (SPEC §5)."""
+
+    counts: tuple = (5, 10, 15, 20, 25, 30)
+    length: int = 50
+    demonstrators: str = "random"
+    nested: bool = True
+
+    def __post_init__(self):
+        counts = tuple(_pos_int(c, "trajectories.counts[]") for c in self.counts)
+        if not counts:
+            raise ConfigError("trajectories.counts: needs at least one count")
+        if len(set(counts)) != len(counts):
+            raise ConfigError(f"trajectories.counts: duplicates in {counts}")
+        object.__setattr__(self, "counts", tuple(sorted(counts)))
+        object.__setattr__(self, "length", _pos_int(self.length, "trajectories.length"))
+        _choice(self.demonstrators, _DEMONSTRATORS, "trajectories.demonstrators")
+        if not isinstance(self.nested, bool):
+            raise ConfigError(f"trajectories.nested: must be true or false, got {self.nested!r}")
+
+
+@dataclass(frozen=True)
+class JudgeConfig:
+    """The synthetic expert's corruption: noise ``eta`` or quantisation ``bins`` (SPEC §2)."""
+
+    condition: str = "eta"
+    levels: tuple = (0.0,)
+    bin_range: str = "possible"
+
+    def __post_init__(self):
+        _choice(self.condition, _CONDITIONS, "judge.condition")
+        if not self.levels:
+            raise ConfigError("judge.levels: needs at least one level")
+        if self.condition == "eta":
+            levels = tuple(_real(v, "judge.levels[]", 0.0) for v in self.levels)
+        else:
+            levels = tuple(_pos_int(v, "judge.levels[] (bins)") for v in self.levels)
+        if len(set(levels)) != len(levels):
+            raise ConfigError(f"judge.levels: duplicates in {levels}")
+        object.__setattr__(self, "levels", levels)
+        _choice(self.bin_range, _BIN_RANGES, "judge.bin_range")
+
+
+@dataclass(frozen=True)
+class EstimatorConfig:
+    """Arguments of :class:`dmirl.DMIRL` (SPEC §1, §7)."""
+
+    method: str = "l2"
+    alpha: float = 1e-3
+    column_scaling: str = "auto"
+
+    def __post_init__(self):
+        _choice(self.method, _METHODS, "estimator.method")
+        object.__setattr__(self, "alpha", _real(self.alpha, "estimator.alpha", 0.0))
+        _choice(self.column_scaling, _SCALINGS, "estimator.column_scaling")
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    """Number of independent trials and the base seed."""
+
+    count: int = 20
+    seed: int = 0
+
+    def __post_init__(self):
+        object.__setattr__(self, "count", _pos_int(self.count, "trials.count"))
+        object.__setattr__(self, "seed", _pos_int(self.seed, "trials.seed", minimum=0))
+
+
+@dataclass(frozen=True)
+class PaperTarget:
+    """A number the paper states for a figure (shown beside ours in FIG.md)."""
+
+    level: float
+    value: float
+    relation: str = "~"
+    n_trajectories: int | None = None
+    statement: str = ""
+
+    def __post_init__(self):
+        object.__setattr__(self, "level", _real(self.level, "paper.level"))
+        object.__setattr__(self, "value", _real(self.value, "paper.value"))
+        _choice(self.relation, _RELATIONS, "paper.relation")
+        if self.n_trajectories is not None:
+            object.__setattr__(self, "n_trajectories",
+                               _pos_int(self.n_trajectories, "paper.n_trajectories"))
+
+    def met(self, measured: float, tolerance: float = 0.02) -> bool:
+        """Whether ``measured`` satisfies the stated relation ('~' within ``tolerance``)."""
+        if self.relation == ">=":
+            return measured >= self.value
+        if self.relation == ">":
+            return measured > self.value
+        if self.relation == "<=":
+            return measured <= self.value
+        if self.relation == "<":
+            return measured < self.value
+        return abs(measured - self.value) <= tolerance
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    """One figure as data; see the module docstring for the TOML layout."""
+
+    figure: str
+    title: str = ""
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    trajectories: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+    judge: JudgeConfig = field(default_factory=JudgeConfig)
+    estimator: EstimatorConfig = field(default_factory=EstimatorConfig)
+    trials: TrialConfig = field(default_factory=TrialConfig)
+    paper: tuple = ()
+    x: str = "n_trajectories"
+    band: str = "se"
+    quick: Mapping | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.figure, str) or not self.figure.isidentifier():
+            raise ConfigError(f"figure: must be a short identifier such as 'fig1c', "
+                              f"got {self.figure!r}")
+        _choice(self.x, _X_AXES, "x")
+        _choice(self.band, _BANDS, "band")
+        if self.x == "level" and len(self.trajectories.counts) != 1:
+            raise ConfigError("x = 'level' needs exactly one trajectory count, got "
+                              f"{self.trajectories.counts}")
+        if self.trajectories.demonstrators == "transfer" and self.terrain.split != "halves":
+            raise ConfigError("trajectories.demonstrators = 'transfer' needs "
+                              "terrain.split = 'halves' (learn on the left half, "
+                              "evaluate on the right)")
+        object.__setattr__(self, "paper", tuple(self.paper))
+        if self.quick is not None:
+            _check_unknown(self.quick, ("trials", "counts", "levels"), "quick")
+
+    # -- derived configs ---------------------------------------------------
+    def replace(self, **changes) -> "ExperimentConfig":
+        """A copy with top-level fields replaced (sections as whole dataclasses)."""
+        return dataclasses.replace(self, **changes)
+
+    def with_overrides(self, *, terrain: str | None = None, trials: int | None = None,
+                       seed: int | None = None) -> "ExperimentConfig":
+        """A copy with the CLI's common overrides applied."""
+        cfg = self
+        if terrain is not None:
+            cfg = cfg.replace(terrain=dataclasses.replace(cfg.terrain, name=terrain))
+        if trials is not None or seed is not None:
+            cfg = cfg.replace(trials=TrialConfig(
+                count=cfg.trials.count if trials is None else trials,
+                seed=cfg.trials.seed if seed is None else seed))
+        return cfg
+
+    def quick_version(self) -> "ExperimentConfig":
+        """The small smoke-run version (``--quick``): the ``[quick]`` overrides.
+
+        Without a ``[quick]`` section: 2 trials, the first and last trajectory
+        count, the first and last level.
+        """
+        q = dict(self.quick or {})
+        counts = tuple(q.get("counts", sorted({self.trajectories.counts[0],
+                                               self.trajectories.counts[-1]})))
+        levels = tuple(q.get("levels", tuple(dict.fromkeys(
+            (self.judge.levels[0], self.judge.levels[-1])))))
+        trials = q.get("trials", 2)
+        return self.replace(
+            trajectories=dataclasses.replace(self.trajectories, counts=counts),
+            judge=dataclasses.replace(self.judge, levels=levels),
+            trials=TrialConfig(count=min(trials, self.trials.count), seed=self.trials.seed),
+        )
+
+    @property
+    def max_trajectories(self) -> int:
+        return self.trajectories.counts[-1]
+
+    @property
+    def n_runs(self) -> int:
+        """Number of rows of the figure's CSV: levels x counts x trials."""
+        return len(self.judge.levels) * len(self.trajectories.counts) * self.trials.count
+
+
+def _counts(value, where="trajectories.counts"):
+    if isinstance(value, Mapping):
+        _check_unknown(value, ("start", "stop", "step"), where)
+        start = _pos_int(_need(value, "start", where), f"{where}.start")
+        stop = _pos_int(_need(value, "stop", where), f"{where}.stop")
+        step = _pos_int(value.get("step", 1), f"{where}.step")
+        if stop < start:
+            raise ConfigError(f"{where}: stop {stop} < start {start}")
+        return tuple(range(start, stop + 1, step))
+    if isinstance(value, (list, tuple)):
+        return tuple(value)
+    raise ConfigError(f"{where}: expected a list of integers or a table "
+                      f"{{start, stop, step}}, got {value!r}")
+
+
+def _section(raw: Mapping, name: str, cls, keys, convert=None):
+    sec = raw.get(name, {})
+    if not isinstance(sec, Mapping):
+        raise ConfigError(f"[{name}]: must be a table, got {type(sec).__name__}")
+    _check_unknown(sec, keys, f"[{name}]")
+    kwargs = dict(sec)
+    if convert:
+        kwargs = convert(kwargs)
+    return cls(**kwargs)
+
+
+def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
+    """Build an :class:`ExperimentConfig` from a parsed TOML mapping.
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key, for unknown keys, missing keys or bad values.
+    """
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"config: expected a mapping, got {type(raw).__name__}")
+    _check_unknown(raw, ("figure", "title", "x", "band", "terrain", "trajectories",
+                         "judge", "estimator", "trials", "quick", "paper"), "config")
+
+    def traj_convert(kw):
+        if "counts" in kw:
+            kw["counts"] = _counts(kw["counts"])
+        return kw
+
+    def judge_convert(kw):
+        if "levels" in kw:
+            kw["levels"] = tuple(kw["levels"])
+        return kw
+
+    paper = raw.get("paper", [])
+    if not isinstance(paper, list):
+        raise ConfigError("[[paper]]: must be an array of tables")
+    targets = []
+    for i, p in enumerate(paper):
+        _check_unknown(p, ("level", "value", "relation", "n_trajectories", "statement"),
+                       f"[[paper]] #{i}")
+        targets.append(PaperTarget(level=_need(p, "level", f"[[paper]] #{i}"),
+                                   value=_need(p, "value", f"[[paper]] #{i}"),
+                                   relation=p.get("relation", "~"),
+                                   n_trajectories=p.get("n_trajectories"),
+                                   statement=p.get("statement", "")))
+    quick = raw.get("quick")
+    if quick is not None:
+        quick = dict(quick)
+        if "counts" in quick:
+            quick["counts"] = _counts(quick["counts"], "quick.counts")
+    return ExperimentConfig(
+        figure=_need(raw, "figure", "config"),
+        title=raw.get("title", ""),
+        terrain=_section(raw, "terrain", TerrainConfig, ("name", "features", "gamma", "split")),
+        trajectories=_section(raw, "trajectories", TrajectoryConfig,
+                              ("counts", "length", "demonstrators", "nested"), traj_convert),
+        judge=_section(raw, "judge", JudgeConfig, ("condition", "levels", "bin_range"),
+                       judge_convert),
+        estimator=_section(raw, "estimator", EstimatorConfig,
+                           ("method", "alpha", "column_scaling")),
+        trials=_section(raw, "trials", TrialConfig, ("count", "seed")),
+        paper=tuple(targets),
+        x=raw.get("x", "n_trajectories"),
+        band=raw.get("band", "se"),
+        quick=quick,
+    )
+
+
+def _configs_dir():
+    return resources.files("dmirl.experiments") / "configs"
+
+
+def available_figures() -> tuple:
+    """Names of the shipped figure configs, sorted (``fig1b``, ``fig1c``, ...)."""
+    return tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
+                        if p.name.endswith(".toml")))
+
+
+def load_config(name_or_path) -> ExperimentConfig:
+    """Load a shipped figure config by name (``"fig1c"``) or any TOML file by path."""
+    path = Path(str(name_or_path))
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise FileNotFoundError(f"config: no such file {path}")
+        text = path.read_text(encoding="utf-8")
+    else:
+        res = _configs_dir() / f"{name_or_path}.toml"
+        if not res.is_file():
+            raise ConfigError(f"config: unknown figure {name_or_path!r}; shipped figures: "
+                              f"{', '.join(available_figures())}")
+        text = res.read_text(encoding="utf-8")
+    try:
+        raw = _toml.loads(text)
+    except _toml.TOMLDecodeError as exc:
+        raise ConfigError(f"config {name_or_path}: invalid TOML: {exc}") from None
+    return parse_config(raw)

@@ -1,0 +1,152 @@
+"""Outputs of a sweep: ``FIG.csv``, ``FIG.png``, ``FIG.md`` and ``FIG.json``.
+
+``FIG.csv`` has exactly the columns
+``figure,condition,level,n_trajectories,trial,seed,f`` (one row per run);
+``FIG.md`` is the table of means and standard errors with the paper's stated
+numbers beside ours and the floor and roof; ``FIG.json`` keeps what the CSV
+schema has no room for (baselines, timing, the config's origin).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import platform
+from pathlib import Path
+
+from .runner import CSV_COLUMNS, ExperimentResult
+
+__all__ = ["markdown_report", "read_csv", "target_rows", "write_outputs"]
+
+
+def read_csv(path) -> list:
+    """Rows of a ``FIG.csv`` as tuples in :data:`CSV_COLUMNS` order (typed)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        reader = csv.reader(fh)
+        header = tuple(next(reader))
+        if header != CSV_COLUMNS:
+            raise ValueError(f"{path}: expected columns {','.join(CSV_COLUMNS)}, got "
+                             f"{','.join(header)}")
+        rows = []
+        for fig, cond, level, n, trial, seed, f in reader:
+            rows.append((fig, cond, int(level) if cond == "bins" else float(level), int(n),
+                         int(trial), int(seed), float(f)))
+    return rows
+
+
+def _fmt_level(cond, level):
+    return f"{int(level)}" if cond == "bins" else f"{float(level):g}"
+
+
+def target_rows(result: ExperimentResult) -> list:
+    """The paper's stated numbers beside ours: a list of dicts (one per target).
+
+    Keys: ``statement``, ``relation``, ``paper``, ``level``, ``n``, ``mean``,
+    ``se``, ``count``, ``met`` (None when the cell was not run).
+    """
+    out = []
+    counts = result.config.trajectories.counts
+    for t in result.config.paper:
+        n = t.n_trajectories if t.n_trajectories is not None else counts[-1]
+        f = result.f_values(t.level, n)
+        row = dict(statement=t.statement, relation=t.relation, paper=t.value,
+                   level=t.level, n=n, mean=None, se=None, count=int(f.size), met=None)
+        if f.size:
+            mean = float(f.mean())
+            se = float(f.std(ddof=1) / math.sqrt(f.size)) if f.size > 1 else 0.0
+            row.update(mean=mean, se=se, met=bool(t.met(mean)))
+        out.append(row)
+    return out
+
+
+def markdown_report(result: ExperimentResult, command: str | None = None) -> str:
+    """The ``FIG.md`` text: baselines, the paper's numbers beside ours, the full table."""
+    cfg = result.config
+    cond = cfg.judge.condition
+    sym = "η" if cond == "eta" else "bins"
+    lines = [f"# {cfg.figure}: {cfg.title}", ""]
+    lines.append(f"- Terrain: {result.info.get('context', cfg.terrain.name)}; "
+                 f"split: {cfg.terrain.split}; demonstrators: {cfg.trajectories.demonstrators}; "
+                 f"trajectory length {cfg.trajectories.length}")
+    lines.append(f"- Estimator: DM-IRL `{cfg.estimator.method}`"
+                 + (f", alpha = {cfg.estimator.alpha:g}, column scaling "
+                    f"`{cfg.estimator.column_scaling}`" if cfg.estimator.method == "lasso" else ""))
+    lines.append(f"- Trials: {cfg.trials.count} (base seed {cfg.trials.seed}); "
+                 f"wall time {result.wall_time:.1f} s "
+                 f"({result.info.get('backend', '?')}, jobs = {result.info.get('jobs', '?')})")
+    if command:
+        lines.append(f"- Command: `{command}`")
+    lines.append("")
+    lines.append("Floor and roof (SPEC §7):")
+    lines.append("")
+    names = {"floor": "floor: uniform-random policy",
+             "roof": "roof: best linear-in-features reward (least squares on the "
+                     "evaluation states)",
+             "roof_transfer": "roof: best linear-in-features reward fitted on the "
+                              "demonstration half, applied to the evaluation half"}
+    lines += ["| baseline | f |", "|---|---|"]
+    for k, v in result.baselines.items():
+        lines.append(f"| {names.get(k, k)} | {v:.3f} |")
+    lines.append("")
+    tr = target_rows(result)
+    if tr:
+        lines += ["The paper's numbers beside ours:", "",
+                  f"| {sym} | n | paper | ours: mean f ± s.e. (trials) | met | paper's statement |",
+                  "|---|---|---|---|---|---|"]
+        for r in tr:
+            ours = ("not run" if r["mean"] is None
+                    else f"{r['mean']:.3f} ± {r['se']:.3f} ({r['count']})")
+            met = "" if r["met"] is None else ("yes" if r["met"] else "**no**")
+            lines.append(f"| {_fmt_level(cond, r['level'])} | {r['n']} | {r['relation']} "
+                         f"{r['paper']:.2f} | {ours} | {met} | {r['statement']} |")
+        lines.append("")
+    summ = result.summary()
+    if cfg.x == "level":
+        lines += [f"Mean f against the number of bins ({cfg.trajectories.counts[0]} "
+                  "trajectories):", "", "| bins | mean f | s.d. | s.e. | trials |",
+                  "|---|---|---|---|---|"]
+        for s in summ:
+            lines.append(f"| {_fmt_level(cond, s['level'])} | {s['mean']:.3f} | "
+                         f"{s['sd']:.3f} | {s['se']:.3f} | {s['count']} |")
+    else:
+        levels = cfg.judge.levels
+        lines += ["Mean f ± standard error by number of trajectories (columns: "
+                  f"{sym}):", "",
+                  "| n | " + " | ".join(f"{sym} = {_fmt_level(cond, l)}" for l in levels) + " |",
+                  "|---|" + "---|" * len(levels)]
+        by = {(s["level"], s["n"]): s for s in summ}
+        for n in cfg.trajectories.counts:
+            cells = [f"{by[(l, n)]['mean']:.3f} ± {by[(l, n)]['se']:.3f}" for l in levels]
+            lines.append(f"| {n} | " + " | ".join(cells) + " |")
+    lines.append("")
+    return "\n".join(lines)
+
+
+def write_outputs(result: ExperimentResult, out_dir, command: str | None = None,
+                  plot: bool = True) -> dict:
+    """Write ``FIG.csv``, ``FIG.png``, ``FIG.md`` and ``FIG.json`` into ``out_dir``.
+
+    Returns
+    -------
+    dict mapping "csv", "png", "md", "json" to the paths written.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    fig = result.config.figure
+    paths = {"csv": out / f"{fig}.csv", "md": out / f"{fig}.md", "json": out / f"{fig}.json"}
+    result.to_csv(paths["csv"])
+    paths["md"].write_text(markdown_report(result, command), encoding="utf-8")
+    meta = dict(figure=fig, title=result.config.title, baselines=result.baselines,
+                wall_time_s=result.wall_time, info=result.info,
+                trials=result.config.trials.count, seed=result.config.trials.seed,
+                terrain=result.config.terrain.name, features=result.config.terrain.features,
+                gamma=result.config.terrain.gamma, length=result.config.trajectories.length,
+                targets=target_rows(result), machine=platform.platform(),
+                python=platform.python_version())
+    paths["json"].write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    if plot:
+        from .plotting import plot_result
+        paths["png"] = out / f"{fig}.png"
+        plot_result(result, paths["png"])
+    return paths

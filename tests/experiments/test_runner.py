@@ -1,0 +1,275 @@
+"""The runner: one trial -> rows of f, checked against hand-built pipelines."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import dmirl
+from dmirl.experiments import (
+    CSV_COLUMNS,
+    Demonstrator,
+    ExperimentContext,
+    build_context,
+    ceiling_reward,
+    parse_config,
+    read_csv,
+    run,
+    run_trial,
+    trial_seed,
+    write_outputs,
+)
+from dmirl.experiments.runner import _fit, _visitation
+
+
+class StandInTerrain:
+    """A small random terrain with the dmirl.terrain interface used by the runner."""
+
+    def __init__(self, height=6, width=8, k=4, gamma=0.9, seed=0, noise=0.3):
+        rng = np.random.default_rng(seed)
+        self.height, self.width = height, width
+        S = height * width
+        self._small = rng.random((S, k))
+        self._expanded = np.concatenate([self._small, rng.random((S, 3 * S))], axis=1)
+        w = rng.normal(size=k) * 5
+        self.cell_reward = self._small @ w + noise * rng.normal(size=S)
+        self.mdp = dmirl.grid_mdp(height, width, self._small, gamma)
+
+    def features(self, pool):
+        return self._small if pool == "small" else self._expanded.astype(np.float32)
+
+    def split_halves(self):
+        half = self.width // 2
+        parts = []
+        for cols in (slice(0, half), slice(half, self.width)):
+            idx = np.arange(self.height * self.width).reshape(self.height, self.width)[:, cols]
+            parts.append(_SubTerrain(self, idx.ravel(), self.height, idx.shape[1]))
+        return tuple(parts)
+
+
+class _SubTerrain:
+    def __init__(self, parent, idx, height, width):
+        self.height, self.width = height, width
+        self.cell_reward = parent.cell_reward[idx]
+        self._parent, self._idx = parent, idx
+        self.mdp = dmirl.grid_mdp(height, width, parent.features("small")[idx],
+                                  parent.mdp.gamma)
+
+    def features(self, pool):
+        return self._parent.features(pool)[self._idx]
+
+
+def config(**sections):
+    raw = {"figure": "figt",
+           "terrain": {"name": "stand-in", "gamma": 0.9},
+           "trajectories": {"counts": [3, 6, 10], "length": 12},
+           "judge": {"condition": "eta", "levels": [0.0, 1.0]},
+           "trials": {"count": 3, "seed": 5}}
+    for k, v in sections.items():
+        raw[k] = {**raw.get(k, {}), **v}
+    return parse_config(raw)
+
+
+@pytest.fixture(scope="module")
+def terrain():
+    return StandInTerrain()
+
+
+def test_rows_cover_every_level_count_and_trial(terrain):
+    cfg = config()
+    res = run(cfg, terrain=terrain, progress=False)
+    assert len(res.rows) == cfg.n_runs == 2 * 3 * 3
+    keys = {(r[2], r[3], r[4]) for r in res.rows}
+    assert keys == {(l, n, t) for l in (0.0, 1.0) for n in (3, 6, 10) for t in range(3)}
+    f = np.array([r[6] for r in res.rows])
+    assert np.all((0 <= f) & (f <= 1))
+    assert {r[0] for r in res.rows} == {"figt"} and {r[1] for r in res.rows} == {"eta"}
+
+
+def _hand_f(terrain, w):
+    """f of reward Phi w by a dense linear solve (independent of dmirl.evaluation)."""
+    mdp = terrain.mdp
+    S, g = mdp.n_states, mdp.gamma
+    R = terrain.cell_reward - terrain.cell_reward.min()
+    _, pol = dmirl.solve(mdp, terrain.features("small") @ w)
+    _, pol_star = dmirl.solve(mdp, R)
+
+    def value(p):
+        P = np.zeros((S, S))
+        P[np.arange(S), mdp.next_state[p, np.arange(S)]] = 1
+        return np.full(S, 1 / S) @ np.linalg.solve(np.eye(S) - g * P, R)
+    return value(pol) / value(pol_star)
+
+
+def test_a_row_matches_a_hand_built_pipeline(terrain):
+    cfg = config()
+    rows = run_trial(cfg, build_context(cfg, terrain), 1)
+    seed = trial_seed(cfg, 1)
+    assert all(r[5] == seed for r in rows)
+    # Trajectories: the trial's stream (child 0 of SeedSequence([seed, 0])).
+    child = np.random.SeedSequence([seed, 0]).spawn(1)[0]
+    traj = dmirl.rollout(terrain.mdp, "random", 10, 12, rng=np.random.default_rng(child))
+    states = traj.to_padded()
+    disc = 0.9 ** np.arange(12)
+    M = np.stack([(terrain.features("small")[s] * disc[:, None]).sum(0) for s in states])
+    v = np.array([(terrain.cell_reward[s] * disc).sum() for s in states])
+    for n in (3, 6, 10):
+        w = np.linalg.lstsq(M[:n], v[:n], rcond=None)[0]
+        row = next(r for r in rows if r[2] == 0.0 and r[3] == n)
+        assert row[6] == pytest.approx(_hand_f(terrain, w), abs=1e-9)
+
+
+def test_noise_at_level_eta_is_the_multiplicative_judge(terrain):
+    cfg = config()
+    ctx = build_context(cfg, terrain)
+    rows = run_trial(cfg, ctx, 0)
+    seed = trial_seed(cfg, 0)
+    child = np.random.SeedSequence([seed, 0]).spawn(1)[0]
+    traj = dmirl.rollout(terrain.mdp, "random", 10, 12, rng=np.random.default_rng(child))
+    M = dmirl.discounted_feature_sums(traj, terrain.features("small"), 0.9)
+    v_true = dmirl.true_scores(traj, terrain.cell_reward, 0.9)
+    from dmirl.experiments.runner import _level_word, _word
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 1, _word("eta"), _level_word(1.0)]))
+    U = rng.uniform(-1.0, 1.0, size=10)
+    v = v_true + 0.5 * U * v_true
+    w = np.linalg.lstsq(M[:6], v[:6], rcond=None)[0]
+    row = next(r for r in rows if r[2] == 1.0 and r[3] == 6)
+    assert row[6] == pytest.approx(_hand_f(terrain, w), abs=1e-9)
+
+
+def test_noise_free_linear_reward_with_enough_trajectories_gives_f_one():
+    t = StandInTerrain(noise=0.0, seed=3)
+    cfg = config(judge={"levels": [0.0]}, trajectories={"counts": [10, 20]})
+    res = run(cfg, terrain=t, progress=False)
+    assert all(r[6] == pytest.approx(1.0, abs=1e-12) for r in res.rows)
+
+
+def test_baselines_match_independent_computations(terrain):
+    cfg = config()
+    ctx = build_context(cfg, terrain)
+    S, g = terrain.mdp.n_states, terrain.mdp.gamma
+    R = terrain.cell_reward - terrain.cell_reward.min()
+    P = np.zeros((S, S))
+    for a in range(4):
+        P[np.arange(S), terrain.mdp.next_state[a]] += 0.25
+    v_rand = np.full(S, 1 / S) @ np.linalg.solve(np.eye(S) - g * P, R)
+    v_star = np.full(S, 1 / S) @ dmirl.solve(terrain.mdp, R)[0]
+    assert ctx.baselines["floor"] == pytest.approx(v_rand / v_star, rel=1e-9)
+    w = np.linalg.pinv(terrain.features("small")) @ terrain.cell_reward
+    assert ctx.baselines["roof"] == pytest.approx(_hand_f(terrain, w), abs=1e-9)
+    assert ctx.baselines["floor"] < ctx.baselines["roof"] <= 1.0
+
+
+def test_ceiling_reward_in_the_dual_equals_the_minimum_norm_fit():
+    rng = np.random.default_rng(1)
+    Phi = rng.random((12, 40)).astype(np.float32)
+    Phi_other = rng.random((9, 40)).astype(np.float32)
+    R = rng.normal(size=12)
+    w = np.linalg.pinv(Phi.astype(np.float64)) @ R
+    np.testing.assert_allclose(ceiling_reward(R, Phi), Phi.astype(float) @ w, atol=1e-8)
+    np.testing.assert_allclose(ceiling_reward(R, Phi, Phi_other),
+                               Phi_other.astype(float) @ w, atol=1e-8)
+    # rank-deficient rows: the pseudo-inverse branch
+    Phi_low = np.vstack([Phi[:6], Phi[:6]])
+    w_low = np.linalg.pinv(Phi_low.astype(np.float64)) @ R
+    np.testing.assert_allclose(ceiling_reward(R, Phi_low), Phi_low.astype(float) @ w_low,
+                               atol=1e-7)
+    Phi_tall = rng.random((30, 4))
+    np.testing.assert_allclose(ceiling_reward(R[:4].repeat(8)[:30], Phi_tall),
+                               Phi_tall @ np.linalg.lstsq(Phi_tall, R[:4].repeat(8)[:30],
+                                                          rcond=None)[0])
+
+
+def test_lasso_fast_path_equals_the_dmirl_estimator():
+    rng = np.random.default_rng(2)
+    M = rng.random((8, 300))
+    v = M[:, :3] @ np.array([2.0, -1.0, 0.5]) + 0.01 * rng.normal(size=8)
+    cfg = config(estimator={"method": "lasso", "alpha": 1e-3})
+    w = _fit(cfg, M, v)
+    ref = dmirl.DMIRL(method="lasso", alpha=1e-3).fit(M, v).coef_
+    np.testing.assert_allclose(w, ref, atol=1e-8)
+    w_warm = _fit(cfg, M, v, coef_init=_fit(cfg, M[:5], v[:5]))
+    np.testing.assert_allclose(w_warm, ref, atol=1e-6)
+
+
+def test_expanded_pool_lasso_runs_on_float32_features(terrain):
+    cfg = config(terrain={"features": "expanded"}, estimator={"method": "lasso"})
+    res = run(cfg, terrain=terrain, progress=False)
+    assert res.baselines["roof"] == 1.0  # more features than states: interpolation
+    assert len(res.rows) == cfg.n_runs
+
+
+def test_quantised_scores_with_many_bins_approach_the_noise_free_fit(terrain):
+    cfg = config(judge={"condition": "bins", "levels": [2, 100000]},
+                 trajectories={"counts": [10]})
+    noise_free = config(judge={"levels": [0.0]}, trajectories={"counts": [10]})
+    fine = [r[6] for r in run(cfg, terrain=terrain, progress=False).rows if r[2] == 100000]
+    exact = [r[6] for r in run(noise_free, terrain=terrain, progress=False).rows]
+    np.testing.assert_allclose(fine, exact, atol=1e-3)
+
+
+def test_round_robin_demonstrators_keep_their_order():
+    # Three demonstrators that each start in their own state and never move.
+    S = 6
+    stay = np.tile(np.arange(S), (2, 1))
+    demos = []
+    for d in range(3):
+        start = np.zeros(S)
+        start[d] = 1.0
+        demos.append(Demonstrator(dmirl.TabularMDP(stay, np.eye(S), 0.9, start=start),
+                                  "random", f"d{d}"))
+    Z = _visitation(ExperimentContext.from_arrays(demos, np.arange(S, dtype=float), np.eye(S),
+                                                  baselines=False),
+                    7, 4, 0.9, np.random.SeedSequence(0))
+    assert Z.shape == (7, S)
+    assert list(np.asarray(Z.argmax(axis=1)).ravel()) == [0, 1, 2, 0, 1, 2, 0]
+
+
+def test_transfer_context_scores_on_the_other_half(terrain):
+    left, right = terrain.split_halves()
+    rng = np.random.default_rng(4)
+    demos = [Demonstrator(dmirl.random_mdp(left.mdp.n_states, 4, 1, gamma=0.9, rng=rng),
+                          rng.dirichlet(np.ones(4), size=left.mdp.n_states), f"d{i}")
+             for i in range(3)]
+    ctx = ExperimentContext.from_arrays(demos, left.cell_reward, left.features("small"),
+                                        right.mdp, right.cell_reward, right.features("small"))
+    assert set(ctx.baselines) == {"floor", "roof", "roof_transfer"}
+    cfg = config(terrain={"split": "halves"}, trajectories={"demonstrators": "transfer"})
+    res = run(cfg, context=ctx, progress=False)
+    assert len(res.rows) == cfg.n_runs
+    # The reward is fitted on the left and applied to the right.
+    ref = dmirl.learning_score(right.mdp, right.cell_reward,
+                               right.features("small") @ np.zeros(4))
+    assert 0 <= ref <= 1
+
+
+def test_independent_runs_have_their_own_seeds(terrain):
+    cfg = config(trajectories={"nested": False})
+    res = run(cfg, terrain=terrain, progress=False)
+    seeds = [r[5] for r in res.rows]
+    assert len(set(seeds)) == len(seeds)
+    assert seeds[0] == trial_seed(cfg, res.rows[0][4], res.rows[0][2], res.rows[0][3])
+
+
+def test_outputs_have_the_exact_csv_schema(terrain, tmp_path):
+    cfg = config()
+    res = run(cfg, terrain=terrain, progress=False)
+    paths = write_outputs(res, tmp_path)
+    header = paths["csv"].read_text().splitlines()[0]
+    assert header == "figure,condition,level,n_trajectories,trial,seed,f"
+    assert tuple(header.split(",")) == CSV_COLUMNS
+    assert read_csv(paths["csv"]) == res.rows
+    md = paths["md"].read_text()
+    assert "floor" in md and "roof" in md and "± " in md
+    assert paths["png"].stat().st_size > 1000
+
+
+def test_validation_of_run_arguments(terrain):
+    with pytest.raises(ValueError, match="backend"):
+        run(config(), terrain=terrain, backend="spark")
+    with pytest.raises(ValueError, match="jobs"):
+        run(config(), terrain=terrain, jobs=0)
+    with pytest.raises(ValueError, match="train_reward"):
+        ExperimentContext.from_arrays(Demonstrator(terrain.mdp), np.zeros(3),
+                                      terrain.features("small"))
