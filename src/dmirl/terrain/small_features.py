@@ -18,9 +18,10 @@ import numpy as np
 from scipy.special import softmax
 from sklearn.mixture import GaussianMixture
 
+from .._validation import check_rng
 from .labels import CLASS_NAMES, ycbcr
 
-__all__ = ["ColourModel", "fit_colour_model", "training_patches", "patch_pixels", "small_features"]
+__all__ = ["ColourModel", "fit_colour_model", "training_patches", "patch_pixels", "pixel_posteriors", "small_features"]
 
 
 def training_patches(name: str) -> dict:
@@ -46,13 +47,37 @@ def patch_pixels(images: dict, patches) -> np.ndarray:
     return np.concatenate(out, axis=0)
 
 
+def _mixture_loglik(gm, x) -> np.ndarray:
+    """log p(x) of a fitted full-covariance GaussianMixture at ``(n, d)`` points ``x``.
+
+    Same value as ``gm.score_samples(x)``; written out column by column (the points
+    as d contiguous rows, the precision Cholesky factor upper triangular) because
+    that is several times faster on the few hundred thousand colours of an image.
+    """
+    xt = np.ascontiguousarray(np.asarray(x, dtype=np.float64).T)
+    d = xt.shape[0]
+    comp = []
+    for w, mu, Lp in zip(gm.weights_, gm.means_, gm.precisions_cholesky_):
+        xc = [xt[i] - mu[i] for i in range(d)]
+        q = np.zeros(xt.shape[1])
+        for j in range(d):
+            z = xc[0] * Lp[0, j]
+            for i in range(1, d):
+                if Lp[i, j] != 0.0:
+                    z += xc[i] * Lp[i, j]
+            q += z * z
+        comp.append(np.log(w) + np.log(np.diag(Lp)).sum() - 0.5 * d * np.log(2 * np.pi) - 0.5 * q)
+    return np.logaddexp.reduce(np.stack(comp, axis=0), axis=0)
+
+
 @dataclass(frozen=True)
 class ColourModel:
     """One fitted Gaussian mixture in YCbCr per class, and the class priors.
 
     Attributes
     ----------
-    mixtures : tuple of k fitted ``sklearn.mixture.GaussianMixture``
+    mixtures : tuple of k fitted ``sklearn.mixture.GaussianMixture`` (or None for a class
+        that has no model: its posterior is 0)
     priors : (k,) ndarray, sums to 1
     class_names : tuple of k str
     """
@@ -64,7 +89,10 @@ class ColourModel:
     def log_likelihoods(self, rgb) -> np.ndarray:
         """``(n, k)`` log p(x | c) of ``(n, 3)`` RGB pixels."""
         x = ycbcr(np.asarray(rgb).reshape(-1, 3))
-        return np.stack([m.score_samples(x) for m in self.mixtures], axis=1)
+        # A class without a mixture (absent from a bring-your-own label map) has
+        # likelihood 0 everywhere.
+        return np.stack([np.full(len(x), -np.inf) if m is None else _mixture_loglik(m, x)
+                         for m in self.mixtures], axis=1)
 
     def posteriors(self, rgb) -> np.ndarray:
         """``(n, k)`` class posteriors p(c | x) of ``(n, 3)`` RGB pixels (rows sum to 1)."""
@@ -86,14 +114,14 @@ def fit_colour_model(images: dict, patches: dict, n_components: int = 2, priors=
     rng : Generator, int or None
         Seeds the mixtures' k-means initialisation.
     """
-    gen = np.random.default_rng(rng)
+    gen = check_rng(rng)
     mixtures = []
     for c in CLASS_NAMES:
         x = ycbcr(patch_pixels(images, patches[c]))
         if len(x) < 10 * n_components:
             raise ValueError(f"patches: class {c!r} has only {len(x)} training pixels")
         gm = GaussianMixture(n_components, covariance_type="full", reg_covar=1e-2,
-                             random_state=int(gen.integers(2**31 - 1)))
+                             init_params="k-means++", random_state=int(gen.integers(2**31 - 1)))
         mixtures.append(gm.fit(x))
     k = len(CLASS_NAMES)
     priors = np.full(k, 1.0 / k) if priors is None else np.asarray(priors, float) / np.sum(priors)
@@ -104,7 +132,13 @@ def pixel_posteriors(image, model: ColourModel) -> np.ndarray:
     """``(H, W, k)`` float32 class posteriors of every pixel."""
     image = np.asarray(image)
     H, W = image.shape[:2]
-    return model.posteriors(image.reshape(-1, 3)).astype(np.float32).reshape(H, W, -1)
+    # Aerial images repeat colours a lot: evaluate the mixtures once per distinct colour.
+    flat = image.reshape(-1, 3).astype(np.int32)
+    code = (flat[:, 0] << 16) | (flat[:, 1] << 8) | flat[:, 2]
+    uniq, inverse = np.unique(code, return_inverse=True)
+    rgb = np.stack([uniq >> 16, (uniq >> 8) & 255, uniq & 255], axis=1)
+    post = model.posteriors(rgb).astype(np.float32)
+    return post[inverse.ravel()].reshape(H, W, -1)
 
 
 def small_features(image, model: ColourModel, cell: int = 25) -> np.ndarray:
