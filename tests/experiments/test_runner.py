@@ -186,10 +186,12 @@ def test_lasso_fast_path_equals_the_dmirl_estimator():
     M = rng.random((8, 300))
     v = M[:, :3] @ np.array([2.0, -1.0, 0.5]) + 0.01 * rng.normal(size=8)
     cfg = config(estimator={"method": "lasso", "alpha": 1e-3})
-    w = _fit(cfg, M, v)
+    M[:, [7, 50]] = 0.0  # zero columns are left out of the solve
+    w, ok = _fit(cfg, M, v)
     ref = dmirl.DMIRL(method="lasso", alpha=1e-3).fit(M, v).coef_
+    assert ok
     np.testing.assert_allclose(w, ref, atol=1e-8)
-    w_warm = _fit(cfg, M, v, coef_init=_fit(cfg, M[:5], v[:5]))
+    w_warm, ok = _fit(cfg, M, v, coef_init=_fit(cfg, M[:5], v[:5])[0])
     np.testing.assert_allclose(w_warm, ref, atol=1e-6)
 
 

@@ -36,6 +36,8 @@ listed by :func:`available_figures`. The file format, section by section::
     method = "l2"                 # "l2" | "linf" | "lasso"
     alpha = 1e-3
     column_scaling = "auto"
+    tol = 1e-6                    # lasso: relative duality gap
+    max_iter = 1000               # lasso: working-set iterations
 
     [trials]
     count = 20
@@ -201,11 +203,18 @@ class EstimatorConfig:
     method: str = "l2"
     alpha: float = 1e-3
     column_scaling: str = "auto"
+    tol: float = 1e-6
+    max_iter: int = 1000
 
     def __post_init__(self):
         _choice(self.method, _METHODS, "estimator.method")
         object.__setattr__(self, "alpha", _real(self.alpha, "estimator.alpha", 0.0))
         _choice(self.column_scaling, _SCALINGS, "estimator.column_scaling")
+        tol = _real(self.tol, "estimator.tol", 0.0)
+        if tol <= 0:
+            raise ConfigError(f"estimator.tol: must be > 0, got {tol}")
+        object.__setattr__(self, "tol", tol)
+        object.__setattr__(self, "max_iter", _pos_int(self.max_iter, "estimator.max_iter"))
 
 
 @dataclass(frozen=True)
@@ -404,7 +413,7 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
         judge=_section(raw, "judge", JudgeConfig, ("condition", "levels", "bin_range"),
                        judge_convert),
         estimator=_section(raw, "estimator", EstimatorConfig,
-                           ("method", "alpha", "column_scaling")),
+                           ("method", "alpha", "column_scaling", "tol", "max_iter")),
         trials=_section(raw, "trials", TrialConfig, ("count", "seed")),
         paper=tuple(targets),
         x=raw.get("x", "n_trajectories"),

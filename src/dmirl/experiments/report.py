@@ -71,7 +71,10 @@ def markdown_report(result: ExperimentResult, command: str | None = None) -> str
                  f"trajectory length {cfg.trajectories.length}")
     lines.append(f"- Estimator: DM-IRL `{cfg.estimator.method}`"
                  + (f", alpha = {cfg.estimator.alpha:g}, column scaling "
-                    f"`{cfg.estimator.column_scaling}`" if cfg.estimator.method == "lasso" else ""))
+                    f"`{cfg.estimator.column_scaling}`, duality-gap tol {cfg.estimator.tol:g}, "
+                    f"at most {cfg.estimator.max_iter} working-set iterations; fits that "
+                    f"stopped above the tolerance: {result.info.get('fits_not_converged', 0)} "
+                    f"of {len(result.rows)}" if cfg.estimator.method == "lasso" else ""))
     lines.append(f"- Trials: {cfg.trials.count} (base seed {cfg.trials.seed}); "
                  f"wall time {result.wall_time:.1f} s "
                  f"({result.info.get('backend', '?')}, jobs = {result.info.get('jobs', '?')})")

@@ -439,35 +439,40 @@ def _quantised(config, ctx, v, bins):
 
 
 def _fit(config: ExperimentConfig, M: np.ndarray, v: np.ndarray,
-         coef_init: np.ndarray | None = None) -> np.ndarray:
-    """``w_hat`` of the config's DM-IRL estimator for ``M (n, k)`` and scores ``v (n,)``.
+         coef_init: np.ndarray | None = None):
+    """``(w_hat, converged)`` of the config's DM-IRL estimator for ``M (n, k)``, ``v (n,)``.
 
     ``l2`` and ``linf`` go through :class:`dmirl.DMIRL`. ``lasso`` calls the
     same exact solver (:func:`dmirl._lasso.lasso`) with the same column scaling
-    and tolerance directly, for two reasons measured on the expanded pool:
-    ``DMIRL.fit`` also computes ``rank(M)`` by an SVD of the (n, k) matrix,
-    which costs more than the fit itself at k = 63,000, and the direct call
-    takes a warm start (the support of the fit with fewer trajectories).
+    directly, for two reasons measured on the expanded pool: ``DMIRL.fit`` also
+    computes ``rank(M)`` by an SVD of the (n, k) matrix, which costs more than
+    the fit itself at k = 64,000, and the direct call takes a warm start (the
+    support of the fit with fewer trajectories). Columns of ``M`` that are
+    zero get weight zero in every LASSO solution and are left out of the solve.
     """
     est = config.estimator
     if est.method == "lasso":
-        from .._lasso import lasso
+        from .._lasso import LassoConvergenceWarning, lasso
         if est.column_scaling == "none":
             scale = np.ones(M.shape[1])
         else:
             scale = np.abs(M).max(axis=0)
-            scale[scale == 0] = 1.0
-        w0 = None if coef_init is None else coef_init * scale
-        model = DMIRL(method="lasso", alpha=est.alpha)
-        res = lasso(M / scale, v, float(est.alpha), tol=float(model.tol),
-                    max_iter=int(model.max_iter), coef_init=w0)
-        return res.coef / scale
+        used = np.flatnonzero(np.abs(M).max(axis=0) > 0)
+        scale = np.where(scale > 0, scale, 1.0)[used]
+        w0 = None if coef_init is None else coef_init[used] * scale
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", LassoConvergenceWarning)
+            res = lasso(M[:, used] / scale, v, float(est.alpha), tol=float(est.tol),
+                        max_iter=int(est.max_iter), coef_init=w0)
+        w = np.zeros(M.shape[1])
+        w[used] = res.coef / scale
+        return w, bool(res.converged)
     model = DMIRL(method=est.method, alpha=est.alpha, column_scaling=est.column_scaling,
-                  warn_rank=False)
+                  tol=est.tol, max_iter=est.max_iter, warn_rank=False)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RankDeficiencyWarning)
         model.fit(M, v)
-    return model.coef_
+    return model.coef_, True
 
 
 def _learned_rewards(Phi, W: np.ndarray) -> np.ndarray:
@@ -478,6 +483,58 @@ def _learned_rewards(Phi, W: np.ndarray) -> np.ndarray:
     sub = Phi[:, used]
     sub = sub.toarray() if sp.issparse(sub) else np.asarray(sub, dtype=np.float64)
     return sub @ W[used]
+
+
+def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int):
+    """``(rows, n_not_converged)`` of one trial: :func:`run_trial` plus a count
+    of the LASSO fits that stopped before their duality-gap tolerance."""
+    cfg, ctx = config, context
+    gamma = cfg.terrain.gamma
+    length = cfg.trajectories.length
+    counts = cfg.trajectories.counts
+    levels = cfg.judge.levels
+    cond = cfg.judge.condition
+    keys, seeds, W = [], [], []
+    failed = 0
+    if cfg.trajectories.nested:
+        seed = trial_seed(cfg, trial)
+        traj_ss, noise_root = np.random.SeedSequence([seed, 0]), seed
+        Z = _visitation(ctx, counts[-1], length, gamma, traj_ss)
+        M = _feature_sums(Z, ctx.train_features)
+        v_true = Z @ ctx.train_reward
+        for level in levels:
+            rng = np.random.default_rng(
+                np.random.SeedSequence([noise_root, 1, _word(cond), _level_word(level)]))
+            v = _judge(cfg, ctx, v_true, level, rng)
+            w = None
+            for n in counts:
+                vn = _quantised(cfg, ctx, v[:n], level) if cond == "bins" else v[:n]
+                w, ok = _fit(cfg, M[:n], vn, coef_init=w)
+                W.append(w)
+                failed += not ok
+                keys.append((level, n))
+                seeds.append(seed)
+    else:
+        for level in levels:
+            for n in counts:
+                seed = trial_seed(cfg, trial, level, n)
+                Z = _visitation(ctx, n, length, gamma, np.random.SeedSequence([seed, 0]))
+                M = _feature_sums(Z, ctx.train_features)
+                v_true = Z @ ctx.train_reward
+                rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
+                v = _judge(cfg, ctx, v_true, level, rng)
+                if cond == "bins":
+                    v = _quantised(cfg, ctx, v, level)
+                w, ok = _fit(cfg, M, v)
+                W.append(w)
+                failed += not ok
+                keys.append((level, n))
+                seeds.append(seed)
+    R_hat = _learned_rewards(ctx.eval_features, np.column_stack(W))
+    f = np.atleast_1d(learning_score(ctx.eval_mdp, ctx.eval_reward, R_hat))
+    rows = [(cfg.figure, cond, level, n, int(trial), int(s), float(fi))
+            for (level, n), s, fi in zip(keys, seeds, f)]
+    return rows, failed
 
 
 def run_trial(config: ExperimentConfig, context: ExperimentContext, trial: int) -> list:
@@ -494,48 +551,7 @@ def run_trial(config: ExperimentConfig, context: ExperimentContext, trial: int) 
     list of tuples ``(figure, condition, level, n_trajectories, trial, seed, f)``
         In config order: levels outer, counts inner.
     """
-    cfg, ctx = config, context
-    gamma = cfg.terrain.gamma
-    length = cfg.trajectories.length
-    counts = cfg.trajectories.counts
-    levels = cfg.judge.levels
-    cond = cfg.judge.condition
-    keys, seeds, W = [], [], []
-    if cfg.trajectories.nested:
-        seed = trial_seed(cfg, trial)
-        traj_ss, noise_root = np.random.SeedSequence([seed, 0]), seed
-        Z = _visitation(ctx, counts[-1], length, gamma, traj_ss)
-        M = _feature_sums(Z, ctx.train_features)
-        v_true = Z @ ctx.train_reward
-        for level in levels:
-            rng = np.random.default_rng(
-                np.random.SeedSequence([noise_root, 1, _word(cond), _level_word(level)]))
-            v = _judge(cfg, ctx, v_true, level, rng)
-            w = None
-            for n in counts:
-                vn = _quantised(cfg, ctx, v[:n], level) if cond == "bins" else v[:n]
-                w = _fit(cfg, M[:n], vn, coef_init=w)
-                W.append(w)
-                keys.append((level, n))
-                seeds.append(seed)
-    else:
-        for level in levels:
-            for n in counts:
-                seed = trial_seed(cfg, trial, level, n)
-                Z = _visitation(ctx, n, length, gamma, np.random.SeedSequence([seed, 0]))
-                M = _feature_sums(Z, ctx.train_features)
-                v_true = Z @ ctx.train_reward
-                rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-                v = _judge(cfg, ctx, v_true, level, rng)
-                if cond == "bins":
-                    v = _quantised(cfg, ctx, v, level)
-                W.append(_fit(cfg, M, v))
-                keys.append((level, n))
-                seeds.append(seed)
-    R_hat = _learned_rewards(ctx.eval_features, np.column_stack(W))
-    f = np.atleast_1d(learning_score(ctx.eval_mdp, ctx.eval_reward, R_hat))
-    return [(cfg.figure, cond, level, n, int(trial), int(s), float(fi))
-            for (level, n), s, fi in zip(keys, seeds, f)]
+    return _trial_task(config, context, trial)[0]
 
 
 # ---------------------------------------------------------------------------
@@ -652,20 +668,23 @@ def run(config: ExperimentConfig, context: ExperimentContext | None = None, *,
         elif jobs == 1:
             results = []
             for t in trials:
-                results.append(run_trial(config, ctx, t))
+                results.append(_trial_task(config, ctx, t))
                 bar.update(per_trial)
         else:
             from joblib import Parallel, delayed
             par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
             results = []
-            for res in par(delayed(run_trial)(config, ctx, t) for t in trials):
+            for res in par(delayed(_trial_task)(config, ctx, t) for t in trials):
                 results.append(res)
                 bar.update(per_trial)
     finally:
         bar.close()
-    for res in results:
+    failed = 0
+    for res, n_failed in results:
         rows.extend(res)
-    info = dict(backend=backend, jobs=jobs, context=ctx.description)
+        failed += n_failed
+    info = dict(backend=backend, jobs=jobs, context=ctx.description,
+                fits_not_converged=failed)
     return ExperimentResult(config, _sort_rows(config, rows), dict(ctx.baselines),
                             time.perf_counter() - t0, info)
 
@@ -687,7 +706,7 @@ def _run_dask(config, ctx, trials, jobs, scheduler, tick: Callable) -> list:
         client = scheduler
     try:
         ctx_future = client.scatter(ctx, broadcast=True)
-        futures = client.map(run_trial, [config] * len(trials), [ctx_future] * len(trials),
+        futures = client.map(_trial_task, [config] * len(trials), [ctx_future] * len(trials),
                              trials, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         results = [None] * len(trials)
