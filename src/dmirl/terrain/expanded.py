@@ -4,7 +4,7 @@ SPEC §5 and the paper's "Expanded Feature Pool": Gabor filter outputs (8
 orientations x 5 scales), colour histograms at several spatial granularities
 and 512 GIST features, for LASSO DM-IRL when features vastly outnumber scored
 trajectories. With the default parameters and 25 px cells the pool has
-**64,208** columns, in five named blocks (:func:`expanded_feature_layout`):
+**63,056** columns, in five named blocks (:func:`expanded_feature_layout`):
 
 ==============  ======================================  ==================
 block           what                                    columns
@@ -12,7 +12,7 @@ block           what                                    columns
 gabor_mean      40 filters x 281 regions, mean |g * Y|  40 x 281 = 11,240
 gabor_std       40 filters x 281 regions, std |g * Y|   40 x 281 = 11,240
 hist_joint      31 regions x (8 x 8 x 8) YCbCr bins     31 x 512 = 15,872
-hist_marginal   264 regions x 3 channels x 32 bins      264 x 96 = 25,344
+hist_marginal   252 regions x 3 channels x 32 bins      252 x 96 = 24,192
 gist            4 scales x 8 orientations x 4 x 4       512
 ==============  ======================================  ==================
 
@@ -20,9 +20,11 @@ Regions (:func:`dmirl.terrain.histograms.region_set`) are windows of
 ``w x w`` cells centred on the cell, each cut into ``n x n`` sub-blocks, with
 repeats removed: Gabor regions are the cell at ``n = 1..5`` (55), the 3 x 3
 window at ``n = 1, 3, 15`` (209 new: 5 px blocks over the neighbourhood) and
-the 5 x 5 window at ``n = 1, 5`` (17 new); marginal histograms use the first
-two (264); joint histograms the cell at ``n = 1, 2`` (5), the 3 x 3 window at
-``n = 1, 3`` (9 new) and the 5 x 5 window at ``n = 1, 5`` (17 new). Border
+the 5 x 5 window at ``n = 1, 5`` (17 new); marginal histograms the same
+without the cell's uneven splits ``n = 2, 3, 4`` (26 + 209 + 17 = 252: every
+edge on a 5 px grid, which keeps their counting table small); joint
+histograms the cell at ``n = 1, 2`` (5), the 3 x 3 window at ``n = 1, 3``
+(9 new) and the 5 x 5 window at ``n = 1, 5`` (17 new). Border
 cells see a mirrored neighbourhood. GIST is computed on each cell's 3 x 3-cell
 neighbourhood, block-averaged down to ``cell x cell`` pixels.
 
@@ -47,7 +49,7 @@ from pathlib import Path
 import numpy as np
 
 from .gabor import DEFAULT_FREQUENCIES, gabor_bank, gabor_magnitudes
-from .gist import GIST_DIM, N_BLOCKS, N_ORIENTATIONS, N_SCALES, gist_batch
+from .gist import N_BLOCKS, N_ORIENTATIONS, N_SCALES, gist_batch
 from .histograms import DEFAULT_RANGES, RegionPooler, RegionSet, joint_bins, pad_image, \
     quantize, region_set, rgb_to_ycbcr
 
@@ -56,6 +58,7 @@ __all__ = [
     "FeatureBlock",
     "expanded_features",
     "expanded_feature_layout",
+    "describe_feature",
     "default_cache_dir",
     "FEATURE_VERSION",
 ]
@@ -99,7 +102,7 @@ class ExpandedParams:
     joint_bins: int = 8
     joint_regions: tuple = ((1, (1, 2)), (3, (1, 3)), (5, (1, 5)))
     marginal_bins: int = 32
-    marginal_regions: tuple = ((1, (1, 2, 3, 4, 5)), (3, (1, 3, 15)))
+    marginal_regions: tuple = ((1, (1, 5)), (3, (1, 3, 15)), (5, (1, 5)))
     ycbcr_ranges: tuple = DEFAULT_RANGES
     gist_window: int = 3
 
@@ -143,6 +146,24 @@ def _check_cell(cell) -> int:
     return int(cell)
 
 
+def _check_params(p) -> None:
+    if not isinstance(p, ExpandedParams):
+        raise TypeError(f"params: expected ExpandedParams, got {type(p).__name__}")
+    for name, low, high in (("joint_bins", 1, 64), ("marginal_bins", 1, 4096),
+                            ("gist_window", 1, 99), ("gabor_orientations", 1, 360)):
+        value = getattr(p, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                or not low <= value <= high:
+            raise ValueError(f"params.{name}: must be an integer in {low}..{high}, got {value!r}")
+    if p.gist_window % 2 == 0:
+        raise ValueError(f"params.gist_window: must be odd, got {p.gist_window}")
+    if len(p.ycbcr_ranges) != 3 or any(not lo < hi for lo, hi in p.ycbcr_ranges):
+        raise ValueError(f"params.ycbcr_ranges: expected three (lo, hi) pairs with lo < hi, "
+                         f"got {p.ycbcr_ranges!r}")
+    if len(p.gabor_frequencies) < 1:
+        raise ValueError("params.gabor_frequencies: need at least one scale")
+
+
 def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
                             ) -> dict[str, FeatureBlock]:
     """Named column blocks of :func:`expanded_features`, in column order.
@@ -164,15 +185,22 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
     --------
     >>> layout = expanded_feature_layout(25)
     >>> sum(b.size for b in layout.values())
-    64208
+    63056
     >>> layout["gist"].columns
-    slice(63696, 64208, None)
+    slice(62544, 63056, None)
     """
     cell = _check_cell(cell)
     p = params or ExpandedParams()
-    g_regions = region_set(cell, p.gabor_regions)
-    j_regions = region_set(cell, p.joint_regions)
-    m_regions = region_set(cell, p.marginal_regions)
+    _check_params(p)
+    regions = {}
+    for name in ("gabor_regions", "joint_regions", "marginal_regions"):
+        try:
+            regions[name] = region_set(cell, getattr(p, name))
+        except ValueError as exc:
+            raise ValueError(f"params.{name} with cell={cell}: {exc}; the default regions "
+                             "need cells of at least 5 px") from None
+    g_regions, j_regions = regions["gabor_regions"], regions["joint_regions"]
+    m_regions = regions["marginal_regions"]
     n_scales, n_orient = len(p.gabor_frequencies), int(p.gabor_orientations)
     specs = [
         ("gabor_mean", (n_scales, n_orient, g_regions.n_regions),
@@ -199,6 +227,52 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
                                     axes, regions, text)
         start += size
     return layout
+
+
+def _region_text(regions: RegionSet, i: int) -> str:
+    window, split, a, b = regions.labels[i]
+    where = "cell" if window == 1 else f"{window}x{window} window"
+    return where if split == 1 else f"{where} block ({a}, {b}) of {split}x{split}"
+
+
+def describe_feature(column: int, cell: int = 25, params: ExpandedParams | None = None) -> str:
+    """Human-readable meaning of one column of :func:`expanded_features`.
+
+    Useful for reading which features a sparse (LASSO) fit selected.
+
+    Examples
+    --------
+    >>> describe_feature(0)
+    'gabor_mean: scale 0 (4.0 px), orientation 0 (0 deg), cell'
+    >>> describe_feature(63055)
+    'gist: scale 3, orientation 7 (158 deg), block (3, 3)'
+    """
+    p = params or ExpandedParams()
+    layout = expanded_feature_layout(cell, p)
+    total = layout["gist"].columns.stop
+    if isinstance(column, bool) or not isinstance(column, (int, np.integer)) \
+            or not 0 <= column < total:
+        raise ValueError(f"column: must be an integer in 0..{total - 1}, got {column!r}")
+    for block in layout.values():
+        if block.columns.start <= column < block.columns.stop:
+            break
+    idx = np.unravel_index(int(column) - block.columns.start, block.shape)
+    idx = tuple(int(v) for v in idx)
+    n_orient = block.shape[1] if block.name in ("gabor_mean", "gabor_std", "gist") else None
+    if block.name in ("gabor_mean", "gabor_std"):
+        s, o, r = idx
+        wavelength = 1.0 / p.gabor_frequencies[s]
+        return (f"{block.name}: scale {s} ({wavelength:.1f} px), orientation {o} "
+                f"({round(180 * o / n_orient)} deg), {_region_text(block.regions, r)}")
+    if block.name == "hist_joint":
+        r, y, cb, cr = idx
+        return f"hist_joint: bin (Y {y}, Cb {cb}, Cr {cr}), {_region_text(block.regions, r)}"
+    if block.name == "hist_marginal":
+        r, ch, b = idx
+        return (f"hist_marginal: {('Y', 'Cb', 'Cr')[ch]} bin {b}, "
+                f"{_region_text(block.regions, r)}")
+    s, o, a, b = idx
+    return f"gist: scale {s}, orientation {o} ({round(180 * o / n_orient)} deg), block ({a}, {b})"
 
 
 def default_cache_dir() -> Path:
@@ -289,8 +363,9 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
         :data:`FEATURE_VERSION`, and are written atomically (temporary file,
         then rename).
     dtype : float32 or float64
-        Dtype of the result (float32 halves the memory: 347 MB for the
-        default terrain).
+        Dtype of the result (float32 halves the memory: 341 MB for the
+        default terrain). The FFTs run in float32 either way; region sums
+        and histograms are accumulated in float64 or exactly.
     params : ExpandedParams, optional
         Pool parameters; defaults to ``ExpandedParams()``.
     workers : int, optional
@@ -301,7 +376,7 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
     features : (S, D) ndarray
         ``S = (H // cell) * (W // cell)``, row ``s = row * (W // cell) + col``
         (the state order of ``dmirl.mdp.grid_mdp``); ``D`` and the column
-        blocks as in :func:`expanded_feature_layout` (64,208 by default).
+        blocks as in :func:`expanded_feature_layout` (63,056 by default).
         Finite and non-negative.
     """
     cell = _check_cell(cell)
@@ -310,8 +385,6 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
     if dtype not in (np.float32, np.float64):
         raise ValueError(f"dtype: must be float32 or float64, got {dtype}")
     p = params or ExpandedParams()
-    if not isinstance(p, ExpandedParams):
-        raise TypeError(f"params: expected ExpandedParams, got {type(p).__name__}")
     layout = expanded_feature_layout(cell, p)
     n_rows, n_cols = arr.shape[0] // cell, arr.shape[1] // cell
     n_states = n_rows * n_cols
@@ -342,8 +415,6 @@ def _block_view(out: np.ndarray, block: FeatureBlock, shape: tuple) -> np.ndarra
 def _compute(arr, cell, n_rows, n_cols, layout, p, dtype, workers) -> np.ndarray:
     n_states = n_rows * n_cols
     gist_window = int(p.gist_window)
-    if gist_window < 1 or gist_window % 2 == 0:
-        raise ValueError(f"params.gist_window: must be a positive odd number, got {gist_window}")
     blocks = layout.values()
     pad = max([b.regions.margin for b in blocks if b.regions is not None]
               + [(gist_window // 2) * cell])
