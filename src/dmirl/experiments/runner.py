@@ -292,26 +292,51 @@ def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
 
 @functools.lru_cache(maxsize=4)
 def load_terrain(name: str, gamma: float):
-    """Load a terrain by name through :func:`dmirl.terrain.load` (cached per process).
+    """Load a terrain by name (cached per process: ``reproduce all`` loads it once).
 
-    ``reproduce all`` runs four figures on one terrain; the cache loads it
-    (and its feature pools) once.
+    Parameters
+    ----------
+    name : str
+        A shipped terrain for :func:`dmirl.terrain.load` (``yell-road``,
+        ``yell-meadow``), or ``procedural:SEED`` (optionally
+        ``procedural:SEED:HEIGHTxWIDTH``) for a seeded synthetic terrain of
+        :mod:`dmirl.terrain.procedural` (45 x 30 cells by default): held-out
+        terrains for choosing parameters without looking at the test image.
+    gamma : float
     """
     from .. import terrain as _terrain  # the floor below; imported lazily (heavy)
+    if name.startswith("procedural:"):
+        from ..terrain.procedural import procedural_terrain
+        parts = name.split(":")
+        try:
+            seed = int(parts[1])
+            height, width = (30, 45) if len(parts) < 3 else map(int, parts[2].lower().split("x"))
+        except (ValueError, IndexError):
+            raise ValueError(f"terrain: expected 'procedural:SEED' or "
+                             f"'procedural:SEED:HEIGHTxWIDTH', got {name!r}") from None
+        return procedural_terrain(height, width, rng=seed, gamma=gamma)
     return _terrain.load(name, gamma=gamma)
+
+
+_DEMONSTRATOR_NAMES = ("stuck once in a tree cell", "escapes a tree cell w.p. 0.5",
+                       "random direction w.p. 0.5")
 
 
 def _transfer_demonstrators(train_terrain, gamma: float) -> tuple:
     """The three demonstrators of SPEC §5 on the training half.
 
-    Each follows the true optimal policy of the learner's grid on the training
-    half with probability 0.75 and the action 90 degrees clockwise of it with
-    probability 0.25, under its own dynamics.
+    Dynamics from :func:`dmirl.terrain.dynamics.transfer_demonstrators`. Each
+    demonstrator follows the true optimal policy -- optimal for the true
+    reward in the learner's deterministic grid over the training half -- with
+    probability 0.75 and the action 90 degrees clockwise of it with
+    probability 0.25 (:func:`dmirl.terrain.dynamics.noisy_policy`).
     """
     from ..terrain import dynamics
-    return tuple(Demonstrator(mdp, pol, name)
-                 for name, mdp, pol in dynamics.transfer_demonstrators(train_terrain,
-                                                                       gamma=gamma))
+    mdps = dynamics.transfer_demonstrators(train_terrain, gamma=gamma)
+    grid = _with_gamma(train_terrain.mdp, gamma)
+    _, optimal = solve(grid, np.asarray(train_terrain.cell_reward, dtype=np.float64))
+    policy = dynamics.noisy_policy(optimal, n_actions=grid.n_actions, p_follow=0.75)
+    return tuple(Demonstrator(m, policy, name) for m, name in zip(mdps, _DEMONSTRATOR_NAMES))
 
 
 def build_context(config: ExperimentConfig, terrain=None) -> ExperimentContext:
