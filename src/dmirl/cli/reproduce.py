@@ -74,8 +74,9 @@ def _reproduce(args) -> int:
             cfg = cfg.quick_version()
         configs.append(cfg.with_overrides(terrain=args.terrain, trials=args.trials,
                                           seed=args.seed))
-    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
-        if sys.argv and sys.argv[0].endswith("dmirl") else None
+    command = None
+    if sys.argv and "reproduce" in sys.argv[1:]:
+        command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     total = 0.0
     for cfg in configs:
         result = run(cfg, jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
