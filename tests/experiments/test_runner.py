@@ -262,6 +262,10 @@ def test_outputs_have_the_exact_csv_schema(terrain, tmp_path):
     assert header == "figure,condition,level,n_trajectories,trial,seed,f"
     assert tuple(header.split(",")) == CSV_COLUMNS
     assert read_csv(paths["csv"]) == res.rows
+    from dmirl.experiments import load_result
+    back = load_result(tmp_path, "figt", config=cfg)
+    assert back.rows == res.rows and back.baselines == res.baselines
+    assert back.summary() == res.summary()
     md = paths["md"].read_text()
     assert "floor" in md and "roof" in md and "± " in md
     assert paths["png"].stat().st_size > 1000

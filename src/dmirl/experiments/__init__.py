@@ -41,7 +41,7 @@ from .runner import (
     run_trial,
     trial_seed,
 )
-from .report import read_csv, write_outputs
+from .report import load_result, read_csv, write_outputs
 
 __all__ = [
     "CSV_COLUMNS",
@@ -61,6 +61,7 @@ __all__ = [
     "ceiling_reward",
     "compute_baselines",
     "load_config",
+    "load_result",
     "parse_config",
     "read_csv",
     "run",

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from .runner import CSV_COLUMNS, ExperimentResult
 
-__all__ = ["markdown_report", "read_csv", "target_rows", "write_outputs"]
+__all__ = ["load_result", "markdown_report", "read_csv", "target_rows", "write_outputs"]
 
 
 def read_csv(path) -> list:
@@ -153,3 +153,36 @@ def write_outputs(result: ExperimentResult, out_dir, command: str | None = None,
         paths["png"] = out / f"{fig}.png"
         plot_result(result, paths["png"])
     return paths
+
+
+def load_result(out_dir, figure: str, config=None) -> ExperimentResult:
+    """An :class:`ExperimentResult` back from ``FIG.csv`` and ``FIG.json`` (re-plot, re-table).
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The ``--out`` directory of a run.
+    figure : str
+        Figure name (``"fig1c"``).
+    config : ExperimentConfig, optional
+        The config the run used; by default the shipped config of that name with
+        the levels, counts, trials and terrain found in the files.
+    """
+    import dataclasses
+
+    from .config import TrialConfig, load_config
+    out = Path(out_dir)
+    rows = read_csv(out / f"{figure}.csv")
+    meta = json.loads((out / f"{figure}.json").read_text(encoding="utf-8"))
+    if config is None:
+        cfg = load_config(figure)
+        levels = tuple(dict.fromkeys(r[2] for r in rows))
+        counts = tuple(sorted({r[3] for r in rows}))
+        cfg = cfg.replace(
+            judge=dataclasses.replace(cfg.judge, levels=levels),
+            trajectories=dataclasses.replace(cfg.trajectories, counts=counts),
+            trials=TrialConfig(count=len({r[4] for r in rows}), seed=meta.get("seed", 0)),
+            terrain=dataclasses.replace(cfg.terrain, name=meta.get("terrain", cfg.terrain.name)))
+        config = cfg
+    return ExperimentResult(config, rows, meta.get("baselines", {}), meta.get("wall_time_s", 0.0),
+                            meta.get("info", {}))
