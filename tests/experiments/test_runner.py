@@ -279,3 +279,15 @@ def test_validation_of_run_arguments(terrain):
     with pytest.raises(ValueError, match="train_reward"):
         ExperimentContext.from_arrays(Demonstrator(terrain.mdp), np.zeros(3),
                                       terrain.features("small"))
+
+
+def test_procedural_terrain_names_load_a_seeded_terrain():
+    from dmirl.experiments.runner import load_terrain
+    a = load_terrain("procedural:3:6x8", 0.9)
+    assert (a.height, a.width, a.mdp.gamma) == (6, 8, 0.9)
+    b = load_terrain.__wrapped__("procedural:3:6x8", 0.9)  # bypass the cache
+    np.testing.assert_array_equal(a.cell_reward, b.cell_reward)
+    res = run(config(), terrain=a, progress=False)
+    assert len(res.rows) == config().n_runs
+    with pytest.raises(ValueError, match="procedural:SEED"):
+        load_terrain("procedural:x", 0.9)
