@@ -204,3 +204,12 @@ def test_lasso_ignores_all_zero_columns_exactly():
     b = DMIRL(method="lasso", alpha=1e-2).fit(padded, v)
     np.testing.assert_allclose(b.coef_[cols], a.coef_, atol=1e-10)
     assert np.all(np.delete(b.coef_, cols) == 0)
+
+
+def test_lasso_warm_start_reaches_the_same_optimum():
+    M, v, _ = _sparse_instance(seed=4)
+    cold = DMIRL(method="lasso", alpha=1e-3).fit(M, v)
+    warm = DMIRL(method="lasso", alpha=1e-3, warm_start=True).fit(M[:12], v[:12])
+    warm.fit(M, v)
+    assert warm.converged_ and cold.converged_
+    np.testing.assert_allclose(warm.coef_, cold.coef_, atol=1e-6)

@@ -59,6 +59,10 @@ class DMIRL(RegressorMixin, BaseEstimator):
         Warn (:class:`RankDeficiencyWarning`) when ``rank(M) < k`` for the
         ``"l2"`` and ``"linf"`` methods, saying how many trajectories more are
         needed at least.
+    warm_start : bool
+        For ``"lasso"``: start from the previous fit's ``coef_`` (same number
+        of features), as scikit-learn's linear models do; useful along a
+        sequence of growing trajectory sets. The optimum does not depend on it.
 
     Attributes
     ----------
@@ -74,16 +78,20 @@ class DMIRL(RegressorMixin, BaseEstimator):
         Column scales used (ones when unscaled).
     duality_gap_ : float or None
         Relative duality gap of the lasso solution (None for other methods).
+    converged_ : bool
+        False when the lasso solver stopped at ``max_iter`` above ``tol`` (it
+        then warns with :class:`dmirl._lasso.LassoConvergenceWarning`).
     """
 
     def __init__(self, method="l2", alpha=1e-3, column_scaling="auto", tol=1e-6,
-                 max_iter=1000, warn_rank=True):
+                 max_iter=1000, warn_rank=True, warm_start=False):
         self.method = method
         self.alpha = alpha
         self.column_scaling = column_scaling
         self.tol = tol
         self.max_iter = max_iter
         self.warn_rank = warn_rank
+        self.warm_start = warm_start
 
     # -- scikit-learn plumbing ----------------------------------------------
     def _check_params(self):
@@ -170,6 +178,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         self.rank_ = _numerical_rank(Ms)
         self.duality_gap_ = None
         self.n_iter_ = 1
+        self.converged_ = True
         if self.method == "l2":
             w = np.linalg.lstsq(Ms, v, rcond=None)[0]
         elif self.method == "linf":
@@ -181,14 +190,19 @@ class DMIRL(RegressorMixin, BaseEstimator):
             # (a third of the expanded terrain pool is zero on a few walks).
             used = np.flatnonzero(np.any(Ms != 0, axis=0))
             w = np.zeros(k)
+            init = None
+            if (self.warm_start and getattr(self, "coef_", None) is not None
+                    and self.coef_.shape == (k,)):
+                init = (self.coef_ * scale)[used]
             if used.size:
                 res = lasso(Ms[:, used], v, float(self.alpha), tol=float(self.tol),
-                            max_iter=int(self.max_iter))
+                            max_iter=int(self.max_iter), coef_init=init)
                 w[used] = res.coef
             else:
                 res = lasso(np.zeros((r, 1)), v, float(self.alpha), tol=float(self.tol))
             self.duality_gap_ = float(res.relative_gap)
             self.n_iter_ = int(res.n_iter)
+            self.converged_ = bool(res.converged)
         self.coef_ = w / scale
         self.scale_ = scale
         self.residual_ = float(np.abs(M @ self.coef_ - v).max())

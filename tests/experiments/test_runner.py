@@ -20,7 +20,7 @@ from dmirl.experiments import (
     trial_seed,
     write_outputs,
 )
-from dmirl.experiments.runner import _fit, _visitation
+from dmirl.experiments.runner import _visitation
 
 
 class StandInTerrain:
@@ -179,20 +179,6 @@ def test_ceiling_reward_in_the_dual_equals_the_minimum_norm_fit():
     np.testing.assert_allclose(ceiling_reward(R[:4].repeat(8)[:30], Phi_tall),
                                Phi_tall @ np.linalg.lstsq(Phi_tall, R[:4].repeat(8)[:30],
                                                           rcond=None)[0])
-
-
-def test_lasso_fast_path_equals_the_dmirl_estimator():
-    rng = np.random.default_rng(2)
-    M = rng.random((8, 300))
-    v = M[:, :3] @ np.array([2.0, -1.0, 0.5]) + 0.01 * rng.normal(size=8)
-    cfg = config(estimator={"method": "lasso", "alpha": 1e-3})
-    M[:, [7, 50]] = 0.0  # zero columns are left out of the solve
-    w, ok = _fit(cfg, M, v)
-    ref = dmirl.DMIRL(method="lasso", alpha=1e-3).fit(M, v).coef_
-    assert ok
-    np.testing.assert_allclose(w, ref, atol=1e-8)
-    w_warm, ok = _fit(cfg, M, v, coef_init=_fit(cfg, M[:5], v[:5])[0])
-    np.testing.assert_allclose(w_warm, ref, atol=1e-6)
 
 
 def test_expanded_pool_lasso_runs_on_float32_features(terrain):

@@ -463,41 +463,27 @@ def _quantised(config, ctx, v, bins):
     return quantise(v, int(bins))
 
 
-def _fit(config: ExperimentConfig, M: np.ndarray, v: np.ndarray,
-         coef_init: np.ndarray | None = None):
-    """``(w_hat, converged)`` of the config's DM-IRL estimator for ``M (n, k)``, ``v (n,)``.
+def _estimator(config: ExperimentConfig) -> DMIRL:
+    """A :class:`dmirl.DMIRL` with the config's estimator settings.
 
-    ``l2`` and ``linf`` go through :class:`dmirl.DMIRL`. ``lasso`` calls the
-    same exact solver (:func:`dmirl._lasso.lasso`) with the same column scaling
-    directly, for two reasons measured on the expanded pool: ``DMIRL.fit`` also
-    computes ``rank(M)`` by an SVD of the (n, k) matrix, which costs more than
-    the fit itself at k = 64,000, and the direct call takes a warm start (the
-    support of the fit with fewer trajectories). Columns of ``M`` that are
-    zero get weight zero in every LASSO solution and are left out of the solve.
+    One estimator per (trial, level) sequence: with ``warm_start`` each lasso
+    fit starts from the fit with fewer trajectories (the optimum is the same).
     """
     est = config.estimator
-    if est.method == "lasso":
-        from .._lasso import LassoConvergenceWarning, lasso
-        if est.column_scaling == "none":
-            scale = np.ones(M.shape[1])
-        else:
-            scale = np.abs(M).max(axis=0)
-        used = np.flatnonzero(np.abs(M).max(axis=0) > 0)
-        scale = np.where(scale > 0, scale, 1.0)[used]
-        w0 = None if coef_init is None else coef_init[used] * scale
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", LassoConvergenceWarning)
-            res = lasso(M[:, used] / scale, v, float(est.alpha), tol=float(est.tol),
-                        max_iter=int(est.max_iter), coef_init=w0)
-        w = np.zeros(M.shape[1])
-        w[used] = res.coef / scale
-        return w, bool(res.converged)
-    model = DMIRL(method=est.method, alpha=est.alpha, column_scaling=est.column_scaling,
-                  tol=est.tol, max_iter=est.max_iter, warn_rank=False)
+    return DMIRL(method=est.method, alpha=est.alpha, column_scaling=est.column_scaling,
+                 tol=est.tol, max_iter=est.max_iter, warn_rank=False, warm_start=True)
+
+
+def _fit(model: DMIRL, M: np.ndarray, v: np.ndarray):
+    """``(w_hat, converged)`` of ``model`` fitted to ``M (n, k)``, ``v (n,)``."""
+    from .._lasso import LassoConvergenceWarning
+
     with warnings.catch_warnings():
+        # non-converged fits are counted and reported in FIG.md instead
+        warnings.simplefilter("ignore", LassoConvergenceWarning)
         warnings.simplefilter("ignore", RankDeficiencyWarning)
         model.fit(M, v)
-    return model.coef_, True
+    return model.coef_.copy(), bool(model.converged_)
 
 
 def _learned_rewards(Phi, W: np.ndarray) -> np.ndarray:
@@ -531,10 +517,10 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
             rng = np.random.default_rng(
                 np.random.SeedSequence([noise_root, 1, _word(cond), _level_word(level)]))
             v = _judge(cfg, ctx, v_true, level, rng)
-            w = None
+            model = _estimator(cfg)
             for n in counts:
                 vn = _quantised(cfg, ctx, v[:n], level) if cond == "bins" else v[:n]
-                w, ok = _fit(cfg, M[:n], vn, coef_init=w)
+                w, ok = _fit(model, M[:n], vn)
                 W.append(w)
                 failed += not ok
                 keys.append((level, n))
@@ -550,7 +536,7 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
                 v = _judge(cfg, ctx, v_true, level, rng)
                 if cond == "bins":
                     v = _quantised(cfg, ctx, v, level)
-                w, ok = _fit(cfg, M, v)
+                w, ok = _fit(_estimator(cfg), M, v)
                 W.append(w)
                 failed += not ok
                 keys.append((level, n))
