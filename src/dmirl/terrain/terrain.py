@@ -134,7 +134,11 @@ class Terrain:
                 from .expanded import expanded_features
 
                 phi = expanded_features(self.image, self.cell, cache_dir=cache_dir)
-            store[kind] = _readonly(phi) if isinstance(phi, np.ndarray) else phi
+            if isinstance(phi, np.ndarray):
+                # phi was made here (computed, loaded or gathered): freeze it in
+                # place; a copy of the 341 MB expanded pool cost seconds
+                phi.setflags(write=False)
+            store[kind] = phi
         return store[kind]
 
     def pixel_posteriors(self) -> np.ndarray:
