@@ -18,7 +18,6 @@ Prints medians (ms) and ratios. Targets (issue 2):
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
 import subprocess
 import sys

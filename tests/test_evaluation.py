@@ -67,3 +67,23 @@ def test_learning_score_rejects_bad_shapes():
         dmirl.learning_score(mdp, np.ones(4), np.ones(5))
     with pytest.raises(ValueError, match="learned_reward: has 6 rows"):
         dmirl.learning_score(mdp, np.ones(5), np.ones(6))
+
+
+def test_linear_ceiling_reward_in_the_dual_equals_the_minimum_norm_fit():
+    rng = np.random.default_rng(1)
+    Phi = rng.random((12, 40)).astype(np.float32)
+    Phi_other = rng.random((9, 40)).astype(np.float32)
+    R = rng.normal(size=12)
+    w = np.linalg.pinv(Phi.astype(np.float64)) @ R
+    np.testing.assert_allclose(linear_ceiling_reward(R, Phi), Phi.astype(float) @ w, atol=1e-8)
+    np.testing.assert_allclose(linear_ceiling_reward(R, Phi, Phi_other),
+                               Phi_other.astype(float) @ w, atol=1e-8)
+    # rank-deficient rows: the pseudo-inverse branch
+    Phi_low = np.vstack([Phi[:6], Phi[:6]])
+    w_low = np.linalg.pinv(Phi_low.astype(np.float64)) @ R
+    np.testing.assert_allclose(linear_ceiling_reward(R, Phi_low), Phi_low.astype(float) @ w_low,
+                               atol=1e-7)
+    Phi_tall = rng.random((30, 4))
+    np.testing.assert_allclose(linear_ceiling_reward(R[:4].repeat(8)[:30], Phi_tall),
+                               Phi_tall @ np.linalg.lstsq(Phi_tall, R[:4].repeat(8)[:30],
+                                                          rcond=None)[0])

@@ -1,10 +1,8 @@
 """The runner: one trial -> rows of f, checked against hand-built pipelines."""
 
-import dataclasses
 
 import numpy as np
 import pytest
-import scipy.sparse as sp
 
 import dmirl
 from dmirl.experiments import (
@@ -12,7 +10,6 @@ from dmirl.experiments import (
     Demonstrator,
     ExperimentContext,
     build_context,
-    ceiling_reward,
     parse_config,
     read_csv,
     run,
@@ -159,26 +156,6 @@ def test_baselines_match_independent_computations(terrain):
     w = np.linalg.pinv(terrain.features("small")) @ terrain.cell_reward
     assert ctx.baselines["roof"] == pytest.approx(_hand_f(terrain, w), abs=1e-9)
     assert ctx.baselines["floor"] < ctx.baselines["roof"] <= 1.0
-
-
-def test_ceiling_reward_in_the_dual_equals_the_minimum_norm_fit():
-    rng = np.random.default_rng(1)
-    Phi = rng.random((12, 40)).astype(np.float32)
-    Phi_other = rng.random((9, 40)).astype(np.float32)
-    R = rng.normal(size=12)
-    w = np.linalg.pinv(Phi.astype(np.float64)) @ R
-    np.testing.assert_allclose(ceiling_reward(R, Phi), Phi.astype(float) @ w, atol=1e-8)
-    np.testing.assert_allclose(ceiling_reward(R, Phi, Phi_other),
-                               Phi_other.astype(float) @ w, atol=1e-8)
-    # rank-deficient rows: the pseudo-inverse branch
-    Phi_low = np.vstack([Phi[:6], Phi[:6]])
-    w_low = np.linalg.pinv(Phi_low.astype(np.float64)) @ R
-    np.testing.assert_allclose(ceiling_reward(R, Phi_low), Phi_low.astype(float) @ w_low,
-                               atol=1e-7)
-    Phi_tall = rng.random((30, 4))
-    np.testing.assert_allclose(ceiling_reward(R[:4].repeat(8)[:30], Phi_tall),
-                               Phi_tall @ np.linalg.lstsq(Phi_tall, R[:4].repeat(8)[:30],
-                                                          rcond=None)[0])
 
 
 def test_expanded_pool_lasso_runs_on_float32_features(terrain):

@@ -32,13 +32,13 @@ import time
 import warnings
 import zlib
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
 
 from ..estimators import DMIRL, RankDeficiencyWarning
-from ..evaluation import learning_score, policy_score, random_policy
+from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..judges import multiplicative_noise, quantise
 from ..mdp import TabularMDP, solve
 from ..trajectories import discounted_visitation, rollout
@@ -49,7 +49,6 @@ __all__ = [
     "ExperimentContext",
     "ExperimentResult",
     "build_context",
-    "ceiling_reward",
     "load_terrain",
     "run",
     "run_trial",
@@ -172,104 +171,6 @@ class ExperimentContext:
         return int(self.train_features.shape[1])
 
 
-def _chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
-    """``A @ B`` in float64 without a float64 copy of a large float32 ``A`` (S, k)."""
-    A_is_wide = A.shape[1] > chunk
-    if not A_is_wide or A.dtype == np.float64:
-        return np.asarray(A, dtype=np.float64) @ B
-    out = np.zeros((A.shape[0],) + B.shape[1:])
-    for j in range(0, A.shape[1], chunk):
-        out += np.asarray(A[:, j:j + chunk], dtype=np.float64) @ B[j:j + chunk]
-    return out
-
-
-def _gram(Phi, chunk: int = 4096) -> np.ndarray:
-    """``Phi @ Phi.T`` in float64, accumulated over column chunks: (S, S)."""
-    S, k = Phi.shape
-    G = np.zeros((S, S))
-    for j in range(0, k, chunk):
-        blk = np.asarray(Phi[:, j:j + chunk], dtype=np.float64)
-        G += blk @ blk.T
-    return G
-
-
-def ceiling_reward(true_reward, fit_features, apply_features=None) -> np.ndarray:
-    """The best linear-in-features reward: least squares of R_true on Phi (SPEC §7).
-
-    Parameters
-    ----------
-    true_reward : (S,) array
-        ``R_true`` on the states the fit sees.
-    fit_features : (S, k) array
-        ``Phi`` of those states.
-    apply_features : (S', k) array, optional
-        ``Phi`` of the states the reward is used on (default: ``fit_features``).
-
-    Returns
-    -------
-    (S',) ndarray
-        ``Phi_apply @ w`` with ``w`` the minimum-norm least-squares solution of
-        ``Phi_fit w = R_true``. For ``k > S`` (the expanded pool) it is
-        computed in the dual, ``w = Phi_fit^T (Phi_fit Phi_fit^T)^+ R_true``,
-        which costs one (S, S) Gram matrix instead of an (S, k) SVD.
-    """
-    R = np.asarray(true_reward, dtype=np.float64)
-    Phi = fit_features
-    apply = Phi if apply_features is None else apply_features
-    S, k = Phi.shape
-    if sp.issparse(Phi):
-        Phi = Phi.toarray()
-        apply = apply.toarray() if sp.issparse(apply) else apply
-    if k <= S:
-        w = np.linalg.lstsq(np.asarray(Phi, dtype=np.float64), R, rcond=None)[0]
-        return np.asarray(apply, dtype=np.float64) @ w
-    if apply_features is None:
-        # Full row rank (checked on a spread subset of 2 S columns, about 20x
-        # cheaper than the whole Gram matrix) means the fit interpolates.
-        idx = np.unique(np.linspace(0, k - 1, min(k, 2 * S)).astype(np.int64))
-        if _cholesky_if_well_conditioned(_gram(Phi[:, idx])) is not None:
-            return R.copy()
-        G = _gram(Phi)
-        return G @ _psd_solve(G, R)
-    a = _psd_solve(_gram(Phi), R)
-    # w = Phi^T a, then apply @ w, both without a float64 copy of Phi.
-    return _chunked_matmul(apply, _transpose_matvec(Phi, a))
-
-
-def _cholesky_if_well_conditioned(G: np.ndarray):
-    """Cholesky factor of a symmetric PSD ``G`` if cond(G) < 1 / (S eps), else None."""
-    import scipy.linalg as sla
-    try:
-        c = sla.cho_factor(G, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        return None
-    d = np.diag(c[0])
-    if d.min() ** 2 > d.max() ** 2 * G.shape[0] * np.finfo(float).eps:
-        return c
-    return None
-
-
-def _psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``G^+ R`` for a symmetric PSD ``G``: Cholesky when it is well conditioned,
-    an eigendecomposition (pseudo-inverse) otherwise (about ten times dearer)."""
-    import scipy.linalg as sla
-    c = _cholesky_if_well_conditioned(G)
-    if c is not None:
-        return sla.cho_solve(c, R, check_finite=False)
-    evals, evecs = np.linalg.eigh(G)
-    keep = evals > evals.max() * G.shape[0] * np.finfo(float).eps
-    return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])
-
-
-def _transpose_matvec(Phi, a, chunk: int = 4096) -> np.ndarray:
-    """``Phi.T @ a`` in float64 for a large float32 ``Phi`` (S, k): (k,)."""
-    k = Phi.shape[1]
-    out = np.empty(k)
-    for j in range(0, k, chunk):
-        out[j:j + chunk] = np.asarray(Phi[:, j:j + chunk], dtype=np.float64).T @ a
-    return out
-
-
 def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
     """Floor and roof of a figure (SPEC §7): f of the random policy and of the ceiling.
 
@@ -279,9 +180,9 @@ def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
     """
     mdp, R = ctx.eval_mdp, ctx.eval_reward
     out = {"floor": policy_score(mdp, R, random_policy(mdp))}
-    rewards = [ceiling_reward(R, ctx.eval_features)]
+    rewards = [linear_ceiling_reward(R, ctx.eval_features)]
     if transfer:
-        rewards.append(ceiling_reward(ctx.train_reward, ctx.train_features,
+        rewards.append(linear_ceiling_reward(ctx.train_reward, ctx.train_features,
                                       ctx.eval_features))
     f = learning_score(mdp, R, np.column_stack(rewards))
     out["roof"] = float(f[0])

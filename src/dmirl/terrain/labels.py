@@ -13,7 +13,6 @@ drives them. Every rule is described in ``docs/terrain.md``.
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import numpy as np
 from PIL import Image, ImageDraw
