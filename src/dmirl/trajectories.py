@@ -23,6 +23,7 @@ __all__ = [
     "discounted_feature_sums",
     "discounted_visitation",
     "rollout",
+    "visitation_feature_sums",
 ]
 
 
@@ -261,14 +262,35 @@ def discounted_feature_sums(trajectories, features, gamma: float) -> np.ndarray:
     """
     Phi = as_features(features, "features", keep_float32=True)
     Z = discounted_visitation(trajectories, Phi.shape[0], gamma)
-    # Only the visited states' rows of Phi matter: gather them (and convert a
-    # float32 pool to float64 only there) instead of touching all S rows.
+    return visitation_feature_sums(Z, Phi)
+
+
+def visitation_feature_sums(visitation, features) -> np.ndarray:
+    """``M = Z @ Phi`` for a discounted-visitation matrix Z, in float64.
+
+    Parameters
+    ----------
+    visitation : (r, S) sparse matrix
+        From :func:`discounted_visitation` (reuse one Z for the features and
+        for the true scores ``Z @ R``).
+    features : (S, k) array or sparse, float64 or float32
+
+    Returns
+    -------
+    M : (r, k) float64 ndarray
+        Only the visited states' rows of Phi are read, a block of columns at a
+        time, so a float32 63,000-column pool is never copied or upcast whole.
+    """
+    Z = sp.csr_matrix(visitation)
+    Phi = as_features(features, "features", keep_float32=True)
+    if Z.shape[1] != Phi.shape[0]:
+        raise ValueError(f"visitation: has {Z.shape[1]} columns (states), but features "
+                         f"has {Phi.shape[0]} rows")
     visited = np.unique(Z.indices)
     Zv = Z[:, visited]
     if sp.issparse(Phi):
         return np.asarray((Zv @ Phi[visited]).toarray())
-    # A block of columns at a time (about 16 MB): for a 63,000-column pool this
-    # avoids a (visited, k) copy, and float32 pools are converted block by block.
+    # A block of columns at a time (about 16 MB of float64).
     M = np.empty((Z.shape[0], Phi.shape[1]))
     step = max(1, (1 << 21) // max(1, visited.size))
     for j in range(0, Phi.shape[1], step):

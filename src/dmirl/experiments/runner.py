@@ -41,7 +41,7 @@ from ..estimators import DMIRL, RankDeficiencyWarning
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..judges import multiplicative_noise, quantise
 from ..mdp import TabularMDP, solve
-from ..trajectories import discounted_visitation, rollout
+from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
 from .config import ExperimentConfig
 
 __all__ = [
@@ -334,16 +334,6 @@ def _visitation(ctx: ExperimentContext, n: int, length: int, gamma: float,
     return Z[inverse]
 
 
-def _feature_sums(Z: sp.csr_matrix, Phi) -> np.ndarray:
-    """``M = Z @ Phi`` (n, k) in float64, without upcasting a float32 ``Phi``."""
-    if sp.issparse(Phi):
-        return np.asarray((Z @ Phi).toarray(), dtype=np.float64)
-    Phi = np.asarray(Phi)
-    if Phi.dtype == np.float32:
-        return np.asarray(Z.astype(np.float32) @ Phi, dtype=np.float64)
-    return np.asarray(Z @ Phi, dtype=np.float64)
-
-
 def _possible_score_range(ctx: ExperimentContext, length: int, gamma: float):
     horizon = (1.0 - gamma ** length) / (1.0 - gamma) if gamma < 1 else float(length)
     return float(ctx.train_reward.min()) * horizon, float(ctx.train_reward.max()) * horizon
@@ -412,7 +402,7 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
         seed = trial_seed(cfg, trial)
         traj_ss, noise_root = np.random.SeedSequence([seed, 0]), seed
         Z = _visitation(ctx, counts[-1], length, gamma, traj_ss)
-        M = _feature_sums(Z, ctx.train_features)
+        M = visitation_feature_sums(Z, ctx.train_features)
         v_true = Z @ ctx.train_reward
         for level in levels:
             rng = np.random.default_rng(
@@ -431,7 +421,7 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
             for n in counts:
                 seed = trial_seed(cfg, trial, level, n)
                 Z = _visitation(ctx, n, length, gamma, np.random.SeedSequence([seed, 0]))
-                M = _feature_sums(Z, ctx.train_features)
+                M = visitation_feature_sums(Z, ctx.train_features)
                 v_true = Z @ ctx.train_reward
                 rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
                 v = _judge(cfg, ctx, v_true, level, rng)
