@@ -327,16 +327,23 @@ def _join_steps(lam, c, a, separate=False):
     """Decrease of the penalty at which each inactive column reaches the boundary.
 
     Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
-    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` *from inside*,
-    i.e. moving outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0``
-    for the lower).  Columns sitting on the boundary (ties, common with
-    duplicated or max-scaled columns) and moving outwards join at ``g = 0``.
+    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` moving
+    outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0`` for the
+    lower).  Columns on the boundary (ties, common with duplicated or
+    max-scaled columns) *or already beyond it* and moving outwards join at
+    ``g = 0``.  On the exact path no column is beyond the boundary; one that is
+    got there through a degenerate vertex (several columns tied where
+    ``|A| = n``, where the tied ones are skipped) or rounding, and joining it at
+    once puts the path back on the restricted optimum.  (Requiring ``|c_j| <=
+    lam`` here instead left such columns violating for the rest of the path:
+    on Fig. 1d data with n = 5 thousands of columns tie at one vertex, and the
+    working-set loop then stalled at the 50-iteration cap with relative gaps
+    near 1.)
     """
-    slack = 1e-10 * lam
     up, lo = 1.0 - a, 1.0 + a
     with np.errstate(divide="ignore", invalid="ignore"):
-        g1 = np.where((up > 0) & (lam - c > -slack), np.maximum(lam - c, 0.0) / up, np.inf)
-        g2 = np.where((lo > 0) & (lam + c > -slack), np.maximum(lam + c, 0.0) / lo, np.inf)
+        g1 = np.where(up > 0, np.maximum(lam - c, 0.0) / up, np.inf)
+        g2 = np.where(lo > 0, np.maximum(lam + c, 0.0) / lo, np.inf)
     return (g1, g2) if separate else np.minimum(g1, g2)
 
 
@@ -391,6 +398,14 @@ class _Path:
         self.w = np.zeros(1)
         self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded[j0] = True
+
+    def _dependent(self, j):
+        """Whether column ``j`` is (numerically) in the span of the active columns."""
+        if self.active.size >= self.n:
+            return True
+        gA = self.G[self.active, j]
+        schur = self.G[j, j] - gA @ (self.Ginv @ gA)
+        return not schur > _COLLINEAR * self.G[j, j]
 
     def _join(self, j):
         """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
@@ -460,9 +475,26 @@ class _Path:
                 self.dropped = -1
             g = np.minimum(g1, g2)
             g[self.excluded] = np.inf
+            if self.active.size >= n:
+                # |A| = n with G_AA invertible: X_A spans R^n, so every c_j is
+                # proportional to the penalty along the segment (c_j / lam is
+                # constant) and no inactive column can reach the boundary.
+                # Only drops remain.  Without this, the columns tied at the
+                # boundary (many, on histogram data) each cost a step of
+                # rounding-noise length and are then skipped.
+                g[:] = np.inf
             with np.errstate(divide="ignore", invalid="ignore"):
                 gd = -self.w / d
-            j = int(np.argmin(g))
+            while True:
+                j = int(np.argmin(g))
+                if not g[j] < gamma or not self._dependent(j):
+                    break
+                # Column j lies in the span of the active columns: its c_j / lam
+                # is constant, so it cannot cross; skip it without moving (the
+                # step it would end is followed by one in the same direction).
+                self.excluded[j] = True
+                self.skipped.append(j)
+                g[j] = np.inf
             if g[j] < gamma:
                 gamma, event, idx = float(g[j]), 1, j
             gd = np.where(gd > 0, gd, np.inf)
