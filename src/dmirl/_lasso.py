@@ -610,15 +610,68 @@ _N_ADD = 3  # columns added per working-set iteration: _N_ADD * n
 
 
 class _WorkingSet:
-    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them."""
+    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them.
 
-    def __init__(self, X, y, idx):
+    Exact duplicate columns never enter ``W`` twice: histogram-like data (the
+    expanded terrain pool summed over few trajectories) has groups of hundreds
+    of identical max-scaled columns, which would otherwise fill the columns
+    added per iteration with copies (each copy only ties with its twin).
+    Leaving copies out is exact: a copy has the same ``c_j`` as its twin, so the
+    certificate over all ``p`` columns is unchanged, and the twin carries the
+    group's weight (any split of it among copies is equally optimal).
+    Duplicates are proposed by a random-projection key ``X^T z`` (one extra
+    product) and confirmed by comparing the columns.
+    """
+
+    def __init__(self, X, y, c_y, w0, n_init):
         self.X, self.y, self.n = X, y, X.shape[0]
-        self.idx = np.asarray(idx, dtype=np.intp)
+        z = np.random.default_rng(0x5EED).standard_normal(self.n)
+        self.key = np.asarray(_xt(X, z)).ravel()
+        self.idx = np.zeros(0, dtype=np.intp)
+        self.member = np.zeros(X.shape[1], dtype=bool)
+        idx = self._initial(c_y, w0, n_init)
+        self.idx = idx
         self.XW = _columns(X, self.idx)
         self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
-        self.member = np.zeros(X.shape[1], dtype=bool)
         self.member[self.idx] = True
+
+    def _initial(self, c_y, w0, n_init):
+        """Seed: the columns most correlated with ``y`` (first on the path), one
+        per group of duplicates, and the support of a warm start."""
+        p = c_y.shape[0]
+        absc = np.abs(c_y)
+        k = min(p, 4 * n_init)
+        top = np.argpartition(-absc, k - 1)[:k] if k < p else np.arange(p)
+        top = top[np.argsort(-absc[top], kind="stable")]
+        top = self._unique(top)[:n_init]
+        if w0 is not None and np.any(w0):
+            top = np.union1d(top, np.flatnonzero(w0))
+        return np.sort(top)
+
+    def _unique(self, cand):
+        """``cand`` (in priority order) without copies of ``W`` members or of an
+        earlier candidate."""
+        if cand.size == 0:
+            return cand
+        keys = self.key[cand]
+        drop = np.zeros(cand.size, dtype=bool)
+        if self.idx.size:
+            wk = self.key[self.idx]
+            order = np.argsort(wk, kind="stable")
+            pos = np.minimum(np.searchsorted(wk[order], keys), wk.size - 1)
+            hit = np.flatnonzero(wk[order][pos] == keys)
+            if hit.size:
+                twin = self.idx[order[pos[hit]]]
+                same = np.all(_columns(self.X, cand[hit]) == _columns(self.X, twin), axis=0)
+                drop[hit[same]] = True
+        _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+        rep = first[inv.ravel()]
+        dup = np.flatnonzero(rep != np.arange(cand.size))
+        if dup.size:
+            same = np.all(_columns(self.X, cand[dup]) == _columns(self.X, cand[rep[dup]]),
+                          axis=0)
+            drop[dup[same]] = True
+        return cand[~drop]
 
     def add(self, new):
         XV = _columns(self.X, new)
@@ -659,24 +712,29 @@ class _WorkingSet:
         return support, w, c, primal, gap
 
     def violators(self, c, alpha, n_add):
-        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``."""
+        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``,
+        one per group of duplicates (none duplicating a member of ``W``)."""
         absc = np.abs(c)
         absc[self.member] = 0.0
         viol = np.flatnonzero(absc > alpha)
-        if viol.size > n_add:
-            viol = viol[np.argpartition(-absc[viol], n_add - 1)[:n_add]]
-        return viol
+        viol = viol[np.argsort(-absc[viol], kind="stable")]
+        out = np.zeros(0, dtype=np.intp)
+        # Examine the strongest violators in growing blocks until n_add distinct
+        # ones are found (copies come in groups of up to a few hundred).
+        start, block = 0, 4 * n_add
+        while out.size < n_add and start < viol.size:
+            cand = viol[start:start + block]
+            found = self._unique_against(cand, out)
+            out = np.concatenate([out, found[: n_add - out.size]])
+            start += block
+            block *= 4
+        return out
 
-
-def _initial_set(c_y, n, w0, n_init):
-    """Seed: the columns most correlated with ``y`` (first on the path) and the
-    support of a warm start."""
-    p = c_y.shape[0]
-    k = min(p, n_init)
-    top = np.argpartition(-np.abs(c_y), k - 1)[:k] if k < p else np.arange(p)
-    if w0 is not None and np.any(w0):
-        top = np.union1d(top, np.flatnonzero(w0))
-    return top
+    def _unique_against(self, cand, chosen):
+        """Distinct new columns of ``cand``, not copies of ``W`` or ``chosen``."""
+        both = np.concatenate([chosen, cand])
+        kept = self._unique(both)
+        return kept[np.isin(kept, cand)]
 
 
 def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
@@ -796,7 +854,7 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
             raise ValueError("coef_init: contains values that are not finite")
     with _single_threaded_blas():
         c_y = np.asarray(_xt(X, y)).ravel()
-        ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
+        ws = _WorkingSet(X, y, c_y, w0, _N_INIT * n)
         res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n, _N_CHECK)
     if not res.converged:
         _warn(res, alpha, tol)
@@ -841,7 +899,7 @@ def _path(X, y, alphas, tol, max_iter):
     conv = np.zeros(alphas.size, dtype=bool)
     # One path serves every penalty: run it down to the smallest, read each
     # solution off it, and grow the working set where a certificate fails.
-    ws = _WorkingSet(X, y, _initial_set(c_y, n, None, _N_INIT * n))
+    ws = _WorkingSet(X, y, c_y, None, _N_INIT * n)
     for i, a in enumerate(alphas):
         res = _solve_on(ws, a, tol, max_iter, _N_ADD * n)
         if not res.converged:
