@@ -321,6 +321,9 @@ def duality_gap(X, y, coef, alpha):
 # active columns exceeds this (below it the Gram inverse is rounding noise; the
 # column is skipped and the duality gap judges the result).
 _COLLINEAR = 1e-9
+# Joins and drops of columns whose squared sine with the rest of the active set
+# is below this refresh the explicit Gram inverse from scratch (_Path._schur).
+_ILL = 1e-3
 
 
 def _join_steps(lam, c, a, separate=False):
@@ -399,22 +402,46 @@ class _Path:
         self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded[j0] = True
 
-    def _dependent(self, j):
-        """Whether column ``j`` is (numerically) in the span of the active columns."""
-        if self.active.size >= self.n:
-            return True
-        gA = self.G[self.active, j]
-        schur = self.G[j, j] - gA @ (self.Ginv @ gA)
-        return not schur > _COLLINEAR * self.G[j, j]
+    def _invert(self):
+        """Recompute the Gram inverse of the active set from scratch."""
+        A = self.active
+        Ginv = np.linalg.inv(self.G[np.ix_(A, A)]) if A.size else np.zeros((0, 0))
+        self.Ginv = (Ginv + Ginv.T) / 2
 
-    def _join(self, j):
-        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+    def _schur(self, j):
+        """``(v, schur)``: ``G_AA^{-1} g_Aj`` and the Schur complement of column j.
+
+        The explicit inverse drifts after joins of nearly dependent columns
+        (measured on Fig. 2c data: ``||Ginv G_AA - I|| = 2e-7`` after a join at
+        squared sine 1e-6, then a dependent column passed the test below and
+        the active Gram matrix became singular, cond 1e16).  So a small Schur
+        complement is recomputed from a fresh inverse before it is trusted.
+        """
         G = self.G
         gA = G[self.active, j]
         v = self.Ginv @ gA
         schur = G[j, j] - gA @ v
+        if schur < _ILL * G[j, j]:
+            self._invert()
+            v = self.Ginv @ gA
+            schur = G[j, j] - gA @ v
+        return v, schur
+
+    def _dependent(self, j):
+        """Whether column ``j`` is (numerically) in the span of the active columns."""
+        if self.active.size >= self.n:
+            return True
+        return not self._schur(j)[1] > _COLLINEAR * self.G[j, j]
+
+    def _join(self, j):
+        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+        G = self.G
         self.excluded[j] = True
-        if self.active.size >= self.n or not schur > _COLLINEAR * G[j, j]:
+        if self.active.size >= self.n:
+            self.skipped.append(j)
+            return False
+        v, schur = self._schur(j)
+        if not schur > _COLLINEAR * G[j, j]:
             # Column dependent on the active set (|A| = n already, or columns
             # not in general position): skip it until the active
             # set changes; the outer duality-gap certificate judges the result.
@@ -428,6 +455,8 @@ class _Path:
         new[a, a] = 1.0 / schur
         self.Ginv = new
         self.active = np.append(self.active, j)
+        if schur < _ILL * G[j, j]:
+            self._invert()  # an ill-conditioned update: not trusted either
         self.signs = np.append(self.signs, np.sign(self.c[j]))
         self.w = np.append(self.w, 0.0)
         return True
@@ -443,8 +472,11 @@ class _Path:
         self.dropped_sign = self.signs[k]
         keep = np.arange(self.active.size) != k
         e = self.Ginv[keep, k]
+        ill = self.Ginv[k, k] * self.G[self.active[k], self.active[k]] > 1.0 / _ILL
         self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
         self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
+        if ill:  # the dropped column was nearly dependent: downdate not trusted
+            self._invert()
 
     def _refresh(self):
         # Correlations from scratch, to stop rounding drift along the path.
