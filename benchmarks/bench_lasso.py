@@ -20,6 +20,23 @@ SPEC §7; y = X w_true + noise with 10 non-zero weights; alpha = 1e-3):
   correlated), 30 random-walk trajectories of length 50, gamma 0.95, and
   ``X = M`` with rows ``psi(tau_i) = sum_t gamma^t phi(s_t)`` (SPEC §1).
 
+``--real`` instead times the fits of the paper's figures on their real matrices
+(module function :func:`real_main`)::
+
+    PYTHONPATH=src python benchmarks/bench_lasso.py --real [--figures fig1d,fig2c]
+        [--trials 3] [--counts 5,10,15,20,25,30]
+
+For each figure it rebuilds the experiment context (``dmirl.experiments``: the
+expanded yell-road pool, ~63,000 features; cached in ``~/.cache/dmirl``), draws
+each trial's 30 trajectories and scores exactly as the runner does, and fits
+``DMIRL(method="lasso", alpha=1e-3, max_iter=50)`` to the first n of them for
+every judge level, with ``warm_start`` along n as in the runner.  It reports the
+median and worst time per fit, the homotopy path events (steps of
+``_Path.run``), the working-set iterations and the fits that stopped above the
+1e-6 relative gap.  The peer, on the first trial only, is scikit-learn's
+``LassoLars`` on the same (max-scaled, zero columns dropped) problems, scored by
+the same certificate.
+
 scikit-learn's ``Lasso`` is run twice: at its default settings, and continued with
 ``warm_start`` in blocks of 1,000 epochs at ``tol=0`` until its objective is within
 1e-6 (relative) of ours or the time budget runs out; the table says how many epochs
@@ -127,8 +144,115 @@ def _cd_until(X, y, target, budget):
             return obj <= target, epochs, spent, m.coef_.copy()
 
 
+def _real_problems(figure, trials, counts):
+    """Yield ``(trial, level, n, M_n, v_n)`` of a figure, as its runner builds them."""
+    from dmirl.experiments import build_context, load_config
+    from dmirl.experiments import runner as R
+
+    cfg = load_config(figure)
+    ctx = build_context(cfg)
+    length, gamma = cfg.trajectories.length, cfg.terrain.gamma
+    for trial in range(trials):
+        seed = R.trial_seed(cfg, trial)
+        Z = R._visitation(ctx, max(counts), length, gamma, np.random.SeedSequence([seed, 0]))
+        M = R._feature_sums(Z, ctx.train_features)
+        v_true = Z @ ctx.train_reward
+        for level in cfg.judge.levels:
+            rng = np.random.default_rng(np.random.SeedSequence(
+                [seed, 1, R._word(cfg.judge.condition), R._level_word(level)]))
+            v = R._judge(cfg, ctx, v_true, level, rng)
+            for n in counts:
+                yield trial, level, n, M[:n], v[:n]
+
+
+def _scaled_used(M):
+    """The problem the estimator hands to the solver: max-scaled non-zero columns."""
+    scale = np.abs(M).max(axis=0)
+    used = scale > 0
+    return M[:, used] / scale[used]
+
+
+def real_main(args):
+    """Time DMIRL lasso fits on the real Fig. 1d / Fig. 2c matrices (module docstring)."""
+    import dmirl._lasso as L
+    from dmirl.estimators import DMIRL
+
+    counter = {"steps": 0}
+    run = L._Path.run
+
+    def counting_run(self, alpha, max_steps):
+        steps = run(self, alpha, max_steps)
+        counter["steps"] += steps
+        return steps
+
+    L._Path.run = counting_run
+    counts = [int(c) for c in args.counts.split(",")]
+    print(f"real matrices: DMIRL(method='lasso', alpha=1e-3, max_iter=50, warm_start "
+          f"along n), trials 0..{args.trials - 1}, n in {counts}")
+    for figure in args.figures.split(","):
+        t0 = time.perf_counter()
+        rows, peer = [], []
+        model, last = None, None
+        for trial, level, n, M, v in _real_problems(figure, args.trials, counts):
+            if (trial, level) != last:
+                model = DMIRL(method="lasso", alpha=1e-3, max_iter=50, warm_start=True)
+                last = (trial, level)
+            counter["steps"] = 0
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                t = time.perf_counter()
+                model.fit(M, v)
+                dt = time.perf_counter() - t
+            rows.append((n, dt, counter["steps"], model.n_iter_, model.converged_,
+                         model.duality_gap_))
+            if trial == 0 and args.peer_real:
+                X = _scaled_used(M)
+                scale = np.abs(M).max(axis=0)
+                ours = duality_gap(X, v, (model.coef_ * scale)[scale > 0], ALPHA)[0]
+                with warnings.catch_warnings(), threadpool_limits(1, user_api="blas"):
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    t = time.perf_counter()
+                    lars = LassoLars(alpha=ALPHA, fit_intercept=False).fit(X, v)
+                    dl = time.perf_counter() - t
+                obj, _, rel = duality_gap(X, v, lars.coef_, ALPHA)
+                peer.append((dl, dt, obj <= ours * (1 + 1e-6), rel))
+        wall = time.perf_counter() - t0
+        n_arr = np.array([r[0] for r in rows])
+        ms = np.array([r[1] for r in rows]) * 1e3
+        steps = np.array([r[2] for r in rows])
+        iters = np.array([r[3] for r in rows])
+        bad = np.array([not r[4] for r in rows])
+        gaps = np.array([r[5] for r in rows])
+        print(f"\n== {figure}: {len(rows)} fits ({wall:.0f} s with context building)")
+        print(f"  time per fit: median {np.median(ms):.1f} ms, p90 {np.percentile(ms, 90):.1f} ms,"
+              f" max {ms.max():.0f} ms, total {ms.sum() / 1e3:.2f} s")
+        print(f"  path events per fit: median {np.median(steps):.0f}, mean {steps.mean():.0f},"
+              f" max {steps.max()}; working-set iterations: mean {iters.mean():.2f}, "
+              f"max {iters.max()}")
+        print(f"  not converged (rel. gap > 1e-6): {int(bad.sum())} of {len(rows)}; "
+              f"max rel. gap {gaps.max():.1e}")
+        print("  per n: " + ", ".join(
+            f"n={n}: {np.median(ms[n_arr == n]):.0f} ms/{np.median(steps[n_arr == n]):.0f} ev"
+            for n in counts))
+        if peer:
+            dl = np.array([p[0] for p in peer])
+            do = np.array([p[1] for p in peer])
+            print(f"  peer LassoLars (trial 0, 1 BLAS thread): median {np.median(dl) * 1e3:.0f} ms"
+                  f" = {np.median(dl) / np.median(do):.1f}x ours; reached our objective "
+                  f"(1e-6) in {sum(p[2] for p in peer)} of {len(peer)} fits; median rel. gap "
+                  f"{np.median([p[3] for p in peer]):.1e}")
+    L._Path.run = run
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--real", action="store_true",
+                    help="time fits on the real Fig. 1d / Fig. 2c matrices instead")
+    ap.add_argument("--figures", default="fig1d,fig2c", help="with --real")
+    ap.add_argument("--trials", type=int, default=3, help="with --real")
+    ap.add_argument("--counts", default="5,10,15,20,25,30", help="with --real")
+    ap.add_argument("--no-peer", dest="peer_real", action="store_false",
+                    help="with --real: skip the LassoLars peer")
     ap.add_argument("--runs", type=int, default=7, help="timed runs of our solver")
     ap.add_argument("--peer-runs", type=int, default=3, help="timed runs of LassoLars")
     ap.add_argument("--cd-budget", type=float, default=60.0,
@@ -136,6 +260,9 @@ def main(argv=None):
     ap.add_argument("--problems", default="gamma,uniform,trajectory")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args(argv)
+    if args.real:
+        real_main(args)
+        return
 
     print(f"n = {N}, p = {P}, alpha = {ALPHA:g}; times are medians (ours over "
           f"{args.runs} runs, LassoLars over {args.peer_runs}); rel.gap = gap / objective")
