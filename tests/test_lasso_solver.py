@@ -316,3 +316,78 @@ def test_zero_column_is_never_selected():
     X[:, 4] = 0.0
     res = lasso(X, y, 1e-4, tol=1e-9)
     assert res.coef[4] == 0.0 and res.converged
+
+
+# --------------------------------------------------------------------------------------
+# histogram-like data: exact duplicates and ties (the real Fig. 1d / 2c matrices)
+
+
+def _histogram_problem(seed, n=5, p=4000, copies=4):
+    """Few rows, max-scaled columns with quantised entries, each repeated ``copies``
+    times: like the expanded terrain pool summed over a handful of trajectories
+    (exact duplicate groups, many columns tied at 1 in the same row)."""
+    rng = np.random.default_rng(seed)
+    base = rng.choice([0, 0, 0, 0.25, 0.5, 0.75, 1.0], size=(n, p // copies))
+    base = base[:, base.any(axis=0)]
+    X = np.hstack([base] * copies)[:, :p]
+    X = X / X.max(axis=0)
+    y = -(X[:, :50] @ rng.uniform(1, 5, 50)) + rng.normal(0, 1, n)
+    return X, y
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 19])
+def test_histogram_like_ties_converge_in_one_working_set_iteration(seed):
+    # Seed 19 stalled at the 50-iteration cap with a relative gap of 0.99 before
+    # columns beyond the boundary were joined at once and copies kept out of W.
+    X, y = _histogram_problem(seed)
+    res = lasso(X, y, 1e-3)
+    assert res.converged and res.relative_gap <= 1e-6
+    assert res.n_iter <= 3
+    # The certificate, recomputed independently of the solver's bookkeeping.
+    obj, gap, rel = duality_gap(X, y, res.coef, 1e-3)
+    assert obj == pytest.approx(_objective(X, y, res.coef, 1e-3), rel=1e-12)
+    assert rel <= 1e-6
+
+
+def test_duplicate_groups_give_the_lassolars_objective_of_the_collapsed_problem():
+    # 20 x 600: 200 distinct max-scaled columns, each present three times.  The
+    # optimum of the uncollapsed problem equals that of the collapsed one (one copy
+    # per group): splitting a group's weight among its copies any way is equally
+    # optimal.  LassoLars is the reference on the collapsed problem only: on the
+    # uncollapsed one its path degenerates at the first tie (objective 1.92 here
+    # against 0.0155).
+    rng = np.random.default_rng(3)
+    base = rng.gamma(0.5, size=(20, 200))
+    base /= base.max(axis=0)
+    X = np.hstack([base, base, base])[:, rng.permutation(600)]
+    y = X[:, :8] @ rng.uniform(1, 5, 8) + 0.01 * rng.standard_normal(20)
+    alpha = 1e-3
+    res = lasso(X, y, alpha, tol=1e-10)
+    assert res.converged
+    theirs = _objective(base, y, _sklearn_lars(base, y, alpha), alpha)
+    assert res.objective == pytest.approx(theirs, rel=1e-7)
+    collapsed = lasso(base, y, alpha, tol=1e-10)
+    assert res.objective == pytest.approx(collapsed.objective, rel=1e-8)
+    assert res.objective <= _objective(X, y, _sklearn_lars(X, y, alpha), alpha)
+
+
+def test_working_set_never_holds_two_copies_of_a_column():
+    from dmirl._lasso import _N_ADD, _N_CHECK, _N_INIT, _WorkingSet, _solve_on
+
+    X, y = _histogram_problem(19)
+    n = X.shape[0]
+    ws = _WorkingSet(X, y, X.T @ y, None, _N_INIT * n)
+    _solve_on(ws, 1e-3, 1e-6, 50, _N_ADD * n, _N_CHECK)
+    W = X[:, ws.idx]
+    assert np.unique(W.T, axis=0).shape[0] == ws.idx.size
+    # ... and the copies left out are covered by the certificate all the same.
+    assert lasso(X, y, 1e-3).converged
+
+
+def test_lasso_agrees_with_the_collapsed_problem_on_histogram_data():
+    X, y = _histogram_problem(2, n=8, p=3000, copies=3)
+    uniq, first = np.unique(X.T, axis=0, return_index=True)
+    res = lasso(X, y, 1e-3, tol=1e-9)
+    ref = lasso(X[:, np.sort(first)], y, 1e-3, tol=1e-9)
+    assert res.converged and ref.converged
+    assert res.objective == pytest.approx(ref.objective, rel=1e-7)
