@@ -391,3 +391,31 @@ def test_lasso_agrees_with_the_collapsed_problem_on_histogram_data():
     ref = lasso(X[:, np.sort(first)], y, 1e-3, tol=1e-9)
     assert res.converged and ref.converged
     assert res.objective == pytest.approx(ref.objective, rel=1e-7)
+
+
+def test_active_gram_inverse_stays_accurate_with_nearly_dependent_columns():
+    # Columns that are sparse combinations of 12 base columns plus a 1e-6
+    # perturbation: many joins at squared sines far below 1e-3.  The explicit
+    # inverse of the active Gram block must keep matching a fresh inverse (a
+    # drifted one once let a dependent column in: cond(G_AA) = 1e16 on Fig. 2c
+    # data), and the active Gram block must stay non-singular.
+    from dmirl._lasso import _Path
+
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        n = 10
+        B = rng.gamma(0.5, size=(n, 12))
+        C = np.zeros((12, 300))
+        for j in range(300):
+            C[rng.choice(12, 3, replace=False), j] = rng.uniform(0, 1, 3)
+        X = np.hstack([B, B @ C + 1e-6 * rng.random((n, 300)) * rng.random(300)])
+        X /= X.max(axis=0)
+        y = -(X[:, :12] @ rng.uniform(1, 3, 12))
+        path = _Path(X.T @ X, X.T @ y, n)
+        while path.lam > 1e-3 and path.run(1e-3, 1):
+            A = path.active
+            GA = path.G[np.ix_(A, A)]
+            assert np.abs(path.Ginv @ GA - np.eye(A.size)).max() < 1e-7
+            assert np.linalg.cond(GA) < 1e12
+        res = lasso(X, y, 1e-3)
+        assert res.converged
