@@ -419,3 +419,22 @@ def test_active_gram_inverse_stays_accurate_with_nearly_dependent_columns():
             assert np.linalg.cond(GA) < 1e12
         res = lasso(X, y, 1e-3)
         assert res.converged
+
+
+def test_copies_share_the_weight_of_their_group_equally():
+    # Each of 200 columns present three times (shuffled): the solution is the
+    # collapsed problem's (unique there: columns in general position) with every
+    # group's weight split equally among its copies, whatever the column order.
+    rng = np.random.default_rng(4)
+    base = rng.gamma(0.5, size=(20, 200))
+    base /= base.max(axis=0)
+    perm = rng.permutation(600)
+    X = np.hstack([base, base, base])[:, perm]
+    group = np.tile(np.arange(200), 3)[perm]
+    y = base[:, :8] @ rng.uniform(1, 5, 8) + 0.01 * rng.standard_normal(20)
+    res = lasso(X, y, 1e-3, tol=1e-10)
+    ref = lasso(base, y, 1e-3, tol=1e-10)
+    np.testing.assert_allclose(res.coef, ref.coef[group] / 3, rtol=1e-7, atol=1e-9)
+    assert np.array_equal(res.active, np.flatnonzero(res.coef))
+    again = lasso(X[:, ::-1], y, 1e-3, tol=1e-10)
+    np.testing.assert_allclose(again.coef[::-1], res.coef, rtol=1e-7, atol=1e-9)

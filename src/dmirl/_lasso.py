@@ -38,13 +38,35 @@ working-set iterations (plus the 8 checks) and 90-220 path events on the small
 Gram matrix, against 60-100 steps of the full-problem LARS path, each of which
 costs an ``X^T u`` product over all p columns.
 
-Degenerate inputs.  Columns that are (nearly) linearly dependent on the active
-set (duplicates, or any column once ``|A| = n``) are skipped while the active set
-is unchanged.  With very few rows (2-4) and max-scaled columns, exact ties can
-still stall the path (about 1 in 150 random instances with n <= 8; none seen
-with n = 30); the path is then re-run once from ``alpha_max`` and, if that fails
-too, the certificate reports it (``converged=False`` and a
-:class:`LassoConvergenceWarning`): it never overstates convergence.
+Degenerate inputs.  The DM-IRL matrices themselves are degenerate: on the
+paper's Fig. 1d / 2c data (the expanded terrain pool summed over 5-30
+trajectories, max-scaled) groups of up to ~400 columns are exactly identical, and
+at small n thousands of columns tie at a single vertex of the path (all columns
+whose largest entry is in the same row).  Four rules keep the path exact and short
+there (measured with ``benchmarks/bench_lasso.py --real``):
+
+- exact copies of a column never enter ``W`` (a random-projection key confirmed
+  by comparing columns); the weight found for a column is finally split equally
+  among all its copies in ``X`` -- any split is optimal, the equal one is the
+  least-norm one and does not depend on the column order;
+- once ``|A| = n`` (``X_A`` spans ``R^n``) no column can join, so none is tested;
+  columns in the span of the active set are skipped without taking a step;
+- a column found beyond the boundary ``|c_j| > lam`` (left there by a tie at a
+  degenerate vertex, or by rounding) and moving outwards joins at once;
+- the explicit inverse of the active Gram block is recomputed from scratch after
+  joins and drops of nearly dependent columns (squared sine < 1e-3), so that the
+  dependence test stays trustworthy.
+
+Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits stopped at the
+50-iteration cap with relative gaps near 1 (up to 76,000 path events per fit);
+now all converge in 1-2 working-set iterations with 50-630 events.  Columns
+that are (nearly) linearly dependent on the active set otherwise are skipped
+while the active set is unchanged.  With very few rows (2-4) and max-scaled
+columns, exact ties can still stall the path (about 1 in 150 random instances
+with n <= 8; none seen with n = 30); the path is then re-run once from
+``alpha_max`` and, if that fails too, the certificate reports it
+(``converged=False`` and a :class:`LassoConvergenceWarning`): it never overstates
+convergence.
 
 Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
 residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
@@ -673,12 +695,12 @@ class _WorkingSet:
         p = c_y.shape[0]
         absc = np.abs(c_y)
         k = min(p, 4 * n_init)
-        top = np.argpartition(-absc, k - 1)[:k] if k < p else np.arange(p)
-        top = top[np.argsort(-absc[top], kind="stable")]
-        top = self._unique(top)[:n_init]
-        if w0 is not None and np.any(w0):
-            top = np.union1d(top, np.flatnonzero(w0))
-        return np.sort(top)
+        top = np.sort(np.argpartition(-absc, k - 1)[:k]) if k < p else np.arange(p)
+        top = top[np.argsort(-absc[top], kind="stable")]  # ties: lowest index first
+        warm = np.flatnonzero(w0) if w0 is not None else np.zeros(0, dtype=np.intp)
+        warm = self._unique(warm)
+        top = self._unique(np.concatenate([warm, top]))
+        return np.sort(top[: warm.size + n_init])
 
     def _unique(self, cand):
         """``cand`` (in priority order) without copies of ``W`` members or of an
@@ -762,6 +784,28 @@ class _WorkingSet:
             block *= 4
         return out
 
+    def spread(self, support, w):
+        """Share each weight equally among the exact copies of its column.
+
+        Any split of a weight among identical columns is optimal (same ``X w``,
+        same ``||w||_1``, same certificate); the equal split is the one of least
+        Euclidean norm, and it does not depend on the order of the columns.
+        Returns ``(support, w)`` sorted by column.
+        """
+        if support.size:
+            hit = np.flatnonzero(np.isin(self.key, self.key[support]))
+            if hit.size > support.size:
+                cols = _columns(self.X, support)
+                sup, ws = [], []
+                for i, j in enumerate(support):
+                    cand = hit[self.key[hit] == self.key[j]]
+                    same = cand[np.all(_columns(self.X, cand) == cols[:, i:i + 1], axis=0)]
+                    sup.append(same)
+                    ws.append(np.full(same.size, w[i] / same.size))
+                support, w = np.concatenate(sup), np.concatenate(ws)
+        order = np.argsort(support)
+        return support[order], w[order]
+
     def _unique_against(self, cand, chosen):
         """Distinct new columns of ``cand``, not copies of ``W`` or ``chosen``."""
         both = np.concatenate([chosen, cand])
@@ -805,8 +849,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
             ws.path._reset()
             continue
         ws.add(viol)
-    order = np.argsort(support)
-    support, w = support[order], w[order]
+    support, w = ws.spread(support, w)
     coef = np.zeros(p)
     coef[support] = w
     return LassoResult(
