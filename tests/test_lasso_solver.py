@@ -438,3 +438,24 @@ def test_copies_share_the_weight_of_their_group_equally():
     assert np.array_equal(res.active, np.flatnonzero(res.coef))
     again = lasso(X[:, ::-1], y, 1e-3, tol=1e-10)
     np.testing.assert_allclose(again.coef[::-1], res.coef, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "n, p, seed, log_frac, kind",
+    [
+        (2, 230, 816954898, -1.3010009158111822, "uniform"),
+        (2, 161, 1323674112, -4.836385122047416, "uniform"),
+        (2, 213, 1306034641, -3.6139081609660675, "gamma"),
+        (2, 139, 1666710152, -0.07350403730361421, "gamma"),
+        (3, 285, 1391484133, -3.6456931644058557, "uniform"),
+    ],
+)
+def test_tied_tiny_problems_that_used_to_stall_now_converge(n, p, seed, log_frac, kind):
+    # Before columns beyond the boundary joined at once, these stopped with
+    # relative gaps of 0.01-1 (40 of 1,500 random tiny tied problems; now none).
+    X, y, _ = _problem(n, p, seed, kind=kind)
+    alpha = 10**log_frac * np.max(np.abs(X.T @ y)) / n
+    res = lasso(X, y, alpha)
+    assert res.converged
+    theirs = _objective(X, y, _sklearn_cd(X, y, alpha), alpha)
+    assert res.objective <= theirs * (1 + 1e-6) + 1e-12

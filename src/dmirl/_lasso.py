@@ -59,14 +59,12 @@ there (measured with ``benchmarks/bench_lasso.py --real``):
 
 Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits stopped at the
 50-iteration cap with relative gaps near 1 (up to 76,000 path events per fit);
-now all converge in 1-2 working-set iterations with 50-630 events.  Columns
-that are (nearly) linearly dependent on the active set otherwise are skipped
-while the active set is unchanged.  With very few rows (2-4) and max-scaled
-columns, exact ties can still stall the path (about 1 in 150 random instances
-with n <= 8; none seen with n = 30); the path is then re-run once from
-``alpha_max`` and, if that fails too, the certificate reports it
-(``converged=False`` and a :class:`LassoConvergenceWarning`): it never overstates
-convergence.
+now all converge in 1-2 working-set iterations with 50-630 events.  On random
+tiny tied problems (n = 2-8 rows, up to 300 max-scaled columns, the generator of
+``tests/test_lasso_solver.py``) 40 of 1,500 stalled before, none after.  Should
+the path still go wrong, it is re-run once from ``alpha_max`` and, if that fails
+too, the certificate reports it (``converged=False`` and a
+:class:`LassoConvergenceWarning`): it never overstates convergence.
 
 Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
 residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
