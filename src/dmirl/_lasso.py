@@ -45,8 +45,8 @@ at small n thousands of columns tie at a single vertex of the path (all columns
 whose largest entry is in the same row).  Four rules keep the path exact and short
 there (measured with ``benchmarks/bench_lasso.py --real``):
 
-- exact copies of a column never enter ``W`` (a random-projection key confirmed
-  by comparing columns); the weight found for a column is finally split equally
+- exact copies of a column never enter ``W`` (equal hashes of the column's
+  bits, confirmed by comparing the columns); the weight found for a column is finally split equally
   among all its copies in ``X`` -- any split is optimal, the equal one is the
   least-norm one and does not depend on the column order;
 - once ``|A| = n`` (``X_A`` spans ``R^n``) no column can join, so none is tested;
@@ -54,7 +54,8 @@ there (measured with ``benchmarks/bench_lasso.py --real``):
 - a column found beyond the boundary ``|c_j| > lam`` (left there by a tie at a
   degenerate vertex, or by rounding) and moving outwards joins at once;
 - the explicit inverse of the active Gram block is recomputed from scratch after
-  joins and drops of nearly dependent columns (squared sine < 1e-3), so that the
+  joins and drops of nearly dependent columns (squared sine < 1e-6), and a
+  column is tested with a fresh inverse when its squared sine is < 1e-5, so that the
   dependence test stays trustworthy.
 
 Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits stopped at the
@@ -341,9 +342,12 @@ def duality_gap(X, y, coef, alpha):
 # active columns exceeds this (below it the Gram inverse is rounding noise; the
 # column is skipped and the duality gap judges the result).
 _COLLINEAR = 1e-9
-# Joins and drops of columns whose squared sine with the rest of the active set
-# is below this refresh the explicit Gram inverse from scratch (_Path._schur).
-_ILL = 1e-3
+# A join candidate whose squared sine with the active set comes out below _ILL
+# is tested again with a fresh inverse of the active Gram block (_Path._schur);
+# joins and drops of columns with squared sine below _ILL_UPDATE refresh the
+# inverse afterwards (block updates lose about eps / sine^2 each).
+_ILL = 1e-5
+_ILL_UPDATE = 1e-6
 
 
 def _join_steps(lam, c, a, separate=False):
@@ -410,6 +414,8 @@ class _Path:
         # call overhead than refactorising at this size.
         self.excluded = np.zeros(self.b.shape[0], dtype=bool)
         self.skipped = []
+        self._last_schur = (None, None)  # (j, version) -> (v, schur), _schur
+        self._version = 0  # bumped whenever the active set or its inverse changes
         self.dropped = -1
         self.c = c
         if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
@@ -427,6 +433,7 @@ class _Path:
         A = self.active
         Ginv = np.linalg.inv(self.G[np.ix_(A, A)]) if A.size else np.zeros((0, 0))
         self.Ginv = (Ginv + Ginv.T) / 2
+        self._version += 1
 
     def _schur(self, j):
         """``(v, schur)``: ``G_AA^{-1} g_Aj`` and the Schur complement of column j.
@@ -437,6 +444,9 @@ class _Path:
         the active Gram matrix became singular, cond 1e16).  So a small Schur
         complement is recomputed from a fresh inverse before it is trusted.
         """
+        key = (j, self._version)
+        if self._last_schur[0] == key:
+            return self._last_schur[1]
         G = self.G
         gA = G[self.active, j]
         v = self.Ginv @ gA
@@ -445,6 +455,7 @@ class _Path:
             self._invert()
             v = self.Ginv @ gA
             schur = G[j, j] - gA @ v
+        self._last_schur = (key, (v, schur))
         return v, schur
 
     def _dependent(self, j):
@@ -475,8 +486,9 @@ class _Path:
         new[a, a] = 1.0 / schur
         self.Ginv = new
         self.active = np.append(self.active, j)
-        if schur < _ILL * G[j, j]:
-            self._invert()  # an ill-conditioned update: not trusted either
+        self._version += 1
+        if schur < _ILL_UPDATE * G[j, j]:
+            self._invert()  # a badly conditioned update: not trusted either
         self.signs = np.append(self.signs, np.sign(self.c[j]))
         self.w = np.append(self.w, 0.0)
         return True
@@ -492,9 +504,10 @@ class _Path:
         self.dropped_sign = self.signs[k]
         keep = np.arange(self.active.size) != k
         e = self.Ginv[keep, k]
-        ill = self.Ginv[k, k] * self.G[self.active[k], self.active[k]] > 1.0 / _ILL
+        ill = self.Ginv[k, k] * self.G[self.active[k], self.active[k]] > 1.0 / _ILL_UPDATE
         self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
         self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
+        self._version += 1
         if ill:  # the dropped column was nearly dependent: downdate not trusted
             self._invert()
 
@@ -616,6 +629,7 @@ class _Path:
             self.hist.append((lam, active, signs, w, Ginv, d, gamma))
         self.lam = lam - gamma
         self.active, self.signs, self.Ginv = active, signs, Ginv
+        self._version += 1
         self.w = w + gamma * d
         self.excluded[:] = False
         self.excluded[active] = True
@@ -671,21 +685,33 @@ class _WorkingSet:
     Leaving copies out is exact: a copy has the same ``c_j`` as its twin, so the
     certificate over all ``p`` columns is unchanged, and the twin carries the
     group's weight (any split of it among copies is equally optimal).
-    Duplicates are proposed by a random-projection key ``X^T z`` (one extra
-    product) and confirmed by comparing the columns.
+    Duplicates are proposed by an exact hash of the candidate columns' bits
+    (only candidates and members are hashed: no product over all ``p``
+    columns) and confirmed by comparing the columns; for the final split,
+    copies of the support are found by equal ``c_j`` (the certificate's
+    product), again confirmed by comparison.
     """
 
     def __init__(self, X, y, c_y, w0, n_init):
         self.X, self.y, self.n = X, y, X.shape[0]
-        z = np.random.default_rng(0x5EED).standard_normal(self.n)
-        self.key = np.asarray(_xt(X, z)).ravel()
+        # Odd multipliers of an exact, position-independent hash of a column's
+        # bits (uint64 arithmetic wraps): copies have equal keys.
+        rng = np.random.default_rng(0x5EED)
+        self._mult = rng.integers(1, 2**62, size=self.n, dtype=np.uint64) * 2 + 1
         self.idx = np.zeros(0, dtype=np.intp)
+        self.XW = np.zeros((self.n, 0))
+        self.wkey = np.zeros(0, dtype=np.uint64)
         self.member = np.zeros(X.shape[1], dtype=bool)
-        idx = self._initial(c_y, w0, n_init)
-        self.idx = idx
+        self.idx = self._initial(c_y, w0, n_init)
         self.XW = _columns(X, self.idx)
+        self.wkey = self._key(self.XW)
         self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
         self.member[self.idx] = True
+
+    def _key(self, cols):
+        """(m,) uint64 hash of the bits of each column of ``cols`` (n, m)."""
+        bits = np.ascontiguousarray(cols, dtype=np.float64).view(np.uint64)
+        return (bits * self._mult[:, None]).sum(axis=0, dtype=np.uint64)
 
     def _initial(self, c_y, w0, n_init):
         """Seed: the columns most correlated with ``y`` (first on the path), one
@@ -702,26 +728,25 @@ class _WorkingSet:
 
     def _unique(self, cand):
         """``cand`` (in priority order) without copies of ``W`` members or of an
-        earlier candidate."""
+        earlier candidate (equal hash keys, confirmed by comparing columns)."""
         if cand.size == 0:
             return cand
-        keys = self.key[cand]
+        cols = _columns(self.X, cand)
+        keys = self._key(cols)
         drop = np.zeros(cand.size, dtype=bool)
         if self.idx.size:
-            wk = self.key[self.idx]
-            order = np.argsort(wk, kind="stable")
-            pos = np.minimum(np.searchsorted(wk[order], keys), wk.size - 1)
-            hit = np.flatnonzero(wk[order][pos] == keys)
+            order = np.argsort(self.wkey, kind="stable")
+            wk = self.wkey[order]
+            pos = np.minimum(np.searchsorted(wk, keys), wk.size - 1)
+            hit = np.flatnonzero(wk[pos] == keys)
             if hit.size:
-                twin = self.idx[order[pos[hit]]]
-                same = np.all(_columns(self.X, cand[hit]) == _columns(self.X, twin), axis=0)
+                same = np.all(cols[:, hit] == self.XW[:, order[pos[hit]]], axis=0)
                 drop[hit[same]] = True
         _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
         rep = first[inv.ravel()]
         dup = np.flatnonzero(rep != np.arange(cand.size))
         if dup.size:
-            same = np.all(_columns(self.X, cand[dup]) == _columns(self.X, cand[rep[dup]]),
-                          axis=0)
+            same = np.all(cols[:, dup] == cols[:, rep[dup]], axis=0)
             drop[dup[same]] = True
         return cand[~drop]
 
@@ -732,6 +757,7 @@ class _WorkingSet:
         b = np.concatenate([self.path.b, XV.T @ self.y])
         self.idx = np.concatenate([self.idx, new])
         self.XW = np.hstack([self.XW, XV])
+        self.wkey = np.concatenate([self.wkey, self._key(XV)])
         self.member[new] = True
         self.path.extend(G, b)
 
@@ -769,20 +795,23 @@ class _WorkingSet:
         absc = np.abs(c)
         absc[self.member] = 0.0
         viol = np.flatnonzero(absc > alpha)
-        viol = viol[np.argsort(-absc[viol], kind="stable")]
-        out = np.zeros(0, dtype=np.intp)
-        # Examine the strongest violators in growing blocks until n_add distinct
-        # ones are found (copies come in groups of up to a few hundred).
-        start, block = 0, 4 * n_add
-        while out.size < n_add and start < viol.size:
-            cand = viol[start:start + block]
-            found = self._unique_against(cand, out)
-            out = np.concatenate([out, found[: n_add - out.size]])
-            start += block
+        # The strongest 4 n_add violators (ties: lowest index first), then 16
+        # n_add, ... until n_add distinct ones are found (copies come in groups
+        # of up to a few hundred); a partial selection costs O(|viol|), a full
+        # sort of the tens of thousands of violators at a checkpoint would not.
+        block = 4 * n_add
+        while True:
+            if block < viol.size:
+                top = np.sort(viol[np.argpartition(-absc[viol], block - 1)[:block]])
+            else:
+                top = viol
+            top = top[np.argsort(-absc[top], kind="stable")]
+            out = self._unique(top)
+            if out.size >= n_add or top.size == viol.size:
+                return out[:n_add]
             block *= 4
-        return out
 
-    def spread(self, support, w):
+    def spread(self, support, w, c):
         """Share each weight equally among the exact copies of its column.
 
         Any split of a weight among identical columns is optimal (same ``X w``,
@@ -791,12 +820,12 @@ class _WorkingSet:
         Returns ``(support, w)`` sorted by column.
         """
         if support.size:
-            hit = np.flatnonzero(np.isin(self.key, self.key[support]))
+            hit = np.flatnonzero(np.isin(c, c[support]))
             if hit.size > support.size:
                 cols = _columns(self.X, support)
                 sup, ws = [], []
                 for i, j in enumerate(support):
-                    cand = hit[self.key[hit] == self.key[j]]
+                    cand = hit[c[hit] == c[j]]
                     same = cand[np.all(_columns(self.X, cand) == cols[:, i:i + 1], axis=0)]
                     sup.append(same)
                     ws.append(np.full(same.size, w[i] / same.size))
@@ -804,11 +833,6 @@ class _WorkingSet:
         order = np.argsort(support)
         return support[order], w[order]
 
-    def _unique_against(self, cand, chosen):
-        """Distinct new columns of ``cand``, not copies of ``W`` or ``chosen``."""
-        both = np.concatenate([chosen, cand])
-        kept = self._unique(both)
-        return kept[np.isin(kept, cand)]
 
 
 def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
@@ -847,7 +871,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
             ws.path._reset()
             continue
         ws.add(viol)
-    support, w = ws.spread(support, w)
+    support, w = ws.spread(support, w, c)
     coef = np.zeros(p)
     coef[support] = w
     return LassoResult(
