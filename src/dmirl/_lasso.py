@@ -416,6 +416,7 @@ class _Path:
         self.skipped = []
         self._last_schur = (None, None)  # (j, version) -> (v, schur), _schur
         self._version = 0  # bumped whenever the active set or its inverse changes
+        self._reanchor = False
         self.dropped = -1
         self.c = c
         if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
@@ -478,17 +479,28 @@ class _Path:
             # set changes; the outer duality-gap certificate judges the result.
             self.skipped.append(j)
             return False
-        self._unskip()
         a = self.active.size
         new = np.empty((a + 1, a + 1))
         new[:a, :a] = self.Ginv + np.outer(v, v) / schur
         new[:a, a] = new[a, :a] = -v / schur
         new[a, a] = 1.0 / schur
-        self.Ginv = new
-        self.active = np.append(self.active, j)
-        self._version += 1
+        A_new = np.append(self.active, j)
         if schur < _ILL_UPDATE * G[j, j]:
-            self._invert()  # a badly conditioned update: not trusted either
+            # A badly conditioned update: not trusted either.  Nor is a join
+            # that leaves any active column nearly dependent on the others
+            # (squared sine 1 / (Ginv_kk G_kk) below _COLLINEAR): measured on
+            # Fig. 2c data, such a join made G_AA singular (cond 1e17) and put
+            # the path off by 1e-5 in c, 2% of alpha at the end.
+            GAA = G[np.ix_(A_new, A_new)]
+            new = np.linalg.inv(GAA)
+            new = (new + new.T) / 2
+            if not np.min(1.0 / (np.diag(new) * np.diag(GAA))) > _COLLINEAR:
+                self.skipped.append(j)
+                return False
+        self._unskip()
+        self.Ginv = new
+        self.active = A_new
+        self._version += 1
         self.signs = np.append(self.signs, np.sign(self.c[j]))
         self.w = np.append(self.w, 0.0)
         return True
@@ -523,6 +535,18 @@ class _Path:
             steps += 1
             lam = self.lam
             GA = G[self.active]
+            if self._reanchor:
+                # A column joined beyond the boundary (|c_j| > lam): re-solve the
+                # stationarity equations G_AA w = b_A - n lam s_A (the exact path
+                # on this active set) instead of keeping the accumulated
+                # weights, or its excess stays as a fixed offset that becomes a
+                # large relative error as lam -> alpha (measured: |c_j| = 1.02
+                # alpha at the end of a Fig. 2c path).  Weights this pushes to
+                # the wrong side of zero are set to zero.
+                self._reanchor = False
+                w = self.Ginv @ (self.b[self.active] - n * lam * self.signs)
+                w[w * self.signs < 0] = 0.0
+                self.w = w
             # Correlations from scratch each step, to stop rounding drift.
             self.c = (self.b - self.w @ GA) / n
             # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
@@ -571,7 +595,9 @@ class _Path:
             self.lam = lam - gamma
             if event == 1:
                 self.c = self.c - gamma * a
-                self._join(idx)
+                beyond = abs(self.c[idx]) > self.lam * (1 + 1e-9)
+                if self._join(idx) and beyond:
+                    self._reanchor = True
             elif event == 2:
                 self._drop(idx)
         return steps
