@@ -37,6 +37,15 @@ median and worst time per fit, the homotopy path events (steps of
 ``LassoLars`` on the same (max-scaled, zero columns dropped) problems, scored by
 the same certificate.
 
+Measured (2 shared cores; ``--real --trials 3``, then ``--trials 10 --no-peer``):
+before the degenerate-data rules of ``dmirl._lasso`` (commit f6914e5), Fig. 1d
+took 12.8 s for 72 fits (median 30 ms, max 3.0 s, mean 2,933 path events, 5 fits
+not converged) and Fig. 2c 32.8 s (median 34 ms, max 4.8 s, mean 6,581 events,
+13 not converged); after, 2.1 s and 2.3 s (medians 28 ms, max 55 / 224 ms, mean
+120 / 140 events, none not converged; 0 of 240 + 240 with 10 trials).  LassoLars
+takes 2-4x longer on the same problems and misses our objective by more than
+1e-6 in 4 / 9 of 24.
+
 scikit-learn's ``Lasso`` is run twice: at its default settings, and continued with
 ``warm_start`` in blocks of 1,000 epochs at ``tol=0`` until its objective is within
 1e-6 (relative) of ours or the time budget runs out; the table says how many epochs

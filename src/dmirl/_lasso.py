@@ -55,12 +55,16 @@ there (measured with ``benchmarks/bench_lasso.py --real``):
   degenerate vertex, or by rounding) and moving outwards joins at once;
 - the explicit inverse of the active Gram block is recomputed from scratch after
   joins and drops of nearly dependent columns (squared sine < 1e-6), and a
-  column is tested with a fresh inverse when its squared sine is < 1e-5, so that the
-  dependence test stays trustworthy.
+  column is tested with a fresh inverse when its squared sine is < 1e-5, so that
+  the dependence test stays trustworthy; a join that would leave any active
+  column with squared sine < 1e-9 against the others is refused, and after a
+  join beyond the boundary the weights are re-solved from the stationarity
+  equations (otherwise the excess stays as an offset in ``c``).
 
-Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits stopped at the
-50-iteration cap with relative gaps near 1 (up to 76,000 path events per fit);
-now all converge in 1-2 working-set iterations with 50-630 events.  On random
+Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits (3 trials)
+stopped at the 50-iteration cap with relative gaps near 1 (up to 76,000 path
+events per fit); now none of 480 + 480 (10 trials) does: a median of 90-100
+events and 1 working-set iteration, at most 1,051 events and 21 iterations.  On random
 tiny tied problems (n = 2-8 rows, up to 300 max-scaled columns, the generator of
 ``tests/test_lasso_solver.py``) 40 of 1,500 stalled before, none after.  Should
 the path still go wrong, it is re-run once from ``alpha_max`` and, if that fails
