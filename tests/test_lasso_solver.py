@@ -316,3 +316,146 @@ def test_zero_column_is_never_selected():
     X[:, 4] = 0.0
     res = lasso(X, y, 1e-4, tol=1e-9)
     assert res.coef[4] == 0.0 and res.converged
+
+
+# --------------------------------------------------------------------------------------
+# histogram-like data: exact duplicates and ties (the real Fig. 1d / 2c matrices)
+
+
+def _histogram_problem(seed, n=5, p=4000, copies=4):
+    """Few rows, max-scaled columns with quantised entries, each repeated ``copies``
+    times: like the expanded terrain pool summed over a handful of trajectories
+    (exact duplicate groups, many columns tied at 1 in the same row)."""
+    rng = np.random.default_rng(seed)
+    base = rng.choice([0, 0, 0, 0.25, 0.5, 0.75, 1.0], size=(n, p // copies))
+    base = base[:, base.any(axis=0)]
+    X = np.hstack([base] * copies)[:, :p]
+    X = X / X.max(axis=0)
+    y = -(X[:, :50] @ rng.uniform(1, 5, 50)) + rng.normal(0, 1, n)
+    return X, y
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 19])
+def test_histogram_like_ties_converge_in_one_working_set_iteration(seed):
+    # Seed 19 stalled at the 50-iteration cap with a relative gap of 0.99 before
+    # columns beyond the boundary were joined at once and copies kept out of W.
+    X, y = _histogram_problem(seed)
+    res = lasso(X, y, 1e-3)
+    assert res.converged and res.relative_gap <= 1e-6
+    assert res.n_iter <= 3
+    # The certificate, recomputed independently of the solver's bookkeeping.
+    obj, gap, rel = duality_gap(X, y, res.coef, 1e-3)
+    assert obj == pytest.approx(_objective(X, y, res.coef, 1e-3), rel=1e-12)
+    assert rel <= 1e-6
+
+
+def test_duplicate_groups_give_the_lassolars_objective_of_the_collapsed_problem():
+    # 20 x 600: 200 distinct max-scaled columns, each present three times.  The
+    # optimum of the uncollapsed problem equals that of the collapsed one (one copy
+    # per group): splitting a group's weight among its copies any way is equally
+    # optimal.  LassoLars is the reference on the collapsed problem only: on the
+    # uncollapsed one its path degenerates at the first tie (objective 1.92 here
+    # against 0.0155).
+    rng = np.random.default_rng(3)
+    base = rng.gamma(0.5, size=(20, 200))
+    base /= base.max(axis=0)
+    X = np.hstack([base, base, base])[:, rng.permutation(600)]
+    y = X[:, :8] @ rng.uniform(1, 5, 8) + 0.01 * rng.standard_normal(20)
+    alpha = 1e-3
+    res = lasso(X, y, alpha, tol=1e-10)
+    assert res.converged
+    theirs = _objective(base, y, _sklearn_lars(base, y, alpha), alpha)
+    assert res.objective == pytest.approx(theirs, rel=1e-7)
+    collapsed = lasso(base, y, alpha, tol=1e-10)
+    assert res.objective == pytest.approx(collapsed.objective, rel=1e-8)
+    assert res.objective <= _objective(X, y, _sklearn_lars(X, y, alpha), alpha)
+
+
+def test_working_set_never_holds_two_copies_of_a_column():
+    from dmirl._lasso import _N_ADD, _N_CHECK, _N_INIT, _WorkingSet, _solve_on
+
+    X, y = _histogram_problem(19)
+    n = X.shape[0]
+    ws = _WorkingSet(X, y, X.T @ y, None, _N_INIT * n)
+    _solve_on(ws, 1e-3, 1e-6, 50, _N_ADD * n, _N_CHECK)
+    W = X[:, ws.idx]
+    assert np.unique(W.T, axis=0).shape[0] == ws.idx.size
+    # ... and the copies left out are covered by the certificate all the same.
+    assert lasso(X, y, 1e-3).converged
+
+
+def test_lasso_agrees_with_the_collapsed_problem_on_histogram_data():
+    X, y = _histogram_problem(2, n=8, p=3000, copies=3)
+    uniq, first = np.unique(X.T, axis=0, return_index=True)
+    res = lasso(X, y, 1e-3, tol=1e-9)
+    ref = lasso(X[:, np.sort(first)], y, 1e-3, tol=1e-9)
+    assert res.converged and ref.converged
+    assert res.objective == pytest.approx(ref.objective, rel=1e-7)
+
+
+def test_active_gram_inverse_stays_accurate_with_nearly_dependent_columns():
+    # Columns that are sparse combinations of 12 base columns plus a 1e-6
+    # perturbation: many joins at squared sines far below 1e-3.  The explicit
+    # inverse of the active Gram block must keep matching a fresh inverse (a
+    # drifted one once let a dependent column in: cond(G_AA) = 1e16 on Fig. 2c
+    # data), and the active Gram block must stay non-singular.
+    from dmirl._lasso import _Path
+
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        n = 10
+        B = rng.gamma(0.5, size=(n, 12))
+        C = np.zeros((12, 300))
+        for j in range(300):
+            C[rng.choice(12, 3, replace=False), j] = rng.uniform(0, 1, 3)
+        X = np.hstack([B, B @ C + 1e-6 * rng.random((n, 300)) * rng.random(300)])
+        X /= X.max(axis=0)
+        y = -(X[:, :12] @ rng.uniform(1, 3, 12))
+        path = _Path(X.T @ X, X.T @ y, n)
+        while path.lam > 1e-3 and path.run(1e-3, 1):
+            A = path.active
+            GA = path.G[np.ix_(A, A)]
+            assert np.abs(path.Ginv @ GA - np.eye(A.size)).max() < 1e-7
+            assert np.linalg.cond(GA) < 1e12
+        res = lasso(X, y, 1e-3)
+        assert res.converged
+
+
+def test_copies_share_the_weight_of_their_group_equally():
+    # Each of 200 columns present three times (shuffled): the solution is the
+    # collapsed problem's (unique there: columns in general position) with every
+    # group's weight split equally among its copies, whatever the column order.
+    rng = np.random.default_rng(4)
+    base = rng.gamma(0.5, size=(20, 200))
+    base /= base.max(axis=0)
+    perm = rng.permutation(600)
+    X = np.hstack([base, base, base])[:, perm]
+    group = np.tile(np.arange(200), 3)[perm]
+    y = base[:, :8] @ rng.uniform(1, 5, 8) + 0.01 * rng.standard_normal(20)
+    res = lasso(X, y, 1e-3, tol=1e-10)
+    ref = lasso(base, y, 1e-3, tol=1e-10)
+    np.testing.assert_allclose(res.coef, ref.coef[group] / 3, rtol=1e-7, atol=1e-9)
+    assert np.array_equal(res.active, np.flatnonzero(res.coef))
+    again = lasso(X[:, ::-1], y, 1e-3, tol=1e-10)
+    np.testing.assert_allclose(again.coef[::-1], res.coef, rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "n, p, seed, log_frac, kind",
+    [
+        (2, 230, 816954898, -1.3010009158111822, "uniform"),
+        (2, 161, 1323674112, -4.836385122047416, "uniform"),
+        (2, 213, 1306034641, -3.6139081609660675, "gamma"),
+        (2, 139, 1666710152, -0.07350403730361421, "gamma"),
+        (3, 285, 1391484133, -3.6456931644058557, "uniform"),
+    ],
+)
+def test_tied_tiny_problems_that_used_to_stall_now_converge(n, p, seed, log_frac, kind):
+    # Before columns beyond the boundary joined at once, these stopped with
+    # relative gaps of 0.01-1 (40 of 1,500 random tiny tied problems; now none).
+    X, y, _ = _problem(n, p, seed, kind=kind)
+    alpha = 10**log_frac * np.max(np.abs(X.T @ y)) / n
+    res = lasso(X, y, alpha)
+    assert res.converged
+    theirs = _objective(X, y, _sklearn_cd(X, y, alpha), alpha)
+    assert res.objective <= theirs * (1 + 1e-6) + 1e-12

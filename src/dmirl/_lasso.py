@@ -38,11 +38,36 @@ working-set iterations (plus the 8 checks) and 90-220 path events on the small
 Gram matrix, against 60-100 steps of the full-problem LARS path, each of which
 costs an ``X^T u`` product over all p columns.
 
-Degenerate inputs.  Columns that are (nearly) linearly dependent on the active
-set (duplicates, or any column once ``|A| = n``) are skipped while the active set
-is unchanged.  With very few rows (2-4) and max-scaled columns, exact ties can
-still stall the path (about 1 in 150 random instances with n <= 8; none seen
-with n = 30); the path is then re-run once from ``alpha_max`` and, if that fails
+Degenerate inputs.  The DM-IRL matrices themselves are degenerate: on the
+paper's Fig. 1d / 2c data (the expanded terrain pool summed over 5-30
+trajectories, max-scaled) groups of up to ~400 columns are exactly identical, and
+at small n thousands of columns tie at a single vertex of the path (all columns
+whose largest entry is in the same row).  Four rules keep the path exact and short
+there (measured with ``benchmarks/bench_lasso.py --real``):
+
+- exact copies of a column never enter ``W`` (equal hashes of the column's
+  bits, confirmed by comparing the columns); the weight found for a column is finally split equally
+  among all its copies in ``X`` -- any split is optimal, the equal one is the
+  least-norm one and does not depend on the column order;
+- once ``|A| = n`` (``X_A`` spans ``R^n``) no column can join, so none is tested;
+  columns in the span of the active set are skipped without taking a step;
+- a column found beyond the boundary ``|c_j| > lam`` (left there by a tie at a
+  degenerate vertex, or by rounding) and moving outwards joins at once;
+- the explicit inverse of the active Gram block is recomputed from scratch after
+  joins and drops of nearly dependent columns (squared sine < 1e-6), and a
+  column is tested with a fresh inverse when its squared sine is < 1e-5, so that
+  the dependence test stays trustworthy; a join that would leave any active
+  column with squared sine < 1e-9 against the others is refused, and after a
+  join beyond the boundary the weights are re-solved from the stationarity
+  equations (otherwise the excess stays as an offset in ``c``).
+
+Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits (3 trials)
+stopped at the 50-iteration cap with relative gaps near 1 (up to 76,000 path
+events per fit); now none of 480 + 480 (10 trials) does: a median of 90-100
+events and 1 working-set iteration, at most 1,051 events and 21 iterations.  On random
+tiny tied problems (n = 2-8 rows, up to 300 max-scaled columns, the generator of
+``tests/test_lasso_solver.py``) 40 of 1,500 stalled before, none after.  Should
+the path still go wrong, it is re-run once from ``alpha_max`` and, if that fails
 too, the certificate reports it (``converged=False`` and a
 :class:`LassoConvergenceWarning`): it never overstates convergence.
 
@@ -321,22 +346,35 @@ def duality_gap(X, y, coef, alpha):
 # active columns exceeds this (below it the Gram inverse is rounding noise; the
 # column is skipped and the duality gap judges the result).
 _COLLINEAR = 1e-9
+# A join candidate whose squared sine with the active set comes out below _ILL
+# is tested again with a fresh inverse of the active Gram block (_Path._schur);
+# joins and drops of columns with squared sine below _ILL_UPDATE refresh the
+# inverse afterwards (block updates lose about eps / sine^2 each).
+_ILL = 1e-5
+_ILL_UPDATE = 1e-6
 
 
 def _join_steps(lam, c, a, separate=False):
     """Decrease of the penalty at which each inactive column reaches the boundary.
 
     Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
-    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` *from inside*,
-    i.e. moving outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0``
-    for the lower).  Columns sitting on the boundary (ties, common with
-    duplicated or max-scaled columns) and moving outwards join at ``g = 0``.
+    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` moving
+    outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0`` for the
+    lower).  Columns on the boundary (ties, common with duplicated or
+    max-scaled columns) *or already beyond it* and moving outwards join at
+    ``g = 0``.  On the exact path no column is beyond the boundary; one that is
+    got there through a degenerate vertex (several columns tied where
+    ``|A| = n``, where the tied ones are skipped) or rounding, and joining it at
+    once puts the path back on the restricted optimum.  (Requiring ``|c_j| <=
+    lam`` here instead left such columns violating for the rest of the path:
+    on Fig. 1d data with n = 5 thousands of columns tie at one vertex, and the
+    working-set loop then stalled at the 50-iteration cap with relative gaps
+    near 1.)
     """
-    slack = 1e-10 * lam
     up, lo = 1.0 - a, 1.0 + a
     with np.errstate(divide="ignore", invalid="ignore"):
-        g1 = np.where((up > 0) & (lam - c > -slack), np.maximum(lam - c, 0.0) / up, np.inf)
-        g2 = np.where((lo > 0) & (lam + c > -slack), np.maximum(lam + c, 0.0) / lo, np.inf)
+        g1 = np.where(up > 0, np.maximum(lam - c, 0.0) / up, np.inf)
+        g2 = np.where(lo > 0, np.maximum(lam + c, 0.0) / lo, np.inf)
     return (g1, g2) if separate else np.minimum(g1, g2)
 
 
@@ -380,6 +418,9 @@ class _Path:
         # call overhead than refactorising at this size.
         self.excluded = np.zeros(self.b.shape[0], dtype=bool)
         self.skipped = []
+        self._last_schur = (None, None)  # (j, version) -> (v, schur), _schur
+        self._version = 0  # bumped whenever the active set or its inverse changes
+        self._reanchor = False
         self.dropped = -1
         self.c = c
         if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
@@ -392,27 +433,78 @@ class _Path:
         self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded[j0] = True
 
-    def _join(self, j):
-        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+    def _invert(self):
+        """Recompute the Gram inverse of the active set from scratch."""
+        A = self.active
+        Ginv = np.linalg.inv(self.G[np.ix_(A, A)]) if A.size else np.zeros((0, 0))
+        self.Ginv = (Ginv + Ginv.T) / 2
+        self._version += 1
+
+    def _schur(self, j):
+        """``(v, schur)``: ``G_AA^{-1} g_Aj`` and the Schur complement of column j.
+
+        The explicit inverse drifts after joins of nearly dependent columns
+        (measured on Fig. 2c data: ``||Ginv G_AA - I|| = 2e-7`` after a join at
+        squared sine 1e-6, then a dependent column passed the test below and
+        the active Gram matrix became singular, cond 1e16).  So a small Schur
+        complement is recomputed from a fresh inverse before it is trusted.
+        """
+        key = (j, self._version)
+        if self._last_schur[0] == key:
+            return self._last_schur[1]
         G = self.G
         gA = G[self.active, j]
         v = self.Ginv @ gA
         schur = G[j, j] - gA @ v
+        if schur < _ILL * G[j, j]:
+            self._invert()
+            v = self.Ginv @ gA
+            schur = G[j, j] - gA @ v
+        self._last_schur = (key, (v, schur))
+        return v, schur
+
+    def _dependent(self, j):
+        """Whether column ``j`` is (numerically) in the span of the active columns."""
+        if self.active.size >= self.n:
+            return True
+        return not self._schur(j)[1] > _COLLINEAR * self.G[j, j]
+
+    def _join(self, j):
+        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
+        G = self.G
         self.excluded[j] = True
-        if self.active.size >= self.n or not schur > _COLLINEAR * G[j, j]:
+        if self.active.size >= self.n:
+            self.skipped.append(j)
+            return False
+        v, schur = self._schur(j)
+        if not schur > _COLLINEAR * G[j, j]:
             # Column dependent on the active set (|A| = n already, or columns
             # not in general position): skip it until the active
             # set changes; the outer duality-gap certificate judges the result.
             self.skipped.append(j)
             return False
-        self._unskip()
         a = self.active.size
         new = np.empty((a + 1, a + 1))
         new[:a, :a] = self.Ginv + np.outer(v, v) / schur
         new[:a, a] = new[a, :a] = -v / schur
         new[a, a] = 1.0 / schur
+        A_new = np.append(self.active, j)
+        if schur < _ILL_UPDATE * G[j, j]:
+            # A badly conditioned update: not trusted either.  Nor is a join
+            # that leaves any active column nearly dependent on the others
+            # (squared sine 1 / (Ginv_kk G_kk) below _COLLINEAR): measured on
+            # Fig. 2c data, such a join made G_AA singular (cond 1e17) and put
+            # the path off by 1e-5 in c, 2% of alpha at the end.
+            GAA = G[np.ix_(A_new, A_new)]
+            new = np.linalg.inv(GAA)
+            new = (new + new.T) / 2
+            if not np.min(1.0 / (np.diag(new) * np.diag(GAA))) > _COLLINEAR:
+                self.skipped.append(j)
+                return False
+        self._unskip()
         self.Ginv = new
-        self.active = np.append(self.active, j)
+        self.active = A_new
+        self._version += 1
         self.signs = np.append(self.signs, np.sign(self.c[j]))
         self.w = np.append(self.w, 0.0)
         return True
@@ -428,8 +520,12 @@ class _Path:
         self.dropped_sign = self.signs[k]
         keep = np.arange(self.active.size) != k
         e = self.Ginv[keep, k]
+        ill = self.Ginv[k, k] * self.G[self.active[k], self.active[k]] > 1.0 / _ILL_UPDATE
         self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
         self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
+        self._version += 1
+        if ill:  # the dropped column was nearly dependent: downdate not trusted
+            self._invert()
 
     def _refresh(self):
         # Correlations from scratch, to stop rounding drift along the path.
@@ -443,6 +539,18 @@ class _Path:
             steps += 1
             lam = self.lam
             GA = G[self.active]
+            if self._reanchor:
+                # A column joined beyond the boundary (|c_j| > lam): re-solve the
+                # stationarity equations G_AA w = b_A - n lam s_A (the exact path
+                # on this active set) instead of keeping the accumulated
+                # weights, or its excess stays as a fixed offset that becomes a
+                # large relative error as lam -> alpha (measured: |c_j| = 1.02
+                # alpha at the end of a Fig. 2c path).  Weights this pushes to
+                # the wrong side of zero are set to zero.
+                self._reanchor = False
+                w = self.Ginv @ (self.b[self.active] - n * lam * self.signs)
+                w[w * self.signs < 0] = 0.0
+                self.w = w
             # Correlations from scratch each step, to stop rounding drift.
             self.c = (self.b - self.w @ GA) / n
             # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
@@ -460,9 +568,26 @@ class _Path:
                 self.dropped = -1
             g = np.minimum(g1, g2)
             g[self.excluded] = np.inf
+            if self.active.size >= n:
+                # |A| = n with G_AA invertible: X_A spans R^n, so every c_j is
+                # proportional to the penalty along the segment (c_j / lam is
+                # constant) and no inactive column can reach the boundary.
+                # Only drops remain.  Without this, the columns tied at the
+                # boundary (many, on histogram data) each cost a step of
+                # rounding-noise length and are then skipped.
+                g[:] = np.inf
             with np.errstate(divide="ignore", invalid="ignore"):
                 gd = -self.w / d
-            j = int(np.argmin(g))
+            while True:
+                j = int(np.argmin(g))
+                if not g[j] < gamma or not self._dependent(j):
+                    break
+                # Column j lies in the span of the active columns: its c_j / lam
+                # is constant, so it cannot cross; skip it without moving (the
+                # step it would end is followed by one in the same direction).
+                self.excluded[j] = True
+                self.skipped.append(j)
+                g[j] = np.inf
             if g[j] < gamma:
                 gamma, event, idx = float(g[j]), 1, j
             gd = np.where(gd > 0, gd, np.inf)
@@ -474,7 +599,9 @@ class _Path:
             self.lam = lam - gamma
             if event == 1:
                 self.c = self.c - gamma * a
-                self._join(idx)
+                beyond = abs(self.c[idx]) > self.lam * (1 + 1e-9)
+                if self._join(idx) and beyond:
+                    self._reanchor = True
             elif event == 2:
                 self._drop(idx)
         return steps
@@ -532,6 +659,7 @@ class _Path:
             self.hist.append((lam, active, signs, w, Ginv, d, gamma))
         self.lam = lam - gamma
         self.active, self.signs, self.Ginv = active, signs, Ginv
+        self._version += 1
         self.w = w + gamma * d
         self.excluded[:] = False
         self.excluded[active] = True
@@ -578,15 +706,79 @@ _N_ADD = 3  # columns added per working-set iteration: _N_ADD * n
 
 
 class _WorkingSet:
-    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them."""
+    """Columns ``W`` of ``X`` (append-only), their Gram matrix and the path on them.
 
-    def __init__(self, X, y, idx):
+    Exact duplicate columns never enter ``W`` twice: histogram-like data (the
+    expanded terrain pool summed over few trajectories) has groups of hundreds
+    of identical max-scaled columns, which would otherwise fill the columns
+    added per iteration with copies (each copy only ties with its twin).
+    Leaving copies out is exact: a copy has the same ``c_j`` as its twin, so the
+    certificate over all ``p`` columns is unchanged, and the twin carries the
+    group's weight (any split of it among copies is equally optimal).
+    Duplicates are proposed by an exact hash of the candidate columns' bits
+    (only candidates and members are hashed: no product over all ``p``
+    columns) and confirmed by comparing the columns; for the final split,
+    copies of the support are found by equal ``c_j`` (the certificate's
+    product), again confirmed by comparison.
+    """
+
+    def __init__(self, X, y, c_y, w0, n_init):
         self.X, self.y, self.n = X, y, X.shape[0]
-        self.idx = np.asarray(idx, dtype=np.intp)
-        self.XW = _columns(X, self.idx)
-        self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
+        # Odd multipliers of an exact, position-independent hash of a column's
+        # bits (uint64 arithmetic wraps): copies have equal keys.
+        rng = np.random.default_rng(0x5EED)
+        self._mult = rng.integers(1, 2**62, size=self.n, dtype=np.uint64) * 2 + 1
+        self.idx = np.zeros(0, dtype=np.intp)
+        self.XW = np.zeros((self.n, 0))
+        self.wkey = np.zeros(0, dtype=np.uint64)
         self.member = np.zeros(X.shape[1], dtype=bool)
+        self.idx = self._initial(c_y, w0, n_init)
+        self.XW = _columns(X, self.idx)
+        self.wkey = self._key(self.XW)
+        self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
         self.member[self.idx] = True
+
+    def _key(self, cols):
+        """(m,) uint64 hash of the bits of each column of ``cols`` (n, m)."""
+        bits = np.ascontiguousarray(cols, dtype=np.float64).view(np.uint64)
+        return (bits * self._mult[:, None]).sum(axis=0, dtype=np.uint64)
+
+    def _initial(self, c_y, w0, n_init):
+        """Seed: the columns most correlated with ``y`` (first on the path), one
+        per group of duplicates, and the support of a warm start."""
+        p = c_y.shape[0]
+        absc = np.abs(c_y)
+        k = min(p, 4 * n_init)
+        top = np.sort(np.argpartition(-absc, k - 1)[:k]) if k < p else np.arange(p)
+        top = top[np.argsort(-absc[top], kind="stable")]  # ties: lowest index first
+        warm = np.flatnonzero(w0) if w0 is not None else np.zeros(0, dtype=np.intp)
+        warm = self._unique(warm)
+        top = self._unique(np.concatenate([warm, top]))
+        return np.sort(top[: warm.size + n_init])
+
+    def _unique(self, cand):
+        """``cand`` (in priority order) without copies of ``W`` members or of an
+        earlier candidate (equal hash keys, confirmed by comparing columns)."""
+        if cand.size == 0:
+            return cand
+        cols = _columns(self.X, cand)
+        keys = self._key(cols)
+        drop = np.zeros(cand.size, dtype=bool)
+        if self.idx.size:
+            order = np.argsort(self.wkey, kind="stable")
+            wk = self.wkey[order]
+            pos = np.minimum(np.searchsorted(wk, keys), wk.size - 1)
+            hit = np.flatnonzero(wk[pos] == keys)
+            if hit.size:
+                same = np.all(cols[:, hit] == self.XW[:, order[pos[hit]]], axis=0)
+                drop[hit[same]] = True
+        _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
+        rep = first[inv.ravel()]
+        dup = np.flatnonzero(rep != np.arange(cand.size))
+        if dup.size:
+            same = np.all(cols[:, dup] == cols[:, rep[dup]], axis=0)
+            drop[dup[same]] = True
+        return cand[~drop]
 
     def add(self, new):
         XV = _columns(self.X, new)
@@ -595,6 +787,7 @@ class _WorkingSet:
         b = np.concatenate([self.path.b, XV.T @ self.y])
         self.idx = np.concatenate([self.idx, new])
         self.XW = np.hstack([self.XW, XV])
+        self.wkey = np.concatenate([self.wkey, self._key(XV)])
         self.member[new] = True
         self.path.extend(G, b)
 
@@ -627,24 +820,49 @@ class _WorkingSet:
         return support, w, c, primal, gap
 
     def violators(self, c, alpha, n_add):
-        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``."""
+        """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``,
+        one per group of duplicates (none duplicating a member of ``W``)."""
         absc = np.abs(c)
         absc[self.member] = 0.0
         viol = np.flatnonzero(absc > alpha)
-        if viol.size > n_add:
-            viol = viol[np.argpartition(-absc[viol], n_add - 1)[:n_add]]
-        return viol
+        # The strongest 4 n_add violators (ties: lowest index first), then 16
+        # n_add, ... until n_add distinct ones are found (copies come in groups
+        # of up to a few hundred); a partial selection costs O(|viol|), a full
+        # sort of the tens of thousands of violators at a checkpoint would not.
+        block = 4 * n_add
+        while True:
+            if block < viol.size:
+                top = np.sort(viol[np.argpartition(-absc[viol], block - 1)[:block]])
+            else:
+                top = viol
+            top = top[np.argsort(-absc[top], kind="stable")]
+            out = self._unique(top)
+            if out.size >= n_add or top.size == viol.size:
+                return out[:n_add]
+            block *= 4
 
+    def spread(self, support, w, c):
+        """Share each weight equally among the exact copies of its column.
 
-def _initial_set(c_y, n, w0, n_init):
-    """Seed: the columns most correlated with ``y`` (first on the path) and the
-    support of a warm start."""
-    p = c_y.shape[0]
-    k = min(p, n_init)
-    top = np.argpartition(-np.abs(c_y), k - 1)[:k] if k < p else np.arange(p)
-    if w0 is not None and np.any(w0):
-        top = np.union1d(top, np.flatnonzero(w0))
-    return top
+        Any split of a weight among identical columns is optimal (same ``X w``,
+        same ``||w||_1``, same certificate); the equal split is the one of least
+        Euclidean norm, and it does not depend on the order of the columns.
+        Returns ``(support, w)`` sorted by column.
+        """
+        if support.size:
+            hit = np.flatnonzero(np.isin(c, c[support]))
+            if hit.size > support.size:
+                cols = _columns(self.X, support)
+                sup, ws = [], []
+                for i, j in enumerate(support):
+                    cand = hit[c[hit] == c[j]]
+                    same = cand[np.all(_columns(self.X, cand) == cols[:, i:i + 1], axis=0)]
+                    sup.append(same)
+                    ws.append(np.full(same.size, w[i] / same.size))
+                support, w = np.concatenate(sup), np.concatenate(ws)
+        order = np.argsort(support)
+        return support[order], w[order]
+
 
 
 def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
@@ -683,8 +901,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
             ws.path._reset()
             continue
         ws.add(viol)
-    order = np.argsort(support)
-    support, w = support[order], w[order]
+    support, w = ws.spread(support, w, c)
     coef = np.zeros(p)
     coef[support] = w
     return LassoResult(
@@ -764,7 +981,7 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
             raise ValueError("coef_init: contains values that are not finite")
     with _single_threaded_blas():
         c_y = np.asarray(_xt(X, y)).ravel()
-        ws = _WorkingSet(X, y, _initial_set(c_y, n, w0, _N_INIT * n))
+        ws = _WorkingSet(X, y, c_y, w0, _N_INIT * n)
         res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n, _N_CHECK)
     if not res.converged:
         _warn(res, alpha, tol)
@@ -809,7 +1026,7 @@ def _path(X, y, alphas, tol, max_iter):
     conv = np.zeros(alphas.size, dtype=bool)
     # One path serves every penalty: run it down to the smallest, read each
     # solution off it, and grow the working set where a certificate fails.
-    ws = _WorkingSet(X, y, _initial_set(c_y, n, None, _N_INIT * n))
+    ws = _WorkingSet(X, y, c_y, None, _N_INIT * n)
     for i, a in enumerate(alphas):
         res = _solve_on(ws, a, tol, max_iter, _N_ADD * n)
         if not res.converged:
