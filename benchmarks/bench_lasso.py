@@ -157,6 +157,7 @@ def _real_problems(figure, trials, counts):
     """Yield ``(trial, level, n, M_n, v_n)`` of a figure, as its runner builds them."""
     from dmirl.experiments import build_context, load_config
     from dmirl.experiments import runner as R
+    from dmirl.trajectories import visitation_feature_sums
 
     cfg = load_config(figure)
     ctx = build_context(cfg)
@@ -164,7 +165,7 @@ def _real_problems(figure, trials, counts):
     for trial in range(trials):
         seed = R.trial_seed(cfg, trial)
         Z = R._visitation(ctx, max(counts), length, gamma, np.random.SeedSequence([seed, 0]))
-        M = R._feature_sums(Z, ctx.train_features)
+        M = visitation_feature_sums(Z, ctx.train_features)
         v_true = Z @ ctx.train_reward
         for level in cfg.judge.levels:
             rng = np.random.default_rng(np.random.SeedSequence(
