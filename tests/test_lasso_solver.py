@@ -459,3 +459,28 @@ def test_tied_tiny_problems_that_used_to_stall_now_converge(n, p, seed, log_frac
     assert res.converged
     theirs = _objective(X, y, _sklearn_cd(X, y, alpha), alpha)
     assert res.objective <= theirs * (1 + 1e-6) + 1e-12
+
+
+def test_a_join_whose_gram_block_is_exactly_singular_is_skipped(monkeypatch):
+    # Regression (Fig. 2c data): the re-inversion of an ill-conditioned join met a
+    # G_AA that is singular in floating point. Such a column must be skipped, and
+    # the solve still certified, not crash with LinAlgError.
+    import dmirl._lasso as L
+
+    real_inv = np.linalg.inv
+    calls = {"n": 0}
+
+    def flaky_inv(a):
+        if a.shape[0] > 1 and calls["n"] == 0:
+            calls["n"] += 1
+            raise np.linalg.LinAlgError("Singular matrix")
+        return real_inv(a)
+
+    monkeypatch.setattr(L, "_ILL_UPDATE", 1.0)  # every join takes the re-inversion
+    monkeypatch.setattr(L.np.linalg, "inv", flaky_inv)
+    rng = np.random.default_rng(0)
+    X = rng.random((12, 60))
+    y = X[:, :4] @ np.array([1.0, -2.0, 0.5, 3.0])
+    res = L.lasso(X, y, 1e-3, tol=1e-6)
+    assert calls["n"] == 1
+    assert res.converged and res.relative_gap <= 1e-6

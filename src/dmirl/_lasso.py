@@ -436,7 +436,14 @@ class _Path:
     def _invert(self):
         """Recompute the Gram inverse of the active set from scratch."""
         A = self.active
-        Ginv = np.linalg.inv(self.G[np.ix_(A, A)]) if A.size else np.zeros((0, 0))
+        if A.size == 0:
+            Ginv = np.zeros((0, 0))
+        else:
+            GAA = self.G[np.ix_(A, A)]
+            try:
+                Ginv = np.linalg.inv(GAA)
+            except np.linalg.LinAlgError:  # exactly singular in floating point
+                Ginv = np.linalg.pinv(GAA, hermitian=True)
         self.Ginv = (Ginv + Ginv.T) / 2
         self._version += 1
 
@@ -496,7 +503,12 @@ class _Path:
             # Fig. 2c data, such a join made G_AA singular (cond 1e17) and put
             # the path off by 1e-5 in c, 2% of alpha at the end.
             GAA = G[np.ix_(A_new, A_new)]
-            new = np.linalg.inv(GAA)
+            try:
+                new = np.linalg.inv(GAA)
+            except np.linalg.LinAlgError:
+                # exactly singular in floating point: j is dependent
+                self.skipped.append(j)
+                return False
             new = (new + new.T) / 2
             if not np.min(1.0 / (np.diag(new) * np.diag(GAA))) > _COLLINEAR:
                 self.skipped.append(j)
