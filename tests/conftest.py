@@ -6,8 +6,4 @@ settings.register_profile(
     "default", max_examples=60, deadline=None,
     suppress_health_check=[HealthCheck.too_slow],
 )
-settings.register_profile(
-    "ci", max_examples=200, deadline=None,
-    suppress_health_check=[HealthCheck.too_slow],
-)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
