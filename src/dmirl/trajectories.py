@@ -202,8 +202,10 @@ def as_trajectory_set(trajectories, n_states: int | None = None,
     """Accept a TrajectorySet, an ``(r, T)`` int array or a list of 1-D int arrays."""
     if isinstance(trajectories, TrajectorySet):
         if n_states is not None and trajectories.states.max() >= n_states:
-            return TrajectorySet(trajectories.states, trajectories.offsets,
-                                 trajectories.actions, n_states)
+            # states beyond this state space: the constructor raises the
+            # standard out-of-range error naming the trajectories
+            TrajectorySet(trajectories.states, trajectories.offsets,
+                          trajectories.actions, n_states)
         return trajectories
     if isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
         return TrajectorySet.from_array(trajectories, n_states=n_states)
