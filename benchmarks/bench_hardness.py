@@ -58,10 +58,10 @@ def main(argv=None):
             mdp, target = cnf_to_mdp(clauses, args.gamma)
             t0 = time.perf_counter()
             try:
-                det = target_policy(mdp, target, deterministic=True,
-                                    time_limit=args.time_limit)
+                target_policy(mdp, target, deterministic=True,
+                              time_limit=args.time_limit)
             except TimeoutError:
-                det, n_to = None, n_to + 1
+                n_to += 1
             t1 = time.perf_counter()
             rnd = target_policy(mdp, target)
             t2 = time.perf_counter()
@@ -83,7 +83,7 @@ def main(argv=None):
 
     ns = np.array([r[0] for r in rows])
     fig, ax = plt.subplots(figsize=(6.4, 4.2))
-    for j, (label, color, col) in enumerate([("exact deterministic search (MILP)",
+    for label, color, col in ([("exact deterministic search (MILP)",
                                              "tab:red", 8),
                                             ("randomised policy (occupancy LP)",
                                              "tab:blue", 9)]):
@@ -95,7 +95,7 @@ def main(argv=None):
         for r in rows:
             ax.scatter(np.full(len(r[col]), r[0]), r[col], s=6, color=color, alpha=0.4)
     ax.set_yscale("log")
-    ax.set_xlabel("number of variables n (3-SAT, m = %.2f n clauses)" % args.ratio)
+    ax.set_xlabel(f"number of variables n (3-SAT, m = {args.ratio:.2f} n clauses)")
     ax.set_ylabel("time to target mu = 0 [s]")
     ax.set_title("Targeting a feature expectation: deterministic vs randomised")
     ax.legend(loc="upper left")

@@ -154,16 +154,16 @@ def main(argv=None):
     (stage_wall, stage_cpu), stages = _stage_breakdown(image)
 
     print()
-    print(f"| measurement | median wall (s) | min wall (s) | median CPU (s) |")
-    print(f"|---|---:|---:|---:|")
+    print("| measurement | median wall (s) | min wall (s) | median CPU (s) |")
+    print("|---|---:|---:|---:|")
     for name, med, low, cpu in rows:
         cpu_text = "" if np.isnan(cpu) else f"{cpu:.2f}"
         print(f"| {name} | {med:.2f} | {low:.2f} | {cpu_text} |")
     if spatial is not None:
         print(f"\nGabor speed-up, FFT over spatial skimage: {spatial / fft_median:.0f}x")
     print(f"\nstages of one cold run ({stage_wall:.2f} s wall, {stage_cpu:.2f} s CPU):")
-    print(f"| stage | wall (s) | CPU (s) |")
-    print(f"|---|---:|---:|")
+    print("| stage | wall (s) | CPU (s) |")
+    print("|---|---:|---:|")
     for name, (wall, cpu) in stages.items():
         print(f"| {name} | {wall:.2f} | {cpu:.2f} |")
     target = statistics.median(walls)

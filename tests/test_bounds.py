@@ -209,7 +209,6 @@ def test_theorem1_bound_is_tight_for_identity_rows():
 
 def test_theorem1_bound_is_tight_for_a_fitted_estimator():
     """An exact l2 fit (eps = 0) on square M: the error equals alpha * delta."""
-    k = 3
     M = np.diag([1.0, 2.0, 4.0])
     w_true = np.array([1.0, -2.0, 0.5])
     delta = 0.25

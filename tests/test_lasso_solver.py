@@ -372,7 +372,7 @@ def test_duplicate_groups_give_the_lassolars_objective_of_the_collapsed_problem(
 
 
 def test_working_set_never_holds_two_copies_of_a_column():
-    from dmirl._lasso import _N_ADD, _N_CHECK, _N_INIT, _WorkingSet, _solve_on
+    from dmirl._lasso import _N_ADD, _N_CHECK, _N_INIT, _solve_on, _WorkingSet
 
     X, y = _histogram_problem(19)
     n = X.shape[0]

@@ -15,7 +15,7 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
 The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
 
-from . import bounds, hardness
+from . import bounds, hardness  # noqa: F401  (submodules as dmirl.bounds, dmirl.hardness)
 from .estimators import DMIRL, RankDeficiencyWarning
 from .evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores

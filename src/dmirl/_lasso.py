@@ -624,7 +624,7 @@ class _Path:
             return np.zeros(0, dtype=np.intp), np.zeros(0)
         if alpha <= self.lam:
             return self.active, self.w
-        for lam, active, signs, w, Ginv, d, gamma in reversed(self.hist):
+        for lam, active, _signs, w, _Ginv, d, _gamma in reversed(self.hist):
             if lam >= alpha:
                 return active, w + (lam - alpha) * d
         raise AssertionError("unreachable: alpha above the path start")
@@ -648,7 +648,7 @@ class _Path:
         Dd = np.zeros((K, m_old))
         lams = np.empty(K)
         gams = np.empty(K)
-        for k, (lam, active, signs, w, Ginv, d, gamma) in enumerate(self.hist):
+        for k, (lam, active, _signs, w, _Ginv, d, gamma) in enumerate(self.hist):
             Wd[k, active] = w
             Dd[k, active] = d
             lams[k], gams[k] = lam, gamma
@@ -896,7 +896,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
                 ws.add(viol)
     it = 0
     converged = restarted = False
-    for it in range(1, max_iter + 1):
+    for it in range(1, max_iter + 1):  # noqa: B007  (read after the loop)
         ws.path.run(alpha, max_steps)
         support, w, c, primal, gap = ws.certify(alpha)
         if gap <= tol * primal:

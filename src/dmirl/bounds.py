@@ -323,7 +323,7 @@ class BoundReport:
 
     @classmethod
     def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
-                 nonnegative_features=False, true_weights=None) -> "BoundReport":
+                 nonnegative_features=False, true_weights=None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters

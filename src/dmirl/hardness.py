@@ -548,24 +548,28 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
     nv = n + nb + 2 * k
     blocks, lbs, ubs = [], [], []
     blocks.append(sp.hstack([F, sp.csr_matrix((S, nv - n))]))
-    lbs.append(D); ubs.append(D)
+    lbs.append(D)
+    ubs.append(D)
     band = 0.0 if closest else atol / 10
     blocks.append(sp.hstack([sp.csr_matrix(G), sp.csr_matrix((k, nb)),
                              -sp.identity(k), sp.identity(k)]))
-    lbs.append(tgt); ubs.append(tgt)
+    lbs.append(tgt)
+    ubs.append(tgt)
     if nb:
         bin_states = np.unique(cols_s[bin_cols])
         row_of = np.searchsorted(bin_states, cols_s[bin_cols])
         one = sp.csr_matrix((np.ones(nb), (row_of, n + np.arange(nb))),
                             shape=(bin_states.size, nv))
         blocks.append(one)
-        lbs.append(np.ones(bin_states.size)); ubs.append(np.ones(bin_states.size))
+        lbs.append(np.ones(bin_states.size))
+        ubs.append(np.ones(bin_states.size))
         link = sp.csr_matrix((np.concatenate([np.ones(nb), -U[cols_s[bin_cols]]]),
                               (np.concatenate([np.arange(nb)] * 2),
                                np.concatenate([bin_cols, n + np.arange(nb)]))),
                              shape=(nb, nv))
         blocks.append(link)
-        lbs.append(np.full(nb, -np.inf)); ubs.append(np.zeros(nb))
+        lbs.append(np.full(nb, -np.inf))
+        ubs.append(np.zeros(nb))
     A = sp.vstack(blocks, format="csr")
     cost = np.zeros(nv)
     if closest:

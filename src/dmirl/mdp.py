@@ -22,7 +22,7 @@ Conventions (documented once, used everywhere)
 
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -196,15 +196,15 @@ class TabularMDP:
             self._Pstack = sp.vstack(self.P, format="csr")
         return self._Pstack
 
-    def with_features(self, features) -> "TabularMDP":
+    def with_features(self, features) -> TabularMDP:
         """A new MDP with the same dynamics and another feature map (S, k')."""
         return TabularMDP(self._transitions(), features, self.gamma, self.start)
 
-    def with_start(self, start) -> "TabularMDP":
+    def with_start(self, start) -> TabularMDP:
         """A new MDP with another start distribution (S,)."""
         return TabularMDP(self._transitions(), self.features, self.gamma, start)
 
-    def with_gamma(self, gamma) -> "TabularMDP":
+    def with_gamma(self, gamma) -> TabularMDP:
         """A new MDP with another discount factor."""
         return TabularMDP(self._transitions(), self.features, gamma, self.start)
 

@@ -8,8 +8,8 @@ Its discounted accrued features are ``psi(tau) = sum_t gamma^t phi(s_t)``
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Iterator, Sequence
 
 import numpy as np
 import scipy.sparse as sp
@@ -95,7 +95,7 @@ class TrajectorySet:
     # -- constructors ------------------------------------------------------
     @classmethod
     def from_sequences(cls, sequences: Sequence, actions: Sequence | None = None,
-                       n_states: int | None = None) -> "TrajectorySet":
+                       n_states: int | None = None) -> TrajectorySet:
         """From a list of 1-D state sequences (and optional action sequences)."""
         if isinstance(sequences, np.ndarray) and sequences.ndim == 2:
             return cls.from_array(sequences, actions=actions, n_states=n_states)
@@ -121,7 +121,7 @@ class TrajectorySet:
         return cls(np.concatenate(parts), offsets, acts, n_states)
 
     @classmethod
-    def from_array(cls, states, actions=None, n_states: int | None = None) -> "TrajectorySet":
+    def from_array(cls, states, actions=None, n_states: int | None = None) -> TrajectorySet:
         """From an ``(r, T)`` int array of r equal-length trajectories."""
         arr = as_int_array(states, "trajectories", ndim=2)
         r, T = arr.shape
@@ -169,7 +169,7 @@ class TrajectorySet:
         """(N,) index of the trajectory each stored state belongs to."""
         return np.repeat(np.arange(len(self)), self._lengths)
 
-    def subset(self, indices) -> "TrajectorySet":
+    def subset(self, indices) -> TrajectorySet:
         """A new set holding the trajectories at ``indices`` (in that order)."""
         idx = as_int_array(indices, "indices", ndim=1, low=-len(self), high=len(self))
         idx = idx % len(self)

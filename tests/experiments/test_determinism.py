@@ -3,7 +3,7 @@
 import numpy as np
 
 import dmirl
-from dmirl.experiments import ExperimentContext, Demonstrator, parse_config, run, trial_seed
+from dmirl.experiments import Demonstrator, ExperimentContext, parse_config, run, trial_seed
 
 
 def _context(seed=0, S_side=5, k=3):

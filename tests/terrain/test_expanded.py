@@ -6,8 +6,13 @@ import numpy as np
 import pytest
 
 import dmirl.terrain.expanded as expanded_module
-from dmirl.terrain.expanded import (ExpandedParams, default_cache_dir, describe_feature,
-                                    expanded_feature_layout, expanded_features)
+from dmirl.terrain.expanded import (
+    ExpandedParams,
+    default_cache_dir,
+    describe_feature,
+    expanded_feature_layout,
+    expanded_features,
+)
 from dmirl.terrain.gabor import gabor_bank, gabor_responses
 from dmirl.terrain.gist import gist
 from dmirl.terrain.histograms import pad_image, rgb_to_ycbcr

@@ -7,8 +7,13 @@ import pytest
 import scipy.ndimage as ndi
 import skimage.filters as skf
 
-from dmirl.terrain.gabor import (DEFAULT_FREQUENCIES, gabor_bank, gabor_kernel,
-                                 gabor_magnitudes, gabor_responses)
+from dmirl.terrain.gabor import (
+    DEFAULT_FREQUENCIES,
+    gabor_bank,
+    gabor_kernel,
+    gabor_magnitudes,
+    gabor_responses,
+)
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from dmirl.terrain.gist import (GIST_DIM, gist, gist_batch, gist_transfer_functions,
-                                prefilter)
+from dmirl.terrain.gist import GIST_DIM, gist, gist_batch, gist_transfer_functions, prefilter
 
 
 def _stripes(size, frequency, theta):

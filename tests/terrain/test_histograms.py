@@ -4,9 +4,16 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from dmirl.terrain.histograms import (RegionPooler, joint_bins, pad_image, quantize,
-                                      region_histograms, region_set, region_sums,
-                                      rgb_to_ycbcr)
+from dmirl.terrain.histograms import (
+    RegionPooler,
+    joint_bins,
+    pad_image,
+    quantize,
+    region_histograms,
+    region_set,
+    region_sums,
+    rgb_to_ycbcr,
+)
 
 SPEC = ((1, (1, 2, 3)), (3, (1, 3)), (5, (1,)))
 

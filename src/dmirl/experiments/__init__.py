@@ -29,6 +29,7 @@ from .config import (
     load_config,
     parse_config,
 )
+from .report import load_result, read_csv, write_outputs
 from .runner import (
     CSV_COLUMNS,
     Demonstrator,
@@ -40,7 +41,6 @@ from .runner import (
     run_trial,
     trial_seed,
 )
-from .report import load_result, read_csv, write_outputs
 
 __all__ = [
     "CSV_COLUMNS",

@@ -60,10 +60,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 try:  # Python >= 3.11
     import tomllib as _toml
@@ -294,12 +295,12 @@ class ExperimentConfig:
             _check_unknown(self.quick, ("trials", "counts", "levels"), "quick")
 
     # -- derived configs ---------------------------------------------------
-    def replace(self, **changes) -> "ExperimentConfig":
+    def replace(self, **changes) -> ExperimentConfig:
         """A copy with top-level fields replaced (sections as whole dataclasses)."""
         return dataclasses.replace(self, **changes)
 
     def with_overrides(self, *, terrain: str | None = None, trials: int | None = None,
-                       seed: int | None = None) -> "ExperimentConfig":
+                       seed: int | None = None) -> ExperimentConfig:
         """A copy with the CLI's common overrides applied."""
         cfg = self
         if terrain is not None:
@@ -310,7 +311,7 @@ class ExperimentConfig:
                 seed=cfg.trials.seed if seed is None else seed))
         return cfg
 
-    def quick_version(self) -> "ExperimentConfig":
+    def quick_version(self) -> ExperimentConfig:
         """The small smoke-run version (``--quick``): the ``[quick]`` overrides.
 
         Without a ``[quick]`` section: 2 trials, the first and last trajectory

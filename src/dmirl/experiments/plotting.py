@@ -13,8 +13,8 @@ __all__ = ["plot_result", "plot_f_histogram"]
 
 
 def _figure(figsize=(6.4, 4.4)):
-    from matplotlib.figure import Figure
     from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     fig = Figure(figsize=figsize, dpi=110)
     FigureCanvasAgg(fig)
     return fig

@@ -31,8 +31,8 @@ import math
 import time
 import warnings
 import zlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -119,7 +119,7 @@ class ExperimentContext:
     @classmethod
     def from_arrays(cls, demonstrators, train_reward, train_features, eval_mdp=None,
                     eval_reward=None, eval_features=None, description="",
-                    baselines=True) -> "ExperimentContext":
+                    baselines=True) -> ExperimentContext:
         """Build a context from arrays (any MDP, not only a terrain).
 
         Parameters

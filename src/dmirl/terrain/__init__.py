@@ -8,9 +8,26 @@ demonstrator dynamics and :mod:`dmirl.terrain.procedural` a seeded synthetic
 terrain generator.
 """
 
-from .labels import CLASS_NAMES, CLASS_REWARDS, PALETTE, cell_rewards, read_label_png, write_label_png
-from .terrain import (DEFAULT_CELL, DEFAULT_GAMMA, Terrain, available, build, load, read_cell_rewards,
-                      read_image, save, from_files)
+from .labels import (
+                      CLASS_NAMES,
+                      CLASS_REWARDS,
+                      PALETTE,
+                      cell_rewards,
+                      read_label_png,
+                      write_label_png,
+)
+from .terrain import (
+                      DEFAULT_CELL,
+                      DEFAULT_GAMMA,
+                      Terrain,
+                      available,
+                      build,
+                      from_files,
+                      load,
+                      read_cell_rewards,
+                      read_image,
+                      save,
+)
 
 __all__ = [
     "Terrain",

@@ -50,8 +50,16 @@ import numpy as np
 
 from .gabor import DEFAULT_FREQUENCIES, gabor_bank, gabor_magnitudes
 from .gist import N_BLOCKS, N_ORIENTATIONS, N_SCALES, gist_batch
-from .histograms import DEFAULT_RANGES, RegionPooler, RegionSet, joint_bins, pad_image, \
-    quantize, region_set, rgb_to_ycbcr
+from .histograms import (
+    DEFAULT_RANGES,
+    RegionPooler,
+    RegionSet,
+    joint_bins,
+    pad_image,
+    quantize,
+    region_set,
+    rgb_to_ycbcr,
+)
 
 __all__ = [
     "ExpandedParams",

@@ -13,7 +13,6 @@ drives them. Every rule is described in ``docs/terrain.md``.
 
 from __future__ import annotations
 
-
 import numpy as np
 from PIL import Image, ImageDraw
 from scipy import ndimage
@@ -61,7 +60,10 @@ PALETTE = np.array(
 
 
 # --------------------------------------------------------------------------- I/O
-def _check_labels(labels, n_classes=len(CLASS_NAMES), name="labels"):
+_N_CLASSES = len(CLASS_NAMES)
+
+
+def _check_labels(labels, n_classes=_N_CLASSES, name="labels"):
     labels = np.asarray(labels)
     if labels.ndim != 2:
         raise ValueError(f"{name}: expected an (H, W) array, got shape {labels.shape}")

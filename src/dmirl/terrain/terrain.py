@@ -162,7 +162,7 @@ class Terrain:
             self._mdp = grid_mdp(self.height, self.width, self.features("small"), self.gamma)
         return self._mdp
 
-    def with_gamma(self, gamma) -> "Terrain":
+    def with_gamma(self, gamma) -> Terrain:
         """The same terrain with another discount (features are shared, not recomputed)."""
         t = Terrain(self.name, self.image, self.labels, self.cell_reward, self.cell, gamma,
                     self._colour_model, self._parent, self._cols)
@@ -213,7 +213,7 @@ def _data(path):
     return resources.files("dmirl.terrain").joinpath("data", path)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _shipped_image(name):
     from PIL import Image
 
@@ -221,13 +221,13 @@ def _shipped_image(name):
         return _readonly(np.asarray(Image.open(f).convert("RGB")))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _shipped_labels(name):
     with _data(f"{name}_labels.png").open("rb") as f:
         return _readonly(L.read_label_png(f))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _shipped_colour_model(name) -> ColourModel:
     patches = training_patches(name)
     needed = {img for lst in patches.values() for img, _ in lst}
