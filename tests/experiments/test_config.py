@@ -67,7 +67,7 @@ def test_load_config_from_a_path_and_count_ranges(tmp_path):
 
 @pytest.mark.parametrize("text, key", [
     ('figure = "f"\ncolour = 3', "colour"),
-    ('figure = "f"\n[estimator]\nmethod = "ridge"', "estimator.method"),
+    ('figure = "f"\n[estimator]\nmethod = "huber"', "estimator.method"),
     ('figure = "f"\n[terrain]\ngamma = 1.0', "terrain.gamma"),
     ('figure = "f"\n[trajectories]\ncounts = [5, 5]', "trajectories.counts"),
     ('figure = "f"\n[judge]\ncondition = "bins"\nlevels = [2.5]', "judge.levels"),

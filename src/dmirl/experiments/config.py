@@ -33,11 +33,21 @@ listed by :func:`available_figures`. The file format, section by section::
     bin_range = "possible"        # bins only: "possible" or "observed"
 
     [estimator]
-    method = "l2"                 # "l2" | "linf" | "lasso"
+    method = "l2"                 # "l2" | "linf" | "lasso" | "ridge" | "enet"
     alpha = 1e-3
-    column_scaling = "auto"
-    tol = 1e-6                    # lasso: relative duality gap
+    column_scaling = "auto"       # scaling from M itself: "auto" | "max" | "none"
+    feature_scale = "std"         # or scaling from Phi (dmirl.scaling): "none" | "max" | "std"
+    scale_states = "train"        # states Phi's scale is measured over: "train" | "train+eval"
+    l1_ratio = 0.5                # enet only
+    cv = false                    # true: alpha by cross-validation on the scores (DMIRLCV)
+    tol = 1e-6                    # lasso / enet: relative duality gap
     max_iter = 1000               # lasso: working-set iterations
+
+    [[variants]]                  # optional: a comparison figure, one line per
+    label = "ridge, LOO"          # estimator, all fitted on the same trajectories
+    method = "ridge"              # and scores (keys as in [estimator])
+    feature_scale = "std"
+    cv = true
 
     [trials]
     count = 20
@@ -89,8 +99,12 @@ _SPLITS = ("none", "halves")
 _DEMONSTRATORS = ("random", "transfer")
 _CONDITIONS = ("eta", "bins")
 _BIN_RANGES = ("possible", "observed")
-_METHODS = ("l2", "linf", "lasso")
+_METHODS = ("l2", "linf", "lasso", "ridge", "enet")
 _SCALINGS = ("auto", "max", "none")
+_FEATURE_SCALES = ("none", "max", "std")
+_SCALE_STATES = ("train", "train+eval")
+_ESTIMATOR_KEYS = ("method", "alpha", "column_scaling", "feature_scale", "scale_states",
+                   "l1_ratio", "cv", "tol", "max_iter")
 _RELATIONS = (">=", ">", "~", "<=", "<")
 _X_AXES = ("n_trajectories", "level")
 _BANDS = ("se", "sd")
@@ -199,23 +213,74 @@ class JudgeConfig:
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Arguments of :class:`dmirl.DMIRL` (SPEC §1, §7)."""
+    """Arguments of :class:`dmirl.DMIRL` / :class:`dmirl.DMIRLCV` (SPEC §1, §7).
+
+    ``feature_scale`` (None: not used) is a :func:`dmirl.scaling.feature_scale`
+    method computed from ``Phi`` over the training states (``scale_states =
+    "train"``) or over the training and evaluation states (``"train+eval"``,
+    both known to the learner); ``cv`` chooses ``alpha`` by cross-validation on
+    the scores; ``label`` names the line of a comparison figure.
+    """
 
     method: str = "l2"
     alpha: float = 1e-3
     column_scaling: str = "auto"
     tol: float = 1e-6
     max_iter: int = 1000
+    feature_scale: str | None = None
+    scale_states: str = "train"
+    l1_ratio: float = 0.5
+    cv: bool = False
+    label: str = ""
 
     def __post_init__(self):
         _choice(self.method, _METHODS, "estimator.method")
         object.__setattr__(self, "alpha", _real(self.alpha, "estimator.alpha", 0.0))
         _choice(self.column_scaling, _SCALINGS, "estimator.column_scaling")
+        if self.feature_scale is not None:
+            _choice(self.feature_scale, _FEATURE_SCALES, "estimator.feature_scale")
+            if self.column_scaling != "auto":
+                raise ConfigError("estimator.feature_scale, estimator.column_scaling: give "
+                                  "one of them, not both")
+        _choice(self.scale_states, _SCALE_STATES, "estimator.scale_states")
+        l1 = _real(self.l1_ratio, "estimator.l1_ratio", 0.0, 1.0, high_open=True)
+        object.__setattr__(self, "l1_ratio", l1)
+        if not isinstance(self.cv, bool):
+            raise ConfigError(f"estimator.cv: must be true or false, got {self.cv!r}")
+        if self.cv and self.method not in ("lasso", "ridge", "enet"):
+            raise ConfigError(f"estimator.cv: needs a penalised method (lasso, ridge, "
+                              f"enet), got {self.method!r}")
+        if self.method in ("lasso", "ridge", "enet") and not self.cv and self.alpha <= 0:
+            raise ConfigError(f"estimator.alpha: must be > 0 for {self.method}, got "
+                              f"{self.alpha}")
+        if not isinstance(self.label, str):
+            raise ConfigError(f"estimator.label: must be a string, got {self.label!r}")
+        if not self.label:
+            object.__setattr__(self, "label", self.describe())
         tol = _real(self.tol, "estimator.tol", 0.0)
         if tol <= 0:
             raise ConfigError(f"estimator.tol: must be > 0, got {tol}")
         object.__setattr__(self, "tol", tol)
         object.__setattr__(self, "max_iter", _pos_int(self.max_iter, "estimator.max_iter"))
+
+    def describe(self) -> str:
+        """A short name: ``"lasso α=0.001, Phi-std (train+eval)"``."""
+        name = self.method
+        if self.method == "enet":
+            name += f" l1={self.l1_ratio:g}"
+        if self.cv:
+            name += ", α by CV"
+        elif self.method in ("lasso", "ridge", "enet"):
+            name += f" α={self.alpha:g}"
+        if self.feature_scale is not None:
+            scale = f"Phi-{self.feature_scale}"
+            if self.feature_scale != "none":
+                scale += f" ({self.scale_states})"
+        else:
+            auto = "max" if self.method == "lasso" else "none"
+            cs = auto if self.column_scaling == "auto" else self.column_scaling
+            scale = "M-max" if cs == "max" else "unscaled"
+        return f"{name}, {scale}"
 
 
 @dataclass(frozen=True)
@@ -276,6 +341,7 @@ class ExperimentConfig:
     x: str = "n_trajectories"
     band: str = "se"
     quick: Mapping | None = None
+    variants: tuple = ()
 
     def __post_init__(self):
         if not isinstance(self.figure, str) or not self.figure.isidentifier():
@@ -291,6 +357,12 @@ class ExperimentConfig:
                               "terrain.split = 'halves' (learn on the left half, "
                               "evaluate on the right)")
         object.__setattr__(self, "paper", tuple(self.paper))
+        object.__setattr__(self, "variants", tuple(self.variants))
+        labels = [v.label for v in self.variants]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"variants: labels must be distinct, got {labels}")
+        if self.variants and self.x != "n_trajectories":
+            raise ConfigError("variants: a comparison figure needs x = 'n_trajectories'")
         if self.quick is not None:
             _check_unknown(self.quick, ("trials", "counts", "levels"), "quick")
 
@@ -335,8 +407,14 @@ class ExperimentConfig:
 
     @property
     def n_runs(self) -> int:
-        """Number of rows of the figure's CSV: levels x counts x trials."""
-        return len(self.judge.levels) * len(self.trajectories.counts) * self.trials.count
+        """Number of rows of the figure's CSV: levels x counts x trials (x variants)."""
+        return (len(self.judge.levels) * len(self.trajectories.counts) * self.trials.count
+                * max(1, len(self.variants)))
+
+    @property
+    def estimators(self) -> tuple:
+        """The estimator configs a trial fits: the variants, or the one estimator."""
+        return self.variants or (self.estimator,)
 
 
 def _counts(value, where="trajectories.counts"):
@@ -376,7 +454,8 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
     if not isinstance(raw, Mapping):
         raise ConfigError(f"config: expected a mapping, got {type(raw).__name__}")
     _check_unknown(raw, ("figure", "title", "x", "band", "terrain", "trajectories",
-                         "judge", "estimator", "trials", "quick", "paper"), "config")
+                         "judge", "estimator", "trials", "quick", "paper", "variants"),
+                   "config")
 
     def traj_convert(kw):
         if "counts" in kw:
@@ -400,6 +479,18 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
                                    relation=p.get("relation", "~"),
                                    n_trajectories=p.get("n_trajectories"),
                                    statement=p.get("statement", "")))
+    variants = raw.get("variants", [])
+    if not isinstance(variants, list):
+        raise ConfigError("[[variants]]: must be an array of tables")
+    parsed_variants = []
+    for i, v in enumerate(variants):
+        if not isinstance(v, Mapping):
+            raise ConfigError(f"[[variants]] #{i}: must be a table")
+        _check_unknown(v, _ESTIMATOR_KEYS + ("label",), f"[[variants]] #{i}")
+        try:
+            parsed_variants.append(EstimatorConfig(**v))
+        except ConfigError as exc:
+            raise ConfigError(f"[[variants]] #{i}: {exc}") from None
     quick = raw.get("quick")
     if quick is not None:
         quick = dict(quick)
@@ -413,13 +504,13 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
                               ("counts", "length", "demonstrators", "nested"), traj_convert),
         judge=_section(raw, "judge", JudgeConfig, ("condition", "levels", "bin_range"),
                        judge_convert),
-        estimator=_section(raw, "estimator", EstimatorConfig,
-                           ("method", "alpha", "column_scaling", "tol", "max_iter")),
+        estimator=_section(raw, "estimator", EstimatorConfig, _ESTIMATOR_KEYS),
         trials=_section(raw, "trials", TrialConfig, ("count", "seed")),
         paper=tuple(targets),
         x=raw.get("x", "n_trajectories"),
         band=raw.get("band", "se"),
         quick=quick,
+        variants=tuple(parsed_variants),
     )
 
 

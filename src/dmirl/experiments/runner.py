@@ -37,18 +37,21 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ..estimators import DMIRL, RankDeficiencyWarning
+from ..estimators import DMIRL, DMIRLCV, RankDeficiencyWarning, ZeroWeightsWarning
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..judges import multiplicative_noise, quantise
 from ..mdp import TabularMDP, solve
+from ..scaling import feature_scale
 from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
 from .config import ExperimentConfig
 
 __all__ = [
+    "COMPARISON_CSV_COLUMNS",
     "Demonstrator",
     "ExperimentContext",
     "ExperimentResult",
     "build_context",
+    "context_feature_scale",
     "load_terrain",
     "run",
     "run_trial",
@@ -56,6 +59,8 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("figure", "condition", "level", "n_trajectories", "trial", "seed", "f")
+#: A comparison figure (``[[variants]]``) adds the estimator's label as a last column.
+COMPARISON_CSV_COLUMNS = CSV_COLUMNS + ("estimator",)
 
 
 # ---------------------------------------------------------------------------
@@ -105,6 +110,8 @@ class ExperimentContext:
         training and evaluation states differ, ``roof_transfer`` (that reward
         fitted on the training states).
     description : str
+    feature_scales : dict
+        Cache of :func:`context_feature_scale`: ``(method, states)`` -> (k,) scale.
     """
 
     demonstrators: tuple
@@ -115,6 +122,7 @@ class ExperimentContext:
     eval_features: object
     baselines: dict = field(default_factory=dict)
     description: str = ""
+    feature_scales: dict = field(default_factory=dict)
 
     @classmethod
     def from_arrays(cls, demonstrators, train_reward, train_features, eval_mdp=None,
@@ -169,6 +177,33 @@ class ExperimentContext:
     @property
     def n_features(self) -> int:
         return int(self.train_features.shape[1])
+
+
+def context_feature_scale(ctx: ExperimentContext, method: str, states: str = "train"):
+    """The per-feature divisor of a scaling method over a context's states (cached).
+
+    Parameters
+    ----------
+    ctx : ExperimentContext
+    method : {"none", "max", "std"}
+        See :mod:`dmirl.scaling`.
+    states : {"train", "train+eval"}
+        ``"train"``: over the training states (those the trajectories cross);
+        ``"train+eval"``: over the training and the evaluation states (the
+        learner knows ``phi`` on both; the same as ``"train"`` without transfer).
+
+    Returns
+    -------
+    (k,) ndarray
+    """
+    transfer = ctx.eval_features is not ctx.train_features
+    key = (method, states if transfer else "train")
+    if key not in ctx.feature_scales:
+        mats = [ctx.train_features]
+        if key[1] == "train+eval":
+            mats.append(ctx.eval_features)
+        ctx.feature_scales[key] = feature_scale(mats, method)
+    return ctx.feature_scales[key]
 
 
 def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
@@ -354,18 +389,25 @@ def _quantised(config, ctx, v, bins):
     return quantise(v, int(bins))
 
 
-def _estimator(config: ExperimentConfig) -> DMIRL:
-    """A :class:`dmirl.DMIRL` with the config's estimator settings.
+def _estimator(est, ctx: ExperimentContext):
+    """A :class:`dmirl.DMIRL` (or :class:`dmirl.DMIRLCV`) for one estimator config.
 
     One estimator per (trial, level) sequence: with ``warm_start`` each lasso
     fit starts from the fit with fewer trajectories (the optimum is the same).
     """
-    est = config.estimator
+    scale = None
+    if est.feature_scale is not None:
+        scale = context_feature_scale(ctx, est.feature_scale, est.scale_states)
+    if est.cv:
+        return DMIRLCV(method=est.method, l1_ratio=est.l1_ratio, feature_scale=scale,
+                       column_scaling=est.column_scaling, tol=est.tol,
+                       max_iter=est.max_iter)
     return DMIRL(method=est.method, alpha=est.alpha, column_scaling=est.column_scaling,
-                 tol=est.tol, max_iter=est.max_iter, warn_rank=False, warm_start=True)
+                 tol=est.tol, max_iter=est.max_iter, warn_rank=False, warm_start=True,
+                 l1_ratio=est.l1_ratio, feature_scale=scale)
 
 
-def _fit(model: DMIRL, M: np.ndarray, v: np.ndarray):
+def _fit(model, M: np.ndarray, v: np.ndarray):
     """``(w_hat, converged)`` of ``model`` fitted to ``M (n, k)``, ``v (n,)``."""
     from .._lasso import LassoConvergenceWarning
 
@@ -373,6 +415,7 @@ def _fit(model: DMIRL, M: np.ndarray, v: np.ndarray):
         # non-converged fits are counted and reported in FIG.md instead
         warnings.simplefilter("ignore", LassoConvergenceWarning)
         warnings.simplefilter("ignore", RankDeficiencyWarning)
+        warnings.simplefilter("ignore", ZeroWeightsWarning)
         model.fit(M, v)
     return model.coef_.copy(), bool(model.converged_)
 
@@ -397,6 +440,7 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
     levels = cfg.judge.levels
     cond = cfg.judge.condition
     keys, seeds, W = [], [], []
+    estimators = cfg.estimators
     failed = 0
     if cfg.trajectories.nested:
         seed = trial_seed(cfg, trial)
@@ -408,14 +452,15 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
             rng = np.random.default_rng(
                 np.random.SeedSequence([noise_root, 1, _word(cond), _level_word(level)]))
             v = _judge(cfg, ctx, v_true, level, rng)
-            model = _estimator(cfg)
-            for n in counts:
-                vn = _quantised(cfg, ctx, v[:n], level) if cond == "bins" else v[:n]
-                w, ok = _fit(model, M[:n], vn)
-                W.append(w)
-                failed += not ok
-                keys.append((level, n))
-                seeds.append(seed)
+            for est in estimators:
+                model = _estimator(est, ctx)
+                for n in counts:
+                    vn = _quantised(cfg, ctx, v[:n], level) if cond == "bins" else v[:n]
+                    w, ok = _fit(model, M[:n], vn)
+                    W.append(w)
+                    failed += not ok
+                    keys.append((level, n, est.label))
+                    seeds.append(seed)
     else:
         for level in levels:
             for n in counts:
@@ -427,15 +472,20 @@ def _trial_task(config: ExperimentConfig, context: ExperimentContext, trial: int
                 v = _judge(cfg, ctx, v_true, level, rng)
                 if cond == "bins":
                     v = _quantised(cfg, ctx, v, level)
-                w, ok = _fit(_estimator(cfg), M, v)
-                W.append(w)
-                failed += not ok
-                keys.append((level, n))
-                seeds.append(seed)
+                for est in estimators:
+                    w, ok = _fit(_estimator(est, ctx), M, v)
+                    W.append(w)
+                    failed += not ok
+                    keys.append((level, n, est.label))
+                    seeds.append(seed)
     R_hat = _learned_rewards(ctx.eval_features, np.column_stack(W))
     f = np.atleast_1d(learning_score(ctx.eval_mdp, ctx.eval_reward, R_hat))
-    rows = [(cfg.figure, cond, level, n, int(trial), int(s), float(fi))
-            for (level, n), s, fi in zip(keys, seeds, f)]
+    if cfg.variants:
+        rows = [(cfg.figure, cond, level, n, int(trial), int(s), float(fi), label)
+                for (level, n, label), s, fi in zip(keys, seeds, f)]
+    else:
+        rows = [(cfg.figure, cond, level, n, int(trial), int(s), float(fi))
+                for (level, n, _), s, fi in zip(keys, seeds, f)]
     return rows, failed
 
 
@@ -451,7 +501,9 @@ def run_trial(config: ExperimentConfig, context: ExperimentContext, trial: int) 
     Returns
     -------
     list of tuples ``(figure, condition, level, n_trajectories, trial, seed, f)``
-        In config order: levels outer, counts inner.
+        In config order: levels outer, counts inner. A comparison figure
+        (``config.variants``) adds the estimator's label as an eighth field
+        (levels outer, then estimators, then counts).
     """
     return _trial_task(config, context, trial)[0]
 
@@ -484,10 +536,36 @@ class ExperimentResult:
     wall_time: float = 0.0
     info: dict = field(default_factory=dict)
 
-    def f_values(self, level, n) -> np.ndarray:
-        """(trials,) f of every trial at one (level, n_trajectories)."""
+    def f_values(self, level, n, estimator=None) -> np.ndarray:
+        """(trials,) f of every trial at one (level, n_trajectories).
+
+        ``estimator``: the label of one line of a comparison figure (default:
+        its first variant).
+        """
         lv = float(level)
+        if self.config.variants:
+            label = self.config.variants[0].label if estimator is None else estimator
+            return np.array([r[6] for r in self.rows
+                             if float(r[2]) == lv and r[3] == n and r[7] == label])
         return np.array([r[6] for r in self.rows if float(r[2]) == lv and r[3] == n])
+
+    def summary_by_estimator(self) -> list:
+        """Per (estimator, level, n): ``dict(estimator, level, n, mean, sd, se, count)``.
+
+        For a comparison figure, in config order; for an ordinary figure the
+        one estimator's label and :meth:`summary`'s numbers.
+        """
+        out = []
+        for est in self.config.estimators:
+            for level in self.config.judge.levels:
+                for n in self.config.trajectories.counts:
+                    f = self.f_values(level, n, est.label if self.config.variants else None)
+                    sd = float(f.std(ddof=1)) if f.size > 1 else 0.0
+                    out.append(dict(estimator=est.label, level=level, n=n,
+                                    mean=float(f.mean()) if f.size else float("nan"), sd=sd,
+                                    se=sd / math.sqrt(f.size) if f.size else float("nan"),
+                                    count=int(f.size)))
+        return out
 
     def summary(self) -> list:
         """Per (level, n): ``dict(level, n, mean, sd, se, count)`` in config order."""
@@ -502,17 +580,28 @@ class ExperimentResult:
 
     def to_csv(self, path) -> None:
         """Write the rows with the columns ``figure,condition,level,n_trajectories,trial,seed,f``."""
-        lines = [",".join(CSV_COLUMNS)]
-        for fig, cond, level, n, trial, seed, f in self.rows:
+        cols = COMPARISON_CSV_COLUMNS if self.config.variants else CSV_COLUMNS
+        lines = [",".join(cols)]
+        for fig, cond, level, n, trial, seed, f, *label in self.rows:
             lv = str(int(level)) if cond == "bins" else repr(float(level))
-            lines.append(f"{fig},{cond},{lv},{n},{trial},{seed},{f!r}")
+            extra = "".join("," + _csv_field(x) for x in label)
+            lines.append(f"{fig},{cond},{lv},{n},{trial},{seed},{f!r}{extra}")
         with open(path, "w", encoding="utf-8", newline="\n") as fh:
             fh.write("\n".join(lines) + "\n")
+
+
+def _csv_field(text: str) -> str:
+    if any(c in text for c in ',"\n'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
 def _sort_rows(config, rows):
     lv = {float(l): i for i, l in enumerate(config.judge.levels)}
     nn = {n: i for i, n in enumerate(config.trajectories.counts)}
+    ee = {e.label: i for i, e in enumerate(config.variants)}
+    if config.variants:
+        return sorted(rows, key=lambda r: (ee[r[7]], lv[float(r[2])], nn[r[3]], r[4]))
     return sorted(rows, key=lambda r: (lv[float(r[2])], nn[r[3]], r[4]))
 
 
@@ -559,8 +648,11 @@ def run(config: ExperimentConfig, context: ExperimentContext | None = None, *,
         raise ValueError(f"jobs: must be a positive integer or -1, got {jobs!r}")
     t0 = time.perf_counter()
     ctx = build_context(config, terrain) if context is None else context
+    for est in config.estimators:  # once here, not in every worker
+        if est.feature_scale is not None:
+            context_feature_scale(ctx, est.feature_scale, est.scale_states)
     trials = list(range(config.trials.count))
-    per_trial = len(config.judge.levels) * len(config.trajectories.counts)
+    per_trial = config.n_runs // config.trials.count
     bar = _progress(config.n_runs, config.figure, progress)
     rows = []
     try:
