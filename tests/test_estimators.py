@@ -7,7 +7,7 @@ from sklearn.model_selection import GridSearchCV, cross_val_score
 from sklearn.utils.estimator_checks import check_estimator
 
 import dmirl
-from dmirl.estimators import DMIRL, RankDeficiencyWarning
+from dmirl.estimators import DMIRL, DMIRLCV, RankDeficiencyWarning
 
 
 def _linear_instance(seed=0, k=5, r=30, S=200, T=40, gamma=0.9):
@@ -213,3 +213,151 @@ def test_lasso_warm_start_reaches_the_same_optimum():
     warm.fit(M, v)
     assert warm.converged_ and cold.converged_
     np.testing.assert_allclose(warm.coef_, cold.coef_, atol=1e-6)
+
+
+# -- ridge, elastic net, alpha by cross-validation ------------------------------------
+
+
+def _wide_instance(seed=7, r=30, k=600):
+    rng = np.random.default_rng(seed)
+    Phi = rng.random((200, k))
+    trajs = rng.integers(0, 200, size=(r, 30))
+    M = dmirl.discounted_feature_sums(trajs, Phi, 0.9)
+    w = np.zeros(k)
+    w[[1, 20, k - 1]] = [4.0, -3.0, 2.0]
+    return Phi, M, M @ w + rng.normal(scale=0.5, size=r)
+
+
+def test_ridge_equals_scikit_learn_ridge_in_its_scaling():
+    from sklearn.linear_model import Ridge
+
+    _, M, v = _wide_instance()
+    est = DMIRL(method="ridge", alpha=0.05).fit(M, v)
+    peer = Ridge(alpha=M.shape[0] * 0.05, fit_intercept=False, solver="svd").fit(M, v)
+    np.testing.assert_allclose(est.coef_, peer.coef_, rtol=1e-7, atol=1e-12)
+
+
+def test_enet_equals_scikit_learn_elastic_net_and_is_certified():
+    from sklearn.linear_model import ElasticNet
+
+    _, M, v = _wide_instance(k=150)
+    est = DMIRL(method="enet", alpha=0.05, l1_ratio=0.7, tol=1e-10).fit(M, v)
+    peer = ElasticNet(alpha=0.05, l1_ratio=0.7, fit_intercept=False, tol=1e-14,
+                      max_iter=500000).fit(M, v)
+    np.testing.assert_allclose(est.coef_, peer.coef_, atol=1e-7)
+    assert est.converged_ and est.duality_gap_ <= 1e-10
+
+
+@pytest.mark.parametrize("est", [DMIRL(method="ridge", alpha=0.1),
+                                 DMIRL(method="enet", alpha=0.01),
+                                 DMIRLCV(method="ridge", alphas=5),
+                                 DMIRLCV(method="lasso", alphas=4, cv=3)])
+def test_new_estimators_pass_scikit_learn_estimator_checks(est):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_estimator(est)
+
+
+def test_ridge_leave_one_out_equals_brute_force_refits():
+    _, M, v = _wide_instance(k=80)
+    cv = DMIRLCV(method="ridge", alphas=[10.0, 1.0, 0.1, 0.01]).fit(M, v)
+    brute = []
+    for a in cv.alphas_:
+        err = [v[i] - DMIRL(method="ridge", alpha=a).fit(np.delete(M, i, 0),
+                                                          np.delete(v, i)).predict(M[[i]])[0]
+               for i in range(M.shape[0])]
+        brute.append(np.mean(np.square(err)))
+    # DMIRL refits on r - 1 rows use r - 1 in the loss scaling; LOO uses the same alpha
+    # on the hat matrix of r rows: compare with the ridge on the unnormalised loss
+    from sklearn.linear_model import Ridge
+    r = M.shape[0]
+    peer = [np.mean([(v[i] - Ridge(alpha=r * a, fit_intercept=False, solver="svd")
+                      .fit(np.delete(M, i, 0), np.delete(v, i)).predict(M[[i]])[0]) ** 2
+                     for i in range(r)]) for a in cv.alphas_]
+    np.testing.assert_allclose(cv.cv_mse_, peer, rtol=1e-6)
+    assert np.all(np.isfinite(brute))
+    assert cv.alpha_ == cv.alphas_[int(np.argmin(peer))]
+    np.testing.assert_allclose(cv.coef_, DMIRL(method="ridge", alpha=cv.alpha_).fit(M, v).coef_)
+
+
+def test_lasso_cv_matches_grid_search_with_the_same_folds():
+    from sklearn.model_selection import KFold
+
+    _, M, v = _wide_instance(k=120)
+    alphas = [1.0, 0.3, 0.1, 0.03]
+    cv = DMIRLCV(method="lasso", alphas=alphas, cv=4, column_scaling="none").fit(M, v)
+    gs = GridSearchCV(DMIRL(method="lasso", column_scaling="none"), {"alpha": alphas},
+                      cv=KFold(4), scoring="neg_mean_squared_error").fit(M, v)
+    # equal folds of 30 / 4: the fold-averaged MSE equals the pooled one up to weights
+    assert cv.alpha_ == gs.best_params_["alpha"]
+    ref = DMIRL(method="lasso", alpha=cv.alpha_, column_scaling="none").fit(M, v)
+    np.testing.assert_allclose(cv.coef_, ref.coef_, atol=1e-8)
+
+
+def test_cv_uses_the_feature_scale_and_reports_original_units():
+    Phi, M, v = _wide_instance(k=100)
+    from dmirl.scaling import feature_scale
+    s = feature_scale(Phi, "std")
+    cv = DMIRLCV(method="ridge", feature_scale=s).fit(M, v)
+    u = DMIRL(method="ridge", alpha=cv.alpha_, column_scaling="none").fit(M / s, v).coef_
+    np.testing.assert_allclose(cv.coef_, u / s, rtol=1e-8)
+    np.testing.assert_allclose(cv.reward(Phi), Phi @ cv.coef_)
+
+
+# -- issue 9: one rule for M and the scores, short messages ---------------------------
+
+
+@pytest.mark.parametrize("X, kind, pattern", [
+    (np.arange(5.0), ValueError, r"M: expected a 2-D array \(r trajectories, k features\), "
+                                 r"got shape \(5,\)"),
+    (np.ones((3, 2)) * 1j, ValueError, r"M: Complex data not supported \(dtype complex128, "
+                                       r"shape \(3, 2\)\)"),
+    (np.array([["1.5", "2"], ["3", "4"], ["5", "6"]]), TypeError,
+     r"M: expected numeric values, got dtype <U3 \(shape \(3, 2\)\)"),
+    (np.array([[1.0, "2"], [3, 4], [5, 6]], dtype=object), TypeError,
+     "M: expected numeric values, found strings"),
+])
+def test_bad_M_gets_one_short_line_naming_argument_and_shape(X, kind, pattern):
+    with pytest.raises(kind, match=pattern) as exc:
+        DMIRL().fit(X, np.ones(X.shape[0]))
+    msg = str(exc.value)
+    assert "\n" not in msg and len(msg) < 200 and "array=" not in msg
+
+
+def test_bad_scores_and_predict_input_follow_the_same_rule():
+    M = np.random.default_rng(0).random((4, 2))
+    with pytest.raises(TypeError, match="scores: expected numeric values"):
+        DMIRL().fit(M, np.array(["1", "2", "3", "4"]))
+    with pytest.raises(ValueError, match="scores: Complex data"):
+        DMIRL().fit(M, np.ones(4) * 1j)
+    est = DMIRL(warn_rank=False).fit(M, np.arange(4.0))
+    with pytest.raises(ValueError, match=r"M: expected a 2-D array .* got shape \(2,\)"):
+        est.predict(np.ones(2))
+    # numbers stored as objects stay accepted, as scikit-learn does
+    np.testing.assert_allclose(DMIRL().fit(M.astype(object), np.arange(4.0)).coef_, est.coef_)
+
+
+@pytest.mark.parametrize("method, extra", [("lasso", {}), ("enet", {"l1_ratio": 0.5})])
+def test_alpha_above_the_largest_useful_one_warns_with_that_alpha(method, extra):
+    from dmirl.estimators import ZeroWeightsWarning
+
+    _, M, v = _wide_instance(k=50)
+    scale = np.abs(M).max(axis=0)
+    l1 = extra.get("l1_ratio", 1.0)
+    amax = np.abs((M / scale).T @ v).max() / M.shape[0] / l1
+    with pytest.warns(ZeroWeightsWarning, match=f"largest useful alpha .* = {amax:.4g}"):
+        est = DMIRL(method=method, alpha=1.01 * amax, column_scaling="max", **extra).fit(M, v)
+    assert not est.coef_.any()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ZeroWeightsWarning)
+        est = DMIRL(method=method, alpha=0.9 * amax, column_scaling="max", **extra).fit(M, v)
+    assert est.coef_.any()
+
+
+def test_penalised_methods_refuse_alpha_zero_and_say_why():
+    M, v = np.ones((3, 2)), np.ones(3)
+    for method in ("lasso", "ridge", "enet"):
+        with pytest.raises(ValueError, match="alpha: must be > 0 .* use method='l2'"):
+            DMIRL(method=method, alpha=0).fit(M, v)
+    with pytest.raises(ValueError, match=r"l1_ratio: must be a number in \[0, 1\)"):
+        DMIRL(method="enet", l1_ratio=1.0).fit(M, v)

@@ -170,7 +170,7 @@ def _newton(X, y, u, lam1, lam2, tol, max_iter):
     return u, steps
 
 
-def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=100,
+def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
                 warn=True) -> ElasticNetResult:
     """Elastic net by semismooth Newton on the dual, certified by the duality gap.
 
@@ -208,7 +208,10 @@ def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=100,
         size = min(p, 10 * n)
         work = np.sort(np.argpartition(-np.abs(c), size - 1)[:size]) if size < p \
             else np.arange(p)
-        u = y / n
+        # the residual of w = 0 scaled so that no column is active yet
+        # (Newton then adds columns as the dual rises, like a homotopy)
+        c_inf = float(np.abs(c).max()) / n
+        u = y / n * (min(1.0, 0.99 * lam1 / c_inf) if c_inf > 0 and lam1 > 0 else 1.0)
         steps, gap = 0, np.inf
         while True:
             u, s = _newton(X[:, work], y, u, lam1, lam2, 0.1 * tol, int(max_iter) - steps)

@@ -309,7 +309,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         w = np.zeros(k)
         if used.size:
             res = elastic_net(Ms[:, used], v, float(self.alpha), float(self.l1_ratio),
-                              tol=float(self.tol), max_iter=max(int(self.max_iter), 100))
+                              tol=float(self.tol), max_iter=max(int(self.max_iter), 500))
             w[used] = res.coef
             self.duality_gap_ = float(res.relative_gap)
             self.n_iter_ = int(res.n_iter)
@@ -479,7 +479,8 @@ class DMIRLCV(RegressorMixin, BaseEstimator):
         if isinstance(cv, bool) or not isinstance(cv, numbers.Integral) or cv < 2:
             raise ValueError(f"cv: must be an integer >= 2 or None, got {self.cv!r}")
         if r < 2:
-            raise ValueError(f"M: cross-validation needs at least 2 trajectories, got {r}")
+            raise ValueError("M: cross-validation needs at least 2 trajectories (rows), got "
+                             "1 sample")
         folds = KFold(min(int(cv), r)).split(Ms)
         err = np.zeros(alphas.size)
         from ._lasso import LassoConvergenceWarning
@@ -508,7 +509,7 @@ class DMIRLCV(RegressorMixin, BaseEstimator):
             from ._enet import elastic_net
             for q, a in enumerate(alphas):
                 W[used, q] = elastic_net(X, v, a, float(self.l1_ratio), tol=float(self.tol),
-                                         max_iter=max(int(self.max_iter), 100),
+                                         max_iter=max(int(self.max_iter), 500),
                                          warn=False).coef
         else:
             from ._enet import ridge_dual

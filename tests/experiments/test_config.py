@@ -23,7 +23,8 @@ counts = {start = 5, stop = 9, step = 2}
 
 
 def test_shipped_figures_are_the_papers_four():
-    assert available_figures() == ("fig1b", "fig1c", "fig1d", "fig2c")
+    assert available_figures("paper") == ("fig1b", "fig1c", "fig1d", "fig2c")
+    assert available_figures("companion") == ("fig1d_estimators", "fig2c_estimators")
 
 
 def test_fig1c_follows_the_paper_and_spec():

@@ -27,7 +27,10 @@ def register(subparsers) -> None:
                     "of your own config file.",
     )
     p.add_argument("figure", metavar="FIGURE",
-                   help=f"one of {', '.join(figures)}, 'all', or a path to a .toml config")
+                   help=f"one of {', '.join(figures)}; 'all' (the paper's figures "
+                        f"{', '.join(available_figures('paper'))}); 'companions' (the "
+                        "comparison figures: every estimator and feature scaling on the "
+                        "same trajectories); or a path to a .toml config")
     p.add_argument("--terrain", default=None,
                    help="terrain name passed to dmirl.terrain.load (default: the config's, "
                         "yell-road)")
@@ -56,11 +59,14 @@ def _reproduce(args) -> int:
     from ..experiments.report import target_rows
     from . import UsageError
 
-    names = available_figures() if args.figure == "all" else (args.figure,)
-    if args.figure != "all" and args.figure not in available_figures() and \
+    groups = {"all": "paper", "companions": "companion"}
+    names = (available_figures(groups[args.figure]) if args.figure in groups
+             else (args.figure,))
+    if args.figure not in groups and args.figure not in available_figures() and \
             not args.figure.endswith(".toml"):
         raise UsageError(f"FIGURE: unknown figure {args.figure!r}; choose one of "
-                         f"{', '.join(available_figures())}, 'all', or a .toml path")
+                         f"{', '.join(available_figures())}, 'all', 'companions', or a "
+                         ".toml path")
     if args.trials is not None and args.trials < 1:
         raise UsageError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed is not None and args.seed < 0:
@@ -91,8 +97,9 @@ def _reproduce(args) -> int:
                 continue
             lv = f"{t['level']:g}"
             verdict = "met" if t["met"] else "NOT met"
+            who = f" [{t['estimator']}]" if cfg.variants else ""
             print(f"  {lv:>5} / n = {t['n']:>2}: f = {t['mean']:.3f} ± {t['se']:.3f} "
-                  f"(paper {t['relation']} {t['paper']:.2f}: {verdict})")
+                  f"(paper {t['relation']} {t['paper']:.2f}: {verdict}){who}")
     if len(configs) > 1:
         print(f"total: {total:.1f} s")
     return 0

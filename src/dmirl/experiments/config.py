@@ -14,6 +14,7 @@ listed by :func:`available_figures`. The file format, section by section::
     title = "..."                 # the plot title
     x = "n_trajectories"          # or "level": what the plot's x axis shows
     band = "se"                   # "se" error bars or "sd" shaded band
+    companion_of = "fig1d"        # optional: a comparison figure beside a paper figure
 
     [terrain]
     name = "yell-road"            # dmirl.terrain.load name
@@ -342,6 +343,7 @@ class ExperimentConfig:
     band: str = "se"
     quick: Mapping | None = None
     variants: tuple = ()
+    companion_of: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.figure, str) or not self.figure.isidentifier():
@@ -361,6 +363,10 @@ class ExperimentConfig:
         labels = [v.label for v in self.variants]
         if len(set(labels)) != len(labels):
             raise ConfigError(f"variants: labels must be distinct, got {labels}")
+        if self.companion_of is not None and not (
+                isinstance(self.companion_of, str) and self.companion_of.isidentifier()):
+            raise ConfigError(f"companion_of: must be a figure name such as 'fig1d', got "
+                              f"{self.companion_of!r}")
         if self.variants and self.x != "n_trajectories":
             raise ConfigError("variants: a comparison figure needs x = 'n_trajectories'")
         if self.quick is not None:
@@ -454,7 +460,8 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
     if not isinstance(raw, Mapping):
         raise ConfigError(f"config: expected a mapping, got {type(raw).__name__}")
     _check_unknown(raw, ("figure", "title", "x", "band", "terrain", "trajectories",
-                         "judge", "estimator", "trials", "quick", "paper", "variants"),
+                         "judge", "estimator", "trials", "quick", "paper", "variants",
+                         "companion_of"),
                    "config")
 
     def traj_convert(kw):
@@ -511,6 +518,7 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
         band=raw.get("band", "se"),
         quick=quick,
         variants=tuple(parsed_variants),
+        companion_of=raw.get("companion_of"),
     )
 
 
@@ -518,10 +526,25 @@ def _configs_dir():
     return resources.files("dmirl.experiments") / "configs"
 
 
-def available_figures() -> tuple:
-    """Names of the shipped figure configs, sorted (``fig1b``, ``fig1c``, ...)."""
-    return tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
-                        if p.name.endswith(".toml")))
+def available_figures(kind: str = "any") -> tuple:
+    """Names of the shipped figure configs, sorted (``fig1b``, ``fig1c``, ...).
+
+    Parameters
+    ----------
+    kind : {"any", "paper", "companion"}
+        ``"paper"``: the paper's figures; ``"companion"``: the comparison
+        figures beside them (configs with ``companion_of``); ``"any"``: both.
+    """
+    names = tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
+                         if p.name.endswith(".toml")))
+    if kind == "any":
+        return names
+    if kind not in ("paper", "companion"):
+        raise ValueError(f"kind: must be 'any', 'paper' or 'companion', got {kind!r}")
+    companion = {n for n in names
+                 if _toml.loads((_configs_dir() / f"{n}.toml").read_text("utf-8"))
+                 .get("companion_of") is not None}
+    return tuple(n for n in names if (n in companion) == (kind == "companion"))
 
 
 def load_config(name_or_path) -> ExperimentConfig:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["plot_result", "plot_f_histogram"]
+__all__ = ["plot_comparison", "plot_f_histogram", "plot_result"]
 
 
 def _figure(figsize=(6.4, 4.4)):
@@ -79,6 +79,58 @@ def plot_result(result, path=None):
     trials = cfg.trials.count
     ax.set_title(f"{cfg.title or cfg.figure} ({trials} trials)", fontsize=10)
     ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path)
+    return fig
+
+
+def plot_comparison(result, path=None):
+    """A comparison figure: mean f against trajectories, one line per estimator.
+
+    One panel per judge level; every estimator was fitted to the same
+    trajectories and scores (``config.variants``).
+
+    Parameters
+    ----------
+    result : ExperimentResult
+        Of a config with ``[[variants]]``.
+    path : str or Path, optional
+        Write a PNG there.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    cfg = result.config
+    levels = cfg.judge.levels
+    summ = result.summary_by_estimator()
+    fig = _figure(figsize=(5.2 * len(levels), 5.2))
+    styles = ["-", "--", "-.", ":"]
+    for i, level in enumerate(levels):
+        ax = fig.add_subplot(1, len(levels), i + 1)
+        for j, est in enumerate(cfg.variants):
+            pts = [s for s in summ if s["estimator"] == est.label and s["level"] == level]
+            n = np.array([s["n"] for s in pts])
+            mean = np.array([s["mean"] for s in pts])
+            err = np.array([s["se" if cfg.band == "se" else "sd"] for s in pts])
+            ax.errorbar(n + 0.15 * (j - len(cfg.variants) / 2), mean, yerr=err, marker="o",
+                        markersize=3, capsize=2, linewidth=1.2,
+                        linestyle=styles[(j // 10) % len(styles)], color=f"C{j % 10}",
+                        label=est.label)
+        for name, value in result.baselines.items():
+            style = _BASELINE_STYLE.get(name, dict(color="0.6", linestyle=":", label=name))
+            ax.axhline(value, linewidth=1.0,
+                       **{k: v for k, v in style.items() if k != "label"},
+                       label=f"{style['label']} ({value:.2f})")
+        ax.set_xlabel("number of trajectories scored")
+        ax.set_ylabel("learning score f(ŵ)")
+        ax.set_ylim(0.0, 1.02)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{cfg.title or cfg.figure}: {_level_label(cfg.judge.condition, level)}"
+                     f" ({cfg.trials.count} trials)", fontsize=9)
+        if i == 0:
+            ax.legend(fontsize=6, loc="lower right")
     fig.tight_layout()
     if path is not None:
         fig.savefig(path)

@@ -15,23 +15,27 @@ import math
 import platform
 from pathlib import Path
 
-from .runner import CSV_COLUMNS, ExperimentResult
+from .runner import COMPARISON_CSV_COLUMNS, CSV_COLUMNS, ExperimentResult
 
 __all__ = ["load_result", "markdown_report", "read_csv", "target_rows", "write_outputs"]
 
 
 def read_csv(path) -> list:
-    """Rows of a ``FIG.csv`` as tuples in :data:`CSV_COLUMNS` order (typed)."""
+    """Rows of a ``FIG.csv`` as tuples in :data:`CSV_COLUMNS` order (typed).
+
+    A comparison figure's CSV (:data:`COMPARISON_CSV_COLUMNS`) gives tuples
+    with the estimator's label as an eighth field.
+    """
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = tuple(next(reader))
-        if header != CSV_COLUMNS:
-            raise ValueError(f"{path}: expected columns {','.join(CSV_COLUMNS)}, got "
-                             f"{','.join(header)}")
+        if header not in (CSV_COLUMNS, COMPARISON_CSV_COLUMNS):
+            raise ValueError(f"{path}: expected columns {','.join(CSV_COLUMNS)} (and "
+                             f"'estimator' for a comparison figure), got {','.join(header)}")
         rows = []
-        for fig, cond, level, n, trial, seed, f in reader:
+        for fig, cond, level, n, trial, seed, f, *label in reader:
             rows.append((fig, cond, int(level) if cond == "bins" else float(level), int(n),
-                         int(trial), int(seed), float(f)))
+                         int(trial), int(seed), float(f), *label))
     return rows
 
 
@@ -43,15 +47,19 @@ def target_rows(result: ExperimentResult) -> list:
     """The paper's stated numbers beside ours: a list of dicts (one per target).
 
     Keys: ``statement``, ``relation``, ``paper``, ``level``, ``n``, ``mean``,
-    ``se``, ``count``, ``met`` (None when the cell was not run).
+    ``se``, ``count``, ``met`` (None when the cell was not run), and
+    ``estimator`` (the label; a comparison figure has one row per target and
+    estimator).
     """
     out = []
     counts = result.config.trajectories.counts
-    for t in result.config.paper:
+    labels = [e.label for e in result.config.variants] or [None]
+    for t, label in ((t, label) for t in result.config.paper for label in labels):
         n = t.n_trajectories if t.n_trajectories is not None else counts[-1]
-        f = result.f_values(t.level, n)
+        f = result.f_values(t.level, n, label)
         row = dict(statement=t.statement, relation=t.relation, paper=t.value,
-                   level=t.level, n=n, mean=None, se=None, count=int(f.size), met=None)
+                   level=t.level, n=n, mean=None, se=None, count=int(f.size), met=None,
+                   estimator=label or result.config.estimator.label)
         if f.size:
             mean = float(f.mean())
             se = float(f.std(ddof=1) / math.sqrt(f.size)) if f.size > 1 else 0.0
@@ -69,12 +77,17 @@ def markdown_report(result: ExperimentResult, command: str | None = None) -> str
     lines.append(f"- Terrain: {result.info.get('context', cfg.terrain.name)}; "
                  f"split: {cfg.terrain.split}; demonstrators: {cfg.trajectories.demonstrators}; "
                  f"trajectory length {cfg.trajectories.length}")
-    lines.append(f"- Estimator: DM-IRL `{cfg.estimator.method}`"
-                 + (f", alpha = {cfg.estimator.alpha:g}, column scaling "
-                    f"`{cfg.estimator.column_scaling}`, duality-gap tol {cfg.estimator.tol:g}, "
-                    f"at most {cfg.estimator.max_iter} working-set iterations; fits that "
-                    f"stopped above the tolerance: {result.info.get('fits_not_converged', 0)} "
-                    f"of {len(result.rows)}" if cfg.estimator.method == "lasso" else ""))
+    if cfg.variants:
+        lines.append(f"- Estimators (one line each, all fitted to the same trajectories and "
+                     f"scores): {len(cfg.variants)}, listed below; penalised fits that "
+                     f"stopped above their duality-gap tolerance: "
+                     f"{result.info.get('fits_not_converged', 0)} of {len(result.rows)}")
+    else:
+        lines.append(f"- Estimator: DM-IRL `{cfg.estimator.label}`"
+                     + (f", duality-gap tol {cfg.estimator.tol:g}, at most "
+                        f"{cfg.estimator.max_iter} working-set iterations; fits that stopped "
+                        f"above the tolerance: {result.info.get('fits_not_converged', 0)} of "
+                        f"{len(result.rows)}" if cfg.estimator.method == "lasso" else ""))
     lines.append(f"- Trials: {cfg.trials.count} (base seed {cfg.trials.seed}); "
                  f"wall time {result.wall_time:.1f} s "
                  f"({result.info.get('backend', '?')}, jobs = {result.info.get('jobs', '?')})")
@@ -92,6 +105,9 @@ def markdown_report(result: ExperimentResult, command: str | None = None) -> str
     for k, v in result.baselines.items():
         lines.append(f"| {names.get(k, k)} | {v:.3f} |")
     lines.append("")
+    if cfg.variants:
+        lines += _comparison_tables(result)
+        return "\n".join(lines)
     tr = target_rows(result)
     if tr:
         lines += ["The paper's numbers beside ours:", "",
@@ -126,6 +142,26 @@ def markdown_report(result: ExperimentResult, command: str | None = None) -> str
     return "\n".join(lines)
 
 
+def _comparison_tables(result: ExperimentResult) -> list:
+    """Mean f ± s.e. per estimator (rows) and (level, n) cell (columns)."""
+    cfg = result.config
+    cond = cfg.judge.condition
+    sym = "η" if cond == "eta" else "bins"
+    cells = [(lv, n) for lv in cfg.judge.levels for n in cfg.trajectories.counts]
+    by = {(s["estimator"], s["level"], s["n"]): s for s in result.summary_by_estimator()}
+    lines = ["Mean f ± standard error (trials) by estimator, on the same trajectories and "
+             "scores:", "",
+             "| estimator | " + " | ".join(f"{sym} = {_fmt_level(cond, lv)}, n = {n}"
+                                         for lv, n in cells) + " |",
+             "|---|" + "---|" * len(cells)]
+    for est in cfg.variants:
+        row = [f"{by[(est.label, lv, n)]['mean']:.3f} ± {by[(est.label, lv, n)]['se']:.3f}"
+               for lv, n in cells]
+        lines.append(f"| {est.label} | " + " | ".join(row) + " |")
+    lines.append("")
+    return lines
+
+
 def write_outputs(result: ExperimentResult, out_dir, command: str | None = None,
                   plot: bool = True) -> dict:
     """Write ``FIG.csv``, ``FIG.png``, ``FIG.md`` and ``FIG.json`` into ``out_dir``.
@@ -149,9 +185,9 @@ def write_outputs(result: ExperimentResult, out_dir, command: str | None = None,
                 python=platform.python_version())
     paths["json"].write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     if plot:
-        from .plotting import plot_result
+        from .plotting import plot_comparison, plot_result
         paths["png"] = out / f"{fig}.png"
-        plot_result(result, paths["png"])
+        (plot_comparison if result.config.variants else plot_result)(result, paths["png"])
     return paths
 
 
