@@ -31,6 +31,7 @@ from .config import (
 )
 from .report import load_result, read_csv, write_outputs
 from .runner import (
+    COMPARISON_CSV_COLUMNS,
     CSV_COLUMNS,
     Demonstrator,
     ExperimentContext,
@@ -43,6 +44,7 @@ from .runner import (
 )
 
 __all__ = [
+    "COMPARISON_CSV_COLUMNS",
     "CSV_COLUMNS",
     "ConfigError",
     "Demonstrator",
