@@ -1,0 +1,416 @@
+"""The admin page's live fit: scores so far -> reward, policy, f, bounds, a PNG.
+
+Pure functions (no app state, no pyplot: figures are drawn on their own Agg
+canvas, so a background thread may call them while the server runs). The app
+keeps a fit counter and calls :func:`fit_live` after new scores arrive.
+
+API
+---
+:func:`fit_live` (mdp, trajectories, scores, ...) -> :class:`LiveResult`
+    Fit DM-IRL (``dmirl.DMIRL``, method selectable) to the consensus scores
+    of the scored trajectories (NaN = not scored yet), then, as long as the
+    ``time_budget`` allows: the learned reward ``Phi @ w_hat`` and its optimal
+    policy (``dmirl.solve``), f with its floor and roof when the study has a
+    true reward (``dmirl.evaluation``), the bound report
+    (``dmirl.bounds.BoundReport.from_fit``) and a PNG.
+:func:`render_reward_png` (reward, grid_shape, image=None, policy=None) -> bytes
+    The learned reward as a heatmap alpha-blended over the aerial image, with
+    the policy's arrows.
+:func:`study_reference` (mdp, true_reward) -> (floor, roof)
+    f of the uniform-random policy and of the best linear-in-features reward:
+    fixed for a study, so compute them once and pass ``reference=``.
+:func:`terrain_inputs` (terrain, features="small") -> dict
+    The keyword arguments of :func:`fit_live` for a ``dmirl.terrain.Terrain``.
+
+Edge cases are results, not exceptions: with 0 or 1 scores there is no fit
+(``status="waiting"`` and a message saying how many more are needed); a
+rank-deficient ``M`` and all-equal scores fit anyway, with the warning text in
+``LiveResult.warnings``. Bad *arguments* (shapes, non-finite scores) raise
+``ValueError``.
+
+Time: the budget is checked between stages (fit and policy always run, then
+f, bounds and the picture each run only if time is left; a stage that has
+started finishes). Skipped stages are listed in ``LiveResult.skipped``.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..bounds import BoundReport
+from ..estimators import DMIRL
+from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from ..mdp import GRID_ACTIONS, TabularMDP, grid_next_states, solve
+from ..trajectories import as_trajectory_set, discounted_feature_sums
+
+__all__ = ["LiveResult", "fit_live", "render_reward_png", "study_reference",
+           "terrain_inputs"]
+
+#: Minimum number of scored trajectories before a fit is attempted.
+MIN_SCORES = 2
+
+# image-coordinate (dx, dy) of GRID_ACTIONS, y pointing down
+_ARROWS = {"up": (0.0, -1.0), "right": (1.0, 0.0), "down": (0.0, 1.0), "left": (-1.0, 0.0)}
+
+
+@dataclass(frozen=True, eq=False)
+class LiveResult:
+    """One live fit of the results page.
+
+    Attributes
+    ----------
+    fit_number : int
+        The caller's counter, echoed (the page shows "fit #n").
+    status : {"ok", "waiting"}
+        ``"waiting"``: fewer than :data:`MIN_SCORES` scored trajectories, no fit.
+    message : str
+        One line for the page ("fit #3: 12 scores, l2 ..." or why there is none).
+    method : str
+    n_scores : int
+        Scored trajectories used (finite entries of ``scores``).
+    n_trajectories : int
+        Trajectories passed (scored or not).
+    coef : (k,) ndarray or None
+        ``w_hat``.
+    reward : (S,) ndarray or None
+        ``R_hat = Phi @ w_hat``.
+    policy : (S,) int ndarray or None
+        Optimal policy of the learner's MDP for ``R_hat``.
+    f, floor, roof : float or None
+        Learning score and its floor (random policy) and roof (best linear
+        reward), when a true reward was given and time allowed.
+    bounds : BoundReport or None
+    warnings : tuple of str
+        Warnings raised during the fit (rank deficiency, all-equal scores,
+        solver convergence), as text.
+    skipped : tuple of str
+        Stages left out for lack of time (``"score"``, ``"bounds"``, ``"render"``).
+    timings : dict
+        Seconds per stage run, and ``"total"``.
+    png : bytes or None
+        The picture (see :func:`render_reward_png`).
+    """
+
+    fit_number: int
+    status: str
+    message: str
+    method: str
+    n_scores: int
+    n_trajectories: int
+    coef: np.ndarray | None = None
+    reward: np.ndarray | None = None
+    policy: np.ndarray | None = None
+    f: float | None = None
+    floor: float | None = None
+    roof: float | None = None
+    bounds: BoundReport | None = None
+    warnings: tuple = ()
+    skipped: tuple = ()
+    timings: dict = field(default_factory=dict)
+    png: bytes | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        """Strict-JSON fields for the page (arrays as lists; the PNG left out)."""
+        def lst(a):
+            return None if a is None else np.asarray(a).tolist()
+        return {
+            "fit_number": self.fit_number, "status": self.status, "message": self.message,
+            "method": self.method, "n_scores": self.n_scores,
+            "n_trajectories": self.n_trajectories, "coef": lst(self.coef),
+            "reward": lst(self.reward), "policy": lst(self.policy), "f": self.f,
+            "floor": self.floor, "roof": self.roof,
+            "bounds": None if self.bounds is None else self.bounds.to_dict(),
+            "bounds_text": None if self.bounds is None else self.bounds.to_text(),
+            "warnings": list(self.warnings), "skipped": list(self.skipped),
+            "timings": dict(self.timings),
+        }
+
+
+def _check_grid(grid_shape, n_states):
+    if grid_shape is None:
+        return None
+    try:
+        h, w = (int(x) for x in grid_shape)
+    except (TypeError, ValueError):
+        raise ValueError(f"grid_shape: expected (height, width), got {grid_shape!r}") from None
+    if h < 1 or w < 1 or (n_states is not None and h * w != n_states):
+        raise ValueError(f"grid_shape: {h} x {w} = {h * w} cells, but the MDP has "
+                         f"{n_states} states")
+    return h, w
+
+
+def _is_grid(mdp: TabularMDP, grid) -> bool:
+    """Whether the MDP's dynamics are :func:`dmirl.grid_mdp`'s (arrows then mean moves)."""
+    if grid is None or not mdp.is_deterministic or mdp.n_actions != 4:
+        return False
+    return bool(np.array_equal(mdp.next_state, grid_next_states(*grid)))
+
+
+def study_reference(mdp: TabularMDP, true_reward, features=None):
+    """The floor and roof of f for a study (SPEC §7), computed once.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    true_reward : (S,) array
+    features : (S, k) array, optional
+        The learner's features (default ``mdp.features``).
+
+    Returns
+    -------
+    floor : float
+        f of the uniform-random policy.
+    roof : float
+        f of the least-squares best linear-in-features reward.
+    """
+    Phi = mdp.features if features is None else features
+    floor = policy_score(mdp, true_reward, random_policy(mdp))
+    roof = learning_score(mdp, true_reward, linear_ceiling_reward(true_reward, Phi))
+    return float(floor), float(roof)
+
+
+def terrain_inputs(terrain, features: str = "small", cache_dir=None) -> dict:
+    """Keyword arguments of :func:`fit_live` for a ``dmirl.terrain.Terrain``.
+
+    Returns
+    -------
+    dict with ``mdp`` (the learner's grid MDP with the chosen feature pool),
+    ``grid_shape``, ``image`` and ``true_reward`` (the terrain's cell rewards).
+    """
+    mdp = terrain.mdp
+    if features != "small":
+        mdp = mdp.with_features(terrain.features(features, cache_dir=cache_dir))
+    return {"mdp": mdp, "grid_shape": (terrain.height, terrain.width),
+            "image": np.asarray(terrain.image), "true_reward": np.asarray(terrain.cell_reward)}
+
+
+def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=None,
+             true_reward=None, method: str = "l2", alpha: float = 1e-3,
+             fit_number: int = 1, time_budget: float = 10.0, delta=None,
+             reference=None, render: bool = True) -> LiveResult:
+    """Fit DM-IRL to the scores so far and report everything the admin page shows.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The learner's MDP; its ``features`` are ``Phi`` (S, k) and its
+        ``gamma`` discounts the feature sums ``psi`` (SPEC §1).
+    trajectories : TrajectorySet, (r, T) int array or list of 1-D int arrays
+        The study's trajectories (scored or not).
+    scores : (r,) array
+        One consensus score per trajectory (see :mod:`dmirl.judge.calibration`),
+        NaN for trajectories not scored yet.
+    grid_shape : (height, width), optional
+        Needed for the picture; ``height * width == S``, states row-major.
+    image : (H, W, 3) or (H, W) array, optional
+        Aerial image under the heatmap (cropped to whole cells).
+    true_reward : (S,) array, optional
+        Ground truth; enables f, floor and roof.
+    method : {"l2", "linf", "lasso"}
+    alpha : float
+        Lasso weight (``method="lasso"``).
+    fit_number : int
+        Echoed in the result.
+    time_budget : float
+        Seconds; optional stages are skipped once it is spent.
+    delta : float, optional
+        Judge-noise level for the bound report (else estimated from repeated
+        scores or left unknown, see :meth:`BoundReport.from_fit`).
+    reference : (floor, roof), optional
+        Precomputed :func:`study_reference`; computed here when omitted.
+    render : bool
+        Draw the PNG.
+
+    Returns
+    -------
+    LiveResult
+    """
+    t0 = time.perf_counter()
+    if not isinstance(mdp, TabularMDP):
+        raise TypeError(f"mdp: expected a dmirl.TabularMDP, got {type(mdp).__name__}")
+    S = mdp.n_states
+    traj = as_trajectory_set(trajectories, n_states=S)
+    try:
+        v_all = np.asarray(scores, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError("scores: expected numbers (NaN for unscored trajectories)") from None
+    if v_all.shape != (len(traj),):
+        raise ValueError(f"scores: expected one score per trajectory, shape ({len(traj)},), "
+                         f"got {v_all.shape}")
+    if np.isinf(v_all).any():
+        raise ValueError("scores: contains infinite values (use NaN for unscored)")
+    if method not in ("l2", "linf", "lasso"):
+        raise ValueError(f"method: must be one of ('l2', 'linf', 'lasso'), got {method!r}")
+    grid = _check_grid(grid_shape, S)
+    if true_reward is not None:
+        true_reward = np.asarray(true_reward, dtype=np.float64)
+        if true_reward.shape != (S,) or not np.isfinite(true_reward).all():
+            raise ValueError(f"true_reward: expected {S} finite values, got shape "
+                             f"{true_reward.shape}")
+    budget = float(time_budget)
+    scored = np.flatnonzero(np.isfinite(v_all))
+    n = int(scored.size)
+    timings, skipped = {}, []
+
+    def left():
+        return budget - (time.perf_counter() - t0)
+
+    if n < MIN_SCORES:
+        need = MIN_SCORES - n
+        msg = (f"no fit yet: {n} score{'s' if n != 1 else ''} so far, "
+               f"{need} more needed")
+        png = None
+        if render and grid is not None:
+            png = render_reward_png(None, grid, image=image, title=msg)
+        timings["total"] = time.perf_counter() - t0
+        return LiveResult(int(fit_number), "waiting", msg, method, n, len(traj),
+                          timings=timings, png=png)
+
+    v = v_all[scored]
+    t = time.perf_counter()
+    M = discounted_feature_sums(traj.subset(scored), mdp.features, mdp.gamma)
+    est = DMIRL(method=method, alpha=alpha)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est.fit(M, v)
+    notes = [str(w.message) for w in caught]
+    if np.ptp(v) <= 1e-12 * max(1.0, float(np.abs(v).max())):
+        notes.append(f"all {n} scores are equal ({v[0]:.6g}): they carry no information "
+                     "about which states are better; the learned reward is not meaningful yet")
+    timings["fit"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    reward = est.reward(mdp.features)
+    _, policy = solve(mdp, reward)
+    timings["policy"] = time.perf_counter() - t
+
+    f = floor = roof = None
+    if true_reward is not None:
+        if left() > 0:
+            t = time.perf_counter()
+            f = learning_score(mdp, true_reward, reward)
+            floor, roof = reference if reference is not None else \
+                study_reference(mdp, true_reward)
+            floor, roof = float(floor), float(roof)
+            timings["score"] = time.perf_counter() - t
+        else:
+            skipped.append("score")
+
+    bounds = None
+    if left() > 0:
+        t = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            bounds = BoundReport.from_fit(est, M, v, mdp, delta=delta)
+        notes.extend(str(w.message) for w in caught)
+        timings["bounds"] = time.perf_counter() - t
+    else:
+        skipped.append("bounds")
+
+    msg = f"fit #{int(fit_number)}: {n} scores, {method}"
+    if f is not None:
+        msg += f", f = {f:.3f} (floor {floor:.3f}, roof {roof:.3f})"
+    png = None
+    if render and grid is not None:
+        if left() > 0:
+            t = time.perf_counter()
+            arrows = policy if _is_grid(mdp, grid) else None
+            png = render_reward_png(reward, grid, image=image, policy=arrows, title=msg)
+            timings["render"] = time.perf_counter() - t
+        else:
+            skipped.append("render")
+    timings["total"] = time.perf_counter() - t0
+    return LiveResult(int(fit_number), "ok", msg, method, n, len(traj), est.coef_.copy(),
+                      reward, policy, None if f is None else float(f), floor, roof, bounds,
+                      tuple(dict.fromkeys(notes)), tuple(skipped), timings, png)
+
+
+def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: float = 0.55,
+                      title: str | None = None, dpi: int = 100, cmap: str = "RdYlGn") -> bytes:
+    """The learned reward over the aerial image, with the policy's arrows, as PNG bytes.
+
+    Parameters
+    ----------
+    reward : (S,) array or None
+        Cell rewards, row-major over ``grid_shape``; None draws the image alone
+        (no fit yet).
+    grid_shape : (height, width)
+    image : (H, W, 3) or (H, W) array, optional
+        Cropped to ``height * (H // height)`` x ``width * (W // width)`` pixels
+        (whole cells); without it the heatmap is drawn opaque on the grid.
+    policy : (S,) int array, optional
+        Actions in :data:`dmirl.mdp.GRID_ACTIONS` order (up, right, down,
+        left), drawn as one arrow per cell.
+    blend : float in [0, 1]
+        Opacity of the heatmap over the image.
+    title : str, optional
+    dpi : int
+    cmap : str
+        A matplotlib colour map (high reward at its top end).
+
+    Returns
+    -------
+    bytes
+        A PNG.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    h, w = _check_grid(grid_shape, None)
+    if image is not None:
+        img = np.asarray(image)
+        if img.ndim not in (2, 3) or img.shape[0] < h or img.shape[1] < w:
+            raise ValueError(f"image: expected an (H, W[, 3]) array of at least {h} x {w} "
+                             f"pixels, got shape {img.shape}")
+        ch, cw = img.shape[0] // h, img.shape[1] // w
+        img = img[:h * ch, :w * cw]
+    else:
+        img, ch, cw = None, 1, 1
+    H, W = h * ch, w * cw
+    extent = (0, W, H, 0)
+    width_in = 7.0
+    fig = Figure(figsize=(width_in, width_in * H / W + (0.45 if title else 0.1)), dpi=dpi)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_axis_off()
+    if img is not None:
+        ax.imshow(img, extent=extent, interpolation="nearest",
+                  cmap="gray" if img.ndim == 2 else None)
+    if reward is not None:
+        R = np.asarray(reward, dtype=np.float64)
+        if R.shape != (h * w,) or not np.isfinite(R).all():
+            raise ValueError(f"reward: expected {h * w} finite values for a {h} x {w} grid, "
+                             f"got shape {R.shape}")
+        R = R.reshape(h, w)
+        lo, hi = float(R.min()), float(R.max())
+        if hi <= lo:
+            lo, hi = lo - 1.0, hi + 1.0
+        im = ax.imshow(R, extent=extent, interpolation="nearest", cmap=cmap, vmin=lo,
+                       vmax=hi, alpha=blend if img is not None else 1.0)
+        cb = fig.colorbar(im, ax=ax, fraction=0.03, pad=0.01)
+        cb.set_label("learned reward", fontsize=8)
+        cb.ax.tick_params(labelsize=7)
+    if policy is not None:
+        pol = np.asarray(policy, dtype=np.int64).ravel()
+        if pol.shape != (h * w,) or pol.min() < 0 or pol.max() >= len(GRID_ACTIONS):
+            raise ValueError(f"policy: expected {h * w} actions in 0..3, got shape {pol.shape}")
+        d = np.array([_ARROWS[a] for a in GRID_ACTIONS])[pol]
+        rows, cols = np.divmod(np.arange(h * w), w)
+        x, y = (cols + 0.5) * cw, (rows + 0.5) * ch
+        L = 0.35 * min(ch, cw)
+        ax.quiver(x - 0.5 * L * d[:, 0], y - 0.5 * L * d[:, 1], L * d[:, 0], L * d[:, 1],
+                  angles="xy", scale_units="xy", scale=1.0, color="black", width=0.0025,
+                  headwidth=4, headlength=4, headaxislength=3.5)
+    ax.set_xlim(0, W)
+    ax.set_ylim(H, 0)
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout(pad=0.3)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    return buf.getvalue()
