@@ -412,5 +412,5 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
         ax.set_title(title, fontsize=9)
     fig.tight_layout(pad=0.3)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
     return buf.getvalue()
