@@ -241,6 +241,12 @@ class TabularMDP:
         return (f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
                 f"n_features={self.n_features}, gamma={self.gamma}, {kind})")
 
+    @classmethod
+    def from_gymnasium(cls, env, features=None, **kwargs) -> TabularMDP:
+        """A toy-text Gymnasium env's model; see :func:`dmirl.integrations.gym.mdp_from_gymnasium`."""
+        from .integrations.gym import mdp_from_gymnasium  # optional extra, imported lazily
+        return mdp_from_gymnasium(env, features, **kwargs)
+
 
 # ---------------------------------------------------------------------------
 # policies
