@@ -270,3 +270,31 @@ def test_wrapper_bad_estimators_and_features():
         w.reset(seed=0)
     with pytest.raises(TypeError, match="feature_fn: expected a callable"):
         LearnedRewardWrapper(env, "rbf", np.ones(3))
+
+
+def test_readme_snippet_runs():
+    import pathlib
+    import re
+
+    readme = (pathlib.Path(__file__).parents[2] / "README.md").read_text()
+    section = readme.split("## Gymnasium environments", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    ns = {}
+    exec(compile(code, "README.md", "exec"), ns)
+    np.testing.assert_allclose(ns["est"].coef_, [0.2, 1.0, 0.2], atol=1e-8)
+    obs, _ = ns["train_env"].reset(seed=0)
+    obs, r, *_ = ns["train_env"].step(0)
+    assert r == pytest.approx(float(ns["phi"](obs) @ ns["est"].coef_))
+
+
+def test_cartpole_example_runs(capsys):
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[2] / "examples" / "gym_cartpole.py"
+    spec = importlib.util.spec_from_file_location("gym_cartpole", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    mod.main(["--episodes", "30", "--model-episodes", "60", "--eval-episodes", "3"])
+    out = capsys.readouterr().out
+    assert "planned on the learned reward" in out and "cos(w_hat, w_true)" in out
