@@ -101,7 +101,10 @@ def main(argv=None):
     # 3. learned reward
     est = dmirl.DMIRL(method="l2").fit(eps.psi, scores)
     cos = float(est.coef_ @ W_TRUE / np.linalg.norm(est.coef_) / np.linalg.norm(W_TRUE))
-    print(f"{args.episodes} scored episodes, eta = {args.eta}: cos(w_hat, w_true) = {cos:.3f}")
+    # the features overlap, so compare the rewards themselves on the observations seen
+    corr = float(np.corrcoef(eps.features @ est.coef_, eps.features @ W_TRUE)[0, 1])
+    print(f"{args.episodes} scored episodes, eta = {args.eta}: cos(w_hat, w_true) = {cos:.3f}, "
+          f"corr(R_hat, R_true) over the observations = {corr:.3f}")
 
     # 4. plan on the learned and on the true reward, same model, same method
     model = planning_mdp(collect(env, "random", n=args.model_episodes, feature_fn=rbf,
