@@ -220,3 +220,11 @@ def test_summary_is_strict_json_with_labels():
     json.dumps(empty, allow_nan=False)
     assert empty["alpha"] is None and "two judges" in empty["alpha_note"]
     assert empty["icc"] is None and empty["judges"][0]["bias"] is None
+
+
+def test_summary_accepts_long_form_rows():
+    rows = [(j, i, float(v)) for j, row in enumerate(SHROUT_FLEISS.T) for i, v in enumerate(row)]
+    assert agreement_summary(rows) == agreement_summary(ratings_from_rows(rows))
+    assert agreement_summary(rows + [(0, 0, 1.0)])["n_scores"] == 24  # the last score counts
+    with pytest.raises(ValueError, match="scored item 0 2 times"):
+        agreement_summary(rows + [(0, 0, 1.0)], duplicates="error")

@@ -516,12 +516,16 @@ def _clean(x):
     return x
 
 
-def agreement_summary(ratings) -> dict:
+def agreement_summary(ratings, duplicates: str = "last") -> dict:
     """Everything the results page shows about agreement, as strict-JSON values.
 
     Parameters
     ----------
-    ratings : Ratings or (n_judges, n_items) array
+    ratings : Ratings, (n_judges, n_items) ndarray, or long-form rows
+        Anything that is not a Ratings or an ndarray (a list, a generator) is
+        read as rows ``(judge, item, value)`` by :func:`ratings_from_rows`.
+    duplicates : {"error", "last", "mean"}
+        For rows: a judge's repeated score of an item (default: the last one).
 
     Returns
     -------
@@ -532,6 +536,8 @@ def agreement_summary(ratings) -> dict:
         judge and item *labels*, or None), ``icc_note``, and ``judges`` (a list
         of :class:`JudgeBias` dicts). NaN becomes None.
     """
+    if not isinstance(ratings, (Ratings, np.ndarray)):
+        ratings = ratings_from_rows(ratings, duplicates=duplicates)
     X = _as_ratings(ratings)
     J = ratings.judges if isinstance(ratings, Ratings) else tuple(range(X.shape[0]))
     I = ratings.items if isinstance(ratings, Ratings) else tuple(range(X.shape[1]))

@@ -21,6 +21,10 @@ API
     fixed for a study, so compute them once and pass ``reference=``.
 :func:`terrain_inputs` (terrain, features="small") -> dict
     The keyword arguments of :func:`fit_live` for a ``dmirl.terrain.Terrain``.
+:func:`refit_summary` (study, trajectory, values) -> dict
+    The app's adapter: one row per score (``study.psi[trajectory]``), the
+    study's image, floor and roof cached per study; returns ``summary``
+    (strict JSON), ``png`` and ``model``.
 
 Edge cases are results, not exceptions: with 0 or 1 scores there is no fit
 (``status="waiting"`` and a message saying how many more are needed); a
@@ -38,18 +42,20 @@ from __future__ import annotations
 import io
 import time
 import warnings
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._validation import as_float_array
 from ..bounds import BoundReport
 from ..estimators import DMIRL
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..mdp import GRID_ACTIONS, TabularMDP, grid_next_states, solve
 from ..trajectories import as_trajectory_set, discounted_feature_sums
 
-__all__ = ["LiveResult", "fit_live", "render_reward_png", "study_reference",
-           "terrain_inputs"]
+__all__ = ["LiveResult", "fit_live", "refit_summary", "render_reward_png",
+           "study_reference", "terrain_inputs"]
 
 #: Minimum number of scored trajectories before a fit is attempted.
 MIN_SCORES = 2
@@ -64,7 +70,7 @@ class LiveResult:
 
     Attributes
     ----------
-    fit_number : int
+    fit_number : int or None
         The caller's counter, echoed (the page shows "fit #n").
     status : {"ok", "waiting"}
         ``"waiting"``: fewer than :data:`MIN_SCORES` scored trajectories, no fit.
@@ -94,6 +100,8 @@ class LiveResult:
         Seconds per stage run, and ``"total"``.
     png : bytes or None
         The picture (see :func:`render_reward_png`).
+    estimator : DMIRL or None
+        The fitted estimator.
     """
 
     fit_number: int
@@ -113,6 +121,7 @@ class LiveResult:
     skipped: tuple = ()
     timings: dict = field(default_factory=dict)
     png: bytes | None = field(default=None, repr=False)
+    estimator: DMIRL | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """Strict-JSON fields for the page (arrays as lists; the PNG left out)."""
@@ -192,7 +201,7 @@ def terrain_inputs(terrain, features: str = "small", cache_dir=None) -> dict:
 def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=None,
              true_reward=None, method: str = "l2", alpha: float = 1e-3,
              fit_number: int = 1, time_budget: float = 10.0, delta=None,
-             reference=None, render: bool = True) -> LiveResult:
+             reference=None, render: bool = True, psi=None) -> LiveResult:
     """Fit DM-IRL to the scores so far and report everything the admin page shows.
 
     Parameters
@@ -200,8 +209,8 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     mdp : TabularMDP
         The learner's MDP; its ``features`` are ``Phi`` (S, k) and its
         ``gamma`` discounts the feature sums ``psi`` (SPEC §1).
-    trajectories : TrajectorySet, (r, T) int array or list of 1-D int arrays
-        The study's trajectories (scored or not).
+    trajectories : TrajectorySet, (r, T) int array, list of 1-D int arrays, or None
+        The study's trajectories (scored or not); None when ``psi`` is given.
     scores : (r,) array
         One consensus score per trajectory (see :mod:`dmirl.judge.calibration`),
         NaN for trajectories not scored yet.
@@ -214,7 +223,7 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     method : {"l2", "linf", "lasso"}
     alpha : float
         Lasso weight (``method="lasso"``).
-    fit_number : int
+    fit_number : int or None
         Echoed in the result.
     time_budget : float
         Seconds; optional stages are skipped once it is spent.
@@ -225,6 +234,11 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         Precomputed :func:`study_reference`; computed here when omitted.
     render : bool
         Draw the PNG.
+    psi : (r, k) array, optional
+        Precomputed discounted feature sums of the r trajectories (rows of
+        ``M``), instead of computing them from ``trajectories``. Rows may
+        repeat (one row per score of a trajectory scored several times): the
+        bound report then estimates the judges' noise from the repeats.
 
     Returns
     -------
@@ -234,13 +248,21 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     if not isinstance(mdp, TabularMDP):
         raise TypeError(f"mdp: expected a dmirl.TabularMDP, got {type(mdp).__name__}")
     S = mdp.n_states
-    traj = as_trajectory_set(trajectories, n_states=S)
+    if psi is not None:
+        M_all = as_float_array(psi, "psi", ndim=2)
+        if M_all.shape[1] != mdp.n_features:
+            raise ValueError(f"psi: has {M_all.shape[1]} columns, but the MDP has "
+                             f"{mdp.n_features} features")
+        n_traj = M_all.shape[0]
+    else:
+        traj = as_trajectory_set(trajectories, n_states=S)
+        n_traj = len(traj)
     try:
         v_all = np.asarray(scores, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError("scores: expected numbers (NaN for unscored trajectories)") from None
-    if v_all.shape != (len(traj),):
-        raise ValueError(f"scores: expected one score per trajectory, shape ({len(traj)},), "
+    if v_all.shape != (n_traj,):
+        raise ValueError(f"scores: expected one score per trajectory, shape ({n_traj},), "
                          f"got {v_all.shape}")
     if np.isinf(v_all).any():
         raise ValueError("scores: contains infinite values (use NaN for unscored)")
@@ -268,12 +290,15 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         if render and grid is not None:
             png = render_reward_png(None, grid, image=image, title=msg)
         timings["total"] = time.perf_counter() - t0
-        return LiveResult(int(fit_number), "waiting", msg, method, n, len(traj),
+        return LiveResult(fit_number, "waiting", msg, method, n, n_traj,
                           timings=timings, png=png)
 
     v = v_all[scored]
     t = time.perf_counter()
-    M = discounted_feature_sums(traj.subset(scored), mdp.features, mdp.gamma)
+    if psi is not None:
+        M = M_all[scored]
+    else:
+        M = discounted_feature_sums(traj.subset(scored), mdp.features, mdp.gamma)
     est = DMIRL(method=method, alpha=alpha)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -312,7 +337,7 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     else:
         skipped.append("bounds")
 
-    msg = f"fit #{int(fit_number)}: {n} scores, {method}"
+    msg = (f"fit #{fit_number}" if fit_number is not None else "fit") + f": {n} scores, {method}"
     if f is not None:
         msg += f", f = {f:.3f} (floor {floor:.3f}, roof {roof:.3f})"
     png = None
@@ -325,9 +350,9 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         else:
             skipped.append("render")
     timings["total"] = time.perf_counter() - t0
-    return LiveResult(int(fit_number), "ok", msg, method, n, len(traj), est.coef_.copy(),
+    return LiveResult(fit_number, "ok", msg, method, n, n_traj, est.coef_.copy(),
                       reward, policy, None if f is None else float(f), floor, roof, bounds,
-                      tuple(dict.fromkeys(notes)), tuple(skipped), timings, png)
+                      tuple(dict.fromkeys(notes)), tuple(skipped), timings, png, est)
 
 
 def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: float = 0.55,
@@ -414,3 +439,87 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
     return buf.getvalue()
+
+
+_STUDY_CACHE = weakref.WeakKeyDictionary()  # study -> {"image": array, "reference": (f, f)}
+
+
+def _study_cache(study) -> dict:
+    try:
+        return _STUDY_CACHE.setdefault(study, {})
+    except TypeError:  # not weak-referenceable: no caching
+        return {}
+
+
+def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float = 1e-3,
+                  fit_number=None, time_budget: float = 10.0, delta=None) -> dict:
+    """One refit for the judge app, from one row per (calibrated) score.
+
+    Parameters
+    ----------
+    study : object
+        With ``mdp`` (the learner's TabularMDP), ``psi`` ((r, k) discounted
+        feature sums of the study's trajectories, by trajectory id),
+        ``height``, ``width``, ``true_reward`` ((S,) or None) and
+        ``image_png`` (PNG bytes or None). Its image and f's floor and roof
+        are computed once and cached (weakly) per study object.
+    trajectory : (m,) int array
+        Trajectory id of every score.
+    values : (m,) array
+        The scores (calibrated or raw), in the same order.
+    method, alpha, fit_number, time_budget, delta
+        As for :func:`fit_live`.
+
+    Returns
+    -------
+    dict with
+        ``summary``: strict-JSON page data -- ``fitted``, ``status``,
+        ``message``, ``note``, ``method``, ``fit_number``, ``n_scores``,
+        ``n_trajectories`` (distinct scored), ``weights``, ``residual_inf``,
+        ``rank``, ``reward_min``/``reward_max``, ``f``/``floor``/``roof``,
+        ``bounds`` (dict) and ``bounds_text``, ``warnings``, ``skipped``,
+        ``timings``; ``png``: bytes or None; ``model``: the fitted DMIRL or None.
+    """
+    t = np.asarray(trajectory)
+    if t.ndim != 1 or (t.size and not np.issubdtype(t.dtype, np.integer)):
+        raise ValueError("trajectory: expected a 1-D int array of trajectory ids")
+    psi = np.asarray(study.psi, dtype=np.float64)
+    if t.size and (t.min() < 0 or t.max() >= psi.shape[0]):
+        raise ValueError(f"trajectory: ids must lie in [0, {psi.shape[0]})")
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != t.shape:
+        raise ValueError(f"values: expected shape {t.shape} (one per score), got {v.shape}")
+    cache = _study_cache(study)
+    if "image" not in cache:
+        png = getattr(study, "image_png", None)
+        img = None
+        if png:
+            from PIL import Image
+            img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+        cache["image"] = img
+    true_reward = getattr(study, "true_reward", None)
+    mdp = study.mdp
+    if true_reward is not None and "reference" not in cache:
+        cache["reference"] = study_reference(mdp, true_reward)
+    res = fit_live(mdp, None, v, psi=psi[t] if t.size else np.zeros((0, psi.shape[1])),
+                   grid_shape=(study.height, study.width), image=cache["image"],
+                   true_reward=true_reward, method=method, alpha=alpha,
+                   fit_number=fit_number, time_budget=time_budget, delta=delta,
+                   reference=cache.get("reference"))
+    d = res.to_dict()
+    fitted = res.status == "ok"
+    est = res.estimator
+    summary = {
+        "fitted": fitted, "status": res.status, "message": res.message,
+        "note": res.message if not fitted else "; ".join(res.warnings),
+        "method": method, "fit_number": fit_number, "n_scores": res.n_scores,
+        "n_trajectories": int(np.unique(t).size),
+        "weights": d["coef"], "residual_inf": None if est is None else float(est.residual_),
+        "rank": None if est is None else int(est.rank_),
+        "reward_min": None if res.reward is None else float(res.reward.min()),
+        "reward_max": None if res.reward is None else float(res.reward.max()),
+        "f": res.f, "floor": res.floor, "roof": res.roof,
+        "bounds": d["bounds"], "bounds_text": d["bounds_text"],
+        "warnings": d["warnings"], "skipped": d["skipped"], "timings": d["timings"],
+    }
+    return {"summary": summary, "png": res.png, "model": est}
