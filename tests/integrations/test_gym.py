@@ -222,10 +222,10 @@ def test_collect_bad_inputs():
         collect(env, n=1)
     with pytest.raises(ValueError, match="feature_fn: must return a 1-D array"):
         collect(env, n=1, feature_fn=lambda o: 1.0)
-    with pytest.raises(ValueError, match="feature_fn: returned non-finite values at step 0"):
+    with pytest.raises(ValueError, match="feature_fn: returned non-finite values at step 0 of episode 0"):
         collect(env, n=1, feature_fn=lambda o: np.array([np.nan, 1.0]))
     flip = iter(range(10_000))
-    with pytest.raises(ValueError, match="feature_fn: returned 2 features at step 1, but 1"):
+    with pytest.raises(ValueError, match="feature_fn: returned 2 features at step 1 of episode 0, but 1 before"):
         collect(env, n=1, feature_fn=lambda o: np.ones(1 + next(flip) % 2))
     with pytest.raises(ValueError, match="policy: returned"):
         collect(env, lambda o: [0, 1], n=1, feature_fn=_rbf)

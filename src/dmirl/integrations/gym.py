@@ -390,7 +390,7 @@ def collect(env, policy="random", n: int = 10, feature_fn=None, gamma: float = 0
     pol = _as_policy(policy, env, deterministic)
     seeds = rng.integers(0, 2**31 - 1, size=n + 1)
     env.action_space.seed(int(seeds[-1]))
-    all_obs, all_acts, all_rews, lengths, terms, truncs = [], [], [], [], [], []
+    all_obs, all_acts, all_rews, lengths, terms, truncs, feats = [], [], [], [], [], [], []
     for i in range(n):
         obs, _ = env.reset(seed=int(seeds[i]))
         ep_obs, t = [obs], 0
@@ -403,10 +403,14 @@ def collect(env, policy="random", n: int = 10, feature_fn=None, gamma: float = 0
             all_rews.append(float(r))
             t += 1
         all_obs.extend(ep_obs)
+        feats.append(features_of(fn, ep_obs, f" of episode {i}"))
+        if feats[-1].shape[1] != feats[0].shape[1]:
+            raise ValueError(f"feature_fn: returned {feats[-1].shape[1]} features in episode "
+                             f"{i}, but {feats[0].shape[1]} in episode 0")
         lengths.append(len(ep_obs))
         terms.append(bool(terminated))
         truncs.append(bool(truncated))
-    F = features_of(fn, all_obs)
+    F = np.concatenate(feats)
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     obs_arr = np.asarray(all_obs)
     acts = np.asarray(all_acts) if all_acts else None
