@@ -1,0 +1,374 @@
+"""``dmirl judge``: run a study where real people score trajectories (docs/judge.md).
+
+``init`` makes a study database, ``import`` adds trajectories of any origin,
+``invite`` makes more invitation links, ``serve`` runs the web app, ``export``
+writes the scores for ``dmirl learn``. A door: the work is in :mod:`dmirl.judge`.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import sys
+from pathlib import Path
+
+__all__ = ["register"]
+
+_DEFAULT_BASE = "http://127.0.0.1:8000"
+
+
+def register(sub) -> None:
+    p = sub.add_parser("judge", help="a web app where people score trajectories (docs/judge.md)",
+                       description="Collect scores of trajectories from real judges in a "
+                                   "browser, durably, several at once, and watch the learned "
+                                   "reward update. Needs the judge extra: pip install "
+                                   "'dmirl[judge]'.")
+    jsub = p.add_subparsers(dest="judge_command", metavar="SUBCOMMAND")
+
+    i = jsub.add_parser("init", help="make a study database and print the invitation links",
+                        description="Make a study: a terrain (shipped, or a directory from "
+                                    "dmirl terrain build), random trajectories on it, the "
+                                    "scale, k raters per trajectory; prints one invitation "
+                                    "link per judge and the admin link.")
+    i.add_argument("--db", required=True, help="SQLite file to create, or an SQLAlchemy URL "
+                                               "(postgresql+psycopg://...)")
+    src = i.add_mutually_exclusive_group()
+    src.add_argument("--terrain", default=None, help="shipped terrain (default yell-road)")
+    src.add_argument("--terrain-dir", type=Path, help="a directory written by dmirl terrain "
+                                                      "build (needs --image)")
+    i.add_argument("--image", type=Path, help="the terrain's image, with --terrain-dir")
+    i.add_argument("--trajectories", type=int, default=60, metavar="N",
+                   help="random trajectories to score (default 60; 0 to import your own)")
+    i.add_argument("--length", type=int, default=50, help="states per trajectory (default 50)")
+    i.add_argument("--raters-per-trajectory", "-k", type=int, default=2, metavar="K",
+                   help="judges per trajectory (default 2)")
+    i.add_argument("--scale", default="0:10:0.5",
+                   help="lo:hi:step (default 0:10:0.5), likert5, likert7, or "
+                        "'1=bad,2=fair,3=good' labelled points")
+    i.add_argument("--judges", type=int, default=5, help="invitation links to make (default 5)")
+    i.add_argument("--names", help="comma-separated judge names (default judge-1, judge-2, ...)")
+    i.add_argument("--gold", type=int, default=0, metavar="G",
+                   help="extra gold trajectories with a reference score from the true reward")
+    i.add_argument("--gold-rate", type=float, default=0.1,
+                   help="share of tasks that are gold items while any are left (default 0.1)")
+    i.add_argument("--lease", type=float, default=600.0,
+                   help="claim lease in seconds (default 600)")
+    i.add_argument("--undo-window", type=float, default=30.0,
+                   help="seconds during which a judge can undo an answer (default 30)")
+    i.add_argument("--tasks-per-judge", type=int, default=None,
+                   help="tasks per judge (default: an even share of N x K plus the gold items)")
+    i.add_argument("--title", default="Score the trajectories")
+    i.add_argument("--consent-file", type=Path, help="text shown once, to be accepted first")
+    i.add_argument("--params", default="PROLIFIC_PID,STUDY_ID,SESSION_ID",
+                   help="query parameters of the invitation link stored with the judge")
+    i.add_argument("--completion-code", help="code shown at the end (default: random)")
+    i.add_argument("--seed", type=int, default=0)
+    i.add_argument("--base-url", default=_DEFAULT_BASE,
+                   help=f"URL the links start with (default {_DEFAULT_BASE})")
+    i.set_defaults(func=_init)
+
+    im = jsub.add_parser("import", help="add trajectories of any origin to a study",
+                         description="Add trajectories (CSV trajectory_id,t,state or NPZ, "
+                                     "docs/formats.md) to a study; with --gold-scores, those "
+                                     "listed become gold items with that reference score.")
+    im.add_argument("trajectories", type=Path)
+    im.add_argument("--db", required=True)
+    im.add_argument("--gold-scores", type=Path, help="CSV trajectory_id,score of gold items")
+    im.set_defaults(func=_import)
+
+    iv = jsub.add_parser("invite", help="make more invitation links (or an admin link)")
+    iv.add_argument("--db", required=True)
+    iv.add_argument("--judges", type=int, default=1, help="how many links (default 1)")
+    iv.add_argument("--names", help="comma-separated names")
+    iv.add_argument("--admin", action="store_true", help="make an admin link instead")
+    iv.add_argument("--base-url", default=_DEFAULT_BASE)
+    iv.set_defaults(func=_invite)
+
+    s = jsub.add_parser("serve", help="run the web app",
+                        description="Serve the judge and admin pages. Binds to 127.0.0.1 "
+                                    "unless --host says otherwise.")
+    s.add_argument("--db", required=True)
+    s.add_argument("--host", default="127.0.0.1")
+    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--strategy", default="random",
+                   help="assignment order: random, or module:attribute of an object (or "
+                        "class) with select(pool, scored, model, b, rng)")
+    s.add_argument("--secure-cookies", action="store_true",
+                   help="mark cookies Secure (when served behind HTTPS)")
+    s.add_argument("--seed", type=int, default=None)
+    s.set_defaults(func=_serve)
+
+    e = jsub.add_parser("export", help="write the scores for dmirl learn --scores",
+                        description="Write one row per score (trajectory_id,score,judge,...) "
+                                    "and the can't-judge records to OUT's .cant_judge.csv "
+                                    "sibling; each file atomically.")
+    e.add_argument("--db", required=True)
+    e.add_argument("--out", required=True, type=Path)
+    e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
+    e.add_argument("--features", type=Path, help="also write the features (.npy)")
+    e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
+                   help="scores as given (default), per-judge z-scored, or gold-calibrated")
+    e.set_defaults(func=_export)
+    p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
+
+
+def _need_extra():
+    try:
+        import fastapi  # noqa: F401
+        import jinja2  # noqa: F401
+        import sqlalchemy  # noqa: F401
+        import uvicorn  # noqa: F401
+    except ImportError as exc:
+        raise ValueError(f"the judge app needs the judge extra ({exc.name} is missing): "
+                         "pip install 'dmirl[judge]'") from None
+
+
+def _names(text, n, start=1):
+    if text:
+        names = [x.strip() for x in text.split(",")]
+        if any(not x for x in names):
+            raise ValueError("--names: empty name in the list")
+        return names
+    return [f"judge-{start + j}" for j in range(n)]
+
+
+def _print_links(storage, names, base, admin=True):
+    base = base.rstrip("/")
+    for name in names:
+        jid, token = storage.add_judge(name)
+        print(f"  judge {jid} ({name}): {base}/join/{token}")
+    if admin:
+        print(f"  admin: {base}/join/{storage.add_admin()}")
+
+
+def _open_new(db):
+    from ..judge.storage import Storage, database_url
+
+    url = database_url(db)
+    if url.startswith("sqlite"):
+        path = Path(url.split("sqlite:///", 1)[1])
+        if path.exists():
+            raise ValueError(f"--db: {path} already exists (a study is made once; use "
+                             "dmirl judge import / invite to add to it)")
+    return Storage(db, create=True)
+
+
+def _init(args) -> int:
+    _need_extra()
+    from ..judge.scale import parse_scale
+    from ..judge.study import Study, new_study, study_from_terrain
+
+    scale = parse_scale(args.scale)
+    if args.trajectories < 0 or args.length < 1 or args.judges < 0:
+        raise ValueError("--trajectories and --judges must be >= 0 and --length >= 1")
+    names = _names(args.names, args.judges)
+    consent = args.consent_file.read_text() if args.consent_file else None
+    opts = dict(title=args.title, lease_seconds=args.lease, undo_window=args.undo_window,
+                gold_rate=args.gold_rate, consent_text=consent,
+                param_names=[x.strip() for x in args.params.split(",") if x.strip()],
+                completion_code=args.completion_code, tasks_per_judge=args.tasks_per_judge)
+    if args.terrain_dir is not None:
+        terrain = _terrain_from_dir(args.terrain_dir, args.image)
+    else:
+        from .. import terrain as T
+
+        name = args.terrain or "yell-road"
+        if name not in T.available():
+            raise ValueError(f"--terrain: unknown terrain {name!r}; shipped: "
+                             f"{', '.join(T.available())}")
+        terrain = T.load(name)
+    storage = _open_new(args.db)
+    try:
+        if isinstance(terrain, dict):
+            new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
+            if args.trajectories or args.gold:
+                from ..judge.study import gold_reference_scores
+                from ..judges import true_scores
+                from ..mdp import grid_mdp
+                from ..trajectories import rollout
+
+                mdp = grid_mdp(terrain["height"], terrain["width"], terrain["features"],
+                               terrain["gamma"])
+                n, g = args.trajectories, args.gold
+                trajs = rollout(mdp, "random", n + g, args.length, rng=args.seed)
+                ids = [f"t{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(g)]
+                golds = [None] * n
+                if g:
+                    v = true_scores(trajs, terrain["true_reward"], terrain["gamma"])
+                    golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]
+                storage.add_trajectories(ids, [list(t) for t in trajs], golds)
+        else:
+            study_from_terrain(storage, terrain, n=args.trajectories, length=args.length,
+                               k=args.raters_per_trajectory, scale=scale, gold=args.gold,
+                               rng=args.seed, **opts)
+        _set_planned_judges(storage, len(names))
+        study = Study(storage)
+        print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
+              f"({sum(g is not None for g in study.gold_scores)} gold), "
+              f"{args.raters_per_trajectory} raters each, scale {scale.describe()}, "
+              f"{study.quota()} tasks per judge")
+        print("invitation links (send one to each judge; the admin link is for you):")
+        _print_links(storage, names, args.base_url)
+        print(f"serve it: dmirl judge serve --db {args.db}")
+    finally:
+        storage.close()
+    return 0
+
+
+def _set_planned_judges(storage, n):
+    import json
+
+    from ..judge.storage import config_table
+
+    with storage.engine.begin() as conn:
+        conn.execute(config_table.insert().values(key="n_judges_planned", value=json.dumps(n)))
+    storage._config = None
+
+
+def _terrain_from_dir(d: Path, image: Path | None) -> dict:
+    import json
+
+    import numpy as np
+
+    from ..terrain import read_cell_rewards, read_image
+
+    meta_path = d / "terrain.json"
+    if not meta_path.exists():
+        raise FileNotFoundError(f"--terrain-dir: {meta_path}: no such file (make the directory "
+                                "with dmirl terrain build)")
+    if image is None:
+        raise ValueError("--image: needed with --terrain-dir (the directory holds no image)")
+    meta = json.loads(meta_path.read_text())
+    H, W, cell = int(meta["height"]), int(meta["width"]), int(meta["cell"])
+    feat = d / "features_small.npy"
+    if not feat.exists():
+        raise FileNotFoundError(f"--terrain-dir: {feat}: no such file")
+    Phi = np.load(feat, allow_pickle=False)
+    reward_path = d / "cell_reward.csv"
+    truth = read_cell_rewards(reward_path, H, W) if reward_path.exists() else None
+    img = read_image(image)
+    if img.shape[:2] != (H * cell, W * cell):
+        img = img[:H * cell, :W * cell]
+        if img.shape[:2] != (H * cell, W * cell):
+            raise ValueError(f"--image: {image} is smaller than {W} x {H} cells of {cell} px")
+    return {"image": img, "features": Phi, "height": H, "width": W, "cell": cell,
+            "gamma": float(meta.get("gamma", 0.95)), "true_reward": truth,
+            "terrain_name": meta.get("name")}
+
+
+def _import(args) -> int:
+    _need_extra()
+    from .. import io as dio
+    from ..judge.storage import Storage
+    from ..judge.study import Study
+
+    storage = Storage(args.db)
+    try:
+        study = Study(storage)
+        trajs, ids = dio.read_trajectories(args.trajectories, n_states=study.Phi.shape[0])
+        golds = [None] * len(ids)
+        if args.gold_scores:
+            rows, scores, _ = dio.read_scores(args.gold_scores, ids)
+            if len(set(rows.tolist())) != rows.size:
+                raise ValueError(f"--gold-scores: {args.gold_scores}: a trajectory has two "
+                                 "reference scores")
+            for r, v in zip(rows.tolist(), scores.tolist()):
+                golds[r] = study.scale.check(v) if study.scale.kind == "points" else float(v)
+        n = storage.add_trajectories(ids, [list(t) for t in trajs], golds)
+        print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to {args.db}")
+    finally:
+        storage.close()
+    return 0
+
+
+def _invite(args) -> int:
+    _need_extra()
+    from ..judge.storage import Storage
+
+    storage = Storage(args.db)
+    try:
+        if args.admin:
+            print(f"  admin: {args.base_url.rstrip('/')}/join/{storage.add_admin()}")
+        else:
+            start = len(storage.judges()) + 1
+            _print_links(storage, _names(args.names, args.judges, start), args.base_url,
+                         admin=False)
+    finally:
+        storage.close()
+    return 0
+
+
+def _load_strategy(spec: str):
+    if spec == "random":
+        return None
+    import importlib
+
+    mod, _, attr = spec.partition(":")
+    if not attr:
+        raise ValueError(f"--strategy: expected random or module:attribute, got {spec!r}")
+    try:
+        obj = getattr(importlib.import_module(mod), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"--strategy: cannot load {spec!r}: {exc}") from None
+    if isinstance(obj, type):
+        obj = obj()
+    if not callable(getattr(obj, "select", None)):
+        raise ValueError(f"--strategy: {spec!r} has no select(pool, scored, model, b, rng)")
+    return obj
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _serve(args) -> int:
+    _need_extra()
+    import uvicorn
+
+    from ..judge.app import create_app
+    from ..judge.storage import Storage
+
+    strategy = _load_strategy(args.strategy)
+    storage = Storage(args.db)
+    app = create_app(storage, strategy=strategy, rng=args.seed,
+                     secure_cookies=args.secure_cookies)
+    if not _is_loopback(args.host):
+        print(f"warning: --host {args.host}: the app is reachable from other machines; serve "
+              "it behind HTTPS (with --secure-cookies) and share links only with your judges",
+              file=sys.stderr)
+    print(f"dmirl judge: serving {args.db} on http://{args.host}:{args.port} "
+          "(open the invitation links printed by dmirl judge init)", flush=True)
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    return 0
+
+
+def _export(args) -> int:
+    _need_extra()
+    from ..judge.export import export_study
+    from ..judge.results import snapshot
+    from ..judge.storage import Storage
+    from ..judge.study import Study
+
+    storage = Storage(args.db)
+    try:
+        values = None
+        if args.calibration != "raw":
+            from ..judge import _backend
+
+            study = Study(storage)
+            values, note = _backend.calibrate(snapshot(storage), args.calibration, study.scale)
+            print(f"calibration: {note}")
+        info = export_study(storage, args.out, values=values, trajectories=args.trajectories,
+                            features=args.features)
+    finally:
+        storage.close()
+    print(f"wrote {info['n_scores']} scores to {info['scores']} and {info['n_cant_judge']} "
+          f"can't-judge records to {info['cant_judge']}")
+    for key in ("trajectories", "features"):
+        if key in info:
+            print(f"wrote {key} to {info[key]}")
+    return 0

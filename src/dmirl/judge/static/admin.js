@@ -1,0 +1,80 @@
+// The admin results page: poll the latest fit, switch calibration, invite judges.
+(function () {
+  "use strict";
+  const boot = JSON.parse(document.getElementById("boot").textContent);
+  const $ = (id) => document.getElementById(id);
+  let shownFit = -1;
+
+  function fmt(x, d) {
+    if (x === null || x === undefined) return "–";
+    if (typeof x === "number") return Number(x).toPrecision(d || 3);
+    return String(x);
+  }
+  function dl(node, pairs) {
+    while (node.firstChild) node.removeChild(node.firstChild);
+    for (const [k, v] of pairs) {
+      const dt = document.createElement("dt"); dt.textContent = k;
+      const dd = document.createElement("dd"); dd.textContent = v;
+      node.appendChild(dt); node.appendChild(dd);
+    }
+  }
+  async function post(path, body) {
+    const r = await fetch(path, {method: "POST", credentials: "same-origin",
+      headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
+      body: JSON.stringify(body)});
+    return {status: r.status, data: await r.json()};
+  }
+
+  function render(res, judges) {
+    $("fit-info").textContent = res.fit_no ? `fit #${res.fit_no} on ${res.n_scores} scores (${res.calibration})` : "no fit yet";
+    if (res.fit_no && res.fit_no !== shownFit) {
+      shownFit = res.fit_no;
+      $("reward-map").src = `/admin/reward.png?fit=${res.fit_no}`;
+      $("reward-map").dataset.fit = String(res.fit_no);
+    }
+    $("fit-detail").textContent = res.fitted_at ? `Fit #${res.fit_no}, ${new Date(res.fitted_at * 1000).toLocaleTimeString()}, ${fmt(res.seconds)} s.` : "";
+    const pairs = [["scores used", fmt(res.n_scores)], ["method", fmt(res.method)]];
+    if (res.f !== undefined) pairs.push(["f (learned policy)", fmt(res.f)], ["floor (random policy)", fmt(res.floor)], ["roof (best linear reward)", fmt(res.roof)]);
+    if (res.residual_inf !== undefined) pairs.push(["fit residual ||Mw - v||_inf", fmt(res.residual_inf)]);
+    if (res.rank !== undefined) pairs.push(["rank of M", fmt(res.rank)]);
+    dl($("fit-numbers"), pairs);
+    $("bound-report").textContent = res.bound_text || "";
+    $("fit-note").textContent = [res.calibration_note, res.note, res.error].filter(Boolean).join(" · ");
+    const ag = res.agreement || {};
+    const a = [];
+    if ("alpha" in ag) a.push(["Krippendorff's alpha (interval)", fmt(ag.alpha)]);
+    if (ag.alpha_n_items !== undefined) a.push(["items with 2+ scores", fmt(ag.alpha_n_items)]);
+    if (ag.icc) for (const k in ag.icc) if (typeof ag.icc[k] === "number") a.push([k, fmt(ag.icc[k])]);
+    dl($("agreement"), a);
+    $("agreement-note").textContent = (ag.notes || [ag.note]).filter(Boolean).join(" · ");
+    const tb = $("judges").tBodies[0];
+    while (tb.firstChild) tb.removeChild(tb.firstChild);
+    for (const j of judges) {
+      const tr = document.createElement("tr");
+      for (const [v, cls] of [[j.judge], [j.name, "name"], [j.n_scores], [j.n_gold], [j.n_cant_judge],
+                               [fmt(j.bias)], [fmt(j.scale)], [j.consent ? "yes" : "no"]]) {
+        const td = document.createElement("td");
+        td.textContent = String(v);
+        if (cls) td.className = cls;
+        tr.appendChild(td);
+      }
+      tb.appendChild(tr);
+    }
+  }
+
+  async function poll() {
+    try {
+      const r = await fetch("/admin/api/results", {credentials: "same-origin"});
+      if (r.ok) { const d = await r.json(); render(d.results, d.judges); }
+    } catch (e) { /* server restarting: try again */ }
+    setTimeout(poll, 1500);
+  }
+
+  document.querySelectorAll('input[name="calibration"]').forEach((r) =>
+    r.addEventListener("change", () => post("/admin/api/calibration", {mode: r.value})));
+  $("invite").addEventListener("click", async () => {
+    const r = await post("/admin/api/judges", {name: $("invite-name").value});
+    $("invite-link").textContent = r.status === 200 ? `${r.data.name}: ${r.data.link}` : r.data.error;
+  });
+  poll();
+})();

@@ -1,0 +1,830 @@
+"""Durable storage of a judging study (SQLAlchemy Core; SQLite or any SQLAlchemy URL).
+
+All SQL of the judge app lives here. The rules it keeps (docs/judge.md):
+
+* **Nothing acknowledged is lost.** SQLite runs in WAL mode with
+  ``synchronous=FULL`` (a commit returns only after the log is on disk), and
+  every write is one transaction (``BEGIN IMMEDIATE`` on SQLite, so writers
+  queue instead of failing). The acknowledgement is sent after the commit.
+* **Scores are append-only.** ``dmirl_scores`` and ``dmirl_cant_judge`` rows
+  are never updated or deleted; an undo is a new row in ``dmirl_audit``, and the
+  effective scores are those without an undo row.
+* **Idempotent submissions.** Every state-changing submission carries a
+  ``client_submission_id``; ``dmirl_submissions`` has a unique key on
+  ``(judge_id, client_submission_id)`` and stores the acknowledgement in the same
+  transaction, so a retry is answered with the original acknowledgement and
+  stores nothing twice, also when two copies race (the second insert waits on
+  the unique index and then fails).
+* **Claims with leases.** Each ordinary trajectory has ``k`` slots; a judge
+  holds a slot through a claim that expires after the lease. Claiming is one
+  conditional ``UPDATE`` (free, or expired and not done), which is atomic on
+  SQLite (one writer) and on PostgreSQL (READ COMMITTED re-checks the WHERE
+  clause on the row's newest version), so two judges never hold one slot, and a
+  unique key on ``(trajectory_id, judge_id)`` keeps a judge from holding two
+  slots of one trajectory. Gold trajectories get one slot per judge, made on
+  demand.
+* **Versioned schema.** ``dmirl_schema_migrations`` records the applied numbered
+  migrations (see :data:`MIGRATIONS`); opening a database applies the missing
+  ones in order and refuses a database newer than the code.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import secrets
+import time
+from dataclasses import dataclass
+
+import sqlalchemy as sa
+from sqlalchemy import event
+from sqlalchemy.exc import IntegrityError
+
+__all__ = [
+    "Storage",
+    "StudyError",
+    "NotFound",
+    "NotClaimed",
+    "ClaimExpired",
+    "Conflict",
+    "MIGRATIONS",
+    "database_url",
+    "hash_token",
+]
+
+
+# ----------------------------------------------------------------------------- errors
+class StudyError(Exception):
+    """A request the study refuses; ``status`` is the HTTP status the app answers with."""
+
+    status = 400
+
+
+class NotFound(StudyError):
+    status = 404
+
+
+class NotClaimed(StudyError):
+    status = 409
+
+
+class ClaimExpired(StudyError):
+    status = 410
+
+
+class Conflict(StudyError):
+    status = 409
+
+
+# ----------------------------------------------------------------------------- schema
+metadata = sa.MetaData()
+
+migrations_table = sa.Table(
+    "dmirl_schema_migrations", metadata,
+    sa.Column("version", sa.Integer, primary_key=True, autoincrement=False),
+    sa.Column("name", sa.Text, nullable=False),
+    sa.Column("applied_at", sa.Double, nullable=False),
+)
+config_table = sa.Table(
+    "dmirl_config", metadata,
+    sa.Column("key", sa.String(100), primary_key=True),
+    sa.Column("value", sa.Text, nullable=False),
+)
+blobs_table = sa.Table(
+    "dmirl_blobs", metadata,
+    sa.Column("name", sa.String(100), primary_key=True),
+    sa.Column("data", sa.LargeBinary, nullable=False),
+)
+trajectories_table = sa.Table(
+    "dmirl_trajectories", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=False),
+    sa.Column("ext_id", sa.String(200), nullable=False, unique=True),
+    sa.Column("states", sa.Text, nullable=False),  # JSON list of ints
+    sa.Column("n_steps", sa.Integer, nullable=False),
+    sa.Column("gold_score", sa.Double, nullable=True),  # reference score of a gold item
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+judges_table = sa.Table(
+    "dmirl_judges", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("name", sa.Text, nullable=False),
+    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
+    sa.Column("created_at", sa.Double, nullable=False),
+    sa.Column("params", sa.Text, nullable=False, default="{}"),  # PROLIFIC_PID & co (JSON)
+    sa.Column("consent_at", sa.Double, nullable=True),
+)
+admins_table = sa.Table(
+    "dmirl_admins", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+sessions_table = sa.Table(
+    "dmirl_sessions", metadata,
+    sa.Column("id_hash", sa.String(64), primary_key=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
+    sa.Column("is_admin", sa.Boolean, nullable=False),
+    sa.Column("csrf", sa.String(64), nullable=False),
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+slots_table = sa.Table(
+    "dmirl_slots", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    # 0 .. k-1 for ordinary trajectories; -judge_id for a judge's slot on a gold item
+    sa.Column("slot_no", sa.Integer, nullable=False),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
+    sa.Column("claim_id", sa.String(64), nullable=True),
+    sa.Column("claimed_at", sa.Double, nullable=True),
+    sa.Column("lease_expires_at", sa.Double, nullable=True),
+    sa.Column("done_kind", sa.String(10), nullable=True),  # 'score' when scored
+    sa.Column("done_id", sa.Integer, nullable=True),
+    sa.UniqueConstraint("trajectory_id", "slot_no", name="uq_slot_no"),
+    sa.UniqueConstraint("trajectory_id", "judge_id", name="uq_slot_judge"),
+)
+claims_log_table = sa.Table(
+    "dmirl_claims", metadata,  # append-only history of every claim handed out
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("claim_id", sa.String(64), nullable=False, unique=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("trajectory_id", sa.Integer, nullable=False),
+    sa.Column("slot_id", sa.Integer, nullable=False),
+    sa.Column("claimed_at", sa.Double, nullable=False),
+    sa.Column("lease_expires_at", sa.Double, nullable=False),
+)
+scores_table = sa.Table(
+    "dmirl_scores", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    sa.Column("value", sa.Double, nullable=False),
+    sa.Column("submitted_at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("claim_id", sa.String(64), nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_score_csid"),
+)
+cant_judge_table = sa.Table(
+    "dmirl_cant_judge", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    sa.Column("submitted_at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("claim_id", sa.String(64), nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_cant_csid"),
+)
+audit_table = sa.Table(
+    "dmirl_audit", metadata,  # undo (and any later edit kinds): never an update in place
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("kind", sa.String(20), nullable=False),  # 'undo'
+    sa.Column("target_kind", sa.String(10), nullable=False),  # 'score' or 'cant'
+    sa.Column("target_id", sa.Integer, nullable=False),
+    sa.Column("at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.UniqueConstraint("target_kind", "target_id", "kind", name="uq_audit_target"),
+)
+submissions_table = sa.Table(
+    "dmirl_submissions", metadata,  # idempotency: one row per client_submission_id
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("kind", sa.String(10), nullable=False),  # 'score', 'cant', 'undo'
+    sa.Column("fingerprint", sa.Text, nullable=False),
+    sa.Column("target_id", sa.Integer, nullable=True),
+    sa.Column("ack", sa.Text, nullable=False),
+    sa.Column("created_at", sa.Double, nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_submission"),
+)
+
+_V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
+              sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
+              audit_table, submissions_table]
+
+
+def _migration_1(conn):
+    metadata.create_all(conn, tables=_V1_TABLES)
+    conn.execute(sa.text("CREATE INDEX ix_slots_open ON dmirl_slots (done_kind, trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_scores_traj ON dmirl_scores (trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_submissions_judge ON dmirl_submissions "
+                         "(judge_id, id)"))
+
+
+#: Numbered migrations ``(version, name, function(connection))``, applied in order.
+#: A new schema change appends an entry; an applied entry is never edited.
+MIGRATIONS = [
+    (1, "initial schema", _migration_1),
+]
+SCHEMA_VERSION = MIGRATIONS[-1][0]
+
+
+def database_url(db) -> str:
+    """An SQLAlchemy URL from ``--db``: a URL as given, or a path to an SQLite file."""
+    s = str(db)
+    if "://" in s:
+        return s
+    return f"sqlite:///{s}"
+
+
+def hash_token(token: str) -> str:
+    """SHA-256 hex digest of a token (only digests are stored)."""
+    return hashlib.sha256(token.encode("utf-8")).hexdigest()
+
+
+def new_token(nbytes: int = 24) -> str:
+    return secrets.token_urlsafe(nbytes)
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A judge's current hold on one trajectory slot."""
+
+    claim_id: str
+    trajectory_id: int
+    ext_id: str
+    slot_id: int
+    claimed_at: float
+    lease_expires_at: float
+    gold: bool
+
+
+# ---------------------------------------------------------------------------- storage
+class Storage:
+    """A study's database.
+
+    Parameters
+    ----------
+    db : str or path
+        An SQLAlchemy URL (``postgresql+psycopg://user@host:port/db``) or the path
+        of an SQLite file.
+    create : bool
+        Create the file (SQLite) and the schema if absent. Without it, a missing
+        SQLite file is an error (a typo must not start an empty study).
+    """
+
+    def __init__(self, db, *, create: bool = False, pool_size: int = 10):
+        self.url = database_url(db)
+        self.is_sqlite = self.url.startswith("sqlite")
+        if self.is_sqlite:
+            path = sa.engine.make_url(self.url).database
+            if not create and path not in (None, "", ":memory:"):
+                from pathlib import Path
+                if not Path(path).exists():
+                    raise FileNotFoundError(f"--db: {path}: no such study database "
+                                            "(make one with dmirl judge init)")
+            self.engine = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
+                                           pool_timeout=60)
+            self._reader = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
+                                            pool_timeout=60)
+            _sqlite_pragmas(self.engine, immediate=True)
+            _sqlite_pragmas(self._reader, immediate=False)
+        else:
+            self.engine = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
+                                           pool_pre_ping=True)
+            self._reader = self.engine
+        self.migrate(create=create)
+        self._config = None
+
+    def close(self):
+        self.engine.dispose()
+        if self._reader is not self.engine:
+            self._reader.dispose()
+
+    # ------------------------------------------------------------------- schema
+    def schema_version(self) -> int:
+        with self._reader.connect() as conn:
+            if not sa.inspect(conn).has_table("dmirl_schema_migrations"):
+                return 0
+            v = conn.execute(sa.select(sa.func.max(migrations_table.c.version))).scalar()
+            return int(v or 0)
+
+    def migrate(self, create: bool = False) -> int:
+        """Apply the missing migrations; returns the schema version."""
+        current = self.schema_version()
+        if current > SCHEMA_VERSION:
+            raise RuntimeError(f"database schema version {current} is newer than this dmirl "
+                               f"(version {SCHEMA_VERSION}); upgrade dmirl")
+        if current == 0 and not create:
+            raise ValueError(f"--db: {self.url} holds no dmirl study (make one with "
+                             "dmirl judge init)")
+        for version, name, fn in MIGRATIONS:
+            if version <= current:
+                continue
+            with self.engine.begin() as conn:
+                migrations_table.create(conn, checkfirst=True)
+                fn(conn)
+                conn.execute(migrations_table.insert().values(
+                    version=version, name=name, applied_at=time.time()))
+        return SCHEMA_VERSION
+
+    # ---------------------------------------------------------------- the study
+    def init_study(self, config: dict, blobs: dict) -> None:
+        """Write the study's configuration and blobs (image, features) once."""
+        with self.engine.begin() as conn:
+            if conn.execute(sa.select(sa.func.count()).select_from(config_table)).scalar():
+                raise ValueError(f"--db: {self.url} already holds a study")
+            conn.execute(config_table.insert(), [{"key": k, "value": json.dumps(v)}
+                                                 for k, v in config.items()])
+            if blobs:
+                conn.execute(blobs_table.insert(), [{"name": k, "data": bytes(v)}
+                                                    for k, v in blobs.items()])
+        self._config = None
+
+    def config(self) -> dict:
+        if self._config is None:
+            with self._reader.connect() as conn:
+                rows = conn.execute(sa.select(config_table)).all()
+            self._config = {r.key: json.loads(r.value) for r in rows}
+        return self._config
+
+    def blob(self, name: str) -> bytes | None:
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(blobs_table.c.data).where(
+                blobs_table.c.name == name)).scalar()
+
+    def add_trajectories(self, ext_ids, sequences, gold_scores=None, now=None) -> int:
+        """Append trajectories (and the ``k`` slots of each ordinary one).
+
+        Parameters
+        ----------
+        ext_ids : sequence of str
+            Their identifiers (unique in the study; used in exports).
+        sequences : sequence of (n_i,) int arrays
+            The visited states.
+        gold_scores : sequence of float or None, optional
+            A reference score per trajectory for gold items, None for ordinary ones.
+
+        Returns
+        -------
+        n : int, the number added.
+        """
+        now = time.time() if now is None else now
+        k = int(self.config()["k"])
+        gold_scores = [None] * len(ext_ids) if gold_scores is None else list(gold_scores)
+        with self.engine.begin() as conn:
+            start = conn.execute(sa.select(sa.func.coalesce(
+                sa.func.max(trajectories_table.c.id), -1))).scalar() + 1
+            existing = set(conn.execute(sa.select(trajectories_table.c.ext_id)).scalars())
+            dup = [e for e in ext_ids if str(e) in existing]
+            if dup or len(set(map(str, ext_ids))) != len(ext_ids):
+                raise ValueError(f"trajectory ids must be unique in the study; repeated: "
+                                 f"{', '.join(map(str, (dup or list(ext_ids))[:5]))}")
+            rows, slots = [], []
+            for i, (e, seq, g) in enumerate(zip(ext_ids, sequences, gold_scores)):
+                tid = start + i
+                states = [int(x) for x in seq]
+                rows.append({"id": tid, "ext_id": str(e), "states": json.dumps(states),
+                             "n_steps": len(states),
+                             "gold_score": None if g is None else float(g), "created_at": now})
+                if g is None:
+                    slots += [{"trajectory_id": tid, "slot_no": j} for j in range(k)]
+            if rows:
+                conn.execute(trajectories_table.insert(), rows)
+            if slots:
+                conn.execute(slots_table.insert(), slots)
+        return len(rows)
+
+    def trajectories(self):
+        """All trajectories: ``(ext_ids, state lists, gold scores (None for ordinary))``."""
+        with self._reader.connect() as conn:
+            rows = conn.execute(sa.select(trajectories_table).order_by(
+                trajectories_table.c.id)).all()
+        return ([r.ext_id for r in rows], [json.loads(r.states) for r in rows],
+                [r.gold_score for r in rows])
+
+    def trajectory(self, tid: int):
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(trajectories_table).where(
+                trajectories_table.c.id == tid)).first()
+
+    def trajectory_by_ext(self, ext_id: str):
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(trajectories_table).where(
+                trajectories_table.c.ext_id == str(ext_id))).first()
+
+    # --------------------------------------------------------------- principals
+    def add_judge(self, name: str, now=None) -> tuple[int, str]:
+        """A new judge; returns ``(judge_id, token)`` (only the token's hash is stored)."""
+        token = new_token()
+        with self.engine.begin() as conn:
+            jid = conn.execute(judges_table.insert().values(
+                name=str(name), token_hash=hash_token(token),
+                created_at=time.time() if now is None else now, params="{}")
+            ).inserted_primary_key[0]
+        return int(jid), token
+
+    def add_admin(self) -> str:
+        token = new_token()
+        with self.engine.begin() as conn:
+            conn.execute(admins_table.insert().values(token_hash=hash_token(token),
+                                                      created_at=time.time()))
+        return token
+
+    def principal_for_token(self, token: str):
+        """``("judge", judge_id)``, ``("admin", None)`` or None for an unknown token."""
+        h = hash_token(token)
+        with self._reader.connect() as conn:
+            jid = conn.execute(sa.select(judges_table.c.id).where(
+                judges_table.c.token_hash == h)).scalar()
+            if jid is not None:
+                return ("judge", int(jid))
+            if conn.execute(sa.select(admins_table.c.id).where(
+                    admins_table.c.token_hash == h)).scalar() is not None:
+                return ("admin", None)
+        return None
+
+    def new_session(self, judge_id, is_admin: bool) -> tuple[str, str]:
+        """A server-side session; returns ``(session_id, csrf_token)``."""
+        sid, csrf = new_token(32), new_token(24)
+        with self.engine.begin() as conn:
+            conn.execute(sessions_table.insert().values(
+                id_hash=hash_token(sid), judge_id=judge_id, is_admin=bool(is_admin),
+                csrf=csrf, created_at=time.time()))
+        return sid, csrf
+
+    def session(self, session_id: str):
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(sessions_table).where(
+                sessions_table.c.id_hash == hash_token(session_id))).first()
+
+    def judge(self, judge_id: int):
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(judges_table).where(
+                judges_table.c.id == judge_id)).first()
+
+    def judges(self):
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(judges_table).order_by(judges_table.c.id)).all()
+
+    def set_judge_params(self, judge_id: int, params: dict) -> None:
+        """Store external study parameters (PROLIFIC_PID, ...) with the judge (merged)."""
+        with self.engine.begin() as conn:
+            old = conn.execute(sa.select(judges_table.c.params).where(
+                judges_table.c.id == judge_id)).scalar()
+            merged = {**json.loads(old or "{}"), **params}
+            conn.execute(judges_table.update().where(judges_table.c.id == judge_id)
+                         .values(params=json.dumps(merged)))
+
+    def record_consent(self, judge_id: int, now=None) -> None:
+        with self.engine.begin() as conn:
+            conn.execute(judges_table.update().where(
+                (judges_table.c.id == judge_id) & judges_table.c.consent_at.is_(None))
+                .values(consent_at=time.time() if now is None else now))
+
+    # --------------------------------------------------------------- assignment
+    def current_claims(self, judge_id: int, now: float) -> list[Claim]:
+        """The judge's unexpired, unfinished claims, newest first."""
+        s, t = slots_table, trajectories_table
+        with self._reader.connect() as conn:
+            rows = conn.execute(
+                sa.select(s.c.id, s.c.claim_id, s.c.trajectory_id, s.c.claimed_at,
+                          s.c.lease_expires_at, t.c.ext_id, t.c.gold_score)
+                .join(t, t.c.id == s.c.trajectory_id)
+                .where((s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
+                       & (s.c.lease_expires_at >= now))
+                .order_by(s.c.claimed_at.desc(), s.c.id.desc())).all()
+        return [Claim(r.claim_id, r.trajectory_id, r.ext_id, r.id, r.claimed_at,
+                      r.lease_expires_at, r.gold_score is not None) for r in rows]
+
+    def _cant_judged(self, judge_id):
+        c, a = cant_judge_table, audit_table
+        return sa.select(c.c.trajectory_id).where(
+            (c.c.judge_id == judge_id) & ~sa.exists().where(
+                (a.c.target_kind == "cant") & (a.c.target_id == c.c.id)))
+
+    def claimable(self, judge_id: int, now: float) -> tuple[list[int], list[int]]:
+        """Trajectories this judge may claim now: ``(ordinary ids, gold ids)``.
+
+        Ordinary: a slot is free or its claim expired unfinished, and the judge has
+        no live or finished slot on the trajectory and has not said "can't judge"
+        on it. Gold: the judge has no live or finished slot on it.
+        """
+        s, t = slots_table, trajectories_table
+        mine = sa.select(s.c.trajectory_id).where(
+            (s.c.judge_id == judge_id)
+            & (s.c.done_kind.is_not(None) | (s.c.lease_expires_at >= now)))
+        cant = self._cant_judged(judge_id)
+        open_slot = s.c.done_kind.is_(None) & (s.c.judge_id.is_(None)
+                                               | (s.c.lease_expires_at < now))
+        with self._reader.connect() as conn:
+            ordinary = conn.execute(
+                sa.select(s.c.trajectory_id).distinct().where(
+                    (s.c.slot_no >= 0) & open_slot & s.c.trajectory_id.not_in(mine)
+                    & s.c.trajectory_id.not_in(cant))
+                .order_by(s.c.trajectory_id)).scalars().all()
+            gold = conn.execute(
+                sa.select(t.c.id).where(
+                    t.c.gold_score.is_not(None) & t.c.id.not_in(mine) & t.c.id.not_in(cant))
+                .order_by(t.c.id)).scalars().all()
+        return list(ordinary), list(gold)
+
+    def try_claim(self, judge_id: int, trajectory_id: int, now: float, lease: float):
+        """Claim a slot of ``trajectory_id`` for the judge; the :class:`Claim` or None.
+
+        None when another judge took the last open slot first (the caller tries
+        another trajectory).
+        """
+        s, t = slots_table, trajectories_table
+        claim_id = new_token(18)
+        expires = now + float(lease)
+        try:
+            with self.engine.begin() as conn:
+                tr = conn.execute(sa.select(t.c.ext_id, t.c.gold_score).where(
+                    t.c.id == trajectory_id)).first()
+                if tr is None:
+                    return None
+                gold = tr.gold_score is not None
+                if gold:
+                    sid = conn.execute(sa.select(s.c.id).where(
+                        (s.c.trajectory_id == trajectory_id) & (s.c.slot_no == -judge_id)
+                    )).scalar()
+                    if sid is None:
+                        sid = conn.execute(s.insert().values(
+                            trajectory_id=trajectory_id, slot_no=-judge_id, judge_id=judge_id,
+                            claim_id=claim_id, claimed_at=now, lease_expires_at=expires)
+                        ).inserted_primary_key[0]
+                        n = 1
+                    else:
+                        n = conn.execute(s.update().where(
+                            (s.c.id == sid) & s.c.done_kind.is_(None)
+                            & (s.c.judge_id.is_(None) | (s.c.lease_expires_at < now)))
+                            .values(judge_id=judge_id, claim_id=claim_id, claimed_at=now,
+                                    lease_expires_at=expires)).rowcount
+                else:
+                    open_slot = s.c.done_kind.is_(None) & (
+                        s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
+                    # the judge's own expired slot first (the unique key forbids a second)
+                    sid = conn.execute(
+                        sa.select(s.c.id).where((s.c.trajectory_id == trajectory_id)
+                                                & (s.c.slot_no >= 0) & open_slot)
+                        .order_by(sa.case((s.c.judge_id == judge_id, 0), else_=1), s.c.slot_no)
+                        .limit(1)).scalar()
+                    if sid is None:
+                        return None
+                    n = conn.execute(s.update().where((s.c.id == sid) & open_slot).values(
+                        judge_id=judge_id, claim_id=claim_id, claimed_at=now,
+                        lease_expires_at=expires)).rowcount
+                if n != 1:
+                    conn.rollback()
+                    return None
+                conn.execute(claims_log_table.insert().values(
+                    claim_id=claim_id, judge_id=judge_id, trajectory_id=trajectory_id,
+                    slot_id=sid, claimed_at=now, lease_expires_at=expires))
+        except IntegrityError:
+            return None  # a concurrent claim by the same judge on this trajectory
+        return Claim(claim_id, trajectory_id, tr.ext_id, int(sid), now, expires, gold)
+
+    def n_done(self, judge_id: int) -> int:
+        """Effective (not undone) scores plus "can't judge" records of the judge."""
+        sc, c, a = scores_table, cant_judge_table, audit_table
+        with self._reader.connect() as conn:
+            n1 = conn.execute(sa.select(sa.func.count()).select_from(sc).where(
+                (sc.c.judge_id == judge_id) & ~sa.exists().where(
+                    (a.c.target_kind == "score") & (a.c.target_id == sc.c.id)))).scalar()
+            n2 = conn.execute(sa.select(sa.func.count()).select_from(c).where(
+                (c.c.judge_id == judge_id) & ~sa.exists().where(
+                    (a.c.target_kind == "cant") & (a.c.target_id == c.c.id)))).scalar()
+        return int(n1) + int(n2)
+
+    # -------------------------------------------------------------- submissions
+    def _replay(self, judge_id, csid, fingerprint):
+        with self._reader.connect() as conn:
+            row = conn.execute(sa.select(submissions_table).where(
+                (submissions_table.c.judge_id == judge_id)
+                & (submissions_table.c.client_submission_id == csid))).first()
+        if row is None:
+            return None
+        if row.fingerprint != fingerprint:
+            raise Conflict(f"client_submission_id {csid!r} was already used for a different "
+                           "submission")
+        return json.loads(row.ack)
+
+    def _held_slot(self, conn, judge_id, trajectory_id, now):
+        """The judge's live slot on the trajectory, or the right error."""
+        s = slots_table
+        row = conn.execute(sa.select(s).where(
+            (s.c.trajectory_id == trajectory_id) & (s.c.judge_id == judge_id)
+            & s.c.done_kind.is_(None))).first()
+        if row is not None and row.lease_expires_at >= now:
+            return row
+        ever = conn.execute(sa.select(sa.func.count()).select_from(claims_log_table).where(
+            (claims_log_table.c.judge_id == judge_id)
+            & (claims_log_table.c.trajectory_id == trajectory_id))).scalar()
+        done = conn.execute(sa.select(sa.func.count()).select_from(s).where(
+            (s.c.trajectory_id == trajectory_id) & (s.c.judge_id == judge_id)
+            & s.c.done_kind.is_not(None))).scalar()
+        if done:
+            raise Conflict("trajectory_id: you have already scored this trajectory (undo it "
+                           "first to change the score)")
+        if ever:
+            raise ClaimExpired("trajectory_id: your claim on this trajectory expired and it "
+                               "went back to the pool; load the next one")
+        raise NotClaimed("trajectory_id: this trajectory is not assigned to you")
+
+    def _begin_submission(self, conn, judge_id, csid, kind, fingerprint, now):
+        return conn.execute(submissions_table.insert().values(
+            judge_id=judge_id, client_submission_id=csid, kind=kind, fingerprint=fingerprint,
+            ack="", created_at=now)).inserted_primary_key[0]
+
+    def _finish_submission(self, conn, sub_id, target_id, ack):
+        conn.execute(submissions_table.update().where(submissions_table.c.id == sub_id)
+                     .values(target_id=target_id, ack=json.dumps(ack)))
+
+    def _idempotent(self, judge_id, csid, fingerprint, work):
+        replay = self._replay(judge_id, csid, fingerprint)
+        if replay is not None:
+            return replay, True
+        try:
+            with self.engine.begin() as conn:
+                return work(conn), False
+        except IntegrityError:
+            # a concurrent copy of the same submission committed first
+            replay = self._replay(judge_id, csid, fingerprint)
+            if replay is None:
+                raise
+            return replay, True
+
+    def submit_score(self, judge_id: int, trajectory_id: int, value: float, csid: str,
+                     now: float):
+        """Store one score (one transaction); returns ``(ack, replayed)``.
+
+        Raises :class:`NotClaimed`, :class:`ClaimExpired` or :class:`Conflict`
+        (nothing is stored then).
+        """
+        fp = json.dumps(["score", int(trajectory_id), float(value)])
+
+        def work(conn):
+            sub = self._begin_submission(conn, judge_id, csid, "score", fp, now)
+            slot = self._held_slot(conn, judge_id, trajectory_id, now)
+            score_id = conn.execute(scores_table.insert().values(
+                judge_id=judge_id, trajectory_id=trajectory_id, value=float(value),
+                submitted_at=now, client_submission_id=csid, claim_id=slot.claim_id)
+            ).inserted_primary_key[0]
+            s = slots_table
+            n = conn.execute(s.update().where(
+                (s.c.id == slot.id) & (s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
+                & (s.c.claim_id == slot.claim_id) & (s.c.lease_expires_at >= now))
+                .values(done_kind="score", done_id=score_id)).rowcount
+            if n != 1:
+                raise ClaimExpired("trajectory_id: your claim on this trajectory expired "
+                                   "while you submitted; load the next one")
+            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
+                trajectories_table.c.id == trajectory_id)).scalar()
+            ack = {"ok": True, "kind": "score", "score_id": int(score_id),
+                   "trajectory_id": ext, "value": float(value), "submitted_at": now,
+                   "client_submission_id": csid}
+            self._finish_submission(conn, sub, score_id, ack)
+            return ack
+
+        return self._idempotent(judge_id, csid, fp, work)
+
+    def submit_cant_judge(self, judge_id: int, trajectory_id: int, csid: str, now: float):
+        """Record "can't judge" (its own table; the slot goes back to the pool)."""
+        fp = json.dumps(["cant", int(trajectory_id)])
+
+        def work(conn):
+            sub = self._begin_submission(conn, judge_id, csid, "cant", fp, now)
+            slot = self._held_slot(conn, judge_id, trajectory_id, now)
+            cid = conn.execute(cant_judge_table.insert().values(
+                judge_id=judge_id, trajectory_id=trajectory_id, submitted_at=now,
+                client_submission_id=csid, claim_id=slot.claim_id)).inserted_primary_key[0]
+            s = slots_table
+            n = conn.execute(s.update().where(
+                (s.c.id == slot.id) & (s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
+                & (s.c.claim_id == slot.claim_id) & (s.c.lease_expires_at >= now))
+                .values(judge_id=None, claim_id=None, claimed_at=None,
+                        lease_expires_at=None)).rowcount
+            if n != 1:
+                raise ClaimExpired("trajectory_id: your claim on this trajectory expired")
+            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
+                trajectories_table.c.id == trajectory_id)).scalar()
+            ack = {"ok": True, "kind": "cant_judge", "cant_judge_id": int(cid),
+                   "trajectory_id": ext, "submitted_at": now, "client_submission_id": csid}
+            self._finish_submission(conn, sub, cid, ack)
+            return ack
+
+        return self._idempotent(judge_id, csid, fp, work)
+
+    def undo_last(self, judge_id: int, csid: str, now: float, window: float, lease: float):
+        """Undo the judge's last score or "can't judge" if it is at most ``window`` s old.
+
+        An audit row marks it undone (the score row stays); an undone score's slot
+        goes back to the judge under a new claim, so the next page asks again.
+        """
+        fp = json.dumps(["undo"])
+
+        def work(conn):
+            sub = self._begin_submission(conn, judge_id, csid, "undo", fp, now)
+            st = submissions_table
+            last = conn.execute(sa.select(st).where(
+                (st.c.judge_id == judge_id) & st.c.kind.in_(("score", "cant"))
+                & (st.c.id != sub)).order_by(st.c.id.desc()).limit(1)).first()
+            if last is None:
+                raise Conflict("undo: there is nothing to undo")
+            a = audit_table
+            if conn.execute(sa.select(a.c.id).where(
+                    (a.c.target_kind == last.kind) & (a.c.target_id == last.target_id))).first():
+                raise Conflict("undo: your last submission was already undone")
+            if now - last.created_at > window:
+                raise Conflict(f"undo: too late; a submission can be undone for {window:g} s")
+            conn.execute(a.insert().values(judge_id=judge_id, kind="undo",
+                                           target_kind=last.kind, target_id=last.target_id,
+                                           at=now, client_submission_id=csid))
+            s = slots_table
+            claim_id = new_token(18)
+            if last.kind == "score":
+                row = conn.execute(sa.select(scores_table.c.trajectory_id).where(
+                    scores_table.c.id == last.target_id)).first()
+                tid = row.trajectory_id
+                slot_id = conn.execute(sa.select(s.c.id).where(
+                    (s.c.done_kind == "score") & (s.c.done_id == last.target_id))).scalar()
+                conn.execute(s.update().where(s.c.id == slot_id).values(
+                    done_kind=None, done_id=None, judge_id=judge_id, claim_id=claim_id,
+                    claimed_at=now, lease_expires_at=now + lease))
+            else:
+                tid = conn.execute(sa.select(cant_judge_table.c.trajectory_id).where(
+                    cant_judge_table.c.id == last.target_id)).scalar()
+                slot_id = None  # the slot went back to the pool; the judge may re-claim it
+            if slot_id is not None:
+                conn.execute(claims_log_table.insert().values(
+                    claim_id=claim_id, judge_id=judge_id, trajectory_id=tid, slot_id=slot_id,
+                    claimed_at=now, lease_expires_at=now + lease))
+            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
+                trajectories_table.c.id == tid)).scalar()
+            ack = {"ok": True, "kind": "undo", "undone": "score" if last.kind == "score"
+                   else "cant_judge", "undone_id": int(last.target_id), "trajectory_id": ext,
+                   "at": now, "client_submission_id": csid}
+            self._finish_submission(conn, sub, last.target_id, ack)
+            return ack
+
+        ack, replayed = self._idempotent(judge_id, csid, fp, work)
+        return ack, replayed
+
+    # ------------------------------------------------------------------ reading
+    def effective_scores(self):
+        """Scores without an undo, in submission order.
+
+        Returns
+        -------
+        rows : list of Row with ``id, judge_id, trajectory_id, ext_id, value,
+            submitted_at, client_submission_id, gold_score``.
+        """
+        sc, a, t = scores_table, audit_table, trajectories_table
+        with self._reader.connect() as conn:
+            return conn.execute(
+                sa.select(sc.c.id, sc.c.judge_id, sc.c.trajectory_id, t.c.ext_id, sc.c.value,
+                          sc.c.submitted_at, sc.c.client_submission_id, t.c.gold_score)
+                .join(t, t.c.id == sc.c.trajectory_id)
+                .where(~sa.exists().where((a.c.target_kind == "score")
+                                          & (a.c.target_id == sc.c.id)))
+                .order_by(sc.c.id)).all()
+
+    def effective_cant_judge(self):
+        c, a, t = cant_judge_table, audit_table, trajectories_table
+        with self._reader.connect() as conn:
+            return conn.execute(
+                sa.select(c.c.id, c.c.judge_id, c.c.trajectory_id, t.c.ext_id,
+                          c.c.submitted_at, c.c.client_submission_id)
+                .join(t, t.c.id == c.c.trajectory_id)
+                .where(~sa.exists().where((a.c.target_kind == "cant")
+                                          & (a.c.target_id == c.c.id)))
+                .order_by(c.c.id)).all()
+
+    def all_score_rows(self):
+        """Every score row ever stored (undone ones too), for audits and tests."""
+        with self._reader.connect() as conn:
+            return conn.execute(sa.select(scores_table).order_by(scores_table.c.id)).all()
+
+    def change_counter(self) -> int:
+        """A number that grows with every stored submission (drives the refit)."""
+        with self._reader.connect() as conn:
+            return int(conn.execute(sa.select(sa.func.coalesce(
+                sa.func.max(submissions_table.c.id), 0))).scalar())
+
+    def integrity_check(self) -> str:
+        """``PRAGMA integrity_check`` on SQLite ("ok" when sound); "ok" elsewhere."""
+        if not self.is_sqlite:
+            return "ok"
+        with self._reader.connect() as conn:
+            return str(conn.exec_driver_sql("PRAGMA integrity_check").scalar())
+
+
+def _sqlite_pragmas(engine, immediate: bool):
+    @event.listens_for(engine, "connect")
+    def _connect(dbapi_conn, _record):
+        # the driver's own transaction handling off: SQLAlchemy's begin event below
+        # emits BEGIN (IMMEDIATE for writers, so concurrent writers queue on the lock)
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute("PRAGMA synchronous=FULL")
+        cur.execute("PRAGMA foreign_keys=ON")
+        cur.execute("PRAGMA busy_timeout=60000")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _begin(conn):
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
