@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import re
 
 import numpy as np
@@ -223,8 +224,8 @@ def test_bad_bodies_get_4xx(setup, kind):
     tid = j.next()["task"]["trajectory_id"]
     h = {"X-CSRF-Token": j.csrf, "Content-Type": "application/json"}
     if kind == "oversized":
-        body = '{"trajectory_id": "%s", "value": 5, "client_submission_id": "x", "pad": "%s"}' % (
-            tid, "x" * 10000)
+        body = json.dumps({"trajectory_id": tid, "value": 5, "client_submission_id": "x",
+                           "pad": "x" * 10000})
         r, want = j.c.post("/api/score", content=body, headers=h), 413
     elif kind == "malformed":
         r, want = j.c.post("/api/score", content='{"value": 5,', headers=h), 400
@@ -347,7 +348,6 @@ def test_consent_is_asked_once_and_prolific_params_are_stored(db_url):
     assert c.post("/api/consent", json={"agree": False}, headers=h).status_code == 422
     assert c.post("/api/consent", json={"agree": True}, headers=h).status_code == 200
     assert c.post("/api/next", json={}, headers=h).json()["state"] == "task"
-    import json
     j = st.judge(jid)
     assert json.loads(j.params) == {"PROLIFIC_PID": "abc123", "STUDY_ID": "s9"}
     assert j.consent_at is not None
