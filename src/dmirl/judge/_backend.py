@@ -91,7 +91,7 @@ def _image(study):
 
 def image_only_png(study) -> bytes:
     buf = io.BytesIO()
-    _image(study).save(buf, format="PNG")
+    _image(study).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
 
 
@@ -123,5 +123,5 @@ def reward_png(study, reward, policy=None) -> bytes:
                 d.polygon([(x1 + dx * 4, y1 + dy * 4), (x1 + px * 4, y1 + py * 4),
                            (x1 - px * 4, y1 - py * 4)], fill=(20, 20, 20))
     buf = io.BytesIO()
-    img.save(buf, format="PNG")
+    img.save(buf, format="PNG", compress_level=1)  # speed over size: it is redrawn often
     return buf.getvalue()

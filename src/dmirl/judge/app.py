@@ -207,11 +207,14 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
             raise JudgeAppError(404, f"trajectory_id: no trajectory {ext[:60]!r} in this study")
         return row
 
+    consented = set()  # consent is never withdrawn here: remember it, skip the query
+
     def consent_ok(judge_id):
-        if cfg.get("consent_text"):
+        if cfg.get("consent_text") and judge_id not in consented:
             j = storage.judge(judge_id)
             if j.consent_at is None:
                 raise JudgeAppError(403, "consent: please read and accept the consent text first")
+            consented.add(judge_id)
 
     def ok(data, status=200, replayed=False):
         headers = {"Cache-Control": "no-store"}
@@ -222,8 +225,7 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     def task_payload(judge_id):
         now = clock()
         with assign_lock if storage.is_sqlite else contextlib.nullcontext():
-            claim, reason = assigner.next_claim(judge_id, now)
-        done = storage.n_done(judge_id)
+            claim, reason, done = assigner.next_claim(judge_id, now, with_done=True)
         out = {"ok": True, "progress": {"done": done, "total": assigner.quota}}
         if claim is None:
             out["state"] = "done" if reason == "quota" or done > 0 else "empty"

@@ -98,6 +98,8 @@ class Assigner:
         if len(pool) <= 1:
             return list(pool)
         b = min(len(pool), 8)
+        if isinstance(self.strategy, RandomSelection):  # needs no scores: skip the query
+            return [pool[i] for i in self.rng.permutation(len(pool))]
         try:
             idx = np.asarray(self.strategy.select(self.psi[pool], self._scored_psi(),
                                                   self.model(), b, self.rng), dtype=np.int64)
@@ -111,7 +113,7 @@ class Assigner:
         self.rng.shuffle(rest)
         return ordered + rest
 
-    def next_claim(self, judge_id: int, now: float):
+    def next_claim(self, judge_id: int, now: float, with_done: bool = False):
         """The judge's current claim, or a new one; None when there is nothing to do.
 
         Returns
@@ -120,16 +122,23 @@ class Assigner:
         reason : str
             ``"claimed"``, ``"current"``, ``"quota"`` (the judge has done its
             share) or ``"empty"`` (no trajectory is open for this judge now).
+        done : int
+            With ``with_done``: the judge's finished tasks.
         """
+        done = self.storage.n_done(judge_id)
+
+        def out(claim, reason):
+            return (claim, reason, done) if with_done else (claim, reason)
+
         current = self.storage.current_claims(judge_id, now)
         if current:
-            return current[0], "current"
-        if self.storage.n_done(judge_id) >= self.quota:
-            return None, "quota"
+            return out(current[0], "current")
+        if done >= self.quota:
+            return out(None, "quota")
         for _ in range(4):
             ordinary, gold = self.storage.claimable(judge_id, now)
             if not ordinary and not gold:
-                return None, "empty"
+                return out(None, "empty")
             use_gold = bool(gold) and (not ordinary or self.rng.random() < self.gold_rate)
             if use_gold:
                 candidates = list(self.rng.permutation(gold)[:4])
@@ -138,5 +147,5 @@ class Assigner:
             for tid in candidates:
                 claim = self.storage.try_claim(judge_id, int(tid), now, self.lease)
                 if claim is not None:
-                    return claim, "claimed"
-        return None, "empty"
+                    return out(claim, "claimed")
+        return out(None, "empty")

@@ -90,8 +90,9 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw") -> dict:
 class Refitter:
     """The background refit loop of a running app (thread-safe readers)."""
 
-    def __init__(self, storage, study, poll: float = 0.5):
+    def __init__(self, storage, study, poll: float = 0.5, min_interval: float = 2.0):
         self.storage, self.study, self.poll = storage, study, float(poll)
+        self.min_interval = float(min_interval)
         self.calibration = "raw"
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -154,10 +155,16 @@ class Refitter:
 
     def _run(self):
         while not self._stop.is_set():
+            t0 = time.monotonic()
             try:
-                self.refit_now()
+                fitted = self.refit_now()
             except Exception:  # the storage may be busy or gone for a moment
                 log.exception("refit loop")
+                fitted = False
+            if fitted:
+                # at most one fit per min_interval: under a stream of scores the fits
+                # coalesce instead of taking the CPU from the judges' requests
+                self._stop.wait(max(0.0, self.min_interval - (time.monotonic() - t0)))
             self._wake.wait(self.poll)
             self._wake.clear()
 

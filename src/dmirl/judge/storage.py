@@ -208,7 +208,11 @@ _V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admin
 def _migration_1(conn):
     metadata.create_all(conn, tables=_V1_TABLES)
     conn.execute(sa.text("CREATE INDEX ix_slots_open ON dmirl_slots (done_kind, trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_slots_judge ON dmirl_slots (judge_id, done_kind)"))
     conn.execute(sa.text("CREATE INDEX ix_scores_traj ON dmirl_scores (trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_scores_judge ON dmirl_scores (judge_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_cant_judge ON dmirl_cant_judge (judge_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_claims_judge ON dmirl_claims (judge_id, trajectory_id)"))
     conn.execute(sa.text("CREATE INDEX ix_submissions_judge ON dmirl_submissions "
                          "(judge_id, id)"))
 
