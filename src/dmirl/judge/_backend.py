@@ -1,13 +1,13 @@
 """Wiring of the results page to the analysis modules.
 
 The results page calls three things: :mod:`dmirl.judge.calibration` (raw /
-z-score / gold-calibrated scores), :mod:`dmirl.judge.agreement` (Krippendorff's
-alpha, ICC, per-judge bias and scale) and :mod:`dmirl.judge.live` (the refit:
-DM-IRL weights, reward heatmap and policy arrows over the image, f, floor and
-roof, the bound report). This module adapts the app's :class:`Snapshot` to their
-array interfaces. Where one of them is not installed it says so on the page
-(``note``) and uses the small local fallback below (raw scores, no agreement
-statistics, an l2 fit drawn with Pillow).
+z-score / gold-calibrated scores and the per-trajectory consensus),
+:mod:`dmirl.judge.agreement` (Krippendorff's alpha, ICC, per-judge bias and
+scale) and :mod:`dmirl.judge.live` (the refit: DM-IRL weights, reward heatmap
+and policy arrows over the image, f, floor and roof, the bound report). This
+module adapts the app's :class:`~dmirl.judge.results.Snapshot` to their
+interfaces (rows ``(judge, trajectory, value)``). ``_fallback_refit`` is a
+plain l2 fit drawn with Pillow, kept for the image shown before any fit.
 """
 
 from __future__ import annotations
@@ -31,34 +31,74 @@ def _module(name):
 
 
 # ------------------------------------------------------------------ calibration
-def calibrate(snap, mode, scale):
-    """Scores mapped by calibration ``mode``; returns ``(values (m,), note)``."""
-    if mode == "raw" or snap.value.size == 0:
-        return snap.value.copy(), "raw scores"
-    cal = _module("calibration")
+def _rows(snap):
+    return list(zip(snap.judge.tolist(), snap.trajectory.tolist(), snap.value.tolist()))
+
+
+def _gold_map(snap):
+    sel = np.isfinite(snap.gold_reference)
+    return {int(t): float(g) for t, g in zip(snap.trajectory[sel], snap.gold_reference[sel])}
+
+
+def calibration(snap, mode):
+    """:func:`dmirl.judge.calibration.calibrate` on a snapshot, with a note for the page.
+
+    Returns ``(Calibration or None, note)``; None when there are no scores.
+    """
+    from .calibration import calibrate
+
+    if snap.value.size == 0:
+        return None, "no scores yet"
+    gold = _gold_map(snap)
+    if mode == "gold" and not gold:
+        return calibrate(_rows(snap), "raw"), "no gold items scored yet: raw scores used"
+    cal = calibrate(_rows(snap), mode, gold=gold or None)
+    rules = sorted(set(cal.rule))
+    return cal, f"{mode} calibration ({'; '.join(rules)})"
+
+
+def calibrate(snap, mode, scale=None):
+    """Per-score calibrated values ``(m,)`` (the export) and a note."""
+    cal, note = calibration(snap, mode)
     if cal is None:
-        return snap.value.copy(), (f"{mode} calibration needs dmirl.judge.calibration "
-                                   "(not installed): raw scores used")
-    return cal.calibrate_scores(snap.judge, snap.value, mode, gold_reference=snap.gold_reference,
-                                scale=(scale.lo, scale.hi))
+        return snap.value.copy(), note
+    return np.asarray(cal.values, dtype=np.float64), note
 
 
 # -------------------------------------------------------------------- agreement
 def agreement(snap) -> dict:
-    ag = _module("agreement")
-    if ag is None:
-        return {"note": "agreement statistics need dmirl.judge.agreement (not installed)",
-                "judges": []}
-    rows = list(zip(snap.judge.tolist(), snap.trajectory.tolist(), snap.value.tolist()))
-    return ag.agreement_summary(rows)
+    from .agreement import agreement_summary, ratings_from_rows
+
+    if snap.value.size == 0:
+        return {"judges": [], "alpha": None, "alpha_note": "no scores yet", "icc": None,
+                "icc_note": ""}
+    return agreement_summary(ratings_from_rows(_rows(snap), duplicates="mean"))
 
 
 # ------------------------------------------------------------------------ refit
-def refit(study, trajectory, values) -> dict:
-    live = _module("live")
-    if live is not None:
-        return live.refit_summary(study, trajectory, values)
-    return _fallback_refit(study, trajectory, values)
+def refit(study, cal, fit_number, time_budget=10.0) -> dict:
+    """:func:`dmirl.judge.live.fit_live` on the consensus scores of ``cal``."""
+    from .live import fit_live, study_reference
+
+    n = len(study.sequences)
+    v = np.full(n, np.nan) if cal is None else cal.scores_for(list(range(n)))
+    if study.true_reward is not None and getattr(study, "_reference", None) is None:
+        study._reference = study_reference(study.mdp, study.true_reward)
+    res = fit_live(study.mdp, [np.asarray(s, dtype=np.int64) for s in study.sequences], v,
+                   grid_shape=(study.height, study.width), image=study.image_array(),
+                   true_reward=study.true_reward, method=study.config.get("method", "l2"),
+                   fit_number=fit_number, time_budget=time_budget,
+                   reference=getattr(study, "_reference", None))
+    d = res.to_dict()
+    d.pop("reward", None)
+    d.pop("policy", None)
+    model = None
+    if res.coef is not None:
+        from ..estimators import DMIRL
+
+        model = DMIRL(method=res.method)
+        model.coef_ = np.asarray(res.coef)
+    return {"summary": d, "png": res.png, "model": model}
 
 
 def _fallback_refit(study, trajectory, values) -> dict:

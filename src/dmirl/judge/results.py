@@ -68,7 +68,8 @@ def snapshot(storage) -> Snapshot:
                     counter)
 
 
-def compute_results(study, snap: Snapshot, calibration: str = "raw") -> dict:
+def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number: int = 1,
+                    time_budget: float = 10.0) -> dict:
     """One refit on a snapshot.
 
     Returns
@@ -78,12 +79,14 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw") -> dict:
     """
     from . import _backend
 
-    values, cal_note = _backend.calibrate(snap, calibration, study.scale)
+    cal, cal_note = _backend.calibration(snap, calibration)
     agreement = _backend.agreement(snap)
-    fit = _backend.refit(study, snap.trajectory, values)
-    summary = {"n_scores": int(snap.value.size), "calibration": calibration,
-               "calibration_note": cal_note, "agreement": agreement,
-               **fit["summary"]}
+    fit = _backend.refit(study, cal, fit_number, time_budget)
+    summary = {**fit["summary"], "n_scores": int(snap.value.size),
+               "n_trajectories_scored": int(np.unique(snap.trajectory).size),
+               "calibration": calibration, "calibration_note": cal_note,
+               "calibration_judges": [] if cal is None else cal.judge_table(),
+               "agreement": agreement, "fit_no": fit_number}
     return {"summary": summary, "png": fit["png"], "model": fit.get("model")}
 
 
@@ -93,6 +96,7 @@ class Refitter:
     def __init__(self, storage, study, poll: float = 0.5, min_interval: float = 2.0):
         self.storage, self.study, self.poll = storage, study, float(poll)
         self.min_interval = float(min_interval)
+        self.time_budget = 10.0  # seconds per fit (dmirl.judge.live skips late stages)
         self.calibration = "raw"
         self._lock = threading.Lock()
         self._wake = threading.Event()
@@ -134,7 +138,8 @@ class Refitter:
             return False
         t0 = time.perf_counter()
         try:
-            out = compute_results(self.study, snap, self.calibration)
+            out = compute_results(self.study, snap, self.calibration, self._fit_no + 1,
+                                  self.time_budget)
             error = None
         except Exception as exc:  # shown on the page; the app keeps serving
             log.exception("refit failed")

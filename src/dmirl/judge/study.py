@@ -188,6 +188,14 @@ class Study:
         else:
             self.psi = np.zeros((0, self.Phi.shape[1]))
 
+    def image_array(self):
+        """The image as an ``(H, W, 3)`` uint8 array (decoded once)."""
+        if getattr(self, "_image", None) is None:
+            from PIL import Image
+
+            self._image = np.asarray(Image.open(io.BytesIO(self.image_png)).convert("RGB"))
+        return self._image
+
     @property
     def mdp(self):
         if self._mdp is None:

@@ -33,20 +33,24 @@
       $("reward-map").dataset.fit = String(res.fit_no);
     }
     $("fit-detail").textContent = res.fitted_at ? `Fit #${res.fit_no}, ${new Date(res.fitted_at * 1000).toLocaleTimeString()}, ${fmt(res.seconds)} s.` : "";
-    const pairs = [["scores used", fmt(res.n_scores)], ["method", fmt(res.method)]];
-    if (res.f !== undefined) pairs.push(["f (learned policy)", fmt(res.f)], ["floor (random policy)", fmt(res.floor)], ["roof (best linear reward)", fmt(res.roof)]);
-    if (res.residual_inf !== undefined) pairs.push(["fit residual ||Mw - v||_inf", fmt(res.residual_inf)]);
-    if (res.rank !== undefined) pairs.push(["rank of M", fmt(res.rank)]);
+    const pairs = [["fit", res.fit_no ? `#${res.fit_no} (${fmt(res.status)})` : "–"],
+                   ["scores used", fmt(res.n_scores)],
+                   ["trajectories scored", fmt(res.n_trajectories_scored)], ["method", fmt(res.method)]];
+    if (res.f !== undefined && res.f !== null) pairs.push(["f (learned policy)", fmt(res.f)], ["floor (random policy)", fmt(res.floor)], ["roof (best linear reward)", fmt(res.roof)]);
+    if (res.coef) pairs.push(["weights w_hat", res.coef.map((x) => fmt(x)).join(", ")]);
     dl($("fit-numbers"), pairs);
-    $("bound-report").textContent = res.bound_text || "";
-    $("fit-note").textContent = [res.calibration_note, res.note, res.error].filter(Boolean).join(" · ");
+    $("bound-report").textContent = res.bounds_text || "";
+    $("fit-note").textContent = [res.message, res.calibration_note, ...(res.warnings || []),
+      (res.skipped && res.skipped.length ? "skipped for time: " + res.skipped.join(", ") : ""),
+      res.note, res.error].filter(Boolean).join(" · ");
     const ag = res.agreement || {};
     const a = [];
     if ("alpha" in ag) a.push(["Krippendorff's alpha (interval)", fmt(ag.alpha)]);
-    if (ag.alpha_n_items !== undefined) a.push(["items with 2+ scores", fmt(ag.alpha_n_items)]);
-    if (ag.icc) for (const k in ag.icc) if (typeof ag.icc[k] === "number") a.push([k, fmt(ag.icc[k])]);
+    if (ag.n_pairable_items !== undefined) a.push(["items with 2+ scores", fmt(ag.n_pairable_items)]);
+    if (ag.icc) for (const k of ["icc2_1", "icc3_1", "icc2_k", "icc3_k"]) if (typeof ag.icc[k] === "number") a.push([k.toUpperCase().replace("_", "(") + ")", fmt(ag.icc[k])]);
+    if (ag.icc && ag.icc.judges) a.push(["ICC block", `${ag.icc.judges.length} judges x ${ag.icc.items.length} items`]);
     dl($("agreement"), a);
-    $("agreement-note").textContent = (ag.notes || [ag.note]).filter(Boolean).join(" · ");
+    $("agreement-note").textContent = [ag.alpha_note, ag.icc_note, ag.note].filter(Boolean).join(" · ");
     const tb = $("judges").tBodies[0];
     while (tb.firstChild) tb.removeChild(tb.firstChild);
     for (const j of judges) {
