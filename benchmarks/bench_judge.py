@@ -25,9 +25,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
 def _run(db, n_judges, per_judge, k=2):
-    from judge.conftest import Server, make_study
-
     from dmirl.judge.loadtest import run_judges
+    from judge.conftest import Server, make_study
 
     n = max(1, n_judges * per_judge // k)
     st = make_study(db, n=n, k=k, length=8, tasks_per_judge=per_judge)
