@@ -499,3 +499,17 @@ def test_export_is_read_by_dmirl_learn_unchanged(sqlite_url, tmp_path):
                  "--features", str(tmp_path / "phi.npy"), "--gamma", "0.9",
                  "--out", str(tmp_path / "learn")]) == 0
     assert (tmp_path / "learn" / "weights.csv").exists()
+
+
+def test_undo_of_cant_judge_gives_the_trajectory_back(setup):
+    app, st, clock, tokens, admin = setup
+    j = Judge(app, tokens[0])
+    tid = j.next()["task"]["trajectory_id"]
+    assert j.post("/api/cant-judge", {"trajectory_id": tid,
+                                      "client_submission_id": "c1"}).status_code == 200
+    assert j.next()["task"]["trajectory_id"] != tid
+    r = j.post("/api/undo", {"client_submission_id": "u1"})
+    assert r.status_code == 200 and r.json()["undone"] == "cant_judge"
+    assert st.effective_cant_judge() == [] and len(st.effective_scores()) == 0
+    assert j.next()["task"]["trajectory_id"] == tid
+    assert j.score(tid, 5, "s1").status_code == 200

@@ -751,7 +751,17 @@ class Storage:
             else:
                 tid = conn.execute(sa.select(cant_judge_table.c.trajectory_id).where(
                     cant_judge_table.c.id == last.target_id)).scalar()
-                slot_id = None  # the slot went back to the pool; the judge may re-claim it
+                # the slot went back to the pool: take it again if it is still open
+                open_slot = s.c.done_kind.is_(None) & (
+                    s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
+                slot_id = conn.execute(sa.select(s.c.id).where(
+                    (s.c.trajectory_id == tid) & ((s.c.slot_no >= 0) | (s.c.slot_no == -judge_id))
+                    & open_slot).order_by(s.c.slot_no).limit(1)).scalar()
+                if slot_id is not None:
+                    n = conn.execute(s.update().where((s.c.id == slot_id) & open_slot).values(
+                        judge_id=judge_id, claim_id=claim_id, claimed_at=now,
+                        lease_expires_at=now + lease)).rowcount
+                    slot_id = slot_id if n == 1 else None
             if slot_id is not None:
                 conn.execute(claims_log_table.insert().values(
                     claim_id=claim_id, judge_id=judge_id, trajectory_id=tid, slot_id=slot_id,

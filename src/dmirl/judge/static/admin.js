@@ -7,7 +7,7 @@
 
   function fmt(x, d) {
     if (x === null || x === undefined) return "–";
-    if (typeof x === "number") return Number(x).toPrecision(d || 3);
+    if (typeof x === "number") return Number.isInteger(x) ? String(x) : Number(x).toPrecision(d || 3);
     return String(x);
   }
   function dl(node, pairs) {
