@@ -487,9 +487,11 @@ class Storage:
                 sa.select(s.c.id, s.c.claim_id, s.c.trajectory_id, s.c.claimed_at,
                           s.c.lease_expires_at, t.c.ext_id, t.c.gold_score)
                 .join(t, t.c.id == s.c.trajectory_id)
+                .join(claims_log_table, claims_log_table.c.claim_id == s.c.claim_id)
                 .where((s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
                        & (s.c.lease_expires_at >= now))
-                .order_by(s.c.claimed_at.desc(), s.c.id.desc())).all()
+                # newest claim first (the log's id orders claims made at the same time)
+                .order_by(claims_log_table.c.id.desc())).all()
         return [Claim(r.claim_id, r.trajectory_id, r.ext_id, r.id, r.claimed_at,
                       r.lease_expires_at, r.gold_score is not None) for r in rows]
 
