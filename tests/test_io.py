@@ -21,7 +21,7 @@ def test_trajectory_csv_any_row_order_keeps_first_appearance_order(tmp_path):
     ("x,0,1\nx,2,3\n", "without gaps or repeats within each trajectory; they do not "
                        "for trajectory_id x"),
     ("x,0,1\nx,0,3\n", "trajectory_id x"),
-    ("x,0,1\ny,0,9\n", r"out of range \[0, 6\) \(in trajectory_id y\)"),
+    ("x,0,1\ny,0,9\n", r"1 state is out of range \[0, 6\) \(line 3; trajectory_id y\)"),
     ("x,0,one\n", "column state has non-numeric values"),
     ("x,0,1.5\n", "column state must hold integers"),
 ])
@@ -56,7 +56,7 @@ def test_scores_align_repeat_and_report_unscored(tmp_path):
 
 
 def test_scores_errors(tmp_path):
-    with pytest.raises(ValueError, match="do not appear in the trajectories: zz"):
+    with pytest.raises(ValueError, match=r"do not appear in the trajectories \(line 2: zz\)"):
         dio.read_scores(_write(tmp_path / "s.csv", "trajectory_id,score\nzz,1\n"), ["a"])
     with pytest.raises(ValueError, match="NaN or infinite"):
         dio.read_scores(_write(tmp_path / "s2.csv", "trajectory_id,score\na,nan\n"), ["a"])

@@ -20,11 +20,15 @@ from ._validation import as_features, describe_indices
 from .trajectories import TrajectorySet
 
 __all__ = [
+    "FormatError",
+    "check_input_file",
     "read_features",
     "read_scores",
     "read_trajectories",
+    "read_text",
     "read_transitions",
     "write_csv_columns",
+    "write_json",
 ]
 
 
@@ -32,57 +36,173 @@ class FormatError(ValueError):
     """A file does not follow the documented format (docs/formats.md)."""
 
 
-def _read_csv_table(path: Path, required: tuple[str, ...]) -> dict[str, list[str]]:
+def check_input_file(path) -> Path:
+    """``path`` as a Path, after checking it names an existing, non-empty regular file.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``"{path}: no such file"``.
+    FormatError
+        When ``path`` is a directory or an empty file.
+    """
+    path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such file")
-    with path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise FormatError(f"{path}: the file is empty") from None
-        missing = [c for c in required if c not in header]
-        if missing:
-            raise FormatError(f"{path}: missing column(s) {', '.join(missing)}; expected "
-                              f"a header with {', '.join(required)} (got {', '.join(header)})")
-        cols: dict[str, list[str]] = {h: [] for h in header}
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != len(header):
-                raise FormatError(f"{path}, line {lineno}: {len(row)} fields, expected "
-                                  f"{len(header)}")
-            for h, c in zip(header, row):
-                cols[h].append(c.strip())
-    if not cols[required[0]]:
-        raise FormatError(f"{path}: the file has a header but no rows")
-    return cols
+    if path.is_dir():
+        raise FormatError(f"{path}: is a directory, not a file")
+    if path.stat().st_size == 0:
+        raise FormatError(f"{path}: the file is empty")
+    return path
 
 
-def _numeric_column(path, name, values, integer=False):
+def _decode_error(path, exc: UnicodeDecodeError) -> FormatError:
+    bad = exc.object[exc.start:exc.start + 1]
+    byte = f"0x{bad[0]:02x}" if bad else "?"
+    return FormatError(f"{path}: not a UTF-8 text file (byte {byte} at offset {exc.start}); "
+                       "save it as plain text (CSV UTF-8)")
+
+
+def read_text(path) -> str:
+    """The text of a UTF-8 file (a byte-order mark is dropped), with one-line errors."""
+    path = check_input_file(path)
     try:
-        arr = np.array([float(x) for x in values])
+        return path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise _decode_error(path, exc) from None
+
+
+def _csv_rows(path: Path):
+    """``(rows, lines)``: the non-blank CSV rows of ``path`` (cells stripped) and the
+    1-based file line on which each row ends (the header is line 1)."""
+    path = check_input_file(path)
+    rows, lines = [], []
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            reader = csv.reader(fh)
+            for row in reader:
+                if row and any(c.strip() for c in row):
+                    rows.append([c.strip() for c in row])
+                    lines.append(reader.line_num)
+    except UnicodeDecodeError as exc:
+        raise _decode_error(path, exc) from None
+    except csv.Error as exc:
+        raise FormatError(f"{path}: not a readable CSV file ({exc})") from None
+    return rows, np.array(lines, dtype=np.int64)
+
+
+def describe_lines(lines) -> str:
+    """``"line 3"`` or ``"lines 3, 7, 9 and 4 more"`` (file line numbers, 1-based)."""
+    lines = np.asarray(lines).ravel()
+    return ("line " if lines.size == 1 else "lines ") + describe_indices(lines)[3:]
+
+
+def _read_csv_table(path: Path, required: tuple[str, ...]):
+    """``(columns, lines)``: column name -> list of cells, and each data row's file line."""
+    rows, lines = _csv_rows(path)
+    if not rows:
+        raise FormatError(f"{path}: the file is empty")
+    header, body, lines = rows[0], rows[1:], lines[1:]
+    missing = [c for c in required if c not in header]
+    if missing:
+        raise FormatError(f"{path}: missing column(s) {', '.join(missing)}; expected "
+                          f"a header with {', '.join(required)} (got {', '.join(header)})")
+    for row, lineno in zip(body, lines):
+        if len(row) != len(header):
+            raise FormatError(f"{path}, line {lineno}: {len(row)} fields, expected "
+                              f"{len(header)}")
+    if not body:
+        raise FormatError(f"{path}: the file has a header but no rows")
+    cols = {h: [r[j] for r in body] for j, h in enumerate(header)}
+    return cols, lines
+
+
+def _numeric_column(path, name, values, lines, integer=False):
+    try:
+        arr = np.asarray(values, dtype=str).astype(np.float64)
     except ValueError:
         bad = [i for i, x in enumerate(values) if not _is_float(x)]
         raise FormatError(f"{path}: column {name} has non-numeric values "
-                          f"(data rows {describe_indices(np.array(bad))[3:]}: "
-                          f"{values[bad[0]]!r})") from None
+                          f"({describe_lines(lines[bad])}: {values[bad[0]]!r})") from None
     if not np.all(np.isfinite(arr)):
-        raise FormatError(f"{path}: column {name} has NaN or infinite values (data rows "
-                          f"{describe_indices(~np.isfinite(arr))[3:]})")
+        raise FormatError(f"{path}: column {name} has NaN or infinite values "
+                          f"({describe_lines(lines[~np.isfinite(arr)])})")
     if integer:
         if not np.all(arr == np.round(arr)):
-            raise FormatError(f"{path}: column {name} must hold integers (data rows "
-                              f"{describe_indices(arr != np.round(arr))[3:]})")
+            raise FormatError(f"{path}: column {name} must hold integers "
+                              f"({describe_lines(lines[arr != np.round(arr)])})")
         return arr.astype(np.int64)
     return arr
 
 
-def _is_float(x):
+def _is_float(x) -> bool:
+    """Whether numpy parses ``x`` as a float (the same parser as the columns use)."""
     try:
-        float(x)
+        np.asarray([x], dtype=str).astype(np.float64)
         return True
     except ValueError:
+        return False
+
+
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+def _load_npy(path: Path) -> np.ndarray:
+    """``np.load`` of a .npy file without pickles, with errors that name the file."""
+    path = check_input_file(path)
+    with path.open("rb") as fh:
+        head = fh.read(6)
+    if head != _NPY_MAGIC:
+        raise FormatError(f"{path}: not a .npy file (it does not start with numpy's .npy "
+                          "header); save the array with numpy.save")
+    try:
+        return np.load(path, allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc):
+            raise FormatError(f"{path}: holds an object array, which dmirl does not load "
+                              "(unpickling can run code); save a numeric array") from None
+        raise FormatError(f"{path}: a corrupt .npy file ({exc})") from None
+    except (OSError, EOFError) as exc:
+        raise FormatError(f"{path}: a truncated or corrupt .npy file ({exc})") from None
+
+
+class _Npz:
+    """An NPZ archive opened without pickles; member errors name the file."""
+
+    def __init__(self, path):
+        self.path = check_input_file(path)
+        with self.path.open("rb") as fh:
+            head = fh.read(4)
+        if head not in _ZIP_MAGIC:
+            raise FormatError(f"{self.path}: not an .npz file (not a zip archive); save the "
+                              "arrays with numpy.savez")
+        try:
+            self._z = np.load(self.path, allow_pickle=False)
+        except Exception as exc:  # zipfile.BadZipFile, OSError, ValueError, EOFError
+            raise FormatError(f"{self.path}: a corrupt .npz file ({exc})") from None
+        self.files = list(self._z.files)
+
+    def __contains__(self, name):
+        return name in self.files
+
+    def __getitem__(self, name):
+        try:
+            return self._z[name]
+        except ValueError as exc:
+            if "pickle" in str(exc):
+                raise FormatError(f"{self.path}: array {name!r} is an object array, which "
+                                  "dmirl does not load (unpickling can run code); save "
+                                  "numeric arrays") from None
+            raise FormatError(f"{self.path}: array {name!r} is corrupt ({exc})") from None
+        except Exception as exc:  # zlib.error, BadZipFile, EOFError, OSError
+            raise FormatError(f"{self.path}: array {name!r} is corrupt ({exc})") from None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self._z.close()
         return False
 
 
@@ -92,7 +212,8 @@ def read_trajectories(path, n_states: int | None = None):
     CSV rows may come in any order; within each trajectory the time steps
     must be exactly ``0 .. n-1``. NPZ files hold ``states`` as an ``(r, T)``
     int array, or flat ``states`` plus ``offsets`` (r + 1,), and optionally
-    ``actions`` (same layout) and ``ids`` (r,).
+    ``actions`` (same layout) and ``ids`` (r,). Errors name the file and, for
+    CSV, the file's line numbers (the header is line 1).
 
     Returns
     -------
@@ -103,17 +224,33 @@ def read_trajectories(path, n_states: int | None = None):
     path = Path(path)
     if path.suffix.lower() == ".npz":
         return _read_trajectories_npz(path, n_states)
-    cols = _read_csv_table(path, ("trajectory_id", "t", "state"))
+    cols, lines = _read_csv_table(path, ("trajectory_id", "t", "state"))
     ids_raw = np.array(cols["trajectory_id"])
-    t = _numeric_column(path, "t", cols["t"], integer=True)
-    states = _numeric_column(path, "state", cols["state"], integer=True)
-    actions = (_numeric_column(path, "action", cols["action"], integer=True)
+    t = _numeric_column(path, "t", cols["t"], lines, integer=True)
+    states = _numeric_column(path, "state", cols["state"], lines, integer=True)
+    actions = (_numeric_column(path, "action", cols["action"], lines, integer=True)
                if "action" in cols else None)
-    uniq, first = np.unique(ids_raw, return_index=True)
+    if actions is not None and actions.min() < 0:
+        raise FormatError(f"{path}: column action has negative values "
+                          f"({describe_lines(lines[actions < 0])})")
+    uniq, first, inverse = np.unique(ids_raw, return_index=True, return_inverse=True)
     # keep trajectories in the order they first appear in the file
-    order_ids = uniq[np.argsort(first)]
-    rank = {u: i for i, u in enumerate(order_ids)}
-    tid = np.array([rank[x] for x in ids_raw])
+    appearance = np.argsort(first)
+    order_ids = uniq[appearance]
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[appearance] = np.arange(len(uniq))
+    tid = rank[inverse.ravel()]
+    n_hi = n_states if n_states is not None else np.inf
+    off = (states < 0) | (states >= n_hi)
+    if off.any():
+        hi = f"[0, {n_states})" if n_states is not None else ">= 0"
+        bad_ids = list(dict.fromkeys(ids_raw[off].tolist()))
+        n_off = int(off.sum())
+        raise FormatError(f"{path}: {n_off} state{'s are' if n_off > 1 else ' is'} out of "
+                          f"range {hi} "
+                          f"({describe_lines(lines[off])}; trajectory_id "
+                          f"{', '.join(map(str, bad_ids[:5]))}"
+                          + (" ..." if len(bad_ids) > 5 else "") + ")")
     order = np.lexsort((t, tid))
     tid, t, states = tid[order], t[order], states[order]
     if actions is not None:
@@ -122,37 +259,45 @@ def read_trajectories(path, n_states: int | None = None):
     expected_t = np.arange(t.size) - np.repeat(np.cumsum(counts) - counts, counts)
     bad = t != expected_t
     if bad.any():
-        bad_ids = sorted({order_ids[i] for i in tid[bad]})
+        bad_ids = list(dict.fromkeys(order_ids[tid[bad]].tolist()))
         raise FormatError(f"{path}: time steps t must run 0, 1, ..., n-1 without gaps or "
                           f"repeats within each trajectory; they do not for trajectory_id "
                           f"{', '.join(map(str, bad_ids[:5]))}"
                           + (" ..." if len(bad_ids) > 5 else ""))
-    if states.min() < 0 or (n_states is not None and states.max() >= n_states):
-        hi = f"[0, {n_states})" if n_states is not None else ">= 0"
-        off = (states < 0) | (states >= (n_states if n_states is not None else np.inf))
-        bad_ids = sorted({order_ids[i] for i in tid[off]})
-        raise FormatError(f"{path}: {int(off.sum())} states are out of range {hi} (in "
-                          f"trajectory_id {', '.join(map(str, bad_ids[:5]))})")
     offsets = np.concatenate([[0], np.cumsum(counts)])
-    ts = TrajectorySet(states, offsets, actions, n_states)
+    try:
+        ts = TrajectorySet(states, offsets, actions, n_states)
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"{path}: {exc}") from None
     return ts, [str(x) for x in order_ids]
 
 
 def _read_trajectories_npz(path: Path, n_states):
-    with np.load(path, allow_pickle=False) as z:
+    with _Npz(path) as z:
         if "states" not in z:
             raise FormatError(f"{path}: an NPZ of trajectories needs an array 'states' "
-                              f"(found {', '.join(z.files)})")
+                              f"(found {', '.join(z.files) or 'no arrays'})")
         states = z["states"]
         actions = z["actions"] if "actions" in z else None
+        offsets = z["offsets"] if "offsets" in z else None
+        ids = z["ids"] if "ids" in z else None
+    try:
         if states.ndim == 2:
             ts = TrajectorySet.from_array(states, actions=actions, n_states=n_states)
-        elif "offsets" in z:
-            ts = TrajectorySet(states, z["offsets"],
+        elif states.ndim == 1 and offsets is not None:
+            ts = TrajectorySet(states, offsets,
                                None if actions is None else actions.ravel(), n_states)
-        else:
+        elif states.ndim == 1:
             raise FormatError(f"{path}: 'states' is 1-D, so an 'offsets' array is needed")
-        ids = [str(x) for x in z["ids"]] if "ids" in z else [str(i) for i in range(len(ts))]
+        else:
+            raise FormatError(f"{path}: 'states' must be 2-D (r, T) or 1-D with "
+                              f"'offsets', got shape {states.shape}")
+    except FormatError:
+        raise
+    except (TypeError, ValueError) as exc:
+        raise FormatError(f"{path}: {exc}") from None
+    ids = [str(x) for x in np.ravel(ids)] if ids is not None else \
+        [str(i) for i in range(len(ts))]
     if len(ids) != len(ts):
         raise FormatError(f"{path}: 'ids' has {len(ids)} entries for {len(ts)} trajectories")
     return ts, ids
@@ -173,15 +318,16 @@ def read_scores(path, trajectory_ids):
         Trajectory ids that have no score (the caller warns about them).
     """
     path = Path(path)
-    cols = _read_csv_table(path, ("trajectory_id", "score"))
-    scores = _numeric_column(path, "score", cols["score"])
+    cols, lines = _read_csv_table(path, ("trajectory_id", "score"))
+    scores = _numeric_column(path, "score", cols["score"], lines)
     lookup = {tid: i for i, tid in enumerate(trajectory_ids)}
-    unknown = sorted({x for x in cols["trajectory_id"] if x not in lookup})
-    if unknown:
+    rows = np.array([lookup.get(x, -1) for x in cols["trajectory_id"]], dtype=np.int64)
+    if (rows < 0).any():
+        unknown = list(dict.fromkeys(np.array(cols["trajectory_id"])[rows < 0].tolist()))
         raise FormatError(f"{path}: {len(unknown)} scored trajectory_id(s) do not appear "
-                          f"in the trajectories: {', '.join(unknown[:5])}"
-                          + (" ..." if len(unknown) > 5 else ""))
-    rows = np.array([lookup[x] for x in cols["trajectory_id"]], dtype=np.int64)
+                          f"in the trajectories ({describe_lines(lines[rows < 0])}: "
+                          f"{', '.join(unknown[:5])}" + (" ..." if len(unknown) > 5 else "")
+                          + ")")
     scored = set(cols["trajectory_id"])
     unscored = [t for t in trajectory_ids if t not in scored]
     return rows, scores, unscored
@@ -196,15 +342,15 @@ def read_features(path):
     * ``.csv``: one row per state, numeric columns; an optional header row;
       if the first header is ``state`` that column gives each row's state
       (rows may then come in any order, every state exactly once).
+
+    Files holding object arrays (pickles) are refused, never unpickled.
     """
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file")
+    path = check_input_file(path)
     suffix = path.suffix.lower()
     if suffix == ".npy":
-        Phi = np.load(path, allow_pickle=False)
+        Phi = _load_npy(path)
     elif suffix == ".npz":
-        with np.load(path, allow_pickle=False) as z:
+        with _Npz(path) as z:
             files = z.files
             if "format" in files and "shape" in files:
                 Phi = None
@@ -214,35 +360,44 @@ def read_features(path):
                 Phi = z[files[0]]
             else:
                 raise FormatError(f"{path}: expected an array named 'features' "
-                                  f"(found {', '.join(files)})")
+                                  f"(found {', '.join(files) or 'no arrays'})")
         if Phi is None:
-            Phi = sp.load_npz(path)
+            try:
+                Phi = sp.load_npz(path)
+            except Exception as exc:  # a damaged sparse archive: ValueError, KeyError, ...
+                raise FormatError(f"{path}: not a readable scipy.sparse .npz file "
+                                  f"({exc})") from None
     elif suffix == ".csv":
         Phi = _read_features_csv(path)
     else:
         raise FormatError(f"{path}: unknown feature file type {suffix!r}; use .npy, .npz "
                           "or .csv")
     try:
-        return as_features(Phi, f"{path.name}")
+        return as_features(Phi, str(path))
     except (TypeError, ValueError) as exc:
-        raise FormatError(f"{path}: {exc}") from None
+        raise FormatError(str(exc)) from None
 
 
 def _read_features_csv(path: Path) -> np.ndarray:
-    with path.open(newline="") as fh:
-        rows = [r for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    rows, lines = _csv_rows(path)
     if not rows:
         raise FormatError(f"{path}: the file is empty")
     header = None
     if not all(_is_float(c) for c in rows[0]):
-        header, rows = [c.strip() for c in rows[0]], rows[1:]
-    widths = {len(r) for r in rows}
-    if len(widths) != 1:
-        raise FormatError(f"{path}: rows have different numbers of fields {sorted(widths)}")
+        header, rows, lines = rows[0], rows[1:], lines[1:]
+    if not rows:
+        raise FormatError(f"{path}: the file has a header but no rows")
+    widths = np.array([len(r) for r in rows])
+    want = len(header) if header is not None else widths[0]
+    if (widths != want).any():
+        raise FormatError(f"{path}: rows must all have {want} fields "
+                          f"({describe_lines(lines[widths != want])} differ)")
     try:
-        data = np.array([[float(c) for c in r] for r in rows])
+        data = np.asarray(rows, dtype=str).astype(np.float64)
     except ValueError:
-        raise FormatError(f"{path}: non-numeric values outside the header row") from None
+        bad = [i for i, r in enumerate(rows) if not all(_is_float(c) for c in r)]
+        raise FormatError(f"{path}: non-numeric values below the header "
+                          f"({describe_lines(lines[bad])})") from None
     if header is not None and header[0].lower() == "state":
         idx = data[:, 0]
         S = data.shape[0]
@@ -259,15 +414,17 @@ def read_transitions(path):
     Returns the ``transitions`` argument of :class:`dmirl.TabularMDP`.
     """
     path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"{path}: no such file")
-    with np.load(path, allow_pickle=False) as z:
+    with _Npz(path) as z:
         if "next_state" in z:
             return np.asarray(z["next_state"])
         if "P" in z:
-            return list(np.asarray(z["P"], dtype=np.float64))
+            P = np.asarray(z["P"])
+            if not np.issubdtype(P.dtype, np.number) or P.ndim != 3:
+                raise FormatError(f"{path}: 'P' must be a numeric (A, S, S) array, got "
+                                  f"{P.dtype} of shape {P.shape}")
+            return list(P.astype(np.float64))
         raise FormatError(f"{path}: expected an array 'next_state' (A, S) or 'P' (A, S, S) "
-                          f"(found {', '.join(z.files)})")
+                          f"(found {', '.join(z.files) or 'no arrays'})")
 
 
 def write_csv_columns(path, columns: dict) -> None:

@@ -42,19 +42,68 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
+    """``dest -> --option`` for every optional argument of a parser and its subparsers."""
+    names: dict[str, str] = {}
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                for dest, opt in _option_names(sub).items():
+                    names.setdefault(dest, opt)
+        elif action.option_strings and action.dest not in ("help", "version"):
+            long = [o for o in action.option_strings if o.startswith("--")]
+            names.setdefault(action.dest, (long or action.option_strings)[0])
+    return names
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _message(exc: BaseException, options: dict[str, str]) -> str:
+    """The one-line message of ``exc``, with a leading library argument name (``n_vars:``)
+    replaced by the option the user typed (``--n-vars:``)."""
+    if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
+        text = f"{exc.filename}: {exc.strerror.lower()}"
+    else:
+        text = _one_line(exc)
+    head, sep, rest = text.partition(": ")
+    if sep and head in options:
+        text = f"{options[head]}: {rest}"
+    return text
+
+
+def _warning_printer(command: str):
+    def show(message, category, filename, lineno, file=None, line=None):
+        stream = sys.stderr if file is None else file
+        try:
+            stream.write(f"dmirl {command}: warning: {_one_line(message)}\n")
+        except (OSError, ValueError):  # stderr closed: nothing to tell
+            pass
+    return show
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 1
+    command = " ".join(x for x in (args.command, getattr(args, f"{args.command}_command",
+                                                          None)) if x)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
+            # one line per warning, never the source line warnings would print
+            warnings.showwarning = _warning_printer(command)
             return int(args.func(args) or 0)
-    except (UsageError, ValueError, TypeError, FileNotFoundError) as exc:
-        print(f"dmirl {args.command}: error: {exc}", file=sys.stderr)
+    except (UsageError, ValueError, TypeError, OSError) as exc:
+        print(f"dmirl {command}: error: {_message(exc, _option_names(parser))}",
+              file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"dmirl {command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":  # pragma: no cover

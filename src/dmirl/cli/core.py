@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import argparse
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -26,6 +28,24 @@ from .. import io as dio
 __all__ = ["register"]
 
 
+class _FormatsAction(argparse.Action):
+    """``--formats``: print the file formats and exit (like ``--version``)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from ._common import formats_text
+
+        sys.stdout.write(formats_text())
+        parser.exit()
+
+
+_METHOD_HELP = ("how to fit the weights to the scores: l2 least squares (default), linf "
+                "minimax residual (an LP), or lasso (L1-penalised, sparse weights)")
+
+
 def register(sub) -> None:
     demo = sub.add_parser(
         "demo", help="run DM-IRL end to end on the built-in default data and print f",
@@ -36,17 +56,28 @@ def register(sub) -> None:
     demo.add_argument("--terrain", default="yell-road",
                       help="shipped terrain to use (default yell-road); 'grid' for a "
                            "small random grid that needs no terrain data")
-    demo.add_argument("--trajectories", type=int, default=30, metavar="N")
-    demo.add_argument("--length", type=int, default=50)
-    demo.add_argument("--gamma", type=float, default=0.95)
-    demo.add_argument("--eta", type=float, default=0.0, help="judge noise level")
-    demo.add_argument("--method", choices=("l2", "linf", "lasso"), default="l2")
-    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--trajectories", type=int, default=30, metavar="N",
+                      help="number of random trajectories the judge scores (default 30)")
+    demo.add_argument("--length", type=int, default=50,
+                      help="states per trajectory (default 50)")
+    demo.add_argument("--gamma", type=float, default=0.95,
+                      help="discount of the judge's scores and the MDP (default 0.95)")
+    demo.add_argument("--eta", type=float, default=0.0,
+                      help="judge noise level >= 0: each score is scaled by 1 + U/2, "
+                           "U uniform in [-eta, eta] (default 0, a perfect judge)")
+    demo.add_argument("--method", choices=("l2", "linf", "lasso"), default="l2",
+                      help=_METHOD_HELP)
+    demo.add_argument("--seed", type=int, default=0,
+                      help="seed of the trajectories and the judge's noise (default 0)")
     demo.set_defaults(func=_demo)
 
     learn = sub.add_parser(
         "learn", help="learn a reward from your trajectories, scores and features",
-        description="Fit DM-IRL to scored trajectories. File formats: docs/formats.md.")
+        description="Fit DM-IRL to scored trajectories and write the weights, the reward "
+                    "(and with --grid/--transitions the policy) and a report into --out. "
+                    "'dmirl learn --formats' prints the file formats.")
+    learn.add_argument("--formats", action=_FormatsAction,
+                       help="print the input and output file formats and exit")
     learn.add_argument("--trajectories", required=True, type=Path,
                        help="CSV (trajectory_id,t,state[,action]) or NPZ")
     learn.add_argument("--scores", required=True, type=Path,
@@ -54,9 +85,11 @@ def register(sub) -> None:
     learn.add_argument("--features", required=True, type=Path,
                        help="Phi (S, k) as .npy, .npz or .csv")
     learn.add_argument("--gamma", type=float, default=0.95,
-                       help="discount of the judge's scores (default 0.95)")
-    learn.add_argument("--method", choices=("l2", "linf", "lasso"), default="l2")
-    learn.add_argument("--alpha", type=float, default=1e-3, help="lasso L1 weight")
+                       help="discount of the judge's scores, in [0, 1) (default 0.95)")
+    learn.add_argument("--method", choices=("l2", "linf", "lasso"), default="l2",
+                       help=_METHOD_HELP)
+    learn.add_argument("--alpha", type=float, default=None,
+                       help="L1 weight of --method lasso, > 0 (default 1e-3)")
     dyn = learn.add_mutually_exclusive_group()
     dyn.add_argument("--grid", metavar="HEIGHTxWIDTH",
                      help="the learner's MDP is a 4-connected grid (row-major states); "
@@ -68,9 +101,12 @@ def register(sub) -> None:
                        help="also report the a-posteriori bounds (Theorems 1 and 2); "
                             "needs --grid or --transitions")
     learn.add_argument("--delta", type=float, default=None,
-                       help="judge-noise level ||v_true - v||_inf for the bounds")
-    learn.add_argument("--out", type=Path, default=Path("dmirl-out"),
-                       help="output directory (default ./dmirl-out)")
+                       help="judge-noise level ||v_true - v||_inf >= 0 for --bounds")
+    learn.add_argument("--out", type=Path, default=Path("dmirl-out"), metavar="DIR",
+                       help="output directory (default ./dmirl-out), written all at once; "
+                            "an existing one is replaced only if 'dmirl learn' wrote it")
+    learn.add_argument("--force", "--overwrite", action="store_true",
+                       help="replace --out even if it holds files dmirl learn did not write")
     learn.set_defaults(func=_learn)
 
 
@@ -80,17 +116,21 @@ def register(sub) -> None:
 
 def _demo_domain(args):
     """(mdp, true_reward, name) for the demo: a shipped terrain or a random grid."""
+    from . import UsageError
+
     if args.terrain != "grid":
         try:
             from .. import terrain
         except ImportError:
             terrain = None
-        if terrain is not None and args.terrain in terrain.available():
+        names = terrain.available() if terrain is not None else ()
+        if args.terrain in names:
             t = terrain.load(args.terrain, gamma=args.gamma)
             return t.mdp, np.asarray(t.cell_reward, dtype=float), \
                 f"terrain {args.terrain} ({t.height} x {t.width} cells, small features)"
         if args.terrain != "yell-road":
-            raise ValueError(f"--terrain: unknown terrain {args.terrain!r}")
+            raise UsageError(f"--terrain: unknown terrain {args.terrain!r}; choose one of "
+                             f"{', '.join((*names, 'grid'))}")
     rng = np.random.default_rng(args.seed)
     H, W, k = 20, 30, 5
     Phi = rng.dirichlet(np.ones(k) * 0.3, size=H * W)
@@ -100,6 +140,13 @@ def _demo_domain(args):
 
 
 def _demo(args) -> int:
+    from ._common import check_open_unit, check_positive
+
+    check_positive(args.trajectories, "--trajectories", integer=True)
+    check_positive(args.length, "--length", integer=True)
+    check_open_unit(args.gamma, "--gamma", closed_low=True)
+    check_positive(args.eta, "--eta", strict=False)
+    check_positive(args.seed, "--seed", strict=False, integer=True)
     t0 = time.perf_counter()
     mdp, R_true, name = _demo_domain(args)
     Phi = mdp.features
@@ -119,11 +166,15 @@ def _demo(args) -> int:
     print(f"  learned weights: {np.array2string(est.coef_, precision=3)}")
     print(f"  fit residual ||M w - v||_inf = {est.residual_:.4g}, rank(M) = {est.rank_}")
     for w in caught:
-        print(f"  warning: {w.message}")
+        print(f"  warning: {_one_line(w.message)}")
     print(f"  f(w_hat) = {f:.3f}   (floor: random policy {floor:.3f}; roof: best "
           f"linear reward {roof:.3f})")
     print(f"  done in {time.perf_counter() - t0:.2f} s")
     return 0
+
+
+def _one_line(text) -> str:
+    return " ".join(str(text).split())
 
 
 # ---------------------------------------------------------------------------
@@ -131,84 +182,229 @@ def _demo(args) -> int:
 
 
 def _parse_grid(text: str):
+    from . import UsageError
+
     try:
         h, w = (int(x) for x in text.lower().split("x"))
     except ValueError:
-        raise ValueError(f"--grid: expected HEIGHTxWIDTH such as 30x45, got {text!r}") \
+        raise UsageError(f"--grid: expected HEIGHTxWIDTH such as 30x45, got {text!r}") \
             from None
+    if h < 1 or w < 1:
+        raise UsageError(f"--grid: height and width must be >= 1, got {text!r}")
     return h, w
 
 
-def _learn(args) -> int:
-    Phi = dio.read_features(args.features)
-    S, k = Phi.shape
-    trajs, ids = dio.read_trajectories(args.trajectories, n_states=S)
-    rows, v, unscored = dio.read_scores(args.scores, ids)
-    notes = []
-    if unscored:
-        notes.append(f"{len(unscored)} of {len(ids)} trajectories have no score and were "
-                     f"not used: {', '.join(unscored[:5])}" +
-                     (" ..." if len(unscored) > 5 else ""))
-    mdp = None
+def _check_learn_options(args) -> None:
+    """Every option of ``dmirl learn`` checked before any file is read."""
+    from . import UsageError
+    from ._common import check_open_unit, check_positive
+
+    check_open_unit(args.gamma, "--gamma", closed_low=True)
+    if args.alpha is not None and args.method != "lasso":
+        raise UsageError(f"--alpha: only used with --method lasso (got --method "
+                         f"{args.method})")
+    if args.method == "lasso":
+        args.alpha = 1e-3 if args.alpha is None else args.alpha
+        if not (np.isfinite(args.alpha) and args.alpha > 0):
+            raise UsageError(f"--alpha: must be a finite number > 0, got {args.alpha!r} "
+                             "(alpha = 0 is plain least squares: use --method l2)")
+    if args.delta is not None:
+        if not args.bounds:
+            raise UsageError("--delta: only used with --bounds")
+        check_positive(args.delta, "--delta", strict=False)
+    if args.bounds and not (args.grid or args.transitions):
+        raise UsageError("--bounds: needs the learner's MDP (--grid or --transitions)")
+    if args.grid:
+        _parse_grid(args.grid)
+
+
+def _steps(trajs):
+    """``(a, b)``: the states of every consecutive pair within a trajectory."""
+    s = np.asarray(trajs.states)
+    keep = np.ones(max(s.size - 1, 0), dtype=bool)
+    ends = np.asarray(trajs.offsets)[1:-1] - 1  # last state of a trajectory -> next one's first
+    keep[ends[ends < keep.size]] = False
+    return s[:-1][keep], s[1:][keep]
+
+
+def _grid_misfits(a, b, h, w) -> int:
+    ra, ca = np.divmod(a, w)
+    rb, cb = np.divmod(b, w)
+    ok = (a == b) | (np.abs(ra - rb) + np.abs(ca - cb) == 1)
+    return int((~ok).sum())
+
+
+def _dynamics_note(args, trajs, mdp, S) -> str | None:
+    """A warning when the trajectories make moves the learner's MDP cannot make."""
+    a, b = _steps(trajs)
+    if a.size == 0:
+        return None
     if args.grid:
         h, w = _parse_grid(args.grid)
-        if h * w != S:
-            raise ValueError(f"--grid: {h} x {w} = {h * w} cells, but the features have "
-                             f"{S} rows (states)")
-        mdp = grid_mdp(h, w, Phi, args.gamma)
-    elif args.transitions:
-        mdp = TabularMDP(dio.read_transitions(args.transitions), Phi, args.gamma)
-    if args.bounds and mdp is None:
-        raise ValueError("--bounds: needs the learner's MDP (--grid or --transitions)")
+        bad = _grid_misfits(a, b, h, w)
+        if bad == 0:
+            return None
+        text = (f"--grid {h}x{w}: {bad} of {a.size} steps in the trajectories are not moves "
+                f"between neighbouring (or equal) cells of a {h} x {w} grid, so the "
+                "learner's MDP cannot follow them")
+        if h != w:
+            bad_t = _grid_misfits(a, b, w, h)
+            if bad_t < bad:
+                text += f"; under --grid {w}x{h} only {bad_t} are: is the grid transposed?"
+                return text
+        return text + "; check the grid size and the row-major state order"
+    if mdp.is_deterministic:
+        ok = (mdp.next_state[:, a] == b[None, :]).any(axis=0)
+    else:
+        ok = np.zeros(a.size, dtype=bool)
+        for P in mdp.P:
+            ok |= np.asarray(P[a, b]).ravel() > 0
+    bad = int((~ok).sum())
+    if bad == 0:
+        return None
+    return (f"--transitions {args.transitions}: {bad} of {a.size} steps in the trajectories "
+            "have probability 0 under every action of the learner's MDP")
 
-    M_traj = discounted_feature_sums(trajs, Phi, args.gamma)
-    M = M_traj[rows]
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        est = DMIRL(method=args.method, alpha=args.alpha).fit(M, v)
-    notes += [str(w.message) for w in caught]
-    reward = est.reward(Phi)
 
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    dio.write_csv_columns(out / "weights.csv", {"feature": np.arange(k), "weight": est.coef_})
-    dio.write_csv_columns(out / "reward.csv", {"state": np.arange(S), "reward": reward})
-    report = {
-        "method": args.method,
-        "alpha": args.alpha if args.method == "lasso" else None,
-        "gamma": args.gamma,
-        "n_trajectories": len(ids),
-        "n_scores": int(v.size),
-        "n_states": S,
-        "n_features": k,
-        "rank_M": est.rank_,
-        "fit_residual_inf": est.residual_,
-        "fit_residual_rms": float(np.sqrt(np.mean((M @ est.coef_ - v) ** 2))),
-        "nonzero_weights": int(np.count_nonzero(est.coef_)),
-        "warnings": notes,
-    }
-    lines = [
-        f"dmirl learn: {args.method} on {v.size} scores of {len(ids)} trajectories, "
-        f"{S} states, {k} features, gamma {args.gamma}",
-        f"  rank(M) = {est.rank_} of {k} features",
-        f"  fit residual ||M w - v||_inf = {est.residual_:.6g} "
-        f"(rms {report['fit_residual_rms']:.6g})",
-        f"  non-zero weights: {report['nonzero_weights']}",
-    ]
-    if mdp is not None:
-        values, policy = solve(mdp, reward)
-        dio.write_csv_columns(out / "policy.csv", {"state": np.arange(S), "action": policy,
-                                                   "value": values})
-        lines.append("  learned policy written to policy.csv")
-        if args.bounds:
-            from ..bounds import BoundReport
-            br = BoundReport.from_fit(est, M, v, mdp, delta=args.delta)
-            report["bounds"] = br.to_dict()
-            lines += ["  " + ln for ln in br.to_text().splitlines()]
-    lines += [f"  warning: {n}" for n in notes]
-    lines.append(f"  wrote {out}/weights.csv, reward.csv"
-                 + (", policy.csv" if mdp is not None else "") + ", report.json")
-    dio.write_json(out / "report.json", report)
-    (out / "report.txt").write_text("\n".join(lines) + "\n")
+def _rank_advice(est, Phi, n_scores: int) -> str:
+    """Why M is rank deficient, and whether more trajectories can help (rank(Phi) vs rank(M))."""
+    import scipy.sparse as sp
+
+    S, k = Phi.shape
+    rM = est.rank_
+    if k > S:
+        rPhi, why = None, f"there are more features (k = {k}) than states (S = {S})"
+    else:
+        if sp.issparse(Phi):
+            dense = Phi.toarray() if S * k <= 20_000_000 else None
+            rPhi = int(np.linalg.matrix_rank(dense if dense is not None else
+                                             (Phi.T @ Phi).toarray()))
+        else:
+            rPhi = int(np.linalg.matrix_rank(np.asarray(Phi)))
+        why = f"the features are collinear (rank(Phi) = {rPhi} < {k})"
+    cap = min(S, k) if rPhi is None else rPhi
+    if rPhi is not None and rM < rPhi:
+        text = (f"M has rank {rM} < {k} features: the {n_scores} scores do not identify the "
+                f"reward; score at least {rPhi - rM} more trajectories with linearly "
+                "independent discounted feature sums")
+        if rPhi < k:
+            text += f" (beyond rank(Phi) = {rPhi} more trajectories do not help: {why})"
+        return text
+    if rPhi is None and rM < cap:
+        return (f"M has rank {rM} < {k} features: {why}, so no number of trajectories "
+                f"identifies the weights (rank(Phi) <= {S}); more trajectories raise rank(M) "
+                f"to at most rank(Phi); use --method lasso or fewer features")
+    text = (f"M has rank {rM} < {k} features, and no number of trajectories can help: "
+            f"{why}. ")
+    if est.method == "l2":
+        text += ("The learned reward Phi w is the same for every weight vector that fits "
+                 "(rank(M) = rank(Phi)); only the weights are not unique. ")
+    return text + "Drop or merge dependent features, or use --method lasso"
+
+
+_LEARN_STAGES = ("read features", "read trajectories", "read scores", "feature sums",
+                 "fit", "policy", "write")
+
+
+def _learn(args) -> int:
+    from .._outdir import OutputDir
+    from ..estimators import RankDeficiencyWarning
+    from ._common import Stages
+
+    _check_learn_options(args)
+    out = OutputDir(args.out, "learn", force=args.force)
+    with Stages("learn", _LEARN_STAGES) as stages:
+        stages.next("read features")
+        Phi = dio.read_features(args.features)
+        S, k = Phi.shape
+        stages.next("read trajectories")
+        trajs, ids = dio.read_trajectories(args.trajectories, n_states=S)
+        stages.next("read scores")
+        rows, v, unscored = dio.read_scores(args.scores, ids)
+        notes = []
+        if unscored:
+            notes.append(f"{len(unscored)} of {len(ids)} trajectories have no score and were "
+                         f"not used: {', '.join(unscored[:5])}" +
+                         (" ..." if len(unscored) > 5 else ""))
+        mdp = None
+        if args.grid:
+            h, w = _parse_grid(args.grid)
+            if h * w != S:
+                raise ValueError(f"--grid: {h} x {w} = {h * w} cells, but the features "
+                                 f"have {S} rows (states)")
+            mdp = grid_mdp(h, w, Phi, args.gamma)
+        elif args.transitions:
+            try:
+                mdp = TabularMDP(dio.read_transitions(args.transitions), Phi, args.gamma)
+            except dio.FormatError:
+                raise
+            except (TypeError, ValueError) as exc:
+                raise dio.FormatError(f"{args.transitions}: {_one_line(exc)}") from None
+        if mdp is not None:
+            note = _dynamics_note(args, trajs, mdp, S)
+            if note:
+                notes.append(note)
+
+        stages.next("feature sums")
+        M_traj = discounted_feature_sums(trajs, Phi, args.gamma)
+        M = M_traj[rows]
+        stages.next("fit")
+        alpha = args.alpha if args.method == "lasso" else 1e-3
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            est = DMIRL(method=args.method, alpha=alpha).fit(M, v)
+        for w_ in caught:
+            if issubclass(w_.category, RankDeficiencyWarning):
+                notes.append(_rank_advice(est, Phi, int(v.size)))
+            else:
+                notes.append(_one_line(w_.message))
+        reward = est.reward(Phi)
+
+        report = {
+            "method": args.method,
+            "alpha": args.alpha if args.method == "lasso" else None,
+            "gamma": args.gamma,
+            "n_trajectories": len(ids),
+            "n_scores": int(v.size),
+            "n_states": S,
+            "n_features": k,
+            "rank_M": est.rank_,
+            "fit_residual_inf": est.residual_,
+            "fit_residual_rms": float(np.sqrt(np.mean((M @ est.coef_ - v) ** 2))),
+            "nonzero_weights": int(np.count_nonzero(est.coef_)),
+            "warnings": notes,
+        }
+        lines = [
+            f"dmirl learn: {args.method} on {v.size} scores of {len(ids)} trajectories, "
+            f"{S} states, {k} features, gamma {args.gamma}",
+            f"  rank(M) = {est.rank_} of {k} features",
+            f"  fit residual ||M w - v||_inf = {est.residual_:.6g} "
+            f"(rms {report['fit_residual_rms']:.6g})",
+            f"  non-zero weights: {report['nonzero_weights']}",
+        ]
+        policy_cols = None
+        if mdp is not None:
+            stages.next("policy")
+            values, policy = solve(mdp, reward)
+            policy_cols = {"state": np.arange(S), "action": policy, "value": values}
+            if args.bounds:
+                from ..bounds import BoundReport
+                br = BoundReport.from_fit(est, M, v, mdp, delta=args.delta)
+                report["bounds"] = br.to_dict()
+                lines += ["  " + ln for ln in br.to_text().splitlines()]
+        lines += [f"  warning: {n}" for n in notes]
+        files = ["weights.csv", "reward.csv"] + (["policy.csv"] if mdp is not None else []) \
+            + ["report.json", "report.txt"]
+        lines.append(f"  wrote {', '.join(files)} to {out.path}")
+
+        stages.next("write")
+        with out.writing() as tmp:
+            dio.write_csv_columns(tmp / "weights.csv",
+                                  {"feature": np.arange(k), "weight": est.coef_})
+            dio.write_csv_columns(tmp / "reward.csv", {"state": np.arange(S), "reward": reward})
+            if policy_cols is not None:
+                dio.write_csv_columns(tmp / "policy.csv", policy_cols)
+            dio.write_json(tmp / "report.json", report)
+            (tmp / "report.txt").write_text("\n".join(lines) + "\n", encoding="utf-8")
     print("\n".join(lines))
     return 0
