@@ -56,11 +56,11 @@ def check_input_file(path) -> Path:
     return path
 
 
-def _decode_error(path, exc: UnicodeDecodeError) -> FormatError:
+def _decode_error(path, exc: UnicodeDecodeError, save_as="UTF-8 text") -> FormatError:
     bad = exc.object[exc.start:exc.start + 1]
     byte = f"0x{bad[0]:02x}" if bad else "?"
     return FormatError(f"{path}: not a UTF-8 text file (byte {byte} at offset {exc.start}); "
-                       "save it as plain text (CSV UTF-8)")
+                       f"save it as {save_as}")
 
 
 def read_text(path) -> str:
@@ -85,7 +85,7 @@ def _csv_rows(path: Path):
                     rows.append([c.strip() for c in row])
                     lines.append(reader.line_num)
     except UnicodeDecodeError as exc:
-        raise _decode_error(path, exc) from None
+        raise _decode_error(path, exc, "CSV UTF-8") from None
     except csv.Error as exc:
         raise FormatError(f"{path}: not a readable CSV file ({exc})") from None
     return rows, np.array(lines, dtype=np.int64)

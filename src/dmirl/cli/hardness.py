@@ -42,9 +42,11 @@ def register(sub) -> None:
                     "with mu = 0 (exact MILP) and a randomised one (occupancy LP), and "
                     "report satisfiability and the assignment read off the policy.")
     red.add_argument("file", type=Path, metavar="FILE.cnf", help="DIMACS CNF formula")
-    red.add_argument("--gamma", type=float, default=0.9, help="discount (default 0.9)")
+    red.add_argument("--gamma", type=float, default=0.9,
+                     help="discount of the reduction MDP, in (0, 1) (default 0.9)")
     red.add_argument("--time-limit", type=float, default=None, metavar="SECONDS",
-                     help="give up the exact search after this long (exit code 3)")
+                     help="give up the exact search after this many seconds, > 0 (exit "
+                          "code 3)")
     red.set_defaults(func=_reduce)
 
     chk = hsub.add_parser(
@@ -53,11 +55,16 @@ def register(sub) -> None:
                     "deterministic policy with mu = 0 exists iff a SAT solver says "
                     "satisfiable, that the read-off assignment satisfies the formula, "
                     "and that the randomised LP always reaches mu = 0.")
-    chk.add_argument("--n-vars", type=int, required=True, metavar="N")
-    chk.add_argument("--n-clauses", type=int, required=True, metavar="M")
-    chk.add_argument("--count", type=int, default=20, metavar="K")
-    chk.add_argument("--gamma", type=float, default=0.9)
-    chk.add_argument("--seed", type=int, default=0)
+    chk.add_argument("--n-vars", type=int, required=True, metavar="N",
+                     help="variables per formula, >= 3")
+    chk.add_argument("--n-clauses", type=int, required=True, metavar="M",
+                     help="clauses per formula, >= 1 (about 4.26 N is the hardest ratio)")
+    chk.add_argument("--count", type=int, default=20, metavar="K",
+                     help="number of random formulas, >= 1 (default 20)")
+    chk.add_argument("--gamma", type=float, default=0.9,
+                     help="discount of the reduction MDP, in (0, 1) (default 0.9)")
+    chk.add_argument("--seed", type=int, default=0,
+                     help="seed of the random formulas, >= 0 (default 0)")
     chk.add_argument("--backend", choices=("auto", "pycosat", "pysat", "dpll"),
                      default="auto", help="independent SAT solver (default: pycosat if "
                                           "installed, else python-sat, else built-in DPLL)")
@@ -68,22 +75,52 @@ def _format_assignment(a: np.ndarray) -> str:
     return " ".join(str(i + 1) if x else str(-(i + 1)) for i, x in enumerate(a)) + " 0"
 
 
+def _check_gamma(gamma) -> None:
+    from ._common import check_open_unit
+
+    check_open_unit(gamma, "--gamma", closed_low=False,
+                    why=" for the reduction (gamma = 0 sees only the start state)")
+
+
+def _read_formula(path: Path):
+    """``(clauses, n_vars)`` of a DIMACS file, with one-line errors naming the file."""
+    from .. import io as dio
+
+    dio.read_text(path)  # a missing, directory, empty or binary file: named, one line
+    clauses, n_vars = read_dimacs(path)
+    if not clauses:
+        raise dio.FormatError(f"{path}: the formula has no clauses (an empty formula is "
+                              "trivially satisfiable: nothing to reduce)")
+    return clauses, n_vars
+
+
 def _reduce(args) -> int:
-    clauses, n_vars = read_dimacs(args.file)
-    mdp, target = cnf_to_mdp(clauses, args.gamma, n_vars)
-    print(f"{args.file}: {n_vars} variables, {len(clauses)} clauses")
-    print(f"  MDP: {mdp.n_states} states, {mdp.n_actions} actions, "
-          f"{mdp.n_features} features, gamma {mdp.gamma:g}; target mu = 0")
-    t0 = time.perf_counter()
-    try:
-        det = target_policy(mdp, target, deterministic=True, time_limit=args.time_limit)
-    except TimeoutError:
-        print(f"  deterministic policy with mu = 0: undecided, the exact search hit "
-              f"--time-limit {args.time_limit:g} s")
-        return 3
-    t1 = time.perf_counter()
-    rnd = target_policy(mdp, target)
-    t2 = time.perf_counter()
+    from ._common import Stages, check_positive
+
+    _check_gamma(args.gamma)
+    if args.time_limit is not None:
+        check_positive(args.time_limit, "--time-limit")
+    with Stages("hardness reduce", ("read", "build MDP", "exact search (MILP)",
+                                    "randomised search (LP)")) as stages:
+        stages.next("read")
+        clauses, n_vars = _read_formula(args.file)
+        stages.next("build MDP")
+        mdp, target = cnf_to_mdp(clauses, args.gamma, n_vars)
+        print(f"{args.file}: {n_vars} variables, {len(clauses)} clauses")
+        print(f"  MDP: {mdp.n_states} states, {mdp.n_actions} actions, "
+              f"{mdp.n_features} features, gamma {mdp.gamma:g}; target mu = 0")
+        stages.next("exact search (MILP)")
+        t0 = time.perf_counter()
+        try:
+            det = target_policy(mdp, target, deterministic=True, time_limit=args.time_limit)
+        except TimeoutError:
+            print(f"  deterministic policy with mu = 0: undecided, the exact search hit "
+                  f"--time-limit {args.time_limit:g} s")
+            return 3
+        t1 = time.perf_counter()
+        stages.next("randomised search (LP)")
+        rnd = target_policy(mdp, target)
+        t2 = time.perf_counter()
     if det is None:
         print(f"  deterministic policy with mu = 0: none exists (exact search, "
               f"{t1 - t0:.3f} s) -> UNSATISFIABLE")
@@ -98,8 +135,18 @@ def _reduce(args) -> int:
 
 
 def _check(args) -> int:
+    from . import UsageError
+
+    if args.n_vars < 3:
+        raise UsageError(f"--n-vars: must be an integer >= 3 (3-SAT clauses have three "
+                         f"distinct variables), got {args.n_vars}")
+    if args.n_clauses < 1:
+        raise UsageError(f"--n-clauses: must be an integer >= 1, got {args.n_clauses}")
     if args.count < 1:
-        raise ValueError(f"--count: must be >= 1, got {args.count}")
+        raise UsageError(f"--count: must be an integer >= 1, got {args.count}")
+    if args.seed < 0:
+        raise UsageError(f"--seed: must be an integer >= 0, got {args.seed}")
+    _check_gamma(args.gamma)
     rng = np.random.default_rng(args.seed)
     n_sat = n_bad = 0
     t_det = t_rnd = 0.0

@@ -43,7 +43,10 @@ def register(subparsers) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of an existing Dask scheduler (with --backend dask)")
     p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory (default ./results)")
+                   help="output directory (default ./results), written all at once after "
+                        "every run finished; other figures' files already there are kept")
+    p.add_argument("--force", "--overwrite", action="store_true",
+                   help="replace --out even if it holds files dmirl reproduce did not write")
     p.add_argument("--progress", dest="progress", action="store_const", const=True,
                    default=None, help="always show the progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
@@ -74,18 +77,28 @@ def _reproduce(args) -> int:
             cfg = cfg.quick_version()
         configs.append(cfg.with_overrides(terrain=args.terrain, trials=args.trials,
                                           seed=args.seed))
+    from .._outdir import OutputDir
+
+    figs = [cfg.figure for cfg in configs]
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda name: not any(name.startswith(f"{f}.") for f in figs))
     command = None
     if sys.argv and "reproduce" in sys.argv[1:]:
         command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     total = 0.0
+    results = []
     for cfg in configs:
-        result = run(cfg, jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
-                     progress=args.progress)
-        paths = write_outputs(result, args.out, command=command)
+        results.append(run(cfg, jobs=args.jobs, backend=args.backend,
+                           scheduler=args.scheduler, progress=args.progress))
+    # every run finished: only now is --out touched (all figures at once, or nothing)
+    with out.writing() as tmp:
+        for result in results:
+            write_outputs(result, tmp, command=command)
+    for cfg, result in zip(configs, results):
         total += result.wall_time
         base = ", ".join(f"{k} {v:.3f}" for k, v in result.baselines.items())
         print(f"{cfg.figure}: {len(result.rows)} runs in {result.wall_time:.1f} s "
-              f"({base}) -> {paths['csv'].parent / cfg.figure}.{{csv,png,md}}")
+              f"({base}) -> {out.path / cfg.figure}.{{csv,png,md}}")
         for t in target_rows(result):
             if t["mean"] is None:
                 continue

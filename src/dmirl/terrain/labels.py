@@ -28,6 +28,8 @@ __all__ = [
     "TREE",
     "cell_rewards",
     "cell_class_fractions",
+    "open_image",
+    "image_to_rgb",
     "read_label_png",
     "write_label_png",
     "labels_from_rgb",
@@ -116,26 +118,89 @@ def labels_from_rgb(rgb, palette=PALETTE, name="labels") -> np.ndarray:
     return order[pos].astype(np.int64)
 
 
+def open_image(path):
+    """Open an image with Pillow and load its pixels, with one-line errors naming the file.
+
+    ``path`` is a path or a binary file object. Raises ``FileNotFoundError`` or
+    ``ValueError`` (a directory, an empty file, not an image, a truncated image).
+    """
+    from pathlib import Path
+
+    from PIL import UnidentifiedImageError
+
+    name = getattr(path, "name", path)
+    if isinstance(path, (str, Path)):
+        p = Path(path)
+        if not p.exists():
+            raise FileNotFoundError(f"{p}: no such file")
+        if p.is_dir():
+            raise ValueError(f"{p}: is a directory, not an image file")
+        if p.stat().st_size == 0:
+            raise ValueError(f"{p}: the file is empty, not an image")
+    try:
+        im = Image.open(path)
+        im.load()
+    except UnidentifiedImageError:
+        raise ValueError(f"{name}: not an image file Pillow can read (use PNG, JPEG, TIFF, "
+                         "...)") from None
+    except (OSError, SyntaxError, ValueError) as exc:  # truncated or damaged data
+        raise ValueError(f"{name}: a truncated or corrupt image ({exc})") from None
+    return im
+
+
+def image_to_rgb(im, name="image") -> np.ndarray:
+    """``(H, W, 3)`` uint8 RGB of a Pillow image, converting high bit depths correctly.
+
+    8-bit modes (L, P, RGB, RGBA, LA, PA, CMYK, YCbCr, 1) go through
+    ``Image.convert("RGB")`` (alpha dropped, palette and grey expanded).
+    16-bit greyscale (modes ``I;16*``, and ``I`` when read from a 16-bit PNG)
+    is scaled by 255 / 65535, not clipped at 255 as ``convert`` would do.
+    Other modes (32-bit integer or float images) are refused with the reason.
+    """
+    mode = im.mode
+    if mode.startswith("I;16") or (mode == "I" and im.format == "PNG"):
+        a = np.asarray(im).astype(np.float64)
+        if a.size and (a.min() < 0 or a.max() > 65535):
+            raise ValueError(f"{name}: 16-bit image values outside 0..65535")
+        g = np.round(a * (255.0 / 65535.0)).astype(np.uint8)
+        return np.repeat(g[:, :, None], 3, axis=2)
+    if mode in ("I", "F") or mode.startswith("I;32") or mode.startswith("F;"):
+        raise ValueError(f"{name}: a {'32-bit integer' if mode.startswith('I') else 'float'} "
+                         f"image (Pillow mode {mode}) has no defined colour scale; save it as "
+                         "8-bit (or 16-bit) RGB or greyscale")
+    try:
+        return np.asarray(im.convert("RGB"))
+    except (ValueError, OSError) as exc:
+        raise ValueError(f"{name}: cannot convert Pillow mode {mode} to RGB ({exc})") from None
+
+
 def read_label_png(path, palette=PALETTE) -> np.ndarray:
     """Read a label map from a PNG.
 
     A palette PNG whose palette starts with :data:`PALETTE` is read by index; any
-    other image (palette or RGB) is mapped colour by colour with
-    :func:`labels_from_rgb`, which rejects colours outside ``palette``.
+    other 8-bit image (palette or RGB) is mapped colour by colour with
+    :func:`labels_from_rgb`, which rejects colours outside ``palette``. High bit
+    depth images (16-bit, float) are refused: a label map is 8-bit.
 
     Returns
     -------
     labels : (H, W) int64 ndarray
     """
-    im = Image.open(path)
+    im = open_image(path)
+    name = str(getattr(path, "name", path))
+    if im.mode.startswith("I") or im.mode.startswith("F"):
+        raise ValueError(f"{name}: a {'16' if ';16' in im.mode else '32'}-bit "
+                         f"{'float' if im.mode.startswith('F') else 'integer'} image (Pillow "
+                         f"mode {im.mode}) cannot be a label map; save it as an 8-bit palette "
+                         "or RGB PNG in the label palette")
     if im.mode == "P":
         idx = np.asarray(im)
         pal = np.asarray(im.getpalette()[: 3 * 256], dtype=np.uint8).reshape(-1, 3)
         used = np.unique(idx)
         if used.max() < len(palette) and np.array_equal(pal[: len(palette)][used], np.asarray(palette)[used]):
             return idx.astype(np.int64)
-        return labels_from_rgb(pal[idx], palette, name=str(path))
-    return labels_from_rgb(np.asarray(im.convert("RGB")), palette, name=str(path))
+        return labels_from_rgb(pal[idx], palette, name=name)
+    return labels_from_rgb(np.asarray(im.convert("RGB")), palette, name=name)
 
 
 # ---------------------------------------------------------------- cell rewards

@@ -372,11 +372,15 @@ def build(image, labels=None, cell_reward=None, cell: int = DEFAULT_CELL, *, gam
 
 # ---------------------------------------------------------------------- files
 def read_image(path) -> np.ndarray:
-    """Read an image file as ``(H, W, 3)`` uint8 RGB (alpha dropped, grey expanded)."""
-    from PIL import Image
+    """Read an image file as ``(H, W, 3)`` uint8 RGB (alpha dropped, grey and palettes
+    expanded, 16-bit greyscale scaled to 8 bits; see :func:`~dmirl.terrain.labels.image_to_rgb`).
 
-    with Image.open(path) as im:
-        return np.asarray(im.convert("RGB"))
+    Raises ``FileNotFoundError`` or ``ValueError`` naming the file (a directory, an
+    empty or non-image file, a mode without a colour scale).
+    """
+    im = L.open_image(path)
+    with im:
+        return L.image_to_rgb(im, name=str(path))
 
 
 def read_cell_rewards(path, height: int, width: int) -> np.ndarray:
@@ -386,22 +390,22 @@ def read_cell_rewards(path, height: int, width: int) -> np.ndarray:
     order), or ``height`` rows of ``width`` numbers (the grid as it looks), or one
     number per line (row-major).
     """
-    import csv
+    from ..io import _csv_rows, _is_float, describe_lines
 
-    with open(path, newline="") as fh:
-        rows = [[c.strip() for c in r] for r in csv.reader(fh) if r and any(c.strip() for c in r)]
+    rows, lines = _csv_rows(path)
     if not rows:
         raise ValueError(f"{path}: the file is empty")
     S = height * width
     header = None
-    try:
-        [float(c) for c in rows[0]]
-    except ValueError:
-        header, rows = [c.lower() for c in rows[0]], rows[1:]
-    try:
-        data = [[float(c) for c in r] for r in rows]
-    except ValueError:
-        raise ValueError(f"{path}: non-numeric values below the header") from None
+    if not all(_is_float(c) for c in rows[0]):
+        header, rows, lines = [c.lower() for c in rows[0]], rows[1:], lines[1:]
+    bad = [i for i, r in enumerate(rows) if not all(_is_float(c) for c in r)]
+    if bad:
+        raise ValueError(f"{path}: non-numeric values below the header "
+                         f"({describe_lines(lines[bad])})")
+    data = [[float(c) for c in r] for r in rows]
+    if not data:
+        raise ValueError(f"{path}: the file has a header but no rows")
     if header is not None and "reward" in header:
         r_col = header.index("reward")
         if "state" not in header:
@@ -439,17 +443,28 @@ def from_files(image, labels=None, cell_reward=None, cell: int = DEFAULT_CELL, *
     """
     from pathlib import Path
 
-    img = read_image(image)
-    name = Path(image).stem if name is None else name
     if (labels is None) == (cell_reward is None):
         raise ValueError("labels, cell_reward: give exactly one of them")
+    img = read_image(image)
+    name = Path(image).stem if name is None else name
+    # build() names its arguments ("image: size ..."); here they are files: name those
+    files = {"image": image, "labels": labels, "cell_reward": cell_reward}
+
+    def _build(**kw):
+        try:
+            return build(img, cell=cell, gamma=gamma, name=name, **kw)
+        except ValueError as exc:
+            head, sep, rest = str(exc).partition(": ")
+            if sep and files.get(head) is not None:
+                raise ValueError(f"{files[head]}: {rest}") from None
+            raise
+
     if labels is not None:
-        return build(img, labels=L.read_label_png(labels), cell=cell, gamma=gamma, name=name)
+        return _build(labels=L.read_label_png(labels))
     H, W = img.shape[:2]
     if cell < 1 or H % cell or W % cell:
-        build(img, cell_reward=np.zeros(1), cell=cell)  # raises the size error
-    return build(img, cell_reward=read_cell_rewards(cell_reward, H // cell, W // cell), cell=cell,
-                 gamma=gamma, name=name)
+        _build(cell_reward=np.zeros(1))  # raises the size error
+    return _build(cell_reward=read_cell_rewards(cell_reward, H // cell, W // cell))
 
 
 def save(terrain: Terrain, out_dir, *, expanded: bool = False, cache_dir=None) -> dict:
