@@ -72,22 +72,26 @@ def read_text(path) -> str:
         raise _decode_error(path, exc) from None
 
 
-def _csv_rows(path: Path):
-    """``(rows, lines)``: the non-blank CSV rows of ``path`` (cells stripped) and the
-    1-based file line on which each row ends (the header is line 1)."""
+def _csv_rows(path: Path, strip: bool = True):
+    """``(rows, lines)``: the non-blank CSV rows of ``path`` and the 1-based file line on
+    which each row ends (the header is line 1). With ``strip`` every cell is stripped;
+    without, callers strip whole columns at once (the fast path for big files)."""
     path = check_input_file(path)
     rows, lines = [], []
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
             for row in reader:
-                if row and any(c.strip() for c in row):
-                    rows.append([c.strip() for c in row])
+                # blank: no fields, or only empty/whitespace ones (checked cheaply first)
+                if row and (row[0] or any(row)) and (len(row) > 1 or row[0].strip()):
+                    rows.append(row)
                     lines.append(reader.line_num)
     except UnicodeDecodeError as exc:
         raise _decode_error(path, exc, "CSV UTF-8") from None
     except csv.Error as exc:
         raise FormatError(f"{path}: not a readable CSV file ({exc})") from None
+    if strip:
+        rows = [[c.strip() for c in r] for r in rows]
     return rows, np.array(lines, dtype=np.int64)
 
 
@@ -98,29 +102,33 @@ def describe_lines(lines) -> str:
 
 
 def _read_csv_table(path: Path, required: tuple[str, ...]):
-    """``(columns, lines)``: column name -> list of cells, and each data row's file line."""
-    rows, lines = _csv_rows(path)
+    """``(columns, lines)``: column name -> (n,) str array of stripped cells, and each data
+    row's file line."""
+    rows, lines = _csv_rows(path, strip=False)
     if not rows:
         raise FormatError(f"{path}: the file is empty")
-    header, body, lines = rows[0], rows[1:], lines[1:]
+    header, body, lines = [h.strip() for h in rows[0]], rows[1:], lines[1:]
     missing = [c for c in required if c not in header]
     if missing:
         raise FormatError(f"{path}: missing column(s) {', '.join(missing)}; expected "
                           f"a header with {', '.join(required)} (got {', '.join(header)})")
-    for row, lineno in zip(body, lines):
-        if len(row) != len(header):
-            raise FormatError(f"{path}, line {lineno}: {len(row)} fields, expected "
-                              f"{len(header)}")
+    widths = np.fromiter(map(len, body), dtype=np.int64, count=len(body))
+    wrong = widths != len(header)
+    if wrong.any():
+        i = int(np.argmax(wrong))
+        raise FormatError(f"{path}, line {lines[i]}: {widths[i]} fields, expected "
+                          f"{len(header)}" + (f" (and {int(wrong.sum()) - 1} more lines)"
+                                              if wrong.sum() > 1 else ""))
     if not body:
         raise FormatError(f"{path}: the file has a header but no rows")
-    cols = {h: [r[j] for r in body] for j, h in enumerate(header)}
+    cols = {h: np.char.strip(np.array(col, dtype=str)) for h, col in zip(header, zip(*body))}
     return cols, lines
 
 
 def _numeric_column(path, name, values, lines, integer=False):
     try:
         arr = np.asarray(values, dtype=str).astype(np.float64)
-    except ValueError:
+    except (ValueError, OverflowError):
         bad = [i for i, x in enumerate(values) if not _is_float(x)]
         raise FormatError(f"{path}: column {name} has non-numeric values "
                           f"({describe_lines(lines[bad])}: {values[bad[0]]!r})") from None
@@ -321,14 +329,15 @@ def read_scores(path, trajectory_ids):
     cols, lines = _read_csv_table(path, ("trajectory_id", "score"))
     scores = _numeric_column(path, "score", cols["score"], lines)
     lookup = {tid: i for i, tid in enumerate(trajectory_ids)}
-    rows = np.array([lookup.get(x, -1) for x in cols["trajectory_id"]], dtype=np.int64)
+    scored_ids = cols["trajectory_id"].tolist()
+    rows = np.array([lookup.get(x, -1) for x in scored_ids], dtype=np.int64)
     if (rows < 0).any():
-        unknown = list(dict.fromkeys(np.array(cols["trajectory_id"])[rows < 0].tolist()))
+        unknown = list(dict.fromkeys(cols["trajectory_id"][rows < 0].tolist()))
         raise FormatError(f"{path}: {len(unknown)} scored trajectory_id(s) do not appear "
                           f"in the trajectories ({describe_lines(lines[rows < 0])}: "
                           f"{', '.join(unknown[:5])}" + (" ..." if len(unknown) > 5 else "")
                           + ")")
-    scored = set(cols["trajectory_id"])
+    scored = set(scored_ids)
     unscored = [t for t in trajectory_ids if t not in scored]
     return rows, scores, unscored
 
