@@ -67,6 +67,16 @@ def _remove_parents(made: list[Path]) -> None:
             break
 
 
+def _describe_os_error(exc: OSError, tmp: Path) -> str:
+    what = exc.strerror or str(exc)
+    if exc.filename:
+        name = str(exc.filename)
+        if name.startswith(str(tmp)):  # the temporary name means nothing to the user
+            name = name[len(str(tmp)):].lstrip(os.sep) or "the output"
+        return f"{name}: {what}"
+    return what
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -163,6 +173,11 @@ class OutputDir:
             marker = {"command": self.command, "files": sorted(written + carried)}
             (tmp / MARKER).write_text(json.dumps(marker, indent=1) + "\n", encoding="utf-8")
             self._commit(tmp)
+        except OSError as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            _remove_parents(made)
+            raise OutputError(f"{self.option} {self.path}: writing failed, nothing was "
+                              f"changed ({_describe_os_error(exc, tmp)})") from exc
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             _remove_parents(made)
@@ -219,6 +234,12 @@ class OutputFile:
         try:
             yield tmp
             os.replace(tmp, self.path)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                tmp.unlink()
+            _remove_parents(made)
+            raise OutputError(f"{self.option} {self.path}: writing failed, nothing was "
+                              f"changed ({_describe_os_error(exc, tmp)})") from exc
         except BaseException:
             with contextlib.suppress(OSError):
                 tmp.unlink()

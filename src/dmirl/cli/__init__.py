@@ -64,7 +64,7 @@ def _message(exc: BaseException, options: dict[str, str]) -> str:
     """The one-line message of ``exc``, with a leading library argument name (``n_vars:``)
     replaced by the option the user typed (``--n-vars:``)."""
     if isinstance(exc, OSError) and exc.filename is not None and exc.strerror:
-        text = f"{exc.filename}: {exc.strerror.lower()}"
+        text = f"{exc.filename}: {exc.strerror[:1].lower()}{exc.strerror[1:]}"
     else:
         text = _one_line(exc)
     head, sep, rest = text.partition(": ")
