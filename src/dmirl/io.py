@@ -131,7 +131,7 @@ def _numeric_column(path, name, values, lines, integer=False):
     except (ValueError, OverflowError):
         bad = [i for i, x in enumerate(values) if not _is_float(x)]
         raise FormatError(f"{path}: column {name} has non-numeric values "
-                          f"({describe_lines(lines[bad])}: {values[bad[0]]!r})") from None
+                          f"({describe_lines(lines[bad])}: {str(values[bad[0]])!r})") from None
     if not np.all(np.isfinite(arr)):
         raise FormatError(f"{path}: column {name} has NaN or infinite values "
                           f"({describe_lines(lines[~np.isfinite(arr)])})")
@@ -170,7 +170,7 @@ def _load_npy(path: Path) -> np.ndarray:
         if "pickle" in str(exc):
             raise FormatError(f"{path}: holds an object array, which dmirl does not load "
                               "(unpickling can run code); save a numeric array") from None
-        raise FormatError(f"{path}: a corrupt .npy file ({exc})") from None
+        raise FormatError(f"{path}: a truncated or corrupt .npy file ({exc})") from None
     except (OSError, EOFError) as exc:
         raise FormatError(f"{path}: a truncated or corrupt .npy file ({exc})") from None
 

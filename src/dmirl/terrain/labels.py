@@ -13,6 +13,8 @@ drives them. Every rule is described in ``docs/terrain.md``.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 from PIL import Image, ImageDraw
 from scipy import ndimage
@@ -124,11 +126,9 @@ def open_image(path):
     ``path`` is a path or a binary file object. Raises ``FileNotFoundError`` or
     ``ValueError`` (a directory, an empty file, not an image, a truncated image).
     """
-    from pathlib import Path
-
     from PIL import UnidentifiedImageError
 
-    name = getattr(path, "name", path)
+    name = str(path) if isinstance(path, (str, Path)) else getattr(path, "name", "image")
     if isinstance(path, (str, Path)):
         p = Path(path)
         if not p.exists():
@@ -187,7 +187,7 @@ def read_label_png(path, palette=PALETTE) -> np.ndarray:
     labels : (H, W) int64 ndarray
     """
     im = open_image(path)
-    name = str(getattr(path, "name", path))
+    name = str(path) if isinstance(path, (str, Path)) else str(getattr(path, "name", "labels"))
     if im.mode.startswith("I") or im.mode.startswith("F"):
         raise ValueError(f"{name}: a {'16' if ';16' in im.mode else '32'}-bit "
                          f"{'float' if im.mode.startswith('F') else 'integer'} image (Pillow "
