@@ -47,11 +47,12 @@ def write_learn_inputs(d: Path, *, S_shape=(4, 5), k=3, r=8, T=6, seed=0, gamma=
 
 @pytest.fixture
 def tree():
-    """``tree.snapshot(dir)`` and ``tree.leftovers(parent)`` (see the functions above)."""
+    """``tree.snapshot(dir)``, ``tree.leftovers(parent)`` and ``tree.write_learn_inputs(d)``
+    (the functions above; stateless)."""
     class Tree:
         pass
     t = Tree()
-    t.snapshot, t.leftovers = staticmethod(snapshot), staticmethod(leftovers)
+    t.snapshot, t.leftovers, t.write_learn_inputs = snapshot, leftovers, write_learn_inputs
     return t
 
 
