@@ -83,3 +83,65 @@ def test_features_errors(tmp_path):
         dio.read_features(_write(tmp_path / "f.txt", "1"))
     with pytest.raises(FileNotFoundError):
         dio.read_features(tmp_path / "missing.npy")
+
+
+# ------------------------------------------------------------------- issue 9 cases
+
+
+def test_byte_order_mark_is_not_part_of_the_first_column(tmp_path):
+    p = tmp_path / "t.csv"
+    p.write_bytes(b"\xef\xbb\xbftrajectory_id,t,state\na,0,1\na,1,2\n")
+    ts, ids = dio.read_trajectories(p, n_states=3)
+    assert ids == ["a"] and list(ts[0]) == [1, 2]
+    s = tmp_path / "s.csv"
+    s.write_bytes(b"\xef\xbb\xbftrajectory_id,score\na,2.5\n")
+    np.testing.assert_allclose(dio.read_scores(s, ["a"])[1], [2.5])
+    f = tmp_path / "f.csv"
+    f.write_bytes(b"\xef\xbb\xbf1,2\n3,4\n")  # no header: the first row is data
+    np.testing.assert_allclose(dio.read_features(f), [[1, 2], [3, 4]])
+
+
+def test_error_line_numbers_are_file_lines(tmp_path):
+    p = _write(tmp_path / "t.csv", "trajectory_id,t,state\n\na,0,1\n\na,1,x\n")
+    with pytest.raises(ValueError, match=r"column state has non-numeric values \(line 5: 'x'\)"):
+        dio.read_trajectories(p)
+    p = _write(tmp_path / "s.csv", "trajectory_id,score\na,1\na,1,2\n")
+    with pytest.raises(ValueError, match=r"s.csv, line 3: 3 fields, expected 2"):
+        dio.read_scores(p, ["a"])
+    p = _write(tmp_path / "f.csv", "a,b\n1,2\n3,y\n")
+    with pytest.raises(ValueError, match=r"non-numeric values below the header \(line 3\)"):
+        dio.read_features(p)
+
+
+@pytest.mark.parametrize("reader", [
+    lambda p: dio.read_trajectories(p),
+    lambda p: dio.read_scores(p, ["a"]),
+    dio.read_features,
+    dio.read_transitions,
+])
+def test_directories_and_empty_files_are_named(tmp_path, reader):
+    d = tmp_path / "x.npz"
+    d.mkdir()
+    with pytest.raises(ValueError, match=f"{d}: is a directory, not a file"):
+        reader(d)
+    e = tmp_path / "e.csv"
+    e.write_text("")
+    with pytest.raises(ValueError, match=f"{e}: the file is empty"):
+        reader(e)
+
+
+def test_object_arrays_are_refused_without_suggesting_allow_pickle(tmp_path):
+    np.save(tmp_path / "o.npy", np.array([None, 1], dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError, match="o.npy: holds an object array") as exc:
+        dio.read_features(tmp_path / "o.npy")
+    assert "allow_pickle" not in str(exc.value)
+    np.savez(tmp_path / "t.npz", states=np.array([[0, None]], dtype=object))
+    with pytest.raises(ValueError, match="t.npz: array 'states' is an object array"):
+        dio.read_trajectories(tmp_path / "t.npz")
+
+
+def test_feature_file_error_names_the_path_once(tmp_path):
+    np.save(tmp_path / "phi_1d.npy", np.ones(3))
+    with pytest.raises(ValueError) as exc:
+        dio.read_features(tmp_path / "phi_1d.npy")
+    assert str(exc.value).count("phi_1d.npy") == 1
