@@ -6,7 +6,9 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   :func:`feature_expectations` — the tabular MDP engine (``dmirl.mdp``);
 * :class:`TrajectorySet`, :func:`rollout`, :func:`discounted_feature_sums` —
   trajectories and their discounted accrued features (``dmirl.trajectories``);
-* :class:`DMIRL` — the estimators (``dmirl.estimators``);
+* :class:`DMIRL`, :class:`DMIRLCV` — the estimators (``dmirl.estimators``);
+* :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
+  (``dmirl.scaling``);
 * :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
@@ -16,7 +18,7 @@ The terrain domain is ``dmirl.terrain`` (images and features, built on the core)
 """
 
 from . import bounds, hardness  # noqa: F401  (submodules as dmirl.bounds, dmirl.hardness)
-from .estimators import DMIRL, RankDeficiencyWarning
+from .estimators import DMIRL, DMIRLCV, RankDeficiencyWarning, ZeroWeightsWarning
 from .evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .mdp import (
@@ -29,6 +31,7 @@ from .mdp import (
     random_mdp,
     solve,
 )
+from .scaling import FeatureScaler, feature_scale
 from .trajectories import (
     TrajectorySet,
     discounted_feature_sums,
@@ -40,6 +43,8 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DMIRL",
+    "DMIRLCV",
+    "FeatureScaler",
     "RankDeficiencyWarning",
     "SyntheticJudge",
     "TabularMDP",
@@ -48,6 +53,7 @@ __all__ = [
     "discounted_occupancy",
     "discounted_visitation",
     "feature_expectations",
+    "feature_scale",
     "grid_mdp",
     "grid_next_states",
     "learning_score",
@@ -61,4 +67,5 @@ __all__ = [
     "rollout",
     "solve",
     "true_scores",
+    "ZeroWeightsWarning",
 ]
