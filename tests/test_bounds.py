@@ -74,10 +74,12 @@ def chebyshev_residual_brute(M, v, trials=2000, rng=0):
 
 def test_alpha_of_a_row_is_at_most_one_and_weights_reproduce_p():
     M = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
-    a, w = alpha(M, np.array([1.0, 1.0]), return_weights=True)
-    assert a == pytest.approx(1.0)
-    np.testing.assert_allclose(M.T @ w, [1.0, 1.0], atol=1e-12)
-    assert alpha(M, np.array([2.0, 0.5])) == pytest.approx(2.0)
+    for sign_constrained in (True, False):
+        a, w = alpha(M, np.array([1.0, 1.0]), return_weights=True,
+                     nonnegative_features=sign_constrained)
+        assert a == pytest.approx(1.0)
+        np.testing.assert_allclose(M.T @ w, [1.0, 1.0], atol=1e-12)
+    assert alpha(M, np.array([2.0, 0.5]), nonnegative_features=True) == pytest.approx(2.0)
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -95,8 +97,9 @@ def test_alpha_equals_vertex_enumeration(seed):
 
 def test_alpha_is_inf_outside_the_cone_and_outside_the_row_space():
     M = np.array([[1.0, 0.0], [1.0, 1.0]])
-    assert alpha(M, np.array([0.0, 1.0])) == np.inf  # needs m2 - m1
-    assert alpha(M, np.array([0.0, 1.0]), nonnegative_features=False) == pytest.approx(2.0)
+    # needs m2 - m1: outside the cone, inside the row space
+    assert alpha(M, np.array([0.0, 1.0]), nonnegative_features=True) == np.inf
+    assert alpha(M, np.array([0.0, 1.0])) == pytest.approx(2.0)
     flat = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     assert alpha(flat, np.array([1.0, 1.0, 1e-3]), nonnegative_features=False) == np.inf
     assert alpha(flat, np.array([1.0, 1.0, 0.0]), return_weights=True)[0] == \
@@ -104,11 +107,29 @@ def test_alpha_is_inf_outside_the_cone_and_outside_the_row_space():
     assert alpha(flat, np.array([1.0, 1.0, 1e-3]), return_weights=True) == (np.inf, None)
 
 
-def test_negated_rows_are_the_default_when_features_are_negative():
+def test_negated_rows_are_the_default_whatever_the_sign_of_M():
     M = np.array([[1.0, -1.0], [1.0, 1.0]])
     p = np.array([0.0, -2.0])  # = m1 - m2
     assert alpha(M, p) == pytest.approx(2.0)
     assert alpha(M, p, nonnegative_features=True) == np.inf
+    # non-negative M: still signed by default; None picks the sign-constrained LP
+    P = np.array([[1.0, 0.0], [1.0, 1.0]])
+    q = np.array([0.0, 1.0])  # = m2 - m1
+    assert alpha(P, q) == pytest.approx(2.0)
+    assert alpha(P, q, nonnegative_features=None) == np.inf
+
+
+def test_evaluation_bound_and_report_agree_on_theorem1_at_mu_hat():
+    """The same "Theorem 1 at mu_hat" from the report and from evaluation_bound."""
+    mdp, _, M, v, _, est = _grid_setting(seed=0)
+    assert np.all(M >= 0)  # the case where the defaults used to differ
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
+    direct = evaluation_bound(M, rep.mu_hat, 1.0, rep.eps)
+    assert np.isfinite(direct)
+    assert rep.evaluation_bound == pytest.approx(direct)
+    assert rep.alpha_hat == pytest.approx(alpha(M, rep.mu_hat))
+    assert suboptimality_bound(M, rep.mu_hat, 1.0, rep.eps) == \
+        pytest.approx(rep.suboptimality_bound)
 
 
 def test_signed_alpha_never_exceeds_the_sign_constrained_one():
@@ -116,7 +137,7 @@ def test_signed_alpha_never_exceeds_the_sign_constrained_one():
     for _ in range(50):
         M = rng.random((6, 3))
         p = M.T @ rng.random(6)
-        assert alpha(M, p, nonnegative_features=False) <= alpha(M, p) + 1e-9
+        assert alpha(M, p) <= alpha(M, p, nonnegative_features=True) + 1e-9
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -375,6 +396,60 @@ def test_bound_report_rejects_mismatched_inputs():
         BoundReport.from_fit(est, M, v[:-1], mdp)
     with pytest.raises(ValueError, match="not fitted"):
         BoundReport.from_fit(DMIRL(), M, v, mdp)
+
+
+def test_bound_report_rank_is_the_estimators_rank_even_for_wide_M():
+    """Above 5000 columns the rank used to be reported as min(r, k) without computing it."""
+    rng = np.random.default_rng(0)
+    S, k, r = 6, 5200, 10
+    Phi = rng.random((S, 3)) @ rng.random((3, k))  # every psi lies in a 3-D subspace
+    mdp = grid_mdp(2, 3, Phi, 0.9)
+    traj = rollout(mdp, "random", r, 8, rng)
+    M = discounted_feature_sums(traj, Phi, mdp.gamma)
+    v = M @ rng.normal(size=k)
+    est = DMIRL("l2", warn_rank=False).fit(M, v)
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=0.0)
+    svals = np.linalg.svd(M, compute_uv=False)
+    assert rep.rank == est.rank_ == int(np.sum(svals > svals[0] * 1e-6)) == 3
+
+
+def test_bound_report_rank_is_computed_whatever_the_size(monkeypatch):
+    """The rank comes from the shared numerical_rank on every call: there is no size
+    above which min(r, k) is reported instead (it used to be, above 5000 x 5000)."""
+    import dmirl.bounds as bounds_module
+    from dmirl.linalg import numerical_rank
+    mdp, _, M, v, _, est = _grid_setting(seed=3)
+    seen = []
+
+    def spy(A):
+        seen.append(A.shape)
+        return numerical_rank(A)
+    monkeypatch.setattr(bounds_module, "numerical_rank", spy)
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=0.0)
+    assert seen == [M.shape] and rep.rank == est.rank_ == numerical_rank(M)
+
+
+def test_bound_report_rank_uses_the_same_tolerance_as_the_estimator():
+    """A direction at 1e-10 of the strongest: numpy's matrix_rank counts it, DMIRL does not."""
+    rng = np.random.default_rng(1)
+    U, _ = np.linalg.qr(rng.normal(size=(8, 3)))
+    V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    M = U @ np.diag([1.0, 0.5, 1e-10]) @ V.T
+    assert np.linalg.matrix_rank(M) == 3
+    Phi = np.abs(rng.normal(size=(6, 3)))
+    mdp = grid_mdp(2, 3, Phi, 0.9)
+    v = M @ np.ones(3)
+    est = DMIRL("l2", warn_rank=False).fit(M, v)
+    rep = BoundReport.from_fit(est, M, v, mdp, delta=0.0)
+    assert rep.rank == est.rank_ == 2
+
+
+def test_bound_reports_compare_by_identity_and_hash():
+    mdp, _, M, v, _, est = _grid_setting(seed=1)
+    a = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
+    b = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
+    assert a == a and a != b
+    assert len({a, b}) == 2
 
 
 def test_suboptimality_bound_without_p_star_assumes_the_hull():

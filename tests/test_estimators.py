@@ -85,11 +85,31 @@ def test_predict_and_reward():
         est.reward(Phi[:, :3])
 
 
+def _cv_r2_by_hand(M, v, name, values, make, folds=4):
+    """Mean R^2 over `folds` contiguous folds (scikit-learn's KFold without shuffling)."""
+    edges = np.concatenate([[0], np.cumsum([len(v) // folds + (i < len(v) % folds)
+                                            for i in range(folds)])])
+    out = {}
+    for val in values:
+        r2 = []
+        for i in range(folds):
+            test = np.arange(edges[i], edges[i + 1])
+            train = np.setdiff1d(np.arange(len(v)), test)
+            pred = make(**{name: val}).fit(M[train], v[train]).predict(M[test])
+            resid = np.sum((v[test] - pred) ** 2)
+            r2.append(1 - resid / np.sum((v[test] - v[test].mean()) ** 2))
+        out[val] = float(np.mean(r2))
+    return out
+
+
 def test_works_in_grid_search_and_cross_validation():
     Phi, w, M, v = _linear_instance(seed=6, r=40)
     v = v + np.random.default_rng(0).normal(scale=0.1, size=40)
     gs = GridSearchCV(DMIRL(), {"method": ["l2", "linf"]}, cv=4).fit(M, v)
-    assert gs.best_params_["method"] in ("l2", "linf")
+    by_hand = _cv_r2_by_hand(M, v, "method", ["l2", "linf"], DMIRL)
+    best = max(by_hand, key=by_hand.get)
+    assert gs.best_params_ == {"method": best}
+    assert gs.best_score_ == pytest.approx(by_hand[best], rel=1e-9)
     scores = cross_val_score(DMIRL(method="linf"), M, v, cv=5)
     assert np.all(scores > 0.9)
 
@@ -137,8 +157,14 @@ def test_lasso_zeroes_irrelevant_features_on_a_sparse_instance():
     support = np.flatnonzero(w)
     off = np.setdiff1d(np.arange(w.size), support)
     assert np.all(est.coef_[support] != 0)
-    # most irrelevant weights are exactly zero, the rest are tiny
-    assert np.count_nonzero(est.coef_[off]) <= M.shape[0]
+    # the optimality (KKT) conditions in the scaled space the estimator solves:
+    # |x_j . r| / n <= alpha on zero weights, = alpha * sign(c_j) on the others
+    X = M / est.scale_
+    c = est.coef_ * est.scale_
+    grad = X.T @ (v - X @ c) / len(v)
+    nz = c != 0
+    assert np.all(np.abs(grad[~nz]) <= 1e-2 * (1 + 1e-6))
+    np.testing.assert_allclose(grad[nz], 1e-2 * np.sign(c[nz]), rtol=1e-4, atol=1e-8)
     assert np.abs(est.coef_[off]).sum() < 0.05 * np.abs(w).sum()
     assert est.duality_gap_ <= 1e-6
 
@@ -161,8 +187,11 @@ def test_alpha_is_tunable_by_grid_search_on_scores():
     M, v, _ = _sparse_instance(seed=2, r=40)
     v = v + np.random.default_rng(0).normal(scale=0.5, size=v.size)
     gs = GridSearchCV(DMIRL(method="lasso"), {"alpha": [1e-3, 1e-2, 1e-1]}, cv=4).fit(M, v)
-    assert gs.best_params_["alpha"] in (1e-3, 1e-2, 1e-1)
-    assert np.isfinite(gs.best_score_)
+    by_hand = _cv_r2_by_hand(M, v, "alpha", [1e-3, 1e-2, 1e-1],
+                             lambda alpha: DMIRL(method="lasso", alpha=alpha))
+    best = max(by_hand, key=by_hand.get)
+    assert gs.best_params_ == {"alpha": best}
+    assert gs.best_score_ == pytest.approx(by_hand[best], rel=1e-6)
 
 
 def test_lasso_passes_scikit_learn_estimator_checks():

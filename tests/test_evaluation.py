@@ -16,12 +16,103 @@ def test_true_reward_scores_one():
     assert dmirl.learning_score(mdp, R, 3 * R + 7) == pytest.approx(1.0, abs=1e-12)
 
 
+def _dense_P(mdp):
+    return np.stack([p.toarray() for p in mdp.P])  # (A, S, S)
+
+
+def _dense_value(mdp, policy, R):
+    """start . (I - gamma P_pi)^-1 R by a dense solve, for (S,) or (S, A) policies."""
+    P = _dense_P(mdp)
+    S = mdp.n_states
+    pol = np.asarray(policy)
+    if pol.ndim == 1:
+        Ppi = P[pol, np.arange(S)]
+    else:
+        Ppi = np.einsum("sa,ast->st", pol, P)
+    return float(mdp.start @ np.linalg.solve(np.eye(S) - mdp.gamma * Ppi, R))
+
+
+def _brute_optimum(mdp, R):
+    """max over all A^S deterministic policies of the dense value (tiny MDPs)."""
+    import itertools
+    return max(_dense_value(mdp, np.array(p), R)
+               for p in itertools.product(range(mdp.n_actions), repeat=mdp.n_states))
+
+
 @given(st.integers(0, 10_000))
-def test_f_lies_in_unit_interval(seed):
+def test_f_is_the_unclipped_ratio_of_dense_values(seed):
+    """Every f of a batch equals value(pi_hat) / max over all policies, by brute force."""
     rng = np.random.default_rng(seed)
-    mdp = random_mdp(15, 3, 2, deterministic=bool(seed % 2), rng=seed)
-    f = dmirl.learning_score(mdp, rng.normal(size=15), rng.normal(size=(15, 4)))
-    assert f.shape == (4,) and np.all((f >= 0) & (f <= 1))
+    mdp = random_mdp(6, 2, 2, gamma=0.8, deterministic=bool(seed % 2), rng=seed)
+    R, Rhat = rng.normal(size=6), rng.normal(size=(6, 3))
+    Rs = R - R.min()
+    best = _brute_optimum(mdp, Rs)
+    _, pols = dmirl.solve(mdp, Rhat)
+    want = [_dense_value(mdp, pols[:, j], Rs) / best for j in range(3)]
+    np.testing.assert_allclose(dmirl.learning_score(mdp, R, Rhat), want, rtol=1e-9)
+
+
+def test_policy_score_of_a_stochastic_policy_is_the_dense_ratio():
+    mdp = random_mdp(7, 2, 1, gamma=0.7, rng=3)
+    rng = np.random.default_rng(2)
+    R = rng.normal(size=7)
+    pol = rng.dirichlet(np.ones(2), size=7)
+    Rs = R - R.min()
+    want = _dense_value(mdp, pol, Rs) / _brute_optimum(mdp, Rs)
+    assert policy_score(mdp, R, pol) == pytest.approx(want, rel=1e-9)
+    want_rand = _dense_value(mdp, random_policy(mdp), Rs) / _brute_optimum(mdp, Rs)
+    assert policy_score(mdp, R, random_policy(mdp)) == pytest.approx(want_rand, rel=1e-9)
+
+
+def test_f_outside_the_unit_interval_warns_and_is_not_clipped(monkeypatch):
+    """A wrong optimum (here: half the true one) shows up as f > 1, with a named warning."""
+    import dmirl.evaluation as ev
+    mdp = random_mdp(6, 2, 1, gamma=0.8, rng=1)
+    R = np.random.default_rng(0).normal(size=6)
+    Rs = R - R.min()
+    true_best = _brute_optimum(mdp, Rs)
+    real = ev._optimal_value
+    monkeypatch.setattr(ev, "_optimal_value", lambda m, r: 0.5 * real(m, r))
+    with pytest.warns(dmirl.ScoreRangeWarning, match="outside"):
+        f = dmirl.learning_score(mdp, R, R)
+    assert f == pytest.approx(2.0 * _dense_value(mdp, dmirl.solve(mdp, R)[1], Rs)
+                              / true_best, rel=1e-9)
+    with pytest.warns(dmirl.ScoreRangeWarning):
+        g = policy_score(mdp, R, random_policy(mdp))
+    assert g == pytest.approx(2.0 * _dense_value(mdp, random_policy(mdp), Rs) / true_best,
+                              rel=1e-9)
+
+
+def test_rounding_above_one_is_clipped_silently(monkeypatch):
+    import warnings
+
+    import dmirl.evaluation as ev
+    mdp = random_mdp(6, 2, 1, gamma=0.8, rng=1)
+    R = np.random.default_rng(0).normal(size=6)
+    real = ev._optimal_value
+    monkeypatch.setattr(ev, "_optimal_value", lambda m, r: real(m, r) * (1 - 1e-12))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert dmirl.learning_score(mdp, R, R) == 1.0
+
+
+def test_linear_ceiling_accepts_a_sparse_apply_matrix_with_a_dense_fit_matrix():
+    import scipy.sparse as sp
+    rng = np.random.default_rng(5)
+    Phi_fit = rng.random((20, 4))
+    Phi_apply = sp.random(9, 4, density=0.5, random_state=1, format="csr")
+    R = rng.normal(size=20)
+    w = np.linalg.lstsq(Phi_fit, R, rcond=None)[0]
+    np.testing.assert_allclose(linear_ceiling_reward(R, Phi_fit, Phi_apply),
+                               Phi_apply.toarray() @ w, atol=1e-12)
+    # and in the dual (more features than states)
+    wide = rng.random((6, 15))
+    wide_apply = sp.random(5, 15, density=0.4, random_state=2, format="csr")
+    r6 = rng.normal(size=6)
+    np.testing.assert_allclose(linear_ceiling_reward(r6, wide, wide_apply),
+                               wide_apply.toarray() @ (np.linalg.pinv(wide) @ r6), atol=1e-9)
+    np.testing.assert_allclose(linear_ceiling_reward(r6, sp.csr_matrix(wide), wide_apply),
+                               wide_apply.toarray() @ (np.linalg.pinv(wide) @ r6), atol=1e-9)
 
 
 def test_f_equals_ratio_of_shifted_true_values_by_dense_reference():

@@ -48,12 +48,50 @@ def test_true_scores_are_discounted_reward_sums():
 
 
 def test_judge_is_seeded_and_quantises_after_noise():
+    """Scores are quantise(v_true + 0.5 U v_true) with U from the judge's rng: noise first."""
     R = np.linspace(-1, 1, 9)
     trajs = np.random.default_rng(0).integers(0, 9, size=(30, 10))
-    j = SyntheticJudge(R, 0.9, eta=1.0, bins=4, low=-10, high=10)
+    j = SyntheticJudge(R, 0.9, eta=1.0, bins=40, low=-10, high=10)
     a, b = j.score(trajs, rng=5), j.score(trajs, rng=5)
     np.testing.assert_array_equal(a, b)
-    assert set(np.round(a, 9)) <= {-7.5, -2.5, 2.5, 7.5}
+    # independent reference: discounted sums by hand, the same uniform draws
+    v_true = (R[trajs] * 0.9 ** np.arange(10)).sum(axis=1)
+    U = np.random.default_rng(5).uniform(-1.0, 1.0, size=30)
+    noisy = v_true + 0.5 * U * v_true
+    want = -10 + (np.clip(np.floor((noisy + 10) / 0.5), 0, 39) + 0.5) * 0.5
+    np.testing.assert_allclose(a, want)
+    # eta matters: the noise-free judge puts most trajectories in other bins
+    calm = SyntheticJudge(R, 0.9, bins=40, low=-10, high=10).score(trajs)
+    assert np.mean(a != calm) > 0.5
+
+
+def test_judge_validates_bins_and_range_at_construction():
+    R = np.ones(3)
+    for bad in (0, -2, 2.5, True):
+        with pytest.raises(ValueError, match="bins: must be a positive integer"):
+            SyntheticJudge(R, 0.9, bins=bad)
+    with pytest.raises(ValueError, match="low, high: need low <= high"):
+        SyntheticJudge(R, 0.9, bins=3, low=2.0, high=1.0)
+    with pytest.raises(ValueError, match="high: must be a finite number"):
+        SyntheticJudge(R, 0.9, bins=3, low=0.0, high=np.inf)
+    SyntheticJudge(R, 0.9, bins=3, low=1.0, high=1.0)  # a degenerate range is allowed
+
+
+def test_a_short_reward_is_blamed_on_the_reward():
+    mdp = dmirl.grid_mdp(30, 50, np.eye(1500), 0.9)
+    trajs = dmirl.rollout(mdp, "random", 5, 20, rng=0)
+    R = np.zeros(1500)
+    with pytest.raises(ValueError, match=r"reward: has 10 entries .* visit state \d+"):
+        SyntheticJudge(R[:10], 0.9).score(trajs)
+    with pytest.raises(ValueError, match=r"reward: has 10 entries"):
+        dmirl.true_scores(trajs, R[:10], 0.9)
+
+
+def test_judges_compare_by_identity_and_hash():
+    a = SyntheticJudge(np.ones(3), 0.9)
+    b = SyntheticJudge(np.ones(3), 0.9)
+    assert a == a and a != b
+    assert len({a, b}) == 2
 
 
 def test_judge_rejects_bad_settings():

@@ -484,3 +484,12 @@ def test_a_join_whose_gram_block_is_exactly_singular_is_skipped(monkeypatch):
     res = L.lasso(X, y, 1e-3, tol=1e-6)
     assert calls["n"] == 1
     assert res.converged and res.relative_gap <= 1e-6
+
+
+def test_lasso_results_compare_by_identity_and_hash():
+    from dmirl._lasso import lasso
+    X = np.random.default_rng(0).normal(size=(8, 4))
+    y = X @ np.array([1.0, 0.0, -2.0, 0.0])
+    a, b = lasso(X, y, 0.01), lasso(X, y, 0.01)
+    assert a == a and a != b
+    assert len({a, b}) == 2

@@ -10,14 +10,28 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
 * :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
-* ``dmirl.hardness`` — the 3-SAT reduction and policy targeting.
+* ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
+* ``dmirl.hardness`` — the 3-SAT reduction;
+* ``dmirl.linalg`` — the shared numerical rank and blocked float64 products.
+
+Warnings a user may filter: :class:`RankDeficiencyWarning` (M does not
+identify the reward), :class:`LassoConvergenceWarning` (the lasso stopped at
+``max_iter``), :class:`ScoreRangeWarning` (f left [0, 1]: the optimum is not
+optimal).
 
 The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
 
-from . import bounds, hardness  # noqa: F401  (submodules as dmirl.bounds, dmirl.hardness)
+from . import bounds, hardness, linalg, targeting  # noqa: F401  (submodules as dmirl.bounds, ...)
+from ._lasso import LassoConvergenceWarning
 from .estimators import DMIRL, RankDeficiencyWarning
-from .evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from .evaluation import (
+    ScoreRangeWarning,
+    learning_score,
+    linear_ceiling_reward,
+    policy_score,
+    random_policy,
+)
 from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .mdp import (
     TabularMDP,
@@ -40,7 +54,9 @@ __version__ = "0.1.0"
 
 __all__ = [
     "DMIRL",
+    "LassoConvergenceWarning",
     "RankDeficiencyWarning",
+    "ScoreRangeWarning",
     "SyntheticJudge",
     "TabularMDP",
     "TrajectorySet",

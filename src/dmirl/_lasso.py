@@ -116,7 +116,7 @@ class LassoConvergenceWarning(ConvergenceWarning):
     """
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LassoResult:
     """Solution of one LASSO problem with its optimality certificate.
 
@@ -148,7 +148,7 @@ class LassoResult:
     converged: bool
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LassoPathResult:
     """Solutions for several penalties, from the largest to the smallest.
 

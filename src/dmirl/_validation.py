@@ -17,7 +17,11 @@ __all__ = [
     "as_float_array",
     "as_features",
     "as_int_array",
+    "as_policy",
+    "as_reward",
+    "check_finite",
     "check_gamma",
+    "check_positive_int",
     "check_rng",
     "describe_indices",
 ]
@@ -69,7 +73,19 @@ def check_gamma(gamma, name: str = "gamma", allow_one: bool = False) -> float:
     return g
 
 
-def _finite_check(arr: np.ndarray, name: str) -> None:
+def check_positive_int(value, name: str) -> int:
+    """Return ``value`` as an int after checking that it is an integer >= 1.
+
+    Booleans and integral floats are rejected (``n=True`` or ``n=3.0`` is
+    more likely a mistake than a count).
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
+        raise ValueError(f"{name}: must be a positive integer, got {value!r}")
+    return int(value)
+
+
+def check_finite(arr: np.ndarray, name: str) -> None:
+    """Raise ``ValueError`` naming ``name`` and the positions of NaN or inf in ``arr``."""
     bad = ~np.isfinite(arr)
     if bad.any():
         n_bad = int(bad.sum())
@@ -105,7 +121,7 @@ def as_float_array(
     arr = arr.astype(np.float64, copy=False)
     _check_ndim_shape(arr, name, ndim, shape)
     if finite:
-        _finite_check(arr, name)
+        check_finite(arr, name)
     return arr
 
 
@@ -167,11 +183,11 @@ def as_features(features, name: str = "features", n_states: int | None = None,
         mat = sp.csr_matrix(features, dtype=np.float64)
         if mat.ndim != 2:
             raise ValueError(f"{name}: expected a 2-D matrix")
-        _finite_check(mat.data, f"{name} (stored entries)")
+        check_finite(mat.data, f"{name} (stored entries)")
     elif keep_float32 and isinstance(features, np.ndarray) and features.dtype == np.float32:
         mat = features
         _check_ndim_shape(mat, name, 2, None)
-        _finite_check(mat, name)
+        check_finite(mat, name)
     else:
         mat = as_float_array(features, name, ndim=2)
     if mat.shape[0] == 0 or mat.shape[1] == 0:
@@ -181,3 +197,54 @@ def as_features(features, name: str = "features", n_states: int | None = None,
             f"{name}: has {mat.shape[0]} rows but the MDP has {n_states} states"
         )
     return mat
+
+
+def as_policy(mdp, policy, name: str = "policy"):
+    """Classify and validate a policy of ``mdp`` (anything with ``n_states``, ``n_actions``).
+
+    Returns
+    -------
+    ("det", (S,) int64 ndarray) or ("stoch", (S, A) float64 ndarray)
+        A deterministic policy gives one action per state; a stochastic one
+        has non-negative rows that sum to 1 (to 1e-9).
+    """
+    arr = np.asarray(policy)
+    S, A = mdp.n_states, mdp.n_actions
+    if arr.ndim == 1:
+        return "det", as_int_array(arr, name, shape=(S,), low=0, high=A)
+    if arr.ndim == 2:
+        pol = as_float_array(arr, name, shape=(S, A))
+        if np.any(pol < 0):
+            raise ValueError(f"{name}: probabilities must be non-negative "
+                             f"({describe_indices(pol < 0)})")
+        bad = np.abs(pol.sum(axis=1) - 1.0) > 1e-9
+        if bad.any():
+            raise ValueError(f"{name}: rows of a stochastic (S, A) policy must sum to 1, "
+                             f"{int(bad.sum())} do not ({describe_indices(bad)})")
+        return "stoch", pol
+    raise ValueError(f"{name}: expected a deterministic (S,) = ({S},) int array or a "
+                     f"stochastic (S, A) = ({S}, {A}) array, got shape {arr.shape}")
+
+
+def as_reward(mdp, reward, name: str = "reward"):
+    """Validate a reward ``(S,)`` or a batch ``(S, n)`` of ``mdp`` (anything with ``n_states``).
+
+    Returns
+    -------
+    R : (S, n) float64 ndarray
+    was_1d : bool
+        Whether ``reward`` was a single ``(S,)`` reward.
+    """
+    R = as_float_array(reward, name, ndim=(1, 2))
+    if R.shape[0] != mdp.n_states:
+        raise ValueError(f"{name}: has {R.shape[0]} rows but the MDP has "
+                         f"{mdp.n_states} states")
+    if R.ndim == 1:
+        return R[:, None], True
+    if R.shape[1] == 0:
+        raise ValueError(f"{name}: an (S, n) batch needs n >= 1 rewards")
+    return R, False
+
+
+#: Former private name, kept for code that imported it.
+_finite_check = check_finite

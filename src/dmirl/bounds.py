@@ -32,9 +32,12 @@ Negated rows
     ``alpha = min sum_i |alpha_i|`` over *signed* representations ``p = sum_i
     alpha_i m_i``. That signed program is always valid and never larger than
     the sign-constrained one; it is finite for every p in the row space of
-    M. :func:`alpha` uses it when ``nonnegative_features`` is False (the
-    default when ``M`` has a negative entry) and the paper's sign-constrained
-    program otherwise.
+    M. It is the default of every function here (:func:`alpha`,
+    :func:`evaluation_bound`, :func:`suboptimality_bound` and
+    :meth:`BoundReport.from_fit`: ``nonnegative_features=False``);
+    ``nonnegative_features=True`` asks for the paper's sign-constrained
+    program, and ``None`` for the sign-constrained one exactly when every
+    entry of ``M`` is non-negative (docs/theory.md, "Which alpha").
 
 Both theorems assume the truth is linear in the features (``v_true = M
 w_true``); with a non-linear truth the representation error adds to delta.
@@ -49,7 +52,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from ._validation import as_float_array, check_rng
+from ._validation import as_float_array, check_positive_int, check_rng
+from .linalg import numerical_rank
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
@@ -79,7 +83,7 @@ def _as_point(p, k, name="p"):
     return as_float_array(p, name, shape=(k,))
 
 
-def alpha(M, p, return_weights: bool = False, nonnegative_features=None):
+def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None = False):
     """The smallest total weight representing ``p`` by the rows of ``M`` (Theorem 1).
 
     Solves (HiGHS)::
@@ -97,9 +101,10 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features=None):
         A point of feature space, e.g. ``mu`` of a policy.
     return_weights : bool
         Also return the weights.
-    nonnegative_features : bool, optional
-        True: the paper's sign-constrained LP. False: add the negated rows
-        (signed weights). None (default): True iff every entry of ``M`` is
+    nonnegative_features : bool or None
+        False (default): add the negated rows (signed weights), valid for
+        any M and never larger than the sign-constrained value. True: the
+        paper's sign-constrained LP. None: True iff every entry of ``M`` is
         non-negative.
 
     Returns
@@ -172,7 +177,8 @@ def _times(a, d):
     return np.inf if not np.isfinite(a) else a * d
 
 
-def evaluation_bound(M, p, delta: float, eps: float, nonnegative_features=None) -> float:
+def evaluation_bound(M, p, delta: float, eps: float,
+                     nonnegative_features: bool | None = False) -> float:
     """Theorem 1: ``|e_true(p) - e_hat(p)| <= alpha(p) (delta + eps)``.
 
     Parameters
@@ -196,7 +202,7 @@ def evaluation_bound(M, p, delta: float, eps: float, nonnegative_features=None) 
 
 
 def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
-                        nonnegative_features=None) -> float:
+                        nonnegative_features: bool | None = False) -> float:
     """Theorem 2: ``e_true(p*) - e_true(p_hat) <= (alpha* + alpha_hat) (delta + eps)``.
 
     Parameters
@@ -263,7 +269,7 @@ def _repeat_groups(M):
     return inv.ravel()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BoundReport:
     """The a-posteriori guarantees of one DM-IRL fit (SPEC §4).
 
@@ -276,8 +282,10 @@ class BoundReport:
     method : str
         The estimator's method.
     n_trajectories, n_features, rank : int
-        Shape and rank of M (one row per score: a trajectory scored twice
-        counts twice).
+        Shape and numerical rank of M (one row per score: a trajectory scored
+        twice counts twice); the rank is :func:`dmirl.linalg.numerical_rank`
+        of M with the estimator's column scaling, i.e. the estimator's
+        ``rank_``, computed whatever the size.
     eps : float
         Fit residual ``||M w_hat - v||_inf``.
     delta : float or None
@@ -323,7 +331,8 @@ class BoundReport:
 
     @classmethod
     def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
-                 nonnegative_features=False, true_weights=None) -> BoundReport:
+                 nonnegative_features: bool | None = False,
+                 true_weights=None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters
@@ -345,8 +354,8 @@ class BoundReport:
         groups : (r,) array, optional
             Labels marking scores of the same trajectory.
         nonnegative_features : bool or None
-            See :func:`alpha`. The default False uses signed weights (negated
-            rows): always valid, never larger than the paper's
+            See :func:`alpha`. The default False (as everywhere in this
+            module) uses signed weights (negated rows): always valid, never larger than the paper's
             sign-constrained alpha, and finite whenever M has full column
             rank. The sign-constrained program (True) is usually infinite for
             the optimal policy of a learned reward, whose infinite-horizon mu
@@ -391,7 +400,9 @@ class BoundReport:
         if delta is not None:
             ev = _times(a_hat, delta + eps)
             sub = _times(a_hat + (1.0 if a_star is None else a_star), delta + eps)
-        rank = int(np.linalg.matrix_rank(A)) if min(r, k) <= 5000 else min(r, k)
+        scale = getattr(estimator, "scale_", None)
+        scaled = A / scale if scale is not None and np.shape(scale) == (k,) else A
+        rank = numerical_rank(scaled)
         mu_hat = np.array(mu_hat)
         mu_hat.setflags(write=False)
         return cls(str(getattr(estimator, "method", "?")), r, k, rank, eps, delta, source,
@@ -502,7 +513,7 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
     solves (reward ``+-Phi u``); the side that reaches further is chosen and
     the target is ``c + reach * extent * u``. The policy is the randomised
     one whose ``mu`` is L1-closest to that target, from the occupancy LP of
-    :func:`dmirl.hardness.target_policy` — typically a strict mixture, which
+    :func:`dmirl.targeting.target_policy` — typically a strict mixture, which
     is why randomisation matters here: aiming a *deterministic* policy at a
     point is NP-hard (SPEC §4).
 
@@ -530,14 +541,13 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
         The unit direction each policy aims at.
     """
     from .evaluation import random_policy
-    from .hardness import target_policy
+    from .targeting import target_policy
 
     A = _as_M(M)
     k = A.shape[1]
     if mdp.n_features != k:
         raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: must be a positive integer, got {n!r}")
+    n = check_positive_int(n, "n")
     if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
         raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
     rng = check_rng(rng)

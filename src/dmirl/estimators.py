@@ -16,7 +16,8 @@ from scipy.optimize import linprog
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._validation import _finite_check, as_features
+from ._validation import as_features, check_finite, check_positive_int
+from .linalg import numerical_rank as _numerical_rank  # the one rank, shared with bounds
 
 __all__ = ["DMIRL", "RankDeficiencyWarning"]
 
@@ -104,8 +105,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
             raise ValueError(f"alpha: must be a finite number >= 0, got {self.alpha!r}")
         if not (isinstance(self.tol, numbers.Real) and self.tol > 0):
             raise ValueError(f"tol: must be a positive number, got {self.tol!r}")
-        if not (isinstance(self.max_iter, numbers.Integral) and self.max_iter >= 1):
-            raise ValueError(f"max_iter: must be a positive integer, got {self.max_iter!r}")
+        check_positive_int(self.max_iter, "max_iter")
 
     def _validate(self, X, y=None, reset=True):
         """scikit-learn's conversions and checks, then ours for finiteness.
@@ -122,7 +122,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
             except (TypeError, ValueError):
                 y_float = None  # let scikit-learn explain what is wrong
             if y_float is not None:
-                _finite_check(y_float, "scores")
+                check_finite(y_float, "scores")
         try:
             if reset:
                 M, v = validate_data(self, X, y, dtype=np.float64, y_numeric=True,
@@ -142,9 +142,9 @@ class DMIRL(RegressorMixin, BaseEstimator):
                 raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
                                  f"{np.shape(X)[0]} trajectories (rows of M)") from None
             raise ValueError(f"M: {msg}") from None
-        _finite_check(M, "M")
+        check_finite(M, "M")
         if v is not None:
-            _finite_check(v, "scores")
+            check_finite(v, "scores")
         return M, v
 
     def fit(self, X, y):
@@ -240,28 +240,6 @@ class DMIRL(RegressorMixin, BaseEstimator):
             raise ValueError(f"features: has {Phi.shape[1]} columns, but DMIRL was "
                              f"fitted with {self.n_features_in_} features")
         return np.asarray(Phi @ self.coef_).ravel()
-
-
-def _numerical_rank(M: np.ndarray) -> int:
-    """Numerical rank of M: the number of singular values above ``sigma_max * tau``.
-
-    ``tau = sqrt(max(r, k) * eps)``. The singular values come from the
-    eigenvalues of the small Gram matrix (``M M^T`` or ``M^T M``, whichever is
-    smaller), which costs O(r^2 k) with a single BLAS thread instead of an SVD
-    of a wide M; squaring limits the resolvable relative singular values to
-    about sqrt(eps), hence this tolerance (looser than numpy's ``matrix_rank``):
-    directions weaker than ``tau`` times the strongest count as missing, which
-    is what the rank-deficiency warning is for.
-    """
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(1):
-        G = M @ M.T if M.shape[0] <= M.shape[1] else M.T @ M
-        lam = np.linalg.eigvalsh(G)
-    if lam.size == 0 or lam[-1] <= 0:
-        return 0
-    tau2 = max(M.shape) * np.finfo(float).eps
-    return int(np.sum(lam > lam[-1] * tau2))
 
 
 def _chebyshev_fit(M: np.ndarray, v: np.ndarray) -> np.ndarray:

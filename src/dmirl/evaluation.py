@@ -5,23 +5,47 @@
 distribution, of the policy that is optimal for the learned reward, divided
 by the best achievable. The true reward is first shifted by its minimum so
 that every value is non-negative (the paper's footnote 4), so f lies in
-[0, 1].
+[0, 1] whenever the optimum is right.
+
+f is not clipped: a ratio outside [0, 1] by more than rounding means that the
+"optimal" policy was not optimal (e.g. a solver stopped at its iteration
+cap), and :class:`ScoreRangeWarning` says so; the unclipped ratio is
+returned so that the error stays visible. Within rounding (``1e-9`` of the
+optimum) the ratio is clipped to [0, 1].
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 
-from ._validation import as_features, as_float_array
-from .mdp import TabularMDP, _as_policy, _as_reward, discounted_occupancy, solve
+from ._typing import ArrayLike, FeaturesLike
+from ._validation import as_features, as_float_array, as_policy, as_reward
+from .linalg import (
+    blocked_left_matmul,
+    cholesky_if_well_conditioned,
+    chunked_matmul,
+    gram,
+    psd_solve,
+)
+from .mdp import TabularMDP, discounted_occupancy, solve
 
 __all__ = [
+    "ScoreRangeWarning",
     "learning_score",
     "linear_ceiling_reward",
     "policy_score",
     "random_policy",
 ]
+
+#: Relative slack (of the optimum) within which f is clipped to [0, 1] silently.
+SCORE_RTOL = 1e-9
+
+
+class ScoreRangeWarning(RuntimeWarning):
+    """f left [0, 1] by more than rounding: the optimum it divides by is not optimal."""
 
 
 def _shifted_true(mdp: TabularMDP, true_reward) -> np.ndarray:
@@ -30,18 +54,29 @@ def _shifted_true(mdp: TabularMDP, true_reward) -> np.ndarray:
 
 
 def _optimal_value(mdp: TabularMDP, Rs: np.ndarray) -> float:
-    V, _ = solve(mdp, Rs)
-    return float(mdp.start @ V)
+    """True value of the optimal policy for ``Rs``, evaluated exactly from its occupancy."""
+    _, pol = solve(mdp, Rs)
+    return float(discounted_occupancy(mdp, pol) @ Rs)
 
 
-def _ratio(num, den):
+def _ratio(num, den, what: str) -> np.ndarray:
+    num = np.asarray(num, dtype=float)
     # A constant true reward makes every policy optimal: f = 1 by convention.
     if den <= 0:
-        return np.ones_like(np.asarray(num, dtype=float))
-    return np.clip(np.asarray(num) / den, 0.0, 1.0)
+        return np.ones_like(num)
+    f = num / den
+    out = (f < -SCORE_RTOL) | (f > 1.0 + SCORE_RTOL)
+    if np.any(out):
+        warnings.warn(
+            f"{what}: f = {f[out].ravel()[0]!r} lies outside [0, 1] by more than "
+            f"rounding ({int(out.sum())} of {f.size}): the policy taken as optimal for "
+            "the true reward is not optimal (did the solver stop at its cap?); the "
+            "unclipped ratio is returned", ScoreRangeWarning, stacklevel=3)
+    return np.where(out, f, np.clip(f, 0.0, 1.0))
 
 
-def learning_score(mdp: TabularMDP, true_reward, learned_reward):
+def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
+                   learned_reward: ArrayLike) -> float | np.ndarray:
     """The learning score f of a learned reward (SPEC §3).
 
     Parameters
@@ -60,24 +95,42 @@ def learning_score(mdp: TabularMDP, true_reward, learned_reward):
         :func:`dmirl.solve` for ``R_hat``: among actions whose values tie
         within ``1e-12 * max|R_hat| / (1 - gamma)`` the lowest action index is
         taken, so a constant learned reward gives the "always action 0" policy.
-        A constant true reward gives f = 1 (every policy is optimal).
+        A constant true reward gives f = 1 (every policy is optimal). Both
+        values are exact policy evaluations (occupancy measures). A ratio
+        outside [0, 1] by more than ``SCORE_RTOL`` is returned unclipped
+        with a :class:`ScoreRangeWarning`.
     """
     Rs = _shifted_true(mdp, true_reward)
-    Rl, was_1d = _as_reward(mdp, learned_reward, "learned_reward")
+    Rl, was_1d = as_reward(mdp, learned_reward, "learned_reward")
     _, pol = solve(mdp, Rl)
     best = _optimal_value(mdp, Rs)
     num = np.array([float(discounted_occupancy(mdp, pol[:, j]) @ Rs)
                     for j in range(pol.shape[1])])
-    f = _ratio(num, best)
+    f = _ratio(num, best, "learning_score")
     return float(f[0]) if was_1d else f
 
 
-def policy_score(mdp: TabularMDP, true_reward, policy) -> float:
-    """f of an arbitrary (deterministic or stochastic) policy: its true value / the optimum."""
+def policy_score(mdp: TabularMDP, true_reward: ArrayLike, policy: ArrayLike) -> float:
+    """f of an arbitrary policy: its true value divided by the optimum (SPEC §3).
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+    true_reward : (S,) array
+        Shifted by its minimum before use.
+    policy : (S,) int array or (S, A) array
+        Deterministic or stochastic.
+
+    Returns
+    -------
+    float
+        In [0, 1]; unclipped with a :class:`ScoreRangeWarning` when the
+        policy beats the solver's optimum by more than rounding.
+    """
     Rs = _shifted_true(mdp, true_reward)
-    _as_policy(mdp, policy)
+    as_policy(mdp, policy)
     value = float(discounted_occupancy(mdp, policy) @ Rs)
-    return float(_ratio(value, _optimal_value(mdp, Rs)))
+    return float(_ratio(value, _optimal_value(mdp, Rs), "policy_score"))
 
 
 def random_policy(mdp: TabularMDP) -> np.ndarray:
@@ -85,28 +138,8 @@ def random_policy(mdp: TabularMDP) -> np.ndarray:
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
-def _chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
-    """``A @ B`` in float64 without a float64 copy of a large float32 ``A`` (S, k)."""
-    A_is_wide = A.shape[1] > chunk
-    if not A_is_wide or A.dtype == np.float64:
-        return np.asarray(A, dtype=np.float64) @ B
-    out = np.zeros((A.shape[0],) + B.shape[1:])
-    for j in range(0, A.shape[1], chunk):
-        out += np.asarray(A[:, j:j + chunk], dtype=np.float64) @ B[j:j + chunk]
-    return out
-
-
-def _gram(Phi, chunk: int = 4096) -> np.ndarray:
-    """``Phi @ Phi.T`` in float64, accumulated over column chunks: (S, S)."""
-    S, k = Phi.shape
-    G = np.zeros((S, S))
-    for j in range(0, k, chunk):
-        blk = np.asarray(Phi[:, j:j + chunk], dtype=np.float64)
-        G += blk @ blk.T
-    return G
-
-
-def linear_ceiling_reward(true_reward, fit_features, apply_features=None) -> np.ndarray:
+def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
+                          apply_features: FeaturesLike | None = None) -> np.ndarray:
     """The best linear-in-features reward: least squares of R_true on Phi (SPEC §7).
 
     Its f is the roof that any DM-IRL fit on these features can hope for.
@@ -140,52 +173,24 @@ def linear_ceiling_reward(true_reward, fit_features, apply_features=None) -> np.
     S, k = Phi.shape
     if sp.issparse(Phi):
         Phi = Phi.toarray()
-        apply = apply.toarray() if sp.issparse(apply) else apply
     if k <= S:
         w = np.linalg.lstsq(np.asarray(Phi, dtype=np.float64), R, rcond=None)[0]
-        return np.asarray(apply, dtype=np.float64) @ w
+        return _apply(apply, w)
     if apply_features is None:
         # Full row rank (checked on a spread subset of 2 S columns, about 20x
         # cheaper than the whole Gram matrix) means the fit interpolates.
         idx = np.unique(np.linspace(0, k - 1, min(k, 2 * S)).astype(np.int64))
-        if _cholesky_if_well_conditioned(_gram(Phi[:, idx])) is not None:
+        if cholesky_if_well_conditioned(gram(Phi[:, idx])) is not None:
             return R.copy()
-        G = _gram(Phi)
-        return G @ _psd_solve(G, R)
-    a = _psd_solve(_gram(Phi), R)
+        G = gram(Phi)
+        return G @ psd_solve(G, R)
+    a = psd_solve(gram(Phi), R)
     # w = Phi^T a, then apply @ w, both without a float64 copy of Phi.
-    return _chunked_matmul(apply, _transpose_matvec(Phi, a))
+    return _apply(apply, blocked_left_matmul(a[None, :], Phi)[0])
 
 
-def _cholesky_if_well_conditioned(G: np.ndarray):
-    """Cholesky factor of a symmetric PSD ``G`` if cond(G) < 1 / (S eps), else None."""
-    import scipy.linalg as sla
-    try:
-        c = sla.cho_factor(G, lower=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        return None
-    d = np.diag(c[0])
-    if d.min() ** 2 > d.max() ** 2 * G.shape[0] * np.finfo(float).eps:
-        return c
-    return None
-
-
-def _psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """``G^+ R`` for a symmetric PSD ``G``: Cholesky when it is well conditioned,
-    an eigendecomposition (pseudo-inverse) otherwise (about ten times dearer)."""
-    import scipy.linalg as sla
-    c = _cholesky_if_well_conditioned(G)
-    if c is not None:
-        return sla.cho_solve(c, R, check_finite=False)
-    evals, evecs = np.linalg.eigh(G)
-    keep = evals > evals.max() * G.shape[0] * np.finfo(float).eps
-    return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])
-
-
-def _transpose_matvec(Phi, a, chunk: int = 4096) -> np.ndarray:
-    """``Phi.T @ a`` in float64 for a large float32 ``Phi`` (S, k): (k,)."""
-    k = Phi.shape[1]
-    out = np.empty(k)
-    for j in range(0, k, chunk):
-        out[j:j + chunk] = np.asarray(Phi[:, j:j + chunk], dtype=np.float64).T @ a
-    return out
+def _apply(apply, w: np.ndarray) -> np.ndarray:
+    """``apply @ w`` as a float64 (S',) array for a dense (any float) or sparse ``apply``."""
+    if sp.issparse(apply):
+        return np.asarray(apply @ w, dtype=np.float64).ravel()
+    return chunked_matmul(apply, w)

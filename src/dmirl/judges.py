@@ -8,12 +8,14 @@ experiments can describe a judge as data.
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._validation import as_float_array, check_gamma, check_rng
-from .trajectories import as_trajectory_set, discounted_visitation
+from ._typing import ArrayLike, RNGLike, TrajectoriesLike
+from ._validation import as_float_array, check_gamma, check_positive_int, check_rng
+from .trajectories import TrajectorySet, as_trajectory_set, discounted_visitation
 
 __all__ = [
     "SyntheticJudge",
@@ -24,7 +26,7 @@ __all__ = [
 ]
 
 
-def true_scores(trajectories, reward, gamma: float) -> np.ndarray:
+def true_scores(trajectories: TrajectoriesLike, reward: ArrayLike, gamma: float) -> np.ndarray:
     """Noise-free scores ``v_i = sum_t gamma^t R(s_t(tau_i))`` (SPEC §2).
 
     Parameters
@@ -39,11 +41,28 @@ def true_scores(trajectories, reward, gamma: float) -> np.ndarray:
     v : (r,) ndarray
     """
     R = as_float_array(reward, "reward", ndim=1)
-    Z = discounted_visitation(trajectories, R.shape[0], gamma)
+    traj = _covered_by_reward(trajectories, R.shape[0])
+    Z = discounted_visitation(traj, R.shape[0], gamma)
     return np.asarray(Z @ R).ravel()
 
 
-def multiplicative_noise(scores, eta: float, rng=None) -> np.ndarray:
+def _covered_by_reward(trajectories: TrajectoriesLike, n_states: int) -> TrajectorySet:
+    """The trajectories as a set, after checking that the reward covers every visited state.
+
+    A reward shorter than the state space is the reward's fault, not the
+    trajectories': the message names the reward's length.
+    """
+    traj = as_trajectory_set(trajectories)
+    top = int(traj.states.max())
+    if top >= n_states:
+        raise ValueError(
+            f"reward: has {n_states} entries (one per state), but the trajectories "
+            f"visit state {top}; pass the reward of the state space the trajectories "
+            f"come from" + (f" ({traj.n_states} states)" if traj.n_states else ""))
+    return traj
+
+
+def multiplicative_noise(scores: ArrayLike, eta: float, rng: RNGLike = None) -> np.ndarray:
     """``v = v_true + 0.5 * U * v_true`` with ``U ~ Uniform(-eta, eta)`` (SPEC §2).
 
     So ``|v - v_true| <= 0.5 * eta * |v_true|``; eta in {0, .25, .5, 1, 2} in
@@ -67,7 +86,7 @@ def multiplicative_noise(scores, eta: float, rng=None) -> np.ndarray:
     return v + 0.5 * U * v
 
 
-def gaussian_noise(scores, sigma: float, rng=None) -> np.ndarray:
+def gaussian_noise(scores: ArrayLike, sigma: float, rng: RNGLike = None) -> np.ndarray:
     """Additive Gaussian noise ``v = v_true + N(0, sigma^2)`` (an extra judge).
 
     Returns a new (r,) array.
@@ -78,7 +97,7 @@ def gaussian_noise(scores, sigma: float, rng=None) -> np.ndarray:
     return v + (rng.normal(0.0, sigma, size=v.shape) if sigma > 0 else 0.0)
 
 
-def quantise(scores, bins: int, low: float | None = None,
+def quantise(scores: ArrayLike, bins: int, low: float | None = None,
              high: float | None = None) -> np.ndarray:
     """Round scores into ``bins`` evenly spaced bins on ``[low, high]`` (SPEC §2).
 
@@ -100,8 +119,7 @@ def quantise(scores, bins: int, low: float | None = None,
     (r,) ndarray of bin centres
     """
     v = as_float_array(scores, "scores", ndim=1)
-    if isinstance(bins, bool) or not isinstance(bins, (int, np.integer)) or bins < 1:
-        raise ValueError(f"bins: must be a positive integer, got {bins!r}")
+    bins = check_positive_int(bins, "bins")
     lo = float(v.min()) if low is None else float(low)
     hi = float(v.max()) if high is None else float(high)
     if not (np.isfinite(lo) and np.isfinite(hi)) or hi < lo:
@@ -121,7 +139,7 @@ def _nonneg(x, name):
     return x
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SyntheticJudge:
     """A synthetic expert that scores trajectories with a hidden reward (SPEC §2).
 
@@ -135,13 +153,15 @@ class SyntheticJudge:
         Multiplicative uniform noise level (0 = noise-free).
     sigma : float
         Additive Gaussian noise standard deviation (0 = none).
-    bins : int or None
+    bins : int >= 1 or None
         Quantise into this many bins on ``[low, high]`` when given.
     low, high : float or None
-        Bin range (default: the range of the scores being quantised).
+        Bin range (default: the range of the scores being quantised); finite,
+        with ``low <= high`` when both are given.
 
     Noise is applied before quantisation, as a judge who rounds its noisy
-    impression.
+    impression. Judges compare by identity (``eq=False``, as
+    :class:`~dmirl.TrajectorySet`): the reward is an array.
     """
 
     reward: np.ndarray
@@ -157,17 +177,29 @@ class SyntheticJudge:
         R.setflags(write=False)
         object.__setattr__(self, "reward", R)
         object.__setattr__(self, "gamma", check_gamma(self.gamma, allow_one=True))
-        _nonneg(self.eta, "eta")
-        _nonneg(self.sigma, "sigma")
+        object.__setattr__(self, "eta", _nonneg(self.eta, "eta"))
+        object.__setattr__(self, "sigma", _nonneg(self.sigma, "sigma"))
+        if self.bins is not None:
+            object.__setattr__(self, "bins", check_positive_int(self.bins, "bins"))
+        for name in ("low", "high"):
+            val = getattr(self, name)
+            if val is not None:
+                if isinstance(val, bool) or not isinstance(val, numbers.Real) \
+                        or not np.isfinite(val):
+                    raise ValueError(f"{name}: must be a finite number or None, got {val!r}")
+                object.__setattr__(self, name, float(val))
+        if self.low is not None and self.high is not None and self.low > self.high:
+            raise ValueError(f"low, high: need low <= high, got low = {self.low}, "
+                             f"high = {self.high}")
 
-    def true_scores(self, trajectories) -> np.ndarray:
+    def true_scores(self, trajectories: TrajectoriesLike) -> np.ndarray:
         """(r,) noise-free discounted scores."""
         return true_scores(trajectories, self.reward, self.gamma)
 
-    def score(self, trajectories, rng=None) -> np.ndarray:
+    def score(self, trajectories: TrajectoriesLike, rng: RNGLike = None) -> np.ndarray:
         """(r,) scores as this judge gives them (noisy, possibly quantised)."""
         rng = check_rng(rng)
-        v = self.true_scores(as_trajectory_set(trajectories, n_states=self.reward.size))
+        v = self.true_scores(trajectories)
         if self.eta > 0:
             v = multiplicative_noise(v, self.eta, rng)
         if self.sigma > 0:

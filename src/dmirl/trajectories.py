@@ -14,8 +14,18 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ._validation import as_features, as_int_array, check_gamma, check_rng, describe_indices
-from .mdp import TabularMDP, _as_policy
+from ._typing import ArrayLike, FeaturesLike, TrajectoriesLike
+from ._validation import (
+    as_features,
+    as_int_array,
+    as_policy,
+    check_gamma,
+    check_positive_int,
+    check_rng,
+    describe_indices,
+)
+from .linalg import blocked_left_matmul
+from .mdp import TabularMDP
 
 __all__ = [
     "TrajectorySet",
@@ -169,7 +179,7 @@ class TrajectorySet:
         """(N,) index of the trajectory each stored state belongs to."""
         return np.repeat(np.arange(len(self)), self._lengths)
 
-    def subset(self, indices) -> TrajectorySet:
+    def subset(self, indices: ArrayLike) -> TrajectorySet:
         """A new set holding the trajectories at ``indices`` (in that order)."""
         idx = as_int_array(indices, "indices", ndim=1, low=-len(self), high=len(self))
         idx = idx % len(self)
@@ -219,7 +229,8 @@ def as_trajectory_set(trajectories, n_states: int | None = None,
                     f"of 1-D int arrays, got {type(trajectories).__name__}")
 
 
-def discounted_visitation(trajectories, n_states: int, gamma: float) -> sp.csr_matrix:
+def discounted_visitation(trajectories: TrajectoriesLike, n_states: int,
+                          gamma: float) -> sp.csr_matrix:
     """Sparse discounted visitation counts of every trajectory.
 
     Parameters
@@ -244,7 +255,8 @@ def discounted_visitation(trajectories, n_states: int, gamma: float) -> sp.csr_m
     return Z
 
 
-def discounted_feature_sums(trajectories, features, gamma: float) -> np.ndarray:
+def discounted_feature_sums(trajectories: TrajectoriesLike, features: FeaturesLike,
+                            gamma: float) -> np.ndarray:
     """The matrix ``M`` of discounted accrued features (SPEC §1).
 
     Parameters
@@ -267,7 +279,7 @@ def discounted_feature_sums(trajectories, features, gamma: float) -> np.ndarray:
     return visitation_feature_sums(Z, Phi)
 
 
-def visitation_feature_sums(visitation, features) -> np.ndarray:
+def visitation_feature_sums(visitation, features: FeaturesLike) -> np.ndarray:
     """``M = Z @ Phi`` for a discounted-visitation matrix Z, in float64.
 
     Parameters
@@ -292,13 +304,7 @@ def visitation_feature_sums(visitation, features) -> np.ndarray:
     Zv = Z[:, visited]
     if sp.issparse(Phi):
         return np.asarray((Zv @ Phi[visited]).toarray())
-    # A block of columns at a time (about 16 MB of float64).
-    M = np.empty((Z.shape[0], Phi.shape[1]))
-    step = max(1, (1 << 21) // max(1, visited.size))
-    for j in range(0, Phi.shape[1], step):
-        block = np.asarray(Phi[visited, j:j + step], dtype=np.float64)
-        M[:, j:j + step] = Zv @ block
-    return M
+    return blocked_left_matmul(Zv, Phi, rows=visited)
 
 
 def _sample_categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -333,16 +339,13 @@ def rollout(mdp: TabularMDP, policy, n: int, length: int, rng=None,
     """
     rng = check_rng(rng)
     S, A = mdp.n_states, mdp.n_actions
-    for name, v in (("n", n), ("length", length)):
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-            raise ValueError(f"{name}: must be a positive integer, got {v!r}")
-    n, length = int(n), int(length)
+    n, length = check_positive_int(n, "n"), check_positive_int(length, "length")
     if isinstance(policy, str):
         if policy != "random":
             raise ValueError(f"policy: the only named policy is 'random', got {policy!r}")
         kind, pol = "random", None
     else:
-        kind, pol = _as_policy(mdp, policy)
+        kind, pol = as_policy(mdp, policy)
         if kind == "stoch":
             cum = np.cumsum(pol, axis=1)
             cum[:, -1] = 1.0

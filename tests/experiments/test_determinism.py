@@ -1,9 +1,20 @@
 """Results depend on the config only: not on jobs, call order or repetition."""
 
+import csv
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 import dmirl
-from dmirl.experiments import Demonstrator, ExperimentContext, parse_config, run, trial_seed
+from dmirl.experiments import (
+    Demonstrator,
+    ExperimentContext,
+    load_config,
+    parse_config,
+    run,
+    trial_seed,
+)
 
 
 def _context(seed=0, S_side=5, k=3):
@@ -47,10 +58,33 @@ def test_a_trial_does_not_depend_on_how_many_trials_run():
     assert few == [r for r in many if r[4] < 2]
 
 
-def test_trial_seed_is_a_seed_sequence_of_the_config_words():
-    import zlib
-    cfg = _config(seed=3)
-    want = np.random.SeedSequence([3, zlib.crc32(b"figdet"), 2]).generate_state(1, np.uint32)[0]
-    assert trial_seed(cfg, 2) == int(want)
+RESULTS = Path(__file__).resolve().parents[2] / "docs" / "results"
+
+
+@pytest.mark.parametrize("figure", ["fig1b", "fig1c", "fig1d", "fig2c"])
+def test_trial_seeds_are_the_ones_of_the_published_results(figure):
+    """The seeds in docs/results (written when the figures were run) come back from
+    the config alone: a change of seeding would silently change every figure."""
+    cfg = load_config(figure)
+    recorded = {}
+    with open(RESULTS / f"{figure}.csv", encoding="utf-8") as fh:
+        for row in csv.DictReader(fh):
+            recorded[int(row["trial"])] = int(row["seed"])
+    assert len(recorded) == cfg.trials.count
+    assert {t: trial_seed(cfg, t) for t in recorded} == recorded
+
+
+def test_trial_seed_depends_on_the_seed_figure_and_trial_only():
+    base = trial_seed(_config(seed=3), 2)
+    assert trial_seed(_config(seed=3, trials=9), 2) == base  # not on the number of trials
+    others = {trial_seed(_config(seed=4), 2), trial_seed(_config(seed=3), 1)}
+    renamed = parse_config({"figure": "figother", "terrain": {"gamma": 0.9},
+                            "trajectories": {"counts": [3, 8], "length": 10},
+                            "judge": {"levels": [0.0, 0.5]},
+                            "trials": {"count": 4, "seed": 3}})
+    others.add(trial_seed(renamed, 2))
+    assert base not in others and len(others) == 3
     ind = _config(seed=3, nested=False)
     assert trial_seed(ind, 2, 0.5, 8) != trial_seed(ind, 2, 0.5, 3)
+    with pytest.raises(ValueError, match="level, n"):
+        trial_seed(ind, 2)

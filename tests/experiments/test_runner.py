@@ -84,19 +84,28 @@ def test_rows_cover_every_level_count_and_trial(terrain):
     assert {r[0] for r in res.rows} == {"figt"} and {r[1] for r in res.rows} == {"eta"}
 
 
-def _hand_f(terrain, w):
-    """f of reward Phi w by a dense linear solve (independent of dmirl.evaluation)."""
-    mdp = terrain.mdp
-    S, g = mdp.n_states, mdp.gamma
-    R = terrain.cell_reward - terrain.cell_reward.min()
-    _, pol = dmirl.solve(mdp, terrain.features("small") @ w)
-    _, pol_star = dmirl.solve(mdp, R)
+def _dense_optimum(mdp, R, sweeps=3000):
+    """start . V* by dense value iteration (independent of dmirl.solve and evaluation)."""
+    P = np.stack([p.toarray() for p in mdp.P])  # (A, S, S)
+    V = np.zeros(mdp.n_states)
+    for _ in range(sweeps):  # gamma^3000 is far below round-off for gamma = 0.9
+        V = R + mdp.gamma * (P @ V).max(axis=0)
+    return float(mdp.start @ V)
 
-    def value(p):
-        P = np.zeros((S, S))
-        P[np.arange(S), mdp.next_state[p, np.arange(S)]] = 1
-        return np.full(S, 1 / S) @ np.linalg.solve(np.eye(S) - g * P, R)
-    return value(pol) / value(pol_star)
+
+def _dense_f(mdp, R_true, R_hat):
+    """f of R_hat in mdp: the learned policy's dense value over dense V*, unclipped."""
+    S = mdp.n_states
+    R = R_true - R_true.min()
+    _, pol = dmirl.solve(mdp, R_hat)  # the learner's policy (what f scores)
+    P = np.stack([p.toarray() for p in mdp.P])[pol, np.arange(S)]
+    value = mdp.start @ np.linalg.solve(np.eye(S) - mdp.gamma * P, R)
+    return value / _dense_optimum(mdp, R)
+
+
+def _hand_f(terrain, w):
+    """f of reward Phi w by dense linear algebra (independent of dmirl.evaluation)."""
+    return _dense_f(terrain.mdp, terrain.cell_reward, terrain.features("small") @ w)
 
 
 def test_a_row_matches_a_hand_built_pipeline(terrain):
@@ -151,7 +160,7 @@ def test_baselines_match_independent_computations(terrain):
     for a in range(4):
         P[np.arange(S), terrain.mdp.next_state[a]] += 0.25
     v_rand = np.full(S, 1 / S) @ np.linalg.solve(np.eye(S) - g * P, R)
-    v_star = np.full(S, 1 / S) @ dmirl.solve(terrain.mdp, R)[0]
+    v_star = _dense_optimum(terrain.mdp, R)
     assert ctx.baselines["floor"] == pytest.approx(v_rand / v_star, rel=1e-9)
     w = np.linalg.pinv(terrain.features("small")) @ terrain.cell_reward
     assert ctx.baselines["roof"] == pytest.approx(_hand_f(terrain, w), abs=1e-9)
@@ -203,10 +212,36 @@ def test_transfer_context_scores_on_the_other_half(terrain):
     cfg = config(terrain={"split": "halves"}, trajectories={"demonstrators": "transfer"})
     res = run(cfg, context=ctx, progress=False)
     assert len(res.rows) == cfg.n_runs
-    # The reward is fitted on the left and applied to the right.
-    ref = dmirl.learning_score(right.mdp, right.cell_reward,
-                               right.features("small") @ np.zeros(4))
-    assert 0 <= ref <= 1
+    # By hand: trial 1, noise-free; trajectory j from demonstrator j % 3 on its
+    # own stream; the reward is fitted on the left and applied to the right.
+    seed = trial_seed(cfg, 1)
+    streams = np.random.SeedSequence([seed, 0]).spawn(3)
+    n_max = cfg.trajectories.counts[-1]
+    per_demo = [dmirl.rollout(d.mdp, d.policy, len(range(i, n_max, 3)), 12,
+                              rng=np.random.default_rng(streams[i])).to_padded()
+                for i, d in enumerate(demos)]
+    states = np.stack([per_demo[j % 3][j // 3] for j in range(n_max)])
+    disc = 0.9 ** np.arange(12)
+    Phi_left = left.features("small")
+    M = np.einsum("jtk,t->jk", Phi_left[states], disc)
+    v = (left.cell_reward[states] * disc).sum(axis=1)
+    rows = {(r[3], r[4]): r[6] for r in res.rows if r[2] == 0.0}
+    for n in cfg.trajectories.counts:
+        w = np.linalg.lstsq(M[:n], v[:n], rcond=None)[0]
+        want = _dense_f(right.mdp, right.cell_reward, right.features("small") @ w)
+        assert rows[(n, 1)] == pytest.approx(want, abs=1e-9)
+    # the roof of the transfer: the least-squares reward fitted on the left
+    w_roof = np.linalg.lstsq(Phi_left, left.cell_reward, rcond=None)[0]
+    assert ctx.baselines["roof_transfer"] == pytest.approx(
+        _dense_f(right.mdp, right.cell_reward, right.features("small") @ w_roof), abs=1e-9)
+
+
+def test_summary_of_a_result_without_rows_has_empty_cells():
+    from dmirl.experiments import ExperimentResult
+    cfg = config()
+    summ = ExperimentResult(cfg, [], {}).summary()
+    assert len(summ) == 2 * 3
+    assert all(c["count"] == 0 and np.isnan(c["mean"]) and np.isnan(c["se"]) for c in summ)
 
 
 def test_independent_runs_have_their_own_seeds(terrain):

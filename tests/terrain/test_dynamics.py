@@ -20,16 +20,6 @@ def step(s, a):
     return r2 * W + c2 if 0 <= r2 < H and 0 <= c2 < W else s
 
 
-def empirical(sim, n=4000, seed=0):
-    rng = np.random.default_rng(seed)
-    out = np.zeros((4, S, S))
-    for a in range(4):
-        for s in range(S):
-            for _ in range(n // 40):
-                out[a, s, sim(s, a, rng)] += 1
-    return out / (n // 40)
-
-
 def dense(mdp):
     return np.stack([mdp.P[a].toarray() for a in range(4)])
 
@@ -53,22 +43,34 @@ def test_stuck_demonstrator_never_leaves_a_tree_cell():
             assert P[a, s, want] == 1
 
 
-def test_escape_demonstrator_matches_simulation():
-    def sim(s, a, rng):
-        if TREES[s] and rng.random() >= 0.5:
-            return s
-        return step(s, a)
+def exact(rule):
+    """(A, S, S) transition matrices from a rule giving {next state: probability}."""
+    out = np.zeros((4, S, S))
+    for a in range(4):
+        for s in range(S):
+            for nxt, p in rule(s, a).items():
+                out[a, s, nxt] += p
+    return out
+
+
+def test_escape_demonstrator_has_the_documented_transitions():
+    """In a tree cell the move succeeds with probability 1/2, else the agent stays."""
+    def rule(s, a):
+        return {s: 0.5, step(s, a): 0.5} if TREES[s] else {step(s, a): 1.0}
     P = dense(D.escape_trees_mdp(H, W, TREES, PHI, 0.9))
-    emp = empirical(sim, n=8000)
-    np.testing.assert_allclose(P, emp, atol=0.12)
+    np.testing.assert_allclose(P, exact(rule), atol=1e-15)
     assert P[1, 6, 6] == 0.5 and P[1, 6, 7] == 0.5 and P[1, 0, 1] == 1
 
 
-def test_random_move_demonstrator_matches_simulation():
-    def sim(s, a, rng):
-        return step(s, rng.integers(4) if rng.random() < 0.5 else a)
+def test_random_move_demonstrator_has_the_documented_transitions():
+    """With probability 1/2 the chosen move, else a uniformly random one of the four."""
+    def rule(s, a):
+        out = {}
+        for b, p in [(a, 0.5)] + [(b, 0.125) for b in range(4)]:
+            out[step(s, b)] = out.get(step(s, b), 0.0) + p
+        return out
     P = dense(D.random_moves_mdp(H, W, PHI, 0.9))
-    np.testing.assert_allclose(P, empirical(sim, n=8000), atol=0.12)
+    np.testing.assert_allclose(P, exact(rule), atol=1e-15)
     # Interior cell: 0.5 + 0.5/4 on the chosen move, 0.125 on each other.
     assert P[0, 7, 2] == pytest.approx(0.625) and P[0, 7, 8] == pytest.approx(0.125)
 

@@ -1,6 +1,7 @@
 """The expanded pool: layout, values against direct computations, disk cache."""
 
 import os
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -152,6 +153,45 @@ def test_cache_round_trip_and_keys(image, tmp_path, monkeypatch):
     expanded_features(changed, CELL, cache_dir=tmp_path)
     names = {p.name for p in tmp_path.iterdir()}
     assert len(names) == 3 and not any(n.endswith(".tmp") for n in names)
+
+
+def test_cache_key_changes_with_every_input_including_the_code(image, tmp_path, monkeypatch):
+    from dmirl.terrain.expanded import _cache_key, _source_fingerprint
+    p = ExpandedParams()
+    f32 = np.dtype(np.float32)
+    base = _cache_key(image, CELL, f32, p)
+    changed = image.copy()
+    changed[0, 0, 0] ^= 1
+    others = {
+        _cache_key(changed, CELL, f32, p),
+        _cache_key(image, CELL // 2, f32, p),
+        _cache_key(image, CELL, np.dtype(np.float64), p),
+        _cache_key(image, CELL, f32, ExpandedParams(marginal_bins=16)),
+        _cache_key(image, CELL, f32, p, code="some other code"),
+    }
+    assert base not in others and len(others) == 5
+    # the code fingerprint reads the feature modules' source: one byte changes it
+    src = tmp_path / "src"
+    src.mkdir()
+    here = Path(expanded_module.__file__).parent
+    for name in ("expanded", "gabor", "gist", "histograms"):
+        (src / f"{name}.py").write_bytes((here / f"{name}.py").read_bytes())
+    paths = [src / f"{m}.py" for m in ("expanded", "gabor", "gist", "histograms")]
+    before = _source_fingerprint(paths)
+    assert before == _source_fingerprint(here / f"{m}.py"
+                                         for m in ("expanded", "gabor", "gist", "histograms"))
+    with open(src / "gist.py", "a", encoding="utf-8") as fh:
+        fh.write("\n# an edit\n")
+    assert _source_fingerprint(paths) != before
+    # and a different fingerprint misses the cache on disk
+    expanded_features(image, CELL, cache_dir=tmp_path / "c")
+    monkeypatch.setattr(expanded_module, "feature_code_fingerprint", lambda: "edited code")
+    calls = []
+    real = expanded_module._compute
+    monkeypatch.setattr(expanded_module, "_compute",
+                        lambda *a, **k: calls.append(1) or real(*a, **k))
+    expanded_features(image, CELL, cache_dir=tmp_path / "c")
+    assert calls == [1] and len(list((tmp_path / "c").iterdir())) == 2
 
 
 def test_corrupt_cache_file_is_recomputed(image, tmp_path, features):

@@ -53,11 +53,49 @@ def test_transfer_functions_peak_at_their_centre_frequency_and_angle():
         assert min(abs(angle - o * math.pi / 8), 2 * math.pi - abs(angle - o * math.pi / 8)) < 0.2
 
 
-def test_batch_equals_one_patch_at_a_time():
-    patches = np.random.default_rng(1).random((7, 30, 30)) * 255
-    batch = gist_batch(patches, dtype=np.float64, chunk=3)
-    single = np.stack([gist(p) for p in patches])
-    np.testing.assert_allclose(batch, single, rtol=1e-10, atol=1e-14)
+def _gist_from_the_definition(patch):
+    """The module docstring's three steps, written out for one 32 x 32 patch with
+    numpy.fft and explicit loops (no code shared with dmirl.terrain.gist)."""
+    P = 32
+    # 1. prefilter: log, mirror-pad 5, Gaussian low-pass with fc = 4 cycles per patch
+    n1 = P + 10  # 42 = 2 * 3 * 7 is already an even fast FFT length
+    img = np.pad(np.log1p(patch), 5, mode="symmetric")
+    f = np.fft.fftfreq(n1) * n1
+    s1 = 4.0 / math.sqrt(math.log(2.0))
+    low = np.exp(-(f[:, None] ** 2 + f[None, :] ** 2) / s1 ** 2)
+    white = img - np.fft.ifft2(np.fft.fft2(img) * low).real
+    local = np.sqrt(np.abs(np.fft.ifft2(np.fft.fft2(white ** 2) * low)))
+    pre = (white / (0.2 + local))[5:5 + P, 5:5 + P]
+    # 2. filter: 4 scales x 8 orientations after a mirror pad of P / 8 = 4 px
+    n2 = P + 8  # 40, even and fast
+    spec = np.fft.fft2(np.pad(pre, 4, mode="symmetric"))
+    fr = np.fft.fftfreq(n2)
+    out = []
+    for s in range(4):
+        for o in range(8):
+            theta = o * math.pi / 8
+            G = np.empty((n2, n2))
+            for i in range(n2):
+                for j in range(n2):
+                    fy, fx = fr[i], fr[j]
+                    d = math.atan2(fy, fx) - theta
+                    d = (d + math.pi) % (2 * math.pi) - math.pi
+                    G[i, j] = math.exp(-3.5 * (math.hypot(fx, fy) / (0.3 / 1.85 ** s) - 1) ** 2
+                                       - 2 * math.pi * d * d)
+            mag = np.abs(np.fft.ifft2(spec * G))[4:4 + P, 4:4 + P]
+            # 3. pool over a 4 x 4 grid of 8 x 8 blocks, row-major
+            out.extend(mag[8 * bi:8 * bi + 8, 8 * bj:8 * bj + 8].mean()
+                       for bi in range(4) for bj in range(4))
+    return np.array(out)
+
+
+def test_gist_matches_its_definition_written_out():
+    patches = np.random.default_rng(1).random((3, 32, 32)) * 255
+    patches[2] = _stripes(32, 0.15, 0.7)
+    want = np.stack([_gist_from_the_definition(p) for p in patches])
+    np.testing.assert_allclose(gist(patches[0]), want[0], rtol=1e-9, atol=1e-12)
+    batch = gist_batch(patches, dtype=np.float64, chunk=2)
+    np.testing.assert_allclose(batch, want, rtol=1e-9, atol=1e-12)
 
 
 def test_float32_batch_agrees_with_float64():

@@ -367,7 +367,7 @@ def _estimator(config: ExperimentConfig) -> DMIRL:
 
 def _fit(model: DMIRL, M: np.ndarray, v: np.ndarray):
     """``(w_hat, converged)`` of ``model`` fitted to ``M (n, k)``, ``v (n,)``."""
-    from .._lasso import LassoConvergenceWarning
+    from .. import LassoConvergenceWarning
 
     with warnings.catch_warnings():
         # non-converged fits are counted and reported in FIG.md instead
@@ -490,11 +490,18 @@ class ExperimentResult:
         return np.array([r[6] for r in self.rows if float(r[2]) == lv and r[3] == n])
 
     def summary(self) -> list:
-        """Per (level, n): ``dict(level, n, mean, sd, se, count)`` in config order."""
+        """Per (level, n): ``dict(level, n, mean, sd, se, count)`` in config order.
+
+        A cell without runs has ``count = 0`` and NaN statistics.
+        """
         out = []
         for level in self.config.judge.levels:
             for n in self.config.trajectories.counts:
                 f = self.f_values(level, n)
+                if f.size == 0:  # no runs at this cell (yet): nothing to average
+                    out.append(dict(level=level, n=n, mean=math.nan, sd=math.nan,
+                                    se=math.nan, count=0))
+                    continue
                 sd = float(f.std(ddof=1)) if f.size > 1 else 0.0
                 out.append(dict(level=level, n=n, mean=float(f.mean()), sd=sd,
                                 se=sd / math.sqrt(f.size), count=int(f.size)))

@@ -37,6 +37,7 @@ maxima only where the maximum is positive.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -68,11 +69,40 @@ __all__ = [
     "expanded_feature_layout",
     "describe_feature",
     "default_cache_dir",
+    "feature_code_fingerprint",
     "FEATURE_VERSION",
 ]
 
-#: Bumped whenever the computation changes, so stale cache files are ignored.
+#: Name of the cache-file format. Not the guard against stale files: the cache key
+#: also hashes the source of every module that computes the features
+#: (:func:`feature_code_fingerprint`), so any change to that code misses the cache.
 FEATURE_VERSION = "expanded-1"
+
+#: Modules whose code computes the pool (this one included); their source keys the cache.
+_FEATURE_MODULES = ("expanded", "gabor", "gist", "histograms")
+
+
+def _source_fingerprint(paths) -> str:
+    """sha256 over the bytes of the given files (and their names), in the given order."""
+    h = hashlib.sha256()
+    for path in paths:
+        path = Path(path)
+        h.update(path.name.encode() + b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def feature_code_fingerprint() -> str:
+    """Hash of the code that computes the expanded pool: the source of its modules
+    (:mod:`dmirl.terrain.expanded`, ``gabor``, ``gist``, ``histograms``) and the
+    numpy and scipy versions whose FFTs and reductions it calls."""
+    import scipy
+
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256(_source_fingerprint(here / f"{m}.py" for m in _FEATURE_MODULES).encode())
+    h.update(f"numpy {np.__version__} scipy {scipy.__version__}".encode())
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)
@@ -289,9 +319,12 @@ def default_cache_dir() -> Path:
     return Path(env).expanduser() if env else Path.home() / ".cache" / "dmirl"
 
 
-def _cache_key(image: np.ndarray, cell: int, dtype: np.dtype, params: ExpandedParams) -> str:
+def _cache_key(image: np.ndarray, cell: int, dtype: np.dtype, params: ExpandedParams,
+               code: str | None = None) -> str:
+    """Key of a cache entry: the code that computes it, its parameters and the image."""
     h = hashlib.sha256()
     h.update(FEATURE_VERSION.encode())
+    h.update((feature_code_fingerprint() if code is None else code).encode())
     h.update(json.dumps({"shape": image.shape, "cell": cell, "dtype": dtype.str}).encode())
     h.update(params.to_json().encode())
     h.update(np.ascontiguousarray(image).tobytes())
@@ -368,8 +401,10 @@ def expanded_features(image, cell: int = 25, *, cache_dir=None, dtype=np.float32
         Directory of the disk cache; ``None`` uses :func:`default_cache_dir`,
         ``False`` disables caching. Entries are ``.npy`` files keyed by a hash
         of the image bytes, ``cell``, ``dtype``, every field of ``params`` and
-        :data:`FEATURE_VERSION`, and are written atomically (temporary file,
-        then rename).
+        the source of the code that computes them
+        (:func:`feature_code_fingerprint`), so an edit of that code can never
+        be hidden by a stale entry; they are written atomically (temporary
+        file, then rename).
     dtype : float32 or float64
         Dtype of the result (float32 halves the memory: 341 MB for the
         default terrain). The FFTs run in float32 either way; region sums

@@ -1,0 +1,160 @@
+"""Dense linear algebra shared by the core: rank, Gram matrices, blocked products.
+
+One definition of the numerical rank (used by :class:`dmirl.DMIRL` for
+``rank_`` and by :class:`dmirl.bounds.BoundReport`), and the float64
+products over large float32 feature matrices (the expanded terrain pool has
+about 63,000 columns) that never copy or upcast the whole matrix.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+__all__ = [
+    "blocked_left_matmul",
+    "cholesky_if_well_conditioned",
+    "chunked_matmul",
+    "gram",
+    "numerical_rank",
+    "psd_solve",
+    "rank_tolerance",
+]
+
+#: Bytes of float64 per block in the blocked products (about 16 MB).
+_BLOCK_BYTES = 1 << 24
+
+
+def rank_tolerance(shape: tuple) -> float:
+    """Relative singular-value threshold of :func:`numerical_rank`: ``sqrt(max(r, k) eps)``."""
+    return float(np.sqrt(max(shape) * np.finfo(float).eps))
+
+
+def numerical_rank(M) -> int:
+    """Numerical rank of ``M``: singular values above ``sigma_max * rank_tolerance``.
+
+    Parameters
+    ----------
+    M : (r, k) array or scipy.sparse matrix
+
+    Returns
+    -------
+    int
+        The number of singular values ``sigma_i > tau sigma_max`` with ``tau =
+        sqrt(max(r, k) * eps)``. The squared singular values are the eigenvalues
+        of the small Gram matrix (``M M^T`` or ``M^T M``, whichever is smaller),
+        O(min(r, k)^2 max(r, k)) on a single BLAS thread instead of an SVD of a
+        wide M; squaring limits the resolvable relative singular values to about
+        sqrt(eps), hence this tolerance (looser than numpy's ``matrix_rank``):
+        directions weaker than ``tau`` times the strongest count as missing.
+        Always computed, whatever the size.
+    """
+    from threadpoolctl import threadpool_limits
+
+    A = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=np.float64)
+    if A.ndim != 2 or A.size == 0:
+        return 0
+    with threadpool_limits(1):
+        G = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
+        lam = np.linalg.eigvalsh(G)
+    if lam[-1] <= 0:
+        return 0
+    return int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
+
+
+def chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
+    """``A @ B`` in float64 without a float64 copy of a wide float32 ``A`` (S, k).
+
+    Parameters
+    ----------
+    A : (S, k) array, float64 or float32
+    B : (k,) or (k, n) array
+
+    Returns
+    -------
+    (S,) or (S, n) float64 ndarray
+        Accumulated over blocks of ``chunk`` columns of ``A``.
+    """
+    if A.shape[1] <= chunk or A.dtype == np.float64:
+        return np.asarray(A, dtype=np.float64) @ B
+    out = np.zeros((A.shape[0],) + B.shape[1:])
+    for j in range(0, A.shape[1], chunk):
+        out += np.asarray(A[:, j:j + chunk], dtype=np.float64) @ B[j:j + chunk]
+    return out
+
+
+def gram(Phi, chunk: int = 4096) -> np.ndarray:
+    """``Phi @ Phi.T`` in float64, accumulated over column chunks.
+
+    Parameters
+    ----------
+    Phi : (S, k) array, float64 or float32
+
+    Returns
+    -------
+    G : (S, S) float64 ndarray
+    """
+    S, k = Phi.shape
+    G = np.zeros((S, S))
+    for j in range(0, k, chunk):
+        blk = np.asarray(Phi[:, j:j + chunk], dtype=np.float64)
+        G += blk @ blk.T
+    return G
+
+
+def blocked_left_matmul(L, Phi, rows=None) -> np.ndarray:
+    """``L @ Phi[rows]`` in float64, a block of columns of ``Phi`` at a time.
+
+    Parameters
+    ----------
+    L : (n, m) array or scipy.sparse matrix
+    Phi : (S, k) array, float64 or float32
+        Only the rows ``rows`` (all when None; then ``m == S``) are read, a
+        block of about 16 MB of float64 at a time, so a float32 pool is never
+        copied or upcast whole.
+    rows : (m,) int array, optional
+
+    Returns
+    -------
+    (n, k) float64 ndarray
+    """
+    m = Phi.shape[0] if rows is None else len(rows)
+    out = np.empty((L.shape[0], Phi.shape[1]))
+    step = max(1, (_BLOCK_BYTES // 8) // max(1, m))
+    for j in range(0, Phi.shape[1], step):
+        blk = Phi[:, j:j + step] if rows is None else Phi[rows, j:j + step]
+        out[:, j:j + step] = L @ np.asarray(blk, dtype=np.float64)
+    return out
+
+
+def cholesky_if_well_conditioned(G: np.ndarray):
+    """Cholesky factor of a symmetric PSD ``G`` if cond(G) < 1 / (S eps), else None.
+
+    Returns
+    -------
+    (c, lower) as from :func:`scipy.linalg.cho_factor`, or None.
+    """
+    try:
+        c = sla.cho_factor(G, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return None
+    d = np.diag(c[0])
+    if d.min() ** 2 > d.max() ** 2 * G.shape[0] * np.finfo(float).eps:
+        return c
+    return None
+
+
+def psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """``G^+ R`` for a symmetric PSD ``G`` (S, S).
+
+    Cholesky when ``G`` is well conditioned, an eigendecomposition
+    (pseudo-inverse, eigenvalues below ``S eps lambda_max`` dropped) otherwise,
+    about ten times dearer.
+    """
+    c = cholesky_if_well_conditioned(G)
+    if c is not None:
+        return sla.cho_solve(c, R, check_finite=False)
+    evals, evecs = np.linalg.eigh(G)
+    keep = evals > evals.max() * G.shape[0] * np.finfo(float).eps
+    return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])

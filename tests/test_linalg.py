@@ -1,0 +1,61 @@
+"""The shared linear algebra: numerical rank and blocked float64 products."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from dmirl.linalg import (
+    blocked_left_matmul,
+    chunked_matmul,
+    gram,
+    numerical_rank,
+    psd_solve,
+    rank_tolerance,
+)
+
+
+@pytest.mark.parametrize("shape", [(7, 3), (3, 7), (20, 20), (4, 9000)])
+@pytest.mark.parametrize("true_rank", [0, 1, 2, 3])
+def test_numerical_rank_counts_singular_values_above_the_tolerance(shape, true_rank):
+    rng = np.random.default_rng(true_rank)
+    r, k = shape
+    M = rng.normal(size=(r, true_rank)) @ rng.normal(size=(true_rank, k))
+    s = np.linalg.svd(M, compute_uv=False) if M.size else np.zeros(0)
+    want = 0 if true_rank == 0 else int(np.sum(s > s[0] * rank_tolerance(shape)))
+    assert numerical_rank(M) == want == true_rank
+    assert numerical_rank(sp.csr_matrix(M)) == want
+
+
+def test_numerical_rank_drops_directions_below_sqrt_eps():
+    rng = np.random.default_rng(0)
+    U, _ = np.linalg.qr(rng.normal(size=(10, 4)))
+    for weak, want in ((1e-6, 4), (1e-10, 3)):
+        M = U @ np.diag([1.0, 0.3, 0.1, weak])
+        assert numerical_rank(M) == want
+        assert numerical_rank(M.T) == want
+
+
+def test_blocked_products_equal_dense_float64_products():
+    rng = np.random.default_rng(2)
+    Phi = rng.random((30, 9000)).astype(np.float32)
+    P64 = Phi.astype(np.float64)
+    L = sp.random(5, 12, density=0.5, random_state=3, format="csr")
+    rows = np.sort(rng.choice(30, size=12, replace=False))
+    np.testing.assert_allclose(blocked_left_matmul(L, Phi, rows=rows), L @ P64[rows],
+                               rtol=1e-12, atol=1e-12)
+    a = rng.normal(size=30)
+    np.testing.assert_allclose(blocked_left_matmul(a[None, :], Phi)[0], P64.T @ a, rtol=1e-10)
+    w = rng.normal(size=9000)
+    np.testing.assert_allclose(chunked_matmul(Phi, w), P64 @ w, rtol=1e-10)
+    np.testing.assert_allclose(gram(Phi), P64 @ P64.T, rtol=1e-12)
+
+
+def test_psd_solve_is_the_pseudo_inverse():
+    rng = np.random.default_rng(4)
+    B = rng.normal(size=(6, 6))
+    G = B @ B.T
+    R = rng.normal(size=6)
+    np.testing.assert_allclose(psd_solve(G, R), np.linalg.solve(G, R), rtol=1e-8)
+    C = rng.normal(size=(6, 3))
+    G_low = C @ C.T
+    np.testing.assert_allclose(psd_solve(G_low, R), np.linalg.pinv(G_low) @ R, atol=1e-8)
