@@ -23,7 +23,8 @@ counts = {start = 5, stop = 9, step = 2}
 
 
 def test_shipped_figures_are_the_papers_four():
-    assert available_figures() == ("fig1b", "fig1c", "fig1d", "fig2c")
+    assert available_figures("paper") == ("fig1b", "fig1c", "fig1d", "fig2c")
+    assert available_figures("companion") == ("fig1d_estimators", "fig2c_estimators")
 
 
 def test_fig1c_follows_the_paper_and_spec():
@@ -67,7 +68,7 @@ def test_load_config_from_a_path_and_count_ranges(tmp_path):
 
 @pytest.mark.parametrize("text, key", [
     ('figure = "f"\ncolour = 3', "colour"),
-    ('figure = "f"\n[estimator]\nmethod = "ridge"', "estimator.method"),
+    ('figure = "f"\n[estimator]\nmethod = "huber"', "estimator.method"),
     ('figure = "f"\n[terrain]\ngamma = 1.0', "terrain.gamma"),
     ('figure = "f"\n[trajectories]\ncounts = [5, 5]', "trajectories.counts"),
     ('figure = "f"\n[judge]\ncondition = "bins"\nlevels = [2.5]', "judge.levels"),
