@@ -1,0 +1,43 @@
+"""Baselines: what a user would run instead of DM-IRL on the same trajectories.
+
+All of them learn a linear state reward ``R = Phi @ coef_`` on the same
+features as :class:`dmirl.DMIRL` and expose ``reward(Phi)``, so that the same
+learning score f compares them (SPEC §3):
+
+* :class:`MaxEntIRL` — maximum causal entropy IRL (discounted) on the
+  learner's MDP, the trajectories as demonstrations, the scores ignored
+  (:mod:`dmirl.baselines.maxent`);
+* :class:`ScoreFilteredMaxEnt` — MaxEnt on the top-q fraction by score;
+* :class:`BradleyTerry` — every pair of differently scored trajectories as a
+  comparison, logistic regression on differences of discounted feature sums
+  (:mod:`dmirl.baselines.preferences`);
+* :class:`OrdinalRegression` — scores as ordered ratings, a cumulative-link
+  logistic model (:mod:`dmirl.baselines.ordinal`).
+
+The score-based ones take ``fit(M, scores)`` like :class:`dmirl.DMIRL`; the
+MaxEnt ones take ``fit(trajectories, scores=None)`` because they need the
+trajectories' states and actions, not only ``M``.
+"""
+
+from .maxent import (
+    MaxEntConvergenceWarning,
+    MaxEntIRL,
+    ScoreFilteredMaxEnt,
+    demonstration_statistics,
+    soft_values,
+)
+from .ordinal import OrdinalConvergenceWarning, OrdinalRegression, rating_classes
+from .preferences import BradleyTerry, pairwise_comparisons
+
+__all__ = [
+    "BradleyTerry",
+    "MaxEntConvergenceWarning",
+    "MaxEntIRL",
+    "OrdinalConvergenceWarning",
+    "OrdinalRegression",
+    "ScoreFilteredMaxEnt",
+    "demonstration_statistics",
+    "pairwise_comparisons",
+    "rating_classes",
+    "soft_values",
+]
