@@ -25,6 +25,7 @@ from .maxent import (
     ScoreFilteredMaxEnt,
     demonstration_statistics,
     soft_values,
+    top_fraction_indices,
 )
 from .ordinal import OrdinalConvergenceWarning, OrdinalRegression, rating_classes
 from .preferences import BradleyTerry, pairwise_comparisons
@@ -40,4 +41,5 @@ __all__ = [
     "pairwise_comparisons",
     "rating_classes",
     "soft_values",
+    "top_fraction_indices",
 ]

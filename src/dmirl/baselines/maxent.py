@@ -84,6 +84,7 @@ __all__ = [
     "ScoreFilteredMaxEnt",
     "demonstration_statistics",
     "soft_values",
+    "top_fraction_indices",
 ]
 
 _SOLVERS = ("auto", "newton", "lbfgs")
@@ -177,7 +178,7 @@ def _factor(mdp, pi):
 
 
 def _soft_solve(mdp: TabularMDP, R: np.ndarray, V0=None, lu=None, tol: float = 1e-12,
-                max_iter: int = 100) -> _SoftSolution:
+                max_iter: int = 100, refactor: bool = False) -> _SoftSolution:
     """Newton's method on ``V = T V`` (the soft Bellman operator).
 
     A fresh factorisation of the Jacobian ``I - gamma P_pi`` gives a Newton
@@ -206,6 +207,9 @@ def _soft_solve(mdp: TabularMDP, R: np.ndarray, V0=None, lu=None, tol: float = 1
         prev = norm
         V = V - lu.solve(res)
     logpi = G.T - lse[:, None]
+    if refactor:
+        lu = _factor(mdp, pi)
+        n_factor += 1
     return _SoftSolution(V, pi, logpi, lu, n_iter, n_factor)
 
 
@@ -324,6 +328,7 @@ class _Objective:
         self._key = None
         self._V = None
         self._lu = None
+        self.refactor = False
         self.n_soft_iter = 0
         self.n_factor = 0
 
@@ -332,7 +337,7 @@ class _Objective:
         if key == self._key:
             return
         R = self.Phi @ theta
-        sol = _soft_solve(self.mdp, R, V0=self._V, lu=self._lu)
+        sol = _soft_solve(self.mdp, R, V0=self._V, lu=self._lu, refactor=self.refactor)
         self.n_soft_iter += sol.n_iter
         self.n_factor += sol.n_factor
         y = _refined_solve(self.mdp, sol, self.u, trans=True)
@@ -496,6 +501,10 @@ class MaxEntIRL(BaseEstimator):
         prev = getattr(self, "coef_", None)
         if self.warm_start and prev is not None and prev.shape == (k,):
             theta0 = prev * scale
+            warm = getattr(self, "_soft_warm", None)
+            if warm is not None and warm[0] is mdp and warm[1].shape == (mdp.n_states,):
+                # the previous fit's soft values and factorisation: exact at theta0
+                obj._V, obj._lu = warm[1], warm[2]
         if solver == "newton":
             res = minimize(obj.fun, theta0, jac=obj.jac, hess=obj.hess, method="trust-exact",
                            options=dict(gtol=float(self.tol), maxiter=int(self.max_iter)))
@@ -521,6 +530,7 @@ class MaxEntIRL(BaseEstimator):
         self.policy_ = obj.sol.pi
         self.start_distribution_ = start
         self.n_demonstrations_ = len(as_trajectory_set(trajectories))
+        self._soft_warm = (mdp, obj.sol.V, obj.sol.lu)
         return self
 
     def reward(self, features) -> np.ndarray:
@@ -531,6 +541,27 @@ class MaxEntIRL(BaseEstimator):
             raise ValueError(f"features: has {Phi.shape[1]} columns, but the model was "
                              f"fitted with {self.n_features_in_} features")
         return np.asarray(Phi @ self.coef_).ravel()
+
+
+def top_fraction_indices(scores, top_fraction: float) -> np.ndarray:
+    """Indices of the best-scored trajectories, best first (ties kept together).
+
+    Parameters
+    ----------
+    scores : (r,) array
+    top_fraction : float in (0, 1]
+
+    Returns
+    -------
+    (r_kept,) int ndarray
+        Every trajectory scored at least as high as the ``ceil(q r)``-th best,
+        in order of decreasing score (stable among ties).
+    """
+    v = np.asarray(scores, dtype=np.float64)
+    keep = max(1, int(np.ceil(top_fraction * v.size - 1e-9)))
+    order = np.argsort(-v, kind="stable")
+    threshold = v[order[keep - 1]]
+    return order[v[order] >= threshold]
 
 
 class ScoreFilteredMaxEnt(MaxEntIRL):
@@ -579,9 +610,6 @@ class ScoreFilteredMaxEnt(MaxEntIRL):
         v = as_float_array(y, "scores", ndim=1)
         if v.size != len(traj):
             raise ValueError(f"scores: got {v.size} scores for {len(traj)} trajectories")
-        keep = max(1, int(np.ceil(q * v.size - 1e-9)))
-        order = np.argsort(-v, kind="stable")
-        threshold = v[order[keep - 1]]
-        kept = order[v[order] >= threshold]
+        kept = top_fraction_indices(v, q)
         self.kept_ = kept
         return self._fit_trajectories(traj.subset(kept))

@@ -135,6 +135,9 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
     tol : float
         Gradient tolerance of L-BFGS.
     max_iter : int
+    warm_start : bool
+        Start from the previous fit's weights and thresholds when it had the
+        same number of features and classes (as along a growing set).
 
     Attributes
     ----------
@@ -154,11 +157,13 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
     n_features_in_ : int
     """
 
-    def __init__(self, n_classes=None, alpha=1e-3, tol=1e-8, max_iter=1000):
+    def __init__(self, n_classes=None, alpha=1e-3, tol=1e-8, max_iter=1000,
+                 warm_start=False):
         self.n_classes = n_classes
         self.alpha = alpha
         self.tol = tol
         self.max_iter = max_iter
+        self.warm_start = warm_start
 
     def fit(self, X, y):
         """Fit ``(w, thresholds)`` to the ratings implied by the scores ``y``.
@@ -215,6 +220,9 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
         theta0 = np.log(cum) - np.log1p(-cum)
         c0 = np.concatenate([[theta0[0]], np.log(np.maximum(np.diff(theta0), 1e-3))])
         x0 = np.concatenate([np.zeros(k), c0])
+        prev = getattr(self, "_x", None)
+        if self.warm_start and prev is not None and prev.shape == x0.shape:
+            x0 = prev.copy()
 
         def fun(x):
             return _objective(x, Ms, labels, J, alpha)
@@ -229,5 +237,6 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
                           f"norm {np.abs(g).max():.3g}", OrdinalConvergenceWarning,
                           stacklevel=3)
         self.n_iter_ = int(res.nit)
+        self._x = res.x.copy()
         ll = -(f - 0.5 * alpha * (w @ w))
         return w, theta, float(ll), ok

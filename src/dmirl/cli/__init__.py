@@ -15,7 +15,7 @@ import warnings
 __all__ = ["main", "build_parser"]
 
 # Modules whose ``register`` adds command groups, in help order.
-_COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness")
+_COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness", "compare")
 
 
 class UsageError(Exception):

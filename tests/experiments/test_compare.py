@@ -1,0 +1,225 @@
+"""dmirl.experiments.compare: same trajectories and judges as the figures, config, outputs."""
+
+import csv
+
+import numpy as np
+import pytest
+
+import dmirl
+from dmirl.experiments import compare, load_config, run, runner
+from dmirl.experiments.config import ConfigError
+
+
+class _Terrain:
+    """A small stand-in terrain (4 x 6 cells, 5 features) with halves."""
+
+    def __init__(self, height=4, width=6, gamma=0.95, idx=None, parent=None):
+        rng = np.random.default_rng(0)
+        self.height, self.width = height, width
+        if parent is None:
+            S = height * width
+            self._small = rng.random((S, 5))
+            self.cell_reward = self._small @ np.array([10, 1, 0, -5, -10.0])
+        else:
+            self._small = parent._small[idx]
+            self.cell_reward = parent.cell_reward[idx]
+        self.mdp = dmirl.grid_mdp(height, width, self._small, gamma)
+
+    def features(self, pool):
+        return self._small
+
+    def split_halves(self):
+        grid = np.arange(self.height * self.width).reshape(self.height, self.width)
+        h = self.width // 2
+        return tuple(_Terrain(self.height, g.shape[1], self.mdp.gamma, g.ravel(), self)
+                     for g in (grid[:, :h], grid[:, h:]))
+
+
+@pytest.fixture
+def stand_in(monkeypatch):
+    def load(name, gamma):
+        return _Terrain(gamma=gamma)
+
+    def demonstrators(train, gamma):
+        mdps = [dmirl.random_mdp(train.mdp.n_states, 4, 1, gamma, rng=i) for i in range(3)]
+        return tuple(runner.Demonstrator(m, "random", f"d{i}") for i, m in enumerate(mdps))
+
+    monkeypatch.setattr(runner, "load_terrain", load)
+    monkeypatch.setattr(runner, "_transfer_demonstrators", demonstrators)
+
+
+def _small_config(**proto_changes):
+    raw = {
+        "name": "test",
+        "protocol": [
+            dict(name="noise", figure="fig1c", levels=[0.0, 2.0], counts=[5, 8], trials=2),
+            dict(name="bins", figure="fig1b", levels=[2, 5], counts=[8], trials=2),
+            dict(name="transfer", figure="fig2c", features="small", levels=[0.0],
+                 counts=[6, 9], trials=2),
+        ],
+        "method": [
+            dict(name="DM-IRL l2", kind="dmirl", method="l2"),
+            dict(name="MaxEnt", kind="maxent", l2=1e-2),
+            dict(name="MaxEnt top half", kind="filtered_maxent", top_fraction=0.5, l2=1e-2),
+            dict(name="BT", kind="bradley_terry"),
+            dict(name="ordinal", kind="ordinal", n_classes=3),
+        ],
+    }
+    return compare.parse_compare_config(raw)
+
+
+@pytest.mark.parametrize("figure", ["fig1c", "fig2c"])
+def test_trial_trajectories_are_the_runners(stand_in, figure):
+    cfg = load_config(figure)
+    if figure == "fig2c":
+        import dataclasses
+        cfg = cfg.replace(terrain=dataclasses.replace(cfg.terrain, features="small"))
+    ctx = runner.build_context(cfg)
+    ss = np.random.SeedSequence([runner.trial_seed(cfg, 3), 0])
+    traj = compare.trial_trajectories(ctx, 10, 7, ss)
+    Z = dmirl.discounted_visitation(traj, ctx.demonstrators[0].mdp.n_states, 0.95)
+    Z_ref = runner._visitation(ctx, 10, 7, 0.95, np.random.SeedSequence(ss.entropy))
+    np.testing.assert_array_equal(Z.toarray(), Z_ref.toarray())
+    assert traj.actions is not None and len(traj) == 10
+
+
+@pytest.mark.parametrize("proto", ["noise", "bins", "transfer"])
+def test_dmirl_rows_equal_the_figure_runners_rows(stand_in, proto):
+    """Same trajectories, same judges: DM-IRL l2 in compare gives the figures' f."""
+    cfg = _small_config().select(protocols=[proto], methods=["DM-IRL l2"])
+    res = compare.run_compare(cfg)
+    exp = res.experiments[proto]
+    ref = run(exp.replace(estimator=load_config("fig1c").estimator))
+    mine = {(r[3], r[4], r[5]): r[7] for r in res.rows}
+    theirs = {(r[2], r[3], r[4]): r[6] for r in ref.rows}
+    assert mine.keys() == theirs.keys()
+    for key, f in theirs.items():
+        assert mine[key] == pytest.approx(f, abs=1e-12)
+
+
+def test_every_method_runs_and_score_free_maxent_ignores_the_judge(stand_in):
+    res = compare.run_compare(_small_config())
+    methods = {r[1] for r in res.rows}
+    assert methods == {"DM-IRL l2", "MaxEnt", "MaxEnt top half", "BT", "ordinal"}
+    assert all(0.0 <= r[7] <= 1.0 for r in res.rows)
+    # MaxEnt ignores scores: the same f at every level of a trial
+    f0 = res.f_values("noise", "MaxEnt", 0.0, 8)
+    f2 = res.f_values("noise", "MaxEnt", 2.0, 8)
+    np.testing.assert_array_equal(f0, f2)
+    # 3 protocols: 2 x 2 x 2 + 2 x 1 x 2 + 1 x 2 x 2 cells per method
+    assert len(res.rows) == 5 * (8 + 4 + 4)
+    assert res.method_fits["MaxEnt"] == 2 * 2 + 2 * 1 + 2 * 2
+
+
+def test_filtered_maxent_rows_equal_a_direct_fit(stand_in):
+    """The cache of kept sets changes nothing: refit one cell directly."""
+    cfg = _small_config().select(protocols=["noise"], methods=["MaxEnt top half"])
+    res = compare.run_compare(cfg)
+    exp = res.experiments["noise"]
+    ctx = runner.build_context(exp)
+    seed = runner.trial_seed(exp, 1)
+    traj = compare.trial_trajectories(ctx, 8, exp.trajectories.length,
+                                      np.random.SeedSequence([seed, 0]))
+    v_true = dmirl.true_scores(traj, ctx.train_reward, 0.95)
+    v = dmirl.multiplicative_noise(v_true, 2.0, compare._noise_rng(seed, "eta", 2.0))[:5]
+    from dmirl.baselines import ScoreFilteredMaxEnt
+    est = ScoreFilteredMaxEnt(ctx.demonstrators[0].mdp, features=ctx.train_features,
+                              top_fraction=0.5, l2=1e-2).fit(traj.subset(np.arange(5)), v)
+    f = dmirl.learning_score(ctx.eval_mdp, ctx.eval_reward, est.reward(ctx.eval_features))
+    got = [r[7] for r in res.rows if r[3] == 2.0 and r[4] == 5 and r[5] == 1]
+    assert got == [pytest.approx(f, abs=1e-6)]
+
+
+@pytest.mark.slow
+def test_jobs_do_not_change_the_rows(stand_in):
+    cfg = _small_config().select(protocols=["bins"])
+    a = compare.run_compare(cfg, jobs=1)
+    b = compare.run_compare(cfg, jobs=2)
+    assert a.rows == b.rows
+
+
+def test_outputs_are_written_all_or_nothing(stand_in, tmp_path, monkeypatch):
+    cfg = _small_config().select(protocols=["bins"], methods=["DM-IRL l2", "BT"])
+    res = compare.run_compare(cfg)
+    out = tmp_path / "cmp"
+    paths = compare.write_compare_outputs(res, out, command="dmirl compare")
+    with open(paths["csv"], newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == compare.COMPARE_COLUMNS
+    assert len(rows) - 1 == len(res.rows)
+    assert (out / "bins.png").stat().st_size > 0
+    md = (out / "compare.md").read_text()
+    assert "Bradley-Terry" not in md and "BT" in md and "dmirl compare" in md
+    before = sorted(p.name for p in out.iterdir())
+
+    def boom(*a, **k):
+        raise RuntimeError("disk full")
+
+    monkeypatch.setattr(compare, "plot_protocol", boom)
+    with pytest.raises(RuntimeError, match="disk full"):
+        compare.write_compare_outputs(res, out)
+    assert sorted(p.name for p in out.iterdir()) == before
+    assert [p.name for p in tmp_path.iterdir()] == ["cmp"]  # no temporary left over
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "keep.txt").write_text("x")
+    with pytest.raises(FileExistsError, match="not empty"):
+        compare.write_compare_outputs(res, other)
+    assert (other / "keep.txt").exists()
+
+
+def test_shipped_config_parses_and_covers_the_protocols():
+    cfg = compare.load_compare_config()
+    assert [p.name for p in cfg.protocols] == ["noise", "bins", "transfer"]
+    kinds = {m.kind for m in cfg.methods}
+    assert kinds == {"dmirl", "maxent", "filtered_maxent", "bradley_terry", "ordinal"}
+    noise = cfg.protocols[0].experiment()
+    assert noise.figure == "fig1c" and noise.judge.levels == (0.0, 0.5, 2.0)
+    assert noise.trajectories.counts[0] == 5 and noise.trajectories.counts[-1] == 30
+    q = cfg.quick_version()
+    assert all(p.trials == 2 for p in q.protocols)
+
+
+@pytest.mark.parametrize("raw,msg", [
+    ({"protocol": [], "method": []}, "missing required key 'name'"),
+    ({"name": "x", "method": [{"name": "a", "kind": "dmirl"}]}, "at least one protocol"),
+    ({"name": "x", "protocol": [{"name": "p", "figure": "fig1c"}],
+      "method": [{"name": "a", "kind": "svm"}]}, "kind must be one of"),
+    ({"name": "x", "protocol": [{"name": "p", "figure": "fig1c"}],
+      "method": [{"name": "a", "kind": "maxent", "C": 1}]}, "unknown key"),
+    ({"name": "x", "protocol": [{"name": "p", "figure": "fig1c", "bins": 3}],
+      "method": [{"name": "a", "kind": "maxent"}]}, "unknown key"),
+    ({"name": "x", "protocol": [{"name": "p", "figure": "fig1c"}],
+      "method": [{"name": "a", "kind": "maxent", "protocols": ["q"]}]}, "unknown protocol"),
+])
+def test_bad_configs_name_the_key(raw, msg):
+    with pytest.raises(ConfigError, match=msg):
+        compare.parse_compare_config(raw)
+
+
+def test_select_rejects_unknown_names():
+    cfg = _small_config()
+    with pytest.raises(ConfigError, match="unknown"):
+        cfg.select(protocols=["nope"])
+    with pytest.raises(ConfigError, match="unknown"):
+        cfg.select(methods=["nope"])
+
+
+def test_f_train_is_in_domain_f_for_the_transfer_protocol(stand_in):
+    cfg = _small_config().select(protocols=["transfer", "bins"], methods=["DM-IRL l2"])
+    res = compare.run_compare(cfg)
+    exp = res.experiments["transfer"]
+    ctx = runner.build_context(exp)
+    learner = compare._learner_mdp(exp, ctx)
+    assert learner.n_states == ctx.train_features.shape[0]
+    assert learner is not ctx.eval_mdp
+    seed = runner.trial_seed(exp, 0)
+    traj = compare.trial_trajectories(ctx, 9, exp.trajectories.length,
+                                      np.random.SeedSequence([seed, 0]))
+    M = dmirl.discounted_feature_sums(traj, ctx.train_features, 0.95)
+    v = dmirl.true_scores(traj, ctx.train_reward, 0.95)
+    w = dmirl.DMIRL(warn_rank=False).fit(M, v).coef_
+    want = dmirl.learning_score(learner, ctx.train_reward, ctx.train_features @ w)
+    row = [r for r in res.rows if r[0] == "transfer" and r[4] == 9 and r[5] == 0][0]
+    assert row[8] == pytest.approx(want, abs=1e-9)
+    assert all(r[7] == r[8] for r in res.rows if r[0] == "bins")
