@@ -205,3 +205,13 @@ def test_bad_inputs_give_one_line_errors():
         ScoreFilteredMaxEnt(det, top_fraction=0).fit([[0, 1]], [1.0])
     with pytest.raises(ValueError, match="scores"):
         ScoreFilteredMaxEnt(det).fit([[0, 1], [1, 2]], [1.0])
+
+
+def test_warm_start_reaches_the_same_optimum():
+    mdp = dmirl.random_mdp(15, 3, 3, gamma=0.9, deterministic=True, rng=2)
+    traj = dmirl.rollout(mdp, "random", n=20, length=10, rng=3)
+    warm = MaxEntIRL(mdp, l2=0.1, warm_start=True)
+    warm.fit(traj.subset(np.arange(10)))
+    warm.fit(traj)
+    cold = MaxEntIRL(mdp, l2=0.1).fit(traj)
+    np.testing.assert_allclose(warm.coef_, cold.coef_, atol=1e-6)

@@ -138,3 +138,15 @@ def test_score_models_validate_inputs():
     est = OrdinalRegression().fit(M, [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="features: has 3 columns"):
         est.reward(np.ones((4, 3)))
+
+
+def test_ordinal_warm_start_reaches_the_same_optimum(linear_scores):
+    M, w, v = linear_scores
+    warm = OrdinalRegression(n_classes=4, alpha=1e-2, warm_start=True)
+    warm.fit(M[:30], v[:30])
+    warm.fit(M, v)
+    cold = OrdinalRegression(n_classes=4, alpha=1e-2).fit(M, v)
+    # the same optimum to L-BFGS's stopping tolerance (gradient or relative decrease)
+    np.testing.assert_allclose(warm.coef_, cold.coef_, rtol=2e-3, atol=1e-4)
+    np.testing.assert_allclose(warm.thresholds_, cold.thresholds_, rtol=2e-3, atol=1e-3)
+    assert abs(warm.log_likelihood_ - cold.log_likelihood_) < 1e-4

@@ -430,6 +430,7 @@ def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
     # Score-filtered MaxEnt on a kept set already fitted in this trial (another
     # level or n with the same top trajectories) is that same fit: reuse it.
     by_kept = {}
+    inners = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MaxEntConvergenceWarning)
         warnings.simplefilter("ignore", OrdinalConvergenceWarning)
@@ -458,8 +459,11 @@ def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
                             kept = top_fraction_indices(v, est.top_fraction)
                             key = (m.name, tuple(sorted(kept.tolist())))
                             if key not in by_kept:
-                                inner = MaxEntIRL(**{k: val for k, val in est.get_params().items()
-                                                     if k != "top_fraction"})
+                                # one warm-started MaxEnt per level: the next kept set
+                                # starts from the last optimum (same optimum, fewer steps)
+                                inner = inners.setdefault((m.name, level), MaxEntIRL(
+                                    **{k: val for k, val in est.get_params().items()
+                                       if k != "top_fraction"}))
                                 by_kept[key] = inner.fit(traj.subset(kept)).coef_.copy()
                                 fits[m.name] += 1
                             w = by_kept[key]
