@@ -277,3 +277,4 @@ def _chebyshev_fit(M: np.ndarray, v: np.ndarray) -> np.ndarray:
     if res.status != 0:
         raise RuntimeError(f"linf fit: the LP solver failed ({res.message})")
     return res.x[:k]
+from ._bayes import BayesianDMIRL  # noqa: E402,F401
