@@ -49,7 +49,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
-from ._validation import as_float_array, check_rng
+from ._validation import as_float_array
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
@@ -451,126 +451,7 @@ class BoundReport:
 
 
 # ---------------------------------------------------------------------------
-# choosing what to have scored next
+# choosing what to have scored next: moved to dmirl.active (query design lives
+# there); re-exported so that ``dmirl.bounds.propose_policies`` keeps working.
 
-
-def _difference_basis(Phi, tol=1e-10):
-    """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where mu's can differ.
-
-    Every occupancy measure has total mass 1 / (1 - gamma), so two policies'
-    feature expectations differ by ``Phi^T z`` with ``sum z = 0``; directions
-    outside this span (e.g. the all-ones direction of class-probability
-    features, which sum to 1 in every state) are the same for every policy.
-    """
-    dense = Phi.toarray() if sp.issparse(Phi) else np.asarray(Phi)
-    C = dense - dense.mean(axis=0)
-    _, s, Vt = np.linalg.svd(C, full_matrices=False)
-    keep = s > tol * max(1.0, s.max() if s.size else 0.0)
-    return Vt[keep].T
-
-
-def _null_directions(A, n, rng):
-    """n random unit directions in the null space of A (r, k), k large.
-
-    With more features than trajectories every null-space direction has
-    coverage zero, so random ones are as good as any; computed with the
-    small (r, r) Gram matrix, never a (k, k) one.
-    """
-    G = A @ A.T
-    Z = rng.normal(size=(n, A.shape[1]))
-    coef = np.linalg.lstsq(G, A @ Z.T, rcond=None)[0]  # (r, n)
-    Z = Z - (A.T @ coef).T
-    norms = np.linalg.norm(Z, axis=1, keepdims=True)
-    if np.any(norms < 1e-12):
-        raise ValueError("M: has full column rank; pass max_features >= k to rank "
-                         "covered directions")
-    return Z / norms
-
-
-def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
-                     max_features: int = 2000):
-    """Randomised policies whose feature expectations cover what M covers least.
-
-    The coverage of a unit direction u by the scored trajectories is
-    ``||M u||``; the least-covered directions are the eigenvectors of
-    ``B^T M^T M B`` with the smallest eigenvalues, where B spans the
-    directions in which feature expectations can differ at all (the span of
-    feature differences). For the j-th least-covered direction u (cycling
-    when n exceeds their number, with a random sign and a random mix of the
-    next one for variety), the achievable extent along ``+u`` and ``-u``
-    from the centre ``c = mu(uniform random policy)`` is found by two MDP
-    solves (reward ``+-Phi u``); the side that reaches further is chosen and
-    the target is ``c + reach * extent * u``. The policy is the randomised
-    one whose ``mu`` is L1-closest to that target, from the occupancy LP of
-    :func:`dmirl.hardness.target_policy` — typically a strict mixture, which
-    is why randomisation matters here: aiming a *deterministic* policy at a
-    point is NP-hard (SPEC §4).
-
-    Parameters
-    ----------
-    mdp : TabularMDP
-        The learner's MDP (its start distribution defines mu).
-    M : (r, k) array
-        Discounted feature sums of the trajectories scored so far.
-    n : int
-        Number of policies.
-    rng : Generator, int or None
-    reach : float in (0, 1]
-        How far towards the boundary of the achievable set to aim.
-    max_features : int
-        Above this k (large feature pools, k > r) the directions are random
-        unit vectors of the null space of M, all of which have coverage 0;
-        the (k, k) eigenproblem and the feature-difference span are skipped.
-
-    Returns
-    -------
-    policies : list of n (S, A) ndarrays
-        Stochastic policies; roll them out and have the results scored.
-    directions : (n, k) ndarray
-        The unit direction each policy aims at.
-    """
-    from .evaluation import random_policy
-    from .hardness import target_policy
-
-    A = _as_M(M)
-    k = A.shape[1]
-    if mdp.n_features != k:
-        raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: must be a positive integer, got {n!r}")
-    if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
-        raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
-    rng = check_rng(rng)
-    if k <= max_features:
-        B = _difference_basis(mdp.features)
-        if B.shape[1] == 0:
-            raise ValueError("mdp: every state has the same features; all policies have "
-                             "the same feature expectations")
-        MB = A @ B
-        evals, evecs = np.linalg.eigh(MB.T @ MB)  # ascending: least covered first
-        dirs = (B @ evecs).T  # (d, k), unit rows
-    else:
-        dirs = _null_directions(A, int(n), rng)
-    Phi = mdp.features
-    c = feature_expectations(mdp, random_policy(mdp))
-    policies, chosen = [], []
-    d = dirs.shape[0]
-    for j in range(int(n)):
-        u = dirs[j % d].copy()
-        if j >= d:  # another pass: vary the aim inside the least-covered subspace
-            u = u + rng.normal(scale=0.5) * dirs[(j + 1) % d]
-            u /= np.linalg.norm(u)
-        if rng.random() < 0.5:
-            u = -u
-        ext = []
-        for sgn in (1.0, -1.0):
-            _, pol = solve(mdp, sgn * np.asarray(Phi @ u).ravel())
-            ext.append(sgn * (feature_expectations(mdp, pol) - c) @ u)
-        if ext[1] > ext[0]:
-            u, e = -u, ext[1]
-        else:
-            e = ext[0]
-        target = c + reach * max(e, 0.0) * u
-        policies.append(target_policy(mdp, target, closest=True))
-        chosen.append(u)
-    return policies, np.array(chosen)
+from .active import _difference_basis, _null_directions, propose_policies  # noqa: E402,F401

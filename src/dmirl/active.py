@@ -1,0 +1,735 @@
+"""Active selection: which trajectory should the judge score next?
+
+From a pool of candidate trajectories (random rollouts of the learner's MDP
+and rollouts of the randomised policies of :func:`propose_policies`, built
+by :func:`candidate_pool`), a *strategy* picks the next trajectory, or a
+batch of ``b``, for the judge.
+
+The strategy protocol
+---------------------
+A strategy is a small object with one method::
+
+    indices = strategy.select(pool, scored, model, b, rng)
+
+``pool`` : :class:`CandidatePool` (or an ``(N, k)`` array of psi rows for the
+    rules that do not need the MDP)
+    ``pool.psi`` is the ``(N, k)`` matrix of the candidates' discounted
+    feature sums ``psi(tau) = sum_t gamma^t phi(s_t)`` (SPEC §1);
+    ``pool.mdp`` the learner's MDP, whose ``features`` (S, k) have the same
+    k columns (needed by the policy-aware rules).
+``scored`` : (m,) int array
+    Indices into the pool of the candidates already scored; they are never
+    returned. ``m = 0`` before the first score.
+``model`` : :class:`dmirl.estimators.BayesianDMIRL` or None
+    Fitted on ``pool.psi[scored]`` and their scores (None, or unfitted,
+    before any score: the prior is used).
+``b`` : int >= 1
+    How many to pick.
+``rng`` : Generator, int or None
+
+Returns ``(b,)`` int ndarray: distinct indices into the pool, not in
+``scored``, in the order they were picked (a batch is chosen greedily: each
+pick is made as if the earlier picks of the batch had been scored, which
+changes the covariance but, in expectation, not the mean).
+
+The strategies
+--------------
+* :class:`RandomSelection` -- uniform, the control.
+* :class:`DOptimal` -- greedy D-optimal design on psi: maximise
+  ``log det(A^T A + lambda I)`` over the design ``A`` (scored rows and the
+  picks). The gain of a row x is ``log(1 + x^T (A^T A + lambda I)^{-1} x)``,
+  evaluated in the dual form (the ``(m, m)`` matrix ``lambda I + A A^T``).
+* :class:`MaxVariance` -- the largest posterior variance ``x^T Sigma x`` of
+  the predicted (true) score, from the Bayesian model.
+* :class:`ExpectedPolicyDivergence` -- Daniel et al. (2014): the trajectory
+  whose score is expected to change the learner's policy most. The policies
+  considered are the optimal policies of Thompson samples of w (as IDRL's);
+  a score ``y`` of x moves the posterior mean by ``Sigma x (y - x w_bar) /
+  (x^T Sigma x + n_x)`` (rank one), so each policy's value moves linearly in
+  a standard normal ``z``; the expectation over ``z`` (Gauss-Hermite) of the
+  fraction of states where the new best policy disagrees with the current
+  one is the score.
+* :class:`IDRL` -- Lindner et al. (2021): Thompson-sample w, take the two
+  candidate optimal policies whose return difference ``w . (mu_a - mu_b)``
+  has the largest posterior variance, and score the trajectory that reduces
+  that variance most: ``Cov(d, x)^2 / (x^T Sigma x + n_x)`` in closed form
+  (a rank-one update of Sigma).
+
+Adaptivity
+----------
+With a Gaussian prior and a known homoscedastic noise the posterior
+covariance does not depend on the scores, only on which trajectories were
+scored: :class:`DOptimal` and :class:`MaxVariance` then choose the same
+sequence whatever the judge says (a design that can be precomputed; the
+tests pin this). They adapt only through hyperparameters fitted to the
+scores (evidence maximisation) or the multiplicative noise model, whose
+variances scale with the scores. The policy-aware rules adapt through the
+posterior mean (which policies are plausible optima).
+
+Large pools
+-----------
+Under the isotropic prior everything depends on the features only through
+inner products, so an expanded pool of k = 63,000 columns can be replaced,
+exactly, by the ``(S, d)`` factor of :func:`gram_features` (``d <= S``).
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.sparse as sp
+
+from ._validation import as_features, as_float_array, check_rng
+from .mdp import TabularMDP, discounted_occupancy, feature_expectations, solve
+from .trajectories import discounted_visitation, rollout, visitation_feature_sums
+
+__all__ = [
+    "DOptimal",
+    "ExpectedPolicyDivergence",
+    "IDRL",
+    "CandidatePool",
+    "MaxVariance",
+    "RandomSelection",
+    "STRATEGIES",
+    "candidate_pool",
+    "gram_features",
+    "make_strategy",
+    "propose_policies",
+]
+
+
+# ---------------------------------------------------------------------------
+# the pool
+
+
+@dataclass(frozen=True, eq=False)
+class CandidatePool:
+    """Candidate trajectories for the judge.
+
+    Attributes
+    ----------
+    psi : (N, k) ndarray
+        Discounted feature sums of the candidates (rows of a future ``M``).
+    mdp : TabularMDP or None
+        The learner's MDP; ``mdp.features`` must have the k columns of psi.
+    visitation : (N, S) sparse matrix or None
+        Discounted visitation ``Z`` (``psi = Z @ Phi``, true scores ``Z @ R``).
+    source : (N,) ndarray of str
+        ``"random"`` or ``"policy j"``: where each candidate came from.
+    trajectories : TrajectorySet or None
+        The state sequences, for showing them to a judge.
+    """
+
+    psi: np.ndarray
+    mdp: TabularMDP | None = None
+    visitation: object = None
+    source: np.ndarray | None = None
+    trajectories: object = None
+
+    def __post_init__(self):
+        psi = as_float_array(self.psi, "pool.psi", ndim=2)
+        object.__setattr__(self, "psi", psi)
+        if self.mdp is not None and self.mdp.n_features != psi.shape[1]:
+            raise ValueError(f"pool.mdp: has {self.mdp.n_features} features but pool.psi has "
+                             f"{psi.shape[1]} columns")
+
+    def __len__(self) -> int:
+        return int(self.psi.shape[0])
+
+    def with_features(self, features) -> CandidatePool:
+        """The same trajectories described by other features ``(S, k')`` (needs visitation)."""
+        if self.visitation is None:
+            raise ValueError("pool: has no visitation matrix; cannot change its features")
+        Phi = as_features(features, "features", keep_float32=True)
+        psi = visitation_feature_sums(self.visitation, Phi)
+        mdp = None if self.mdp is None else self.mdp.with_features(Phi)
+        return CandidatePool(psi, mdp, self.visitation, self.source, self.trajectories)
+
+
+def candidate_pool(mdp: TabularMDP, n_random: int, length: int, n_policies: int = 0,
+                   per_policy: int = 1, rng=None, reach: float = 0.9) -> CandidatePool:
+    """Random rollouts of the learner's MDP plus rollouts of proposed policies.
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The learner's MDP (features ``Phi (S, k)``).
+    n_random : int >= 0
+        Uniform-random rollouts.
+    length : int
+        States per trajectory.
+    n_policies : int >= 0
+        Randomised policies from :func:`propose_policies`, aimed at the
+        directions the random rollouts cover least.
+    per_policy : int >= 1
+        Rollouts of each proposed policy.
+    rng : Generator, int or None
+    reach : float
+        Passed to :func:`propose_policies`.
+
+    Returns
+    -------
+    CandidatePool
+        ``n_random + n_policies * per_policy`` candidates, random ones first.
+    """
+    for name, val, lo in (("n_random", n_random, 0), ("n_policies", n_policies, 0),
+                          ("per_policy", per_policy, 1), ("length", length, 1)):
+        if isinstance(val, bool) or not isinstance(val, numbers.Integral) or val < lo:
+            raise ValueError(f"{name}: must be an integer >= {lo}, got {val!r}")
+    if n_random + n_policies == 0:
+        raise ValueError("n_random, n_policies: the pool would be empty")
+    rng = check_rng(rng)
+    S = mdp.n_states
+    blocks, sources, seqs = [], [], []
+    if n_random:
+        t = rollout(mdp, "random", int(n_random), int(length), rng=rng)
+        blocks.append(discounted_visitation(t, S, mdp.gamma))
+        sources += ["random"] * int(n_random)
+        seqs.append(t.to_padded())
+    if n_policies:
+        if n_random:
+            base = visitation_feature_sums(blocks[0], mdp.features)
+        else:
+            base = np.zeros((1, mdp.n_features))
+        policies, _ = propose_policies(mdp, base, int(n_policies), rng=rng, reach=reach)
+        for j, pol in enumerate(policies):
+            t = rollout(mdp, pol, int(per_policy), int(length), rng=rng)
+            blocks.append(discounted_visitation(t, S, mdp.gamma))
+            sources += [f"policy {j}"] * int(per_policy)
+            seqs.append(t.to_padded())
+    Z = sp.vstack(blocks, format="csr")
+    from .trajectories import TrajectorySet
+    trajs = TrajectorySet.from_array(np.concatenate(seqs), n_states=S)
+    return CandidatePool(visitation_feature_sums(Z, mdp.features), mdp, Z,
+                         np.array(sources), trajs)
+
+
+def gram_features(features, tol: float = 1e-10) -> np.ndarray:
+    """An ``(S, d)`` matrix ``L`` with ``L L^T = Phi Phi^T``, ``d <= S``.
+
+    Under DM-IRL's Bayesian model with an isotropic prior (and for every rule
+    of this module) the features enter only through inner products
+    ``phi(s) . phi(s')``, so ``L`` can replace a wide ``Phi`` exactly: the
+    posterior of the reward ``Phi w`` and of every score is the same. For the
+    expanded terrain pool (1350 x 63,000) this costs one Gram matrix and an
+    ``(S, S)`` eigendecomposition.
+
+    Parameters
+    ----------
+    features : (S, k) array or sparse
+    tol : float
+        Eigenvalues below ``tol`` times the largest are dropped.
+
+    Returns
+    -------
+    L : (S, d) float64 ndarray
+    """
+    Phi = as_features(features, "features", keep_float32=True)
+    if sp.issparse(Phi):
+        G = np.asarray((Phi @ Phi.T).toarray(), dtype=np.float64)
+    else:
+        G = np.zeros((Phi.shape[0], Phi.shape[0]))
+        # float64 blocks of columns: a float32 Gram loses the small eigenvalues
+        step = max(1, (1 << 24) // max(1, Phi.shape[0]))
+        for j in range(0, Phi.shape[1], step):
+            B = np.asarray(Phi[:, j:j + step], dtype=np.float64)
+            G += B @ B.T
+    lam, U = np.linalg.eigh(G)
+    keep = lam > tol * max(float(lam[-1]), np.finfo(float).tiny)
+    return U[:, keep] * np.sqrt(lam[keep])
+
+
+# ---------------------------------------------------------------------------
+# Gaussian posteriors over w with fantasised (rank-one) updates
+
+
+class _Gaussian:
+    """``w ~ N(mean, Sigma)``, ``Sigma = tau2 I - tau2^2 D^T K^{-1} D`` (dual form).
+
+    ``D`` (r, k) are the observed rows and ``K = tau2 D D^T + diag(noise)``.
+    """
+
+    def __init__(self, D, tau2, noise_diag, mean=None):
+        self.D = np.asarray(D, dtype=np.float64)
+        self.tau2 = float(tau2)
+        self.k = self.D.shape[1]
+        self.mean = np.zeros(self.k) if mean is None else mean
+        if self.D.shape[0]:
+            K = self.tau2 * (self.D @ self.D.T) + np.diag(noise_diag)
+            self.L = sla.cholesky(K, lower=True)
+        else:
+            self.L = None
+
+    @classmethod
+    def from_model(cls, model, k, prior_var=1.0):
+        if model is None or not hasattr(model, "coef_"):
+            return cls(np.zeros((0, k)), prior_var, np.zeros(0))
+        if model.n_features_in_ != k:
+            raise ValueError(f"model: fitted with {model.n_features_in_} features, the pool "
+                             f"has {k}")
+        g = cls.__new__(cls)
+        g.D, g.tau2, g.k = model.X_fit_, model.prior_var_, k
+        g.mean = model.coef_
+        g.L = model.chol_[0]
+        return g
+
+    def whiten(self, A):
+        """``L^{-1} D A^T``: (r, n) -- so ``Cov(a, b) = tau2 a.b - tau2^2 wa.wb``."""
+        if self.L is None:
+            return np.zeros((0, A.shape[0]))
+        return sla.solve_triangular(self.L, self.D @ A.T, lower=True)
+
+    def cov(self, A, B, WA=None, WB=None):
+        WA = self.whiten(A) if WA is None else WA
+        WB = self.whiten(B) if WB is None else WB
+        return self.tau2 * (A @ B.T) - self.tau2 ** 2 * (WA.T @ WB)
+
+    def var(self, A, WA=None):
+        WA = self.whiten(A) if WA is None else WA
+        return np.maximum(self.tau2 * np.einsum("ij,ij->i", A, A)
+                          - self.tau2 ** 2 * (WA ** 2).sum(0), 0.0)
+
+
+class _Fantasy:
+    """Covariances among the candidates (and extra targets) after fantasised picks.
+
+    ``Cov_t(a, b) = Cov_{t-1}(a, b) - Cov_{t-1}(a, x) Cov_{t-1}(x, b) / (Var_{t-1}(x) + n_x)``
+    for each picked candidate x; only the columns of picked rows are formed.
+    """
+
+    def __init__(self, gauss: _Gaussian, X, noise_fn, targets=None):
+        self.g, self.X = gauss, X
+        self.WX = gauss.whiten(X)
+        self.var = gauss.var(X, self.WX)
+        self.noise_fn = noise_fn
+        self.T = targets
+        if targets is not None:
+            self.WT = gauss.whiten(targets)
+            self.cov_TX = gauss.cov(targets, X, self.WT, self.WX)  # (P, N)
+            self.cov_TT = gauss.cov(targets, targets, self.WT, self.WT)
+        self.picks = []  # (column over X, column over T, denominator)
+
+    def noise(self):
+        return self.noise_fn(self.var)
+
+    def _column(self, j):
+        x = self.X[j:j + 1]
+        col = self.g.cov(self.X, x, self.WX, self.WX[:, j:j + 1])[:, 0]
+        for cx, _, d in self.picks:
+            col = col - cx * cx[j] / d
+        return col
+
+    def pick(self, j):
+        cx = self._column(j)
+        d = self.var[j] + self.noise()[j]
+        ct = None
+        if self.T is not None:
+            ct = self.cov_TX[:, j].copy()
+            self.cov_TX = self.cov_TX - np.outer(ct, cx) / d
+            self.cov_TT = self.cov_TT - np.outer(ct, ct) / d
+        self.var = np.maximum(self.var - cx ** 2 / d, 0.0)
+        self.picks.append((cx, ct, d))
+
+
+def _noise_fn(model):
+    """Noise variance of a candidate's score as a function of its posterior variance."""
+    if model is None or not hasattr(model, "coef_"):
+        return lambda var: np.ones_like(var)
+    s2 = model.noise_var_
+    floor = float(np.min(model.noise_diag_)) if model.noise_diag_.size else 0.0
+    if model.noise == "multiplicative":
+        def fn(var):
+            return np.maximum(s2 * (fn.mean ** 2 + var), floor)
+        fn.mean = None
+        return fn
+    return lambda var: np.full_like(var, max(s2, floor))
+
+
+def _prepare(pool, scored, b, need_mdp=False):
+    if isinstance(pool, CandidatePool):
+        X, mdp = pool.psi, pool.mdp
+    else:
+        X, mdp = as_float_array(pool, "pool", ndim=2), None
+    if need_mdp and mdp is None:
+        raise ValueError("pool: this strategy needs a CandidatePool with the learner's mdp")
+    N = X.shape[0]
+    scored = np.asarray(scored if scored is not None else [], dtype=np.int64).ravel()
+    if scored.size and (scored.min() < 0 or scored.max() >= N):
+        raise ValueError(f"scored: indices must lie in [0, {N}), got {scored.min()}.."
+                         f"{scored.max()}")
+    if isinstance(b, bool) or not isinstance(b, numbers.Integral) or b < 1:
+        raise ValueError(f"b: must be a positive integer, got {b!r}")
+    available = np.ones(N, dtype=bool)
+    available[scored] = False
+    if available.sum() < b:
+        raise ValueError(f"b: asked for {b} candidates but only {int(available.sum())} "
+                         "are not scored yet")
+    return X, mdp, scored, available
+
+
+def _argmax(values, available, tiebreak=None):
+    v = np.where(available, values, -np.inf)
+    best = np.max(v)
+    if tiebreak is not None:
+        ties = available & (v >= best - 1e-12 * max(1.0, abs(best)))
+        if ties.sum() > 1:
+            return int(np.argmax(np.where(ties, tiebreak, -np.inf)))
+    return int(np.argmax(v))
+
+
+def _fantasy_for(model, X, targets=None, prior_var=1.0):
+    gauss = _Gaussian.from_model(model, X.shape[1], prior_var)
+    fn = _noise_fn(model)
+    if hasattr(fn, "mean"):
+        fn.mean = X @ gauss.mean
+    return _Fantasy(gauss, X, fn, targets)
+
+
+# ---------------------------------------------------------------------------
+# strategies
+
+
+class RandomSelection:
+    """Uniformly random unscored candidates: the control."""
+
+    name = "random"
+
+    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+        X, _, _, available = _prepare(pool, scored, b)
+        rng = check_rng(rng)
+        return rng.choice(np.flatnonzero(available), size=int(b), replace=False)
+
+
+class DOptimal:
+    """Greedy D-optimal design on psi: maximise ``log det(A^T A + lam I)``.
+
+    ``A`` stacks the scored rows and the picks; the score does not enter.
+    The gain of adding x is ``log(1 + x^T (A^T A + lam I)^{-1} x)``, the
+    posterior variance of a unit-noise ridge model with prior variance
+    ``1 / lam``, computed in the dual form.
+
+    Parameters
+    ----------
+    lam : float > 0
+        Ridge term; with psi of order 1-10 (the terrain) 1e-3 leaves the
+        design in charge.
+    """
+
+    name = "d-optimal"
+
+    def __init__(self, lam: float = 1e-3):
+        if not (isinstance(lam, numbers.Real) and lam > 0):
+            raise ValueError(f"lam: must be a positive number, got {lam!r}")
+        self.lam = float(lam)
+
+    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+        X, _, scored, available = _prepare(pool, scored, b)
+        gauss = _Gaussian(X[scored], 1.0 / self.lam, np.ones(scored.size))
+        fan = _Fantasy(gauss, X, lambda var: np.ones_like(var))
+        out = []
+        for _ in range(int(b)):
+            j = _argmax(fan.var, available)
+            out.append(j)
+            available[j] = False
+            fan.pick(j)
+        return np.array(out, dtype=np.int64)
+
+
+class MaxVariance:
+    """The largest posterior variance of the predicted true score ``x^T Sigma x``.
+
+    Parameters
+    ----------
+    prior_var : float
+        Prior variance used before any score (``model`` None or unfitted).
+    """
+
+    name = "max-variance"
+
+    def __init__(self, prior_var: float = 1.0):
+        self.prior_var = float(prior_var)
+
+    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+        X, _, _, available = _prepare(pool, scored, b)
+        fan = _fantasy_for(model, X, prior_var=self.prior_var)
+        out = []
+        for _ in range(int(b)):
+            j = _argmax(fan.var, available)
+            out.append(j)
+            available[j] = False
+            fan.pick(j)
+        return np.array(out, dtype=np.int64)
+
+
+class _PolicyAware:
+    """Shared part of the policy-aware rules: candidate optimal policies of Thompson samples."""
+
+    def __init__(self, n_samples: int = 8, prior_var: float = 1.0):
+        if isinstance(n_samples, bool) or not isinstance(n_samples, numbers.Integral) \
+                or n_samples < 1:
+            raise ValueError(f"n_samples: must be a positive integer, got {n_samples!r}")
+        self.n_samples = int(n_samples)
+        self.prior_var = float(prior_var)
+
+    def _policies(self, mdp, model, rng):
+        """Distinct optimal policies ``(S, P)`` of the posterior mean (column 0) and samples,
+        and their feature expectations ``(P, k)``."""
+        k = mdp.n_features
+        Phi = mdp.features
+        if model is None or not hasattr(model, "coef_"):
+            W = rng.normal(scale=np.sqrt(self.prior_var), size=(self.n_samples, k))
+            mean = np.zeros(k)
+        else:
+            W = model.sample_coef(self.n_samples, rng)
+            mean = model.coef_
+        R = np.asarray(Phi @ np.vstack([mean, W]).T)
+        _, pol = solve(mdp, R)
+        _, first = np.unique(pol.T, axis=0, return_index=True)
+        order = np.sort(first)
+        if order[0] != 0:
+            order = np.concatenate([[0], order])
+        pol = pol[:, order]
+        mu = np.stack([discounted_occupancy(mdp, pol[:, j]) for j in range(pol.shape[1])])
+        mu = np.asarray(mu @ Phi) if not sp.issparse(Phi) else np.asarray((Phi.T @ mu.T).T)
+        return pol, mu
+
+
+class IDRL(_PolicyAware):
+    """Information-directed reward learning for scores (Lindner et al., 2021).
+
+    Thompson-sample ``n_samples`` weight vectors, solve the learner's MDP for
+    each (plus the posterior mean), and among the distinct optimal policies
+    take the pair ``(a, b)`` whose return difference ``w . d``, ``d = mu_a -
+    mu_b``, has the largest posterior variance. Score the candidate x that
+    reduces ``Var(w . d)`` most: ``Cov(d, x)^2 / (Var(x) + n_x)`` (rank-one
+    update). A batch repeats the choice on the fantasised posterior with the
+    same pair. With a single plausible policy it falls back to
+    :class:`MaxVariance`.
+    """
+
+    name = "idrl"
+
+    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+        X, mdp, _, available = _prepare(pool, scored, b, need_mdp=True)
+        rng = check_rng(rng)
+        pol, mu = self._policies(mdp, model, rng)
+        if mu.shape[0] < 2:
+            return MaxVariance(self.prior_var).select(pool, scored, model, b, rng)
+        fan0 = _fantasy_for(model, X, mu, self.prior_var)
+        C = fan0.cov_TT
+        dv = np.diag(C)
+        V = dv[:, None] + dv[None, :] - 2 * C
+        a, c = np.unravel_index(np.argmax(V), V.shape)
+        d = (mu[a] - mu[c])[None, :]
+        fan = _fantasy_for(model, X, d, self.prior_var)
+        out = []
+        for _ in range(int(b)):
+            gain = fan.cov_TX[0] ** 2 / (fan.var + fan.noise())
+            j = _argmax(gain, available, tiebreak=fan.var)
+            out.append(j)
+            available[j] = False
+            fan.pick(j)
+        return np.array(out, dtype=np.int64)
+
+
+class ExpectedPolicyDivergence(_PolicyAware):
+    """Expected policy divergence (Daniel et al., 2014), over candidate optimal policies.
+
+    The current policy is the optimal policy of the posterior mean; the
+    alternatives are the optimal policies of ``n_samples`` Thompson samples.
+    Scoring x with ``y ~ N(x w_bar, Var(x) + n_x)`` moves the value of
+    policy p to ``V_p + Cov(mu_p, x) z / sqrt(Var(x) + n_x)``, ``z ~ N(0, 1)``;
+    for each of ``n_quadrature`` Gauss-Hermite nodes the best policy is
+    found, and its divergence from the current one -- the fraction of states
+    (weighted by the current policy's discounted occupancy) where their
+    actions differ -- is averaged. Ties (e.g. no candidate can change the
+    policy) are broken by the largest posterior variance.
+    """
+
+    name = "epd"
+
+    def __init__(self, n_samples: int = 8, prior_var: float = 1.0, n_quadrature: int = 9):
+        super().__init__(n_samples, prior_var)
+        self.n_quadrature = int(n_quadrature)
+
+    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+        X, mdp, _, available = _prepare(pool, scored, b, need_mdp=True)
+        rng = check_rng(rng)
+        pol, mu = self._policies(mdp, model, rng)
+        if mu.shape[0] < 2:
+            return MaxVariance(self.prior_var).select(pool, scored, model, b, rng)
+        occ = discounted_occupancy(mdp, pol[:, 0])
+        occ = occ / occ.sum()
+        div = np.array([occ @ (pol[:, p] != pol[:, 0]) for p in range(pol.shape[1])])
+        z, wq = np.polynomial.hermite_e.hermegauss(self.n_quadrature)
+        wq = wq / wq.sum()
+        fan = _fantasy_for(model, X, mu, self.prior_var)
+        V = mu @ fan.g.mean  # (P,)
+        out = []
+        for _ in range(int(b)):
+            s = np.sqrt(fan.var + fan.noise())
+            s = np.where(s > 0, s, np.inf)
+            slope = fan.cov_TX / s  # (P, N)
+            vals = V[:, None, None] + slope[:, :, None] * z[None, None, :]  # (P, N, Q)
+            best = np.argmax(vals, axis=0)  # (N, Q)
+            score = div[best] @ wq
+            j = _argmax(score, available, tiebreak=fan.var)
+            out.append(j)
+            available[j] = False
+            fan.pick(j)
+        return np.array(out, dtype=np.int64)
+
+
+STRATEGIES = {
+    "random": RandomSelection,
+    "d-optimal": DOptimal,
+    "max-variance": MaxVariance,
+    "epd": ExpectedPolicyDivergence,
+    "idrl": IDRL,
+}
+
+
+def make_strategy(name: str, **kwargs):
+    """A strategy by name: one of :data:`STRATEGIES` (``random``, ``d-optimal``,
+    ``max-variance``, ``epd``, ``idrl``), with its keyword arguments."""
+    if name not in STRATEGIES:
+        raise ValueError(f"strategy: must be one of {tuple(STRATEGIES)}, got {name!r}")
+    return STRATEGIES[name](**kwargs)
+
+
+# ---------------------------------------------------------------------------
+# policies that cover what the scored trajectories cover least
+
+
+def _difference_basis(Phi, tol=1e-10):
+    """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where mu's can differ.
+
+    Every occupancy measure has total mass 1 / (1 - gamma), so two policies'
+    feature expectations differ by ``Phi^T z`` with ``sum z = 0``; directions
+    outside this span (e.g. the all-ones direction of class-probability
+    features, which sum to 1 in every state) are the same for every policy.
+    """
+    dense = Phi.toarray() if sp.issparse(Phi) else np.asarray(Phi)
+    C = dense - dense.mean(axis=0)
+    _, s, Vt = np.linalg.svd(C, full_matrices=False)
+    keep = s > tol * max(1.0, s.max() if s.size else 0.0)
+    return Vt[keep].T
+
+
+def _null_directions(A, n, rng):
+    """n random unit directions in the null space of A (r, k), k large.
+
+    With more features than trajectories every null-space direction has
+    coverage zero, so random ones are as good as any; computed with the
+    small (r, r) Gram matrix, never a (k, k) one.
+    """
+    G = A @ A.T
+    Z = rng.normal(size=(n, A.shape[1]))
+    coef = np.linalg.lstsq(G, A @ Z.T, rcond=None)[0]  # (r, n)
+    Z = Z - (A.T @ coef).T
+    norms = np.linalg.norm(Z, axis=1, keepdims=True)
+    if np.any(norms < 1e-12):
+        raise ValueError("M: has full column rank; pass max_features >= k to rank "
+                         "covered directions")
+    return Z / norms
+
+
+def _as_M(M, name="M"):
+    if sp.issparse(M):
+        M = M.toarray()
+    arr = as_float_array(M, name, ndim=2)
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got {arr.shape}")
+    return arr
+
+
+def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
+                     max_features: int = 2000):
+    """Randomised policies whose feature expectations cover what M covers least.
+
+    The coverage of a unit direction u by the scored trajectories is
+    ``||M u||``; the least-covered directions are the eigenvectors of
+    ``B^T M^T M B`` with the smallest eigenvalues, where B spans the
+    directions in which feature expectations can differ at all (the span of
+    feature differences). For the j-th least-covered direction u (cycling
+    when n exceeds their number, with a random sign and a random mix of the
+    next one for variety), the achievable extent along ``+u`` and ``-u``
+    from the centre ``c = mu(uniform random policy)`` is found by two MDP
+    solves (reward ``+-Phi u``); the side that reaches further is chosen and
+    the target is ``c + reach * extent * u``. The policy is the randomised
+    one whose ``mu`` is L1-closest to that target, from the occupancy LP of
+    :func:`dmirl.hardness.target_policy` -- typically a strict mixture, which
+    is why randomisation matters here: aiming a *deterministic* policy at a
+    point is NP-hard (SPEC §4).
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The learner's MDP (its start distribution defines mu).
+    M : (r, k) array
+        Discounted feature sums of the trajectories scored so far.
+    n : int
+        Number of policies.
+    rng : Generator, int or None
+    reach : float in (0, 1]
+        How far towards the boundary of the achievable set to aim.
+    max_features : int
+        Above this k (large feature pools, k > r) the directions are random
+        unit vectors of the null space of M, all of which have coverage 0;
+        the (k, k) eigenproblem and the feature-difference span are skipped.
+
+    Returns
+    -------
+    policies : list of n (S, A) ndarrays
+        Stochastic policies; roll them out and have the results scored.
+    directions : (n, k) ndarray
+        The unit direction each policy aims at.
+    """
+    from .evaluation import random_policy
+    from .hardness import target_policy
+
+    A = _as_M(M)
+    k = A.shape[1]
+    if mdp.n_features != k:
+        raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
+    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
+        raise ValueError(f"n: must be a positive integer, got {n!r}")
+    if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
+        raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
+    rng = check_rng(rng)
+    if k <= max_features:
+        B = _difference_basis(mdp.features)
+        if B.shape[1] == 0:
+            raise ValueError("mdp: every state has the same features; all policies have "
+                             "the same feature expectations")
+        MB = A @ B
+        evals, evecs = np.linalg.eigh(MB.T @ MB)  # ascending: least covered first
+        dirs = (B @ evecs).T  # (d, k), unit rows
+    else:
+        dirs = _null_directions(A, int(n), rng)
+    Phi = mdp.features
+    c = feature_expectations(mdp, random_policy(mdp))
+    policies, chosen = [], []
+    d = dirs.shape[0]
+    for j in range(int(n)):
+        u = dirs[j % d].copy()
+        if j >= d:  # another pass: vary the aim inside the least-covered subspace
+            u = u + rng.normal(scale=0.5) * dirs[(j + 1) % d]
+            u /= np.linalg.norm(u)
+        if rng.random() < 0.5:
+            u = -u
+        ext = []
+        for sgn in (1.0, -1.0):
+            _, pol = solve(mdp, sgn * np.asarray(Phi @ u).ravel())
+            ext.append(sgn * (feature_expectations(mdp, pol) - c) @ u)
+        if ext[1] > ext[0]:
+            u, e = -u, ext[1]
+        else:
+            e = ext[0]
+        target = c + reach * max(e, 0.0) * u
+        policies.append(target_policy(mdp, target, closest=True))
+        chosen.append(u)
+    return policies, np.array(chosen)
