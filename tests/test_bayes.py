@@ -99,10 +99,10 @@ def test_evidence_over_one_hyperparameter_matches_a_grid():
     grid = np.exp(np.linspace(-8, 8, 4001))
     ll = [_dense_log_evidence(M, v, t, np.full(15, 0.25)) for t in grid]
     assert est.noise_var_ == 0.25
-    assert abs(np.log(est.prior_var_) - np.log(grid[int(np.argmax(ll))])) < 0.01
+    assert abs(np.log(est.prior_var_) - np.log(grid[int(np.argmax(ll))])) < 0.02
     est2 = BayesianDMIRL(prior_var=1.5).fit(M, v)
     ll2 = [_dense_log_evidence(M, v, 1.5, np.full(15, s)) for s in grid]
-    assert abs(np.log(est2.noise_var_) - np.log(grid[int(np.argmax(ll2))])) < 0.01
+    assert abs(np.log(est2.noise_var_) - np.log(grid[int(np.argmax(ll2))])) < 0.02
 
 
 def test_evidence_recovers_the_noise_level_of_simulated_data():

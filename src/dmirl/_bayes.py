@@ -39,7 +39,6 @@ import numbers
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
-from scipy.optimize import minimize
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
@@ -62,7 +61,7 @@ def multiplicative_noise_var(eta: float) -> float:
 
 
 def _log_evidence(log_tau2, log_s2, lam, y2, log_h_sum):
-    """Log evidence and its gradient on the eigenbasis of the whitened Gram matrix.
+    """Log evidence on the eigenbasis of the whitened Gram matrix.
 
     With ``D = diag(h)^{-1/2}``, ``D M M^T D = U diag(lam) U^T`` and ``y = U^T D v``:
     ``K = D^{-1} (s2 I + tau2 U lam U^T) D^{-1}``, so
@@ -72,11 +71,8 @@ def _log_evidence(log_tau2, log_s2, lam, y2, log_h_sum):
     tau2 = np.exp(np.asarray(log_tau2, dtype=float))[..., None]
     s2 = np.exp(np.asarray(log_s2, dtype=float))[..., None]
     d = s2 + tau2 * lam
-    ll = -0.5 * (np.log(d).sum(-1) + (y2 / d).sum(-1) + log_h_sum
-                 + lam.size * np.log(2 * np.pi))
-    # d ll / d log(x) = x * d ll / dx, with d ll / d d_i = -1/2 (1/d_i - y_i^2/d_i^2)
-    g = -0.5 * (1.0 / d - y2 / d ** 2)
-    return ll, (tau2[..., 0] * (g * lam).sum(-1), s2[..., 0] * g.sum(-1))
+    return -0.5 * (np.log(d).sum(-1) + (y2 / d).sum(-1) + log_h_sum
+                   + lam.size * np.log(2 * np.pi))
 
 
 def _check_var(value, name):
@@ -135,7 +131,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
     """
 
     def __init__(self, prior_var="evidence", noise_var="evidence", noise="homoscedastic",
-                 n_reweight=5, jitter=1e-10):
+                 n_reweight=3, jitter=1e-10):
         self.prior_var = prior_var
         self.noise_var = noise_var
         self.noise = noise
@@ -226,40 +222,26 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         lo_s, hi_s = np.log(ys) - 30, np.log(ys) + 10
         jit = np.log(max(self.jitter * scale_G * float(np.mean(d ** 2)), np.finfo(float).tiny))
         lo_s = max(lo_s, jit)
-        if tau2 is not None:
-            grid = np.linspace(lo_s, hi_s, 81)
-            ll, _ = _log_evidence(np.full_like(grid, np.log(tau2)), grid, lam, y2, log_h)
-            x0 = np.array([grid[np.argmax(ll)]])
-
-            def fun(x):
-                ll, (_, gs) = _log_evidence(np.log(tau2), x[0], lam, y2, log_h)
-                return -float(ll), -np.array([float(gs)])
-            res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=[(lo_s, hi_s)])
-            return tau2, float(np.exp(res.x[0]))
-        if s2 is not None:
-            s2_eff = max(s2, np.exp(jit)) if s2 == 0 else s2
-            grid = np.linspace(lo_t, hi_t, 101)
-            ll, _ = _log_evidence(grid, np.full_like(grid, np.log(s2_eff)), lam, y2, log_h)
-            x0 = np.array([grid[np.argmax(ll)]])
-
-            def fun(x):
-                ll, (gt, _) = _log_evidence(x[0], np.log(s2_eff), lam, y2, log_h)
-                return -float(ll), -np.array([float(gt)])
-            res = minimize(fun, x0, jac=True, method="L-BFGS-B", bounds=[(lo_t, hi_t)])
-            return float(np.exp(res.x[0])), s2
-        T, Sg = np.meshgrid(np.linspace(lo_t, hi_t, 51), np.linspace(lo_s, hi_s, 41),
-                            indexing="ij")
-        ll, _ = _log_evidence(T, Sg, lam, y2, log_h)
-        i = np.unravel_index(np.argmax(ll), ll.shape)
-        x0 = np.array([T[i], Sg[i]])
-
-        def fun(x):
-            ll, (gt, gs) = _log_evidence(x[0], x[1], lam, y2, log_h)
-            return -float(ll), -np.array([float(gt), float(gs)])
-        res = minimize(fun, x0, jac=True, method="L-BFGS-B",
-                       bounds=[(lo_t, hi_t), (lo_s, hi_s)])
-        x = res.x if res.fun <= fun(x0)[0] else x0
-        return float(np.exp(x[0])), float(np.exp(x[1]))
+        fix_t = None if tau2 is None else np.log(tau2)
+        fix_s = None if s2 is None else np.log(max(s2, np.exp(jit)))
+        # The evidence is cheap on the eigenbasis: maximise it on a grid, then
+        # on finer grids around the best point (vectorised, deterministic).
+        ct, cs = (lo_t + hi_t) / 2, (lo_s + hi_s) / 2
+        ht, hs = (hi_t - lo_t) / 2, (hi_s - lo_s) / 2
+        n = 41
+        for _ in range(8):  # final step ~ 3e-3 in log variance
+            gt = np.array([fix_t]) if fix_t is not None else \
+                np.clip(np.linspace(ct - ht, ct + ht, n), lo_t, hi_t)
+            gs = np.array([fix_s]) if fix_s is not None else \
+                np.clip(np.linspace(cs - hs, cs + hs, n), lo_s, hi_s)
+            ll = _log_evidence(gt[:, None], gs[None, :], lam, y2, log_h)
+            i, j = np.unravel_index(np.argmax(ll), ll.shape)
+            ct, cs = gt[i], gs[j]
+            # the next grid spans two steps either side of the best point
+            ht, hs = ht * 4 / (n - 1), hs * 4 / (n - 1)
+            n = 11
+        return (float(np.exp(ct)) if tau2 is None else tau2,
+                float(np.exp(cs)) if s2 is None else s2)
 
     def _set_posterior(self, M, G, v, h, tau2, s2, scale_G):
         r = M.shape[0]

@@ -487,10 +487,12 @@ class _PolicyAware:
             mean = model.coef_
         R = np.asarray(Phi @ np.vstack([mean, W]).T)
         _, pol = solve(mdp, R)
-        _, first = np.unique(pol.T, axis=0, return_index=True)
-        order = np.sort(first)
-        if order[0] != 0:
-            order = np.concatenate([[0], order])
+        seen, order = set(), []
+        for j in range(pol.shape[1]):  # distinct columns, the mean's policy first
+            key = pol[:, j].tobytes()
+            if key not in seen:
+                seen.add(key)
+                order.append(j)
         pol = pol[:, order]
         mu = np.stack([discounted_occupancy(mdp, pol[:, j]) for j in range(pol.shape[1])])
         mu = np.asarray(mu @ Phi) if not sp.issparse(Phi) else np.asarray((Phi.T @ mu.T).T)

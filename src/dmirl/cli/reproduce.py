@@ -27,7 +27,8 @@ def register(subparsers) -> None:
                     "of your own config file.",
     )
     p.add_argument("figure", metavar="FIGURE",
-                   help=f"one of {', '.join(figures)}, 'all', or a path to a .toml config")
+                   help=f"one of {', '.join(figures)}, 'all', 'active' (active selection "
+                        "against random, docs/active.md), or a path to a .toml config")
     p.add_argument("--terrain", default=None,
                    help="terrain name passed to dmirl.terrain.load (default: the config's, "
                         "yell-road)")
@@ -56,6 +57,8 @@ def _reproduce(args) -> int:
     from ..experiments.report import target_rows
     from . import UsageError
 
+    if args.figure == "active":
+        return _reproduce_active(args)
     names = available_figures() if args.figure == "all" else (args.figure,)
     if args.figure != "all" and args.figure not in available_figures() and \
             not args.figure.endswith(".toml"):
@@ -95,4 +98,36 @@ def _reproduce(args) -> int:
                   f"(paper {t['relation']} {t['paper']:.2f}: {verdict})")
     if len(configs) > 1:
         print(f"total: {total:.1f} s")
+    return 0
+
+
+def _reproduce_active(args) -> int:
+    """``dmirl reproduce active``: the protocol of :mod:`dmirl.experiments.active`."""
+    from ..experiments.active import load_active_config, run_active, write_active_outputs
+    from . import UsageError
+
+    if args.trials is not None and args.trials < 1:
+        raise UsageError(f"--trials: must be >= 1, got {args.trials}")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.backend != "loky":
+        raise UsageError("--backend: 'active' runs on loky processes only")
+    cfg = load_active_config()
+    if args.quick:
+        cfg = cfg.quick_version()
+    cfg = cfg.with_overrides(terrain=args.terrain, trials=args.trials, seed=args.seed)
+    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and "reproduce" in sys.argv[1:] else None
+    result = run_active(cfg, jobs=args.jobs)
+    paths = write_active_outputs(result, args.out, command=command)
+    print(f"active: {len(result.rows)} runs in {result.wall_time:.1f} s -> "
+          f"{paths['csv'].parent / cfg.name}.{{csv,png,md,json}}")
+    for p in cfg.pools:
+        for lv in cfg.levels:
+            if 15 not in cfg.schedule:
+                continue
+            g = result.goal(p, lv)
+            met = [s for s, d in g["rules"].items() if d["met"]]
+            print(f"  {p:>8} eta {lv:g}: random@{cfg.max_scored} f = {g['random']:.3f}; "
+                  f"reached at 15 by: {', '.join(met) or 'none'}")
     return 0

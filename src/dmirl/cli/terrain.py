@@ -41,6 +41,10 @@ def register(sub) -> None:
     s.add_argument("--cell", type=int, default=25)
     s.add_argument("--no-expanded", action="store_true", help="skip the expanded-pool panel")
     s.add_argument("--out", type=Path, required=True, metavar="FILE.png")
+    s.add_argument("--reward-std", type=Path, default=None, metavar="FILE",
+                   help="per-cell posterior std of a learned reward (.npy or CSV, e.g. "
+                        "BayesianDMIRL.reward_std): adds a panel and outlines the least "
+                        "certain cells on the reward")
     s.set_defaults(func=_show)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
@@ -79,6 +83,10 @@ def _show(args) -> int:
     else:
         raise ValueError(f"NAME: {args.name!r} is neither a shipped terrain "
                          f"({', '.join(T.available())}) nor an image file")
-    show(t, args.out, expanded=not args.no_expanded)
+    std = None
+    if args.reward_std is not None:
+        from ..terrain.show import read_state_values
+        std = read_state_values(args.reward_std, t.n_states)
+    show(t, args.out, expanded=not args.no_expanded, reward_std=std)
     print(f"wrote {args.out}")
     return 0

@@ -427,10 +427,15 @@ def _configs_dir():
     return resources.files("dmirl.experiments") / "configs"
 
 
+#: Shipped configs of other protocols (read by their own modules, e.g.
+#: ``active.toml`` by :mod:`dmirl.experiments.active`), not figure configs.
+_PROTOCOL_CONFIGS = frozenset({"active"})
+
+
 def available_figures() -> tuple:
     """Names of the shipped figure configs, sorted (``fig1b``, ``fig1c``, ...)."""
     return tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
-                        if p.name.endswith(".toml")))
+                        if p.name.endswith(".toml") and p.name[:-5] not in _PROTOCOL_CONFIGS))
 
 
 def load_config(name_or_path) -> ExperimentConfig:

@@ -6,7 +6,7 @@ import numpy as np
 
 from .labels import CLASS_NAMES, PALETTE
 
-__all__ = ["show", "expanded_summary"]
+__all__ = ["show", "expanded_summary", "read_state_values"]
 
 
 def expanded_summary(X, n_components: int = 3, rng=0) -> np.ndarray:
@@ -37,13 +37,17 @@ def expanded_summary(X, n_components: int = 3, rng=0) -> np.ndarray:
     return (Z - lo) / np.where(hi > lo, hi - lo, 1.0)
 
 
-def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110):
+def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110,
+         reward_std=None):
     """Write a PNG panel of ``terrain`` to ``path``.
 
     Panels: the image, the label map, the true cell reward, each of the five
     small-pool features (cell means of the colour posteriors), and -- if
     ``expanded`` and the expanded pool can be computed -- its first three
-    principal components as an RGB cell map.
+    principal components as an RGB cell map. With ``reward_std`` (an (S,)
+    array, e.g. :meth:`dmirl.estimators.BayesianDMIRL.reward_std`), a panel
+    of the learned reward's posterior standard deviation per cell, and the
+    cells above its 90th percentile outlined on the true-reward panel.
 
     Returns
     -------
@@ -71,6 +75,12 @@ def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110
             panels.append((f"expanded pool, D = {X.shape[1]:,}: top 3 PCs", expanded_summary(X).reshape(h, w, 3), {}))
         except ImportError:
             panels.append(("expanded pool not installed", None, {}))
+    if reward_std is not None:
+        sd = np.asarray(reward_std, dtype=np.float64).ravel()
+        if sd.shape != (h * w,) or not np.all(np.isfinite(sd)) or np.any(sd < 0):
+            raise ValueError(f"reward_std: expected {h * w} finite values >= 0 (one per "
+                             f"cell), got {sd.size}")
+        panels.append(("reward std (posterior)", sd.reshape(h, w), dict(cmap="magma")))
     n = len(panels)
     cols = 3
     rows = int(np.ceil(n / cols))
@@ -85,6 +95,10 @@ def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110
         im = ax.imshow(data, interpolation="nearest", **kw)
         if "cmap" in kw:
             fig.colorbar(im, ax=ax, fraction=0.03, pad=0.02)
+        if title == "true cell reward" and reward_std is not None:
+            # overlay: where the learned reward is least certain
+            ax.contour(sd.reshape(h, w) >= np.percentile(sd, 90), levels=[0.5],
+                       colors="cyan", linewidths=0.8)
     if terrain.labels is not None:
         from matplotlib.patches import Patch
 
@@ -95,3 +109,39 @@ def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def read_state_values(path, n_states: int) -> np.ndarray:
+    """``(S,)`` values per state from ``.npy`` or a CSV (one value per line, or ``state,value``)."""
+    from pathlib import Path
+
+    path = Path(path)
+    if path.suffix == ".npy":
+        arr = np.load(path)
+    else:
+        rows = [line.split(",") for line in path.read_text(encoding="utf-8").splitlines()
+                if line.strip()]
+        if rows and not _is_number(rows[0][-1]):
+            rows = rows[1:]  # header
+        try:
+            if rows and len(rows[0]) == 2:
+                arr = np.full(n_states, np.nan)
+                for s_, v in rows:
+                    arr[int(s_)] = float(v)
+            else:
+                arr = np.array([float(r[0]) for r in rows])
+        except (ValueError, IndexError):
+            raise ValueError(f"{path}: expected one number per line or state,value rows") from None
+    arr = np.asarray(arr, dtype=np.float64).ravel()
+    if arr.shape != (n_states,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{path}: expected {n_states} finite values (one per cell), got "
+                         f"{arr.size}{' with gaps' if arr.size == n_states else ''}")
+    return arr
+
+
+def _is_number(text) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

@@ -1,0 +1,540 @@
+"""``dmirl reproduce active``: f against the number of scored trajectories, per selection rule.
+
+Protocol (config ``dmirl/experiments/configs/active.toml``)
+----------------------------------------------------------
+For every trial, a candidate pool is drawn on the learner's terrain MDP:
+``n_random`` uniform-random rollouts and ``per_policy`` rollouts of each of
+``n_policies`` randomised policies of :func:`dmirl.active.propose_policies`.
+The policies are proposed once per run (from ``n_random`` seeded random
+rollouts; their occupancy LPs are the slow part) and rolled out afresh in
+every trial. The judge's scores of every candidate are drawn once per
+(trial, eta) (SPEC §2), so every rule sees the same score for the same
+trajectory (common random numbers). Every rule starts from the same
+``initial`` uniformly chosen candidates and then picks one trajectory at a
+time up to ``single_until`` scored, then batches of ``batch`` up to
+``max_scored``. After each pick the Bayesian model
+(:class:`dmirl.estimators.BayesianDMIRL`, evidence-maximised prior and noise
+variances, the configured noise model) is refitted; f (SPEC §3) of its
+posterior mean reward is recorded at every count.
+
+Both feature pools see the same trajectories: ``small`` (k = 5) as it is and
+``expanded`` (k ~ 63,000) with every column divided by its spread over the
+states (constant columns dropped, SPEC §7), replaced exactly by the
+``(S, S)`` factor of its Gram matrix (:func:`dmirl.active.gram_features`,
+cached on disk next to the features).
+
+Seeding: trial ``t`` has seed ``SeedSequence((trials.seed, "active",
+t))``; from it the pool, the initial picks, the judge's noise per level and
+each rule's randomness per (pool, level, rule) are derived, so results do
+not depend on ``jobs``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import platform
+import time
+import zlib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sp
+
+from ..active import CandidatePool, gram_features, make_strategy, propose_policies
+from ..estimators import BayesianDMIRL
+from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from ..judges import multiplicative_noise
+from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
+from .config import ConfigError
+from .runner import load_terrain
+
+try:  # Python >= 3.11
+    import tomllib as _toml
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as _toml
+
+__all__ = ["ActiveConfig", "ActiveContext", "ActiveResult", "build_active_context",
+           "load_active_config", "run_active", "write_active_outputs"]
+
+CSV_COLUMNS = ("pool", "level", "strategy", "n_scored", "trial", "seed", "f")
+
+
+@dataclass(frozen=True)
+class ActiveConfig:
+    """The active-selection protocol as data (see the module docstring)."""
+
+    name: str = "active"
+    title: str = "Active selection against random selection"
+    terrain: str = "yell-road"
+    gamma: float = 0.95
+    pools: tuple = ("small", "expanded")
+    length: int = 50
+    n_random: int = 200
+    n_policies: int = 4
+    per_policy: int = 25
+    reach: float = 0.9
+    levels: tuple = (0.0, 0.5, 2.0)
+    strategies: tuple = ("random", "d-optimal", "max-variance", "epd", "idrl")
+    initial: int = 2
+    single_until: int = 15
+    batch: int = 5
+    max_scored: int = 30
+    n_samples: int = 8
+    noise: str = "multiplicative"
+    targets: tuple = (0.90, 0.95)
+    trials: int = 20
+    seed: int = 0
+    quick: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        for p in self.pools:
+            if p not in ("small", "expanded"):
+                raise ConfigError(f"terrain.pools: unknown pool {p!r} (small, expanded)")
+        for s in self.strategies:
+            make_strategy(s)  # raises with the list of names
+        if "random" not in self.strategies:
+            raise ConfigError("selection.strategies: must include 'random' (the control)")
+        if not 1 <= self.initial <= self.single_until <= self.max_scored:
+            raise ConfigError("selection: need 1 <= initial <= single_until <= max_scored")
+        if self.max_scored > self.n_random + self.n_policies * self.per_policy:
+            raise ConfigError("selection.max_scored: larger than the pool")
+        if self.noise not in ("homoscedastic", "multiplicative"):
+            raise ConfigError(f"model.noise: must be homoscedastic or multiplicative, got "
+                              f"{self.noise!r}")
+        if self.trials < 1 or self.batch < 1:
+            raise ConfigError("trials.count and selection.batch must be >= 1")
+
+    @property
+    def schedule(self) -> tuple:
+        """Scored counts at which f is recorded: one at a time, then batches."""
+        out = list(range(self.initial, self.single_until + 1))
+        while out[-1] < self.max_scored:
+            out.append(min(out[-1] + self.batch, self.max_scored))
+        return tuple(out)
+
+    def quick_version(self) -> ActiveConfig:
+        return dataclasses.replace(self, **self.quick) if self.quick else self
+
+    def with_overrides(self, terrain=None, trials=None, seed=None) -> ActiveConfig:
+        kw = {k: v for k, v in dict(terrain=terrain, trials=trials, seed=seed).items()
+              if v is not None}
+        return dataclasses.replace(self, **kw)
+
+
+_SECTIONS = {
+    "terrain": ("name", "gamma", "pools"),
+    "pool": ("length", "n_random", "n_policies", "per_policy", "reach"),
+    "judge": ("levels",),
+    "selection": ("strategies", "initial", "single_until", "batch", "max_scored",
+                  "n_samples", "targets"),
+    "model": ("noise",),
+    "trials": ("count", "seed"),
+}
+_RENAME = {("terrain", "name"): "terrain", ("trials", "count"): "trials"}
+
+
+def load_active_config(path=None) -> ActiveConfig:
+    """Read the protocol's TOML (the shipped ``active.toml`` when ``path`` is None)."""
+    if path is None:
+        text = (resources.files("dmirl.experiments") / "configs" / "active.toml").read_text(
+            encoding="utf-8")
+    else:
+        text = Path(path).read_text(encoding="utf-8")
+    raw = _toml.loads(text)
+    kw = {}
+    for key in raw:
+        if key not in ("protocol", "name", "title", "quick", *_SECTIONS):
+            raise ConfigError(f"config: unknown key {key!r}")
+    if raw.get("protocol", "active") != "active":
+        raise ConfigError(f"protocol: expected 'active', got {raw['protocol']!r}")
+    for key in ("name", "title"):
+        if key in raw:
+            kw[key] = raw[key]
+    for sec, keys in _SECTIONS.items():
+        for key, val in raw.get(sec, {}).items():
+            if key not in keys:
+                raise ConfigError(f"[{sec}]: unknown key {key!r}")
+            kw[_RENAME.get((sec, key), key)] = tuple(val) if isinstance(val, list) else val
+    quick = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.get("quick", {}).items()}
+    allowed = {f.name for f in dataclasses.fields(ActiveConfig)} - {"quick"}
+    for k in quick:
+        if k not in allowed:
+            raise ConfigError(f"[quick]: unknown key {k!r}")
+    return ActiveConfig(**kw, quick=quick)
+
+
+# ---------------------------------------------------------------------------
+# context: built once per run
+
+
+@dataclass(frozen=True, eq=False)
+class ActiveContext:
+    """Terrain MDP, true reward, the pools' features and the run's proposed policies."""
+
+    mdp: object
+    reward: np.ndarray
+    features: dict  # pool -> (S, d) float64
+    mdps: dict      # pool -> TabularMDP with those features
+    policies: tuple
+    baselines: dict
+    description: str = ""
+
+
+def _expanded_factor(Phi, cache_dir=None) -> np.ndarray:
+    """Gram factor of the std-scaled expanded pool, cached on disk (keyed by content)."""
+    from ..terrain.expanded import default_cache_dir
+
+    arr = np.ascontiguousarray(Phi)
+    h = hashlib.blake2b(digest_size=12)
+    h.update(str(arr.shape).encode())
+    h.update(arr.view(np.uint8)[:: max(1, arr.nbytes // (1 << 24))].tobytes())
+    h.update(arr[:, :: max(1, arr.shape[1] // 512)].tobytes())
+    path = Path(cache_dir or default_cache_dir()) / f"gram-std-{h.hexdigest()}.npy"
+    if path.is_file():
+        try:
+            return np.load(path)
+        except (OSError, ValueError):
+            pass
+    sd = arr.std(axis=0, dtype=np.float64)
+    keep = np.flatnonzero(sd > 0)
+    scaled = (arr[:, keep] / sd[keep]).astype(np.float32)
+    L = gram_features(scaled)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(path, L)
+    except OSError:
+        pass
+    return L
+
+
+def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
+    """Load the terrain, build both pools' features and propose the run's policies."""
+    t = load_terrain(cfg.terrain, cfg.gamma) if terrain is None else terrain
+    mdp = t.mdp if t.mdp.gamma == cfg.gamma else t.mdp.with_gamma(cfg.gamma)
+    R = np.asarray(t.cell_reward, dtype=np.float64)
+    feats, mdps = {}, {}
+    for p in cfg.pools:
+        F = np.asarray(t.features("small"), dtype=np.float64) if p == "small" else \
+            _expanded_factor(t.features("expanded"))
+        feats[p] = F
+        mdps[p] = mdp.with_features(F)
+    small = mdp.with_features(np.asarray(t.features("small"), dtype=np.float64))
+    ss = np.random.SeedSequence([cfg.seed, zlib.crc32(b"active-policies")])
+    rng = np.random.default_rng(ss)
+    policies = ()
+    if cfg.n_policies:
+        base = rollout(small, "random", cfg.n_random, cfg.length, rng=rng)
+        M0 = visitation_feature_sums(discounted_visitation(base, mdp.n_states, cfg.gamma),
+                                     small.features)
+        policies = tuple(propose_policies(small, M0, cfg.n_policies, rng=rng,
+                                          reach=cfg.reach)[0])
+    base = {"floor": policy_score(mdp, R, random_policy(mdp))}
+    roofs = learning_score(mdp, R, np.column_stack([linear_ceiling_reward(R, feats[p])
+                                                    for p in cfg.pools]))
+    for p, f in zip(cfg.pools, np.atleast_1d(roofs)):
+        base[f"roof_{p}"] = float(f)
+    desc = (f"{cfg.terrain}, gamma {cfg.gamma}, pools "
+            + ", ".join(f"{p} (d = {feats[p].shape[1]})" for p in cfg.pools))
+    return ActiveContext(mdp, R, feats, mdps, policies, base, desc)
+
+
+# ---------------------------------------------------------------------------
+# one trial
+
+
+def _seed(cfg: ActiveConfig, trial: int) -> int:
+    ss = np.random.SeedSequence([cfg.seed, zlib.crc32(cfg.name.encode()), int(trial)])
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def _word(text: str) -> int:
+    return zlib.crc32(text.encode())
+
+
+def _fit(M, v, noise):
+    return BayesianDMIRL(noise=noise).fit(M, v)
+
+
+def _trial(cfg: ActiveConfig, ctx: ActiveContext, trial: int):
+    """Rows ``(pool, level, strategy, n, trial, seed, f)`` and pick statistics of one trial."""
+    from threadpoolctl import threadpool_limits
+
+    # small dense algebra in a loop: BLAS threads only contend (trials run in parallel)
+    with threadpool_limits(1):
+        return _trial_body(cfg, ctx, trial)
+
+
+def _trial_body(cfg, ctx, trial):
+    seed = _seed(cfg, trial)
+    mdp = ctx.mdp
+    S = mdp.n_states
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0]))
+    blocks = [discounted_visitation(rollout(mdp, "random", cfg.n_random, cfg.length, rng=rng),
+                                    S, cfg.gamma)]
+    for pol in ctx.policies:
+        blocks.append(discounted_visitation(rollout(mdp, pol, cfg.per_policy, cfg.length,
+                                                    rng=rng), S, cfg.gamma))
+    Z = sp.vstack(blocks, format="csr")
+    N = Z.shape[0]
+    from_policy = np.arange(N) >= cfg.n_random
+    v_true = np.asarray(Z @ ctx.reward).ravel()
+    init = np.random.default_rng(np.random.SeedSequence([seed, 1])).choice(
+        N, cfg.initial, replace=False)
+    scores = {lv: multiplicative_noise(v_true, lv, np.random.default_rng(
+        np.random.SeedSequence([seed, 2, int(round(lv * 1e6))]))) for lv in cfg.levels}
+    schedule = cfg.schedule
+    strategies = {s: make_strategy(s, n_samples=cfg.n_samples) if s in ("epd", "idrl")
+                  else make_strategy(s) for s in cfg.strategies}
+    rows, picks = [], {}
+    for p in cfg.pools:
+        F = ctx.features[p]
+        pool = CandidatePool(visitation_feature_sums(Z, F), ctx.mdps[p], Z)
+        keys, W = [], []
+        for lv in cfg.levels:
+            v = scores[lv]
+            for name, strat in strategies.items():
+                srng = np.random.default_rng(np.random.SeedSequence(
+                    [seed, 3, _word(p), int(round(lv * 1e6)), _word(name)]))
+                scored = list(init)
+                for i, n in enumerate(schedule):
+                    model = _fit(pool.psi[scored], v[scored], cfg.noise)
+                    keys.append((lv, name, n))
+                    W.append(model.coef_)
+                    if i + 1 < len(schedule):
+                        b = schedule[i + 1] - n
+                        new = strat.select(pool, np.asarray(scored), model, b, srng)
+                        scored.extend(int(j) for j in new)
+                picks[(p, lv, name)] = float(from_policy[scored[cfg.initial:]].mean())
+        f = np.atleast_1d(learning_score(mdp, ctx.reward, F @ np.column_stack(W)))
+        rows += [(p, lv, name, n, int(trial), seed, float(fi))
+                 for (lv, name, n), fi in zip(keys, f)]
+    return rows, picks
+
+
+# ---------------------------------------------------------------------------
+# the run and its summary
+
+
+@dataclass(frozen=True, eq=False)
+class ActiveResult:
+    """Rows of the protocol, the baselines, timing and pick statistics."""
+
+    config: ActiveConfig
+    rows: list
+    baselines: dict
+    wall_time: float = 0.0
+    info: dict = field(default_factory=dict)
+    policy_pick_fraction: dict = field(default_factory=dict)
+
+    def f(self, pool, level, strategy) -> np.ndarray:
+        """``(trials, len(schedule))`` f of one curve."""
+        sched = self.config.schedule
+        pos = {n: i for i, n in enumerate(sched)}
+        trials = sorted({r[4] for r in self.rows})
+        tpos = {t: i for i, t in enumerate(trials)}
+        out = np.full((len(trials), len(sched)), np.nan)
+        for r in self.rows:
+            if r[0] == pool and float(r[1]) == float(level) and r[2] == strategy:
+                out[tpos[r[4]], pos[r[3]]] = r[6]
+        return out
+
+    def needed(self, pool, level, strategy, target) -> np.ndarray:
+        """Per trial, the fewest scored trajectories with f >= target (inf if never)."""
+        F = self.f(pool, level, strategy)
+        sched = np.array(self.config.schedule, dtype=float)
+        hit = F >= target
+        return np.where(hit.any(1), sched[np.argmax(hit, 1)], np.inf)
+
+    def goal(self, pool, level, at=15, random_at=None) -> dict:
+        """Does some active rule reach, with ``at`` scored, random's f with ``random_at``?"""
+        random_at = random_at or self.config.max_scored
+        sched = list(self.config.schedule)
+        fr = self.f(pool, level, "random")[:, sched.index(random_at)]
+        out = dict(random=float(fr.mean()), random_se=_se(fr), rules={})
+        for s in self.config.strategies:
+            if s == "random":
+                continue
+            fa = self.f(pool, level, s)[:, sched.index(at)]
+            out["rules"][s] = dict(mean=float(fa.mean()), se=_se(fa),
+                                   met=bool(fa.mean() >= fr.mean()))
+        return out
+
+    def to_csv(self, path) -> None:
+        lines = [",".join(CSV_COLUMNS)]
+        lines += [f"{p},{float(lv)!r},{s},{n},{t},{seed},{f!r}"
+                  for p, lv, s, n, t, seed, f in self.rows]
+        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _se(x) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else 0.0
+
+
+def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs: int = 1,
+               terrain=None) -> ActiveResult:
+    """Run every trial of the protocol (in ``jobs`` loky processes; rows do not depend on it)."""
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
+        raise ValueError(f"jobs: must be a positive integer or -1, got {jobs!r}")
+    t0 = time.perf_counter()
+    ctx = build_active_context(cfg, terrain) if context is None else context
+    t_ctx = time.perf_counter() - t0
+    trials = range(cfg.trials)
+    if jobs == 1:
+        results = [_trial(cfg, ctx, t) for t in trials]
+    else:
+        from joblib import Parallel, delayed
+        results = Parallel(n_jobs=jobs, backend="loky")(
+            delayed(_trial)(cfg, ctx, t) for t in trials)
+    rows, picks = [], {}
+    for r, pk in results:
+        rows += r
+        for key, val in pk.items():
+            picks.setdefault(key, []).append(val)
+    order = {s: i for i, s in enumerate(cfg.strategies)}
+    rows.sort(key=lambda r: (cfg.pools.index(r[0]), cfg.levels.index(r[1]), order[r[2]],
+                             r[3], r[4]))
+    frac = {f"{p}|{lv:g}|{s}": float(np.mean(v)) for (p, lv, s), v in picks.items()}
+    info = dict(jobs=jobs, context=ctx.description, context_time_s=t_ctx,
+                n_pool=cfg.n_random + len(ctx.policies) * cfg.per_policy)
+    return ActiveResult(cfg, rows, dict(ctx.baselines), time.perf_counter() - t0, info, frac)
+
+
+# ---------------------------------------------------------------------------
+# outputs
+
+
+_LABELS = {"random": "random (control)", "d-optimal": "D-optimal", "max-variance":
+           "max posterior variance", "epd": "expected policy divergence", "idrl": "IDRL"}
+
+
+def _fmt_needed(x) -> str:
+    fin = x[np.isfinite(x)]
+    miss = int((~np.isfinite(x)).sum())
+    if fin.size == 0:
+        return "never"
+    med = np.median(x)  # inf when more than half never reach it
+    q1, q3 = np.percentile(x, [25, 75])
+    med_s = f"{med:g}" if np.isfinite(med) else f"> {int(fin.max())}"
+    q = lambda v: f"{v:g}" if np.isfinite(v) else ">30"  # noqa: E731
+    s = f"{med_s} [{q(q1)}, {q(q3)}]"
+    return s + (f" ({miss} never)" if miss else "")
+
+
+def markdown_report(res: ActiveResult, command=None) -> str:
+    cfg = res.config
+    sched = list(cfg.schedule)
+    lines = [f"# {cfg.title}", ""]
+    if command:
+        lines += ["```bash", command, "```", ""]
+    lines += [f"{res.info.get('context', '')}; {cfg.trials} trials, seed {cfg.seed}; pool of "
+              f"{res.info.get('n_pool')} candidates ({cfg.n_random} random rollouts + "
+              f"{cfg.n_policies} proposed policies x {cfg.per_policy}), length {cfg.length}; "
+              f"{cfg.initial} random picks first, then one at a time to {cfg.single_until}, "
+              f"then batches of {cfg.batch}; model: BayesianDMIRL({cfg.noise} noise, "
+              "evidence-maximised); wall time "
+              f"{res.wall_time:.1f} s with {res.info.get('jobs')} job(s).", "",
+              "Baselines: " + ", ".join(f"{k} {v:.3f}" for k, v in res.baselines.items()), ""]
+    show = [n for n in (5, 10, 15, 20, 30) if n in sched]
+    for p in cfg.pools:
+        lines += [f"## {p} pool", ""]
+        for lv in cfg.levels:
+            lines += [f"### eta = {lv:g}", "",
+                      "| rule | " + " | ".join(f"f at {n}" for n in show) + " | "
+                      + " | ".join(f"n to f >= {t:g}" for t in cfg.targets)
+                      + " | picks from policies |",
+                      "|---|" + "---|" * (len(show) + len(cfg.targets) + 1)]
+            for s in cfg.strategies:
+                F = res.f(p, lv, s)
+                cells = [f"{np.nanmean(F[:, sched.index(n)]):.3f} ± "
+                         f"{_se(F[:, sched.index(n)]):.3f}" for n in show]
+                need = [_fmt_needed(res.needed(p, lv, s, t)) for t in cfg.targets]
+                frac = res.policy_pick_fraction.get(f"{p}|{lv:g}|{s}")
+                lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(cells + need)
+                             + f" | {frac:.0%} |")
+            lines.append("")
+    lines += ["## Goal: <= 15 scored (actively chosen) reach random's f at "
+              f"{cfg.max_scored}", "",
+              "| pool | eta | random at 30 | best rule at 15 | met by |", "|---|---|---|---|---|"]
+    for p in cfg.pools:
+        for lv in cfg.levels:
+            if 15 not in sched or cfg.max_scored not in sched:
+                continue
+            g = res.goal(p, lv)
+            best = max(g["rules"].items(), key=lambda kv: kv[1]["mean"])
+            met = [_LABELS.get(s, s) for s, d in g["rules"].items() if d["met"]] or ["none"]
+            lines.append(f"| {p} | {lv:g} | {g['random']:.3f} ± {g['random_se']:.3f} | "
+                         f"{_LABELS.get(best[0], best[0])} {best[1]['mean']:.3f} ± "
+                         f"{best[1]['se']:.3f} | {', '.join(met)} |")
+    lines += ["", "f is the paper's learning score of the posterior-mean reward; ± one "
+              "standard error over trials; 'n to f >= x' is the median over trials of the "
+              "fewest scored trajectories (the counts of the schedule) with f >= x, with the "
+              "interquartile range, and how many trials never got there within "
+              f"{cfg.max_scored}.", ""]
+    return "\n".join(lines)
+
+
+def plot_active(res: ActiveResult, path) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cfg = res.config
+    sched = np.array(cfg.schedule)
+    fig = Figure(figsize=(4.2 * len(cfg.levels), 3.4 * len(cfg.pools)), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(cfg.pools), len(cfg.levels), squeeze=False, sharex=True)
+    for i, p in enumerate(cfg.pools):
+        for j, lv in enumerate(cfg.levels):
+            ax = axes[i, j]
+            for s in cfg.strategies:
+                F = res.f(p, lv, s)
+                m = np.nanmean(F, 0)
+                se = np.nanstd(F, 0, ddof=1) / math.sqrt(F.shape[0]) if F.shape[0] > 1 else 0
+                style = dict(color="k", lw=2) if s == "random" else dict(lw=1.3)
+                ax.plot(sched, m, label=_LABELS.get(s, s), **style)
+                ax.fill_between(sched, m - se, m + se, alpha=0.15,
+                                color=ax.lines[-1].get_color())
+            ax.axhline(res.baselines["floor"], color="0.5", ls=":", lw=1)
+            roof = res.baselines.get(f"roof_{p}")
+            if roof is not None:
+                ax.axhline(roof, color="0.3", ls="--", lw=1)
+            ax.set_title(f"{p} pool, eta = {lv:g}", fontsize=9)
+            ax.grid(alpha=0.3)
+            if i == len(cfg.pools) - 1:
+                ax.set_xlabel("scored trajectories")
+            if j == 0:
+                ax.set_ylabel("f")
+    axes[0, 0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"{cfg.title} ({cfg.trials} trials, ± s.e.; dotted floor, dashed roof)",
+                 fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def write_active_outputs(res: ActiveResult, out_dir, command=None) -> dict:
+    """Write ``active.csv``, ``active.md``, ``active.png`` and ``active.json`` into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    name = res.config.name
+    paths = {k: out / f"{name}.{k}" for k in ("csv", "md", "png", "json")}
+    res.to_csv(paths["csv"])
+    paths["md"].write_text(markdown_report(res, command), encoding="utf-8")
+    plot_active(res, paths["png"])
+    cfg = res.config
+    goal = {f"{p}|{lv:g}": res.goal(p, lv) for p in cfg.pools for lv in cfg.levels
+            if 15 in cfg.schedule}
+    needed = {f"{p}|{lv:g}|{s}|{t:g}": [None if not np.isfinite(x) else float(x)
+                                         for x in res.needed(p, lv, s, t)]
+              for p in cfg.pools for lv in cfg.levels for s in cfg.strategies
+              for t in cfg.targets}
+    meta = dict(config={k: v for k, v in dataclasses.asdict(cfg).items() if k != "quick"},
+                baselines=res.baselines, wall_time_s=res.wall_time, info=res.info,
+                goal=goal, needed=needed, policy_pick_fraction=res.policy_pick_fraction,
+                machine=platform.platform(), python=platform.python_version())
+    paths["json"].write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return paths
