@@ -47,6 +47,8 @@ from ._validation import _finite_check, as_features, check_rng
 __all__ = ["BayesianDMIRL", "multiplicative_noise_var", "posterior_learning_scores"]
 
 _NOISES = ("homoscedastic", "multiplicative")
+_GRID41 = np.linspace(-1.0, 1.0, 41)
+_GRID11 = np.linspace(-1.0, 1.0, 11)
 
 
 def multiplicative_noise_var(eta: float) -> float:
@@ -198,7 +200,8 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         else:
             h = np.ones(r)
         for it in range(int(self.n_reweight) if multiplicative else 1):
-            tau2, s2 = self._hyper(G, v, h, tau2_fixed, s2_fixed, scale_G)
+            tau2, s2 = self._hyper(G, v, h, tau2_fixed, s2_fixed, scale_G,
+                                   start=getattr(self, '_hyper_start', None) if it else None)
             self._set_posterior(M, G, v, h, tau2, s2, scale_G)
             if multiplicative and it + 1 < self.n_reweight:
                 mean = M @ self.coef_
@@ -206,7 +209,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
                 h = np.maximum(mean ** 2 + var, floor)
         return self
 
-    def _hyper(self, G, v, h, tau2, s2, scale_G):
+    def _hyper(self, G, v, h, tau2, s2, scale_G, start=None):
         """``(tau^2, sigma^2)``: the given ones, or those maximising the evidence."""
         if tau2 is not None and s2 is not None:
             return tau2, s2
@@ -225,21 +228,28 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         fix_t = None if tau2 is None else np.log(tau2)
         fix_s = None if s2 is None else np.log(max(s2, np.exp(jit)))
         # The evidence is cheap on the eigenbasis: maximise it on a grid, then
-        # on finer grids around the best point (vectorised, deterministic).
-        ct, cs = (lo_t + hi_t) / 2, (lo_s + hi_s) / 2
-        ht, hs = (hi_t - lo_t) / 2, (hi_s - lo_s) / 2
-        n = 41
-        for _ in range(8):  # final step ~ 3e-3 in log variance
+        # on finer grids around the best point (vectorised, deterministic). A
+        # refit (the multiplicative reweighting) starts from the last optimum.
+        if start is None:
+            ct, cs = (lo_t + hi_t) / 2, (lo_s + hi_s) / 2
+            ht, hs = (hi_t - lo_t) / 2, (hi_s - lo_s) / 2
+            base, rounds = _GRID41, 7
+        else:
+            ct, cs = start
+            ht = hs = 3.0
+            base, rounds = _GRID11, 6
+        for _ in range(rounds):
             gt = np.array([fix_t]) if fix_t is not None else \
-                np.clip(np.linspace(ct - ht, ct + ht, n), lo_t, hi_t)
+                np.clip(ct + ht * base, lo_t, hi_t)
             gs = np.array([fix_s]) if fix_s is not None else \
-                np.clip(np.linspace(cs - hs, cs + hs, n), lo_s, hi_s)
+                np.clip(cs + hs * base, lo_s, hi_s)
             ll = _log_evidence(gt[:, None], gs[None, :], lam, y2, log_h)
             i, j = np.unravel_index(np.argmax(ll), ll.shape)
             ct, cs = gt[i], gs[j]
             # the next grid spans two steps either side of the best point
-            ht, hs = ht * 4 / (n - 1), hs * 4 / (n - 1)
-            n = 11
+            ht, hs = ht * 4 / (base.size - 1), hs * 4 / (base.size - 1)
+            base = _GRID11
+        self._hyper_start = (ct, cs)
         return (float(np.exp(ct)) if tau2 is None else tau2,
                 float(np.exp(cs)) if s2 is None else s2)
 

@@ -50,8 +50,8 @@ from ..estimators import BayesianDMIRL
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..judges import multiplicative_noise
 from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
+from . import runner as _runner
 from .config import ConfigError
-from .runner import load_terrain
 
 try:  # Python >= 3.11
     import tomllib as _toml
@@ -212,9 +212,41 @@ def _expanded_factor(Phi, cache_dir=None) -> np.ndarray:
     return L
 
 
+def _run_policies(cfg: ActiveConfig, small) -> tuple:
+    """The run's proposed policies (small pool), cached on disk: their LPs are slow."""
+    from ..terrain.expanded import default_cache_dir
+
+    if not cfg.n_policies:
+        return ()
+    h = hashlib.blake2b(digest_size=12)
+    for part in (small.features, small.next_state if small.is_deterministic else
+                 np.zeros(1), np.asarray(small.start)):
+        h.update(np.ascontiguousarray(part).tobytes())
+    h.update(repr((cfg.seed, cfg.gamma, cfg.n_random, cfg.n_policies, cfg.length,
+                   cfg.reach)).encode())
+    path = Path(default_cache_dir()) / f"active-policies-{h.hexdigest()}.npy"
+    if path.is_file():
+        try:
+            return tuple(np.load(path))
+        except (OSError, ValueError):
+            pass
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed,
+                                                        zlib.crc32(b"active-policies")]))
+    base = rollout(small, "random", cfg.n_random, cfg.length, rng=rng)
+    M0 = visitation_feature_sums(discounted_visitation(base, small.n_states, cfg.gamma),
+                                 small.features)
+    policies = propose_policies(small, M0, cfg.n_policies, rng=rng, reach=cfg.reach)[0]
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.save(path, np.stack(policies))
+    except OSError:
+        pass
+    return tuple(policies)
+
+
 def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
     """Load the terrain, build both pools' features and propose the run's policies."""
-    t = load_terrain(cfg.terrain, cfg.gamma) if terrain is None else terrain
+    t = _runner.load_terrain(cfg.terrain, cfg.gamma) if terrain is None else terrain
     mdp = t.mdp if t.mdp.gamma == cfg.gamma else t.mdp.with_gamma(cfg.gamma)
     R = np.asarray(t.cell_reward, dtype=np.float64)
     feats, mdps = {}, {}
@@ -224,15 +256,7 @@ def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
         feats[p] = F
         mdps[p] = mdp.with_features(F)
     small = mdp.with_features(np.asarray(t.features("small"), dtype=np.float64))
-    ss = np.random.SeedSequence([cfg.seed, zlib.crc32(b"active-policies")])
-    rng = np.random.default_rng(ss)
-    policies = ()
-    if cfg.n_policies:
-        base = rollout(small, "random", cfg.n_random, cfg.length, rng=rng)
-        M0 = visitation_feature_sums(discounted_visitation(base, mdp.n_states, cfg.gamma),
-                                     small.features)
-        policies = tuple(propose_policies(small, M0, cfg.n_policies, rng=rng,
-                                          reach=cfg.reach)[0])
+    policies = _run_policies(cfg, small)
     base = {"floor": policy_score(mdp, R, random_policy(mdp))}
     roofs = learning_score(mdp, R, np.column_stack([linear_ceiling_reward(R, feats[p])
                                                     for p in cfg.pools]))
@@ -418,8 +442,9 @@ def _fmt_needed(x) -> str:
     miss = int((~np.isfinite(x)).sum())
     if fin.size == 0:
         return "never"
-    med = np.median(x)  # inf when more than half never reach it
-    q1, q3 = np.percentile(x, [25, 75])
+    big = 1e9  # stands for "never" inside the quantiles
+    med, q1, q3 = np.percentile(np.where(np.isfinite(x), x, big), [50, 25, 75])
+    med, q1, q3 = (v if v < big / 2 else np.inf for v in (med, q1, q3))
     med_s = f"{med:g}" if np.isfinite(med) else f"> {int(fin.max())}"
     q = lambda v: f"{v:g}" if np.isfinite(v) else ">30"  # noqa: E731
     s = f"{med_s} [{q(q1)}, {q(q3)}]"
