@@ -3,8 +3,8 @@
 For every (feature pool, judge noise eta, truth) and many runs: score
 ``--train`` uniform-random trajectories with the judge of SPEC §2 (noise level
 eta), fit :class:`dmirl.estimators.BayesianDMIRL` with the matching
-multiplicative noise model (prior and noise variances by evidence
-maximisation), and check on ``--test`` held-out random trajectories how often
+multiplicative noise model -- its relative variance known (eta^2 / 12) or
+found by evidence maximisation, the prior variance always by evidence -- and check on ``--test`` held-out random trajectories how often
 
 * the central credible interval of the *true* score ``psi . w`` contains the
   true score (``predict(return_std=True)``), and
@@ -31,6 +31,7 @@ from scipy.stats import norm
 from threadpoolctl import threadpool_limits
 
 import dmirl
+from dmirl._bayes import multiplicative_noise_var
 from dmirl.estimators import BayesianDMIRL
 from dmirl.evaluation import linear_ceiling_reward
 from dmirl.experiments.active import _expanded_factor
@@ -79,7 +80,11 @@ def main(argv=None):
             truths = {"cell reward": R, "linear in features": linear_ceiling_reward(R, F)}
             for tname, Rt in truths.items():
                 for lv in LEVELS:
-                    for noise in ("multiplicative", "homoscedastic"):
+                    for noise, label, nv in (
+                            ("multiplicative", "multiplicative, known sigma^2 = eta^2/12",
+                             multiplicative_noise_var(lv)),
+                            ("multiplicative", "multiplicative, evidence", "evidence"),
+                            ("homoscedastic", "homoscedastic, evidence", "evidence")):
                         cred, pred = [], []
                         for run in range(args.runs):
                             ss = np.random.SeedSequence([args.seed, run, int(lv * 1000)])
@@ -92,13 +97,13 @@ def main(argv=None):
                             v = dmirl.multiplicative_noise(vt, lv, r2)
                             tr = slice(0, args.train)
                             te = slice(args.train, None)
-                            model = BayesianDMIRL(noise=noise).fit(M[tr], v[tr])
+                            model = BayesianDMIRL(noise=noise, noise_var=nv).fit(M[tr], v[tr])
                             c, q = coverage(model, M[te], vt[te], v[te])
                             cred.append(c)
                             pred.append(q)
                         c = np.mean(cred, 0)
                         q = np.mean(pred, 0)
-                        lines.append(f"| {p} | {tname} | {lv:g} | {noise} | "
+                        lines.append(f"| {p} | {tname} | {lv:g} | {label} | "
                                      + " / ".join(f"{x:.2f}" for x in c) + " | "
                                      + " / ".join(f"{x:.2f}" for x in q) + " |")
                         print(lines[-1], flush=True)

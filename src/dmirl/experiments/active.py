@@ -314,7 +314,7 @@ def _trial_body(cfg, ctx, trial):
     schedule = cfg.schedule
     strategies = {s: make_strategy(s, n_samples=cfg.n_samples) if s in ("epd", "idrl")
                   else make_strategy(s) for s in cfg.strategies}
-    rows, picks = [], {}
+    rows, picks, chosen = [], {}, {}
     for p in cfg.pools:
         F = ctx.features[p]
         pool = CandidatePool(visitation_feature_sums(Z, F), ctx.mdps[p], Z)
@@ -334,9 +334,17 @@ def _trial_body(cfg, ctx, trial):
                         new = strat.select(pool, np.asarray(scored), model, b, srng)
                         scored.extend(int(j) for j in new)
                 picks[(p, lv, name)] = float(from_policy[scored[cfg.initial:]].mean())
+                chosen[(p, lv, name)] = scored[cfg.initial:]
         f = np.atleast_1d(learning_score(mdp, ctx.reward, F @ np.column_stack(W)))
         rows += [(p, lv, name, n, int(trial), seed, float(fi))
                  for (lv, name, n), fi in zip(keys, f)]
+    # Adaptivity: how many picks a rule shares between the lowest and the highest
+    # noise level (same trial, same pool, different scores of the same candidates).
+    lo, hi = cfg.levels[0], cfg.levels[-1]
+    for p in cfg.pools:
+        for name in cfg.strategies:
+            a, b = chosen[(p, lo, name)], chosen[(p, hi, name)]
+            picks[(p, "shared", name)] = len(set(a) & set(b)) / max(1, len(a))
     return rows, picks
 
 
@@ -423,7 +431,8 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
     order = {s: i for i, s in enumerate(cfg.strategies)}
     rows.sort(key=lambda r: (cfg.pools.index(r[0]), cfg.levels.index(r[1]), order[r[2]],
                              r[3], r[4]))
-    frac = {f"{p}|{lv:g}|{s}": float(np.mean(v)) for (p, lv, s), v in picks.items()}
+    frac = {f"{p}|{lv if isinstance(lv, str) else format(lv, 'g')}|{s}": float(np.mean(v))
+            for (p, lv, s), v in picks.items()}
     info = dict(jobs=jobs, context=ctx.description, context_time_s=t_ctx,
                 n_pool=cfg.n_random + len(ctx.policies) * cfg.per_policy)
     return ActiveResult(cfg, rows, dict(ctx.baselines), time.perf_counter() - t0, info, frac)
@@ -483,7 +492,17 @@ def markdown_report(res: ActiveResult, command=None) -> str:
                 lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(cells + need)
                              + f" | {frac:.0%} |")
             lines.append("")
-    lines += ["## Goal: <= 15 scored (actively chosen) reach random's f at "
+    lines += [f"## Adaptivity: picks shared between eta = {cfg.levels[0]:g} and eta = "
+              f"{cfg.levels[-1]:g}", "",
+              "Same trial, same pool of candidates, different judge's scores: the fraction "
+              "of a rule's picks made at both noise levels (a rule that ignores the scores "
+              "shares all of them; random shares by chance).", "",
+              "| rule | " + " | ".join(cfg.pools) + " |", "|---|" + "---|" * len(cfg.pools)]
+    for s in cfg.strategies:
+        cells = [res.policy_pick_fraction.get(f"{p}|shared|{s}") for p in cfg.pools]
+        lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(
+            "-" if c is None else f"{c:.0%}" for c in cells) + " |")
+    lines += ["", "## Goal: <= 15 scored (actively chosen) reach random's f at "
               f"{cfg.max_scored}", "",
               "| pool | eta | random at 30 | best rule at 15 | met by |", "|---|---|---|---|---|"]
     for p in cfg.pools:
