@@ -107,8 +107,8 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         ``sigma^2``: the score noise variance (homoscedastic) or the relative
         variance ``Var(v_i) / v_true_i^2`` (multiplicative; ``eta^2 / 12`` for
         SPEC §2's judge, :func:`multiplicative_noise_var`). 0 means exact
-        scores (a jitter of ``jitter`` times the Gram matrix's mean diagonal
-        keeps ``K`` invertible).
+        scores (a floor of ``jitter`` times the mean squared score on every
+        noise variance keeps ``K`` invertible).
     noise : {"homoscedastic", "multiplicative"}
     n_reweight : int >= 1
         Fixed-point iterations of the multiplicative noise weights.
@@ -192,7 +192,8 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         M, v = self._validate(X, y)
         r = M.shape[0]
         G = M @ M.T
-        scale_G = max(float(np.trace(G)) / r, np.finfo(float).tiny)
+        # absolute floor on every noise variance, on the scale of the scores
+        scale_G = self.jitter * max(float(np.mean(v ** 2)), np.finfo(float).tiny)
         multiplicative = self.noise == "multiplicative"
         if multiplicative:
             floor = max(float(np.mean(v ** 2)), np.finfo(float).tiny) * 1e-6
@@ -223,7 +224,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         lam_mean = max(float(lam.mean()), np.finfo(float).tiny)
         lo_t, hi_t = np.log(ys / lam_mean) - 25, np.log(ys / lam_mean) + 25
         lo_s, hi_s = np.log(ys) - 30, np.log(ys) + 10
-        jit = np.log(max(self.jitter * scale_G * float(np.mean(d ** 2)), np.finfo(float).tiny))
+        jit = np.log(max(scale_G / float(h.max()), np.finfo(float).tiny))
         lo_s = max(lo_s, jit)
         fix_t = None if tau2 is None else np.log(tau2)
         fix_s = None if s2 is None else np.log(max(s2, np.exp(jit)))
@@ -256,7 +257,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
     def _set_posterior(self, M, G, v, h, tau2, s2, scale_G):
         r = M.shape[0]
         noise = s2 * h
-        floor = self.jitter * scale_G * tau2
+        floor = scale_G
         self.noise_diag_ = np.maximum(noise, floor)
         K = tau2 * G + np.diag(self.noise_diag_)
         self.chol_ = sla.cho_factor(K, lower=True)

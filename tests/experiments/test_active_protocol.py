@@ -86,6 +86,8 @@ def test_needed_and_goal_summaries_match_a_hand_count():
     res = A.ActiveResult(cfg, rows, {"floor": 0.3})
     np.testing.assert_array_equal(res.needed("small", 0.0, "random", 0.9), [7, 9])
     np.testing.assert_array_equal(res.needed("small", 0.0, "idrl", 0.9), [3, np.inf])
+    # f must stay above the target: a lucky early fit does not count
+    np.testing.assert_array_equal(res.needed("small", 0.0, "idrl", 0.95), [5, np.inf])
     g = res.goal("small", 0.0, at=5, random_at=9)
     assert g["random"] == pytest.approx(0.93)
     assert g["rules"]["idrl"]["mean"] == pytest.approx(0.78) and not g["rules"]["idrl"]["met"]

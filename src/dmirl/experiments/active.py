@@ -376,11 +376,16 @@ class ActiveResult:
         return out
 
     def needed(self, pool, level, strategy, target) -> np.ndarray:
-        """Per trial, the fewest scored trajectories with f >= target (inf if never)."""
+        """Per trial, the fewest scored trajectories from which on f stays >= target.
+
+        ``inf`` when f is below the target at ``max_scored``. "Stays" because f
+        is not monotone in the number of scores (a lucky early fit would
+        otherwise count as reaching the target).
+        """
         F = self.f(pool, level, strategy)
         sched = np.array(self.config.schedule, dtype=float)
-        hit = F >= target
-        return np.where(hit.any(1), sched[np.argmax(hit, 1)], np.inf)
+        stays = np.flip(np.logical_and.accumulate(np.flip(F >= target, 1), 1), 1)
+        return np.where(stays[:, -1], sched[np.argmax(stays, 1)], np.inf)
 
     def goal(self, pool, level, at=15, random_at=None) -> dict:
         """Does some active rule reach, with ``at`` scored, random's f with ``random_at``?"""
@@ -517,7 +522,8 @@ def markdown_report(res: ActiveResult, command=None) -> str:
                          f"{best[1]['se']:.3f} | {', '.join(met)} |")
     lines += ["", "f is the paper's learning score of the posterior-mean reward; ± one "
               "standard error over trials; 'n to f >= x' is the median over trials of the "
-              "fewest scored trajectories (the counts of the schedule) with f >= x, with the "
+              "fewest scored trajectories (the counts of the schedule) from which on f stays "
+              ">= x, with the "
               "interquartile range, and how many trials never got there within "
               f"{cfg.max_scored}.", ""]
     return "\n".join(lines)
