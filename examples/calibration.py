@@ -85,6 +85,9 @@ def main(argv=None):
                              multiplicative_noise_var(lv)),
                             ("multiplicative", "multiplicative, evidence", "evidence"),
                             ("homoscedastic", "homoscedastic, evidence", "evidence")):
+                        if nv == 0.0:
+                            # "exact scores" is ill-posed when no linear reward fits them
+                            continue
                         cred, pred = [], []
                         for run in range(args.runs):
                             ss = np.random.SeedSequence([args.seed, run, int(lv * 1000)])

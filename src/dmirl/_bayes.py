@@ -257,7 +257,8 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
     def _set_posterior(self, M, G, v, h, tau2, s2, scale_G):
         r = M.shape[0]
         noise = s2 * h
-        floor = scale_G
+        # plus a relative 1e-12 of tau^2 G's diagonal: keeps K numerically positive definite
+        floor = max(scale_G, 1e-12 * tau2 * float(np.max(np.diag(G), initial=0.0)))
         self.noise_diag_ = np.maximum(noise, floor)
         K = tau2 * G + np.diag(self.noise_diag_)
         self.chol_ = sla.cho_factor(K, lower=True)
