@@ -526,6 +526,11 @@ def _configs_dir():
     return resources.files("dmirl.experiments") / "configs"
 
 
+#: Shipped configs of other protocols (read by their own modules, e.g.
+#: ``active.toml`` by :mod:`dmirl.experiments.active`), not figure configs.
+_PROTOCOL_CONFIGS = frozenset({"active"})
+
+
 def available_figures(kind: str = "any") -> tuple:
     """Names of the shipped figure configs, sorted (``fig1b``, ``fig1c``, ...).
 
@@ -534,9 +539,10 @@ def available_figures(kind: str = "any") -> tuple:
     kind : {"any", "paper", "companion"}
         ``"paper"``: the paper's figures; ``"companion"``: the comparison
         figures beside them (configs with ``companion_of``); ``"any"``: both.
+        Configs of other protocols (``active``) are never listed.
     """
     names = tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
-                         if p.name.endswith(".toml")))
+                         if p.name.endswith(".toml") and p.name[:-5] not in _PROTOCOL_CONFIGS))
     if kind == "any":
         return names
     if kind not in ("paper", "companion"):
