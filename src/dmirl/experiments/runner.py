@@ -409,7 +409,7 @@ def _estimator(est, ctx: ExperimentContext):
 
 def _fit(model, M: np.ndarray, v: np.ndarray):
     """``(w_hat, converged)`` of ``model`` fitted to ``M (n, k)``, ``v (n,)``."""
-    from .._lasso import LassoConvergenceWarning
+    from .. import LassoConvergenceWarning
 
     with warnings.catch_warnings():
         # non-converged fits are counted and reported in FIG.md instead
@@ -568,11 +568,18 @@ class ExperimentResult:
         return out
 
     def summary(self) -> list:
-        """Per (level, n): ``dict(level, n, mean, sd, se, count)`` in config order."""
+        """Per (level, n): ``dict(level, n, mean, sd, se, count)`` in config order.
+
+        A cell without runs has ``count = 0`` and NaN statistics.
+        """
         out = []
         for level in self.config.judge.levels:
             for n in self.config.trajectories.counts:
                 f = self.f_values(level, n)
+                if f.size == 0:  # no runs at this cell (yet): nothing to average
+                    out.append(dict(level=level, n=n, mean=math.nan, sd=math.nan,
+                                    se=math.nan, count=0))
+                    continue
                 sd = float(f.std(ddof=1)) if f.size > 1 else 0.0
                 out.append(dict(level=level, n=n, mean=float(f.mean()), sd=sd,
                                 se=sd / math.sqrt(f.size), count=int(f.size)))
