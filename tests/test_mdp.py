@@ -7,12 +7,23 @@ import scipy.sparse as sp
 
 import dmirl
 from dmirl import _fast
-from dmirl.mdp import GRID_ACTIONS, discounted_occupancy, grid_next_states, random_mdp
+from dmirl.mdp import (
+    GRID_ACTIONS,
+    SolverConvergenceWarning,
+    discounted_occupancy,
+    grid_next_states,
+    random_mdp,
+    stacked_transitions,
+)
 
 
 @pytest.fixture(autouse=True, params=["compiled", "numpy"])
 def solver_path(request, monkeypatch):
-    """Run every test here on both deterministic paths: numba kernels and pure numpy."""
+    """Run every test here on both solver paths: numba kernels and pure numpy.
+
+    The compiled path is switched off by monkeypatching ``_fast.available``;
+    outside the tests, ``DMIRL_NO_NUMBA=1`` in the environment does the same.
+    """
     if request.param == "compiled":
         if not _fast.available():
             pytest.skip("numba is not installed (the 'fast' extra)")
@@ -99,20 +110,6 @@ def test_deterministic_and_sparse_forms_give_the_same_answers():
     np.testing.assert_allclose(Vd, Vs, atol=1e-9)
     np.testing.assert_allclose(dmirl.feature_expectations(det, pd),
                                dmirl.feature_expectations(sto, ps), atol=1e-9)
-
-
-def test_both_solver_paths_agree_exactly_on_grids():
-    rng = np.random.default_rng(5)
-    mdp = dmirl.grid_mdp(12, 17, rng.random((204, 4)), 0.97)
-    R = rng.normal(size=(204, 6))
-    R[:, 0] = 1.0  # all ties
-    V1, p1 = dmirl.solve(mdp, R)
-    from dmirl.mdp import _solve_deterministic
-    scale = np.abs(R).max(axis=0) / 0.03
-    V2, p2 = _solve_deterministic(mdp.next_state, R, 0.97, 1e-10 * scale, 1e-12 * scale,
-                                  10_000)
-    np.testing.assert_allclose(V1, V2, atol=1e-9)
-    np.testing.assert_array_equal(p1, p2)
 
 
 def test_batched_solve_equals_column_by_column():
@@ -237,3 +234,305 @@ def test_bad_rewards_and_policies_are_named():
         dmirl.policy_values(mdp, np.array([0, 1, 2, 4]), np.ones(4))
     with pytest.raises(ValueError, match="rows of a stochastic"):
         dmirl.policy_values(mdp, np.full((4, 4), 0.3), np.ones(4))
+
+
+# ---------------------------------------------------------------------------
+# ties: the lowest action index among near-optimal actions, on every path
+
+
+def _tie_tol(R, gamma):
+    scale = np.abs(R).max() / (1 - gamma)
+    return 1e-12 * (scale if scale > 0 else 1.0)
+
+
+def _canonical_from_values(mdp, R, V):
+    """Lowest action whose dense Q is within the documented tolerance of the best."""
+    Q = R[None] + mdp.gamma * (_dense_P(mdp) @ V)
+    return np.argmax(Q >= Q.max(axis=0) - _tie_tol(R, mdp.gamma), axis=0)
+
+
+def _brute_force_optimum(mdp, R):
+    """Oracle for tiny MDPs: every deterministic policy evaluated by a dense solve.
+
+    V* is the elementwise maximum over all A^S policies (an optimal policy
+    dominates every other in every state).
+    """
+    import itertools
+
+    P = _dense_P(mdp)
+    S, A = mdp.n_states, mdp.n_actions
+    best = np.full(S, -np.inf)
+    for pol in itertools.product(range(A), repeat=S):
+        Ppi = P[list(pol), np.arange(S)]
+        best = np.maximum(best, np.linalg.solve(np.eye(S) - mdp.gamma * Ppi, R))
+    return best, _canonical_from_values(mdp, R, best)
+
+
+def _value_iteration_to_machine_precision(mdp, R):
+    """Oracle for larger MDPs: plain value iteration until V stops changing."""
+    mats = [sp.csr_matrix(P) for P in mdp.P]
+    V = R.copy()
+    for _ in range(100_000):
+        Vn = R + mdp.gamma * np.max([P @ V for P in mats], axis=0)
+        if np.max(np.abs(Vn - V)) <= 1e-15 * max(1.0, np.abs(Vn).max()):
+            return Vn
+        V = Vn
+    raise AssertionError("oracle value iteration did not settle")
+
+
+def _slippery_grid(H, W, features, gamma, p_slip=0.5):
+    """The intended move w.p. 1 - p_slip, else one of the 4 moves or staying, uniformly."""
+    nxt = grid_next_states(H, W)
+    S = H * W
+    succ = np.vstack([nxt, np.arange(S)])  # (5, S)
+    mats = []
+    for a in range(4):
+        cols = np.vstack([nxt[a][None], succ]).T.ravel()
+        vals = np.tile([1 - p_slip] + [p_slip / 5] * 5, S)
+        mats.append(sp.csr_matrix((vals, (np.repeat(np.arange(S), 6), cols)), shape=(S, S)))
+    return dmirl.TabularMDP(mats, features, gamma)
+
+
+def test_issue_tie_reproduction_takes_action_zero():
+    mdp = dmirl.TabularMDP(np.array([[2, 4, 3, 3, 4], [1, 4, 3, 3, 4]]), np.eye(5), 0.5)
+    R = np.array([0, 1, 0, 1, 0.0])
+    # V(2) = 0.5 * V(3) = 1 = V(1): actions 0 and 1 tie exactly in state 0
+    V, pol = dmirl.solve(mdp, R)
+    assert pol[0] == 0
+    np.testing.assert_allclose(V, [0.5, 1, 1, 2, 0], atol=1e-14)
+    Vs, ps = dmirl.solve(dmirl.TabularMDP(list(mdp.P), np.eye(5), 0.5), R)
+    assert ps[0] == 0
+    np.testing.assert_allclose(Vs, V, atol=1e-14)
+
+
+@pytest.mark.parametrize("stochastic_form", [False, True])
+def test_issue_learning_score_reproduction_is_one_on_every_path(stochastic_form):
+    nxt = np.array([[2, 4, 3, 3, 4], [1, 4, 3, 3, 4]])
+    trans = list(dmirl.TabularMDP(nxt, np.eye(5), 0.1).P) if stochastic_form else nxt
+    mdp = dmirl.TabularMDP(trans, np.eye(5), 0.1, start=0)
+    # the learned reward ties both actions in state 0 (0.1 * 1 either way); the
+    # lowest index walks 0 -> 2 -> 3, the true optimum, so f = 1 exactly
+    f = dmirl.learning_score(mdp, np.eye(5)[3], np.array([0, 1, 0, 9, 0.0]))
+    assert f == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+@pytest.mark.parametrize("seed", range(6))
+def test_solve_matches_brute_force_on_tie_rich_tiny_mdps(deterministic, seed):
+    rng = np.random.default_rng(100 + seed)
+    S, A = 6, 3
+    if deterministic:
+        trans = rng.integers(0, S, size=(A, S))
+    else:  # probabilities in halves, so that ties are exact
+        trans = []
+        for _ in range(A):
+            P = np.zeros((S, S))
+            for s in range(S):
+                i, j = rng.integers(0, S, size=2)
+                P[s, i] += 0.5
+                P[s, j] += 0.5
+            trans.append(P)
+    mdp = dmirl.TabularMDP(trans, np.eye(S), 0.5)
+    R = rng.integers(0, 3, size=(S, 4)).astype(float)
+    R[:, 0] = 1.0  # a constant reward: every action ties everywhere
+    V, pol = dmirl.solve(mdp, R)
+    for j in range(R.shape[1]):
+        Vb, pb = _brute_force_optimum(mdp, R[:, j])
+        np.testing.assert_allclose(V[:, j], Vb, atol=1e-12)
+        np.testing.assert_array_equal(pol[:, j], pb)
+    assert np.all(pol[:, 0] == 0)
+
+
+@pytest.mark.parametrize("slippery", [False, True])
+def test_solve_matches_value_iteration_on_one_hot_class_grids(slippery):
+    H, W, k = 30, 45, 4
+    rng = np.random.default_rng(7 if slippery else 3)
+    n_rewards = 3 if slippery else 4
+    labels = rng.integers(0, k, size=(H * W, n_rewards))
+    if slippery:
+        # classes by row: mirror-symmetric, so left and right tie in the middle column
+        labels[:, :2] = (np.arange(H * W) // W % k)[:, None]
+    W_int = rng.integers(-2, 3, size=(k, n_rewards)).astype(float)
+    W_int[:, 1] = 2.0  # a constant reward: every action ties everywhere
+    R = W_int[labels, np.arange(n_rewards)]  # one-hot class features @ integer weights
+    Phi = np.eye(k)[labels[:, 0]]
+    mdp = (_slippery_grid(H, W, Phi, 0.95) if slippery else dmirl.grid_mdp(H, W, Phi, 0.95))
+    V, pol = dmirl.solve(mdp, R)
+    n_ties = 0
+    for j in range(n_rewards):
+        Vo = _value_iteration_to_machine_precision(mdp, R[:, j])
+        po = _canonical_from_values(mdp, R[:, j], Vo)
+        np.testing.assert_allclose(V[:, j], Vo, atol=1e-10 * np.abs(Vo).max())
+        np.testing.assert_array_equal(pol[:, j], po)
+        Q = R[None, :, j] + 0.95 * (_dense_P(mdp) @ Vo)
+        n_ties += int(np.sum(np.sum(Q >= Q.max(axis=0) - _tie_tol(R[:, j], 0.95), axis=0) > 1))
+    assert n_ties > 50  # the case is tie-rich, so the rule is exercised
+
+
+# ---------------------------------------------------------------------------
+# iteration caps
+
+
+@pytest.mark.parametrize("slippery", [False, True])
+def test_iteration_cap_warns_and_returns_exact_values_of_the_policy(slippery):
+    H, W = 8, 9
+    R = np.zeros(H * W)
+    R[-1] = 1.0  # one far goal: one policy-iteration step cannot reach the optimum
+    Phi = np.ones((H * W, 1))
+    mdp = _slippery_grid(H, W, Phi, 0.9) if slippery else dmirl.grid_mdp(H, W, Phi, 0.9)
+    with pytest.warns(SolverConvergenceWarning, match="max_iter=1"):
+        V, pol = dmirl.solve(mdp, np.column_stack([R, np.ones(H * W)]), max_iter=1)
+    assert np.all(np.isfinite(V))
+    P = _dense_P(mdp)
+    for j in range(2):
+        Ppi = P[pol[:, j], np.arange(H * W)]
+        exact = np.linalg.solve(np.eye(H * W) - 0.9 * Ppi, [R, np.ones(H * W)][j])
+        np.testing.assert_allclose(V[:, j], exact, atol=1e-12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SolverConvergenceWarning)
+        V2, _ = dmirl.solve(mdp, R)
+    assert V2[0] > V[0, 0] + 1e-9  # the capped policy is not optimal
+
+
+def test_max_iter_is_validated():
+    mdp = dmirl.grid_mdp(2, 2, np.ones((4, 1)), 0.9)
+    with pytest.raises(ValueError, match="max_iter: must be a positive integer"):
+        dmirl.solve(mdp, np.ones(4), max_iter=0)
+
+
+# ---------------------------------------------------------------------------
+# sampling successors
+
+
+class _FixedUniforms(np.random.Generator):
+    """A Generator whose ``random`` returns prescribed numbers (to probe inverse CDFs)."""
+
+    def __init__(self, u):
+        super().__init__(np.random.PCG64(0))
+        self.u = np.asarray(u, dtype=float)
+
+    def random(self, size=None, dtype=np.float64, out=None):
+        assert size == self.u.shape[0]
+        return self.u
+
+
+def test_rollout_keeps_tiny_probabilities_exact_in_a_million_row_mdp(solver_path):
+    if solver_path == "compiled":
+        pytest.skip("sampling does not depend on the solver path; run once")
+    # 4 x 250,000 = 10^6 (s, a) rows; the probed row comes last, where one
+    # cumulative sum over the whole stacked matrix is near 10^6.
+    S = 250_000
+    eye = sp.identity(S, format="csr")
+    last = sp.lil_matrix((S, S))
+    last.setdiag(1.0)
+    p = np.array([1e-9, 2e-9, 3e-9, 1 - 6e-9])
+    last[S - 1, S - 1] = 0.0
+    last[S - 1, [0, 1, 2, 3]] = p
+    mdp = dmirl.TabularMDP([eye, eye, eye, sp.csr_matrix(last)], np.ones((S, 1)), 0.9)
+    start = np.full(1, S - 1)
+    pol = np.full(S, 3)
+
+    def successor(u):
+        g = _FixedUniforms(u)
+        u = np.atleast_1d(u)
+        traj = dmirl.rollout(mdp, pol, u.size, 2, rng=g,
+                             start_states=np.repeat(start, u.size))
+        return traj.to_padded()[:, 1]
+
+    # bisect for the three boundaries u_j where the successor moves past state j
+    lo, hi = np.zeros(3), np.ones(3)
+    for _ in range(64):
+        mid = (lo + hi) / 2
+        past = successor(mid) > np.arange(3)
+        hi = np.where(past, mid, hi)
+        lo = np.where(past, lo, mid)
+    widths = np.diff(np.concatenate([[0.0], hi]))
+    np.testing.assert_allclose(widths, p[:3], rtol=1e-6)
+
+
+def test_rollout_successor_frequencies_pass_a_chi_square_test():
+    from scipy.stats import chisquare
+
+    mdp = random_mdp(30, 3, 1, gamma=0.9, branching=6, rng=4)
+    s0, a0 = 17, 2
+    pol = np.full(30, a0)
+    n = 200_000
+    traj = dmirl.rollout(mdp, pol, n, 2, rng=5, start_states=np.full(n, s0))
+    counts = np.bincount(traj.to_padded()[:, 1], minlength=30)
+    prob = mdp.P[a0][s0].toarray().ravel()
+    assert np.all(counts[prob == 0] == 0)
+    stat = chisquare(counts[prob > 0], n * prob[prob > 0])
+    assert stat.pvalue > 1e-3
+
+
+# ---------------------------------------------------------------------------
+# constructor rules
+
+
+def test_start_accepts_a_state_a_list_of_states_or_a_distribution():
+    nxt = grid_next_states(2, 3)
+    Phi = np.ones((6, 1))
+    np.testing.assert_array_equal(dmirl.TabularMDP(nxt, Phi, 0.9, start=4).start,
+                                  np.eye(6)[4])
+    np.testing.assert_array_equal(dmirl.TabularMDP(nxt, Phi, 0.9, start=np.int32(0)).start,
+                                  np.eye(6)[0])
+    np.testing.assert_allclose(dmirl.TabularMDP(nxt, Phi, 0.9, start=[1, 5]).start,
+                               [0, 0.5, 0, 0, 0, 0.5])
+    d = np.array([0.1, 0.2, 0.3, 0.4, 0, 0])
+    np.testing.assert_array_equal(dmirl.TabularMDP(nxt, Phi, 0.9, start=d).start, d)
+    uniform = dmirl.TabularMDP(nxt, Phi, 0.9).start
+    np.testing.assert_allclose(uniform, np.full(6, 1 / 6))
+
+
+@pytest.mark.parametrize("start, error, match", [
+    (6, ValueError, r"start: state 6 is outside \[0, 6\)"),
+    (-1, ValueError, r"start: state -1 is outside"),
+    ([0, 7], ValueError, r"start: state indices must lie in \[0, 6\)"),
+    ([0, 0, 1, 0, 0, 0], ValueError, "repeat; pass a float"),
+    ([], ValueError, "start: state indices must be a non-empty"),
+    (True, TypeError, "start: .*bool"),
+    (np.ones(6, dtype=bool), TypeError, "boolean mask"),
+    (np.ones(5) / 5, ValueError, "start"),
+    (np.full(6, 0.5), ValueError, "start: must sum to 1"),
+])
+def test_bad_start_is_named(start, error, match):
+    with pytest.raises(error, match=match):
+        dmirl.TabularMDP(grid_next_states(2, 3), np.ones((6, 1)), 0.9, start=start)
+
+
+def test_integral_floats_and_nested_lists_are_deterministic_next_states():
+    nxt = grid_next_states(3, 3)
+    Phi = np.ones((9, 1))
+    ref = dmirl.TabularMDP(nxt, Phi, 0.9)
+    for form in (nxt.astype(float), nxt.tolist(), nxt.astype(np.int32)):
+        mdp = dmirl.TabularMDP(form, Phi, 0.9)
+        assert mdp.is_deterministic
+        np.testing.assert_array_equal(mdp.next_state, ref.next_state)
+    # a 3-D array or nested lists of matrices are the stochastic form
+    dense = np.stack([P.toarray() for P in ref.P])
+    for form in (dense, dense.tolist(), list(dense)):
+        mdp = dmirl.TabularMDP(form, Phi, 0.9)
+        assert not mdp.is_deterministic
+        np.testing.assert_array_equal(_dense_P(mdp), dense)
+
+
+def test_non_integral_two_d_transitions_are_rejected_clearly():
+    bad = grid_next_states(2, 2).astype(float)
+    bad[1, 2] = 0.5
+    with pytest.raises(ValueError, match=r"transitions: a 2-D array is read as \(A, S\) "
+                                         r"next states, but 1 of its values are not integers"):
+        dmirl.TabularMDP(bad, np.ones((4, 1)), 0.9)
+    with pytest.raises(TypeError, match="transitions: a single sparse matrix"):
+        dmirl.TabularMDP(sp.identity(4, format="csr"), np.ones((4, 1)), 0.9)
+    with pytest.raises(ValueError, match=r"transitions: expected an \(A, S\) array"):
+        dmirl.TabularMDP(np.zeros(4, dtype=int), np.ones((4, 1)), 0.9)
+
+
+def test_stacked_transitions_rows_are_action_major():
+    mdp = random_mdp(7, 3, 1, rng=2)
+    P = stacked_transitions(mdp)
+    assert P.shape == (21, 7)
+    dense = _dense_P(mdp)
+    for a in range(3):
+        np.testing.assert_array_equal(P[a * 7:(a + 1) * 7].toarray(), dense[a])
+    assert mdp._stacked_P() is P  # the old private name still works

@@ -5,8 +5,12 @@
 kernel below evaluates a deterministic policy exactly in O(S) (a functional
 graph: closed-form cycle values, then back-substitution along the trees),
 which makes each Howard iteration a few microseconds. It is used when numba
-is installed (the ``fast`` extra) and ``DMIRL_PURE_NUMPY`` is not set; the
-numpy path stays the reference, and the tests run both.
+is installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor its older
+name ``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
+environment when dmirl first solves; the numpy path stays the reference, and
+the tests run both (``tests/test_mdp.py`` switches the compiled path off by
+monkeypatching :func:`available`; CI runs the whole suite a second time with
+``DMIRL_NO_NUMBA=1``).
 """
 
 from __future__ import annotations
@@ -18,6 +22,13 @@ import numpy as np
 _kernels = None  # the compiled functions, built on first use
 
 
+_OFF_VARIABLES = ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")
+
+
+def _disabled_by_env() -> bool:
+    return any(os.environ.get(v, "") not in ("", "0") for v in _OFF_VARIABLES)
+
+
 def available() -> bool:
     """True when the compiled kernels can be used (numba importable, not disabled)."""
     return _load() is not None
@@ -26,7 +37,7 @@ def available() -> bool:
 def _load():
     global _kernels
     if _kernels is None:
-        if os.environ.get("DMIRL_PURE_NUMPY"):
+        if _disabled_by_env():
             _kernels = False
         else:
             try:
@@ -42,7 +53,7 @@ __all__ = ["available", "solve_deterministic_compiled"]
 
 
 def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: float,
-                                 tie_tol: np.ndarray):
+                                 tie_tol: np.ndarray, max_iter: int):
     """Howard policy iteration with O(S) exact evaluation, compiled.
 
     Parameters
@@ -51,20 +62,23 @@ def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: f
     R : (S, n) rewards
     gamma : float
     tie_tol : (n,) tie tolerances on the values
+    max_iter : int
+        Cap on policy evaluations per reward.
 
     Returns
     -------
-    V : (S, n), policy : (S, n) int64 — or None if policy iteration did not end
-    within its iteration cap (the caller then falls back to the numpy path).
+    V : (S, n), policy : (S, n) int64, converged : (n,) bool. The policy is
+    the canonical one (lowest index within ``tie_tol``) and V its exact values,
+    converged or not.
     """
     A, S = next_state.shape
     RT = np.ascontiguousarray(R.T, dtype=np.float64)
     n = RT.shape[0]
     V = np.empty((n, S))
     pol = np.empty((n, S), dtype=np.int64)
-    ok = _load()["solve_batch"](np.ascontiguousarray(next_state, dtype=np.int64), RT, float(gamma),
-                      np.ascontiguousarray(tie_tol, dtype=np.float64), V, pol,
-                      10 * S + 10)
-    if not ok:
-        return None
-    return V.T, pol.T
+    converged = np.zeros(n, dtype=np.bool_)
+    _load()["solve_batch"](np.ascontiguousarray(next_state, dtype=np.int64), RT,
+                           float(gamma), np.ascontiguousarray(tie_tol, dtype=np.float64),
+                           V, pol, int(max_iter), converged)
+    return V.T, pol.T, converged
+

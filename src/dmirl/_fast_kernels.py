@@ -48,7 +48,39 @@ def evaluate(succ, r, gamma, V, color, path):  # pragma: no cover - compiled
             color[p] = 2
 
 @numba.njit(cache=True)
+def _improve(next_state, V, pol, t, only_if_better):  # pragma: no cover - compiled
+    """Greedy step on ``V[next]``: the lowest action within ``t`` of the best.
+
+    With ``only_if_better`` a state switches only when its current action is
+    more than ``t`` below the best (Howard's step); otherwise every state takes
+    the canonical action (the tie pass). Returns whether any action changed.
+    """
+    A, S = next_state.shape
+    changed = False
+    for s in range(S):
+        qmax = V[next_state[0, s]]
+        for a in range(1, A):
+            q = V[next_state[a, s]]
+            if q > qmax:
+                qmax = q
+        if only_if_better and qmax - V[next_state[pol[s], s]] <= t:
+            continue
+        for a in range(A):
+            if V[next_state[a, s]] >= qmax - t:
+                if pol[s] != a:
+                    pol[s] = a
+                    changed = True
+                break
+    return changed
+
+
+@numba.njit(cache=True)
 def solve_column(next_state, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
+    """Howard policy iteration for one reward; returns whether it converged.
+
+    At most ``max_iter`` evaluations; then the canonical tie pass and one
+    exact evaluation, so ``V`` are always the exact values of ``pol``.
+    """
     A, S = next_state.shape
     succ = np.empty(S, dtype=np.int64)
     color = np.empty(S, dtype=np.int8)
@@ -64,33 +96,30 @@ def solve_column(next_state, r, gamma, tie, V, pol, max_iter):  # pragma: no cov
                 best = a
                 bv = v
         pol[s] = best
-    for _ in range(max_iter):
+    converged = False
+    n_eval = 0
+    while True:
         for s in range(S):
             succ[s] = next_state[pol[s], s]
         evaluate(succ, r, gamma, V, color, path)
-        changed = False
+        n_eval += 1
+        if n_eval >= max_iter:
+            # the cap: converged only if no state improves
+            converged = not _improve(next_state, V, pol.copy(), t, True)
+            break
+        if not _improve(next_state, V, pol, t, True):
+            converged = True
+            break
+    if _improve(next_state, V, pol, t, False):
         for s in range(S):
-            qmax = V[next_state[0, s]]
-            for a in range(1, A):
-                q = V[next_state[a, s]]
-                if q > qmax:
-                    qmax = q
-            cur = V[next_state[pol[s], s]]
-            if qmax - cur > t:
-                # lowest action index among the near-maximal ones
-                for a in range(A):
-                    if V[next_state[a, s]] >= qmax - t:
-                        pol[s] = a
-                        break
-                changed = True
-        if not changed:
-            return True
-    return False
+            succ[s] = next_state[pol[s], s]
+        evaluate(succ, r, gamma, V, color, path)
+    return converged
+
 
 @numba.njit(cache=True)
-def solve_batch(next_state, R, gamma, tie, V, pol, max_iter):  # pragma: no cover
+def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # pragma: no cover
     n = R.shape[0]
-    ok = True
     for j in range(n):
-        ok &= solve_column(next_state, R[j], gamma, tie[j], V[j], pol[j], max_iter)
-    return ok
+        converged[j] = solve_column(next_state, R[j], gamma, tie[j], V[j], pol[j], max_iter)
+

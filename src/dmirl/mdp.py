@@ -22,6 +22,8 @@ Conventions (documented once, used everywhere)
 
 from __future__ import annotations
 
+import numbers
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -40,6 +42,7 @@ from ._validation import (
 
 __all__ = [
     "GRID_ACTIONS",
+    "SolverConvergenceWarning",
     "TabularMDP",
     "feature_expectations",
     "grid_mdp",
@@ -47,6 +50,7 @@ __all__ = [
     "policy_values",
     "random_mdp",
     "solve",
+    "stacked_transitions",
 ]
 
 #: Action names of :func:`grid_mdp`, numbered clockwise, so that the action
@@ -56,10 +60,122 @@ GRID_ACTIONS = ("up", "right", "down", "left")
 _STOCHASTIC_ATOL = 1e-9
 
 
+class SolverConvergenceWarning(RuntimeWarning):
+    """:func:`solve` stopped at its iteration cap ``max_iter`` before convergence.
+
+    The values returned are then the exact values of the returned policies,
+    but some of those policies may not be optimal.
+    """
+
+
 def _readonly(arr: np.ndarray) -> np.ndarray:
     arr = np.array(arr, copy=True)
     arr.setflags(write=False)
     return arr
+
+
+
+def _classify_transitions(transitions):
+    """Tell deterministic successors from stochastic matrices: ``("det", (A, S) int)``
+    or ``("stoch", list of A matrices)``.
+
+    One rule: anything that reads as a 2-D numeric array (an ndarray, nested
+    lists) is ``next_state[a, s]`` and must hold integers (integral floats are
+    accepted, as everywhere in dmirl); a 3-D array or a sequence of matrices
+    is the stochastic form.
+    """
+    if sp.issparse(transitions):
+        raise TypeError("transitions: a single sparse matrix is not an MDP; pass a sequence "
+                        "of A (S, S) matrices (one per action) or an (A, S) int array "
+                        "of next states")
+    arr = None
+    if isinstance(transitions, np.ndarray):
+        arr = transitions
+    elif isinstance(transitions, Sequence) and not isinstance(transitions, (str, bytes)):
+        if not any(sp.issparse(t) for t in transitions):
+            try:
+                arr = np.asarray(transitions)
+            except (ValueError, TypeError):
+                arr = None  # ragged: checked matrix by matrix below
+            if arr is not None and arr.dtype == object:
+                arr = None
+    else:
+        raise TypeError(
+            "transitions: expected an (A, S) int array of next states or a "
+            f"sequence of A (S, S) matrices, got {type(transitions).__name__}"
+        )
+    if arr is None:
+        return "stoch", list(transitions)
+    if arr.ndim == 3:
+        return "stoch", list(arr)
+    if arr.ndim != 2:
+        raise ValueError(f"transitions: expected an (A, S) array of next states or A "
+                         f"(S, S) matrices, got an array of shape {arr.shape}")
+    if arr.dtype == bool or not (np.issubdtype(arr.dtype, np.integer)
+                                 or np.issubdtype(arr.dtype, np.floating)):
+        raise TypeError(f"transitions: an (A, S) array of next states must hold integers, "
+                        f"got dtype {arr.dtype}")
+    if np.issubdtype(arr.dtype, np.floating):
+        bad = ~np.isfinite(arr) | (arr != np.round(np.nan_to_num(arr)))
+        if bad.any():
+            raise ValueError(
+                f"transitions: a 2-D array is read as (A, S) next states, but "
+                f"{int(bad.sum())} of its values are not integers "
+                f"({describe_indices(bad)}, as (action, state)); pass stochastic "
+                f"dynamics as a sequence of A (S, S) matrices"
+            )
+    return "det", as_int_array(arr, "transitions", ndim=2)
+
+
+def _as_start(start, n_states: int) -> np.ndarray:
+    """The start distribution ``D`` (S,) from None, a state, states, or a distribution."""
+    S = n_states
+    if start is None:
+        return np.full(S, 1.0 / S)
+    if isinstance(start, (bool, np.bool_)):
+        raise TypeError("start: expected a state index, a list of states or an (S,) "
+                        "distribution, got a bool")
+    if isinstance(start, numbers.Integral):
+        start = int(start)
+        if not 0 <= start < S:
+            raise ValueError(f"start: state {start} is outside [0, {S})")
+        d = np.zeros(S)
+        d[start] = 1.0
+        return d
+    try:
+        arr = np.asarray(start)
+    except (ValueError, TypeError) as exc:
+        raise TypeError(f"start: cannot be read as an array ({exc})") from None
+    if arr.dtype == bool:
+        raise TypeError("start: a boolean mask is ambiguous; pass the state indices "
+                        "(np.flatnonzero(mask)) or a float (S,) distribution")
+    if arr.size == 0:
+        raise ValueError("start: state indices must be a non-empty 1-D list, got an "
+                         "empty array")
+    if np.issubdtype(arr.dtype, np.integer):
+        # Integer arrays are state indices, uniform over them.
+        if arr.ndim == 0:
+            return _as_start(int(arr), S)
+        if arr.ndim != 1 or arr.size == 0:
+            raise ValueError(f"start: state indices must be a non-empty 1-D list, got "
+                             f"shape {arr.shape}")
+        if arr.min() < 0 or arr.max() >= S:
+            bad = (arr < 0) | (arr >= S)
+            raise ValueError(f"start: state indices must lie in [0, {S}), {int(bad.sum())} "
+                             f"do not ({describe_indices(bad)})")
+        if np.unique(arr).size != arr.size:
+            raise ValueError("start: an integer array is read as state indices and these "
+                             "repeat; pass a float (S,) array for a start distribution")
+        d = np.zeros(S)
+        d[arr] = 1.0 / arr.size
+        return d
+    d = as_float_array(arr, "start", shape=(S,))
+    if np.any(d < 0):
+        raise ValueError(f"start: probabilities must be non-negative "
+                         f"({describe_indices(d < 0)})")
+    if abs(d.sum() - 1.0) > 1e-9:
+        raise ValueError(f"start: must sum to 1, sums to {d.sum():.12g}")
+    return d
 
 
 class TabularMDP:
@@ -69,13 +185,17 @@ class TabularMDP:
     ----------
     transitions : (A, S) int array, or sequence of A (S, S) matrices
         Deterministic successors ``next_state[a, s]``, or row-stochastic
-        transition matrices ``P[a]`` (scipy.sparse or dense).
+        transition matrices ``P[a]`` (scipy.sparse or dense). Anything that
+        reads as a 2-D array (nested lists, integral floats) is the
+        deterministic form; a 3-D array or a list of matrices the stochastic.
     features : (S, k) array or scipy.sparse matrix
         ``phi(s)`` for every state (SPEC §1).
     gamma : float in [0, 1)
         Discount factor.
-    start : (S,) array, optional
-        Start distribution ``D``; uniform over all states by default (SPEC §3).
+    start : int, (m,) int array or (S,) float array, optional
+        Start distribution ``D`` (SPEC §3): uniform over all states by default;
+        an int is one start state; an integer array is a set of distinct start
+        states (uniform over them); a float array is the distribution itself.
 
     Attributes
     ----------
@@ -93,10 +213,9 @@ class TabularMDP:
     def __init__(self, transitions, features, gamma, start=None):
         self._next_state = None
         self._P = None
-        if isinstance(transitions, np.ndarray) and transitions.ndim == 2 and not (
-            np.issubdtype(transitions.dtype, np.floating)
-        ):
-            nxt = as_int_array(transitions, "transitions", ndim=2)
+        kind, transitions = _classify_transitions(transitions)
+        if kind == "det":
+            nxt = transitions
             n_actions, n_states = nxt.shape
             if n_actions == 0 or n_states == 0:
                 raise ValueError(f"transitions: expected shape (A, S) with A, S >= 1, "
@@ -109,13 +228,6 @@ class TabularMDP:
                 )
             self._next_state = _readonly(nxt)
         else:
-            if isinstance(transitions, np.ndarray) and transitions.ndim == 3:
-                transitions = list(transitions)
-            if sp.issparse(transitions) or not isinstance(transitions, Sequence):
-                raise TypeError(
-                    "transitions: expected an (A, S) int array of next states or a "
-                    f"sequence of A (S, S) matrices, got {type(transitions).__name__}"
-                )
             if len(transitions) == 0:
                 raise ValueError("transitions: at least one action is required")
             mats = []
@@ -146,6 +258,7 @@ class TabularMDP:
                         f"({describe_indices(bad)})"
                     )
                 m.eliminate_zeros()
+                m.sort_indices()
                 mats.append(m)
             n_actions, n_states = len(mats), mats[0].shape[0]
             self._P = tuple(mats)
@@ -157,15 +270,7 @@ class TabularMDP:
             feats = _readonly(feats)
         self.features = feats
         self.n_features = int(feats.shape[1])
-        if start is None:
-            d = np.full(self.n_states, 1.0 / self.n_states)
-        else:
-            d = as_float_array(start, "start", shape=(self.n_states,))
-            if np.any(d < 0):
-                raise ValueError(f"start: probabilities must be non-negative "
-                                 f"({describe_indices(d < 0)})")
-            if abs(d.sum() - 1.0) > 1e-9:
-                raise ValueError(f"start: must sum to 1, sums to {d.sum():.12g}")
+        d = _as_start(start, self.n_states)
         self.start = _readonly(d)
 
     # -- views -------------------------------------------------------------
@@ -191,10 +296,8 @@ class TabularMDP:
         return self._P
 
     def _stacked_P(self) -> sp.csr_matrix:
-        """(A * S, S) vertical stack of the transition matrices (cached)."""
-        if getattr(self, "_Pstack", None) is None:
-            self._Pstack = sp.vstack(self.P, format="csr")
-        return self._Pstack
+        """Alias of :func:`stacked_transitions` (kept for callers not yet switched)."""
+        return stacked_transitions(self)
 
     def with_features(self, features) -> TabularMDP:
         """A new MDP with the same dynamics and another feature map (S, k')."""
@@ -225,21 +328,87 @@ class TabularMDP:
             if self.is_deterministic:
                 cols = self._next_state[pol, np.arange(S)]
                 return sp.csr_matrix((np.ones(S), (np.arange(S), cols)), shape=(S, S))
-            out = sp.csr_matrix((S, S))
-            for a in range(self.n_actions):
-                out = out + sp.diags((pol == a).astype(float)) @ self.P[a]
-            return sp.csr_matrix(out)
-        out = sp.csr_matrix((S, S))
-        for a in range(self.n_actions):
-            out = out + sp.diags(pol[:, a]) @ self.P[a]
-        out = sp.csr_matrix(out)
+            return stacked_transitions(self)[pol * S + np.arange(S)]
+        # sum_a diag(pi[:, a]) P[a] = [diag(pi_0) ... diag(pi_{A-1})] @ stacked
+        mix = sp.csr_matrix((pol.T.ravel(), (np.tile(np.arange(S), self.n_actions),
+                                             np.arange(S * self.n_actions))),
+                            shape=(S, S * self.n_actions))
+        out = sp.csr_matrix(mix @ stacked_transitions(self))
         out.eliminate_zeros()
+        out.sort_indices()
         return out
 
     def __repr__(self) -> str:
         kind = "deterministic" if self.is_deterministic else "stochastic"
         return (f"TabularMDP(n_states={self.n_states}, n_actions={self.n_actions}, "
                 f"n_features={self.n_features}, gamma={self.gamma}, {kind})")
+
+
+def stacked_transitions(mdp: TabularMDP) -> sp.csr_matrix:
+    """All transition matrices stacked vertically: the ``(A * S, S)`` csr matrix.
+
+    Row ``a * S + s`` is ``Pr(. | s, a)``, so ``stacked_transitions(mdp) @ V``
+    reshaped to ``(A, S)`` is every action's expected next value. Built once per
+    MDP and cached (the MDP is immutable); do not modify the returned matrix.
+    Column indices are sorted within each row and explicit zeros are removed.
+    """
+    if getattr(mdp, "_Pstack", None) is None:
+        P = sp.vstack(mdp.P, format="csr")
+        P.sort_indices()
+        mdp._Pstack = P
+    return mdp._Pstack
+
+
+#: Deprecated private name of :func:`stacked_transitions` (other modules used it).
+_stacked_P = stacked_transitions
+
+
+def _row_cumsums(mdp: TabularMDP) -> np.ndarray:
+    """Within-row cumulative sums of the stacked matrix's data (cached), (nnz,).
+
+    Computed row by row (a loop over the position within a row, vectorised
+    over rows) so that every row's sums start from 0: one cumulative sum over
+    the whole matrix would make a probability of 1e-9 lose several percent
+    at A * S = 10^6 rows (round-off of a running total near 10^6).
+    """
+    if getattr(mdp, "_Pcum", None) is None:
+        P = stacked_transitions(mdp)
+        lengths = np.diff(P.indptr)
+        cum = P.data.astype(np.float64, copy=True)
+        rows = np.flatnonzero(lengths > 1)
+        for k in range(1, int(lengths.max(initial=0))):
+            rows = rows[lengths[rows] > k]
+            pos = P.indptr[rows] + k
+            cum[pos] += cum[pos - 1]
+        mdp._Pcum = cum
+    return mdp._Pcum
+
+
+def _sample_next_states(mdp: TabularMDP, states: np.ndarray, actions: np.ndarray,
+                        u: np.ndarray) -> np.ndarray:
+    """Successors of ``(states, actions)`` (n,) by inverse CDF of ``u`` (n,) in [0, 1).
+
+    Each draw searches only its own row ``a * S + s`` of the stacked matrix,
+    whose within-row cumulative sums are exact to round-off of numbers <= 1.
+    """
+    if mdp.is_deterministic:
+        return mdp._next_state[actions, states]
+    P = stacked_transitions(mdp)
+    cum = _row_cumsums(mdp)
+    rows = actions * mdp.n_states + states
+    lo = P.indptr[rows].astype(np.int64)
+    hi = P.indptr[rows + 1].astype(np.int64) - 1  # the answer lies in [lo, hi]
+    target = u * cum[hi]
+    while True:
+        open_ = lo < hi
+        if not open_.any():
+            break
+        mid = (lo + hi) // 2
+        right = open_ & (cum[mid] <= target)
+        left = open_ & ~right
+        lo = np.where(right, mid + 1, lo)
+        hi = np.where(left, mid, hi)
+    return P.indices[lo].astype(np.int64)
 
 
 # ---------------------------------------------------------------------------
@@ -421,7 +590,7 @@ def _q_values(mdp: TabularMDP, R: np.ndarray, V: np.ndarray) -> np.ndarray:
     if mdp.is_deterministic:
         EV = V[mdp._next_state]  # (A, S, n) gather
     else:
-        EV = (mdp._stacked_P() @ V).reshape(mdp.n_actions, mdp.n_states, V.shape[1])
+        EV = (stacked_transitions(mdp) @ V).reshape(mdp.n_actions, mdp.n_states, V.shape[1])
     return R[None] + mdp.gamma * EV
 
 
@@ -446,6 +615,12 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     * Stochastic MDPs: value iteration with MacQueen's bounds to ``tol``, then
       policy iteration with sparse LU evaluations.
 
+    **Ties.** Whatever the path (numba or numpy, deterministic or stochastic),
+    the returned policy is canonical: in every state it takes the lowest
+    action index whose Q value is within ``1e-12 * max|R| / (1 - gamma)`` of
+    the state's best, and the values are then re-evaluated exactly for that
+    policy. So equal rewards give the same policy on every install.
+
     Parameters
     ----------
     mdp : TabularMDP
@@ -454,22 +629,26 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     tol : float
         Stopping tolerance of the value-iteration warm start (MacQueen bound
         on the sup-norm error), relative to ``max|R| / (1 - gamma)``; the
-        result is exact whatever it is. Ties between
-        actions within ``1e-12 * max|R| / (1 - gamma)`` are broken towards the
-        lowest action index, so equal rewards give reproducible policies.
+        result is exact whatever it is.
     max_iter : int
-        Cap on value-iteration sweeps (policy iteration always finishes).
+        Cap on policy-iteration steps (policy evaluations) per reward, and on
+        the sweeps of the stochastic value-iteration warm start. If a reward
+        has not converged at the cap, a :class:`SolverConvergenceWarning` is
+        issued; its values are still exact for its returned policy.
 
     Returns
     -------
     values : (S,) or (S, n) ndarray
         Optimal values V*.
     policy : (S,) or (S, n) int ndarray
-        Greedy deterministic optimal policy.
+        Greedy deterministic optimal policy (lowest index among ties).
     """
     R, was_1d = _as_reward(mdp, reward)
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol: must be a positive number, got {tol!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, numbers.Integral) or max_iter < 1:
+        raise ValueError(f"max_iter: must be a positive integer, got {max_iter!r}")
+    max_iter = int(max_iter)
     gamma = mdp.gamma
     scale = np.abs(R).max(axis=0) / (1.0 - gamma)  # (n,) bound on |V|
     scale = np.where(scale > 0, scale, 1.0)
@@ -477,14 +656,35 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     S, n = R.shape
 
     if mdp.is_deterministic:
+        out = None
         if _fast.available():
-            out = _fast.solve_deterministic_compiled(mdp._next_state, R, gamma, tie_tol)
-            if out is not None:
-                return _shape_out(*out, was_1d)
-        V, pol = _solve_deterministic(mdp._next_state, R, gamma, tol * scale, tie_tol,
-                                      max_iter)
-        return _shape_out(V, pol, was_1d)
+            out = _fast.solve_deterministic_compiled(mdp._next_state, R, gamma, tie_tol,
+                                                     max_iter)
+        if out is None:
+            out = _solve_deterministic(mdp._next_state, R, gamma, tol * scale, tie_tol,
+                                       max_iter)
+        V, pol, converged = out
+    else:
+        V, pol, converged = _solve_stochastic(mdp, R, tol * scale, tie_tol, max_iter)
+    _warn_unconverged(converged, max_iter)
+    return _shape_out(V, pol, was_1d)
 
+
+def _warn_unconverged(converged: np.ndarray, max_iter: int) -> None:
+    if not np.all(converged):
+        bad = ~np.asarray(converged, dtype=bool)
+        warnings.warn(
+            f"solve: policy iteration reached max_iter={max_iter} before converging for "
+            f"{int(bad.sum())} of {bad.size} rewards ({describe_indices(bad)}); their "
+            f"values are exact for the returned policies, which may not be optimal",
+            SolverConvergenceWarning, stacklevel=3)
+
+
+def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, vi_tol: np.ndarray,
+                      tie_tol: np.ndarray, max_iter: int):
+    """Stochastic path of :func:`solve`: ``(V (S, n), pol (S, n), converged (n,))``."""
+    gamma = mdp.gamma
+    S, n = R.shape
     # Phase 1: value iteration with MacQueen bounds. The error of the midpoint
     # estimate is at most gamma / (1 - gamma) * span(V_new - V) / 2.
     V = R.copy()
@@ -494,39 +694,52 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
         d = Vn - V
         lo, hi = d.min(axis=0), d.max(axis=0)
         V = Vn
-        if np.all(c * (hi - lo) <= tol * scale):
+        if np.all(c * (hi - lo) <= vi_tol):
             V = Vn + c * (lo + hi) / 2.0
             break
 
     # Phase 2: policy iteration from the greedy policy, exact evaluation.
     pol = _greedy(_q_values(mdp, R, V), tie_tol)
-    for _ in range(10 * S + 10):
+    converged = np.zeros(n, dtype=bool)
+    for it in range(max_iter):
         V = _evaluate_batch(mdp, pol, R)
         Q = _q_values(mdp, R, V)
         improve = Q.max(axis=0) > V + tie_tol
-        if not improve.any():
-            break
-        new = _greedy(Q, tie_tol)
-        pol = np.where(improve, new, pol)
-    return _shape_out(V, pol, was_1d)
+        converged = ~improve.any(axis=0)
+        if converged.all() or it == max_iter - 1:
+            break  # V are the values of pol
+        pol = np.where(improve, _greedy(Q, tie_tol), pol)
+    # The canonical tie pass: lowest index within the tolerance, then exact values.
+    Q = _q_values(mdp, R, V)
+    canon = _greedy(Q, tie_tol)
+    changed = np.any(canon != pol, axis=0)
+    if changed.any():
+        V = V.copy()
+        V[:, changed] = _evaluate_batch(mdp, canon[:, changed], R[:, changed])
+    return V, canon, converged
 
 
 def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
                          vi_sweeps: int = 20):
-    """Deterministic fast path of :func:`solve`, batched over reward columns.
+    """Deterministic numpy path of :func:`solve`, batched over reward columns.
 
     A few value-iteration sweeps (stopped early by MacQueen's bound) warm-start
     Howard policy iteration whose evaluations are exact (pointer doubling).
     A column leaves the batch as soon as no action improves any of its states
     by more than ``tie_tol``; its values are then the exact values of its
-    policy. Internally rewards are laid out ``(n, S)`` and flattened, so each
-    gather reads one reward's states contiguously.
+    policy. At most ``max_iter`` evaluations per column; a column still
+    improving then keeps its last policy and is reported unconverged. Finally
+    the canonical tie pass (lowest index within the tolerance) and one exact
+    evaluation. Internally rewards are laid out ``(n, S)`` and flattened, so
+    each gather reads one reward's states contiguously.
+
+    Returns
+    -------
+    V : (S, n), pol : (S, n) int64, converged : (n,) bool
     """
     A, S = next_state.shape
     n = R.shape[1]
     rT = np.ascontiguousarray(R.T)  # (n, S)
-    V_out = np.empty((n, S))
-    pol_out = np.empty((n, S), dtype=np.int64)
     c = gamma / (1.0 - gamma) if gamma > 0 else 0.0
     V = rT.copy()
     for _ in range(min(vi_sweeps, max_iter)):
@@ -535,36 +748,55 @@ def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
         V = Vn
         if np.all(c * (d.max(axis=1) - d.min(axis=1)) <= vi_tol):
             break
-    active = np.arange(n)
-    pol = None
     tie = np.asarray(tie_tol, dtype=np.float64)[:, None]  # (n, 1)
-    g_safe = max(gamma, 1e-300)
-    for _ in range(10 * S + 10):
-        m = active.size
-        Q = V[:, next_state]  # (m, A, S); r + gamma * () is monotone, skip it
+    # Q = r + gamma * V[next] is monotone in V[next]: compare V[next] with tie / gamma.
+    t_all = tie / max(gamma, 1e-300)
+    states = np.arange(S)[None, :]
+
+    def canonical(Vb, t):
+        Q = Vb[:, next_state]  # (m, A, S)
         qmax = Q.max(axis=1)
-        t = tie[active] / g_safe
-        cand = np.argmax(Q >= (qmax - t)[:, None, :], axis=1)
-        if pol is None:
-            pol = cand
-        else:
-            cur = np.take_along_axis(Q, pol[:, None, :], axis=1)[:, 0, :]
-            better = (qmax - cur) > t
-            done = ~better.any(axis=1)
-            if done.any():
-                V_out[active[done]] = V[done]
-                pol_out[active[done]] = pol[done]
-                keep = ~done
-                active, V, pol, better, cand = (active[keep], V[keep], pol[keep],
-                                                better[keep], cand[keep])
-                if active.size == 0:
-                    break
-            pol = np.where(better, cand, pol)
-        m = active.size
+        return Q, qmax, np.argmax(Q >= (qmax - t)[:, None, :], axis=1)
+
+    def evaluate(rows, pol):
+        m = rows.size
         offs = (np.arange(m) * S)[:, None]
-        succ = (next_state[pol, np.arange(S)[None, :]] + offs).ravel()
-        V = _flat_values_by_doubling(rT[active].ravel(), succ, gamma).reshape(m, S)
-    return V_out.T, pol_out.T
+        succ = (next_state[pol, states] + offs).ravel()
+        return _flat_values_by_doubling(rT[rows].ravel(), succ, gamma).reshape(m, S)
+
+    V_out = V.copy()
+    pol_out = np.zeros((n, S), dtype=np.int64)
+    converged = np.zeros(n, dtype=bool)
+    active = np.arange(n)
+    pol = canonical(V, t_all)[2]
+    V = evaluate(active, pol)
+    n_eval = 1
+    while True:
+        t = t_all[active]
+        Q, qmax, cand = canonical(V, t)
+        cur = np.take_along_axis(Q, pol[:, None, :], axis=1)[:, 0, :]
+        better = (qmax - cur) > t
+        done = ~better.any(axis=1)
+        if done.any() or n_eval >= max_iter:
+            leave = done if n_eval < max_iter else np.ones_like(done)
+            V_out[active[leave]] = V[leave]
+            pol_out[active[leave]] = pol[leave]
+            converged[active[done]] = True
+            keep = ~leave
+            active, V, pol, better, cand = (active[keep], V[keep], pol[keep],
+                                            better[keep], cand[keep])
+            if active.size == 0:
+                break
+        pol = np.where(better, cand, pol)
+        V = evaluate(active, pol)
+        n_eval += 1
+    # The canonical tie pass on every column, then exact values of that policy.
+    canon = canonical(V_out, t_all)[2]
+    changed = np.flatnonzero(np.any(canon != pol_out, axis=1))
+    if changed.size:
+        V_out[changed] = evaluate(changed, canon[changed])
+        pol_out[changed] = canon[changed]
+    return V_out.T, pol_out.T, converged
 
 
 def _flat_values_by_doubling(r: np.ndarray, succ: np.ndarray, gamma: float) -> np.ndarray:

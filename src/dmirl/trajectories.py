@@ -15,7 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._validation import as_features, as_int_array, check_gamma, check_rng, describe_indices
-from .mdp import TabularMDP, _as_policy
+from .mdp import TabularMDP, _as_policy, _sample_next_states
 
 __all__ = [
     "TrajectorySet",
@@ -352,10 +352,6 @@ def rollout(mdp: TabularMDP, policy, n: int, length: int, rng=None,
                                        side="right"), S - 1)
     else:
         s = as_int_array(start_states, "start_states", shape=(n,), low=0, high=S)
-    if not mdp.is_deterministic:
-        Pst = mdp._stacked_P()
-        cdata = np.cumsum(Pst.data)
-        indptr = Pst.indptr
     states = np.empty((n, length), dtype=np.int64)
     actions = np.empty((n, length), dtype=np.int64)
     for t in range(length):
@@ -372,11 +368,6 @@ def rollout(mdp: TabularMDP, policy, n: int, length: int, rng=None,
         if mdp.is_deterministic:
             s = mdp.next_state[a, s]
         else:
-            row = a * S + s
-            lo, hi = indptr[row], indptr[row + 1]
-            base = np.where(lo > 0, cdata[lo - 1], 0.0)
-            target = base + rng.random(n) * (cdata[hi - 1] - base)
-            pos = np.searchsorted(cdata, target, side="right")
-            pos = np.clip(pos, lo, hi - 1)
-            s = Pst.indices[pos]
+            # inverse CDF within each (s, a) row: exact for tiny probabilities
+            s = _sample_next_states(mdp, s, a, rng.random(n))
     return TrajectorySet(states.ravel(), np.arange(n + 1) * length, actions.ravel(), S)
