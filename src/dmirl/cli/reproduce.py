@@ -27,7 +27,11 @@ def register(subparsers) -> None:
                     "of your own config file.",
     )
     p.add_argument("figure", metavar="FIGURE",
-                   help=f"one of {', '.join(figures)}, 'all', or a path to a .toml config")
+                   help=f"one of {', '.join(figures)}; 'all' (the paper's figures "
+                        f"{', '.join(available_figures('paper'))}); 'companions' (the "
+                        "comparison figures: every estimator and feature scaling on the "
+                        "same trajectories); 'active' (active selection against random, "
+                        "docs/active.md); or a path to a .toml config")
     p.add_argument("--terrain", default=None,
                    help="terrain name passed to dmirl.terrain.load (default: the config's, "
                         "yell-road)")
@@ -43,7 +47,10 @@ def register(subparsers) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of an existing Dask scheduler (with --backend dask)")
     p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory (default ./results)")
+                   help="output directory (default ./results), written all at once after "
+                        "every run finished; other figures' files already there are kept")
+    p.add_argument("--force", "--overwrite", action="store_true",
+                   help="replace --out even if it holds files dmirl reproduce did not write")
     p.add_argument("--progress", dest="progress", action="store_const", const=True,
                    default=None, help="always show the progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
@@ -56,11 +63,16 @@ def _reproduce(args) -> int:
     from ..experiments.report import target_rows
     from . import UsageError
 
-    names = available_figures() if args.figure == "all" else (args.figure,)
-    if args.figure != "all" and args.figure not in available_figures() and \
+    if args.figure == "active":
+        return _reproduce_active(args)
+    groups = {"all": "paper", "companions": "companion"}
+    names = (available_figures(groups[args.figure]) if args.figure in groups
+             else (args.figure,))
+    if args.figure not in groups and args.figure not in available_figures() and \
             not args.figure.endswith(".toml"):
         raise UsageError(f"FIGURE: unknown figure {args.figure!r}; choose one of "
-                         f"{', '.join(available_figures())}, 'all', or a .toml path")
+                         f"{', '.join(available_figures())}, 'all', 'companions', or a "
+                         ".toml path")
     if args.trials is not None and args.trials < 1:
         raise UsageError(f"--trials: must be >= 1, got {args.trials}")
     if args.seed is not None and args.seed < 0:
@@ -74,25 +86,68 @@ def _reproduce(args) -> int:
             cfg = cfg.quick_version()
         configs.append(cfg.with_overrides(terrain=args.terrain, trials=args.trials,
                                           seed=args.seed))
+    from .._outdir import OutputDir
+
+    figs = [cfg.figure for cfg in configs]
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda name: not any(name.startswith(f"{f}.") for f in figs))
     command = None
     if sys.argv and "reproduce" in sys.argv[1:]:
         command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     total = 0.0
+    results = []
     for cfg in configs:
-        result = run(cfg, jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
-                     progress=args.progress)
-        paths = write_outputs(result, args.out, command=command)
+        results.append(run(cfg, jobs=args.jobs, backend=args.backend,
+                           scheduler=args.scheduler, progress=args.progress))
+    # every run finished: only now is --out touched (all figures at once, or nothing)
+    with out.writing() as tmp:
+        for result in results:
+            write_outputs(result, tmp, command=command)
+    for cfg, result in zip(configs, results):
         total += result.wall_time
         base = ", ".join(f"{k} {v:.3f}" for k, v in result.baselines.items())
         print(f"{cfg.figure}: {len(result.rows)} runs in {result.wall_time:.1f} s "
-              f"({base}) -> {paths['csv'].parent / cfg.figure}.{{csv,png,md}}")
+              f"({base}) -> {out.path / cfg.figure}.{{csv,png,md}}")
         for t in target_rows(result):
             if t["mean"] is None:
                 continue
             lv = f"{t['level']:g}"
             verdict = "met" if t["met"] else "NOT met"
+            who = f" [{t['estimator']}]" if cfg.variants else ""
             print(f"  {lv:>5} / n = {t['n']:>2}: f = {t['mean']:.3f} ± {t['se']:.3f} "
-                  f"(paper {t['relation']} {t['paper']:.2f}: {verdict})")
+                  f"(paper {t['relation']} {t['paper']:.2f}: {verdict}){who}")
     if len(configs) > 1:
         print(f"total: {total:.1f} s")
+    return 0
+
+
+def _reproduce_active(args) -> int:
+    """``dmirl reproduce active``: the protocol of :mod:`dmirl.experiments.active`."""
+    from ..experiments.active import load_active_config, run_active, write_active_outputs
+    from . import UsageError
+
+    if args.trials is not None and args.trials < 1:
+        raise UsageError(f"--trials: must be >= 1, got {args.trials}")
+    if args.seed is not None and args.seed < 0:
+        raise UsageError(f"--seed: must be >= 0, got {args.seed}")
+    if args.backend != "loky":
+        raise UsageError("--backend: 'active' runs on loky processes only")
+    cfg = load_active_config()
+    if args.quick:
+        cfg = cfg.quick_version()
+    cfg = cfg.with_overrides(terrain=args.terrain, trials=args.trials, seed=args.seed)
+    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and "reproduce" in sys.argv[1:] else None
+    result = run_active(cfg, jobs=args.jobs)
+    paths = write_active_outputs(result, args.out, command=command)
+    print(f"active: {len(result.rows)} runs in {result.wall_time:.1f} s -> "
+          f"{paths['csv'].parent / cfg.name}.{{csv,png,md,json}}")
+    for p in cfg.pools:
+        for lv in cfg.levels:
+            if 15 not in cfg.schedule:
+                continue
+            g = result.goal(p, lv)
+            met = [s for s, d in g["rules"].items() if d["met"]]
+            print(f"  {p:>8} eta {lv:g}: random@{cfg.max_scored} f = {g['random']:.3f}; "
+                  f"reached at 15 by: {', '.join(met) or 'none'}")
     return 0
