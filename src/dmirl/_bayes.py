@@ -42,7 +42,7 @@ import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from ._validation import _finite_check, as_features, check_rng
+from ._validation import as_features, check_finite, check_rng
 
 __all__ = ["BayesianDMIRL", "multiplicative_noise_var", "posterior_learning_scores"]
 
@@ -166,7 +166,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
             except (TypeError, ValueError):
                 y_float = None  # let scikit-learn explain what is wrong
             if y_float is not None:
-                _finite_check(y_float, "scores")
+                check_finite(y_float, "scores")
         try:
             if reset:
                 M, v = validate_data(self, X, y, dtype=np.float64, y_numeric=True,
@@ -180,9 +180,9 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
                 raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
                                  f"{np.shape(X)[0]} trajectories (rows of M)") from None
             raise ValueError(f"M: {msg}") from None
-        _finite_check(M, "M")
+        check_finite(M, "M")
         if v is not None:
-            _finite_check(v, "scores")
+            check_finite(v, "scores")
         return M, v
 
     # -- fitting --------------------------------------------------------------
@@ -291,7 +291,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
                 A = A[None, :]
             if A.ndim != 2:
                 raise ValueError(f"{name}: expected a 2-D array (n, k), got shape {A.shape}")
-            _finite_check(A, name)
+            check_finite(A, name)
         if A.shape[1] != self.n_features_in_:
             raise ValueError(f"{name}: has {A.shape[1]} columns, but BayesianDMIRL was "
                              f"fitted with {self.n_features_in_} features")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from sklearn.utils.validation import check_is_fitted
 
-from .._validation import _finite_check, as_features, as_float_array
+from .._validation import as_features, as_float_array, check_finite
 
 __all__ = ["check_scored", "range_scale", "RewardMixin"]
 
@@ -21,7 +21,7 @@ def check_scored(X, y, who: str):
                          "(rows of M)")
     if M.shape[1] == 0:
         raise ValueError("M: has no columns (features)")
-    _finite_check(M, "M")
+    check_finite(M, "M")
     return M, v
 
 
