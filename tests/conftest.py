@@ -31,3 +31,16 @@ def pytest_collection_modifyitems(config, items):
         rel = path[len(root):] if path.startswith(root) else path
         if rel.startswith(_CORE):
             item.add_marker(pytest.mark.core)
+
+
+def pytest_ignore_collect(collection_path, config):
+    """With ``-m core`` only the core files are imported, so the subset runs where the
+    other tests' optional dependencies (scikit-image, the judge stack) are absent."""
+    if config.getoption("markexpr", "") != "core" or collection_path.is_dir():
+        return None
+    root = str(config.rootpath).replace(os.sep, "/") + "/"
+    path = str(collection_path).replace(os.sep, "/")
+    rel = path[len(root):] if path.startswith(root) else path
+    if rel.endswith(".py") and rel.startswith("tests/") and not rel.startswith(_CORE):
+        return True
+    return None
