@@ -112,3 +112,12 @@ def test_output_file_replaces_atomically_and_keeps_the_suffix(tmp_path):
     assert f.read_bytes() == b"one" and sorted(os.listdir(f.parent)) == ["pic.png"]
     with pytest.raises(OutputError, match="is a directory"):
         OutputFile(tmp_path)
+
+
+def test_the_current_directory_is_never_replaced(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "x").write_text("mine")
+    for p in (".", str(tmp_path), ".."):
+        with pytest.raises(OutputError, match="is the current directory or contains it"):
+            OutputDir(p, "learn", force=True)
+    assert (tmp_path / "x").read_text() == "mine"

@@ -124,6 +124,10 @@ class OutputDir:
         self.keep = keep
         self.files: list[str] = []
         p = self.path
+        here = Path.cwd().resolve()
+        if p.resolve() == here or p.resolve() in here.parents:
+            raise OutputError(f"{option} {p}: is the current directory or contains it, "
+                              "which cannot be replaced; give a subdirectory")
         self._missing = _check_ancestors(p, option)
         self._old_marker = None
         if p.exists() or p.is_symlink():

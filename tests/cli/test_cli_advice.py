@@ -81,7 +81,7 @@ def test_rank_advice_both_causes(tmp_path):
     v = dmirl.true_scores(ts, Phi @ [1.0, 1.0, 1.0], 0.9)
     assert _learn(tmp_path, Phi, ts, v, tmp_path / "o") == 0
     (note,) = [w for w in _warnings(tmp_path / "o") if "rank" in w]
-    assert "score at least 1 more trajectories" in note
+    assert "score at least 1 more trajectory with" in note
     assert "beyond rank(Phi) = 2 more trajectories do not help" in note
 
 

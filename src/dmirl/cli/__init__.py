@@ -68,7 +68,9 @@ def _message(exc: BaseException, options: dict[str, str]) -> str:
     else:
         text = _one_line(exc)
     head, sep, rest = text.partition(": ")
-    if sep and head in options:
+    # a file's own errors ("FILE: ...") are never rewritten, only library argument names
+    if sep and head in options and not isinstance(exc, OSError) \
+            and type(exc).__name__ != "FormatError":
         text = f"{options[head]}: {rest}"
     return text
 

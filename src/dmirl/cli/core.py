@@ -284,9 +284,11 @@ def _rank_advice(est, Phi, n_scores: int) -> str:
         why = f"the features are collinear (rank(Phi) = {rPhi} < {k})"
     cap = min(S, k) if rPhi is None else rPhi
     if rPhi is not None and rM < rPhi:
-        text = (f"M has rank {rM} < {k} features: the {n_scores} scores do not identify the "
-                f"reward; score at least {rPhi - rM} more trajectories with linearly "
-                "independent discounted feature sums")
+        more = rPhi - rM
+        text = (f"M has rank {rM} < {k} features: the {n_scores} score"
+                f"{'s do' if n_scores != 1 else ' does'} not identify the reward; score at "
+                f"least {more} more {'trajectories' if more != 1 else 'trajectory'} with "
+                "linearly independent discounted feature sums")
         if rPhi < k:
             text += f" (beyond rank(Phi) = {rPhi} more trajectories do not help: {why})"
         return text

@@ -78,8 +78,7 @@ def _format_assignment(a: np.ndarray) -> str:
 def _check_gamma(gamma) -> None:
     from ._common import check_open_unit
 
-    check_open_unit(gamma, "--gamma", closed_low=False,
-                    why=" for the reduction (gamma = 0 sees only the start state)")
+    check_open_unit(gamma, "--gamma", closed_low=False, why=" for the reduction")
 
 
 def _read_formula(path: Path):
