@@ -1,0 +1,84 @@
+// The admin results page: poll the latest fit, switch calibration, invite judges.
+(function () {
+  "use strict";
+  const boot = JSON.parse(document.getElementById("boot").textContent);
+  const $ = (id) => document.getElementById(id);
+  let shownFit = -1;
+
+  function fmt(x, d) {
+    if (x === null || x === undefined) return "–";
+    if (typeof x === "number") return Number.isInteger(x) ? String(x) : Number(x).toPrecision(d || 3);
+    return String(x);
+  }
+  function dl(node, pairs) {
+    while (node.firstChild) node.removeChild(node.firstChild);
+    for (const [k, v] of pairs) {
+      const dt = document.createElement("dt"); dt.textContent = k;
+      const dd = document.createElement("dd"); dd.textContent = v;
+      node.appendChild(dt); node.appendChild(dd);
+    }
+  }
+  async function post(path, body) {
+    const r = await fetch(path, {method: "POST", credentials: "same-origin",
+      headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
+      body: JSON.stringify(body)});
+    return {status: r.status, data: await r.json()};
+  }
+
+  function render(res, judges) {
+    $("fit-info").textContent = res.fit_no ? `fit #${res.fit_no} on ${res.n_scores} scores (${res.calibration})` : "no fit yet";
+    if (res.fit_no && res.fit_no !== shownFit) {
+      shownFit = res.fit_no;
+      $("reward-map").src = `/admin/reward.png?fit=${res.fit_no}`;
+      $("reward-map").dataset.fit = String(res.fit_no);
+    }
+    $("fit-detail").textContent = res.fitted_at ? `Fit #${res.fit_no}, ${new Date(res.fitted_at * 1000).toLocaleTimeString()}, ${fmt(res.seconds)} s.` : "";
+    const pairs = [["fit", res.fit_no ? `#${res.fit_no} (${fmt(res.status)})` : "–"],
+                   ["scores used", fmt(res.n_scores)],
+                   ["trajectories scored", fmt(res.n_trajectories_scored)], ["method", fmt(res.method)]];
+    if (res.f !== undefined && res.f !== null) pairs.push(["f (learned policy)", fmt(res.f)], ["floor (random policy)", fmt(res.floor)], ["roof (best linear reward)", fmt(res.roof)]);
+    if (res.coef) pairs.push(["weights w_hat", res.coef.map((x) => fmt(x)).join(", ")]);
+    dl($("fit-numbers"), pairs);
+    $("bound-report").textContent = res.bounds_text || "";
+    $("fit-note").textContent = [res.message, res.calibration_note, ...(res.warnings || []),
+      (res.skipped && res.skipped.length ? "skipped for time: " + res.skipped.join(", ") : ""),
+      res.note, res.error].filter(Boolean).join(" · ");
+    const ag = res.agreement || {};
+    const a = [];
+    if ("alpha" in ag) a.push(["Krippendorff's alpha (interval)", fmt(ag.alpha)]);
+    if (ag.n_pairable_items !== undefined) a.push(["items with 2+ scores", fmt(ag.n_pairable_items)]);
+    if (ag.icc) for (const k of ["icc2_1", "icc3_1", "icc2_k", "icc3_k"]) if (typeof ag.icc[k] === "number") a.push([k.toUpperCase().replace("_", "(") + ")", fmt(ag.icc[k])]);
+    if (ag.icc && ag.icc.judges) a.push(["ICC block", `${ag.icc.judges.length} judges x ${ag.icc.items.length} items`]);
+    dl($("agreement"), a);
+    $("agreement-note").textContent = [ag.alpha_note, ag.icc_note, ag.note].filter(Boolean).join(" · ");
+    const tb = $("judges").tBodies[0];
+    while (tb.firstChild) tb.removeChild(tb.firstChild);
+    for (const j of judges) {
+      const tr = document.createElement("tr");
+      for (const [v, cls] of [[j.judge], [j.name, "name"], [j.n_scores], [j.n_gold], [j.n_cant_judge],
+                               [fmt(j.bias)], [fmt(j.scale)], [j.consent ? "yes" : "no"]]) {
+        const td = document.createElement("td");
+        td.textContent = String(v);
+        if (cls) td.className = cls;
+        tr.appendChild(td);
+      }
+      tb.appendChild(tr);
+    }
+  }
+
+  async function poll() {
+    try {
+      const r = await fetch("/admin/api/results", {credentials: "same-origin"});
+      if (r.ok) { const d = await r.json(); render(d.results, d.judges); }
+    } catch (e) { /* server restarting: try again */ }
+    setTimeout(poll, 1500);
+  }
+
+  document.querySelectorAll('input[name="calibration"]').forEach((r) =>
+    r.addEventListener("change", () => post("/admin/api/calibration", {mode: r.value})));
+  $("invite").addEventListener("click", async () => {
+    const r = await post("/admin/api/judges", {name: $("invite-name").value});
+    $("invite-link").textContent = r.status === 200 ? `${r.data.name}: ${r.data.link}` : r.data.error;
+  });
+  poll();
+})();
