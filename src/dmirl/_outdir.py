@@ -111,9 +111,10 @@ class OutputDir:
     option : str
         How the user named the path, for messages (``"--out"``).
     keep : callable, optional
-        ``keep(name) -> bool`` for files of the old directory (written by the
-        same command) to carry over into the new one, e.g. other figures'
-        outputs of ``dmirl reproduce``. By default nothing is carried over.
+        ``keep(name) -> bool`` for entries (files or subdirectories) of the old
+        directory, written by the same command, to carry over (copied) into the
+        new one, e.g. other figures' outputs of ``dmirl reproduce`` or a
+        ``compare/`` subdirectory beside them. By default nothing is carried over.
     """
 
     def __init__(self, path, command: str, *, force: bool = False, option: str = "--out",
@@ -169,10 +170,14 @@ class OutputDir:
             carried = []
             if self.keep is not None and self._old_marker is not None and self.path.is_dir():
                 for e in self.path.iterdir():
-                    if e.name != MARKER and e.name not in written and e.is_file() \
-                            and self.keep(e.name):
-                        shutil.copy2(e, tmp / e.name)
-                        carried.append(e.name)
+                    if e.name == MARKER or e.name in written or not self.keep(e.name):
+                        continue
+                    # copies, not moves: until the commit the old directory stays whole
+                    if e.is_dir() and not e.is_symlink():
+                        shutil.copytree(e, tmp / e.name, symlinks=True)
+                    else:
+                        shutil.copy2(e, tmp / e.name, follow_symlinks=False)
+                    carried.append(e.name)
             self.files = written
             marker = {"command": self.command, "files": sorted(written + carried)}
             (tmp / MARKER).write_text(json.dumps(marker, indent=1) + "\n", encoding="utf-8")

@@ -308,4 +308,17 @@ def test_shipped_results_directory_is_marked_as_reproduce_output():
     results = Path(__file__).resolve().parents[2] / "docs" / "results"
     marker = read_marker(results)
     assert marker["command"] == "reproduce"
-    assert set(marker["files"]) == {p.name for p in results.iterdir() if p.name != MARKER}
+    figure_files = {p.name for p in results.iterdir() if p.is_file() and p.name != MARKER}
+    assert figure_files <= set(marker["files"])
+
+
+def test_reproduce_keeps_a_subdirectory_beside_the_figures(tmp_path, monkeypatch, tree):
+    # docs/results holds compare/ (written by dmirl compare) beside the figures
+    _stand_in_run(monkeypatch)
+    out = tmp_path / "results"
+    assert main(["reproduce", "fig1b", "--quick", "--out", str(out), "--no-progress"]) == 0
+    (out / "compare").mkdir()
+    (out / "compare" / "compare.csv").write_text("kept")
+    before = tree.snapshot(out / "compare")
+    assert main(["reproduce", "fig1b", "--quick", "--out", str(out), "--no-progress"]) == 0
+    assert tree.snapshot(out / "compare") == before

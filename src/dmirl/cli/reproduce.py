@@ -132,16 +132,21 @@ def _reproduce_active(args) -> int:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     if args.backend != "loky":
         raise UsageError("--backend: 'active' runs on loky processes only")
+    from .._outdir import OutputDir
+
     cfg = load_active_config()
     if args.quick:
         cfg = cfg.quick_version()
     cfg = cfg.with_overrides(terrain=args.terrain, trials=args.trials, seed=args.seed)
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda name: not name.startswith(f"{cfg.name}."))
     command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv and "reproduce" in sys.argv[1:] else None
     result = run_active(cfg, jobs=args.jobs)
-    paths = write_active_outputs(result, args.out, command=command)
+    with out.writing() as tmp:
+        write_active_outputs(result, tmp, command=command)
     print(f"active: {len(result.rows)} runs in {result.wall_time:.1f} s -> "
-          f"{paths['csv'].parent / cfg.name}.{{csv,png,md,json}}")
+          f"{out.path / cfg.name}.{{csv,png,md,json}}")
     for p in cfg.pools:
         for lv in cfg.levels:
             if 15 not in cfg.schedule:
