@@ -1,0 +1,123 @@
+"""``dmirl judge init / import / invite / serve / export`` from the command line."""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import pytest
+
+from dmirl.cli import main
+from dmirl.judge.storage import Storage
+from dmirl.judge.study import Study
+
+
+def _links(out):
+    return re.findall(r"(http://127\.0\.0\.1:8000/join/\S+)", out)
+
+
+def test_init_on_a_shipped_terrain_prints_links(tmp_path, capsys):
+    db = tmp_path / "study.sqlite"
+    assert main(["judge", "init", "--terrain", "yell-road", "--trajectories", "6",
+                 "--raters-per-trajectory", "2", "--scale", "0:10:0.5", "--judges", "3",
+                 "--gold", "2", "--db", str(db)]) == 0
+    out = capsys.readouterr().out
+    links = _links(out)
+    assert len(links) == 4 and "admin:" in out
+    st = Storage(db)
+    s = Study(st)
+    assert len(s.ext_ids) == 8 and sum(g is not None for g in s.gold_scores) == 2
+    assert s.Phi.shape == (1350, 5) and s.true_reward.shape == (1350,)
+    assert s.quota() == 6 * 2 // 3 + 2
+    for link in links:
+        assert st.principal_for_token(link.rsplit("/", 1)[1]) is not None
+    st.close()
+    # a study is made once
+    assert main(["judge", "init", "--db", str(db), "--trajectories", "1"]) == 2
+    assert "already exists" in capsys.readouterr().err
+
+
+def test_init_from_a_terrain_dir_then_import_and_invite(tmp_path, capsys):
+    from PIL import Image
+
+    from dmirl import terrain as T
+
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 255, size=(100, 150, 3), dtype=np.uint8)
+    labels = rng.integers(0, 5, size=(100, 150))
+    t = T.build(img, labels=labels, cell=25, name="mine")
+    T.save(t, tmp_path / "terr")
+    Image.fromarray(img).save(tmp_path / "mine.png")
+    db = tmp_path / "s.sqlite"
+    assert main(["judge", "init", "--terrain-dir", str(tmp_path / "terr"), "--trajectories",
+                 "0", "--judges", "1", "--scale", "likert5", "--db", str(db)]) == 2
+    assert "--image" in capsys.readouterr().err
+    assert main(["judge", "init", "--terrain-dir", str(tmp_path / "terr"), "--image",
+                 str(tmp_path / "mine.png"), "--trajectories", "0", "--judges", "1",
+                 "--scale", "likert5", "--db", str(db)]) == 0
+    capsys.readouterr()
+    (tmp_path / "t.csv").write_text("trajectory_id,t,state\na,0,0\na,1,1\nb,0,5\nb,1,6\n"
+                                    "b,2,7\n")
+    (tmp_path / "g.csv").write_text("trajectory_id,score\nb,4\n")
+    assert main(["judge", "import", str(tmp_path / "t.csv"), "--gold-scores",
+                 str(tmp_path / "g.csv"), "--db", str(db)]) == 0
+    assert "added 2 trajectories (1 gold)" in capsys.readouterr().out
+    # ids are unique in a study
+    assert main(["judge", "import", str(tmp_path / "t.csv"), "--db", str(db)]) == 2
+    assert "unique" in capsys.readouterr().err
+    assert main(["judge", "invite", "--db", str(db), "--names", "x,y"]) == 0
+    assert len(_links(capsys.readouterr().out)) == 2
+    assert main(["judge", "invite", "--db", str(db), "--admin"]) == 0
+    assert "admin:" in capsys.readouterr().out
+    st = Storage(db)
+    s = Study(st)
+    assert s.ext_ids == ["a", "b"] and s.gold_scores == [None, 4.0]
+    assert s.scale.kind == "points" and s.height == 4 and s.width == 6
+    assert [j.name for j in st.judges()] == ["judge-1", "x", "y"]
+    st.close()
+
+
+def test_serve_warns_off_loopback_and_loads_strategies(tmp_path, capsys, monkeypatch):
+    import uvicorn
+
+    from dmirl.cli import judge as cj
+
+    db = tmp_path / "s.sqlite"
+    assert main(["judge", "init", "--trajectories", "2", "--judges", "1", "--db", str(db)]) == 0
+    calls = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, host, port, **kw: calls.append((host, port)))
+    assert main(["judge", "serve", "--db", str(db), "--host", "0.0.0.0", "--port", "8123"]) == 0
+    assert calls == [("0.0.0.0", 8123)]
+    assert "warning: --host 0.0.0.0" in capsys.readouterr().err
+    assert main(["judge", "serve", "--db", str(db)]) == 0
+    assert "warning" not in capsys.readouterr().err
+    assert cj._is_loopback("127.0.0.1") and cj._is_loopback("::1")
+    assert not cj._is_loopback("192.168.1.4")
+    assert cj._load_strategy("dmirl.judge.assignment:RandomSelection").select
+    for bad in ("nope", "dmirl.judge.assignment:Nothing", "json:dumps"):
+        with pytest.raises(ValueError, match="--strategy"):
+            cj._load_strategy(bad)
+    assert main(["judge", "serve", "--db", str(tmp_path / "none.sqlite")]) == 2
+    assert "no such study" in capsys.readouterr().err
+
+
+def test_export_writes_atomically_and_separates_cant_judge(tmp_path, capsys):
+    from .conftest import make_study
+
+    db = str(tmp_path / "s.sqlite")
+    st = make_study(db, n=3, k=1)
+    jid, _ = st.add_judge("a")
+    st.try_claim(jid, 0, 1000.0, 600)
+    st.submit_score(jid, 0, 3.0, "s1", 1000.0)
+    st.try_claim(jid, 1, 1000.0, 600)
+    st.submit_cant_judge(jid, 1, "c1", 1000.0)
+    st.close()
+    out = tmp_path / "out" / "scores.csv"
+    assert main(["judge", "export", "--db", db, "--out", str(out)]) == 0
+    assert out.read_text().splitlines()[1].startswith("t000,3.0,1,a,")
+    cant = (tmp_path / "out" / "scores.cant_judge.csv").read_text().splitlines()
+    assert len(cant) == 2 and cant[1].startswith("t001,1,a,")
+    assert [p.name for p in (tmp_path / "out").iterdir() if p.name.startswith(".")] == []
+    assert main(["judge", "export", "--db", db, "--out", str(out), "--calibration",
+                 "zscore"]) == 0
+    assert "calibration" in capsys.readouterr().out
