@@ -60,8 +60,8 @@ def main(argv=None):
                 db = _pg_fresh(args.db)
             else:
                 db = str(Path(tmp) / f"bench-{n_judges}.sqlite")
-            rows.append(_run(db, n_judges, args.scores if n_judges > 1 else
-                             min(args.scores * 4, 200)))
+            # the peer: one judge alone, the same number of scores as one of the many
+            rows.append(_run(db, n_judges, args.scores, k=2 if n_judges > 1 else 1))
     print(f"{'judges':>6} {'scores':>6} {'errors':>6} {'s':>7} {'scores/s':>9} {'req/s':>7} "
           f"{'p50 ms':>7} {'p95 ms':>7}")
     for r in rows:
