@@ -79,13 +79,12 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number:
     """
     from . import _backend
 
-    cal, cal_note = _backend.calibration(snap, calibration)
+    values, cal_note = _backend.calibrate(snap, calibration, study.scale)
     agreement = _backend.agreement(snap)
-    fit = _backend.refit(study, cal, fit_number, time_budget)
+    fit = _backend.refit(study, snap.trajectory, values, fit_number, time_budget)
     summary = {**fit["summary"], "n_scores": int(snap.value.size),
                "n_trajectories_scored": int(np.unique(snap.trajectory).size),
                "calibration": calibration, "calibration_note": cal_note,
-               "calibration_judges": [] if cal is None else cal.judge_table(),
                "agreement": agreement, "fit_no": fit_number}
     return {"summary": summary, "png": fit["png"], "model": fit.get("model")}
 
@@ -167,9 +166,11 @@ class Refitter:
                 log.exception("refit loop")
                 fitted = False
             if fitted:
-                # at most one fit per min_interval: under a stream of scores the fits
-                # coalesce instead of taking the CPU from the judges' requests
-                self._stop.wait(max(0.0, self.min_interval - (time.monotonic() - t0)))
+                # under a stream of scores the fits coalesce: wait at least min_interval
+                # and twice the fit's own time, so fits take at most a third of the CPU
+                # that the judges' requests need
+                spent = time.monotonic() - t0
+                self._stop.wait(max(self.min_interval - spent, 2.0 * spent))
             self._wake.wait(self.poll)
             self._wake.clear()
 

@@ -37,7 +37,9 @@
                    ["scores used", fmt(res.n_scores)],
                    ["trajectories scored", fmt(res.n_trajectories_scored)], ["method", fmt(res.method)]];
     if (res.f !== undefined && res.f !== null) pairs.push(["f (learned policy)", fmt(res.f)], ["floor (random policy)", fmt(res.floor)], ["roof (best linear reward)", fmt(res.roof)]);
-    if (res.coef) pairs.push(["weights w_hat", res.coef.map((x) => fmt(x)).join(", ")]);
+    if (res.weights) pairs.push(["weights w_hat", res.weights.map((x) => fmt(x)).join(", ")]);
+    if (res.residual_inf !== undefined && res.residual_inf !== null) pairs.push(["fit residual ||Mw - v||_inf", fmt(res.residual_inf)]);
+    if (res.rank !== undefined && res.rank !== null) pairs.push(["rank of M", fmt(res.rank)]);
     dl($("fit-numbers"), pairs);
     $("bound-report").textContent = res.bounds_text || "";
     $("fit-note").textContent = [res.message, res.calibration_note, ...(res.warnings || []),
