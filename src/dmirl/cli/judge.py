@@ -56,12 +56,13 @@ def register(sub) -> None:
                    help="seconds during which a judge can undo an answer (default 30)")
     i.add_argument("--tasks-per-judge", type=int, default=None,
                    help="tasks per judge (default: an even share of N x K plus the gold items)")
-    i.add_argument("--title", default="Score the trajectories")
+    i.add_argument("--title", default="Score the trajectories",
+                   help="title shown on the pages (default: Score the trajectories)")
     i.add_argument("--consent-file", type=Path, help="text shown once, to be accepted first")
     i.add_argument("--params", default="PROLIFIC_PID,STUDY_ID,SESSION_ID",
                    help="query parameters of the invitation link stored with the judge")
     i.add_argument("--completion-code", help="code shown at the end (default: random)")
-    i.add_argument("--seed", type=int, default=0)
+    i.add_argument("--seed", type=int, default=0, help="seed of the random walks (default 0)")
     i.add_argument("--base-url", default=_DEFAULT_BASE,
                    help=f"URL the links start with (default {_DEFAULT_BASE})")
     i.set_defaults(func=_init)
@@ -70,39 +71,42 @@ def register(sub) -> None:
                          description="Add trajectories (CSV trajectory_id,t,state or NPZ, "
                                      "docs/formats.md) to a study; with --gold-scores, those "
                                      "listed become gold items with that reference score.")
-    im.add_argument("trajectories", type=Path)
-    im.add_argument("--db", required=True)
+    im.add_argument("trajectories", type=Path,
+                    help="CSV trajectory_id,t,state or NPZ (docs/formats.md)")
+    im.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
     im.add_argument("--gold-scores", type=Path, help="CSV trajectory_id,score of gold items")
     im.set_defaults(func=_import)
 
     iv = jsub.add_parser("invite", help="make more invitation links (or an admin link)")
-    iv.add_argument("--db", required=True)
+    iv.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
     iv.add_argument("--judges", type=int, default=1, help="how many links (default 1)")
     iv.add_argument("--names", help="comma-separated names")
     iv.add_argument("--admin", action="store_true", help="make an admin link instead")
-    iv.add_argument("--base-url", default=_DEFAULT_BASE)
+    iv.add_argument("--base-url", default=_DEFAULT_BASE,
+                    help=f"URL the links start with (default {_DEFAULT_BASE})")
     iv.set_defaults(func=_invite)
 
     s = jsub.add_parser("serve", help="run the web app",
                         description="Serve the judge and admin pages. Binds to 127.0.0.1 "
                                     "unless --host says otherwise.")
-    s.add_argument("--db", required=True)
-    s.add_argument("--host", default="127.0.0.1")
-    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    s.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1; others print a warning)")
+    s.add_argument("--port", type=int, default=8000, help="port (default 8000)")
     s.add_argument("--strategy", default="random",
                    help="assignment order: random, or module:attribute of an object (or "
                         "class) with select(pool, scored, model, b, rng)")
     s.add_argument("--secure-cookies", action="store_true",
                    help="mark cookies Secure (when served behind HTTPS)")
-    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--seed", type=int, default=None, help="seed of the assignment order")
     s.set_defaults(func=_serve)
 
     e = jsub.add_parser("export", help="write the scores for dmirl learn --scores",
                         description="Write one row per score (trajectory_id,score,judge,...) "
                                     "and the can't-judge records to OUT's .cant_judge.csv "
                                     "sibling; each file atomically.")
-    e.add_argument("--db", required=True)
-    e.add_argument("--out", required=True, type=Path)
+    e.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    e.add_argument("--out", required=True, type=Path, help="scores CSV to write")
     e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
     e.add_argument("--features", type=Path, help="also write the features (.npy)")
     e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
