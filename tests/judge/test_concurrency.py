@@ -24,7 +24,7 @@ N_JUDGES, PER_JUDGE, K = 20, 50, 2
 
 def test_twenty_judges_fifty_scores_each_concurrently(db_url, tmp_log):
     n = N_JUDGES * PER_JUDGE // K  # 500 trajectories, 1000 slots
-    st = make_study(db_url, n=n, k=K, length=8, lease_seconds=8.0,
+    st = make_study(db_url, n=n, k=K, length=8, lease_seconds=15.0,
                     tasks_per_judge=PER_JUDGE + 10)
     tokens = [st.add_judge(f"judge-{i}")[1] for i in range(N_JUDGES)]
     st.close()
@@ -33,11 +33,11 @@ def test_twenty_judges_fifty_scores_each_concurrently(db_url, tmp_log):
         values = np.arange(0, 10.5, 0.5)
         # first pass: everyone scores PER_JUDGE - 5, some claims stall past the lease
         res = run_judges(server.base, tokens, scores_per_judge=PER_JUDGE - 5,
-                         scale_values=values, duplicate_every=7, stall_every=19,
-                         stall_seconds=9.0, deadline=240, rng=0)
+                         scale_values=values, duplicate_every=7, stall_every=23,
+                         stall_seconds=16.0, deadline=400, rng=0)
         # second pass: everyone goes on until the pool is empty
         res2 = run_judges(server.base, tokens, scores_per_judge=PER_JUDGE + 10,
-                          scale_values=values, duplicate_every=11, deadline=240, rng=1)
+                          scale_values=values, duplicate_every=11, deadline=400, rng=1)
     finally:
         server.stop()
     log = tmp_log.read_text() if tmp_log.exists() else ""

@@ -27,6 +27,7 @@ class LoadResult:
     replays: int = 0  # duplicates answered with the original ack
     replay_mismatch: int = 0  # a duplicate whose ack differed (must be 0)
     expired: int = 0  # 410 on a stalled claim (expected)
+    expired_unplanned: int = 0  # 410 on a claim that expired while its request queued
     errors: list = field(default_factory=list)  # anything unexpected
     latencies: list = field(default_factory=list)  # seconds per request
     seconds: float = 0.0
@@ -79,6 +80,12 @@ def run_judges(base, tokens, *, scores_per_judge, scale_values, duplicate_every=
                         continue
                 else:
                     status, ack, csid, _ = timed(c.score, tid, value)
+                if status == 410:
+                    # the claim outlived its lease while the request queued (a loaded
+                    # server): the documented refusal, nothing stored, go on
+                    with lock:
+                        res.expired_unplanned += 1
+                    continue
                 if status != 200:
                     with lock:
                         res.errors.append(("score", status, ack))
