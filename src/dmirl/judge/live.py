@@ -313,9 +313,12 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     if true_reward is not None:
         if left() > 0:
             t = time.perf_counter()
-            f = learning_score(mdp, true_reward, reward)
-            floor, roof = reference if reference is not None else \
-                study_reference(mdp, true_reward)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")  # e.g. ScoreRangeWarning: f outside [0, 1]
+                f = learning_score(mdp, true_reward, reward)
+                floor, roof = reference if reference is not None else \
+                    study_reference(mdp, true_reward)
+            notes.extend(str(w.message) for w in caught)
             floor, roof = float(floor), float(roof)
             timings["score"] = time.perf_counter() - t
         else:
