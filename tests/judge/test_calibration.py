@@ -99,3 +99,27 @@ def test_bad_input_is_named(kwargs, rows, match):
     with pytest.raises(ValueError, match=match):
         calibrate(rows, **kwargs)
 
+
+def test_calibrate_scores_on_parallel_arrays():
+    from dmirl.judge.calibration import calibrate_scores
+
+    truth, rows = _affine_judges(np.random.default_rng(2))
+    judges = [r[0] for r in rows]
+    values = np.array([r[2] for r in rows])
+    z, note = calibrate_scores(judges, values, "zscore", scale=(0.0, 1.0))
+    np.testing.assert_allclose(z, calibrate(rows, method="zscore").values)
+    assert note.startswith("zscore: 3 judges zscore") and "outside [0, 1]" in note
+    ref = np.full(values.size, np.nan)
+    gold_rows = [i for i, r in enumerate(rows) if r[1] in ("t00", "t05")]
+    ref[gold_rows] = truth[[int(rows[i][1][1:]) for i in gold_rows]]
+    g, note = calibrate_scores(judges, values, "gold", gold_reference=ref)
+    np.testing.assert_allclose(g, np.tile(truth, 3), atol=1e-9)
+    assert note == "gold: 3 judges gold fit"
+    raw, note = calibrate_scores(judges, values, "gold", gold_reference=np.full(values.size,
+                                                                                np.nan))
+    np.testing.assert_array_equal(raw, values) and "no gold items" in note
+    assert calibrate_scores([], [], "zscore")[0].size == 0
+    with pytest.raises(ValueError, match="gold_reference: method='gold' needs"):
+        calibrate_scores(judges, values, "gold")
+    with pytest.raises(ValueError, match="values: expected one value per judge label"):
+        calibrate_scores(judges[:3], values, "raw")

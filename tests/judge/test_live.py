@@ -181,20 +181,41 @@ def test_bad_arguments_raise_clear_errors(kwargs, match):
         fit_live(mdp, traj, scores, **args)
 
 
+class _Study:
+    """The attributes the judge app's Study exposes to refit_summary."""
 
-def test_precomputed_psi_with_repeated_scores():
-    # one row per score: a trajectory scored twice gives two identical rows of M,
-    # from which the bound report estimates the judges' noise
+    def __init__(self, mdp, psi, true_reward, image):
+        self.mdp, self.psi, self.true_reward = mdp, psi, true_reward
+        self.height, self.width = H, W
+        buf = io.BytesIO()
+        Image.fromarray(image).save(buf, format="PNG")
+        self.image_png = buf.getvalue()
+
+
+def test_refit_summary_fits_one_row_per_score():
+    import json
+
+    from dmirl.judge.live import _STUDY_CACHE, refit_summary
+
     mdp, traj, v, Phi, R = _study()
     psi = np.array([sum(GAMMA ** t * Phi[s] for t, s in enumerate(tr)) for tr in traj])
-    ids = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2])
+    img = np.full((H * 10, W * 10, 3), 90, dtype=np.uint8)
+    study = _Study(mdp, psi, R, img)
+    ids = np.array([0, 1, 2, 3, 4, 5, 0, 1, 2])  # three trajectories scored twice
     vals = v[ids] + np.array([0, 0, 0, 0, 0, 0, 0.5, -0.5, 0.25])
-    res = fit_live(mdp, None, vals, psi=psi[ids], true_reward=R, render=False)
+    out = refit_summary(study, ids, vals, fit_number=4)
+    s = out["summary"]
+    json.dumps(s, allow_nan=False)
     w = np.linalg.lstsq(psi[ids], vals, rcond=None)[0]
-    np.testing.assert_allclose(res.coef, w, atol=1e-8)
-    assert (res.n_scores, res.n_trajectories) == (9, 9)
+    np.testing.assert_allclose(s["weights"], w, atol=1e-8)
+    assert s["fitted"] and s["fit_number"] == 4 and (s["n_scores"], s["n_trajectories"]) == (9, 6)
     # half the largest spread between two scores of one trajectory (estimate_delta)
-    assert res.bounds.delta_source == "repeats" and res.bounds.delta == 0.25
-    np.testing.assert_allclose(res.estimator.coef_, res.coef)
-    with pytest.raises(ValueError, match="psi: has 2 columns, but the MDP has 3"):
-        fit_live(mdp, None, vals, psi=psi[ids, :2])
+    assert s["bounds"]["delta_source"] == "repeats" and s["bounds"]["delta"] == 0.25
+    assert s["residual_inf"] == pytest.approx(np.abs(psi[ids] @ w - vals).max())
+    assert s["floor"] < s["f"] <= 1.0 and out["model"].coef_.shape == (K,)
+    assert out["png"].startswith(b"\x89PNG") and "reference" in _STUDY_CACHE[study]
+    empty = refit_summary(study, np.zeros(0, dtype=int), np.zeros(0))
+    assert not empty["summary"]["fitted"] and "2 more needed" in empty["summary"]["note"]
+    assert empty["png"].startswith(b"\x89PNG") and empty["model"] is None
+    with pytest.raises(ValueError, match=r"trajectory: ids must lie in \[0, 12\)"):
+        refit_summary(study, np.array([12]), np.array([1.0]))

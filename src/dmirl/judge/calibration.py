@@ -31,7 +31,8 @@ The consensus of a trajectory is the mean of its judges' calibrated scores
 scores should not leak into the learning). API: :func:`calibrate` ->
 :class:`Calibration` (``items``, ``consensus``, ``counts``, per-judge
 ``slope``/``intercept``/``rule``, and :meth:`Calibration.scores_for` to line the
-consensus up with a trajectory order).
+consensus up with a trajectory order). :func:`calibrate_scores` is the same
+per-score map on parallel arrays, for callers that fit on one row per score.
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ import numpy as np
 
 from .agreement import _row_triplet, _sorted_labels
 
-__all__ = ["METHODS", "Calibration", "calibrate"]
+__all__ = ["METHODS", "Calibration", "calibrate", "calibrate_scores"]
 
 METHODS = ("raw", "zscore", "gold")
 
@@ -219,3 +220,62 @@ def calibrate(rows: Iterable, method: str = "raw", gold: Mapping | None = None) 
     return Calibration(method, I, _ro(consensus), _ro(counts, np.int64), J, _ro(slope),
                        _ro(intercept), tuple(rule), _ro(n_gold, np.int64), _ro(cal))
 
+
+def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, scale=None):
+    """Per-score calibrated values from parallel arrays (no consensus step).
+
+    For callers that keep one row per score (DM-IRL fitted on every score,
+    repeated trajectories included, so that the bound report can estimate the
+    judges' noise from repeats).
+
+    Parameters
+    ----------
+    judges : (m,) array
+        Judge label of each score.
+    values : (m,) array
+        The scores.
+    method : {"raw", "zscore", "gold"}
+    gold_reference : (m,) array, optional
+        The reference score of the scored item when it is a gold item, NaN
+        otherwise (needed for ``"gold"``).
+    scale : (lo, hi), optional
+        The study's scale; calibrated values are *not* clipped to it (clipping
+        would bias the fit), the note says how many fall outside.
+
+    Returns
+    -------
+    values : (m,) float64 ndarray
+        Calibrated scores, in input order.
+    note : str
+        One line for the page: the method and which per-judge rules applied.
+    """
+    j = list(np.asarray(judges).tolist())
+    v = np.asarray(values, dtype=np.float64)
+    if v.ndim != 1 or len(j) != v.size:
+        raise ValueError(f"values: expected one value per judge label, got {v.shape} values "
+                         f"for {len(j)} labels")
+    if v.size == 0:
+        return v.copy(), f"{method}: no scores yet"
+    gold = None
+    if method == "gold":
+        if gold_reference is None:
+            raise ValueError("gold_reference: method='gold' needs the reference score of "
+                             "each gold item (NaN for the others)")
+        ref = np.asarray(gold_reference, dtype=np.float64)
+        if ref.shape != v.shape:
+            raise ValueError(f"gold_reference: expected shape {v.shape}, got {ref.shape}")
+        gold = {i: float(r) for i, r in enumerate(ref) if np.isfinite(r)}
+        if not gold:
+            return v.copy(), "gold: no gold items scored yet, raw scores used"
+    cal = calibrate(zip(j, range(v.size), v), method=method, gold=gold)
+    counts = {}
+    for r in cal.rule:
+        counts[r] = counts.get(r, 0) + 1
+    note = f"{method}: " + ", ".join(f"{n} judge{'s' if n != 1 else ''} {r}"
+                                     for r, n in sorted(counts.items()))
+    if scale is not None:
+        lo, hi = (float(x) for x in scale)
+        out = int(((cal.values < lo) | (cal.values > hi)).sum())
+        if out:
+            note += f"; {out} calibrated value{'s' if out != 1 else ''} outside [{lo:g}, {hi:g}]"
+    return np.array(cal.values), note

@@ -21,6 +21,10 @@ API
     fixed for a study, so compute them once and pass ``reference=``.
 :func:`terrain_inputs` (terrain, features="small") -> dict
     The keyword arguments of :func:`fit_live` for a ``dmirl.terrain.Terrain``.
+:func:`refit_summary` (study, trajectory, values) -> dict
+    The app's adapter: one row per score (``study.psi[trajectory]``), the
+    study's image, floor and roof cached per study; returns ``summary``
+    (strict JSON), ``png`` and ``model``.
 
 Edge cases are results, not exceptions: with 0 or 1 scores there is no fit
 (``status="waiting"`` and a message saying how many more are needed); a
@@ -38,6 +42,7 @@ from __future__ import annotations
 import io
 import time
 import warnings
+import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,8 +54,8 @@ from ..evaluation import learning_score, linear_ceiling_reward, policy_score, ra
 from ..mdp import GRID_ACTIONS, TabularMDP, grid_next_states, solve
 from ..trajectories import as_trajectory_set, discounted_feature_sums
 
-__all__ = ["LiveResult", "fit_live", "render_reward_png", "study_reference",
-           "terrain_inputs"]
+__all__ = ["LiveResult", "fit_live", "refit_summary", "render_reward_png",
+           "study_reference", "terrain_inputs"]
 
 #: Minimum number of scored trajectories before a fit is attempted.
 MIN_SCORES = 2
@@ -438,3 +443,86 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
     return buf.getvalue()
 
+
+_STUDY_CACHE = weakref.WeakKeyDictionary()  # study -> {"image": array, "reference": (f, f)}
+
+
+def _study_cache(study) -> dict:
+    try:
+        return _STUDY_CACHE.setdefault(study, {})
+    except TypeError:  # not weak-referenceable: no caching
+        return {}
+
+
+def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float = 1e-3,
+                  fit_number=None, time_budget: float = 10.0, delta=None) -> dict:
+    """One refit for the judge app, from one row per (calibrated) score.
+
+    Parameters
+    ----------
+    study : object
+        With ``mdp`` (the learner's TabularMDP), ``psi`` ((r, k) discounted
+        feature sums of the study's trajectories, by trajectory id),
+        ``height``, ``width``, ``true_reward`` ((S,) or None) and
+        ``image_png`` (PNG bytes or None). Its image and f's floor and roof
+        are computed once and cached (weakly) per study object.
+    trajectory : (m,) int array
+        Trajectory id of every score.
+    values : (m,) array
+        The scores (calibrated or raw), in the same order.
+    method, alpha, fit_number, time_budget, delta
+        As for :func:`fit_live`.
+
+    Returns
+    -------
+    dict with
+        ``summary``: strict-JSON page data -- ``fitted``, ``status``,
+        ``message``, ``note``, ``method``, ``fit_number``, ``n_scores``,
+        ``n_trajectories`` (distinct scored), ``weights``, ``residual_inf``,
+        ``rank``, ``reward_min``/``reward_max``, ``f``/``floor``/``roof``,
+        ``bounds`` (dict) and ``bounds_text``, ``warnings``, ``skipped``,
+        ``timings``; ``png``: bytes or None; ``model``: the fitted DMIRL or None.
+    """
+    t = np.asarray(trajectory)
+    if t.ndim != 1 or (t.size and not np.issubdtype(t.dtype, np.integer)):
+        raise ValueError("trajectory: expected a 1-D int array of trajectory ids")
+    psi = np.asarray(study.psi, dtype=np.float64)
+    if t.size and (t.min() < 0 or t.max() >= psi.shape[0]):
+        raise ValueError(f"trajectory: ids must lie in [0, {psi.shape[0]})")
+    v = np.asarray(values, dtype=np.float64)
+    if v.shape != t.shape:
+        raise ValueError(f"values: expected shape {t.shape} (one per score), got {v.shape}")
+    cache = _study_cache(study)
+    if "image" not in cache:
+        png = getattr(study, "image_png", None)
+        img = None
+        if png:
+            from PIL import Image
+            img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+        cache["image"] = img
+    true_reward = getattr(study, "true_reward", None)
+    mdp = study.mdp
+    if true_reward is not None and "reference" not in cache:
+        cache["reference"] = study_reference(mdp, true_reward)
+    res = fit_live(mdp, None, v, psi=psi[t] if t.size else np.zeros((0, psi.shape[1])),
+                   grid_shape=(study.height, study.width), image=cache["image"],
+                   true_reward=true_reward, method=method, alpha=alpha,
+                   fit_number=fit_number, time_budget=time_budget, delta=delta,
+                   reference=cache.get("reference"))
+    d = res.to_dict()
+    fitted = res.status == "ok"
+    est = res.estimator
+    summary = {
+        "fitted": fitted, "status": res.status, "message": res.message,
+        "note": res.message if not fitted else "; ".join(res.warnings),
+        "method": method, "fit_number": fit_number, "n_scores": res.n_scores,
+        "n_trajectories": int(np.unique(t).size),
+        "weights": d["coef"], "residual_inf": None if est is None else float(est.residual_),
+        "rank": None if est is None else int(est.rank_),
+        "reward_min": None if res.reward is None else float(res.reward.min()),
+        "reward_max": None if res.reward is None else float(res.reward.max()),
+        "f": res.f, "floor": res.floor, "roof": res.roof,
+        "bounds": d["bounds"], "bounds_text": d["bounds_text"],
+        "warnings": d["warnings"], "skipped": d["skipped"], "timings": d["timings"],
+    }
+    return {"summary": summary, "png": res.png, "model": est}
