@@ -460,7 +460,8 @@ def test_selection_strategy_hook_orders_the_assignment(db_url):
     class LargestFirstFeature:
         def select(self, pool, scored, model, b, rng):
             calls.append((pool.shape, scored.shape, b))
-            return np.argsort(-pool[:, 0])[:b]
+            order = [i for i in np.argsort(-pool[:, 0]) if i not in set(scored.tolist())]
+            return np.array(order[:b])
 
     app = create_app(st, clock=Clock(), refit=False, strategy=LargestFirstFeature())
     study = app.state.study
@@ -471,7 +472,8 @@ def test_selection_strategy_hook_orders_the_assignment(db_url):
         j.score(order[-1], 5, f"s{len(order)}")
     psi0 = {e: study.psi[i, 0] for i, e in enumerate(study.ext_ids)}
     assert order == sorted(order, key=lambda e: -psi0[e])
-    assert calls[0][0] == (5, study.psi.shape[1]) and calls[1][1] == (1, study.psi.shape[1])
+    assert calls[0][:2] == ((5, study.psi.shape[1]), (0,))
+    assert calls[1][:2] == ((5, study.psi.shape[1]), (1,))  # 4 claimable + 1 scored
     st.close()
 
 
@@ -513,3 +515,27 @@ def test_undo_of_cant_judge_gives_the_trajectory_back(setup):
     assert st.effective_cant_judge() == [] and len(st.effective_scores()) == 0
     assert j.next()["task"]["trajectory_id"] == tid
     assert j.score(tid, 5, "s1").status_code == 200
+
+
+def test_active_strategies_plug_into_the_assignment(db_url):
+    active = pytest.importorskip("dmirl.active")
+    st = make_study(db_url, n=6, k=1)
+    token = st.add_judge("a")[1]
+    app = create_app(st, clock=Clock(), refit=False, strategy=active.DOptimal(), rng=0)
+    study = app.state.study
+    j = Judge(app, token)
+    got = []
+    while (d := j.next())["state"] == "task":
+        got.append(d["task"]["trajectory_id"])
+        j.score(got[-1], 5, f"s{len(got)}")
+    # the same greedy D-optimal order computed directly
+    want, scored = [], []
+    for _ in range(6):
+        if len(scored) == 6:
+            break
+        pick = active.DOptimal().select(study.psi, np.array(scored, dtype=np.int64), None, 1,
+                                        np.random.default_rng(0))
+        scored.append(int(pick[0]))
+        want.append(study.ext_ids[int(pick[0])])
+    assert got[:5] == want[:5]
+    st.close()

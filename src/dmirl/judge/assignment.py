@@ -10,17 +10,21 @@ strategy*: any object with a method
 
     ``select(pool, scored, model, b, rng) -> (b,) int array``
 
-* ``pool`` : ``(n, k)`` array -- the discounted feature sums ``psi(tau)`` (SPEC
-  §1) of the n trajectories this judge may claim now;
-* ``scored`` : ``(m, k)`` array -- ``psi`` of every effective score so far
-  (one row per score, so a trajectory scored twice appears twice);
+* ``pool`` : ``(N, k)`` array -- the discounted feature sums ``psi(tau)`` (SPEC
+  §1) of the candidates: the trajectories this judge may claim now, followed
+  by the other trajectories that already have a score;
+* ``scored`` : ``(m,)`` int array -- indices into ``pool`` of the candidates
+  that already have at least one score (never to be picked);
 * ``model`` : the latest fitted estimator (a :class:`dmirl.DMIRL`, or None
   before the first fit);
-* ``b`` : how many to pick (the app asks for 1; more are tried in order when
-  another judge claims the first one first);
+* ``b`` : how many to pick (up to 8: the app tries them in order when another
+  judge claims the first one first);
 * ``rng`` : a :class:`numpy.random.Generator`.
 
-It returns distinct indices into ``pool``, best first. The default,
+This is the protocol of :mod:`dmirl.active` (``pool`` may be a plain psi
+array there). It returns distinct indices into ``pool``, best first; the app hands out
+those that are claimable, then the remaining claimable ones (already scored
+by someone, or not ranked) in random order. The default,
 :class:`RandomSelection`, picks uniformly at random; the active-selection
 strategies of :mod:`dmirl.active` follow the same signature. A strategy must
 be quick (it runs inside a request); the app falls back to random order if
@@ -89,27 +93,32 @@ class Assigner:
         self.model = model if model is not None else (lambda: None)
         self.rng = check_rng(rng)
 
-    def _scored_psi(self):
-        rows = self.storage.effective_scores()
-        idx = np.array([r.trajectory_id for r in rows], dtype=np.int64)
-        return self.psi[idx] if idx.size else np.zeros((0, self.psi.shape[1]))
-
     def _order(self, pool):
         if len(pool) <= 1:
             return list(pool)
-        b = min(len(pool), 8)
         if isinstance(self.strategy, RandomSelection):  # needs no scores: skip the query
             return [pool[i] for i in self.rng.permutation(len(pool))]
-        try:
-            idx = np.asarray(self.strategy.select(self.psi[pool], self._scored_psi(),
-                                                  self.model(), b, self.rng), dtype=np.int64)
-            if idx.ndim != 1 or idx.size == 0 or idx.min() < 0 or idx.max() >= len(pool):
-                raise ValueError(f"select returned invalid indices {idx[:8]!r}")
-        except Exception as exc:  # a strategy bug must not stop the study
-            log.warning("selection strategy failed (%s); using random order", exc)
-            idx = self.rng.permutation(len(pool))[:b]
-        ordered = [pool[i] for i in dict.fromkeys(idx.tolist())]
-        rest = [p for p in pool if p not in set(ordered)]
+        in_pool = set(pool)
+        scored_ids = sorted({r.trajectory_id for r in self.storage.effective_scores()})
+        union = list(pool) + [t for t in scored_ids if t not in in_pool]
+        scored_set = set(scored_ids)
+        scored_pos = np.array([i for i, t in enumerate(union) if t in scored_set],
+                              dtype=np.int64)
+        b = min(8, len(union) - scored_pos.size)
+        ordered = []
+        if b > 0:
+            try:
+                idx = np.asarray(self.strategy.select(self.psi[union], scored_pos,
+                                                      self.model(), b, self.rng),
+                                 dtype=np.int64).ravel()
+                if idx.size == 0 or idx.min() < 0 or idx.max() >= len(union):
+                    raise ValueError(f"select returned invalid indices {idx[:8]!r}")
+                ordered = [union[i] for i in dict.fromkeys(idx.tolist())
+                           if union[i] in in_pool]
+            except Exception as exc:  # a strategy bug must not stop the study
+                log.warning("selection strategy failed (%s); using random order", exc)
+        chosen = set(ordered)
+        rest = [p for p in pool if p not in chosen]
         self.rng.shuffle(rest)
         return ordered + rest
 
