@@ -46,16 +46,21 @@ log of their number, for any one such ``a*``.
 
 Solvers
 -------
-Soft values are computed exactly by soft policy iteration (Newton's method on
-the soft Bellman equation: evaluate the current softmax policy with one sparse
-LU, ``V = (I - gamma P_pi)^{-1} (R + H_pi)``, repeat), which converges
-quadratically; the LU of the last step serves the adjoint solve. ``theta`` is
+Soft values are computed exactly by Newton's method on the soft Bellman
+equation, which is soft policy iteration: evaluate the current softmax policy
+with one sparse LU, ``V = (I - gamma P_pi)^{-1} (R + H_pi)``, and repeat; it
+converges quadratically. Inside an optimiser the previous reward's
+factorisation first serves as a chord step (refactored when the residual
+falls by less than 8x); the adjoint and Hessian solves reuse it with
+iterative refinement, so they are exact at the final policy. ``theta`` is
 found by a trust-region Newton method with the exact Hessian (``"newton"``,
 scipy's ``trust-exact``; for k <= 64) or L-BFGS (``"lbfgs"``). Stopping rule:
-the gradient's sup-norm falls below ``tol`` (times ``max(1, |J|)`` for
-L-BFGS's projected gradient) or ``max_iter`` iterations; ``converged_`` says
-which. ``J`` is not concave in general (the truncation term ``+gamma^T V`` is
-convex in R): the optimiser finds a stationary point, started from ``theta = 0``.
+the sup-norm of the gradient of ``J`` falls below ``tol``, or ``max_iter``
+iterations; ``converged_`` is True when the optimiser reports success or the
+final gradient sup-norm is at most ``10 tol max(1, |J|)`` (else a
+:class:`MaxEntConvergenceWarning`). ``J`` is not concave in general (the
+truncation term ``+gamma^T V`` is convex in R): the optimiser finds a
+stationary point, started from ``theta = 0`` (or the previous fit).
 
 The Hessian, for the trust-region method::
 
@@ -178,7 +183,7 @@ def _factor(mdp, pi):
 
 
 def _soft_solve(mdp: TabularMDP, R: np.ndarray, V0=None, lu=None, tol: float = 1e-12,
-                max_iter: int = 100, refactor: bool = False) -> _SoftSolution:
+                max_iter: int = 100) -> _SoftSolution:
     """Newton's method on ``V = T V`` (the soft Bellman operator).
 
     A fresh factorisation of the Jacobian ``I - gamma P_pi`` gives a Newton
@@ -207,9 +212,6 @@ def _soft_solve(mdp: TabularMDP, R: np.ndarray, V0=None, lu=None, tol: float = 1
         prev = norm
         V = V - lu.solve(res)
     logpi = G.T - lse[:, None]
-    if refactor:
-        lu = _factor(mdp, pi)
-        n_factor += 1
     return _SoftSolution(V, pi, logpi, lu, n_iter, n_factor)
 
 
@@ -225,8 +227,9 @@ def soft_values(mdp: TabularMDP, reward, tol: float = 1e-12, max_iter: int = 100
     reward : (S,) array
         State reward ``R``.
     tol : float
-        Stop when an iteration changes V by at most ``tol`` times the scale
-        ``1 + (max|R| + log A) / (1 - gamma)``.
+        Stop when the Bellman residual ``max|V - T V|`` is at most
+        ``(1 - gamma) tol`` times the scale ``1 + (max|R| + log A) / (1 - gamma)``,
+        so that V is within ``tol`` times that scale of the solution.
     max_iter : int
 
     Returns
@@ -328,7 +331,6 @@ class _Objective:
         self._key = None
         self._V = None
         self._lu = None
-        self.refactor = False
         self.n_soft_iter = 0
         self.n_factor = 0
 
@@ -337,7 +339,7 @@ class _Objective:
         if key == self._key:
             return
         R = self.Phi @ theta
-        sol = _soft_solve(self.mdp, R, V0=self._V, lu=self._lu, refactor=self.refactor)
+        sol = _soft_solve(self.mdp, R, V0=self._V, lu=self._lu)
         self.n_soft_iter += sol.n_iter
         self.n_factor += sol.n_factor
         y = _refined_solve(self.mdp, sol, self.u, trans=True)

@@ -70,7 +70,9 @@ __all__ = [
     "ProtocolConfig",
     "check_output_dir",
     "load_compare_config",
+    "markdown_report",
     "parse_compare_config",
+    "plot_protocol",
     "run_compare",
     "trial_trajectories",
     "write_compare_outputs",
@@ -738,9 +740,23 @@ def markdown_report(result: CompareResult, command: str | None = None) -> str:
     return "\n".join(lines)
 
 
+def _figure(figsize):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize, dpi=110)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 def plot_protocol(result: CompareResult, protocol: str, path=None):
-    """f against n (one panel per level) or against bins, one line per method."""
-    from .plotting import _figure
+    """f against n (one panel per level) or against bins, one line per method.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Drawn on the non-interactive Agg canvas (no display needed); written
+        as a PNG to ``path`` when given. Floor and roof are horizontal lines.
+    """
     exp = result.experiments[protocol]
     cond = exp.judge.condition
     summ = result.summary(protocol)
