@@ -40,8 +40,10 @@ def register(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="a smoke run: 2 trials, 2 counts")
     p.add_argument("--jobs", type=int, default=1,
                    help="parallel workers (-1 = all cores); results do not depend on it")
-    p.add_argument("--out", default="results/compare", metavar="DIR",
-                   help="output directory, replaced as a whole (default results/compare)")
+    p.add_argument("--out", default="results_compare", metavar="DIR",
+                   help="output directory, replaced as a whole when it holds a previous "
+                        "compare output (default ./results_compare, beside reproduce's "
+                        "./results, not inside it)")
     p.set_defaults(func=_compare)
 
 
