@@ -44,7 +44,10 @@ def register(subparsers) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="address of an existing Dask scheduler (with --backend dask)")
     p.add_argument("--out", default="results", metavar="DIR",
-                   help="output directory (default ./results)")
+                   help="output directory (default ./results), written all at once after "
+                        "every run finished; other figures' files already there are kept")
+    p.add_argument("--force", "--overwrite", action="store_true",
+                   help="replace --out even if it holds files dmirl reproduce did not write")
     p.add_argument("--progress", dest="progress", action="store_const", const=True,
                    default=None, help="always show the progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
@@ -77,18 +80,28 @@ def _reproduce(args) -> int:
             cfg = cfg.quick_version()
         configs.append(cfg.with_overrides(terrain=args.terrain, trials=args.trials,
                                           seed=args.seed))
+    from .._outdir import OutputDir
+
+    figs = [cfg.figure for cfg in configs]
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda name: not any(name.startswith(f"{f}.") for f in figs))
     command = None
     if sys.argv and "reproduce" in sys.argv[1:]:
         command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     total = 0.0
+    results = []
     for cfg in configs:
-        result = run(cfg, jobs=args.jobs, backend=args.backend, scheduler=args.scheduler,
-                     progress=args.progress)
-        paths = write_outputs(result, args.out, command=command)
+        results.append(run(cfg, jobs=args.jobs, backend=args.backend,
+                           scheduler=args.scheduler, progress=args.progress))
+    # every run finished: only now is --out touched (all figures at once, or nothing)
+    with out.writing() as tmp:
+        for result in results:
+            write_outputs(result, tmp, command=command)
+    for cfg, result in zip(configs, results):
         total += result.wall_time
         base = ", ".join(f"{k} {v:.3f}" for k, v in result.baselines.items())
         print(f"{cfg.figure}: {len(result.rows)} runs in {result.wall_time:.1f} s "
-              f"({base}) -> {paths['csv'].parent / cfg.figure}.{{csv,png,md}}")
+              f"({base}) -> {out.path / cfg.figure}.{{csv,png,md}}")
         for t in target_rows(result):
             if t["mean"] is None:
                 continue
@@ -116,12 +129,17 @@ def _reproduce_active(args) -> int:
     if args.quick:
         cfg = cfg.quick_version()
     cfg = cfg.with_overrides(terrain=args.terrain, trials=args.trials, seed=args.seed)
+    from .._outdir import OutputDir
+
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda name: not name.startswith(f"{cfg.name}."))
     command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
         if sys.argv and "reproduce" in sys.argv[1:] else None
     result = run_active(cfg, jobs=args.jobs)
-    paths = write_active_outputs(result, args.out, command=command)
+    with out.writing() as tmp:  # only now is --out touched
+        write_active_outputs(result, tmp, command=command)
     print(f"active: {len(result.rows)} runs in {result.wall_time:.1f} s -> "
-          f"{paths['csv'].parent / cfg.name}.{{csv,png,md,json}}")
+          f"{out.path / cfg.name}.{{csv,png,md,json}}")
     for p in cfg.pools:
         for lv in cfg.levels:
             if 15 not in cfg.schedule:
