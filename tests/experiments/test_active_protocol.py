@@ -92,6 +92,8 @@ def test_needed_and_goal_summaries_match_a_hand_count():
     assert g["random"] == pytest.approx(0.93)
     assert g["rules"]["idrl"]["mean"] == pytest.approx(0.78) and not g["rules"]["idrl"]["met"]
     assert "1 never" in A._fmt_needed(res.needed("small", 0.0, "idrl", 0.9))
+    # quantiles are data values: a count or "never", never an interpolation
+    assert A._fmt_needed(np.array([5.0, 7, np.inf, np.inf])) == "7 [5, >30] (2 never)"
 
 
 def test_cli_reproduce_active_quick_writes_outputs(stand_in, tmp_path, capsys):
@@ -108,3 +110,7 @@ def test_cli_reproduce_active_quick_writes_outputs(stand_in, tmp_path, capsys):
     assert "n to f >= 0.9" in md and "IDRL" in md
     assert (out / "active.png").stat().st_size > 10_000
     assert "active:" in capsys.readouterr().out
+    back = A.load_active_result(out)
+    assert back.rows == [tuple(r) for r in back.rows] and len(back.rows) == len(rows) - 1
+    assert A.markdown_report(back, "x") == A.markdown_report(back, "x")
+    assert back.f("small", 0.0, "random").shape[1] == len(back.config.schedule)

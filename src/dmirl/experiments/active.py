@@ -59,7 +59,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as _toml
 
 __all__ = ["ActiveConfig", "ActiveContext", "ActiveResult", "build_active_context",
-           "load_active_config", "run_active", "write_active_outputs"]
+           "load_active_config", "load_active_result", "run_active", "write_active_outputs"]
 
 CSV_COLUMNS = ("pool", "level", "strategy", "n_scored", "trial", "seed", "f")
 
@@ -451,18 +451,15 @@ _LABELS = {"random": "random (control)", "d-optimal": "D-optimal", "max-variance
            "max posterior variance", "epd": "expected policy divergence", "idrl": "IDRL"}
 
 
-def _fmt_needed(x) -> str:
-    fin = x[np.isfinite(x)]
+def _fmt_needed(x, cap: int = 30) -> str:
+    """``median [q1, q3] (m never)`` of per-trial counts; ``>cap`` stands for never."""
     miss = int((~np.isfinite(x)).sum())
-    if fin.size == 0:
+    if miss == x.size:
         return "never"
-    big = 1e9  # stands for "never" inside the quantiles
-    med, q1, q3 = np.percentile(np.where(np.isfinite(x), x, big), [50, 25, 75])
-    med, q1, q3 = (v if v < big / 2 else np.inf for v in (med, q1, q3))
-    med_s = f"{med:g}" if np.isfinite(med) else f"> {int(fin.max())}"
-    q = lambda v: f"{v:g}" if np.isfinite(v) else ">30"  # noqa: E731
-    s = f"{med_s} [{q(q1)}, {q(q3)}]"
-    return s + (f" ({miss} never)" if miss else "")
+    # quantiles that are data values (a trial's count or "never"), not interpolations
+    med, q1, q3 = np.percentile(x, [50, 25, 75], method="inverted_cdf")
+    q = lambda v: f"{v:g}" if np.isfinite(v) else f">{cap}"  # noqa: E731
+    return f"{q(med)} [{q(q1)}, {q(q3)}]" + (f" ({miss} never)" if miss else "")
 
 
 def markdown_report(res: ActiveResult, command=None) -> str:
@@ -492,7 +489,7 @@ def markdown_report(res: ActiveResult, command=None) -> str:
                 F = res.f(p, lv, s)
                 cells = [f"{np.nanmean(F[:, sched.index(n)]):.3f} ± "
                          f"{_se(F[:, sched.index(n)]):.3f}" for n in show]
-                need = [_fmt_needed(res.needed(p, lv, s, t)) for t in cfg.targets]
+                need = [_fmt_needed(res.needed(p, lv, s, t), cfg.max_scored) for t in cfg.targets]
                 frac = res.policy_pick_fraction.get(f"{p}|{lv:g}|{s}")
                 lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(cells + need)
                              + f" | {frac:.0%} |")
@@ -588,3 +585,20 @@ def write_active_outputs(res: ActiveResult, out_dir, command=None) -> dict:
                 machine=platform.platform(), python=platform.python_version())
     paths["json"].write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return paths
+
+
+def load_active_result(out_dir, name: str = "active") -> ActiveResult:
+    """An :class:`ActiveResult` back from ``active.csv`` and ``active.json`` (re-table, re-plot)."""
+    out = Path(out_dir)
+    meta = json.loads((out / f"{name}.json").read_text(encoding="utf-8"))
+    conf = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()}
+    cfg = ActiveConfig(**conf)
+    rows = []
+    lines = (out / f"{name}.csv").read_text(encoding="utf-8").splitlines()
+    if tuple(lines[0].split(",")) != CSV_COLUMNS:
+        raise ValueError(f"{out / name}.csv: expected columns {','.join(CSV_COLUMNS)}")
+    for line in lines[1:]:
+        p, lv, st, n, t, seed, f = line.split(",")
+        rows.append((p, float(lv), st, int(n), int(t), int(seed), float(f)))
+    return ActiveResult(cfg, rows, meta["baselines"], meta["wall_time_s"], meta["info"],
+                        meta["policy_pick_fraction"])
