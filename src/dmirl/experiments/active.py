@@ -85,7 +85,7 @@ class ActiveConfig:
     batch: int = 5
     max_scored: int = 30
     n_samples: int = 8
-    noise: str = "multiplicative"
+    noise: str = "homoscedastic"
     targets: tuple = (0.90, 0.95)
     trials: int = 20
     seed: int = 0
