@@ -82,7 +82,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from ._validation import as_features, as_float_array, check_rng
+from ._validation import as_features, as_float_array, check_positive_int, check_rng
 from .mdp import TabularMDP, discounted_occupancy, feature_expectations, solve
 from .trajectories import discounted_visitation, rollout, visitation_feature_sums
 
@@ -663,7 +663,7 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
     solves (reward ``+-Phi u``); the side that reaches further is chosen and
     the target is ``c + reach * extent * u``. The policy is the randomised
     one whose ``mu`` is L1-closest to that target, from the occupancy LP of
-    :func:`dmirl.hardness.target_policy` -- typically a strict mixture, which
+    :func:`dmirl.targeting.target_policy` -- typically a strict mixture, which
     is why randomisation matters here: aiming a *deterministic* policy at a
     point is NP-hard (SPEC §4).
 
@@ -691,14 +691,13 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
         The unit direction each policy aims at.
     """
     from .evaluation import random_policy
-    from .hardness import target_policy
+    from .targeting import target_policy
 
     A = _as_M(M)
     k = A.shape[1]
     if mdp.n_features != k:
         raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
-    if isinstance(n, bool) or not isinstance(n, numbers.Integral) or n < 1:
-        raise ValueError(f"n: must be a positive integer, got {n!r}")
+    n = check_positive_int(n, "n")
     if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
         raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
     rng = check_rng(rng)
