@@ -19,7 +19,7 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
 Warnings a user may filter: :class:`RankDeficiencyWarning` (M does not
 identify the reward), :class:`LassoConvergenceWarning` (the lasso stopped at
 ``max_iter``), :class:`ScoreRangeWarning` (f left [0, 1]: the optimum is not
-optimal).
+optimal), :class:`SolverConvergenceWarning` (``solve`` stopped at ``max_iter``).
 
 The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
@@ -36,6 +36,7 @@ from .evaluation import (
 )
 from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .mdp import (
+    SolverConvergenceWarning,
     TabularMDP,
     discounted_occupancy,
     feature_expectations,
@@ -62,6 +63,7 @@ __all__ = [
     "LassoConvergenceWarning",
     "RankDeficiencyWarning",
     "ScoreRangeWarning",
+    "SolverConvergenceWarning",
     "SyntheticJudge",
     "TabularMDP",
     "TrajectorySet",

@@ -17,7 +17,7 @@ import scipy.sparse as sp
 from scipy.optimize import LinearConstraint, linprog, milp
 
 from ._validation import as_float_array
-from .mdp import TabularMDP, feature_expectations
+from .mdp import TabularMDP, feature_expectations, stacked_transitions
 
 __all__ = ["target_policy"]
 
@@ -56,7 +56,7 @@ def _occupancy_program(mdp: TabularMDP):
     cols_s, cols_a = cols_s[order], cols_a[order]
     S, n = mdp.n_states, cols_s.size
     E = sp.csr_matrix((np.ones(n), (cols_s, np.arange(n))), shape=(S, n))
-    Pst = mdp._stacked_P()  # (A * S, S)
+    Pst = stacked_transitions(mdp)  # (A * S, S)
     rows = Pst[cols_a * S + cols_s]  # (ncols, S): P(. | s, a) per column
     F = sp.csr_matrix(E - mdp.gamma * rows.T)
     Phi = mdp.features

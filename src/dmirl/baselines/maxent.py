@@ -80,7 +80,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils.validation import check_is_fitted
 
 from .._validation import as_features, as_float_array
-from ..mdp import TabularMDP
+from ..mdp import TabularMDP, stacked_transitions
 from ..trajectories import as_trajectory_set
 
 __all__ = [
@@ -102,11 +102,8 @@ class MaxEntConvergenceWarning(UserWarning):
 
 
 def _stacked(mdp: TabularMDP) -> sp.csr_matrix:
-    """(A * S, S) stacked transitions; ``stacked_transitions`` once it is public."""
-    fn = getattr(mdp, "stacked_transitions", None)
-    if callable(fn):
-        return fn()
-    return mdp._stacked_P()
+    """(A * S, S) stacked transitions, row ``a * S + s`` (:func:`dmirl.mdp.stacked_transitions`)."""
+    return stacked_transitions(mdp)
 
 
 def _policy_matrix(mdp: TabularMDP, pi: np.ndarray) -> sp.csc_matrix:
