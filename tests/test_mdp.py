@@ -536,3 +536,67 @@ def test_stacked_transitions_rows_are_action_major():
     for a in range(3):
         np.testing.assert_array_equal(P[a * 7:(a + 1) * 7].toarray(), dense[a])
     assert mdp._stacked_P() is P  # the old private name still works
+
+
+# ---------------------------------------------------------------------------
+# stochastic MDPs: certified iterative solves (issue 14)
+
+
+def _relative_certificate(mdp, R, V, pol):
+    """(greedy gap, policy-evaluation residual), dense, relative to max|R| / (1 - gamma)."""
+    P = _dense_P(mdp)
+    S = mdp.n_states
+    Q = R[None] + mdp.gamma * P @ V
+    gap = np.max(Q.max(axis=0) - Q[pol, np.arange(S)])
+    res = np.max(np.abs(R + mdp.gamma * P[pol, np.arange(S)] @ V - V))
+    scale = np.abs(R).max() / (1 - mdp.gamma)
+    return gap / scale, res / scale
+
+
+@pytest.mark.parametrize("gamma", [0.5, 0.9, 0.99])
+@pytest.mark.parametrize("seed", range(3))
+def test_stochastic_solve_is_exact_against_dense_linear_algebra(gamma, seed):
+    mdp = random_mdp(60, 4, 2, gamma=gamma, branching=5, rng=seed)
+    R = np.random.default_rng(seed).normal(size=(60, 3))
+    V, pol = dmirl.solve(mdp, R)
+    for j in range(3):
+        np.testing.assert_allclose(V[:, j], _exact_optimal_values(mdp, R[:, j]),
+                                   atol=1e-10 * np.abs(R[:, j]).max() / (1 - gamma))
+        gap, res = _relative_certificate(mdp, R[:, j], V[:, j], pol[:, j])
+        assert gap < 1e-10 and res < 1e-10
+
+
+@pytest.mark.parametrize("kind", ["slippery grid", "random"])
+def test_stochastic_solve_matches_pymdptoolbox_policy_iteration(kind):
+    rng = np.random.default_rng(11)
+    if kind == "random":
+        mdp = random_mdp(400, 4, 3, gamma=0.95, branching=5, rng=12)
+    else:
+        mdp = _slippery_grid(20, 25, rng.dirichlet(np.ones(5) * 0.3, size=500), 0.95)
+    R = np.asarray(mdp.features) @ np.array([10.0, 1.0, -5.0, 0.0, -10.0][:mdp.n_features])
+    V, pol = dmirl.solve(mdp, R)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pi = mdptoolbox.PolicyIteration(list(mdp.P), R, 0.95, eval_type=0)
+        pi.run()
+    scale = np.abs(R).max() / 0.05
+    np.testing.assert_allclose(V, np.array(pi.V), atol=1e-10 * scale)
+    gap, res = _relative_certificate(mdp, R, V, pol)
+    assert gap < 1e-10 and res < 1e-10
+
+
+def test_stochastic_policy_values_and_occupancy_match_dense_solves():
+    mdp = _slippery_grid(9, 11, np.random.default_rng(0).random((99, 3)), 0.97)
+    pi = np.random.default_rng(1).dirichlet(np.ones(4), size=99)
+    P = _dense_P(mdp)
+    Ppi = np.einsum("sa,ast->st", pi, P)
+    R = np.random.default_rng(2).normal(size=(99, 2))
+    np.testing.assert_allclose(dmirl.policy_values(mdp, pi, R),
+                               np.linalg.solve(np.eye(99) - 0.97 * Ppi, R),
+                               atol=1e-11 * np.abs(R).max() / 0.03)
+    x = discounted_occupancy(mdp, pi)
+    np.testing.assert_allclose(x, np.linalg.solve((np.eye(99) - 0.97 * Ppi).T, mdp.start),
+                               atol=1e-12 / 0.03)
+    mu = dmirl.feature_expectations(mdp, pi)
+    np.testing.assert_allclose(mu, mdp.features.T @ np.linalg.solve(
+        (np.eye(99) - 0.97 * Ppi).T, mdp.start), rtol=1e-11)

@@ -45,11 +45,13 @@ def _load():
             except ImportError:
                 _kernels = False
             else:
-                _kernels = {"solve_batch": _fast_kernels.solve_batch}
+                _kernels = {"solve_batch": _fast_kernels.solve_batch,
+                            "solve_stochastic_batch": _fast_kernels.solve_stochastic_batch,
+                            "evaluate_stochastic": _fast_kernels.evaluate_stochastic}
     return _kernels or None
 
 
-__all__ = ["available", "solve_deterministic_compiled"]
+__all__ = ["available", "solve_deterministic_compiled", "solve_stochastic_compiled"]
 
 
 def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: float,
@@ -82,3 +84,68 @@ def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: f
                            V, pol, int(max_iter), converged)
     return V.T, pol.T, converged
 
+
+def _csr_arrays(P):
+    """The CSR arrays as they are (int32 or int64 indices: numba specialises on both)."""
+    return P.indptr, P.indices, np.ascontiguousarray(P.data, dtype=np.float64)
+
+
+def solve_stochastic_compiled(Pst, n_states: int, n_actions: int, R: np.ndarray,
+                              gamma: float, tie_tol: np.ndarray, eval_tol: np.ndarray,
+                              max_iter: int):
+    """Inexact Howard policy iteration on the stacked CSR matrix, compiled.
+
+    Parameters
+    ----------
+    Pst : (S * A, S) csr_matrix
+        The state-major stack (row ``s * A + a``), ``dmirl.mdp._state_major``.
+    R : (S, n) rewards
+    tie_tol, eval_tol : (n,)
+        Tie tolerance on Q and the certificate ``||R + gamma P_pi V - V||_inf``.
+    max_iter : int
+        Cap on policy-iteration steps per reward.
+
+    Returns
+    -------
+    V : (S, n), policy : (S, n) int64, status : (n,) int (0 converged, 1 cap,
+    2 an evaluation stalled), residual : (n,), gap : (n,) greedy gap.
+    """
+    S, A = int(n_states), int(n_actions)
+    RT = np.ascontiguousarray(R.T, dtype=np.float64)
+    n = RT.shape[0]
+    V = np.empty((n, S))
+    pol = np.empty((n, S), dtype=np.int64)
+    status = np.zeros(n, dtype=np.int64)
+    residual = np.zeros(n)
+    gap = np.zeros(n)
+    indptr, indices, data = _csr_arrays(Pst)
+    from .mdp import _max_matvecs
+
+    max_matvecs = _max_matvecs(gamma)
+    _load()["solve_stochastic_batch"](indptr, indices, data, S, A, RT, float(gamma),
+                                      np.ascontiguousarray(tie_tol, dtype=np.float64),
+                                      np.ascontiguousarray(eval_tol, dtype=np.float64),
+                                      V, pol, int(max_iter), max_matvecs, status,
+                                      residual, gap)
+    return V.T, pol.T, status, residual, gap
+
+
+
+def solve_chain_compiled(P, gamma: float, B: np.ndarray, tol: np.ndarray, max_matvecs: int):
+    """``(I - gamma P) X = B`` by compiled BiCGSTAB, column by column.
+
+    Returns ``X (S, n)`` and ``ok (n,)``: whether each column's true residual
+    reached ``||.||_inf <= tol[j]``.
+    """
+    S, n = B.shape
+    ev = _load()["evaluate_stochastic"]
+    indptr, indices, data = _csr_arrays(P)
+    X = np.empty((S, n))
+    ok = np.zeros(n, dtype=bool)
+    for j in range(n):
+        b = np.ascontiguousarray(B[:, j], dtype=np.float64)
+        x = b.copy()
+        ok[j] = ev(indptr, indices, data, S, float(gamma), b, x, float(tol[j]),
+                   int(max_matvecs))[0]
+        X[:, j] = x
+    return X, ok

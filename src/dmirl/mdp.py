@@ -365,6 +365,19 @@ def stacked_transitions(mdp: TabularMDP) -> sp.csr_matrix:
     return mdp._Pstack
 
 
+def _state_major(mdp: TabularMDP) -> sp.csr_matrix:
+    """The stacked transitions with rows ordered ``s * A + a`` (cached), (S * A, S).
+
+    The layout a compiled backup reads front to back (all of a state's actions
+    are adjacent); :func:`stacked_transitions` is action-major.
+    """
+    if getattr(mdp, "_Pstate", None) is None:
+        S, A = mdp.n_states, mdp.n_actions
+        order = (np.arange(A)[None, :] * S + np.arange(S)[:, None]).ravel()
+        mdp._Pstate = stacked_transitions(mdp)[order]
+    return mdp._Pstate
+
+
 #: Deprecated private name of :func:`stacked_transitions` (other modules used it).
 _stacked_P = stacked_transitions
 
@@ -503,6 +516,38 @@ def _occupancy_by_doubling(d: np.ndarray, succ: np.ndarray, gamma: float) -> np.
     return acc
 
 
+def _solve_chain(P: sp.csr_matrix, gamma: float, B: np.ndarray, tol: np.ndarray) -> np.ndarray:
+    """``X (S, n)`` with ``||B - (I - gamma P) X||_inf <= tol`` column by column.
+
+    BiCGSTAB checked on the true residual: compiled per column with numba,
+    else batched over the columns in numpy (one sparse-times-dense product per
+    step); a column it cannot certify is solved by sparse LU.
+    """
+    S, n = B.shape
+    B = np.asarray(B, dtype=np.float64)
+    max_mv = _max_matvecs(gamma)
+    if _fast.available():
+        X, ok = _fast.solve_chain_compiled(P, gamma, B, tol, max_mv)
+    else:
+        X = np.ascontiguousarray(B.T).copy()
+
+        def op(Y):
+            return Y - gamma * np.asarray(P @ Y.T).T
+
+        ok = _bicgstab_rows(op, np.ascontiguousarray(B.T), X, np.asarray(tol, float), max_mv)
+        X = X.T.copy()
+    if not ok.all():
+        lu = spla.splu(sp.csc_matrix(sp.identity(S, format="csr") - gamma * P))
+        bad = np.flatnonzero(~ok)
+        X[:, bad] = lu.solve(np.ascontiguousarray(B[:, bad]))
+    return X
+
+
+def _max_matvecs(gamma: float) -> int:
+    """A generous cap on BiCGSTAB's matrix-vector products (then sparse LU)."""
+    return 40 * int(np.ceil(np.log(1e-16) / np.log(min(max(gamma, 1e-3), 1 - 1e-9)))) + 200
+
+
 def _policy_system(mdp: TabularMDP, kind: str, pol: np.ndarray) -> sp.csc_matrix:
     S = mdp.n_states
     P_pi = mdp.transition_matrix(pol if kind == "det" else pol)
@@ -525,7 +570,9 @@ def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
     values : (S,) or (S, n) ndarray
         Expected discounted return from every state (SPEC §3). Deterministic
         policies on deterministic MDPs are evaluated by pointer doubling; all
-        others by one sparse LU factorisation.
+        others by BiCGSTAB with a certified residual (``|V - V_exact| <=
+        1e-13 max|R| / (1 - gamma)`` for gamma up to about 0.98), sparse LU
+        as the fallback.
     """
     kind, pol = _as_policy(mdp, policy)
     R, was_1d = _as_reward(mdp, reward)
@@ -533,8 +580,10 @@ def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
         succ = _det_successors(mdp, pol[:, None])[:, 0]
         V = _values_by_doubling(R, np.broadcast_to(succ[:, None], R.shape), mdp.gamma)
     else:
-        lu = spla.splu(_policy_system(mdp, kind, pol))
-        V = lu.solve(R)
+        scale = np.abs(R).max(axis=0) / (1.0 - mdp.gamma)
+        scale = np.where(scale > 0, scale, 1.0)
+        V = _solve_chain(mdp.transition_matrix(pol), mdp.gamma, R,
+                         _evaluation_tolerance(scale, mdp.gamma))
     return V[:, 0] if was_1d else V
 
 
@@ -583,21 +632,15 @@ def discounted_occupancy(mdp: TabularMDP, policy) -> np.ndarray:
     if kind == "det" and mdp.is_deterministic:
         succ = mdp._next_state[pol, np.arange(mdp.n_states)]
         return _occupancy_by_doubling(np.asarray(mdp.start), succ, mdp.gamma)
-    A = _policy_system(mdp, kind, pol)
-    return spla.splu(sp.csc_matrix(A.T)).solve(np.asarray(mdp.start, dtype=np.float64))
+    # the adjoint system (I - gamma P_pi)^T x = D, by the same certified iteration;
+    # the residual bound makes |x - x_exact|_1 <= 1e-13 S max(D) / (1 - gamma)
+    d = np.asarray(mdp.start, dtype=np.float64)
+    PT = sp.csr_matrix(mdp.transition_matrix(pol).T)
+    return _solve_chain(PT, mdp.gamma, d[:, None], np.array([1e-13 * d.max()]))[:, 0]
 
 
 # ---------------------------------------------------------------------------
 # optimal control
-
-
-def _q_values(mdp: TabularMDP, R: np.ndarray, V: np.ndarray) -> np.ndarray:
-    """Q[a, s, j] = R[s, j] + gamma * E[V[s', j] | s, a]; shape (A, S, n)."""
-    if mdp.is_deterministic:
-        EV = V[mdp._next_state]  # (A, S, n) gather
-    else:
-        EV = (stacked_transitions(mdp) @ V).reshape(mdp.n_actions, mdp.n_states, V.shape[1])
-    return R[None] + mdp.gamma * EV
 
 
 def _greedy(Q: np.ndarray, tie_tol: np.ndarray) -> np.ndarray:
@@ -618,8 +661,13 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
       O(S) walk of the policy's functional graph (:mod:`dmirl._fast`);
       otherwise a few value-iteration sweeps warm-start policy iteration whose
       evaluations use pointer doubling, in pure numpy.
-    * Stochastic MDPs: value iteration with MacQueen's bounds to ``tol``, then
-      policy iteration with sparse LU evaluations.
+    * Stochastic MDPs: inexact Howard policy iteration whose evaluations are
+      BiCGSTAB solves warm-started from the previous values (loose while the
+      policy changes, certified at the end: evaluation residual
+      ``<= max(1e-13 (1 - gamma), 16 eps) max|R| / (1 - gamma)``), compiled
+      over the stacked CSR matrix with numba, else vectorised over the reward
+      columns in numpy/scipy. A column that an iterative solve cannot certify
+      falls back to sparse LU.
 
     **Ties.** Whatever the path (numba or numpy, deterministic or stochastic),
     the returned policy is canonical: in every state it takes the lowest
@@ -633,12 +681,11 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
     reward : (S,) or (S, n) array
         State reward(s); n rewards are solved in one vectorised call.
     tol : float
-        Stopping tolerance of the value-iteration warm start (MacQueen bound
-        on the sup-norm error), relative to ``max|R| / (1 - gamma)``; the
-        result is exact whatever it is.
+        Stopping tolerance of the deterministic numpy path's value-iteration
+        warm start (MacQueen bound on the sup-norm error), relative to
+        ``max|R| / (1 - gamma)``; the result is exact whatever it is.
     max_iter : int
-        Cap on policy-iteration steps (policy evaluations) per reward, and on
-        the sweeps of the stochastic value-iteration warm start. If a reward
+        Cap on policy-iteration steps (policy evaluations) per reward. If a reward
         has not converged at the cap, a :class:`SolverConvergenceWarning` is
         issued; its values are still exact for its returned policy.
 
@@ -686,43 +733,191 @@ def _warn_unconverged(converged: np.ndarray, max_iter: int) -> None:
             SolverConvergenceWarning, stacklevel=3)
 
 
+def _evaluation_tolerance(scale: np.ndarray, gamma: float) -> np.ndarray:
+    """Certificate of an iterative evaluation: ``||R + gamma P_pi V - V||_inf <= tol``.
+
+    Then ``|V - V_pi| <= tol / (1 - gamma) <= 1e-13 * scale`` (a tenth of the tie
+    tolerance), unless that is below what float64 can certify, a few ulps of
+    ``scale`` (only for gamma within about 0.02 of 1).
+    """
+    return np.maximum(1e-13 * (1.0 - gamma) * scale, 16 * np.finfo(float).eps * scale)
+
+
 def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, vi_tol: np.ndarray,
                       tie_tol: np.ndarray, max_iter: int):
-    """Stochastic path of :func:`solve`: ``(V (S, n), pol (S, n), converged (n,))``."""
+    """Stochastic path of :func:`solve`: ``(V (S, n), pol (S, n), converged (n,))``.
+
+    Inexact Howard policy iteration: each evaluation is a BiCGSTAB solve of
+    ``(I - gamma P_pi) V = R`` warm-started from the previous values, to a
+    tolerance of a tenth of the Bellman residual while the policy changes and
+    to the exactness certificate of :func:`_evaluation_tolerance` at the end;
+    then the canonical tie pass and one more certified evaluation. Compiled
+    (:mod:`dmirl._fast`) when numba is available, else the same algorithm
+    vectorised over the reward columns in numpy/scipy.
+    """
+    scale = tie_tol / 1e-12
+    eval_tol = _evaluation_tolerance(scale, mdp.gamma)
+    if _fast.available():
+        out = _fast.solve_stochastic_compiled(_state_major(mdp), mdp.n_states,
+                                              mdp.n_actions, R, mdp.gamma, tie_tol,
+                                              eval_tol, max_iter)
+        V, pol, status = out[:3]
+        if not np.any(status == 2):
+            return V, pol, status == 0
+        # an evaluation stalled (not seen in practice): redo those columns in numpy
+        bad = np.flatnonzero(status == 2)
+        Vb, pb, cb = _solve_stochastic_numpy(mdp, R[:, bad], tie_tol[bad], eval_tol[bad],
+                                             max_iter)
+        V, pol = V.copy(), pol.copy()
+        V[:, bad], pol[:, bad] = Vb, pb
+        conv = status == 0
+        conv[bad] = cb
+        return V, pol, conv
+    return _solve_stochastic_numpy(mdp, R, tie_tol, eval_tol, max_iter)
+
+
+def _solve_stochastic_numpy(mdp, R, tie_tol, eval_tol, max_iter):
     gamma = mdp.gamma
     S, n = R.shape
-    # Phase 1: value iteration with MacQueen bounds. The error of the midpoint
-    # estimate is at most gamma / (1 - gamma) * span(V_new - V) / 2.
-    V = R.copy()
-    c = gamma / (1.0 - gamma) if gamma > 0 else 0.0
-    for _ in range(max_iter):
-        Vn = _q_values(mdp, R, V).max(axis=0)
-        d = Vn - V
-        lo, hi = d.min(axis=0), d.max(axis=0)
-        V = Vn
-        if np.all(c * (hi - lo) <= vi_tol):
-            V = Vn + c * (lo + hi) / 2.0
-            break
+    Pst = stacked_transitions(mdp)
 
-    # Phase 2: policy iteration from the greedy policy, exact evaluation.
-    pol = _greedy(_q_values(mdp, R, V), tie_tol)
+    def backup(V):
+        EV = (Pst @ V).reshape(mdp.n_actions, S, V.shape[1])
+        return R[None] + gamma * EV
+
+    V = R.copy()
+    pol = _greedy(backup(V), tie_tol)
     converged = np.zeros(n, dtype=bool)
+    tol = np.maximum(eval_tol, 0.1 * np.abs(backup(V).max(axis=0) - V).max(axis=0))
+    tight = np.zeros(n, dtype=bool)
     for it in range(max_iter):
-        V = _evaluate_batch(mdp, pol, R)
-        Q = _q_values(mdp, R, V)
-        improve = Q.max(axis=0) > V + tie_tol
-        converged = ~improve.any(axis=0)
+        V = _evaluate_stochastic_batch(mdp, pol, R, V, np.where(tight, eval_tol, tol))
+        Q = backup(V)
+        qmax = Q.max(axis=0)
+        improve = qmax > np.take_along_axis(Q, pol[None], axis=0)[0] + tie_tol
+        changed = improve.any(axis=0)
+        converged = ~changed & tight
         if converged.all() or it == max_iter - 1:
-            break  # V are the values of pol
+            break
+        tight = ~changed  # an unchanged policy is evaluated once more, tightly
+        tol = np.maximum(eval_tol, 0.1 * np.abs(qmax - V).max(axis=0))
         pol = np.where(improve, _greedy(Q, tie_tol), pol)
+    if not (converged.all() and tight.all()):
+        loose = ~(converged & tight)
+        V[:, loose] = _evaluate_stochastic_batch(mdp, pol[:, loose], R[:, loose],
+                                                 V[:, loose], eval_tol[loose])
     # The canonical tie pass: lowest index within the tolerance, then exact values.
-    Q = _q_values(mdp, R, V)
-    canon = _greedy(Q, tie_tol)
-    changed = np.any(canon != pol, axis=0)
-    if changed.any():
-        V = V.copy()
-        V[:, changed] = _evaluate_batch(mdp, canon[:, changed], R[:, changed])
+    canon = _greedy(backup(V), tie_tol)
+    ch = np.any(canon != pol, axis=0)
+    if ch.any():
+        V[:, ch] = _evaluate_stochastic_batch(mdp, canon[:, ch], R[:, ch], V[:, ch],
+                                              eval_tol[ch])
     return V, canon, converged
+
+
+def _policy_block_operator(mdp: TabularMDP, pol: np.ndarray) -> sp.csr_matrix:
+    """Block-diagonal ``diag(P_pi_1, ..., P_pi_n)`` (n S, n S) for policies ``pol (S, n)``.
+
+    Block j's rows are the stacked matrix's rows ``pol[s, j] * S + s``, so the
+    values of all n policies are one sparse matrix-vector product of the
+    flattened ``(n, S)`` layout.
+    """
+    S, n = pol.shape
+    Pst = stacked_transitions(mdp)
+    rows = (pol.T * S + np.arange(S)).ravel()
+    sub = Pst[rows]
+    counts = np.diff(sub.indptr)
+    offs = np.repeat(np.repeat(np.arange(n) * S, S), counts)
+    return sp.csr_matrix((sub.data, sub.indices + offs, sub.indptr), shape=(n * S, n * S))
+
+
+def _evaluate_stochastic_batch(mdp, pol, R, V0, tol):
+    """Values of deterministic policies ``pol (S, n)``: ``||residual||_inf <= tol (n,)``.
+
+    Batched BiCGSTAB warm-started from ``V0``, with a sparse LU fallback for
+    any column that does not reach ``tol`` (not seen in the tests).
+    """
+    S, n = R.shape
+    gamma = mdp.gamma
+    Pb = _policy_block_operator(mdp, pol)
+
+    def op(X):  # (I - gamma P_pi) X for the (n, S) layout
+        return X - gamma * (Pb @ X.ravel()).reshape(n, S)
+
+    B = np.ascontiguousarray(R.T)
+    X = np.ascontiguousarray(V0.T, dtype=np.float64).copy()
+    ok = _bicgstab_rows(op, B, X, np.asarray(tol, dtype=np.float64), _max_matvecs(gamma))
+    V = X.T.copy()
+    for j in np.flatnonzero(~ok):
+        V[:, j] = spla.splu(_policy_system(mdp, "det", pol[:, j])).solve(R[:, j])
+    return V
+
+
+def _bicgstab_rows(op, B, X, tol, max_matvecs):
+    """BiCGSTAB for n independent systems at once (rows of ``B, X (n, S)``), in place.
+
+    Each row has its own scalars; a row stops when its true residual's
+    inf-norm is <= ``tol[row]`` (a recursive residual below it triggers a
+    check of the true one and, on a false alarm, a restart). Returns ok (n,).
+    """
+    n = B.shape[0]
+    Rr = B - op(X)
+    nmv = 1
+    done = np.abs(Rr).max(axis=1) <= tol
+    Rhat = Rr.copy()
+    P = np.zeros_like(X)
+    Vv = np.zeros_like(X)
+    rho = np.ones(n)
+    alpha = np.ones(n)
+    omega = np.ones(n)
+    done_bad = np.zeros(n, dtype=bool)
+
+    def rows_dot(a, b):
+        return np.einsum("ij,ij->i", a, b)
+
+    while not done.all() and nmv < max_matvecs:
+        act = ~done
+        rho1 = rows_dot(Rhat, Rr)
+        bad = act & ((rho1 == 0) | (omega == 0))
+        if bad.any():  # breakdown: restart those rows
+            Rhat[bad] = Rr[bad]
+            P[bad] = 0.0
+            Vv[bad] = 0.0
+            rho[bad] = alpha[bad] = omega[bad] = 1.0
+            rho1[bad] = rows_dot(Rhat[bad], Rr[bad])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            beta = np.where(act, (rho1 / rho) * (alpha / omega), 0.0)
+            P = Rr + beta[:, None] * (P - omega[:, None] * Vv)
+            Vv = op(P)
+            den = rows_dot(Rhat, Vv)
+            alpha = np.where(act & (den != 0), rho1 / den, 0.0)
+            Sv = Rr - alpha[:, None] * Vv
+            T = op(Sv)
+            tt = rows_dot(T, T)
+            omega = np.where(act & (tt > 0), rows_dot(T, Sv) / tt, 0.0)
+        nmv += 2
+        X += alpha[:, None] * P + omega[:, None] * Sv
+        Rr = Sv - omega[:, None] * T
+        rho = np.where(act, rho1, rho)
+        alpha = np.where(act, alpha, 1.0)
+        omega = np.where(act, omega, 1.0)
+        broken = act & ~np.isfinite(Rr).all(axis=1)
+        if broken.any():  # a breakdown produced NaN or inf: give up, the caller uses LU
+            done_bad[broken] = True
+            done |= broken
+        hit = act & ~broken & (np.abs(Rr).max(axis=1) <= tol)
+        if hit.any():
+            true = B - op(X)
+            nmv += 1
+            good = hit & (np.abs(true).max(axis=1) <= tol)
+            done |= good
+            again = hit & ~good
+            Rr[again] = true[again]
+            Rhat[again] = true[again]
+            P[again] = 0.0
+            Vv[again] = 0.0
+            rho[again] = alpha[again] = omega[again] = 1.0
+    return done & ~done_bad
 
 
 def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
@@ -815,16 +1010,6 @@ def _flat_values_by_doubling(r: np.ndarray, succ: np.ndarray, gamma: float) -> n
         nxt = nxt[nxt]
         g *= g
     return acc
-
-
-def _evaluate_batch(mdp: TabularMDP, pol: np.ndarray, R: np.ndarray) -> np.ndarray:
-    """Exact values of deterministic policies ``pol (S, n)`` for rewards ``R (S, n)``."""
-    if mdp.is_deterministic:
-        return _values_by_doubling(R, _det_successors(mdp, pol), mdp.gamma)
-    out = np.empty_like(R)
-    for j in range(R.shape[1]):
-        out[:, j] = spla.splu(_policy_system(mdp, "det", pol[:, j])).solve(R[:, j])
-    return out
 
 
 def _shape_out(V, pol, was_1d):
