@@ -26,7 +26,13 @@ The terrain domain is ``dmirl.terrain`` (images and features, built on the core)
 
 from . import bounds, hardness, linalg, targeting  # noqa: F401  (submodules as dmirl.bounds, ...)
 from ._lasso import LassoConvergenceWarning
-from .estimators import DMIRL, DMIRLCV, RankDeficiencyWarning, ZeroWeightsWarning
+from .estimators import (
+    DMIRL,
+    DMIRLCV,
+    BayesianDMIRL,
+    RankDeficiencyWarning,
+    ZeroWeightsWarning,
+)
 from .evaluation import (
     ScoreRangeWarning,
     learning_score,
@@ -57,6 +63,7 @@ from .trajectories import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "BayesianDMIRL",
     "DMIRL",
     "DMIRLCV",
     "FeatureScaler",

@@ -190,7 +190,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
             check_finite(v, "scores")
         return M, v
 
-    def fit(self, X, y):
+    def fit(self, X, y) -> DMIRL:
         """Fit ``w_hat`` to scores.
 
         Parameters
@@ -318,7 +318,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
             self.duality_gap_ = 0.0
         return w
 
-    def predict(self, X):
+    def predict(self, X) -> np.ndarray:
         """Predicted scores ``M @ coef_``: (r,) for ``X = M (r, k)``."""
         check_is_fitted(self, "coef_")
         M, _ = self._validate(X, reset=False)

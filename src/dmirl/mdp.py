@@ -35,6 +35,8 @@ from ._validation import (
     as_features,
     as_float_array,
     as_int_array,
+    as_policy,
+    as_reward,
     check_gamma,
     check_rng,
     describe_indices,
@@ -434,38 +436,9 @@ def _sample_next_states(mdp: TabularMDP, states: np.ndarray, actions: np.ndarray
 # policies
 
 
-def _as_policy(mdp: TabularMDP, policy, name: str = "policy"):
-    """Classify and validate a policy: ``("det", (S,) int)`` or ``("stoch", (S, A))``."""
-    arr = np.asarray(policy)
-    S, A = mdp.n_states, mdp.n_actions
-    if arr.ndim == 1:
-        pol = as_int_array(arr, name, shape=(S,), low=0, high=A)
-        return "det", pol
-    if arr.ndim == 2:
-        pol = as_float_array(arr, name, shape=(S, A))
-        if np.any(pol < 0):
-            raise ValueError(f"{name}: probabilities must be non-negative "
-                             f"({describe_indices(pol < 0)})")
-        bad = np.abs(pol.sum(axis=1) - 1.0) > 1e-9
-        if bad.any():
-            raise ValueError(f"{name}: rows of a stochastic (S, A) policy must sum to 1, "
-                             f"{int(bad.sum())} do not ({describe_indices(bad)})")
-        return "stoch", pol
-    raise ValueError(f"{name}: expected a deterministic (S,) = ({S},) int array or a "
-                     f"stochastic (S, A) = ({S}, {A}) array, got shape {arr.shape}")
-
-
-def _as_reward(mdp: TabularMDP, reward, name: str = "reward"):
-    """Validate a reward ``(S,)`` or ``(S, n)``; return ``(R (S, n), was_1d)``."""
-    R = as_float_array(reward, name, ndim=(1, 2))
-    if R.shape[0] != mdp.n_states:
-        raise ValueError(f"{name}: has {R.shape[0]} rows but the MDP has "
-                         f"{mdp.n_states} states")
-    if R.ndim == 1:
-        return R[:, None], True
-    if R.shape[1] == 0:
-        raise ValueError(f"{name}: an (S, n) batch needs n >= 1 rewards")
-    return R, False
+# The validation of policies and rewards is shared with the other core modules.
+_as_policy = as_policy
+_as_reward = as_reward
 
 
 # ---------------------------------------------------------------------------
@@ -649,7 +622,8 @@ def _greedy(Q: np.ndarray, tie_tol: np.ndarray) -> np.ndarray:
     return np.argmax(Q >= (qmax - tie_tol)[None], axis=0)
 
 
-def solve(mdp: TabularMDP, reward, tol: float = 1e-10, max_iter: int = 10_000):
+def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
+          max_iter: int = 10_000) -> tuple[np.ndarray, np.ndarray]:
     """Optimal values and a deterministic optimal policy for state reward(s).
 
     Howard policy iteration with exact policy evaluation, so the returned

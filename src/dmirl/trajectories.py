@@ -313,8 +313,9 @@ def _sample_categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
     return np.minimum(idx, cum.shape[1] - 1)
 
 
-def rollout(mdp: TabularMDP, policy, n: int, length: int, rng=None,
-            start_states=None) -> TrajectorySet:
+def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
+            rng: np.random.Generator | int | None = None,
+            start_states: np.ndarray | None = None) -> TrajectorySet:
     """Simulate n trajectories of ``length`` states each, vectorised over trajectories.
 
     Parameters
