@@ -193,3 +193,16 @@ def test_posterior_of_f_concentrates_with_many_exact_scores():
     vague = BayesianDMIRL(noise_var=1e6, prior_var=10.0).fit(M[:2], M[:2] @ w)
     f2 = posterior_learning_scores(vague, mdp, Phi @ w, n_samples=50, rng=0)
     assert f2.std() > 0.01  # the prior's spread shows in f
+
+
+@pytest.mark.parametrize("X, y, exc, words", [
+    (np.arange(5.0), np.arange(5.0), ValueError, "M: expected a 2-D array"),
+    (np.ones((3, 2)) * 1j, np.ones(3), ValueError, "M: Complex data not supported"),
+    (np.array([["1", "2"], ["3", "4"]]), np.ones(2), TypeError, "M: expected numeric values"),
+    (np.ones((3, 2)), np.array(["1", "2", "3"]), TypeError, "scores: expected numeric"),
+])
+def test_bad_input_gets_the_same_short_message_as_dmirl(X, y, exc, words):
+    with pytest.raises(exc) as info:
+        BayesianDMIRL().fit(X, y)
+    assert str(info.value).startswith(words)
+    assert "\n" not in str(info.value) and "[" not in str(info.value)

@@ -160,7 +160,12 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
             raise ValueError("scores: BayesianDMIRL requires y (one score per trajectory)")
         if sp.issparse(X):
             X = X.toarray()
+        # the same short rule as DMIRL for strings, complex and 1-D input (issue 9)
+        from .estimators import _check_array_kind
+
+        _check_array_kind(X, "M", 2, "(r trajectories, k features)")
         if y is not None:
+            _check_array_kind(y, "scores", 1, "(r,)")
             try:
                 y_float = np.asarray(y, dtype=np.float64)
             except (TypeError, ValueError):
