@@ -206,3 +206,17 @@ def test_bad_input_gets_the_same_short_message_as_dmirl(X, y, exc, words):
         BayesianDMIRL().fit(X, y)
     assert str(info.value).startswith(words)
     assert "\n" not in str(info.value) and "[" not in str(info.value)
+
+
+def test_sparse_M_fits_like_dense_and_dmirl_refuses_it_in_one_line():
+    import scipy.sparse as sp
+
+    from dmirl import DMIRL
+
+    M = np.random.default_rng(0).random((8, 3))
+    v = M @ np.array([1.0, 2.0, 3.0])
+    dense = BayesianDMIRL().fit(M, v).coef_
+    np.testing.assert_allclose(BayesianDMIRL().fit(sp.csr_matrix(M), v).coef_, dense,
+                               rtol=1e-12)
+    with pytest.raises(TypeError, match=r"^M: .*dense data is required"):
+        DMIRL().fit(sp.csr_matrix(M), v)

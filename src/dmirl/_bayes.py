@@ -40,7 +40,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin
-from sklearn.utils.validation import check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted
 
 from ._validation import as_features, check_finite, check_rng
 
@@ -156,39 +156,12 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         return tau2, s2
 
     def _validate(self, X, y=None, reset=True):
-        if reset and y is None:
-            raise ValueError("scores: BayesianDMIRL requires y (one score per trajectory)")
-        if sp.issparse(X):
-            X = X.toarray()
-        # the same short rule as DMIRL for strings, complex and 1-D input (issue 9)
-        from .estimators import _check_array_kind
+        # one input rule for every estimator on M (issue 9's short messages)
+        from .estimators import validate_scored
 
-        _check_array_kind(X, "M", 2, "(r trajectories, k features)")
-        if y is not None:
-            _check_array_kind(y, "scores", 1, "(r,)")
-            try:
-                y_float = np.asarray(y, dtype=np.float64)
-            except (TypeError, ValueError):
-                y_float = None  # let scikit-learn explain what is wrong
-            if y_float is not None:
-                check_finite(y_float, "scores")
-        try:
-            if reset:
-                M, v = validate_data(self, X, y, dtype=np.float64, y_numeric=True,
-                                     ensure_all_finite=False, reset=True)
-            else:
-                M, v = validate_data(self, X, dtype=np.float64, ensure_all_finite=False,
-                                     reset=False), None
-        except ValueError as exc:
-            msg = str(exc)
-            if "inconsistent numbers of samples" in msg:
-                raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
-                                 f"{np.shape(X)[0]} trajectories (rows of M)") from None
-            raise ValueError(f"M: {msg}") from None
-        check_finite(M, "M")
-        if v is not None:
-            check_finite(v, "scores")
-        return M, v
+        if sp.issparse(X):
+            X = X.toarray()  # M is r x k with r small
+        return validate_scored(self, X, y, reset)
 
     # -- fitting --------------------------------------------------------------
     def fit(self, X, y):

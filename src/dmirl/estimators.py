@@ -40,6 +40,52 @@ _PENALISED = ("lasso", "ridge", "enet")
 _SCALINGS = ("auto", "max", "none")
 
 
+def validate_scored(estimator, X, y=None, reset=True):
+    """Validate ``M = X (r, k)`` and scores ``y (r,)`` for a DM-IRL estimator.
+
+    scikit-learn's conversions and checks (``validate_data``, which records
+    ``n_features_in_`` when ``reset``), then ours: strings, complex and 1-D
+    input refused with a short message, non-finite values named. Errors name
+    the argument as the user knows it: ``M`` for X (the discounted feature
+    sums) and ``scores`` for y. A sparse M is refused (scikit-learn's sparse tag
+    is False); an estimator that accepts one densifies it first.
+    Shared by every estimator that regresses scores on M.
+    """
+    if reset and y is None:
+        raise ValueError(f"scores: {type(estimator).__name__} requires y to be passed, but the "
+                         "target y is None (pass one score per trajectory)")
+    _check_array_kind(X, "M", 2, "(r trajectories, k features)")
+    if y is not None:
+        _check_array_kind(y, "scores", 1, "(r,)")
+        try:
+            y_float = np.asarray(y, dtype=np.float64)
+        except (TypeError, ValueError):
+            y_float = None  # let scikit-learn explain what is wrong
+        if y_float is not None:
+            check_finite(y_float, "scores")
+    try:
+        if reset:
+            M, v = validate_data(estimator, X, y, dtype=np.float64, y_numeric=True,
+                                 accept_sparse=False, ensure_all_finite=False,
+                                 reset=True)
+        else:
+            M = validate_data(estimator, X, dtype=np.float64, accept_sparse=False,
+                              ensure_all_finite=False, reset=False)
+            v = None
+    except TypeError as exc:
+        raise TypeError(f"M: {exc}") from None
+    except ValueError as exc:
+        msg = str(exc)
+        if "inconsistent numbers of samples" in msg:
+            raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
+                             f"{np.shape(X)[0]} trajectories (rows of M)") from None
+        raise ValueError(f"M: {msg}") from None
+    check_finite(M, "M")
+    if v is not None:
+        check_finite(v, "scores")
+    return M, v
+
+
 class DMIRL(RegressorMixin, BaseEstimator):
     """Distance Minimization IRL: ``w_hat = argmin_w ||M w - v||`` (SPEC §1).
 
@@ -149,46 +195,7 @@ class DMIRL(RegressorMixin, BaseEstimator):
         check_positive_int(self.max_iter, "max_iter")
 
     def _validate(self, X, y=None, reset=True):
-        """scikit-learn's conversions and checks, then ours for finiteness.
-
-        Errors name the argument as the user knows it: ``M`` for X (the
-        discounted feature sums) and ``scores`` for y.
-        """
-        if reset and y is None:
-            raise ValueError("scores: DMIRL requires y to be passed, but the target y "
-                             "is None (pass one score per trajectory)")
-        _check_array_kind(X, "M", 2, "(r trajectories, k features)")
-        if y is not None:
-            _check_array_kind(y, "scores", 1, "(r,)")
-            try:
-                y_float = np.asarray(y, dtype=np.float64)
-            except (TypeError, ValueError):
-                y_float = None  # let scikit-learn explain what is wrong
-            if y_float is not None:
-                check_finite(y_float, "scores")
-        try:
-            if reset:
-                M, v = validate_data(self, X, y, dtype=np.float64, y_numeric=True,
-                                     accept_sparse=False, ensure_all_finite=False,
-                                     reset=True)
-            else:
-                M = validate_data(self, X, dtype=np.float64, accept_sparse=False,
-                                  ensure_all_finite=False, reset=False)
-                v = None
-        except TypeError as exc:
-            if "sparse" in str(exc):  # densify: M is r x k with r small
-                return self._validate(X.toarray(), y, reset)
-            raise TypeError(f"M: {exc}") from None
-        except ValueError as exc:
-            msg = str(exc)
-            if "inconsistent numbers of samples" in msg:
-                raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
-                                 f"{np.shape(X)[0]} trajectories (rows of M)") from None
-            raise ValueError(f"M: {msg}") from None
-        check_finite(M, "M")
-        if v is not None:
-            check_finite(v, "scores")
-        return M, v
+        return validate_scored(self, X, y, reset)
 
     def fit(self, X, y) -> DMIRL:
         """Fit ``w_hat`` to scores.
