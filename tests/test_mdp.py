@@ -600,3 +600,61 @@ def test_stochastic_policy_values_and_occupancy_match_dense_solves():
     mu = dmirl.feature_expectations(mdp, pi)
     np.testing.assert_allclose(mu, mdp.features.T @ np.linalg.solve(
         (np.eye(99) - 0.97 * Ppi).T, mdp.start), rtol=1e-11)
+
+
+def _mdp_with_teleport_rows(S=80, seed=3, gamma=0.93):
+    """A random stochastic MDP where two state-actions reach every state.
+
+    Their rows are far longer than twice the mean row length, so the compiled
+    path's padded layout puts most of their entries in its overflow part.
+    """
+    rng = np.random.default_rng(seed)
+    base = random_mdp(S, 3, 2, gamma=gamma, branching=3, rng=seed)
+    mats = [P.tolil() for P in base.P]
+    for a, s in ((1, 5), (2, 40)):
+        mats[a][s] = rng.dirichlet(np.ones(S))
+    return dmirl.TabularMDP([sp.csr_matrix(m) for m in mats], base.features, gamma,
+                            start=rng.dirichlet(np.ones(S)))
+
+
+def test_padded_layout_with_overflow_reproduces_the_stacked_matrix():
+    mdp = _mdp_with_teleport_rows()
+    S, A = mdp.n_states, mdp.n_actions
+    E = _fast.ell_from_csr(stacked_transitions(mdp))
+    assert E.ix.shape[1] < S and E.oix.size > 0  # the long rows did overflow
+    dense = np.zeros((S * A, S))
+    np.add.at(dense, (np.repeat(np.arange(S * A), E.ix.shape[1]), E.ix.ravel()),
+              E.d.ravel())
+    over_rows = np.repeat(np.arange(S * A), np.diff(E.oip))
+    np.add.at(dense, (over_rows, E.oix), E.od)
+    np.testing.assert_array_equal(dense, stacked_transitions(mdp).toarray())
+
+
+def test_solve_values_and_occupancy_are_exact_with_overflowing_rows():
+    mdp = _mdp_with_teleport_rows()
+    S = mdp.n_states
+    R = np.random.default_rng(4).normal(size=(S, 2))
+    # make teleporting the best action at states 5 and 40: it leads mostly to
+    # the high-numbered states (the part of its row in the overflow), which
+    # pay well; the other actions lead to poor states
+    P = _dense_P(mdp)
+    R[S // 4:] += 5.0
+    for a_tp, s_tp in ((1, 5), (2, 40)):
+        for a in range(mdp.n_actions):
+            if a != a_tp:
+                R[np.flatnonzero(P[a, s_tp]), :] = -3.0
+    V, pol = dmirl.solve(mdp, R)
+    assert pol[5, 0] == 1 and pol[40, 0] == 2
+    for j in range(2):
+        np.testing.assert_allclose(V[:, j], _exact_optimal_values(mdp, R[:, j]),
+                                   atol=1e-10 * np.abs(R[:, j]).max() / (1 - mdp.gamma))
+        gap, res = _relative_certificate(mdp, R[:, j], V[:, j], pol[:, j])
+        assert gap < 1e-10 and res < 1e-10
+    # a deterministic policy through the teleport rows: values and the adjoint
+    det = pol[:, 0].copy()
+    det[5], det[40] = 1, 2
+    M = np.eye(S) - mdp.gamma * _dense_P(mdp)[det, np.arange(S)]
+    np.testing.assert_allclose(dmirl.policy_values(mdp, det, R), np.linalg.solve(M, R),
+                               atol=1e-12 * np.abs(R).max() / (1 - mdp.gamma))
+    np.testing.assert_allclose(discounted_occupancy(mdp, det),
+                               np.linalg.solve(M.T, mdp.start), atol=1e-12 / (1 - mdp.gamma))

@@ -125,21 +125,31 @@ def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # prag
 
 
 # ---------------------------------------------------------------------------
-# stochastic MDPs: the state-major stacked CSR matrix, row s * A + a, so that a
-# backup reads memory front to back (the action-major stack, row a * S + s,
-# made every state's A rows four distant streams: ~40x slower at 135,000 states)
+# stochastic MDPs: a padded row layout (ELL) of the state-major stacked matrix.
+#
+# Row ``s * A + a`` holds Pr(. | s, a): ``ix[row, :K]`` the successors and
+# ``d[row, :K]`` their probabilities (padding: the row's own state with
+# probability 0), and entries beyond the width K, if any row has more, in a
+# CSR "overflow" (``oip`` (rows + 1,), ``oix``, ``od``). A state's A rows are
+# adjacent, so a backup reads memory front to back, and the fixed-width inner
+# loop has no data-dependent branch: about twice the speed of CSR here (the
+# action-major CSR stack was ~40x slower at 135,000 states: four distant
+# streams per state). The row loops are written out in each kernel: a shared
+# row-product helper, even inlined, made the backup 10x slower.
 
 
 @numba.njit(cache=True)
-def backup(indptr, indices, data, S, A, V, r, gamma, pol, t, howard):  # pragma: no cover
+def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard):  # pragma: no cover
     """One pass over every action's row: the greedy step and the Bellman residual.
 
-    ``Q[a, s] = sum_k data[k] V[indices[k]]`` (expected next value) over row
-    ``s * A + a``. With ``howard`` a state switches only when its action is
-    more than ``t`` below the best (then to the lowest action within ``t``);
-    otherwise every state takes the lowest action within ``t`` (the canonical
-    tie pass). Returns ``(changed, max_s |r + gamma max_a Q - V|, greedy gap)``.
+    ``Q[a, s]`` (the expected next value) is row ``s * A + a`` times ``V``. With
+    ``howard`` a state switches only when its action is more than ``t`` below
+    the best (then to the lowest action within ``t``); otherwise every state
+    takes the lowest action within ``t`` (the canonical tie pass). Returns
+    ``(changed, max_s |r + gamma max_a Q - V|, greedy gap)``.
     """
+    K = ix.shape[1]
+    has_over = oix.shape[0] > 0  # loop-invariant: the always-empty loop costs nothing
     q = np.empty(A)
     changed = False
     res = 0.0
@@ -149,14 +159,17 @@ def backup(indptr, indices, data, S, A, V, r, gamma, pol, t, howard):  # pragma:
         for a in range(A):
             row = s * A + a
             acc = 0.0
-            for k in range(indptr[row], indptr[row + 1]):
-                acc += data[k] * V[indices[k]]
+            for k in range(K):
+                acc += d[row, k] * V[ix[row, k]]
+            if has_over:
+                for k in range(oip[row], oip[row + 1]):
+                    acc += od[k] * V[oix[k]]
             q[a] = acc
             if acc > qmax:
                 qmax = acc
-        d = abs(r[s] + gamma * qmax - V[s])
-        if d > res:
-            res = d
+        dv = abs(r[s] + gamma * qmax - V[s])
+        if dv > res:
+            res = dv
         if not howard or qmax - q[pol[s]] > t:
             for a in range(A):
                 if q[a] >= qmax - t:
@@ -171,50 +184,137 @@ def backup(indptr, indices, data, S, A, V, r, gamma, pol, t, howard):  # pragma:
 
 
 @numba.njit(cache=True)
-def policy_rows(indptr, indices, data, S, A, pol, pip, pix, pd):  # pragma: no cover
-    """Copy row ``s * A + pol[s]`` of the state-major stack into a compact CSR ``P_pi``."""
+def policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod):  # pragma: no cover
+    """Copy row ``s * A + pol[s]`` of the stack into the compact ``P_pi`` (S, K) + overflow."""
+    K = ix.shape[1]
     n = 0
-    pip[0] = 0
+    poip[0] = 0
     for s in range(S):
         row = s * A + pol[s]
-        for k in range(indptr[row], indptr[row + 1]):
-            pix[n] = indices[k]
-            pd[n] = data[k]
+        for k in range(K):
+            pix[s, k] = ix[row, k]
+            pd[s, k] = d[row, k]
+        for k in range(oip[row], oip[row + 1]):
+            poix[n] = oix[k]
+            pod[n] = od[k]
             n += 1
-        pip[s + 1] = n
+        poip[s + 1] = n
 
 
 @numba.njit(cache=True)
-def _apply(pip, pix, pd, S, gamma, x, out):  # pragma: no cover
-    """``out = (I - gamma P_pi) x`` for a compact CSR ``P_pi``."""
+def _apply(pix, pd, poip, poix, pod, S, gamma, x, out, w):  # pragma: no cover
+    """``out = (I - gamma P) x``; returns ``(w . out, out . out)``, fused into the pass."""
+    K = pix.shape[1]
+    has_over = poix.shape[0] > 0
+    dot = 0.0
+    sq = 0.0
     for s in range(S):
         acc = 0.0
-        for k in range(pip[s], pip[s + 1]):
-            acc += pd[k] * x[pix[k]]
-        out[s] = x[s] - gamma * acc
+        for k in range(K):
+            acc += pd[s, k] * x[pix[s, k]]
+        if has_over:
+            for k in range(poip[s], poip[s + 1]):
+                acc += pod[k] * x[poix[k]]
+        o = x[s] - gamma * acc
+        out[s] = o
+        dot += w[s] * o
+        sq += o * o
+    return dot, sq
 
 
 @numba.njit(cache=True)
-def _inf_norm(x):  # pragma: no cover
-    """max |x|, or inf as soon as an entry is not finite (a breakdown's NaN)."""
+def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
+    """The transpose of a square ELL matrix, as ELL + overflow (zeros dropped).
+
+    A counting sort by column: row j of the result lists the rows s with
+    ``P[s, j] != 0`` in increasing s. Width: the largest in-degree, unless that
+    is more than twice the mean (then twice the mean, the rest in the overflow).
+    A scattered product with the original would cost 3x a gathered one here
+    (each store waits for the previous one to the same neighbour).
+    """
+    K = pix.shape[1]
+    deg = np.zeros(S, dtype=np.int64)
+    for s in range(S):
+        for k in range(K):
+            if pd[s, k] != 0.0:
+                deg[pix[s, k]] += 1
+        for k in range(poip[s], poip[s + 1]):
+            if pod[k] != 0.0:
+                deg[poix[k]] += 1
+    nnz = 0
+    kmax = 0
+    for j in range(S):
+        nnz += deg[j]
+        kmax = max(kmax, deg[j])
+    KT = max(1, min(kmax, (2 * nnz) // max(S, 1)))
+    n_over = 0
+    for j in range(S):
+        n_over += max(0, deg[j] - KT)
+    tix = np.empty((S, KT), dtype=pix.dtype)
+    td = np.zeros((S, KT))
+    for j in range(S):
+        for k in range(KT):
+            tix[j, k] = j
+    toip = np.zeros(S + 1, dtype=np.int64)
+    for j in range(S):
+        toip[j + 1] = toip[j] + max(0, deg[j] - KT)
+    toix = np.empty(n_over, dtype=pix.dtype)
+    tod = np.empty(n_over)
+    fill = np.zeros(S, dtype=np.int64)
+    for s in range(S):
+        for k in range(K):
+            v = pd[s, k]
+            if v != 0.0:
+                j = pix[s, k]
+                f = fill[j]
+                if f < KT:
+                    tix[j, f] = s
+                    td[j, f] = v
+                else:
+                    toix[toip[j] + f - KT] = s
+                    tod[toip[j] + f - KT] = v
+                fill[j] = f + 1
+        for k in range(poip[s], poip[s + 1]):
+            v = pod[k]
+            if v != 0.0:
+                j = poix[k]
+                f = fill[j]
+                if f < KT:
+                    tix[j, f] = s
+                    td[j, f] = v
+                else:
+                    toix[toip[j] + f - KT] = s
+                    tod[toip[j] + f - KT] = v
+                fill[j] = f + 1
+    return tix, td, toip, toix, tod
+
+
+@numba.njit(cache=True)
+def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv):  # pragma: no cover
+    """``r = b - (I - gamma P) x``; returns ``||r||_inf`` (inf if not finite)."""
+    _apply(pix, pd, poip, poix, pod, S, gamma, x, tv, b)
     m = 0.0
-    for i in range(x.shape[0]):
-        v = abs(x[i])
-        if v > m:
-            m = v
+    for i in range(S):
+        v = b[i] - tv[i]
+        r[i] = v
+        a = abs(v)
+        if a > m:
+            m = a
         elif v != v:
             return np.inf
     return m
 
 
 @numba.njit(cache=True)
-def evaluate_stochastic(pip, pix, pd, S, gamma, b, x, tol, max_matvecs):  # pragma: no cover
-    """Solve ``(I - gamma P_pi) x = b`` in place by BiCGSTAB, warm-started from ``x``.
+def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol,
+                        max_matvecs):  # pragma: no cover
+    """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB, warm-started from ``x``.
 
-    Stops when the *true* residual ``||b - (I - gamma P_pi) x||_inf <= tol``
-    (the recursive one is only a trigger: on a false alarm the method restarts
-    from the current x, which also cures stagnation). Returns
-    ``(converged, matvecs, true residual)``.
+    Stops when the *true* residual ``||b - (I - gamma P) x||_inf <= tol`` (the
+    recursive one is only a trigger: on a false alarm the method restarts from
+    the current x, which also cures stagnation). Five passes over the vectors
+    per iteration (two of them the products, with their dot products fused).
+    Returns ``(converged, matvecs, true residual)``.
     """
     r = np.empty(S)
     rhat = np.empty(S)
@@ -222,76 +322,77 @@ def evaluate_stochastic(pip, pix, pd, S, gamma, b, x, tol, max_matvecs):  # prag
     v = np.zeros(S)
     sv = np.empty(S)
     tv = np.empty(S)
-    _apply(pip, pix, pd, S, gamma, x, tv)
-    for i in range(S):
-        r[i] = b[i] - tv[i]
+    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
     nmv = 1
-    res = _inf_norm(r)
     if res <= tol:
         return True, nmv, res
     restart = True
     rho = alpha = omega = 1.0
+    rho1 = 0.0
     while nmv < max_matvecs:
         if restart:
+            rho1 = 0.0
             for i in range(S):
                 rhat[i] = r[i]
                 p[i] = 0.0
                 v[i] = 0.0
+                rho1 += r[i] * r[i]
             rho = alpha = omega = 1.0
             restart = False
-        rho1 = 0.0
-        for i in range(S):
-            rho1 += rhat[i] * r[i]
         if rho1 == 0.0 or omega == 0.0:
             restart = True
+            # a zero rho1 right after a restart means r == 0: the true check below
+            if rho1 == 0.0:
+                res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
+                nmv += 1
+                if res <= tol:
+                    return True, nmv, res
+                if res == np.inf:
+                    break
             continue
         beta = (rho1 / rho) * (alpha / omega)
         for i in range(S):
             p[i] = r[i] + beta * (p[i] - omega * v[i])
-        _apply(pip, pix, pd, S, gamma, p, v)
+        den = _apply(pix, pd, poip, poix, pod, S, gamma, p, v, rhat)[0]
         nmv += 1
-        den = 0.0
-        for i in range(S):
-            den += rhat[i] * v[i]
-        if den == 0.0:
+        if den == 0.0 or den != den:
             restart = True
             continue
         alpha = rho1 / den
         for i in range(S):
             sv[i] = r[i] - alpha * v[i]
-        _apply(pip, pix, pd, S, gamma, sv, tv)
+        ts, tt = _apply(pix, pd, poip, poix, pod, S, gamma, sv, tv, sv)
         nmv += 1
-        tt = 0.0
-        ts = 0.0
-        for i in range(S):
-            tt += tv[i] * tv[i]
-            ts += tv[i] * sv[i]
         omega = ts / tt if tt > 0.0 else 0.0
+        rho = rho1
+        rho1 = 0.0
+        rn = 0.0
         for i in range(S):
             x[i] += alpha * p[i] + omega * sv[i]
-            r[i] = sv[i] - omega * tv[i]
-        rho = rho1
-        rn = _inf_norm(r)
+            ri = sv[i] - omega * tv[i]
+            r[i] = ri
+            rho1 += rhat[i] * ri
+            a = abs(ri)
+            if a > rn:
+                rn = a
+            elif ri != ri:
+                rn = np.inf
         if rn == np.inf:
             break  # a breakdown produced NaN or inf: the caller falls back to LU
         if rn <= tol:
-            _apply(pip, pix, pd, S, gamma, x, tv)
+            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
             nmv += 1
-            for i in range(S):
-                r[i] = b[i] - tv[i]
-            res = _inf_norm(r)
             if res <= tol:
                 return True, nmv, res
             restart = True
-    _apply(pip, pix, pd, S, gamma, x, tv)
-    for i in range(S):
-        r[i] = b[i] - tv[i]
-    return False, nmv, _inf_norm(r)
+    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
+    return res <= tol, nmv, res
 
 
 @numba.njit(cache=True)
-def solve_stochastic_column(indptr, indices, data, S, A, r, gamma, tie, eval_tol, V, pol,
-                            max_iter, max_matvecs, pip, pix, pd):  # pragma: no cover
+def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, V, pol,
+                            max_iter, max_matvecs, pix, pd, poip, poix,
+                            pod):  # pragma: no cover
     """Inexact Howard policy iteration for one reward of a stochastic MDP.
 
     Evaluations are BiCGSTAB solves warm-started from the previous values, to a
@@ -305,15 +406,16 @@ def solve_stochastic_column(indptr, indices, data, S, A, r, gamma, tie, eval_tol
     for s in range(S):
         V[s] = r[s]
         pol[s] = 0
-    changed, res, gap = backup(indptr, indices, data, S, A, V, r, gamma, pol, t, False)
+    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False)
     status = 1
     tol = max(eval_tol, 0.1 * res)
     for _ in range(max_iter):
-        policy_rows(indptr, indices, data, S, A, pol, pip, pix, pd)
-        ok, nmv, eres = evaluate_stochastic(pip, pix, pd, S, gamma, r, V, tol, max_matvecs)
+        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V, tol,
+                                            max_matvecs)
         if not ok and tol <= eval_tol:
             return 2, eres, gap
-        changed, res, gap = backup(indptr, indices, data, S, A, V, r, gamma, pol, t, True)
+        changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, True)
         if not changed:
             if tol <= eval_tol:
                 status = 0
@@ -323,35 +425,44 @@ def solve_stochastic_column(indptr, indices, data, S, A, r, gamma, tie, eval_tol
             tol = max(eval_tol, 0.1 * res)
     if status != 0:
         # the cap: make the values exact for the current policy before the tie pass
-        policy_rows(indptr, indices, data, S, A, pol, pip, pix, pd)
-        ok, nmv, eres = evaluate_stochastic(pip, pix, pd, S, gamma, r, V, eval_tol,
-                                            max_matvecs)
+        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
+                                            eval_tol, max_matvecs)
         if not ok:
             return 2, eres, gap
-    changed, res, gap = backup(indptr, indices, data, S, A, V, r, gamma, pol, t, False)
+    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False)
     eres = 0.0
     if changed:
-        policy_rows(indptr, indices, data, S, A, pol, pip, pix, pd)
-        ok, nmv, eres = evaluate_stochastic(pip, pix, pd, S, gamma, r, V, eval_tol,
-                                            max_matvecs)
+        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
+                                            eval_tol, max_matvecs)
         if not ok:
             return 2, eres, gap
     return status, eres, gap
 
 
 @numba.njit(cache=True)
-def solve_stochastic_batch(indptr, indices, data, S, A, R, gamma, tie, eval_tol, V, pol,
+def solve_stochastic_batch(ix, d, oip, oix, od, S, A, R, gamma, tie, eval_tol, V, pol,
                            max_iter, max_matvecs, status, residual, gap):  # pragma: no cover
-    max_row = 0
-    for row in range(S * A):
-        max_row = max(max_row, indptr[row + 1] - indptr[row])
-    pip = np.empty(S + 1, dtype=np.int64)
-    pix = np.empty(S * max_row, dtype=indices.dtype)
-    pd = np.empty(S * max_row)
+    K = ix.shape[1]
+    pix = np.empty((S, K), dtype=ix.dtype)
+    pd = np.empty((S, K))
+    poip = np.empty(S + 1, dtype=np.int64)
+    poix = np.empty(oix.shape[0], dtype=oix.dtype)
+    pod = np.empty(oix.shape[0])
     for j in range(R.shape[0]):
-        st, res, g = solve_stochastic_column(indptr, indices, data, S, A, R[j], gamma, tie[j],
+        st, res, g = solve_stochastic_column(ix, d, oip, oix, od, S, A, R[j], gamma, tie[j],
                                              eval_tol[j], V[j], pol[j], max_iter,
-                                             max_matvecs, pip, pix, pd)
+                                             max_matvecs, pix, pd, poip, poix, pod)
         status[j] = st
         residual[j] = res
         gap[j] = g
+
+
+@numba.njit(cache=True)
+def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs,
+                   ok):  # pragma: no cover
+    """Columns of ``(I - gamma P) X = B`` (``B, X (n, S)``, X the warm start), in place."""
+    for j in range(B.shape[0]):
+        ok[j] = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, B[j], X[j], tol[j],
+                                    max_matvecs)[0]

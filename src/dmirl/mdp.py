@@ -367,17 +367,20 @@ def stacked_transitions(mdp: TabularMDP) -> sp.csr_matrix:
     return mdp._Pstack
 
 
-def _state_major(mdp: TabularMDP) -> sp.csr_matrix:
-    """The stacked transitions with rows ordered ``s * A + a`` (cached), (S * A, S).
+def _ell_stack(mdp: TabularMDP):
+    """The stacked transitions, rows ordered ``s * A + a``, in ELL layout (cached).
 
-    The layout a compiled backup reads front to back (all of a state's actions
-    are adjacent); :func:`stacked_transitions` is action-major.
+    The layout the compiled backup reads front to back (all of a state's
+    actions are adjacent; :func:`stacked_transitions` is action-major), with
+    fixed-width rows padded by the state itself (:class:`dmirl._fast.Ell`).
     """
-    if getattr(mdp, "_Pstate", None) is None:
+    if getattr(mdp, "_Pell", None) is None:
         S, A = mdp.n_states, mdp.n_actions
-        order = (np.arange(A)[None, :] * S + np.arange(S)[:, None]).ravel()
-        mdp._Pstate = stacked_transitions(mdp)[order]
-    return mdp._Pstate
+        rows = np.arange(S * A)
+        row_of = (rows % S) * A + rows // S  # stacked row a * S + s -> s * A + a
+        mdp._Pell = _fast.ell_from_csr(stacked_transitions(mdp), row_of,
+                                       np.repeat(np.arange(S), A))
+    return mdp._Pell
 
 
 #: Deprecated private name of :func:`stacked_transitions` (other modules used it).
@@ -489,28 +492,42 @@ def _occupancy_by_doubling(d: np.ndarray, succ: np.ndarray, gamma: float) -> np.
     return acc
 
 
-def _solve_chain(P: sp.csr_matrix, gamma: float, B: np.ndarray, tol: np.ndarray) -> np.ndarray:
-    """``X (S, n)`` with ``||B - (I - gamma P) X||_inf <= tol`` column by column.
+def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
+                 tol: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """``X (S, n)`` with ``||B - (I - gamma P_pi) X||_inf <= tol`` column by column.
 
-    BiCGSTAB checked on the true residual: compiled per column with numba,
+    With ``transpose`` the system is ``(I - gamma P_pi)^T X = B`` (occupancies).
+    BiCGSTAB checked on the true residual: compiled per column with numba (on
+    the ELL layout of ``P_pi``, gathered from the stack for a deterministic
+    policy; the transposed product scatters, so ``P_pi^T`` is never built),
     else batched over the columns in numpy (one sparse-times-dense product per
     step); a column it cannot certify is solved by sparse LU.
     """
     S, n = B.shape
+    gamma = mdp.gamma
     B = np.asarray(B, dtype=np.float64)
     max_mv = _max_matvecs(gamma)
+    P = None
     if _fast.available():
-        X, ok = _fast.solve_chain_compiled(P, gamma, B, tol, max_mv)
+        if kind == "det":
+            E = _fast.policy_ell(_ell_stack(mdp), S, mdp.n_actions, pol)
+        else:
+            E = _fast.ell_from_csr(mdp.transition_matrix(pol))
+        X, ok = _fast.solve_chain_compiled(E, gamma, B, tol, max_mv, transpose)
     else:
+        P = mdp.transition_matrix(pol)
+        Pop = sp.csr_matrix(P.T) if transpose else P
         X = np.ascontiguousarray(B.T).copy()
 
         def op(Y):
-            return Y - gamma * np.asarray(P @ Y.T).T
+            return Y - gamma * np.asarray(Pop @ Y.T).T
 
         ok = _bicgstab_rows(op, np.ascontiguousarray(B.T), X, np.asarray(tol, float), max_mv)
         X = X.T.copy()
     if not ok.all():
-        lu = spla.splu(sp.csc_matrix(sp.identity(S, format="csr") - gamma * P))
+        P = mdp.transition_matrix(pol) if P is None else P
+        M = sp.identity(S, format="csr") - gamma * P
+        lu = spla.splu(sp.csc_matrix(M.T if transpose else M))
         bad = np.flatnonzero(~ok)
         X[:, bad] = lu.solve(np.ascontiguousarray(B[:, bad]))
     return X
@@ -555,8 +572,7 @@ def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
     else:
         scale = np.abs(R).max(axis=0) / (1.0 - mdp.gamma)
         scale = np.where(scale > 0, scale, 1.0)
-        V = _solve_chain(mdp.transition_matrix(pol), mdp.gamma, R,
-                         _evaluation_tolerance(scale, mdp.gamma))
+        V = _solve_chain(mdp, kind, pol, R, _evaluation_tolerance(scale, mdp.gamma))
     return V[:, 0] if was_1d else V
 
 
@@ -608,8 +624,8 @@ def discounted_occupancy(mdp: TabularMDP, policy) -> np.ndarray:
     # the adjoint system (I - gamma P_pi)^T x = D, by the same certified iteration;
     # the residual bound makes |x - x_exact|_1 <= 1e-13 S max(D) / (1 - gamma)
     d = np.asarray(mdp.start, dtype=np.float64)
-    PT = sp.csr_matrix(mdp.transition_matrix(pol).T)
-    return _solve_chain(PT, mdp.gamma, d[:, None], np.array([1e-13 * d.max()]))[:, 0]
+    return _solve_chain(mdp, kind, pol, d[:, None], np.array([1e-13 * d.max()]),
+                        transpose=True)[:, 0]
 
 
 # ---------------------------------------------------------------------------
@@ -732,7 +748,7 @@ def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, vi_tol: np.ndarray,
     scale = tie_tol / 1e-12
     eval_tol = _evaluation_tolerance(scale, mdp.gamma)
     if _fast.available():
-        out = _fast.solve_stochastic_compiled(_state_major(mdp), mdp.n_states,
+        out = _fast.solve_stochastic_compiled(_ell_stack(mdp), mdp.n_states,
                                               mdp.n_actions, R, mdp.gamma, tie_tol,
                                               eval_tol, max_iter)
         V, pol, status = out[:3]
