@@ -299,6 +299,16 @@ def test_read_dimacs(tmp_path):
     assert clauses == [[1, -2], [3, -4], [2, 4, -1]]
 
 
+@pytest.mark.parametrize("first", ["c a comment\n", ""])
+def test_read_dimacs_drops_a_byte_order_mark(tmp_path, first):
+    # the BOM precedes a comment line or the header itself; both must read as without it
+    text = first + "p cnf 3 2\n1 -2 0\n2 3 0\n"
+    plain, bom = tmp_path / "plain.cnf", tmp_path / "bom.cnf"
+    plain.write_bytes(text.encode("utf-8"))
+    bom.write_bytes(b"\xef\xbb\xbf" + text.encode("utf-8"))
+    assert read_dimacs(bom) == read_dimacs(plain) == ([[1, -2], [2, 3]], 3)
+
+
 @pytest.mark.parametrize("text, message", [
     ("p cnf 2 1\n1 x 0\n", "expected an integer literal"),
     ("p cnf 2 1\n1 3 0\n", "exceeds the 2 variables"),

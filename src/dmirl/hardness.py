@@ -180,7 +180,9 @@ def read_dimacs(path):
     Comment lines (``c ...``) are skipped; the header ``p cnf N M`` gives the
     number of variables and clauses; clauses are whitespace-separated signed
     integers terminated by ``0`` and may span lines. A line starting with
-    ``%`` ends the formula (as in the SATLIB benchmark files).
+    ``%`` ends the formula (as in the SATLIB benchmark files). The file is
+    read as UTF-8; a leading byte-order mark is dropped, as by the CSV readers
+    of :mod:`dmirl.io`.
 
     Parameters
     ----------
@@ -200,7 +202,8 @@ def read_dimacs(path):
         the header only warns.
     """
     path = Path(path)
-    text = path.read_text()
+    # utf-8-sig: editors on Windows prefix a BOM, which would hide the first "c" or "p"
+    text = path.read_text(encoding="utf-8-sig")
     n_vars = n_clauses = None
     clauses, current = [], []
     for lineno, line in enumerate(text.splitlines(), start=1):

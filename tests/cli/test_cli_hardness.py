@@ -1,5 +1,7 @@
 """Tests of the ``dmirl hardness`` door (parsing and printing only)."""
 
+import re
+
 import pycosat
 import pytest
 
@@ -35,6 +37,21 @@ def test_reduce_unsatisfiable(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "none exists" in out and "UNSATISFIABLE" in out
     assert "randomised policy with mu = 0: found" in out
+
+
+def test_reduce_reads_a_file_with_a_byte_order_mark(tmp_path, capsys):
+    clauses = [[1, -2, -4], [-2, -3, 4], [2, 3, 1]]
+    plain, bom = tmp_path / "plain.cnf", tmp_path / "bom.cnf"
+    _write(plain, clauses, 4)
+    bom.write_bytes(b"\xef\xbb\xbf" + plain.read_bytes())
+    untimed = lambda text: re.sub(r"\d+\.\d+ s\b", "T s", text)  # noqa: E731
+    assert main(["hardness", "reduce", str(plain)]) == 0
+    expected = untimed(capsys.readouterr().out)
+    assert main(["hardness", "reduce", str(bom)]) == 0
+    got = capsys.readouterr()
+    assert got.err == ""
+    assert untimed(got.out.replace(str(bom), str(plain))) == expected
+    assert "SATISFIABLE" in got.out and "assignment: " in got.out
 
 
 def test_reduce_reports_bad_files(tmp_path, capsys):
