@@ -1,6 +1,7 @@
 """dmirl.experiments.compare: same trajectories and judges as the figures, config, outputs."""
 
 import csv
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -223,3 +224,22 @@ def test_f_train_is_in_domain_f_for_the_transfer_protocol(stand_in):
     row = [r for r in res.rows if r[0] == "transfer" and r[4] == 9 and r[5] == 0][0]
     assert row[8] == pytest.approx(want, abs=1e-9)
     assert all(r[7] == r[8] for r in res.rows if r[0] == "bins")
+
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
+
+
+def test_published_comparison_records_the_directory_it_lives_in():
+    """docs/results_compare's compare.md and compare.json name ``--out docs/results_compare``
+    (where the files are), and docs/comparison.md quotes that command."""
+    import json
+    import shlex
+
+    here = DOCS / "results_compare"
+    command = json.loads((here / "compare.json").read_text(encoding="utf-8"))["command"]
+    argv = shlex.split(command)
+    assert argv[:2] == ["dmirl", "compare"]
+    assert argv[argv.index("--out") + 1] == "docs/results_compare"
+    assert f"Command: `{command}`" in (here / "compare.md").read_text(encoding="utf-8")
+    page = (DOCS / "comparison.md").read_text(encoding="utf-8")
+    assert f"\n{command}\n" in page and "--out docs/results/compare" not in page
