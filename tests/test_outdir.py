@@ -80,6 +80,34 @@ def test_keep_carries_over_chosen_files_of_the_same_command(tmp_path):
     assert json.loads((d / MARKER).read_text())["files"] == ["fig1b.csv", "fig1c.csv"]
 
 
+def test_legacy_recognises_an_unmarked_output_of_the_same_command(tmp_path):
+    d = tmp_path / "c"
+    d.mkdir()
+    (d / "compare.json").write_text("{}")
+    seen = []
+
+    def legacy(path):
+        seen.append(path)
+        return (path / "compare.json").exists()
+
+    with pytest.raises(OutputError, match="not written by dmirl"):
+        OutputDir(d, "compare")  # no legacy rule: an unmarked directory is foreign
+    with OutputDir(d, "compare", legacy=legacy).writing() as tmp:
+        (tmp / "compare.csv").write_text("new")
+    assert seen == [d]
+    assert sorted(p.name for p in d.iterdir()) == [MARKER, "compare.csv"]
+    assert read_marker(d)["command"] == "compare"
+    # a marker of another command wins over the rule: still refused
+    with OutputDir(tmp_path / "l", "learn").writing() as tmp:
+        (tmp / "compare.json").write_text("{}")
+    with pytest.raises(OutputError, match="written by 'dmirl learn'"):
+        OutputDir(tmp_path / "l", "compare", legacy=legacy)
+    (tmp_path / "u").mkdir()
+    (tmp_path / "u" / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="not written by dmirl"):
+        OutputDir(tmp_path / "u", "compare", legacy=legacy)
+
+
 @pytest.mark.parametrize("make, match", [
     (lambda p: p.write_text("x"), "is a file, not a directory"),
     (lambda p: (p.parent.mkdir(exist_ok=True), None)[1], None),

@@ -115,10 +115,15 @@ class OutputDir:
         directory, written by the same command, to carry over (copied) into the
         new one, e.g. other figures' outputs of ``dmirl reproduce`` or a
         ``compare/`` subdirectory beside them. By default nothing is carried over.
+    legacy : callable, optional
+        ``legacy(path) -> bool`` recognises a directory ``command`` wrote before it
+        wrote the marker (it holds no marker); such a directory is replaced like
+        one with the marker.
     """
 
     def __init__(self, path, command: str, *, force: bool = False, option: str = "--out",
-                 keep: Callable[[str], bool] | None = None):
+                 keep: Callable[[str], bool] | None = None,
+                 legacy: Callable[[Path], bool] | None = None):
         self.path = Path(path)
         self.command = command
         self.option = option
@@ -140,6 +145,8 @@ class OutputDir:
                 marker = read_marker(p)
                 self._old_marker = marker
                 same = marker is not None and marker.get("command") == command
+                if marker is None and legacy is not None and legacy(p):
+                    same, self._old_marker = True, {"command": command}
                 if not same and not force:
                     held = ", ".join(entries[:3]) + (" ..." if len(entries) > 3 else "")
                     by = (f"written by 'dmirl {marker.get('command')}'" if marker else

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import dmirl
+from dmirl._outdir import MARKER, read_marker
 from dmirl.cli import main
 from dmirl.experiments import runner
 
@@ -82,6 +83,79 @@ def test_refuses_a_directory_that_is_not_a_compare_output(tmp_path, capsys):
     assert main(["compare", "--quick", "--out", str(tmp_path)]) == 2
     assert "not empty" in capsys.readouterr().err
     assert (tmp_path / "notes.txt").read_text() == "mine"
+
+
+_SMALL = ["compare", "--quick", "--trials", "1", "--protocol", "bins", "--method",
+          "Bradley-Terry"]
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Any comparison run fails the test: --out must be refused before the work."""
+    import dmirl.experiments.compare as C
+
+    def run_compare(*a, **k):
+        raise AssertionError("the comparison ran before --out was checked")
+
+    monkeypatch.setattr(C, "run_compare", run_compare)
+
+
+def test_foreign_directory_is_refused_before_any_work_unless_forced(stand_in, tmp_path, tree,
+                                                                    fails, monkeypatch):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    before = tree.snapshot(tmp_path)
+    with monkeypatch.context() as m:
+        m.setattr("dmirl.experiments.compare.run_compare",
+                  lambda *a, **k: pytest.fail("the comparison ran before --out was checked"))
+        fails([*_SMALL, "--out", out], "--out", "not empty", "notes.txt", "--force")
+    assert tree.snapshot(tmp_path) == before
+    for flag in ("--force", "--overwrite"):
+        (out / "notes.txt").write_text("mine")
+        assert main([*_SMALL, "--out", str(out), flag]) == 0
+        assert sorted(p.name for p in out.iterdir()) == sorted(
+            [MARKER, "bins.png", "compare.csv", "compare.json", "compare.md"])
+        assert read_marker(out)["command"] == "compare"
+    assert tree.leftovers(tmp_path) == []
+
+
+def test_other_commands_directories_and_the_current_one_are_refused(tmp_path, no_work, fails,
+                                                                    monkeypatch, learn_inputs):
+    _, argv = learn_inputs
+    learned = tmp_path / "learned"
+    assert main(argv + ["--out", str(learned)]) == 0
+    fails([*_SMALL, "--out", learned], "--out", "written by 'dmirl learn'", "--force")
+    (tmp_path / "file").write_text("x")
+    fails([*_SMALL, "--out", tmp_path / "file"], "--out", "is a file")
+    fails([*_SMALL, "--out", tmp_path / "file" / "sub"], "--out", "is a file")
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.chdir(empty)
+    fails([*_SMALL, "--out", ".", "--force"], "--out", "current directory")
+    assert list(empty.iterdir()) == []
+
+
+@pytest.mark.parametrize("error", [ValueError("injected failure"),
+                                   OSError(28, "No space left on device", "bins.png")])
+def test_failure_while_writing_leaves_out_byte_for_byte(stand_in, tmp_path, tree, fails,
+                                                       monkeypatch, error):
+    import dmirl.experiments.compare as C
+
+    out = tmp_path / "cmp"
+    assert main([*_SMALL, "--out", str(out)]) == 0
+    before = tree.snapshot(tmp_path)
+
+    def boom(*a, **k):
+        raise error
+
+    monkeypatch.setattr(C, "plot_protocol", boom)
+    line = fails([*_SMALL, "--out", out], "injected" if isinstance(error, ValueError)
+                 else "No space left on device")
+    if isinstance(error, OSError):
+        assert "--out" in line and "nothing was changed" in line
+    fails([*_SMALL, "--out", tmp_path / "new" / "cmp"])  # a new nested --out: not made
+    assert tree.snapshot(tmp_path) == before and tree.leftovers(tmp_path) == []
 
 
 @pytest.mark.parametrize("args,msg", [

@@ -7,8 +7,11 @@ import numpy as np
 import pytest
 
 import dmirl
+from dmirl._outdir import MARKER, OutputError, read_marker
 from dmirl.experiments import compare, load_config, run, runner
 from dmirl.experiments.config import ConfigError
+
+DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 class _Terrain:
@@ -164,9 +167,80 @@ def test_outputs_are_written_all_or_nothing(stand_in, tmp_path, monkeypatch):
     other = tmp_path / "other"
     other.mkdir()
     (other / "keep.txt").write_text("x")
-    with pytest.raises(FileExistsError, match="not empty"):
+    with pytest.raises(OutputError, match="not empty.*--force"):
         compare.write_compare_outputs(res, other)
     assert (other / "keep.txt").exists()
+
+
+def _tree(root):
+    """Every path under ``root`` (hidden ones too) -> its bytes, or None for a directory."""
+    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes())
+            for p in sorted(root.rglob("*"))}
+
+
+@pytest.fixture
+def small_result(stand_in):
+    cfg = _small_config().select(protocols=["bins"], methods=["DM-IRL l2", "BT"])
+    return compare.run_compare(cfg)
+
+
+@pytest.mark.parametrize("error", [RuntimeError("plot failed"),
+                                   OSError(28, "No space left on device", "bins.png")])
+def test_failed_write_leaves_the_tree_byte_for_byte(small_result, tmp_path, monkeypatch, error):
+    out = tmp_path / "a" / "cmp"
+    compare.write_compare_outputs(small_result, out, command="dmirl compare")
+    assert read_marker(out) == {"command": "compare", "files": sorted(
+        ["compare.csv", "compare.md", "compare.json", "bins.png"])}
+    before = _tree(tmp_path)
+
+    def boom(*a, **k):
+        raise error
+
+    monkeypatch.setattr(compare, "plot_protocol", boom)
+    for target in (out, tmp_path / "new" / "nested" / "cmp"):  # replaced, and created
+        with pytest.raises((RuntimeError, OutputError)) as info:
+            compare.write_compare_outputs(small_result, target)
+        if isinstance(error, OSError):
+            assert info.type is OutputError and "nothing was changed" in str(info.value)
+        assert _tree(tmp_path) == before  # no partial file, no temporary, no new parent
+
+
+def test_unmarked_previous_output_is_replaced_anything_else_refused(small_result, tmp_path):
+    old = tmp_path / "old"
+    compare.write_compare_outputs(small_result, old)
+    (old / MARKER).unlink()  # as written before compare marked its directory
+    (old / "noise.png").write_bytes(b"stale")
+    compare.check_output_dir(old)
+    compare.write_compare_outputs(small_result, old)
+    assert sorted(p.name for p in old.iterdir()) == sorted(
+        [MARKER, "compare.csv", "compare.md", "compare.json", "bins.png"])
+    (old / MARKER).unlink()
+    (old / "notes.txt").write_text("mine")  # not only a comparison's files any more
+    with pytest.raises(OutputError, match="not written by dmirl"):
+        compare.check_output_dir(old)
+    compare.write_compare_outputs(small_result, old, force=True)
+    assert not (old / "notes.txt").exists()
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "compare.json").write_text("[1, 2]")  # a compare.json that is not one
+    with pytest.raises(OutputError, match="not written by dmirl"):
+        compare.check_output_dir(bad)
+    with pytest.raises(OutputError, match="is a file"):
+        compare.check_output_dir(bad / "compare.json")
+
+
+def test_shipped_comparison_directory_may_be_regenerated(tmp_path):
+    import shutil
+
+    here = DOCS / "results_compare"
+    marker = read_marker(here)
+    assert marker["command"] == "compare"
+    assert {p.name for p in here.iterdir() if p.name != MARKER} == set(marker["files"])
+    compare.check_output_dir(here)  # accepted without --force
+    copy = tmp_path / "results_compare"
+    shutil.copytree(here, copy)
+    (copy / MARKER).unlink()  # the directory as it was committed before the marker
+    compare.check_output_dir(copy)
 
 
 def test_shipped_config_parses_and_covers_the_protocols():
@@ -224,9 +298,6 @@ def test_f_train_is_in_domain_f_for_the_transfer_protocol(stand_in):
     row = [r for r in res.rows if r[0] == "transfer" and r[4] == 9 and r[5] == 0][0]
     assert row[8] == pytest.approx(want, abs=1e-9)
     assert all(r[7] == r[8] for r in res.rows if r[0] == "bins")
-
-
-DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
 def test_published_comparison_records_the_directory_it_lives_in():

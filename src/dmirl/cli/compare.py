@@ -3,7 +3,7 @@
 Parses the options, loads the comparison config, calls
 :func:`dmirl.experiments.compare.run_compare` and writes ``compare.csv``,
 ``compare.md``, ``compare.json`` and one plot per protocol into ``--out``
-(all or nothing). No algorithm lives here.
+(all or nothing, :class:`dmirl._outdir.OutputDir`). No algorithm lives here.
 """
 
 from __future__ import annotations
@@ -41,9 +41,12 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", type=int, default=1,
                    help="parallel workers (-1 = all cores); results do not depend on it")
     p.add_argument("--out", default="results_compare", metavar="DIR",
-                   help="output directory, replaced as a whole when it holds a previous "
-                        "compare output (default ./results_compare, beside reproduce's "
-                        "./results, not inside it)")
+                   help="output directory (default ./results_compare, beside reproduce's "
+                        "./results, not inside it), written all at once after every run "
+                        "finished; an existing one is replaced only if 'dmirl compare' "
+                        "wrote it")
+    p.add_argument("--force", "--overwrite", action="store_true",
+                   help="replace --out even if it holds files dmirl compare did not write")
     p.set_defaults(func=_compare)
 
 
@@ -62,10 +65,7 @@ def _compare(args) -> int:
         raise UsageError(f"--seed: must be >= 0, got {args.seed}")
     if args.jobs == 0 or args.jobs < -1:
         raise UsageError(f"--jobs: must be a positive integer or -1, got {args.jobs}")
-    try:
-        check_output_dir(args.out)
-    except FileExistsError as exc:
-        raise UsageError(str(exc)) from None
+    out = check_output_dir(args.out, force=args.force)
     cfg = load_compare_config(args.config)
     if args.quick:
         cfg = cfg.quick_version()
@@ -75,7 +75,8 @@ def _compare(args) -> int:
         command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     result = run_compare(cfg, terrain=args.terrain, trials=args.trials, seed=args.seed,
                          jobs=args.jobs)
-    paths = write_compare_outputs(result, args.out, command=command)
+    # every run finished: only now is --out touched (all files at once, or nothing)
+    paths = write_compare_outputs(result, out, command=command)
     print(f"compare: {len(result.rows)} runs in {result.wall_time:.1f} s "
           f"(jobs = {args.jobs}, load average {result.info.get('load_average_before')}) "
           f"-> {paths['csv'].parent}/compare.{{csv,md,json}} + "

@@ -36,8 +36,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import shutil
-import tempfile
 import time
 import warnings
 import zlib
@@ -49,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
+from .._outdir import OutputDir
 from ..estimators import DMIRL
 from ..evaluation import learning_score
 from ..judges import multiplicative_noise, quantise
@@ -801,52 +800,70 @@ def plot_protocol(result: CompareResult, protocol: str, path=None):
     return fig
 
 
-def check_output_dir(out_dir) -> Path:
-    """``out_dir`` may be replaced by a comparison's outputs: it is absent, empty,
-    or a previous comparison's output (it holds ``compare.json``).
+#: The files of a comparison's output besides one ``PROTOCOL.png`` per protocol.
+_OUTPUT_FILES = ("compare.csv", "compare.md", "compare.json")
+
+
+def _is_unmarked_compare_output(path: Path) -> bool:
+    """``path`` holds only a comparison's files, written before ``dmirl compare``
+    marked its output directory (:data:`dmirl._outdir.MARKER`)."""
+    import json
+
+    try:
+        meta = json.loads((path / "compare.json").read_text(encoding="utf-8"))
+        entries = list(path.iterdir())
+    except (OSError, ValueError):
+        return False
+    return (isinstance(meta, dict) and {"method_fits", "protocols"} <= meta.keys()
+            and all(e.is_file() and not e.is_symlink()
+                    and (e.name in _OUTPUT_FILES or e.name.endswith(".png"))
+                    for e in entries))
+
+
+def check_output_dir(out_dir, *, force: bool = False, option: str = "--out") -> OutputDir:
+    """Check that ``out_dir`` may be replaced by a comparison's outputs, before any work.
+
+    It may be absent, empty, or a previous comparison's output (marked by
+    :class:`dmirl._outdir.OutputDir` as written by ``compare``, or, from before
+    the marker, holding only ``compare.{csv,md,json}`` and PNGs); with
+    ``force``, any directory but the current one.
+
+    Returns
+    -------
+    out : dmirl._outdir.OutputDir
+        Write the outputs inside ``with out.writing() as tmp:``.
 
     Raises
     ------
-    FileExistsError
-        Naming the directory, when it holds anything else (it is never deleted).
+    dmirl._outdir.OutputError
+        A one-line reason (a file in the way, another non-empty directory, the
+        current directory); nothing is touched.
     """
-    out = Path(out_dir)
-    if out.exists():
-        if not out.is_dir():
-            raise FileExistsError(f"--out: {out} exists and is not a directory")
-        if any(out.iterdir()) and not (out / "compare.json").is_file():
-            raise FileExistsError(f"--out: {out} is not empty and holds no previous "
-                                  "compare output (compare.json); choose a new directory")
-    return out
-
-
-def _write_dir(target: Path, write) -> None:
-    """Write a directory all-or-nothing: into a temporary sibling, then renamed
-    over the old one (see :func:`check_output_dir`)."""
-    target = check_output_dir(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
-    try:
-        write(tmp)
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-            old.rmdir()
-            os.replace(target, old)
-            os.replace(tmp, target)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, target)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    return OutputDir(out_dir, "compare", force=force, option=option,
+                     legacy=_is_unmarked_compare_output)
 
 
 def write_compare_outputs(result: CompareResult, out_dir, command: str | None = None,
-                          plot: bool = True) -> dict:
+                          plot: bool = True, *, force: bool = False) -> dict:
     """Write ``compare.csv``, ``compare.md``, ``compare.json`` and one PNG per
-    protocol as the directory ``out_dir``, all or nothing: a failed write
-    leaves ``out_dir`` as it was; a previous comparison there is replaced, any
-    other non-empty directory is refused (:func:`check_output_dir`).
+    protocol as the directory ``out_dir``, all or nothing
+    (:class:`dmirl._outdir.OutputDir`): a failed write leaves ``out_dir`` as it
+    was; a previous comparison there is replaced whole, any other non-empty
+    directory is refused unless ``force`` (:func:`check_output_dir`).
+
+    Parameters
+    ----------
+    result : CompareResult
+    out_dir : path or dmirl._outdir.OutputDir
+        The output directory, or the one :func:`check_output_dir` returned
+        before the comparison ran.
+    command : str, optional
+        The command line, recorded in ``compare.md`` and ``compare.json``.
+    plot : bool
+        Also write one PNG per protocol.
+    force : bool
+        Replace a non-empty directory that ``dmirl compare`` did not write
+        (ignored when ``out_dir`` is already an ``OutputDir``).
 
     Returns
     -------
@@ -855,8 +872,9 @@ def write_compare_outputs(result: CompareResult, out_dir, command: str | None = 
     import json
     import platform
 
-    out = Path(out_dir)
-    names = {"csv": "compare.csv", "md": "compare.md", "json": "compare.json"}
+    target = out_dir if isinstance(out_dir, OutputDir) else check_output_dir(out_dir,
+                                                                              force=force)
+    names = dict(zip(("csv", "md", "json"), _OUTPUT_FILES))
     if plot:
         names.update({f"png_{p.name}": f"{p.name}.png" for p in result.config.protocols})
 
@@ -878,5 +896,6 @@ def write_compare_outputs(result: CompareResult, out_dir, command: str | None = 
             for p in result.config.protocols:
                 plot_protocol(result, p.name, tmp / names[f"png_{p.name}"])
 
-    _write_dir(out, write)
-    return {k: out / v for k, v in names.items()}
+    with target.writing() as tmp:
+        write(tmp)
+    return {k: target.path / v for k, v in names.items()}
