@@ -121,3 +121,104 @@ def test_export_writes_atomically_and_separates_cant_judge(tmp_path, capsys):
     assert main(["judge", "export", "--db", db, "--out", str(out), "--calibration",
                  "zscore"]) == 0
     assert "calibration" in capsys.readouterr().out
+
+
+def _tree(root):
+    """Every path under ``root`` (hidden ones too) -> its bytes, or None for a directory."""
+    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes())
+            for p in sorted(root.rglob("*"))}
+
+
+def _one_error(capsys, *names):
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("dmirl judge export: error: ")
+    for n in names:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+@pytest.fixture
+def exported(tmp_path, capsys):
+    """A study with one score, exported with all four files into ``tmp_path/out``; then a
+    second score, so that a new export would change scores.csv. Returns (db, argv)."""
+    from .conftest import make_study
+
+    db = str(tmp_path / "s.sqlite")
+    st = make_study(db, n=3, k=1)
+    jid, _ = st.add_judge("a")
+    st.try_claim(jid, 0, 1000.0, 600)
+    st.submit_score(jid, 0, 3.0, "s1", 1000.0)
+    d = tmp_path / "out"
+    argv = ["judge", "export", "--db", db, "--out", str(d / "scores.csv"), "--trajectories",
+            str(d / "t.csv"), "--features", str(d / "phi.npy")]
+    assert main(argv) == 0
+    st.try_claim(jid, 1, 1001.0, 600)
+    st.submit_score(jid, 1, 7.0, "s2", 1001.0)
+    st.close()
+    capsys.readouterr()
+    return db, argv
+
+
+def test_export_failure_changes_no_file(exported, tmp_path, monkeypatch, capsys):
+    import os
+
+    from dmirl.judge.storage import Storage
+
+    db, argv = exported
+    before = _tree(tmp_path / "out")
+    assert sorted(before) == ["phi.npy", "scores.cant_judge.csv", "scores.csv", "t.csv"]
+    real_blob, real_fsync = Storage.blob, os.fsync
+    with monkeypatch.context() as m:  # the study's features are broken
+        m.setattr(Storage, "blob", lambda self, name: b"not an array"
+                  if name == "features.npy" else real_blob(self, name))
+        assert main(argv) == 2
+    _one_error(capsys, "--features", "not a readable .npy array")
+    assert _tree(tmp_path / "out") == before
+    calls = []
+
+    def fsync(fd):
+        calls.append(fd)
+        if len(calls) == 4:  # the disk fills up at the last of the four files
+            raise OSError(28, "No space left on device")
+        real_fsync(fd)
+
+    with monkeypatch.context() as m:
+        m.setattr(os, "fsync", fsync)
+        assert main(argv) == 2
+    _one_error(capsys, "--features", "phi.npy", "nothing was changed", "No space left")
+    assert len(calls) == 4 and _tree(tmp_path / "out") == before  # no temporary left either
+    nested = [a.replace(str(tmp_path / "out"), str(tmp_path / "new" / "deep")) for a in argv]
+    calls.clear()
+    with monkeypatch.context() as m:
+        m.setattr(os, "fsync", fsync)
+        assert main(nested) == 2
+    capsys.readouterr()
+    assert not (tmp_path / "new").exists()  # the directories it made are gone again
+    assert main(argv) == 0  # and without a failure every file is renewed
+    assert _tree(tmp_path / "out")["scores.csv"] != before["scores.csv"]
+
+
+def test_export_refuses_bad_paths_before_opening_the_study(exported, tmp_path, monkeypatch,
+                                                            capsys):
+    db, _ = exported
+    d = tmp_path / "out"
+    before = _tree(tmp_path)
+
+    def no_storage(*a, **k):
+        raise AssertionError("the study was opened before the outputs were checked")
+
+    monkeypatch.setattr("dmirl.judge.storage.Storage", no_storage)
+    cases = [
+        (["--out", str(d)], ["--out", "is a directory"]),
+        (["--out", str(tmp_path / "s2.csv"), "--trajectories", str(d)],
+         ["--trajectories", "is a directory"]),
+        (["--out", str(d / "scores.csv" / "x.csv")], ["--out", "is a file, not a directory"]),
+        (["--out", str(d / "a.csv"), "--features", str(d / "a.csv")],
+         ["--features", "same file as --out"]),
+    ]
+    for extra, names in cases:
+        assert main(["judge", "export", "--db", db, *extra]) == 2
+        _one_error(capsys, *names)
+    assert _tree(tmp_path) == before

@@ -106,7 +106,8 @@ def register(sub) -> None:
     e = jsub.add_parser("export", help="write the scores for dmirl learn --scores",
                         description="Write one row per score (trajectory_id,score,judge,...) "
                                     "and the can't-judge records to OUT's .cant_judge.csv "
-                                    "sibling; each file atomically.")
+                                    "sibling (and the trajectories and features when asked); "
+                                    "all files are complete or none is changed.")
     e.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
     e.add_argument("--out", required=True, type=Path,
                    help="scores CSV to write (written whole or not at all)")
@@ -355,11 +356,13 @@ def _serve(args) -> int:
 
 def _export(args) -> int:
     _need_extra()
-    from ..judge.export import export_study
+    from ..judge.export import export_study, export_targets
     from ..judge.results import snapshot
     from ..judge.storage import Storage
     from ..judge.study import Study
 
+    # every output path is checked before the study is opened or calibrated
+    export_targets(args.out, trajectories=args.trajectories, features=args.features)
     storage = Storage(args.db)
     try:
         values = None

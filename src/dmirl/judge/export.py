@@ -7,9 +7,16 @@ gold_reference``. "Can't judge" records go to a separate file
 (``scores.cant_judge.csv`` beside it) and never into the scores. The
 trajectories (``trajectory_id,t,state``) and the features (``.npy``) can be
 written too, so that ``dmirl learn --trajectories T --scores S --features F``
-runs on the export alone. Every file is written to a temporary file in the same
-directory and moved into place with :func:`os.replace`, so a reader never sees
-half a file.
+runs on the export alone.
+
+The files are written all or nothing, like every output of the doors
+(:class:`dmirl._outdir.OutputFile`): the paths are checked before any work
+(:func:`export_targets`), every file's bytes are computed first, then each is
+written (and synced) to a temporary file beside it; only when all of them are
+complete are they moved into place with :func:`os.replace`, so a failure
+(a broken study, a full disk) changes none of them and a reader never sees half
+a file. (Only a failing rename, after the first file was already renamed, could
+leave a newer file beside an older one.)
 """
 
 from __future__ import annotations
@@ -17,14 +24,15 @@ from __future__ import annotations
 import csv
 import io
 import os
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from .._outdir import OutputError, OutputFile
+
 __all__ = ["write_scores_csv", "write_cant_judge_csv", "write_trajectories_csv",
-           "export_study", "atomic_write", "SCORE_COLUMNS", "CANT_COLUMNS"]
+           "export_study", "export_targets", "SCORE_COLUMNS", "CANT_COLUMNS"]
 
 SCORE_COLUMNS = ("trajectory_id", "score", "judge", "judge_name", "submitted_at",
                  "client_submission_id", "gold_reference")
@@ -75,23 +83,6 @@ def write_trajectories_csv(fh, ext_ids, sequences) -> int:
     return len(ext_ids)
 
 
-def atomic_write(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _csv_bytes(writer, *args) -> tuple[bytes, int]:
     buf = io.StringIO(newline="")
     n = writer(buf, *args)
@@ -103,29 +94,110 @@ def cant_judge_path(out) -> Path:
     return out.with_name(out.stem + ".cant_judge" + (out.suffix or ".csv"))
 
 
+def export_targets(out, *, trajectories=None, features=None) -> dict:
+    """The files an export writes, checked before any work.
+
+    Parameters
+    ----------
+    out : path
+        The scores CSV (``--out``); the "can't judge" records go to its
+        :func:`cant_judge_path` sibling.
+    trajectories, features : path, optional
+        The trajectories CSV (``--trajectories``) and the features ``.npy``
+        (``--features``), when wanted.
+
+    Returns
+    -------
+    targets : dict
+        ``"scores"``, ``"cant_judge"`` (and ``"trajectories"``, ``"features"``
+        when given) -> :class:`dmirl._outdir.OutputFile`.
+
+    Raises
+    ------
+    dmirl._outdir.OutputError
+        One line naming the option and the path: a directory, a path under a
+        file, no permission, or two outputs that are the same file.
+    """
+    paths = {"scores": (out, "--out"), "cant_judge": (cant_judge_path(out), "--out")}
+    if trajectories is not None:
+        paths["trajectories"] = (trajectories, "--trajectories")
+    if features is not None:
+        paths["features"] = (features, "--features")
+    targets, seen = {}, {}
+    for key, (path, option) in paths.items():
+        targets[key] = OutputFile(path, option=option)
+        real = os.path.realpath(path)
+        if real in seen:
+            other_option, other = seen[real]
+            raise OutputError(f"{option} {path}: is the same file as {other_option} {other}; "
+                              "give each output its own file")
+        seen[real] = (option, path)
+    return targets
+
+
+def _write_all(items: list) -> None:
+    """Write every ``(OutputFile, bytes)`` of ``items``, all files or none.
+
+    Each file's temporary copy is written (and synced) inside the previous one's
+    ``writing()``, so every copy is complete before the first is moved in place,
+    and a failure is reported by the file it happened in.
+    """
+    if not items:
+        return
+    (target, data), rest = items[0], items[1:]
+    with target.writing() as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        _write_all(rest)
+
+
 def export_study(storage, out, *, values=None, trajectories=None, features=None) -> dict:
     """Write ``out`` (scores), its ``.cant_judge.csv`` sibling, and optionally the
-    trajectories CSV and the features ``.npy``; each atomically.
+    trajectories CSV and the features ``.npy``; all of them or none
+    (see the module docstring).
+
+    Parameters
+    ----------
+    storage : dmirl.judge.storage.Storage
+        The study.
+    out : path
+        The scores CSV.
+    values : (n_scores,) array, optional
+        Replaces the raw scores, one per effective score in submission order
+        (a calibrated export).
+    trajectories, features : path, optional
+        Also write the trajectories CSV and the features ``.npy`` there.
 
     Returns
     -------
     info : dict with the paths written and the row counts.
+
+    Raises
+    ------
+    dmirl._outdir.OutputError
+        A path cannot be written (checked before anything is read), or writing
+        failed; no file was changed.
     """
-    data, n_scores = _csv_bytes(write_scores_csv, storage, values)
-    atomic_write(out, data)
-    cant, n_cant = _csv_bytes(write_cant_judge_csv, storage)
-    cpath = cant_judge_path(out)
-    atomic_write(cpath, cant)
-    info = {"scores": str(out), "n_scores": n_scores, "cant_judge": str(cpath),
-            "n_cant_judge": n_cant}
+    targets = export_targets(out, trajectories=trajectories, features=features)
+    contents = {}
+    contents["scores"], n_scores = _csv_bytes(write_scores_csv, storage, values)
+    contents["cant_judge"], n_cant = _csv_bytes(write_cant_judge_csv, storage)
+    info = {"scores": str(out), "n_scores": n_scores,
+            "cant_judge": str(targets["cant_judge"].path), "n_cant_judge": n_cant}
     if trajectories is not None:
         ext_ids, seqs, _ = storage.trajectories()
-        tdata, _ = _csv_bytes(write_trajectories_csv, ext_ids, seqs)
-        atomic_write(trajectories, tdata)
+        contents["trajectories"], _ = _csv_bytes(write_trajectories_csv, ext_ids, seqs)
         info["trajectories"] = str(trajectories)
     if features is not None:
         raw = storage.blob("features.npy")
-        np.load(io.BytesIO(raw), allow_pickle=False)  # a sound array, or fail before writing
-        atomic_write(features, raw)
+        try:  # a sound array, or fail before writing anything
+            np.load(io.BytesIO(raw or b""), allow_pickle=False)
+        except (OSError, ValueError, EOFError) as exc:
+            raise ValueError(f"--features {features}: the study's features are not a "
+                             f"readable .npy array ({exc}); nothing was written") from None
+        contents["features"] = raw
         info["features"] = str(features)
+    _write_all([(targets[key], data) for key, data in contents.items()])
     return info
