@@ -10,6 +10,7 @@ from dmirl import _fast
 from dmirl.mdp import (
     GRID_ACTIONS,
     SolverConvergenceWarning,
+    _ell_stack,
     discounted_occupancy,
     grid_next_states,
     random_mdp,
@@ -617,17 +618,20 @@ def _mdp_with_teleport_rows(S=80, seed=3, gamma=0.93):
                             start=rng.dirichlet(np.ones(S)))
 
 
-def test_padded_layout_with_overflow_reproduces_the_stacked_matrix():
+def test_padded_layout_with_overflow_reproduces_the_stacked_matrix(solver_path):
     mdp = _mdp_with_teleport_rows()
     S, A = mdp.n_states, mdp.n_actions
-    E = _fast.ell_from_csr(stacked_transitions(mdp))
+    if solver_path != "compiled":
+        pytest.skip("the padded layout belongs to the compiled path")
+    E = _ell_stack(mdp)
     assert E.ix.shape[1] < S and E.oix.size > 0  # the long rows did overflow
     dense = np.zeros((S * A, S))
     np.add.at(dense, (np.repeat(np.arange(S * A), E.ix.shape[1]), E.ix.ravel()),
               E.d.ravel())
     over_rows = np.repeat(np.arange(S * A), np.diff(E.oip))
     np.add.at(dense, (over_rows, E.oix), E.od)
-    np.testing.assert_array_equal(dense, stacked_transitions(mdp).toarray())
+    state_major = _dense_P(mdp).transpose(1, 0, 2).reshape(S * A, S)  # row s * A + a
+    np.testing.assert_array_equal(dense, state_major)
 
 
 def test_solve_values_and_occupancy_are_exact_with_overflowing_rows():
@@ -658,3 +662,33 @@ def test_solve_values_and_occupancy_are_exact_with_overflowing_rows():
                                atol=1e-12 * np.abs(R).max() / (1 - mdp.gamma))
     np.testing.assert_allclose(discounted_occupancy(mdp, det),
                                np.linalg.solve(M.T, mdp.start), atol=1e-12 / (1 - mdp.gamma))
+
+
+def test_occupancy_is_certified_iteratively_where_mass_piles_up(monkeypatch):
+    # every state drifts to state 0, which keeps itself: x[0] ~ 1 / (1 - gamma)
+    # while D = 1 / S; an inf-norm certificate relative to max D sat below the
+    # residual's round-off floor there and always fell back to sparse LU
+    S, gamma = 300, 0.99
+    rng = np.random.default_rng(5)
+    mats = []
+    for _ in range(2):
+        P = np.zeros((S, S))
+        P[np.arange(1, S), np.arange(S - 1)] = 0.7  # one step towards 0
+        P[np.arange(S), rng.integers(0, S, S)] += 0.3
+        P[0] = 0.0
+        P[0, 0] = 1.0
+        mats.append(sp.csr_matrix(P / P.sum(axis=1, keepdims=True)))
+    mdp = dmirl.TabularMDP(mats, np.eye(S)[:, :3], gamma)
+
+    def no_lu(*args, **kwargs):
+        raise AssertionError("the iterative solve was not certified")
+
+    monkeypatch.setattr("dmirl.mdp.spla.splu", no_lu)
+    pol = rng.integers(0, 2, S)
+    x = discounted_occupancy(mdp, pol)
+    M = np.eye(S) - gamma * _dense_P(mdp)[pol, np.arange(S)]
+    exact = np.linalg.solve(M.T, mdp.start)
+    assert exact[0] > 1000 * mdp.start.max()  # the mass did pile up
+    certificate = max(1e-13, 16 * np.finfo(float).eps / (1 - gamma))  # the documented one
+    assert np.abs(x - exact).sum() <= 2 * certificate / (1 - gamma)
+    assert np.abs(mdp.start - M.T @ x).sum() <= 2 * certificate

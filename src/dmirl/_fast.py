@@ -49,7 +49,8 @@ def _load():
                             "solve_stochastic_batch": _fast_kernels.solve_stochastic_batch,
                             "policy_rows": _fast_kernels.policy_rows,
                             "evaluate_batch": _fast_kernels.evaluate_batch,
-                            "transpose": _fast_kernels.transpose}
+                            "transpose": _fast_kernels.transpose,
+                            "fill_ell": _fast_kernels.fill_ell}
     return _kernels or None
 
 
@@ -111,52 +112,35 @@ class Ell:
         return sum(a.nbytes for a in self.arrays)
 
 
-def ell_from_csr(P, row_of=None, pad=None) -> Ell:
-    """The ELL layout of a CSR matrix ``P (m, n)``, rows optionally renumbered.
+def ell_from_csr(mats) -> Ell:
+    """The ELL layout of A square CSR matrices ``mats[a] (S, S)``, rows interleaved.
 
-    Parameters
-    ----------
-    P : (m, n) csr_matrix with sorted indices
-    row_of : (m,) int array, optional
-        Output row of each input row (a permutation); identity if omitted.
-    pad : (m,) int array, optional
-        Padding column of each *output* row (default: the row index modulo the
-        number of columns). A padded slot contributes ``0 * x[pad]``.
-
-    The width K is the longest row, unless that is more than twice the mean
-    length; then K is twice the mean and the rest goes to the overflow.
-    Vectorised: O(nnz) numpy work, no Python loop over rows.
+    Output row ``s * A + a`` is row ``s`` of ``mats[a]`` (so one matrix gives
+    its own layout; the A transition matrices give the state-major stack),
+    padded with column ``s`` and value 0. The width K is the longest row,
+    unless that is more than twice the mean length; then K is twice the mean
+    and the rest goes to the overflow. Filled by a compiled kernel straight
+    from the CSR arrays: no stacked copy and no O(nnz) index temporaries (at
+    10^6 states those were the peak of the solve's memory).
     """
-    m = P.shape[0]
-    lengths = np.diff(P.indptr).astype(np.int64)
-    nnz = int(lengths.sum())
-    kmax = int(lengths.max(initial=0))
-    K = max(1, min(kmax, int(2 * nnz // max(m, 1))))
-    row_of = np.arange(m) if row_of is None else np.asarray(row_of, dtype=np.int64)
-    if pad is None:
-        pad = np.arange(m) % max(P.shape[1], 1)
-    idx_dtype = np.int32 if P.shape[1] < 2**31 - 1 else np.int64
-    ix = np.empty((m, K), dtype=idx_dtype)
-    ix[:] = np.asarray(pad, dtype=idx_dtype)[:, None]
-    d = np.zeros((m, K))
-    rows_in = np.repeat(np.arange(m), lengths)
-    pos = np.arange(nnz) - np.repeat(P.indptr[:-1].astype(np.int64), lengths)
-    main = pos < K
-    out_rows = row_of[rows_in]
-    ix[out_rows[main], pos[main]] = P.indices[main]
-    d[out_rows[main], pos[main]] = P.data[main]
-    over = ~main
-    counts = np.zeros(m + 1, dtype=np.int64)
-    if over.any():
-        orow = out_rows[over]
-        order = np.argsort(orow, kind="stable")  # within a row: the CSR order
-        np.add.at(counts, orow + 1, 1)
-        oix = P.indices[over][order].astype(idx_dtype)
-        od = np.asarray(P.data[over][order], dtype=np.float64)
-    else:
-        oix = np.zeros(0, dtype=idx_dtype)
-        od = np.zeros(0)
-    return Ell(ix, d, np.cumsum(counts), oix, od)
+    A = len(mats)
+    S = mats[0].shape[0]
+    lengths = [np.diff(m.indptr).astype(np.int64) for m in mats]
+    nnz = int(sum(int(n.sum()) for n in lengths))
+    kmax = max(int(n.max(initial=0)) for n in lengths)
+    K = max(1, min(kmax, (2 * nnz) // max(S * A, 1)))
+    counts = np.zeros(S * A + 1, dtype=np.int64)
+    for a, n in enumerate(lengths):
+        counts[1 + a::A] = np.maximum(n - K, 0)
+    oip = np.cumsum(counts)
+    idx_dtype = np.int32 if S < 2**31 - 1 else np.int64
+    out = Ell(np.empty((S * A, K), dtype=idx_dtype), np.empty((S * A, K)), oip,
+              np.empty(int(oip[-1]), dtype=idx_dtype), np.empty(int(oip[-1])))
+    fill = _load()["fill_ell"]
+    for a, m in enumerate(mats):
+        fill(m.indptr, m.indices, np.ascontiguousarray(m.data, dtype=np.float64), a, A,
+             *out.arrays)
+    return out
 
 
 def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.ndarray,
@@ -190,12 +174,63 @@ def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.n
     gap = np.zeros(n)
     from .mdp import _max_matvecs
 
-    _load()["solve_stochastic_batch"](*stack.arrays, S, A, RT, float(gamma),
-                                      np.ascontiguousarray(tie_tol, dtype=np.float64),
-                                      np.ascontiguousarray(eval_tol, dtype=np.float64),
-                                      V, pol, int(max_iter), _max_matvecs(gamma), status,
-                                      residual, gap)
+    tie_tol = np.ascontiguousarray(tie_tol, dtype=np.float64)
+    eval_tol = np.ascontiguousarray(eval_tol, dtype=np.float64)
+    kernel = _load()["solve_stochastic_batch"]
+
+    def run(lo, hi):
+        kernel(*stack.arrays, S, A, RT[lo:hi], float(gamma), tie_tol[lo:hi],
+               eval_tol[lo:hi], V[lo:hi], pol[lo:hi], int(max_iter), _max_matvecs(gamma),
+               status[lo:hi], residual[lo:hi], gap[lo:hi])
+
+    _over_columns(run, n, S)
     return V.T, pol.T, status, residual, gap
+
+
+#: Below this many states times rewards a batch runs in the calling thread.
+_THREAD_MIN_WORK = 50_000
+
+
+def solver_threads() -> int:
+    """Threads for a batch of rewards: ``DMIRL_SOLVER_THREADS``, else the usable cores."""
+    env = os.environ.get("DMIRL_SOLVER_THREADS", "").strip()
+    if env:
+        try:
+            value = int(env)
+        except ValueError:
+            raise ValueError(f"DMIRL_SOLVER_THREADS: expected a positive integer, "
+                             f"got {env!r}") from None
+        if value < 1:
+            raise ValueError(f"DMIRL_SOLVER_THREADS: expected a positive integer, "
+                             f"got {env!r}")
+        return value
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _over_columns(run, n: int, S: int) -> None:
+    """``run(lo, hi)`` on contiguous column ranges, in threads when it pays.
+
+    The columns of a batch are independent (each reward has its own policy),
+    and the kernels release the GIL (``nogil``), so on c cores a batch of n
+    rewards takes about ceil(n / c) single solves. A fresh pool per call: no
+    threads outlive it (safe across fork), and its ~0.1 ms start is noise at
+    the sizes where it is used.
+    """
+    workers = min(n, solver_threads())
+    if workers <= 1 or n * S < _THREAD_MIN_WORK:
+        run(0, n)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    bounds = np.linspace(0, n, workers + 1).round().astype(int)
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(run, int(lo), int(hi))
+                   for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
+        for f in futures:
+            f.result()
 
 
 def policy_ell(stack: Ell, n_states: int, n_actions: int, pol: np.ndarray) -> Ell:
@@ -212,13 +247,14 @@ def policy_ell(stack: Ell, n_states: int, n_actions: int, pol: np.ndarray) -> El
 
 
 def solve_chain_compiled(P: Ell, gamma: float, B: np.ndarray, tol: np.ndarray,
-                         max_matvecs: int, transpose: bool = False):
+                         max_matvecs: int, transpose: bool = False, one_norm: bool = False):
     """``(I - gamma P) X = B`` (or ``P^T``) by compiled BiCGSTAB, column by column.
 
     ``P`` is square (S, S) in ELL layout; with ``transpose`` its transpose is
     built once by a compiled counting sort (O(nnz)) and the same solver runs on
     it. Returns ``X (S, n)`` and ``ok (n,)``: whether each column's true
-    residual reached ``||.||_inf <= tol[j]``.
+    residual reached ``||.|| <= tol[j]`` (the inf-norm, or the 1-norm with
+    ``one_norm``).
     """
     S, n = B.shape
     if transpose:
@@ -226,7 +262,12 @@ def solve_chain_compiled(P: Ell, gamma: float, B: np.ndarray, tol: np.ndarray,
     BT = np.ascontiguousarray(np.asarray(B, dtype=np.float64).T)
     X = BT.copy()
     ok = np.zeros(n, dtype=np.bool_)
-    _load()["evaluate_batch"](*P.arrays, S, float(gamma), BT, X,
-                              np.ascontiguousarray(tol, dtype=np.float64), int(max_matvecs),
-                              ok)
+    tol = np.ascontiguousarray(tol, dtype=np.float64)
+    kernel = _load()["evaluate_batch"]
+
+    def run(lo, hi):
+        kernel(*P.arrays, S, float(gamma), BT[lo:hi], X[lo:hi], tol[lo:hi],
+               int(max_matvecs), bool(one_norm), ok[lo:hi])
+
+    _over_columns(run, n, S)
     return X.T.copy(), ok

@@ -139,14 +139,39 @@ def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # prag
 
 
 @numba.njit(cache=True)
-def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard):  # pragma: no cover
+def fill_ell(indptr, indices, data, a, A, ix, d, oip, oix, od):  # pragma: no cover
+    """Rows ``s * A + a`` of an ELL layout from row s of one CSR matrix (S, S)."""
+    S = indptr.shape[0] - 1
+    K = ix.shape[1]
+    for s in range(S):
+        row = s * A + a
+        lo = indptr[s]
+        n = indptr[s + 1] - lo
+        for k in range(min(n, K)):
+            ix[row, k] = indices[lo + k]
+            d[row, k] = data[lo + k]
+        for k in range(n, K):
+            ix[row, k] = s
+            d[row, k] = 0.0
+        for k in range(K, n):
+            oix[oip[row] + k - K] = indices[lo + k]
+            od[oip[row] + k - K] = data[lo + k]
+
+
+@numba.njit(cache=True)
+def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard, pix, pd,
+           sync):  # pragma: no cover
     """One pass over every action's row: the greedy step and the Bellman residual.
 
     ``Q[a, s]`` (the expected next value) is row ``s * A + a`` times ``V``. With
     ``howard`` a state switches only when its action is more than ``t`` below
     the best (then to the lowest action within ``t``); otherwise every state
-    takes the lowest action within ``t`` (the canonical tie pass). Returns
-    ``(changed, max_s |r + gamma max_a Q - V|, greedy gap)``.
+    takes the lowest action within ``t`` (the canonical tie pass). ``sync``
+    keeps the compact ``P_pi`` rows ``pix, pd (S, K)`` in step with ``pol``
+    while the rows are in cache: 0 leaves them alone (a stack with overflow:
+    the caller rebuilds them), 1 copies the rows of states that switch, 2
+    copies every state's row. Returns ``(changed, max_s |r + gamma max_a Q -
+    V|, greedy gap)``.
     """
     K = ix.shape[1]
     has_over = oix.shape[0] > 0  # loop-invariant: the always-empty loop costs nothing
@@ -170,13 +195,20 @@ def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard):  # pragma: n
         dv = abs(r[s] + gamma * qmax - V[s])
         if dv > res:
             res = dv
+        switched = False
         if not howard or qmax - q[pol[s]] > t:
             for a in range(A):
                 if q[a] >= qmax - t:
                     if pol[s] != a:
                         pol[s] = a
                         changed = True
+                        switched = True
                     break
+        if sync == 2 or (sync == 1 and switched):
+            row = s * A + pol[s]
+            for k in range(K):
+                pix[s, k] = ix[row, k]
+                pd[s, k] = d[row, k]
         g = gamma * (qmax - q[pol[s]])
         if g > gap:
             gap = g
@@ -202,12 +234,10 @@ def policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod):  # pr
 
 
 @numba.njit(cache=True)
-def _apply(pix, pd, poip, poix, pod, S, gamma, x, out, w):  # pragma: no cover
-    """``out = (I - gamma P) x``; returns ``(w . out, out . out)``, fused into the pass."""
+def _apply(pix, pd, poip, poix, pod, S, gamma, x, out):  # pragma: no cover
+    """``out = (I - gamma P) x`` for a square ELL matrix (S, K) + overflow."""
     K = pix.shape[1]
     has_over = poix.shape[0] > 0
-    dot = 0.0
-    sq = 0.0
     for s in range(S):
         acc = 0.0
         for k in range(K):
@@ -215,11 +245,50 @@ def _apply(pix, pd, poip, poix, pod, S, gamma, x, out, w):  # pragma: no cover
         if has_over:
             for k in range(poip[s], poip[s + 1]):
                 acc += pod[k] * x[poix[k]]
-        o = x[s] - gamma * acc
-        out[s] = o
-        dot += w[s] * o
-        sq += o * o
-    return dot, sq
+        out[s] = x[s] - gamma * acc
+
+
+# Reductions inside BiCGSTAB may be reassociated (vectorised): they only steer
+# the iteration, whose result is certified on the true residual, computed in
+# order by _norm. Fusing them into the product's pass instead was slower
+# (a serial chain per accumulator).
+_REASSOC = {"reassoc", "contract", "nsz", "arcp"}
+
+
+@numba.njit(cache=True, fastmath=_REASSOC)
+def _dot(a, b):  # pragma: no cover
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+@numba.njit(cache=True, fastmath={"reassoc", "nnan", "ninf", "nsz"})
+def _fast_norm(a, one_norm):  # pragma: no cover
+    """max |a| (or sum |a|) for the convergence trigger (NaN: caught by the caller's dot)."""
+    m = 0.0
+    if one_norm:
+        for i in range(a.shape[0]):
+            m += abs(a[i])
+    else:
+        for i in range(a.shape[0]):
+            m = max(m, abs(a[i]))
+    return m
+
+
+@numba.njit(cache=True)
+def _norm(x, one_norm):  # pragma: no cover
+    """max |x| (or sum |x|, in order), or inf if an entry is not finite (a breakdown)."""
+    m = 0.0
+    for i in range(x.shape[0]):
+        v = abs(x[i])
+        if v != v:
+            return np.inf
+        if one_norm:
+            m += v
+        elif v > m:
+            m = v
+    return m
 
 
 @numba.njit(cache=True)
@@ -290,30 +359,24 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv):  # pragma: no cover
-    """``r = b - (I - gamma P) x``; returns ``||r||_inf`` (inf if not finite)."""
-    _apply(pix, pd, poip, poix, pod, S, gamma, x, tv, b)
-    m = 0.0
+def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv,
+              one_norm):  # pragma: no cover
+    """``r = b - (I - gamma P) x``; returns ``||r||_inf`` or ``||r||_1`` (inf if not finite)."""
+    _apply(pix, pd, poip, poix, pod, S, gamma, x, tv)
     for i in range(S):
-        v = b[i] - tv[i]
-        r[i] = v
-        a = abs(v)
-        if a > m:
-            m = a
-        elif v != v:
-            return np.inf
-    return m
+        r[i] = b[i] - tv[i]
+    return _norm(r, one_norm)
 
 
 @numba.njit(cache=True)
-def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol,
-                        max_matvecs):  # pragma: no cover
+def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matvecs,
+                        one_norm):  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB, warm-started from ``x``.
 
-    Stops when the *true* residual ``||b - (I - gamma P) x||_inf <= tol`` (the
-    recursive one is only a trigger: on a false alarm the method restarts from
-    the current x, which also cures stagnation). Five passes over the vectors
-    per iteration (two of them the products, with their dot products fused).
+    Stops when the *true* residual ``||b - (I - gamma P) x|| <= tol``, in the
+    inf-norm, or the 1-norm with ``one_norm`` (occupancies), (the
+    recursive one is only a trigger: on a false alarm, or a breakdown, the
+    method restarts from the current x, which also cures stagnation).
     Returns ``(converged, matvecs, true residual)``.
     """
     r = np.empty(S)
@@ -322,70 +385,49 @@ def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol,
     v = np.zeros(S)
     sv = np.empty(S)
     tv = np.empty(S)
-    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
+    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
     nmv = 1
-    if res <= tol:
-        return True, nmv, res
     restart = True
     rho = alpha = omega = 1.0
     rho1 = 0.0
-    while nmv < max_matvecs:
+    while res > tol and res < np.inf and nmv < max_matvecs:
         if restart:
-            rho1 = 0.0
             for i in range(S):
                 rhat[i] = r[i]
                 p[i] = 0.0
                 v[i] = 0.0
-                rho1 += r[i] * r[i]
             rho = alpha = omega = 1.0
+            rho1 = _dot(r, r)
             restart = False
-        if rho1 == 0.0 or omega == 0.0:
-            restart = True
-            # a zero rho1 right after a restart means r == 0: the true check below
-            if rho1 == 0.0:
-                res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
-                nmv += 1
-                if res <= tol:
-                    return True, nmv, res
-                if res == np.inf:
-                    break
-            continue
         beta = (rho1 / rho) * (alpha / omega)
         for i in range(S):
             p[i] = r[i] + beta * (p[i] - omega * v[i])
-        den = _apply(pix, pd, poip, poix, pod, S, gamma, p, v, rhat)[0]
+        _apply(pix, pd, poip, poix, pod, S, gamma, p, v)
         nmv += 1
+        den = _dot(rhat, v)
         if den == 0.0 or den != den:
-            restart = True
+            restart = True  # breakdown: restart from the current x, exact residual
+            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
+            nmv += 1
             continue
         alpha = rho1 / den
         for i in range(S):
             sv[i] = r[i] - alpha * v[i]
-        ts, tt = _apply(pix, pd, poip, poix, pod, S, gamma, sv, tv, sv)
+        _apply(pix, pd, poip, poix, pod, S, gamma, sv, tv)
         nmv += 1
-        omega = ts / tt if tt > 0.0 else 0.0
-        rho = rho1
-        rho1 = 0.0
-        rn = 0.0
+        tt = _dot(tv, tv)
+        omega = _dot(tv, sv) / tt if tt > 0.0 else 0.0
         for i in range(S):
             x[i] += alpha * p[i] + omega * sv[i]
-            ri = sv[i] - omega * tv[i]
-            r[i] = ri
-            rho1 += rhat[i] * ri
-            a = abs(ri)
-            if a > rn:
-                rn = a
-            elif ri != ri:
-                rn = np.inf
-        if rn == np.inf:
-            break  # a breakdown produced NaN or inf: the caller falls back to LU
-        if rn <= tol:
-            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
+            r[i] = sv[i] - omega * tv[i]
+        rho = rho1
+        rho1 = _dot(rhat, r)
+        if rho1 != rho1 or omega == 0.0 or rho1 == 0.0 or _fast_norm(r, one_norm) <= tol:
+            # converged by the recursive residual, or a breakdown (NaN, a zero
+            # omega or rho): the true residual decides, and the method restarts
+            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
             nmv += 1
-            if res <= tol:
-                return True, nmv, res
             restart = True
-    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv)
     return res <= tol, nmv, res
 
 
@@ -406,16 +448,23 @@ def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, 
     for s in range(S):
         V[s] = r[s]
         pol[s] = 0
-    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False)
+    # without overflow the backups keep P_pi's rows in step (a separate copy
+    # pass re-read the stack: 14% of a solve at 135,000 states)
+    rebuild = oix.shape[0] > 0
+    sync = 0 if rebuild else 1
+    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False, pix,
+                               pd, 0 if rebuild else 2)
     status = 1
     tol = max(eval_tol, 0.1 * res)
     for _ in range(max_iter):
-        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        if rebuild:
+            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
         ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V, tol,
-                                            max_matvecs)
+                                            max_matvecs, False)
         if not ok and tol <= eval_tol:
             return 2, eres, gap
-        changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, True)
+        changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, True,
+                                   pix, pd, sync)
         if not changed:
             if tol <= eval_tol:
                 status = 0
@@ -425,29 +474,32 @@ def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, 
             tol = max(eval_tol, 0.1 * res)
     if status != 0:
         # the cap: make the values exact for the current policy before the tie pass
-        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        if rebuild:
+            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
         ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
-                                            eval_tol, max_matvecs)
+                                            eval_tol, max_matvecs, False)
         if not ok:
             return 2, eres, gap
-    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False)
+    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False, pix,
+                               pd, sync)
     eres = 0.0
     if changed:
-        policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
+        if rebuild:
+            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
         ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
-                                            eval_tol, max_matvecs)
+                                            eval_tol, max_matvecs, False)
         if not ok:
             return 2, eres, gap
     return status, eres, gap
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def solve_stochastic_batch(ix, d, oip, oix, od, S, A, R, gamma, tie, eval_tol, V, pol,
                            max_iter, max_matvecs, status, residual, gap):  # pragma: no cover
     K = ix.shape[1]
     pix = np.empty((S, K), dtype=ix.dtype)
     pd = np.empty((S, K))
-    poip = np.empty(S + 1, dtype=np.int64)
+    poip = np.zeros(S + 1, dtype=np.int64)
     poix = np.empty(oix.shape[0], dtype=oix.dtype)
     pod = np.empty(oix.shape[0])
     for j in range(R.shape[0]):
@@ -459,10 +511,10 @@ def solve_stochastic_batch(ix, d, oip, oix, od, S, A, R, gamma, tie, eval_tol, V
         gap[j] = g
 
 
-@numba.njit(cache=True)
-def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs,
+@numba.njit(cache=True, nogil=True)
+def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs, one_norm,
                    ok):  # pragma: no cover
     """Columns of ``(I - gamma P) X = B`` (``B, X (n, S)``, X the warm start), in place."""
     for j in range(B.shape[0]):
         ok[j] = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, B[j], X[j], tol[j],
-                                    max_matvecs)[0]
+                                    max_matvecs, one_norm)[0]

@@ -375,11 +375,7 @@ def _ell_stack(mdp: TabularMDP):
     fixed-width rows padded by the state itself (:class:`dmirl._fast.Ell`).
     """
     if getattr(mdp, "_Pell", None) is None:
-        S, A = mdp.n_states, mdp.n_actions
-        rows = np.arange(S * A)
-        row_of = (rows % S) * A + rows // S  # stacked row a * S + s -> s * A + a
-        mdp._Pell = _fast.ell_from_csr(stacked_transitions(mdp), row_of,
-                                       np.repeat(np.arange(S), A))
+        mdp._Pell = _fast.ell_from_csr(list(mdp.P))
     return mdp._Pell
 
 
@@ -493,10 +489,12 @@ def _occupancy_by_doubling(d: np.ndarray, succ: np.ndarray, gamma: float) -> np.
 
 
 def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
-                 tol: np.ndarray, transpose: bool = False) -> np.ndarray:
+                 tol: np.ndarray, transpose: bool = False,
+                 one_norm: bool = False) -> np.ndarray:
     """``X (S, n)`` with ``||B - (I - gamma P_pi) X||_inf <= tol`` column by column.
 
-    With ``transpose`` the system is ``(I - gamma P_pi)^T X = B`` (occupancies).
+    With ``transpose`` the system is ``(I - gamma P_pi)^T X = B`` (occupancies);
+    with ``one_norm`` the certificate is on the residual's 1-norm.
     BiCGSTAB checked on the true residual: compiled per column with numba (on
     the ELL layout of ``P_pi``, gathered from the stack for a deterministic
     policy; the transposed product scatters, so ``P_pi^T`` is never built),
@@ -512,8 +510,8 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
         if kind == "det":
             E = _fast.policy_ell(_ell_stack(mdp), S, mdp.n_actions, pol)
         else:
-            E = _fast.ell_from_csr(mdp.transition_matrix(pol))
-        X, ok = _fast.solve_chain_compiled(E, gamma, B, tol, max_mv, transpose)
+            E = _fast.ell_from_csr([mdp.transition_matrix(pol)])
+        X, ok = _fast.solve_chain_compiled(E, gamma, B, tol, max_mv, transpose, one_norm)
     else:
         P = mdp.transition_matrix(pol)
         Pop = sp.csr_matrix(P.T) if transpose else P
@@ -522,7 +520,8 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
         def op(Y):
             return Y - gamma * np.asarray(Pop @ Y.T).T
 
-        ok = _bicgstab_rows(op, np.ascontiguousarray(B.T), X, np.asarray(tol, float), max_mv)
+        ok = _bicgstab_rows(op, np.ascontiguousarray(B.T), X, np.asarray(tol, float), max_mv,
+                            one_norm)
         X = X.T.copy()
     if not ok.all():
         P = mdp.transition_matrix(pol) if P is None else P
@@ -615,17 +614,31 @@ def discounted_occupancy(mdp: TabularMDP, policy) -> np.ndarray:
     -------
     x : (S,) ndarray
         ``x[s] = sum_t gamma^t Pr(s_t = s)`` from the start distribution;
-        ``x.sum() == 1 / (1 - gamma)``.
+        ``x.sum() == 1 / (1 - gamma)``. Deterministic chains are summed by
+        pointer doubling; otherwise the adjoint system is solved by BiCGSTAB,
+        certified to ``||x - x_exact||_1 <= 1e-13 / (1 - gamma)`` (a relative
+        1e-13; see :func:`_occupancy_tolerance` for gamma near 1).
     """
     kind, pol = _as_policy(mdp, policy)
     if kind == "det" and mdp.is_deterministic:
         succ = mdp._next_state[pol, np.arange(mdp.n_states)]
         return _occupancy_by_doubling(np.asarray(mdp.start), succ, mdp.gamma)
-    # the adjoint system (I - gamma P_pi)^T x = D, by the same certified iteration;
-    # the residual bound makes |x - x_exact|_1 <= 1e-13 S max(D) / (1 - gamma)
+    # the adjoint system (I - gamma P_pi)^T x = D, by the same certified iteration
     d = np.asarray(mdp.start, dtype=np.float64)
-    return _solve_chain(mdp, kind, pol, d[:, None], np.array([1e-13 * d.max()]),
-                        transpose=True)[:, 0]
+    return _solve_chain(mdp, kind, pol, d[:, None], np.array([_occupancy_tolerance(mdp.gamma)]),
+                        transpose=True, one_norm=True)[:, 0]
+
+
+def _occupancy_tolerance(gamma: float) -> float:
+    """Certificate of an occupancy: ``||D - (I - gamma P_pi)^T x||_1 <= tol`` (``|D|_1 = 1``).
+
+    Then ``||x - x_exact||_1 <= tol / (1 - gamma)``: a relative error of ``tol``
+    against ``||x||_1 = 1 / (1 - gamma)``, so ``|mu - mu_exact| <= tol
+    max|Phi| / (1 - gamma)``. 1e-13, or a few ulps of the residual's round-off
+    floor ``eps (1 + gamma) ||x||_1`` for gamma near 1. (An inf-norm bound
+    relative to ``max D`` cannot be met where mass piles up, ``x >> D``.)
+    """
+    return max(1e-13, 16 * np.finfo(float).eps / (1.0 - gamma))
 
 
 # ---------------------------------------------------------------------------
@@ -843,17 +856,22 @@ def _evaluate_stochastic_batch(mdp, pol, R, V0, tol):
     return V
 
 
-def _bicgstab_rows(op, B, X, tol, max_matvecs):
+def _bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
     """BiCGSTAB for n independent systems at once (rows of ``B, X (n, S)``), in place.
 
     Each row has its own scalars; a row stops when its true residual's
-    inf-norm is <= ``tol[row]`` (a recursive residual below it triggers a
-    check of the true one and, on a false alarm, a restart). Returns ok (n,).
+    inf-norm (1-norm with ``one_norm``) is <= ``tol[row]`` (a recursive
+    residual below it triggers a check of the true one and, on a false alarm,
+    a restart). Returns ok (n,).
     """
     n = B.shape[0]
+
+    def norms(Y):
+        return np.abs(Y).sum(axis=1) if one_norm else np.abs(Y).max(axis=1)
+
     Rr = B - op(X)
     nmv = 1
-    done = np.abs(Rr).max(axis=1) <= tol
+    done = norms(Rr) <= tol
     Rhat = Rr.copy()
     P = np.zeros_like(X)
     Vv = np.zeros_like(X)
@@ -895,11 +913,11 @@ def _bicgstab_rows(op, B, X, tol, max_matvecs):
         if broken.any():  # a breakdown produced NaN or inf: give up, the caller uses LU
             done_bad[broken] = True
             done |= broken
-        hit = act & ~broken & (np.abs(Rr).max(axis=1) <= tol)
+        hit = act & ~broken & (norms(Rr) <= tol)
         if hit.any():
             true = B - op(X)
             nmv += 1
-            good = hit & (np.abs(true).max(axis=1) <= tol)
+            good = hit & (norms(true) <= tol)
             done |= good
             again = hit & ~good
             Rr[again] = true[again]
