@@ -692,3 +692,43 @@ def test_occupancy_is_certified_iteratively_where_mass_piles_up(monkeypatch):
     certificate = max(1e-13, 16 * np.finfo(float).eps / (1 - gamma))  # the documented one
     assert np.abs(x - exact).sum() <= 2 * certificate / (1 - gamma)
     assert np.abs(mdp.start - M.T @ x).sum() <= 2 * certificate
+
+
+def test_iterative_evaluations_that_run_out_of_products_fall_back_to_lu(monkeypatch):
+    # four products cannot certify anything here: every evaluation must end in
+    # the sparse LU fallback, and the answers must still be exact
+    monkeypatch.setattr("dmirl.mdp._max_matvecs", lambda gamma: 4)
+    mdp = random_mdp(50, 3, 2, gamma=0.97, branching=4, rng=8)
+    R = np.random.default_rng(9).normal(size=(50, 2))
+    V, pol = dmirl.solve(mdp, R)
+    for j in range(2):
+        np.testing.assert_allclose(V[:, j], _exact_optimal_values(mdp, R[:, j]),
+                                   atol=1e-10 * np.abs(R[:, j]).max() / (1 - mdp.gamma))
+    M = np.eye(50) - mdp.gamma * _dense_P(mdp)[pol[:, 0], np.arange(50)]
+    np.testing.assert_allclose(dmirl.policy_values(mdp, pol[:, 0], R), np.linalg.solve(M, R),
+                               atol=1e-12 * np.abs(R).max() / (1 - mdp.gamma))
+    np.testing.assert_allclose(discounted_occupancy(mdp, pol[:, 0]),
+                               np.linalg.solve(M.T, mdp.start), atol=1e-12 / (1 - mdp.gamma))
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_numpy_bicgstab_meets_its_certificate_on_hard_nonsymmetric_systems(n):
+    from dmirl.mdp import _bicgstab_rows
+
+    rng = np.random.default_rng(n)
+    S, gamma = 200, 0.999
+    P = sp.random(S, S, density=0.03, random_state=n, format="csr") + sp.eye(S, k=1)
+    P = sp.csr_matrix(P.multiply(1.0 / np.asarray(P.sum(axis=1))))
+    B = rng.normal(size=(n, S))
+    X = np.zeros((n, S))
+
+    def op(Y):
+        return Y - gamma * np.asarray(P @ Y.T).T
+
+    for one_norm in (False, True):
+        X[:] = 0.0
+        tol = np.full(n, 1e-9)
+        ok = _bicgstab_rows(op, B, X, tol, 20_000, one_norm)
+        assert ok.all()
+        resid = np.abs(B - op(X))
+        assert np.all((resid.sum(axis=1) if one_norm else resid.max(axis=1)) <= tol)

@@ -842,18 +842,82 @@ def _evaluate_stochastic_batch(mdp, pol, R, V0, tol):
     """
     S, n = R.shape
     gamma = mdp.gamma
-    Pb = _policy_block_operator(mdp, pol)
+    tol = np.asarray(tol, dtype=np.float64)
+    if n == 1:  # one policy: its own rows, no block operator, no reshaping
+        P_pi = stacked_transitions(mdp)[pol[:, 0] * S + np.arange(S)]
+        V = np.array(V0, dtype=np.float64, copy=True)
+        ok = np.array([_bicgstab_vec(lambda v: v - gamma * (P_pi @ v), R[:, 0], V[:, 0],
+                                     float(tol[0]), _max_matvecs(gamma))])
+    else:
+        Pb = _policy_block_operator(mdp, pol)
 
-    def op(X):  # (I - gamma P_pi) X for the (n, S) layout
-        return X - gamma * (Pb @ X.ravel()).reshape(n, S)
+        def op(X):  # (I - gamma P_pi) X for the (n, S) layout
+            return X - gamma * (Pb @ X.ravel()).reshape(n, S)
 
-    B = np.ascontiguousarray(R.T)
-    X = np.ascontiguousarray(V0.T, dtype=np.float64).copy()
-    ok = _bicgstab_rows(op, B, X, np.asarray(tol, dtype=np.float64), _max_matvecs(gamma))
-    V = X.T.copy()
+        B = np.ascontiguousarray(R.T)
+        X = np.ascontiguousarray(V0.T, dtype=np.float64).copy()
+        ok = _bicgstab_rows(op, B, X, tol, _max_matvecs(gamma))
+        V = X.T.copy()
     for j in np.flatnonzero(~ok):
         V[:, j] = spla.splu(_policy_system(mdp, "det", pol[:, j])).solve(R[:, j])
     return V
+
+
+def _bicgstab_vec(op, b, x, tol, max_matvecs, one_norm=False) -> bool:
+    """BiCGSTAB for one system ``op(x) = b`` (vectors (S,)), in place; the numpy twin
+    of ``dmirl._fast_kernels.evaluate_stochastic``.
+
+    Scalars are Python floats and every step is one numpy call, so the Python
+    overhead per step is a third of the batched version's (which masks n rows).
+    Stops when the true residual's norm is <= ``tol``; the recursive residual
+    only triggers that check, and a false alarm or a breakdown restarts the
+    method from the current x. Returns whether it converged.
+    """
+    def norm(v):
+        return float(np.abs(v).sum() if one_norm else np.abs(v).max())
+
+    r = b - op(x)
+    nmv = 1
+    res = norm(r)
+    restart = True
+    rho = alpha = omega = rho1 = 1.0
+    rhat = p = v = None
+    while res > tol and np.isfinite(res) and nmv < max_matvecs:
+        if restart:
+            rhat = r.copy()
+            p = np.zeros_like(r)
+            v = np.zeros_like(r)
+            rho = alpha = omega = 1.0
+            rho1 = float(r @ r)
+            restart = False
+        beta = (rho1 / rho) * (alpha / omega)
+        p = r + beta * (p - omega * v)
+        v = op(p)
+        nmv += 1
+        den = float(rhat @ v)
+        if den == 0.0 or not np.isfinite(den):
+            r = b - op(x)
+            nmv += 1
+            res = norm(r)
+            restart = True
+            continue
+        alpha = rho1 / den
+        sv = r - alpha * v
+        t = op(sv)
+        nmv += 1
+        tt = float(t @ t)
+        omega = float(t @ sv) / tt if tt > 0.0 else 0.0
+        x += alpha * p
+        x += omega * sv
+        r = sv - omega * t
+        rho = rho1
+        rho1 = float(rhat @ r)
+        if not np.isfinite(rho1) or omega == 0.0 or rho1 == 0.0 or norm(r) <= tol:
+            r = b - op(x)
+            nmv += 1
+            res = norm(r)
+            restart = True
+    return bool(res <= tol)
 
 
 def _bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
@@ -865,6 +929,10 @@ def _bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
     a restart). Returns ok (n,).
     """
     n = B.shape[0]
+    if n == 1:
+        ok = _bicgstab_vec(lambda v: op(v[None])[0], B[0], X[0], float(tol[0]), max_matvecs,
+                           one_norm)
+        return np.array([ok])
 
     def norms(Y):
         return np.abs(Y).sum(axis=1) if one_norm else np.abs(Y).max(axis=1)
