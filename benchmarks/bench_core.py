@@ -1,6 +1,6 @@
 """Core benchmarks: dmirl's solver and estimators against peers timed in the same run.
 
-    python benchmarks/bench_core.py [--quick] [--skip-scale] [--only stochastic]
+    python benchmarks/bench_core.py [--quick] [--skip-scale] [--only stochastic|deterministic]
 
 Prints medians (ms) and ratios. Targets (issue 2):
   * single solve on the 45 x 30 grid (gamma 0.95), values within 1e-8 of an
@@ -312,6 +312,10 @@ def bench_stochastic(repeat, big=True):
         row(f"{name} (numba)", ours[key], peer_t, peer_n)
         row(f"{name} (numpy path)", numpy_fig[key], peer_t, peer_n)
         print(f"numpy path / numba, {name}: {numpy_fig[key] / ours[key]:.1f}x")
+    from dmirl._fast import solver_threads
+
+    print(f"(the numba path spreads a batch's rewards over {solver_threads()} threads; "
+          f"DMIRL_SOLVER_THREADS sets it)")
     for fig, label in ((ours, "numba"), (numpy_fig, "numpy path")):
         print(f"| 20 rewards batched, 135,000 states ({label}) | {fig['batch20_big'] * 1e3:.0f} | "
               f"one solve {fig['solve_big'] * 1e3:.0f} | "
@@ -325,31 +329,34 @@ sys.path.insert(0, sys.argv[1])
 import bench_core as b, dmirl
 mdp, Phi, _ = b.slippery_grid(1000, 1000)
 R = Phi @ b.W_TRUE
+t = time.perf_counter(); V, pol = dmirl.solve(mdp, R); t_first = time.perf_counter() - t
+peak_solve = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 t = time.perf_counter(); V, pol = dmirl.solve(mdp, R); t_solve = time.perf_counter() - t
 gap, res = b.certificate(mdp, R, V, pol)
 t_vi = -1.0
 if sys.argv[2] == "1":
     t = time.perf_counter(); b.plain_value_iteration(mdp, R); t_vi = time.perf_counter() - t
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(t_solve, t_vi, peak, gap, res)
+print(t_first, t_solve, t_vi, peak_solve, gap, res)
 """
     here = __import__("os").path.dirname(__import__("os").path.abspath(__file__))
     out = subprocess.run([sys.executable, "-c", code, here, "1" if vi_floor else "0"],
                          capture_output=True, text=True, check=True).stdout.split()
-    t_solve, t_vi, peak, gap, res = map(float, out)
+    t_first, t_solve, t_vi, peak, gap, res = map(float, out)
     print(f"\nstochastic 1000 x 1000 (10^6 states), fresh process: gap {gap:.1e}, "
           f"residual {res:.1e}")
-    row("solve (numba), incl. first-call compile/cache load", t_solve,
+    row("solve (numba), first call: + padded stack build, kernel cache load", t_first)
+    row("solve (numba), again", t_solve,
         t_vi if t_vi > 0 else None, "plain numpy VI" if t_vi > 0 else "")
-    print(f"| peak memory (MB, whole process incl. building the MDP) | {peak:.0f} | "
-          f"target 1536 | {'met' if peak <= 1536 else 'NOT met'} |")
+    print(f"| peak memory after the first solve (MB, whole process incl. building the "
+          f"MDP) | {peak:.0f} | target 1536 | {'met' if peak <= 1536 else 'NOT met'} |")
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--skip-scale", action="store_true", help="skip the 10^6-state runs")
-    ap.add_argument("--only", choices=["stochastic"], help="run one section only")
+    ap.add_argument("--only", choices=["stochastic", "deterministic"],
+                    help="run one section only (deterministic: the 45 x 30 solves)")
     ap.add_argument("--vi-floor-1e6", action="store_true",
                     help="also time plain value iteration at 10^6 stochastic states (slow)")
     args = ap.parse_args()
@@ -362,6 +369,9 @@ def main():
         if not args.skip_scale:
             bench_stochastic_scale(args.vi_floor_1e6)
         bench_stochastic(repeat)
+        return
+    if args.only == "deterministic":
+        bench_solve(repeat)
         return
     if not args.skip_scale:
         # first: a child's peak RSS (ru_maxrss) starts from its parent's

@@ -732,3 +732,27 @@ def test_numpy_bicgstab_meets_its_certificate_on_hard_nonsymmetric_systems(n):
         assert ok.all()
         resid = np.abs(B - op(X))
         assert np.all((resid.sum(axis=1) if one_norm else resid.max(axis=1)) <= tol)
+
+
+def test_a_batch_spread_over_threads_gives_bit_identical_answers(monkeypatch, solver_path):
+    if solver_path != "compiled":
+        pytest.skip("threads are the compiled path's")
+    mdp = random_mdp(2500, 3, 4, gamma=0.9, branching=4, rng=21)
+    R = np.asarray(mdp.features) @ np.random.default_rng(22).normal(size=(4, 24))
+    assert R.size >= _fast._THREAD_MIN_WORK  # big enough to be spread
+    monkeypatch.setenv("DMIRL_SOLVER_THREADS", "1")
+    V1, pol1 = dmirl.solve(mdp, R)
+    X1 = dmirl.policy_values(mdp, pol1[:, 0], R)
+    monkeypatch.setenv("DMIRL_SOLVER_THREADS", "3")
+    V3, pol3 = dmirl.solve(mdp, R)
+    X3 = dmirl.policy_values(mdp, pol1[:, 0], R)
+    np.testing.assert_array_equal(pol1, pol3)
+    np.testing.assert_array_equal(V1, V3)
+    np.testing.assert_array_equal(X1, X3)
+
+
+@pytest.mark.parametrize("value", ["0", "two", "-1"])
+def test_solver_threads_setting_is_checked(monkeypatch, value, solver_path):
+    monkeypatch.setenv("DMIRL_SOLVER_THREADS", value)
+    with pytest.raises(ValueError, match="DMIRL_SOLVER_THREADS"):
+        _fast.solver_threads()
