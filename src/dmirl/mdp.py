@@ -667,10 +667,13 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
     * Stochastic MDPs: inexact Howard policy iteration whose evaluations are
       BiCGSTAB solves warm-started from the previous values (loose while the
       policy changes, certified at the end: evaluation residual
-      ``<= max(1e-13 (1 - gamma), 16 eps) max|R| / (1 - gamma)``), compiled
-      over the stacked CSR matrix with numba, else vectorised over the reward
-      columns in numpy/scipy. A column that an iterative solve cannot certify
-      falls back to sparse LU.
+      ``<= max(1e-13 (1 - gamma), 16 eps) max|R| / (1 - gamma)``). With numba
+      it runs on a padded row layout of the transitions built once per MDP,
+      and the rewards of a batch are spread over the cores (the environment
+      variable ``DMIRL_SOLVER_THREADS`` sets how many threads; the answer does
+      not depend on it); otherwise it is vectorised over the reward columns in
+      numpy/scipy. A column that an iterative solve cannot certify falls back
+      to sparse LU. See docs/performance.md for the measured speed.
 
     **Ties.** Whatever the path (numba or numpy, deterministic or stochastic),
     the returned policy is canonical: in every state it takes the lowest
