@@ -1,15 +1,20 @@
-"""Optional compiled kernels (numba) for the deterministic fast path of ``solve``.
+"""Optional compiled kernels (numba) behind ``solve``, ``policy_values`` and occupancies.
 
-``benchmarks/bench_core.py`` shows the pure-numpy policy iteration of
-:mod:`dmirl.mdp` at about the 10x-over-pymdptoolbox target; the compiled
-kernel below evaluates a deterministic policy exactly in O(S) (a functional
-graph: closed-form cycle values, then back-substitution along the trees),
-which makes each Howard iteration a few microseconds. It is used when numba
+* Deterministic MDPs: the kernel evaluates a deterministic policy exactly in
+  O(S) (a functional graph: closed-form cycle values, then back-substitution
+  along the trees), which makes each Howard iteration a few microseconds.
+* Stochastic MDPs: inexact Howard policy iteration on a padded row layout
+  (:class:`Ell`) of the transitions, with BiCGSTAB evaluations certified on
+  the true residual; a batch of rewards is spread over threads (the kernels
+  release the GIL).
+
+``benchmarks/bench_core.py`` measures both paths against pymdptoolbox and a
+plain value iteration (docs/performance.md). The kernels are used when numba
 is installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor its older
 name ``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
 environment when dmirl first solves; the numpy path stays the reference, and
 the tests run both (``tests/test_mdp.py`` switches the compiled path off by
-monkeypatching :func:`available`; CI runs the whole suite a second time with
+monkeypatching :func:`available`; CI runs the core subset a second time with
 ``DMIRL_NO_NUMBA=1``).
 """
 
@@ -91,25 +96,21 @@ def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: f
 class Ell:
     """A sparse matrix in padded row layout (ELL) plus a CSR overflow, for the kernels.
 
-    ``ix, d: (rows, K)``: row ``i``'s first K entries (column, value), padded
-    with column ``pad[i]`` and value 0; ``oip (rows + 1,), oix, od``: entries
+    ``ix, d: (rows, K)``: each row's first K entries (column, value), padded
+    with the row's own state and value 0; ``oip (rows + 1,), oix, od``: entries
     beyond K in CSR form (empty unless some row is more than twice the mean
     row length). Within a row, entries keep the CSR order (columns sorted).
     """
 
-    __slots__ = ("ix", "d", "oip", "oix", "od", "n_rows")
+    __slots__ = ("ix", "d", "oip", "oix", "od")
 
     def __init__(self, ix, d, oip, oix, od):
         self.ix, self.d, self.oip, self.oix, self.od = ix, d, oip, oix, od
-        self.n_rows = ix.shape[0]
 
     @property
     def arrays(self):
+        """The five arrays, in the order the kernels take them."""
         return self.ix, self.d, self.oip, self.oix, self.od
-
-    @property
-    def nbytes(self) -> int:
-        return sum(a.nbytes for a in self.arrays)
 
 
 def ell_from_csr(mats) -> Ell:
