@@ -756,3 +756,20 @@ def test_solver_threads_setting_is_checked(monkeypatch, value, solver_path):
     monkeypatch.setenv("DMIRL_SOLVER_THREADS", value)
     with pytest.raises(ValueError, match="DMIRL_SOLVER_THREADS"):
         _fast.solver_threads()
+
+
+def test_solver_threads_follow_the_settings(monkeypatch, solver_path):
+    monkeypatch.delenv("DMIRL_SOLVER_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # what joblib gives its workers on 2 cores
+    assert _fast.solver_threads() == 1
+    monkeypatch.setenv("DMIRL_SOLVER_THREADS", "3")
+    assert _fast.solver_threads() == 3
+
+
+def test_worker_processes_share_the_solver_threads(monkeypatch, solver_path):
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setenv("DMIRL_SOLVER_THREADS", "4")
+    assert [_fast.worker_solver_threads(j) for j in (1, 2, 3, 8, -1, -2)] == [4, 2, 1, 1, 1, 1]
+    monkeypatch.delenv("DMIRL_SOLVER_THREADS")
+    seen = _fast.call_with_solver_threads(2, lambda: _fast.solver_threads())
+    assert seen == 2

@@ -193,7 +193,14 @@ _THREAD_MIN_WORK = 50_000
 
 
 def solver_threads() -> int:
-    """Threads for a batch of rewards: ``DMIRL_SOLVER_THREADS``, else the usable cores."""
+    """Threads for a batch of rewards.
+
+    ``DMIRL_SOLVER_THREADS`` if set; otherwise the usable cores, capped by
+    ``OMP_NUM_THREADS`` when that is set (the usual knob for a process's
+    thread budget on shared machines). The experiment runners give each of
+    their ``--jobs`` worker processes its share of the cores
+    (:func:`call_with_solver_threads`), so 2 jobs on 2 cores run 2 threads, not 4.
+    """
     env = os.environ.get("DMIRL_SOLVER_THREADS", "").strip()
     if env:
         try:
@@ -206,9 +213,36 @@ def solver_threads() -> int:
                              f"got {env!r}")
         return value
     try:
-        return len(os.sched_getaffinity(0))
+        cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+    omp = os.environ.get("OMP_NUM_THREADS", "").strip()
+    if omp.isdigit() and int(omp) >= 1:
+        cores = min(cores, int(omp))
+    return cores
+
+
+def worker_solver_threads(jobs: int) -> int:
+    """A worker's share of the solver threads when ``jobs`` processes share the cores.
+
+    ``jobs`` as joblib counts it: ``-1`` is one process per core, ``-2`` all but one.
+    """
+    total = solver_threads()
+    jobs = int(jobs)
+    if jobs < 0:
+        jobs = max(1, total + 1 + jobs)
+    return max(1, total // max(1, jobs))
+
+
+def call_with_solver_threads(threads: int, fn, *args, **kwargs):
+    """Call ``fn(*args, **kwargs)`` with ``DMIRL_SOLVER_THREADS=threads`` (for workers).
+
+    Meant for a worker process of a pool (joblib's loky workers run one task at
+    a time and are dmirl's own), so the setting is left in place for the
+    worker's next task.
+    """
+    os.environ["DMIRL_SOLVER_THREADS"] = str(int(threads))
+    return fn(*args, **kwargs)
 
 
 def _over_columns(run, n: int, S: int) -> None:

@@ -426,8 +426,11 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
         results = [_trial(cfg, ctx, t) for t in trials]
     else:
         from joblib import Parallel, delayed
+
+        from .._fast import call_with_solver_threads, worker_solver_threads
+        threads = worker_solver_threads(jobs)
         results = Parallel(n_jobs=jobs, backend="loky")(
-            delayed(_trial)(cfg, ctx, t) for t in trials)
+            delayed(call_with_solver_threads)(threads, _trial, cfg, ctx, t) for t in trials)
     rows, picks = [], {}
     for r, pk in results:
         rows += r

@@ -610,8 +610,12 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
         results = [_protocol_trial(d, methods, t) for d, t in tasks]
     else:
         from joblib import Parallel, delayed
+
+        from .._fast import call_with_solver_threads, worker_solver_threads
+        threads = worker_solver_threads(jobs)
         results = Parallel(n_jobs=jobs, backend="loky")(
-            delayed(_protocol_trial)(d, methods, t) for d, t in tasks)
+            delayed(call_with_solver_threads)(threads, _protocol_trial, d, methods, t)
+            for d, t in tasks)
     rows, seconds, fits = [], {m.name: 0.0 for m in methods}, {m.name: 0 for m in methods}
     cpu = {m.name: 0.0 for m in methods}
     eval_seconds = 0.0

@@ -673,9 +673,13 @@ def run(config: ExperimentConfig, context: ExperimentContext | None = None, *,
                 bar.update(per_trial)
         else:
             from joblib import Parallel, delayed
+
+            from .._fast import call_with_solver_threads, worker_solver_threads
+            threads = worker_solver_threads(jobs)
             par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
             results = []
-            for res in par(delayed(_trial_task)(config, ctx, t) for t in trials):
+            for res in par(delayed(call_with_solver_threads)(threads, _trial_task, config,
+                                                             ctx, t) for t in trials):
                 results.append(res)
                 bar.update(per_trial)
     finally:
