@@ -304,12 +304,12 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
     K = pix.shape[1]
     deg = np.zeros(S, dtype=np.int64)
     for s in range(S):
-        for k in range(K):
-            if pd[s, k] != 0.0:
-                deg[pix[s, k]] += 1
-        for k in range(poip[s], poip[s + 1]):
-            if pod[k] != 0.0:
-                deg[poix[k]] += 1
+        # row s's entries: the padded part, then its overflow (not a hot path)
+        for k in range(K + poip[s + 1] - poip[s]):
+            j = pix[s, k] if k < K else poix[poip[s] + k - K]
+            v = pd[s, k] if k < K else pod[poip[s] + k - K]
+            if v != 0.0:
+                deg[j] += 1
     nnz = 0
     kmax = 0
     for j in range(S):
@@ -331,22 +331,10 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
     tod = np.empty(n_over)
     fill = np.zeros(S, dtype=np.int64)
     for s in range(S):
-        for k in range(K):
-            v = pd[s, k]
+        for k in range(K + poip[s + 1] - poip[s]):
+            j = pix[s, k] if k < K else poix[poip[s] + k - K]
+            v = pd[s, k] if k < K else pod[poip[s] + k - K]
             if v != 0.0:
-                j = pix[s, k]
-                f = fill[j]
-                if f < KT:
-                    tix[j, f] = s
-                    td[j, f] = v
-                else:
-                    toix[toip[j] + f - KT] = s
-                    tod[toip[j] + f - KT] = v
-                fill[j] = f + 1
-        for k in range(poip[s], poip[s + 1]):
-            v = pod[k]
-            if v != 0.0:
-                j = poix[k]
                 f = fill[j]
                 if f < KT:
                     tix[j, f] = s
