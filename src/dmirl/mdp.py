@@ -497,9 +497,10 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
     with ``one_norm`` the certificate is on the residual's 1-norm.
     BiCGSTAB checked on the true residual: compiled per column with numba (on
     the ELL layout of ``P_pi``, gathered from the stack for a deterministic
-    policy; the transposed product scatters, so ``P_pi^T`` is never built),
-    else batched over the columns in numpy (one sparse-times-dense product per
-    step); a column it cannot certify is solved by sparse LU.
+    policy; for the transpose, a compiled counting sort builds ``P_pi^T`` in
+    the same layout), else batched over the columns in numpy (one
+    sparse-times-dense product per step); a column it cannot certify is solved
+    by sparse LU.
     """
     S, n = B.shape
     gamma = mdp.gamma
