@@ -773,3 +773,29 @@ def test_worker_processes_share_the_solver_threads(monkeypatch, solver_path):
     monkeypatch.delenv("DMIRL_SOLVER_THREADS")
     seen = _fast.call_with_solver_threads(2, lambda: _fast.solver_threads())
     assert seen == 2
+
+
+@pytest.mark.parametrize("one_norm", [False, True])
+def test_gauss_seidel_preconditioned_evaluation_certifies_on_its_own(one_norm, solver_path):
+    # the compiled evaluations try the preconditioned method first and fall
+    # back to the plain one; this checks the first one alone, so a broken
+    # preconditioner cannot hide behind the fallback
+    if solver_path != "compiled":
+        pytest.skip("the preconditioned kernel is the compiled path's")
+    from dmirl import _fast_kernels as fk
+
+    mdp = _slippery_grid(12, 17, np.random.default_rng(0).random((204, 3)), 0.97)
+    pi = np.random.default_rng(1).dirichlet(np.ones(4), size=204)
+    S, gamma = 204, 0.97
+    E = _fast.ell_from_csr([mdp.transition_matrix(pi)])
+    split = fk.gs_split(E.ix, E.d, S, gamma)
+    b = np.random.default_rng(2).normal(size=S)
+    x = np.zeros(S)
+    tol = 1e-12
+    ok, products, res = fk.evaluate_eisenstat(*E.arrays, *split, S, gamma, b, x, tol, 400,
+                                              one_norm)
+    plain = fk.evaluate_stochastic(*E.arrays, S, gamma, b, np.zeros(S), tol, 400, one_norm)
+    assert ok and res <= tol
+    assert products < plain[1]  # fewer iterations than the plain method
+    M = np.eye(S) - gamma * mdp.transition_matrix(pi).toarray()
+    np.testing.assert_allclose(x, np.linalg.solve(M, b), atol=1e-10)
