@@ -1,6 +1,10 @@
 import os
 
+import numpy as np
+import pytest
 from hypothesis import HealthCheck, settings
+
+import dmirl
 
 settings.register_profile(
     "default", max_examples=60, deadline=None,
@@ -44,3 +48,71 @@ def pytest_ignore_collect(collection_path, config):
     if rel.endswith(".py") and rel.startswith("tests/") and not rel.startswith(_CORE):
         return True
     return None
+
+
+class StandInTerrain:
+    """A small stand-in for a terrain (4 x 6 cells, 5 colour features) with halves.
+
+    What the experiment runners read of a terrain: ``mdp``, ``cell_reward``,
+    ``features(pool)`` and ``split_halves()``. With ``big`` the expanded pool
+    is the 5 features plus 40 random ones (float32, as the real pool);
+    otherwise every pool is the 5 features.
+    """
+
+    def __init__(self, height=4, width=6, gamma=0.95, big=False, idx=None, parent=None):
+        rng = np.random.default_rng(0)
+        self.height, self.width, self.big = height, width, big
+        if parent is None:
+            S = height * width
+            self._small = rng.random((S, 5))
+            if big:
+                self._big = np.concatenate([self._small, rng.random((S, 40))],
+                                           1).astype(np.float32)
+            self.cell_reward = self._small @ np.array([10, 1, 0, -5, -10.0])
+        else:
+            self._small = parent._small[idx]
+            if big:
+                self._big = parent._big[idx]
+            self.cell_reward = parent.cell_reward[idx]
+        self.mdp = dmirl.grid_mdp(height, width, self._small, gamma)
+
+    def features(self, pool):
+        return self._big if self.big and pool != "small" else self._small
+
+    def split_halves(self):
+        grid = np.arange(self.height * self.width).reshape(self.height, self.width)
+        h = self.width // 2
+        return tuple(StandInTerrain(self.height, g.shape[1], self.mdp.gamma, self.big,
+                                    g.ravel(), self)
+                     for g in (grid[:, :h], grid[:, h:]))
+
+
+@pytest.fixture
+def install_stand_in(monkeypatch):
+    """``install(big=False, shared_rng=False)``: runs on :class:`StandInTerrain`.
+
+    Patches the runner's terrain loader (the names asked for are recorded in
+    the returned list) and its transfer demonstrators (three random MDPs,
+    seeded 0, 1, 2, or drawn from one generator seeded 1 with ``shared_rng``).
+    """
+    from dmirl.experiments import runner
+
+    def install(big=False, shared_rng=False):
+        calls = []
+
+        def load(name, gamma):
+            calls.append(name)
+            return StandInTerrain(gamma=gamma, big=big)
+
+        def demonstrators(train, gamma):
+            rng = np.random.default_rng(1) if shared_rng else None
+            return tuple(runner.Demonstrator(
+                dmirl.random_mdp(train.mdp.n_states, 4, 1, gamma,
+                                 rng=rng if shared_rng else i), "random", f"d{i}")
+                for i in range(3))
+
+        monkeypatch.setattr(runner, "load_terrain", load)
+        monkeypatch.setattr(runner, "_transfer_demonstrators", demonstrators)
+        return calls
+
+    return install

@@ -3,51 +3,15 @@
 import csv
 import json
 
-import numpy as np
 import pytest
 
-import dmirl
 from dmirl._outdir import MARKER, read_marker
 from dmirl.cli import main
-from dmirl.experiments import runner
-
-
-class _Terrain:
-    def __init__(self, height=4, width=6, gamma=0.95, idx=None, parent=None):
-        rng = np.random.default_rng(0)
-        self.height, self.width = height, width
-        if parent is None:
-            self._small = rng.random((height * width, 5))
-            self.cell_reward = self._small @ np.array([10, 1, 0, -5, -10.0])
-        else:
-            self._small, self.cell_reward = parent._small[idx], parent.cell_reward[idx]
-        self.mdp = dmirl.grid_mdp(height, width, self._small, gamma)
-
-    def features(self, pool):
-        return self._small
-
-    def split_halves(self):
-        grid = np.arange(self.height * self.width).reshape(self.height, self.width)
-        h = self.width // 2
-        return tuple(_Terrain(self.height, g.shape[1], self.mdp.gamma, g.ravel(), self)
-                     for g in (grid[:, :h], grid[:, h:]))
 
 
 @pytest.fixture
-def stand_in(monkeypatch):
-    calls = []
-
-    def load(name, gamma):
-        calls.append(name)
-        return _Terrain(gamma=gamma)
-
-    def demonstrators(train, gamma):
-        mdps = [dmirl.random_mdp(train.mdp.n_states, 4, 1, gamma, rng=i) for i in range(3)]
-        return tuple(runner.Demonstrator(m, "random", f"d{i}") for i, m in enumerate(mdps))
-
-    monkeypatch.setattr(runner, "load_terrain", load)
-    monkeypatch.setattr(runner, "_transfer_demonstrators", demonstrators)
-    return calls
+def stand_in(install_stand_in):
+    return install_stand_in()
 
 
 def test_quick_compare_writes_table_plots_and_csv(stand_in, tmp_path, capsys):

@@ -14,42 +14,9 @@ from dmirl.experiments.config import ConfigError
 DOCS = Path(__file__).resolve().parents[2] / "docs"
 
 
-class _Terrain:
-    """A small stand-in terrain (4 x 6 cells, 5 features) with halves."""
-
-    def __init__(self, height=4, width=6, gamma=0.95, idx=None, parent=None):
-        rng = np.random.default_rng(0)
-        self.height, self.width = height, width
-        if parent is None:
-            S = height * width
-            self._small = rng.random((S, 5))
-            self.cell_reward = self._small @ np.array([10, 1, 0, -5, -10.0])
-        else:
-            self._small = parent._small[idx]
-            self.cell_reward = parent.cell_reward[idx]
-        self.mdp = dmirl.grid_mdp(height, width, self._small, gamma)
-
-    def features(self, pool):
-        return self._small
-
-    def split_halves(self):
-        grid = np.arange(self.height * self.width).reshape(self.height, self.width)
-        h = self.width // 2
-        return tuple(_Terrain(self.height, g.shape[1], self.mdp.gamma, g.ravel(), self)
-                     for g in (grid[:, :h], grid[:, h:]))
-
-
 @pytest.fixture
-def stand_in(monkeypatch):
-    def load(name, gamma):
-        return _Terrain(gamma=gamma)
-
-    def demonstrators(train, gamma):
-        mdps = [dmirl.random_mdp(train.mdp.n_states, 4, 1, gamma, rng=i) for i in range(3)]
-        return tuple(runner.Demonstrator(m, "random", f"d{i}") for i, m in enumerate(mdps))
-
-    monkeypatch.setattr(runner, "load_terrain", load)
-    monkeypatch.setattr(runner, "_transfer_demonstrators", demonstrators)
+def stand_in(install_stand_in):
+    install_stand_in()
 
 
 def _small_config(**proto_changes):
