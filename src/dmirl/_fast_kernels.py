@@ -573,6 +573,17 @@ def _eisenstat_apply(Lix, Ld, Uix, Ud, S, v, out, w, z):  # pragma: no cover
 
 
 @numba.njit(cache=True)
+def _unsplit(Uix, Ud, S, y, x):  # pragma: no cover
+    """``x = (I + U')^{-1} y``: the preconditioned unknowns back to the values."""
+    KU = Uix.shape[1]
+    for s in range(S - 1, -1, -1):
+        acc = y[s]
+        for k in range(KU):
+            acc -= Ud[s, k] * x[Uix[s, k]]
+        x[s] = acc
+
+
+@numba.njit(cache=True)
 def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma, b, x, tol,
                        max_matvecs, one_norm):  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB with symmetric Gauss-Seidel.
@@ -583,9 +594,13 @@ def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma,
     (1 + gamma) ||rh||`` in the inf- and the 1-norm alike. ``||rh|| <= tol``
     triggers the first check (x is recovered and the *true* residual ``||b -
     (I - gamma P) x||`` must be <= tol); after a false alarm, the bound's
-    ``tol / (1 + gamma)`` does, and the iteration goes on without a restart. About 2.4x fewer iterations than the plain
-    method for about twice the cost each (the triangular sweeps are chains).
-    A preconditioned product counts as two against ``max_matvecs``. Returns
+    ``tol / (1 + gamma)`` does, and the iteration goes on without a restart.
+    About 2.8x fewer iterations than the plain method (43 against 122 for the
+    benchmark's adjoint) for about twice the cost each (the triangular sweeps
+    are chains). The iteration is :func:`evaluate_stochastic`'s on another
+    operator and unknown, written out apart: a shared body would have to pick
+    the operator through a flag in the innermost step. A preconditioned
+    product counts as two against ``max_matvecs``. Returns
     ``(converged, matvecs, true residual)``; x holds the last iterate.
     """
     KL = Lix.shape[1]
@@ -612,6 +627,7 @@ def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma,
     tv = np.empty(S)
     tr = np.empty(S)
     res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, tr, tv, one_norm)
+    fresh = True  # x = (I + U')^{-1} y and res is its true residual
     nmv = 1
     restart = True
     rho = alpha = omega = 1.0
@@ -656,26 +672,21 @@ def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma,
             rho1 = _dot(rhat, r)
             broken = rho1 != rho1 or omega == 0.0 or rho1 == 0.0
             converged_hint = broken or _fast_norm(r, one_norm) <= tol / bound_check
+        fresh = False  # y moved: x and res are stale
         if converged_hint:
-            for s in range(S - 1, -1, -1):  # x = (I + U')^{-1} y
-                acc = y[s]
-                for k in range(KU):
-                    acc -= Ud[s, k] * x[Uix[s, k]]
-                x[s] = acc
+            _unsplit(Uix, Ud, S, y, x)
             res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, tr, tv, one_norm)
             nmv += 1
+            fresh = True
             if broken:
                 restart = True
             else:
                 # a false alarm: the bound below was not yet enough; keep the
                 # Krylov space and ask for the full bound from now on
                 bound_check = bound
-    for s in range(S - 1, -1, -1):
-        acc = y[s]
-        for k in range(KU):
-            acc -= Ud[s, k] * x[Uix[s, k]]
-        x[s] = acc
-    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, tr, tv, one_norm)
+    if not fresh:  # stopped by the budget between two checks
+        _unsplit(Uix, Ud, S, y, x)
+        res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, tr, tv, one_norm)
     return res <= tol, nmv, res
 
 
