@@ -2,7 +2,7 @@
 
     python benchmarks/bench_core.py [--quick] [--skip-scale] [--only stochastic|deterministic]
 
-Prints medians (ms) and ratios. Targets (issue 2):
+Prints medians (ms) and ratios. Targets:
   * single solve on the 45 x 30 grid (gamma 0.95), values within 1e-8 of an
     exact solve: >= 10x faster than pymdptoolbox's ValueIteration.run();
   * 100 rewards in one batched call vs 100 sequential pymdptoolbox runs: >= 10x;
@@ -14,7 +14,7 @@ Prints medians (ms) and ratios. Targets (issue 2):
   * feature_expectations with Phi (1350, 63000): one adjoint solve, compared
     with solving for all 63,000 right-hand sides.
 
-Stochastic section (issue 14): slippery grids (each action moves as intended
+Stochastic section: slippery grids (each action moves as intended
 w.p. 0.5, otherwise uniformly to one of the 4 neighbours or stays: 5 successors
 per state-action), gamma 0.95, reward Phi @ w. Targets: 1,350 states <= 1 ms
 and >= 10x pymdptoolbox ValueIteration; 135,000 states <= 0.3 s; 10^6 states
@@ -132,11 +132,6 @@ def bench_feature_expectations(repeat):
 
 
 def bench_lasso(repeat):
-    try:
-        from dmirl._lasso import lasso  # noqa: F401
-    except ImportError:
-        print("\nlasso: dmirl._lasso not available in this build; skipped")
-        return
     from sklearn.linear_model import LassoLars
 
     rng = np.random.default_rng(0)
@@ -198,7 +193,7 @@ print(f"{t_solve:.2f} {t_mu:.2f} {t_fit:.2f} {total:.2f} {peak:.0f}")
 
 
 def slippery_grid(H, W, k=5, seed=0, gamma=0.95, p_slip=0.5):
-    """The issue-14 grid: intended move w.p. 1 - p_slip, else uniform over 4 moves + stay."""
+    """The slippery grid: intended move w.p. 1 - p_slip, else uniform over 4 moves + stay."""
     nxt = grid_next_states(H, W)
     S = H * W
     succ = np.vstack([nxt, np.arange(S)])
@@ -312,7 +307,7 @@ def bench_stochastic(repeat, big=True):
         row(f"{name} (numba)", ours[key], peer_t, peer_n)
         row(f"{name} (numpy path)", numpy_fig[key], peer_t, peer_n)
         print(f"numpy path / numba, {name}: {numpy_fig[key] / ours[key]:.1f}x")
-    from dmirl._fast import solver_threads
+    from dmirl.mdp import solver_threads
 
     print(f"(the numba path spreads a batch's rewards over {solver_threads()} threads; "
           f"DMIRL_SOLVER_THREADS sets it)")

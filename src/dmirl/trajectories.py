@@ -2,8 +2,8 @@
 
 A trajectory is a sequence of states ``s_0 .. s_{n-1}`` (actions optional).
 Its discounted accrued features are ``psi(tau) = sum_t gamma^t phi(s_t)``
-(SPEC §1); stacking them for r trajectories gives the ``(r, k)`` matrix
-``M`` that DM-IRL regresses the judge's scores on.
+(docs/design.md, "Conventions"); stacking them for r trajectories gives the
+``(r, k)`` matrix ``M`` that DM-IRL regresses the judge's scores on.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from ._validation import (
     describe_indices,
 )
 from .linalg import blocked_left_matmul
-from .mdp import TabularMDP, _sample_next_states
+from .mdp import TabularMDP, sample_next_states
 
 __all__ = [
     "TrajectorySet",
@@ -257,7 +257,7 @@ def discounted_visitation(trajectories: TrajectoriesLike, n_states: int,
 
 def discounted_feature_sums(trajectories: TrajectoriesLike, features: FeaturesLike,
                             gamma: float) -> np.ndarray:
-    """The matrix ``M`` of discounted accrued features (SPEC §1).
+    """The matrix ``M`` of discounted accrued features (docs/design.md, "Conventions").
 
     Parameters
     ----------
@@ -373,5 +373,5 @@ def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
             s = mdp.next_state[a, s]
         else:
             # inverse CDF within each (s, a) row: exact for tiny probabilities
-            s = _sample_next_states(mdp, s, a, rng.random(n))
+            s = sample_next_states(mdp, s, a, rng.random(n))
     return TrajectorySet(states.ravel(), np.arange(n + 1) * length, actions.ravel(), S)

@@ -51,7 +51,7 @@ def _model(env):
 @pytest.mark.parametrize("name, kw", TOY)
 def test_transitions_equal_the_environments_model(name, kw):
     env = _make(name, kw)
-    mdp = dmirl.TabularMDP.from_gymnasium(env, gamma=GAMMA)
+    mdp = mdp_from_gymnasium(env, gamma=GAMMA)
     T, terminal = _model(env)
     nS = T.shape[1]
     assert mdp.n_states == nS + 1 and mdp.n_actions == T.shape[0]

@@ -427,7 +427,7 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
     else:
         from joblib import Parallel, delayed
 
-        from .._fast import call_with_solver_threads, worker_solver_threads
+        from ..mdp import call_with_solver_threads, worker_solver_threads
         threads = worker_solver_threads(jobs)
         results = Parallel(n_jobs=jobs, backend="loky")(
             delayed(call_with_solver_threads)(threads, _trial, cfg, ctx, t) for t in trials)

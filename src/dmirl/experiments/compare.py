@@ -611,7 +611,7 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
     else:
         from joblib import Parallel, delayed
 
-        from .._fast import call_with_solver_threads, worker_solver_threads
+        from ..mdp import call_with_solver_threads, worker_solver_threads
         threads = worker_solver_threads(jobs)
         results = Parallel(n_jobs=jobs, backend="loky")(
             delayed(call_with_solver_threads)(threads, _protocol_trial, d, methods, t)

@@ -674,7 +674,7 @@ def run(config: ExperimentConfig, context: ExperimentContext | None = None, *,
         else:
             from joblib import Parallel, delayed
 
-            from .._fast import call_with_solver_threads, worker_solver_threads
+            from ..mdp import call_with_solver_threads, worker_solver_threads
             threads = worker_solver_threads(jobs)
             par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
             results = []

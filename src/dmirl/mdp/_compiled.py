@@ -1,21 +1,23 @@
-"""Optional compiled kernels (numba) behind ``solve``, ``policy_values`` and occupancies.
+"""The compiled path (numba) behind ``solve``, ``policy_values`` and occupancies.
 
 * Deterministic MDPs: the kernel evaluates a deterministic policy exactly in
   O(S) (a functional graph: closed-form cycle values, then back-substitution
   along the trees), which makes each Howard iteration a few microseconds.
 * Stochastic MDPs: inexact Howard policy iteration on a padded row layout
   (:class:`Ell`) of the transitions, with BiCGSTAB evaluations certified on
-  the true residual; a batch of rewards is spread over threads (the kernels
-  release the GIL).
+  the true residual; a batch of rewards is spread over threads
+  (:mod:`dmirl.mdp.threads`; the kernels release the GIL).
 
-``benchmarks/bench_core.py`` measures both paths against pymdptoolbox and a
-plain value iteration (docs/performance.md). The kernels are used when numba
-is installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor its older
-name ``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
-environment when dmirl first solves; the numpy path stays the reference, and
-the tests run both (``tests/test_mdp.py`` switches the compiled path off by
-monkeypatching :func:`available`; CI runs the core subset a second time with
-``DMIRL_NO_NUMBA=1``).
+This module wraps the kernels of :mod:`dmirl.mdp._kernels` (imported on first
+use, and only here); their product budget and certificates come from the
+callers (:mod:`dmirl.mdp.bicgstab`). The kernels are used when numba is
+installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor
+``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
+environment when dmirl first solves (:func:`available`, public as
+``dmirl.mdp.compiled_available``). The numpy path stays the reference, and the
+tests run both (``tests/mdp/conftest.py`` switches this path off by
+monkeypatching :func:`available`). ``benchmarks/bench_core.py`` measures both
+(docs/performance.md).
 """
 
 from __future__ import annotations
@@ -24,10 +26,15 @@ import os
 
 import numpy as np
 
-_kernels = None  # the compiled functions, built on first use
+from .model import TabularMDP, cached_layout
+from .threads import over_columns
 
+__all__ = ["Ell", "available", "ell_from_csr", "policy_ell", "solve_chain_compiled",
+           "solve_deterministic_compiled", "solve_stochastic_compiled", "stack_ell"]
 
 _OFF_VARIABLES = ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")
+
+_loaded = None  # the kernel module once loaded, False if it cannot be used
 
 
 def _disabled_by_env() -> bool:
@@ -40,26 +47,19 @@ def available() -> bool:
 
 
 def _load():
-    global _kernels
-    if _kernels is None:
+    """The kernel module, or None; the environment is read on the first call only."""
+    global _loaded
+    if _loaded is None:
         if _disabled_by_env():
-            _kernels = False
+            _loaded = False
         else:
             try:
-                from . import _fast_kernels
+                from . import _kernels
             except ImportError:
-                _kernels = False
+                _loaded = False
             else:
-                _kernels = {"solve_batch": _fast_kernels.solve_batch,
-                            "solve_stochastic_batch": _fast_kernels.solve_stochastic_batch,
-                            "policy_rows": _fast_kernels.policy_rows,
-                            "evaluate_batch": _fast_kernels.evaluate_batch,
-                            "transpose": _fast_kernels.transpose,
-                            "fill_ell": _fast_kernels.fill_ell}
-    return _kernels or None
-
-
-__all__ = ["available", "solve_deterministic_compiled", "solve_stochastic_compiled"]
+                _loaded = _kernels
+    return _loaded or None
 
 
 def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: float,
@@ -87,9 +87,9 @@ def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: f
     V = np.empty((n, S))
     pol = np.empty((n, S), dtype=np.int64)
     converged = np.zeros(n, dtype=np.bool_)
-    _load()["solve_batch"](np.ascontiguousarray(next_state, dtype=np.int64), RT,
-                           float(gamma), np.ascontiguousarray(tie_tol, dtype=np.float64),
-                           V, pol, int(max_iter), converged)
+    _load().solve_batch(np.ascontiguousarray(next_state, dtype=np.int64), RT,
+                        float(gamma), np.ascontiguousarray(tie_tol, dtype=np.float64),
+                        V, pol, int(max_iter), converged)
     return V.T, pol.T, converged
 
 
@@ -121,8 +121,8 @@ def ell_from_csr(mats) -> Ell:
     padded with column ``s`` and value 0. The width K is the longest row,
     unless that is more than twice the mean length; then K is twice the mean
     and the rest goes to the overflow. Filled by a compiled kernel straight
-    from the CSR arrays: no stacked copy and no O(nnz) index temporaries (at
-    10^6 states those were the peak of the solve's memory).
+    from the CSR arrays, so no stacked copy and no O(nnz) index temporaries
+    add to the solve's peak memory.
     """
     A = len(mats)
     S = mats[0].shape[0]
@@ -137,28 +137,40 @@ def ell_from_csr(mats) -> Ell:
     idx_dtype = np.int32 if S < 2**31 - 1 else np.int64
     out = Ell(np.empty((S * A, K), dtype=idx_dtype), np.empty((S * A, K)), oip,
               np.empty(int(oip[-1]), dtype=idx_dtype), np.empty(int(oip[-1])))
-    fill = _load()["fill_ell"]
+    fill = _load().fill_ell
     for a, m in enumerate(mats):
         fill(m.indptr, m.indices, np.ascontiguousarray(m.data, dtype=np.float64), a, A,
              *out.arrays)
     return out
 
 
+def stack_ell(mdp: TabularMDP) -> Ell:
+    """The stacked transitions, rows ordered ``s * A + a``, in ELL layout (cached on the MDP).
+
+    The layout the compiled backup reads front to back: all of a state's
+    actions are adjacent (:func:`dmirl.mdp.stacked_transitions` is
+    action-major), with fixed-width rows padded by the state itself.
+    """
+    return cached_layout(mdp, "ell", lambda m: ell_from_csr(list(m.P)))
+
+
 def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.ndarray,
                               gamma: float, tie_tol: np.ndarray, eval_tol: np.ndarray,
-                              max_iter: int):
+                              max_iter: int, max_matvecs: int):
     """Inexact Howard policy iteration on the stacked transitions, compiled.
 
     Parameters
     ----------
     stack : Ell
-        The state-major stack (row ``s * A + a``) in ELL layout,
-        ``dmirl.mdp._ell_stack``.
+        The state-major stack (row ``s * A + a``) in ELL layout, :func:`stack_ell`.
     R : (S, n) rewards
     tie_tol, eval_tol : (n,)
         Tie tolerance on Q and the certificate ``||R + gamma P_pi V - V||_inf``.
     max_iter : int
         Cap on policy-iteration steps per reward.
+    max_matvecs : int
+        Budget of matrix-vector products per evaluation
+        (:func:`dmirl.mdp.bicgstab.max_matvecs`).
 
     Returns
     -------
@@ -173,99 +185,17 @@ def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.n
     status = np.zeros(n, dtype=np.int64)
     residual = np.zeros(n)
     gap = np.zeros(n)
-    from .mdp import _max_matvecs
-
     tie_tol = np.ascontiguousarray(tie_tol, dtype=np.float64)
     eval_tol = np.ascontiguousarray(eval_tol, dtype=np.float64)
-    kernel = _load()["solve_stochastic_batch"]
+    kernel = _load().solve_stochastic_batch
 
     def run(lo, hi):
         kernel(*stack.arrays, S, A, RT[lo:hi], float(gamma), tie_tol[lo:hi],
-               eval_tol[lo:hi], V[lo:hi], pol[lo:hi], int(max_iter), _max_matvecs(gamma),
+               eval_tol[lo:hi], V[lo:hi], pol[lo:hi], int(max_iter), int(max_matvecs),
                status[lo:hi], residual[lo:hi], gap[lo:hi])
 
-    _over_columns(run, n, S)
+    over_columns(run, n, S)
     return V.T, pol.T, status, residual, gap
-
-
-#: Below this many states times rewards a batch runs in the calling thread.
-_THREAD_MIN_WORK = 50_000
-
-
-def solver_threads() -> int:
-    """Threads for a batch of rewards.
-
-    ``DMIRL_SOLVER_THREADS`` if set; otherwise the usable cores, capped by
-    ``OMP_NUM_THREADS`` when that is set (the usual knob for a process's
-    thread budget on shared machines). The experiment runners give each of
-    their ``--jobs`` worker processes its share of the cores
-    (:func:`call_with_solver_threads`), so 2 jobs on 2 cores run 2 threads, not 4.
-    """
-    env = os.environ.get("DMIRL_SOLVER_THREADS", "").strip()
-    if env:
-        try:
-            value = int(env)
-        except ValueError:
-            raise ValueError(f"DMIRL_SOLVER_THREADS: expected a positive integer, "
-                             f"got {env!r}") from None
-        if value < 1:
-            raise ValueError(f"DMIRL_SOLVER_THREADS: expected a positive integer, "
-                             f"got {env!r}")
-        return value
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cores = os.cpu_count() or 1
-    omp = os.environ.get("OMP_NUM_THREADS", "").strip()
-    if omp.isdigit() and int(omp) >= 1:
-        cores = min(cores, int(omp))
-    return cores
-
-
-def worker_solver_threads(jobs: int) -> int:
-    """A worker's share of the solver threads when ``jobs`` processes share the cores.
-
-    ``jobs`` as joblib counts it: ``-1`` is one process per core, ``-2`` all but one.
-    """
-    total = solver_threads()
-    jobs = int(jobs)
-    if jobs < 0:
-        jobs = max(1, total + 1 + jobs)
-    return max(1, total // max(1, jobs))
-
-
-def call_with_solver_threads(threads: int, fn, *args, **kwargs):
-    """Call ``fn(*args, **kwargs)`` with ``DMIRL_SOLVER_THREADS=threads`` (for workers).
-
-    Meant for a worker process of a pool (joblib's loky workers run one task at
-    a time and are dmirl's own), so the setting is left in place for the
-    worker's next task.
-    """
-    os.environ["DMIRL_SOLVER_THREADS"] = str(int(threads))
-    return fn(*args, **kwargs)
-
-
-def _over_columns(run, n: int, S: int) -> None:
-    """``run(lo, hi)`` on contiguous column ranges, in threads when it pays.
-
-    The columns of a batch are independent (each reward has its own policy),
-    and the kernels release the GIL (``nogil``), so on c cores a batch of n
-    rewards takes about ceil(n / c) single solves. A fresh pool per call: no
-    threads outlive it (safe across fork), and its ~0.1 ms start is noise at
-    the sizes where it is used.
-    """
-    workers = min(n, solver_threads())
-    if workers <= 1 or n * S < _THREAD_MIN_WORK:
-        run(0, n)
-        return
-    from concurrent.futures import ThreadPoolExecutor
-
-    bounds = np.linspace(0, n, workers + 1).round().astype(int)
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run, int(lo), int(hi))
-                   for lo, hi in zip(bounds[:-1], bounds[1:]) if hi > lo]
-        for f in futures:
-            f.result()
 
 
 def policy_ell(stack: Ell, n_states: int, n_actions: int, pol: np.ndarray) -> Ell:
@@ -276,8 +206,8 @@ def policy_ell(stack: Ell, n_states: int, n_actions: int, pol: np.ndarray) -> El
     out = Ell(np.empty((S, K), dtype=ix.dtype), np.empty((S, K)),
               np.empty(S + 1, dtype=np.int64), np.empty(oix.shape[0], dtype=oix.dtype),
               np.empty(oix.shape[0]))
-    _load()["policy_rows"](ix, d, oip, oix, od, S, A,
-                           np.ascontiguousarray(pol, dtype=np.int64), *out.arrays)
+    _load().policy_rows(ix, d, oip, oix, od, S, A,
+                        np.ascontiguousarray(pol, dtype=np.int64), *out.arrays)
     return out
 
 
@@ -293,16 +223,16 @@ def solve_chain_compiled(P: Ell, gamma: float, B: np.ndarray, tol: np.ndarray,
     """
     S, n = B.shape
     if transpose:
-        P = Ell(*_load()["transpose"](*P.arrays, S))
+        P = Ell(*_load().transpose(*P.arrays, S))
     BT = np.ascontiguousarray(np.asarray(B, dtype=np.float64).T)
     X = BT.copy()
     ok = np.zeros(n, dtype=np.bool_)
     tol = np.ascontiguousarray(tol, dtype=np.float64)
-    kernel = _load()["evaluate_batch"]
+    kernel = _load().evaluate_batch
 
     def run(lo, hi):
         kernel(*P.arrays, S, float(gamma), BT[lo:hi], X[lo:hi], tol[lo:hi],
                int(max_matvecs), bool(one_norm), ok[lo:hi])
 
-    _over_columns(run, n, S)
+    over_columns(run, n, S)
     return X.T.copy(), ok

@@ -1,4 +1,4 @@
-"""numba kernels behind :mod:`dmirl._fast` (imported only when numba is installed).
+"""numba kernels behind :mod:`dmirl.mdp._compiled` (imported only when numba is installed).
 
 Module-level functions so that numba's on-disk cache (``cache=True``) works.
 """
@@ -132,10 +132,9 @@ def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # prag
 # probability 0), and entries beyond the width K, if any row has more, in a
 # CSR "overflow" (``oip`` (rows + 1,), ``oix``, ``od``). A state's A rows are
 # adjacent, so a backup reads memory front to back, and the fixed-width inner
-# loop has no data-dependent branch: about twice the speed of CSR here (the
-# action-major CSR stack was ~40x slower at 135,000 states: four distant
-# streams per state). The row loops are written out in each kernel: a shared
-# row-product helper, even inlined, made the backup 10x slower.
+# loop has no data-dependent branch (docs/performance.md, "How it works"). The
+# row loops are written out in each kernel: numba does not make a shared
+# row-product helper as fast, even inlined.
 
 
 @numba.njit(cache=True)
@@ -250,8 +249,8 @@ def _apply(pix, pd, poip, poix, pod, S, gamma, x, out):  # pragma: no cover
 
 # Reductions inside BiCGSTAB may be reassociated (vectorised): they only steer
 # the iteration, whose result is certified on the true residual, computed in
-# order by _norm. Fusing them into the product's pass instead was slower
-# (a serial chain per accumulator).
+# order by _norm. They are not fused into the product's pass, which would make
+# a serial chain per accumulator.
 _REASSOC = {"reassoc", "contract", "nsz", "arcp"}
 
 
@@ -298,8 +297,8 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
     A counting sort by column: row j of the result lists the rows s with
     ``P[s, j] != 0`` in increasing s. Width: the largest in-degree, unless that
     is more than twice the mean (then twice the mean, the rest in the overflow).
-    A scattered product with the original would cost 3x a gathered one here
-    (each store waits for the previous one to the same neighbour).
+    A scattered product with the original would be slower than this gathered
+    one (each store waits for the previous one to the same neighbour).
     """
     K = pix.shape[1]
     deg = np.zeros(S, dtype=np.int64)
@@ -436,8 +435,8 @@ def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, 
     for s in range(S):
         V[s] = r[s]
         pol[s] = 0
-    # without overflow the backups keep P_pi's rows in step (a separate copy
-    # pass re-read the stack: 14% of a solve at 135,000 states)
+    # without overflow the backups keep P_pi's rows in step, so no separate
+    # pass re-reads the stack to copy them
     rebuild = oix.shape[0] > 0
     sync = 0 if rebuild else 1
     changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False, pix,
@@ -595,9 +594,8 @@ def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma,
     triggers the first check (x is recovered and the *true* residual ``||b -
     (I - gamma P) x||`` must be <= tol); after a false alarm, the bound's
     ``tol / (1 + gamma)`` does, and the iteration goes on without a restart.
-    About 2.8x fewer iterations than the plain method (43 against 122 for the
-    benchmark's adjoint) for about twice the cost each (the triangular sweeps
-    are chains). The iteration is :func:`evaluate_stochastic`'s on another
+    Fewer iterations than the plain method for about twice the cost each (the
+    triangular sweeps are chains; docs/performance.md). The iteration is :func:`evaluate_stochastic`'s on another
     operator and unknown, written out apart: a shared body would have to pick
     the operator through a flag in the innermost step. A preconditioned
     product counts as two against ``max_matvecs``. Returns
