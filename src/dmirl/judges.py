@@ -13,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._typing import ArrayLike, RNGLike, TrajectoriesLike
+from ._typing import ArrayLike, RNGLike
 from ._validation import as_float_array, check_gamma, check_positive_int, check_rng
-from .trajectories import TrajectorySet, as_trajectory_set, discounted_visitation
+from .trajectories import TrajectoriesLike, TrajectorySet, as_trajectory_set, discounted_visitation
 
 __all__ = [
     "SyntheticJudge",

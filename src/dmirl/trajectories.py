@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from ._typing import ArrayLike, FeaturesLike, TrajectoriesLike
+from ._typing import ArrayLike, FeaturesLike
 from ._validation import (
     as_features,
     as_int_array,
@@ -28,6 +28,7 @@ from .linalg import blocked_left_matmul
 from .mdp import TabularMDP, sample_next_states
 
 __all__ = [
+    "TrajectoriesLike",
     "TrajectorySet",
     "as_trajectory_set",
     "discounted_feature_sums",
@@ -205,6 +206,10 @@ class TrajectorySet:
         span = f"{lo}" if lo == hi else f"{lo}..{hi}"
         return (f"TrajectorySet(n_trajectories={len(self)}, lengths={span}, "
                 f"actions={'yes' if self.actions is not None else 'no'})")
+
+
+#: A TrajectorySet, an ``(r, T)`` int array or a list of 1-D int arrays.
+TrajectoriesLike = TrajectorySet | ArrayLike | Sequence[ArrayLike]
 
 
 def as_trajectory_set(trajectories, n_states: int | None = None,
