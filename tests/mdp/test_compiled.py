@@ -1,4 +1,8 @@
-"""The compiled path: its padded layout and the preconditioned evaluation kernel."""
+"""The compiled path: its padded layout, the preconditioned kernel, the switches that turn it off."""
+
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -48,3 +52,20 @@ def test_gauss_seidel_preconditioned_evaluation_certifies_on_its_own(one_norm, s
     assert products < plain[1]  # fewer iterations than the plain method
     M = np.eye(S) - gamma * mdp.transition_matrix(pi).toarray()
     np.testing.assert_allclose(x, np.linalg.solve(M, b), atol=1e-10)
+
+
+@pytest.mark.parametrize("env, expected", [
+    ({"DMIRL_NO_NUMBA": "1"}, False),
+    ({"DMIRL_PURE_NUMPY": "yes"}, False),
+    ({"DMIRL_NO_NUMBA": "0", "DMIRL_PURE_NUMPY": ""}, True),
+])
+def test_either_environment_variable_switches_the_compiled_path_off(env, expected,
+                                                                     solver_path):
+    if solver_path != "compiled":
+        pytest.skip("needs numba; one run is enough")
+    clean = {k: v for k, v in os.environ.items()
+             if k not in ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")}
+    out = subprocess.run([sys.executable, "-c",
+                          "import dmirl.mdp as m; print(m.compiled_available())"],
+                         env={**clean, **env}, capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == str(expected)

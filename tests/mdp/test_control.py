@@ -236,6 +236,33 @@ def test_max_iter_is_validated():
         dmirl.solve(mdp, np.ones(4), max_iter=0)
 
 
+def _corridor(length):
+    """States 0 .. length-1 in a row; action 0 stays, action 1 moves right (the end stays)."""
+    stay = np.arange(length)
+    right = np.minimum(stay + 1, length - 1)
+    return dmirl.TabularMDP(np.stack([stay, right]), np.ones((length, 1)), 0.9)
+
+
+@pytest.mark.parametrize("length", [4, 12])
+def test_iteration_cap_allows_exactly_max_iter_evaluations(length, solver_path):
+    # The reward is at the corridor's right end. The start policy moves right
+    # in the states next to the end: one on the compiled path (greedy for the
+    # successor's reward), two on the numpy path (greedy after one sweep of
+    # value iteration, where tol=1 stops its warm start). Each Howard step turns
+    # one more state to the right, and a last evaluation finds nothing to improve.
+    R = np.zeros(length)
+    R[-1] = 1.0
+    mdp = _corridor(length)
+    needed = length - 1 if solver_path == "compiled" else length - 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", SolverConvergenceWarning)
+        V, pol = dmirl.solve(mdp, R, tol=1.0, max_iter=needed)
+    assert np.all(pol[:-1] == 1)
+    np.testing.assert_allclose(V, exact_optimal_values(mdp, R), atol=1e-12)
+    with pytest.warns(SolverConvergenceWarning, match=f"max_iter={needed - 1} "):
+        dmirl.solve(mdp, R, tol=1.0, max_iter=needed - 1)
+
+
 # ---------------------------------------------------------------------------
 # stochastic MDPs: certified iterative solves
 

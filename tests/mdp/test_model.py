@@ -122,3 +122,19 @@ def test_stacked_transitions_rows_are_action_major():
     dense = dense_P(mdp)
     for a in range(3):
         np.testing.assert_array_equal(P[a * 7:(a + 1) * 7].toarray(), dense[a])
+
+
+@pytest.mark.parametrize("deterministic", [True, False])
+def test_layouts_are_built_once_and_kept_in_the_mdps_own_cache(deterministic):
+    mdp = random_mdp(30, 3, 2, gamma=0.9, deterministic=deterministic, rng=4)
+    attributes = dict(vars(mdp))
+    P, stack = mdp.P, stacked_transitions(mdp)
+    dmirl.solve(mdp, np.arange(30.0))
+    dmirl.discounted_occupancy(mdp, np.full((30, 3), 1 / 3))  # a stochastic policy
+    dmirl.rollout(mdp, "random", 5, 4, rng=0)
+    assert mdp.P is P and stacked_transitions(mdp) is stack  # built once
+    assert vars(mdp).keys() == attributes.keys()  # no attribute hung on the MDP
+    assert all(vars(mdp)[k] is v for k, v in attributes.items())
+    other = mdp.with_gamma(0.5)
+    assert stacked_transitions(other) is not stack  # a new MDP, its own cache
+    np.testing.assert_array_equal(stacked_transitions(other).toarray(), stack.toarray())

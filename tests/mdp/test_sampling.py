@@ -5,7 +5,9 @@ import pytest
 import scipy.sparse as sp
 
 import dmirl
-from dmirl.mdp import random_mdp
+from dmirl.mdp import random_mdp, sample_next_states
+
+from .helpers import dense_P
 
 
 class _FixedUniforms(np.random.Generator):
@@ -67,3 +69,20 @@ def test_rollout_successor_frequencies_pass_a_chi_square_test():
     assert np.all(counts[prob == 0] == 0)
     stat = chisquare(counts[prob > 0], n * prob[prob > 0])
     assert stat.pvalue > 1e-3
+
+
+def test_sample_next_states_inverts_each_rows_cumulative_distribution():
+    mdp = random_mdp(40, 3, 1, gamma=0.9, branching=5, rng=6)
+    rng = np.random.default_rng(7)
+    states = rng.integers(0, 40, size=500)
+    actions = rng.integers(0, 3, size=500)
+    u = rng.random(500)
+    got = sample_next_states(mdp, states, actions, u)
+    # independent reference: the first successor whose dense cumulative sum exceeds u
+    cum = np.cumsum(dense_P(mdp)[actions, states], axis=1)
+    expected = np.argmax(cum > (u * cum[:, -1])[:, None], axis=1)
+    np.testing.assert_array_equal(got, expected)
+    assert got.dtype == np.int64
+    det = random_mdp(40, 3, 1, gamma=0.9, deterministic=True, rng=6)
+    np.testing.assert_array_equal(sample_next_states(det, states, actions, u),
+                                  det.next_state[actions, states])
