@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -59,9 +61,46 @@ def test_policy_score_of_a_stochastic_policy_is_the_dense_ratio():
     pol = rng.dirichlet(np.ones(2), size=7)
     Rs = R - R.min()
     want = _dense_value(mdp, pol, Rs) / _brute_optimum(mdp, Rs)
-    assert policy_score(mdp, R, pol) == pytest.approx(want, rel=1e-9)
+    assert policy_score(mdp, pol, R) == pytest.approx(want, rel=1e-9)
     want_rand = _dense_value(mdp, random_policy(mdp), Rs) / _brute_optimum(mdp, Rs)
-    assert policy_score(mdp, R, random_policy(mdp)) == pytest.approx(want_rand, rel=1e-9)
+    assert policy_score(mdp, random_policy(mdp), R) == pytest.approx(want_rand, rel=1e-9)
+
+
+def test_policy_score_takes_mdp_policy_reward_like_policy_values():
+    mdp = random_mdp(6, 3, 2, gamma=0.8, rng=4)
+    rng = np.random.default_rng(5)
+    R = rng.normal(size=6)
+    pol = rng.integers(0, 3, size=6)
+    Rs = R - R.min()
+    want = _dense_value(mdp, pol, Rs) / _brute_optimum(mdp, Rs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")               # the new order is not the deprecated one
+        assert policy_score(mdp, pol, R) == pytest.approx(want, rel=1e-9)
+        assert policy_score(mdp, policy=pol, true_reward=R) == pytest.approx(want, rel=1e-9)
+    # the value in the numerator is policy_values' mean over the start distribution
+    num = mdp.start @ dmirl.policy_values(mdp, pol, Rs)
+    assert policy_score(mdp, pol, R) == pytest.approx(num / _brute_optimum(mdp, Rs),
+                                                      rel=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["deterministic", "stochastic"])
+def test_policy_score_old_argument_order_warns_and_gives_the_same_f(kind):
+    mdp = random_mdp(6, 3, 2, gamma=0.8, rng=6)
+    rng = np.random.default_rng(7)
+    R = rng.normal(size=6)
+    pol = rng.integers(0, 3, size=6) if kind == "deterministic" else random_policy(mdp)
+    want = policy_score(mdp, pol, R)
+    with pytest.warns(FutureWarning, match=r"policy_score\(mdp, policy, true_reward\)"):
+        assert policy_score(mdp, R, pol) == want
+
+
+def test_policy_score_rejects_a_bad_policy_in_either_position():
+    mdp = random_mdp(6, 3, 2, gamma=0.8, rng=6)
+    R = np.random.default_rng(7).normal(size=6)
+    with pytest.raises(ValueError, match="policy"):
+        policy_score(mdp, np.full(6, 3), R)          # action 3 of 3 actions
+    with pytest.raises((TypeError, ValueError), match="policy"):
+        policy_score(mdp, R, R)                      # no policy anywhere
 
 
 def test_f_outside_the_unit_interval_warns_and_is_not_clipped(monkeypatch):
@@ -78,7 +117,7 @@ def test_f_outside_the_unit_interval_warns_and_is_not_clipped(monkeypatch):
     assert f == pytest.approx(2.0 * _dense_value(mdp, dmirl.solve(mdp, R)[1], Rs)
                               / true_best, rel=1e-9)
     with pytest.warns(dmirl.ScoreRangeWarning):
-        g = policy_score(mdp, R, random_policy(mdp))
+        g = policy_score(mdp, random_policy(mdp), R)
     assert g == pytest.approx(2.0 * _dense_value(mdp, random_policy(mdp), Rs) / true_best,
                               rel=1e-9)
 
@@ -138,7 +177,7 @@ def test_negated_reward_scores_poorly_on_a_grid():
     R[35] = 10
     mdp = dmirl.grid_mdp(H, W, np.eye(36), 0.9)
     assert dmirl.learning_score(mdp, R, -R) < 0.2
-    assert policy_score(mdp, R, random_policy(mdp)) < dmirl.learning_score(mdp, R, R)
+    assert policy_score(mdp, random_policy(mdp), R) < dmirl.learning_score(mdp, R, R)
 
 
 def test_constant_true_reward_gives_one():

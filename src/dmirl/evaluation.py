@@ -1,10 +1,10 @@
-"""The learning score f(w_hat) and its floor and roof (SPEC §3).
+"""The learning score f(w_hat) and its floor and roof (docs/design.md, "The learning score").
 
 ``f(w_hat) = e_true(mu(pi*_{w_hat})) / e_true(mu(pi*_{w_true}))`` with
 ``e_true(mu(pi)) = w_true . mu(pi)``: the true value, from the start
 distribution, of the policy that is optimal for the learned reward, divided
 by the best achievable. The true reward is first shifted by its minimum so
-that every value is non-negative (the paper's footnote 4), so f lies in
+that every value is non-negative (the paper, footnote 4), so f lies in
 [0, 1] whenever the optimum is right.
 
 f is not clipped: a ratio outside [0, 1] by more than rounding means that the
@@ -77,7 +77,7 @@ def _ratio(num, den, what: str) -> np.ndarray:
 
 def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
                    learned_reward: ArrayLike) -> float | np.ndarray:
-    """The learning score f of a learned reward (SPEC §3).
+    """The learning score f of a learned reward (the paper, Sec. "Experimental Results").
 
     Parameters
     ----------
@@ -110,27 +110,54 @@ def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
     return float(f[0]) if was_1d else f
 
 
-def policy_score(mdp: TabularMDP, true_reward: ArrayLike, policy: ArrayLike) -> float:
-    """f of an arbitrary policy: its true value divided by the optimum (SPEC §3).
+def policy_score(mdp: TabularMDP, policy: ArrayLike, true_reward: ArrayLike) -> float:
+    """f of an arbitrary policy: its true value divided by the optimum.
+
+    The arguments come in the order of :func:`dmirl.policy_values`: the MDP,
+    the policy, the reward (docs/design.md, "The learning score").
 
     Parameters
     ----------
     mdp : TabularMDP
-    true_reward : (S,) array
-        Shifted by its minimum before use.
     policy : (S,) int array or (S, A) array
         Deterministic or stochastic.
+    true_reward : (S,) array
+        Shifted by its minimum before use.
 
     Returns
     -------
     float
         In [0, 1]; unclipped with a :class:`ScoreRangeWarning` when the
         policy beats the solver's optimum by more than rounding.
+
+    Notes
+    -----
+    The order ``(mdp, true_reward, policy)`` of earlier releases still works
+    for one release, with a ``FutureWarning``: it is recognised when
+    ``policy`` is not a policy of ``mdp`` but ``true_reward`` is. A reward
+    whose values are all valid action indices cannot be told from a
+    deterministic policy and is read in the new order.
     """
+    try:
+        as_policy(mdp, policy)
+    except (TypeError, ValueError):
+        if not _is_policy(mdp, true_reward):
+            raise
+        warnings.warn("policy_score(mdp, true_reward, policy) is deprecated: pass "
+                      "policy_score(mdp, policy, true_reward), the order of policy_values",
+                      FutureWarning, stacklevel=2)
+        policy, true_reward = true_reward, policy
     Rs = _shifted_true(mdp, true_reward)
-    as_policy(mdp, policy)
     value = float(discounted_occupancy(mdp, policy) @ Rs)
     return float(_ratio(value, _optimal_value(mdp, Rs), "policy_score"))
+
+
+def _is_policy(mdp: TabularMDP, x) -> bool:
+    try:
+        as_policy(mdp, x)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def random_policy(mdp: TabularMDP) -> np.ndarray:
@@ -140,9 +167,10 @@ def random_policy(mdp: TabularMDP) -> np.ndarray:
 
 def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
                           apply_features: FeaturesLike | None = None) -> np.ndarray:
-    """The best linear-in-features reward: least squares of R_true on Phi (SPEC §7).
+    """The best linear-in-features reward: least squares of R_true on Phi.
 
-    Its f is the roof that any DM-IRL fit on these features can hope for.
+    Its f is the roof that any DM-IRL fit on these features can hope for
+    (docs/design.md, "The learning score").
 
     Parameters
     ----------
@@ -177,8 +205,8 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
         w = np.linalg.lstsq(np.asarray(Phi, dtype=np.float64), R, rcond=None)[0]
         return _apply(apply, w)
     if apply_features is None:
-        # Full row rank (checked on a spread subset of 2 S columns, about 20x
-        # cheaper than the whole Gram matrix) means the fit interpolates.
+        # Full row rank means the fit interpolates; a spread subset of 2 S
+        # columns shows it without forming the whole (S, S) Gram matrix.
         idx = np.unique(np.linspace(0, k - 1, min(k, 2 * S)).astype(np.int64))
         if cholesky_if_well_conditioned(gram(Phi[:, idx])) is not None:
             return R.copy()

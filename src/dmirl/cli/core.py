@@ -158,7 +158,7 @@ def _demo(args) -> int:
         warnings.simplefilter("always")
         est = DMIRL(method=args.method).fit(M, v)
     f = learning_score(mdp, R_true, est.reward(Phi))
-    floor = policy_score(mdp, R_true, random_policy(mdp))
+    floor = policy_score(mdp, random_policy(mdp), R_true)
     roof = learning_score(mdp, R_true, linear_ceiling_reward(R_true, Phi))
     print(f"dmirl demo on {name}")
     print(f"  {args.trajectories} random trajectories of {args.length} states, gamma "

@@ -257,7 +257,7 @@ def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
         mdps[p] = mdp.with_features(F)
     small = mdp.with_features(np.asarray(t.features("small"), dtype=np.float64))
     policies = _run_policies(cfg, small)
-    base = {"floor": policy_score(mdp, R, random_policy(mdp))}
+    base = {"floor": policy_score(mdp, random_policy(mdp), R)}
     roofs = learning_score(mdp, R, np.column_stack([linear_ceiling_reward(R, feats[p])
                                                     for p in cfg.pools]))
     for p, f in zip(cfg.pools, np.atleast_1d(roofs)):

@@ -214,7 +214,7 @@ def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
     dict with ``floor``, ``roof`` and, if ``transfer``, ``roof_transfer``.
     """
     mdp, R = ctx.eval_mdp, ctx.eval_reward
-    out = {"floor": policy_score(mdp, R, random_policy(mdp))}
+    out = {"floor": policy_score(mdp, random_policy(mdp), R)}
     rewards = [linear_ceiling_reward(R, ctx.eval_features)]
     if transfer:
         rewards.append(linear_ceiling_reward(ctx.train_reward, ctx.train_features,

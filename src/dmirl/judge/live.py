@@ -178,7 +178,7 @@ def study_reference(mdp: TabularMDP, true_reward, features=None):
         f of the least-squares best linear-in-features reward.
     """
     Phi = mdp.features if features is None else features
-    floor = policy_score(mdp, true_reward, random_policy(mdp))
+    floor = policy_score(mdp, random_policy(mdp), true_reward)
     roof = learning_score(mdp, true_reward, linear_ceiling_reward(true_reward, Phi))
     return float(floor), float(roof)
 
