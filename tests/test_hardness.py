@@ -140,7 +140,7 @@ def test_degenerate_clauses():
     mdp, target = cnf_to_mdp(clauses)
     pol = target_policy(mdp, target, deterministic=True)
     assert sat_oracle(clauses) and pol is not None
-    a = assignment_from_policy(pol, clauses)
+    a = assignment_from_policy(clauses, pol)
     assert is_satisfied(clauses, a)
     # contradictory unit clauses: no deterministic policy, but a randomised one
     clauses = [[1], [-1]]
@@ -158,7 +158,7 @@ def test_no_clauses_and_unused_variables():
     mdp, target = cnf_to_mdp([[1, 2, 3]], n_vars=5)
     assert mdp.n_features == 5
     pol = target_policy(mdp, target, deterministic=True)
-    assert is_satisfied([[1, 2, 3]], assignment_from_policy(pol, [[1, 2, 3]], n_vars=5))
+    assert is_satisfied([[1, 2, 3]], assignment_from_policy([[1, 2, 3]], pol, n_vars=5))
 
 
 def test_cnf_validation_messages():
@@ -199,7 +199,7 @@ def _check_formulas(formulas, gamma=0.9, other_gamma=None):
             n_sat += 1
             assert det.shape == (mdp.n_states,)
             assert np.abs(feature_expectations(mdp, det)).max() <= 1e-7
-            assert is_satisfied(clauses, assignment_from_policy(det, clauses))
+            assert is_satisfied(clauses, assignment_from_policy(clauses, det))
             # gamma = 1 on the acyclic structure: the same policy hits zero
             np.testing.assert_allclose(undiscounted_mu(mdp, det, clauses), 0, atol=1e-12)
         rand = target_policy(mdp, target)
@@ -344,7 +344,24 @@ def test_stochastic_assignment_reads_the_majority():
     mdp, _ = cnf_to_mdp(clauses)
     pol = np.full((mdp.n_states, mdp.n_actions), 1 / 3)
     pol[lay.variable_states] = [[0.7, 0.3, 0.0], [0.2, 0.8, 0.0], [0.5, 0.5, 0.0]]
-    np.testing.assert_array_equal(assignment_from_policy(pol, clauses), [True, False, True])
+    np.testing.assert_array_equal(assignment_from_policy(clauses, pol), [True, False, True])
+
+
+@pytest.mark.parametrize("kind", ["deterministic", "stochastic"])
+def test_assignment_from_policy_old_argument_order_warns_and_agrees(kind):
+    clauses = [[1, -2, 3], [-1, 2, -3]]
+    lay = reduction_layout(clauses)
+    rng = np.random.default_rng(0)
+    if kind == "deterministic":
+        pol = rng.integers(0, lay.n_actions, size=lay.n_states)
+    else:
+        pol = rng.dirichlet(np.ones(lay.n_actions), size=lay.n_states)
+    want = assignment_from_policy(clauses, pol)
+    with pytest.warns(FutureWarning, match=r"assignment_from_policy\(clauses, policy\)"):
+        got = assignment_from_policy(pol, clauses)
+    np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match=r"clauses\[0\]: literal 0"):
+        assignment_from_policy([[0, 1]], pol)        # a bad formula keeps its own message
 
 
 def test_builtin_dpll_agrees_with_pycosat():

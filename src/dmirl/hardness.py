@@ -370,21 +370,38 @@ def cnf_to_mdp(clauses, gamma: float = 0.9, n_vars=None):
     return TabularMDP(mats, Phi, g, start), np.zeros(k)
 
 
-def assignment_from_policy(policy, clauses, n_vars=None) -> np.ndarray:
+def assignment_from_policy(clauses, policy, n_vars=None) -> np.ndarray:
     """Read the truth assignment off a policy of :func:`cnf_to_mdp`.
+
+    The formula comes first, as in every function of this module.
 
     Parameters
     ----------
+    clauses, n_vars
+        As given to :func:`cnf_to_mdp`.
     policy : (S,) int array or (S, A) array
         Deterministic: variable i is true iff the action at ``X_i`` picks
         ``T_i`` (even action). Stochastic: iff ``Pr(T_i) >= 1/2``.
-    clauses, n_vars
-        As given to :func:`cnf_to_mdp`.
 
     Returns
     -------
     assignment : (n_vars,) bool ndarray
+
+    Notes
+    -----
+    The order ``(policy, clauses)`` of earlier releases still works for one
+    release, with a ``FutureWarning`` (a policy is never a list of clauses,
+    so the two orders cannot be confused).
     """
+    try:
+        _check_clauses(clauses, n_vars)
+    except (TypeError, ValueError):
+        if not _are_clauses(policy, n_vars):
+            raise
+        warnings.warn("assignment_from_policy(policy, clauses) is deprecated: pass "
+                      "assignment_from_policy(clauses, policy), the formula first",
+                      FutureWarning, stacklevel=2)
+        clauses, policy = policy, clauses
     lay = reduction_layout(clauses, n_vars)
     pol = np.asarray(policy)
     if pol.shape not in ((lay.n_states,), (lay.n_states, lay.n_actions)):
@@ -395,6 +412,14 @@ def assignment_from_policy(policy, clauses, n_vars=None) -> np.ndarray:
         return (pol[X] % 2) == 0
     p_true = pol[X][:, 0::2].sum(axis=1)
     return p_true >= 0.5
+
+
+def _are_clauses(x, n_vars) -> bool:
+    try:
+        _check_clauses(x, n_vars)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 # ---------------------------------------------------------------------------
@@ -549,7 +574,7 @@ def check_reduction(clauses, gamma: float = 0.9, n_vars=None,
     rnd = target_policy(mdp, target)
     t2 = time.perf_counter()
     sat = solve_sat(cl, n, backend) is not None
-    ok = None if det is None else is_satisfied(cl, assignment_from_policy(det, cl, n))
+    ok = None if det is None else is_satisfied(cl, assignment_from_policy(cl, det, n))
     agrees = ((det is not None) == sat) and ok is not False and rnd is not None
     return ReductionCheck(bool(sat), det is not None, ok, rnd is not None, bool(agrees),
                           t1 - t0, t2 - t1, mdp.n_states)

@@ -124,7 +124,7 @@ def _reduce(args) -> int:
         print(f"  deterministic policy with mu = 0: none exists (exact search, "
               f"{t1 - t0:.3f} s) -> UNSATISFIABLE")
     else:
-        a = assignment_from_policy(det, clauses, n_vars)
+        a = assignment_from_policy(clauses, det, n_vars)
         print(f"  deterministic policy with mu = 0: found ({t1 - t0:.3f} s) -> "
               f"SATISFIABLE")
         print(f"  assignment: {_format_assignment(a)}")
