@@ -33,7 +33,8 @@ from dmirl import (
     grid_mdp,
     rollout,
 )
-from dmirl.bounds import BoundReport, _difference_basis, alpha, propose_policies
+from dmirl.active import _difference_basis
+from dmirl.bounds import BoundReport, propose_policies, representation_cost
 
 ETAS = (0.0, 0.25, 0.5, 1.0, 2.0)
 RS = (5, 9, 15, 20, 30)
@@ -86,7 +87,7 @@ def main(argv=None):
                 records.append((eta, r, rep.evaluation_bound, rep.true_evaluation_error,
                                 rep.suboptimality_bound, rep.true_suboptimality,
                                 rep.alpha_hat, rep.in_hull, rep.alpha_star,
-                                alpha(M, rep.mu_hat, nonnegative_features=True)))
+                                representation_cost(M, rep.mu_hat, nonnegative_features=True)))
                 eps_pairs.append((rep.eps, DMIRL("linf", warn_rank=False).fit(M, v)
                                   .residual_))
     rec = np.array(records, dtype=float)

@@ -22,11 +22,14 @@ from dmirl import (
 )
 from dmirl.bounds import (
     BoundReport,
+    Representation,
     alpha,
     estimate_delta,
     evaluation_bound,
     in_convex_hull,
     propose_policies,
+    representation_cost,
+    representation_weights,
     suboptimality_bound,
 )
 
@@ -75,11 +78,41 @@ def chebyshev_residual_brute(M, v, trials=2000, rng=0):
 def test_alpha_of_a_row_is_at_most_one_and_weights_reproduce_p():
     M = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
     for sign_constrained in (True, False):
-        a, w = alpha(M, np.array([1.0, 1.0]), return_weights=True,
-                     nonnegative_features=sign_constrained)
+        a, w = representation_weights(M, np.array([1.0, 1.0]),
+                                      nonnegative_features=sign_constrained)
         assert a == pytest.approx(1.0)
         np.testing.assert_allclose(M.T @ w, [1.0, 1.0], atol=1e-12)
-    assert alpha(M, np.array([2.0, 0.5]), nonnegative_features=True) == pytest.approx(2.0)
+    assert representation_cost(M, np.array([2.0, 0.5]), nonnegative_features=True) == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("p, reachable", [([1.0, 2.0], True), ([0.0, 0.0], True),
+                                          ([1.0, -3.0], False)])
+def test_representation_weights_has_one_shape_and_its_cost_is_the_weights_sum(p, reachable):
+    M = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    rep = representation_weights(M, np.array(p), nonnegative_features=True)
+    assert isinstance(rep, Representation) and len(rep) == 2
+    assert rep.cost == representation_cost(M, np.array(p), nonnegative_features=True)
+    if reachable:
+        assert rep.weights.shape == (3,) and np.all(rep.weights >= -1e-12)
+        np.testing.assert_allclose(M.T @ rep.weights, p, atol=1e-12)
+        assert rep.cost == pytest.approx(np.abs(rep.weights).sum(), abs=1e-12)
+    else:
+        assert rep.cost == np.inf and rep.weights is None
+
+
+def test_alpha_is_a_deprecated_alias_with_its_old_return_shapes():
+    M = np.array([[1.0, 0.0], [1.0, 1.0]])
+    p = np.array([0.0, 1.0])
+    with pytest.warns(FutureWarning, match="representation_cost"):
+        a = alpha(M, p)
+    assert a == representation_cost(M, p)
+    with pytest.warns(FutureWarning, match="representation_weights"):
+        a, w = alpha(M, p, return_weights=True, nonnegative_features=False)
+    want = representation_weights(M, p)
+    assert a == want.cost
+    np.testing.assert_array_equal(w, want.weights)
+    with pytest.warns(FutureWarning):
+        assert alpha(M, p, True, True) == (np.inf, None)
 
 
 @pytest.mark.parametrize("seed", range(40))
@@ -90,7 +123,7 @@ def test_alpha_equals_vertex_enumeration(seed):
     M = rng.random((r, k)) if not signed else rng.normal(size=(r, k))
     beta = rng.random(r) * (rng.random(r) < 0.6)
     p = M.T @ (beta if not signed else beta * rng.choice([-1, 1], size=r))
-    got = alpha(M, p, nonnegative_features=not signed)
+    got = representation_cost(M, p, nonnegative_features=not signed)
     want = brute_force_alpha(M, p, signed)
     assert got == pytest.approx(want, rel=1e-7, abs=1e-9)
 
@@ -98,25 +131,24 @@ def test_alpha_equals_vertex_enumeration(seed):
 def test_alpha_is_inf_outside_the_cone_and_outside_the_row_space():
     M = np.array([[1.0, 0.0], [1.0, 1.0]])
     # needs m2 - m1: outside the cone, inside the row space
-    assert alpha(M, np.array([0.0, 1.0]), nonnegative_features=True) == np.inf
-    assert alpha(M, np.array([0.0, 1.0])) == pytest.approx(2.0)
+    assert representation_cost(M, np.array([0.0, 1.0]), nonnegative_features=True) == np.inf
+    assert representation_cost(M, np.array([0.0, 1.0])) == pytest.approx(2.0)
     flat = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    assert alpha(flat, np.array([1.0, 1.0, 1e-3]), nonnegative_features=False) == np.inf
-    assert alpha(flat, np.array([1.0, 1.0, 0.0]), return_weights=True)[0] == \
-        pytest.approx(2.0)
-    assert alpha(flat, np.array([1.0, 1.0, 1e-3]), return_weights=True) == (np.inf, None)
+    assert representation_cost(flat, np.array([1.0, 1.0, 1e-3]), nonnegative_features=False) == np.inf
+    assert representation_weights(flat, np.array([1.0, 1.0, 0.0])).cost == pytest.approx(2.0)
+    assert representation_weights(flat, np.array([1.0, 1.0, 1e-3])) == (np.inf, None)
 
 
 def test_negated_rows_are_the_default_whatever_the_sign_of_M():
     M = np.array([[1.0, -1.0], [1.0, 1.0]])
     p = np.array([0.0, -2.0])  # = m1 - m2
-    assert alpha(M, p) == pytest.approx(2.0)
-    assert alpha(M, p, nonnegative_features=True) == np.inf
+    assert representation_cost(M, p) == pytest.approx(2.0)
+    assert representation_cost(M, p, nonnegative_features=True) == np.inf
     # non-negative M: still signed by default; None picks the sign-constrained LP
     P = np.array([[1.0, 0.0], [1.0, 1.0]])
     q = np.array([0.0, 1.0])  # = m2 - m1
-    assert alpha(P, q) == pytest.approx(2.0)
-    assert alpha(P, q, nonnegative_features=None) == np.inf
+    assert representation_cost(P, q) == pytest.approx(2.0)
+    assert representation_cost(P, q, nonnegative_features=None) == np.inf
 
 
 def test_evaluation_bound_and_report_agree_on_theorem1_at_mu_hat():
@@ -127,7 +159,7 @@ def test_evaluation_bound_and_report_agree_on_theorem1_at_mu_hat():
     direct = evaluation_bound(M, rep.mu_hat, 1.0, rep.eps)
     assert np.isfinite(direct)
     assert rep.evaluation_bound == pytest.approx(direct)
-    assert rep.alpha_hat == pytest.approx(alpha(M, rep.mu_hat))
+    assert rep.alpha_hat == pytest.approx(representation_cost(M, rep.mu_hat))
     assert suboptimality_bound(M, rep.mu_hat, 1.0, rep.eps) == \
         pytest.approx(rep.suboptimality_bound)
 
@@ -137,7 +169,7 @@ def test_signed_alpha_never_exceeds_the_sign_constrained_one():
     for _ in range(50):
         M = rng.random((6, 3))
         p = M.T @ rng.random(6)
-        assert alpha(M, p) <= alpha(M, p, nonnegative_features=True) + 1e-9
+        assert representation_cost(M, p) <= representation_cost(M, p, nonnegative_features=True) + 1e-9
 
 
 @pytest.mark.parametrize("seed", range(10))
@@ -156,9 +188,9 @@ def test_in_convex_hull_agrees_with_delaunay(seed):
 
 def test_validation_names_the_argument():
     with pytest.raises(ValueError, match="p: expected shape"):
-        alpha(np.ones((3, 2)), np.ones(3))
+        representation_cost(np.ones((3, 2)), np.ones(3))
     with pytest.raises(ValueError, match="M: 1 value is not finite"):
-        alpha(np.array([[1.0, np.nan]]), np.ones(2))
+        representation_cost(np.array([[1.0, np.nan]]), np.ones(2))
     with pytest.raises(ValueError, match="delta"):
         evaluation_bound(np.eye(2), np.ones(2), -1.0, 0.0)
 
@@ -346,7 +378,7 @@ def test_bound_report_matches_direct_computation_and_bounds_the_truth():
     mu = feature_expectations(mdp, pol)
     np.testing.assert_allclose(rep.mu_hat, mu)
     assert rep.eps == pytest.approx(np.abs(M @ est.coef_ - v).max())
-    assert rep.alpha_hat == pytest.approx(alpha(M, mu, nonnegative_features=False))
+    assert rep.alpha_hat == pytest.approx(representation_cost(M, mu, nonnegative_features=False))
     assert rep.evaluation_bound == pytest.approx(rep.alpha_hat * (delta + rep.eps))
     assert rep.true_evaluation_error <= rep.evaluation_bound
     assert rep.true_suboptimality <= rep.suboptimality_bound

@@ -1,7 +1,8 @@
-"""A-posteriori error bounds of DM-IRL (Theorems 1 and 2, SPEC §4).
+"""A-posteriori error bounds of DM-IRL (the paper, Theorems 1 and 2).
 
-Notation (SPEC §1, §4): ``M`` is the ``(r, k)`` matrix of discounted feature
-sums of the scored trajectories, ``v`` the judge's scores, ``v_true = M
+The derivation and its choices are in docs/design.md, "Bounds". Notation
+(docs/design.md, "Conventions"): ``M`` is the ``(r, k)`` matrix of discounted
+feature sums of the scored trajectories, ``v`` the judge's scores, ``v_true = M
 w_true`` the noise-free scores of a reward that is linear in the features,
 ``w_hat`` the fitted weights, ``e_true(p) = w_true . p`` and ``e_hat(p) =
 w_hat . p`` the true and learned evaluations of a point ``p`` of feature
@@ -11,7 +12,8 @@ space, ``delta = ||v_true - v||_inf`` the judge's noise and ``eps = ||M w_hat
 Theorem 1 (evaluation error)
     If ``p = sum_i alpha_i m_i`` with ``alpha_i >= 0``, then
     ``|e_true(p) - e_hat(p)| <= (sum_i alpha_i) (delta + eps)``; the smallest
-    such sum is :func:`alpha`, a linear program.
+    such sum is :func:`representation_cost`, the linear program of the
+    paper's Eq. 8.
 
 Theorem 2 (suboptimality)
     With ``p* = mu(pi*_{w_true})``, ``p_hat = mu(pi*_{w_hat})`` (optimal
@@ -32,7 +34,7 @@ Negated rows
     ``alpha = min sum_i |alpha_i|`` over *signed* representations ``p = sum_i
     alpha_i m_i``. That signed program is always valid and never larger than
     the sign-constrained one; it is finite for every p in the row space of
-    M. It is the default of every function here (:func:`alpha`,
+    M. It is the default of every function here (:func:`representation_cost`,
     :func:`evaluation_bound`, :func:`suboptimality_bound` and
     :meth:`BoundReport.from_fit`: ``nonnegative_features=False``);
     ``nonnegative_features=True`` asks for the paper's sign-constrained
@@ -46,7 +48,9 @@ w_true``); with a non-linear truth the representation error adds to delta.
 from __future__ import annotations
 
 import numbers
+import warnings
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
@@ -58,11 +62,14 @@ from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
     "BoundReport",
+    "Representation",
     "alpha",
     "estimate_delta",
     "evaluation_bound",
     "in_convex_hull",
     "propose_policies",
+    "representation_cost",
+    "representation_weights",
     "suboptimality_bound",
 ]
 
@@ -83,10 +90,27 @@ def _as_point(p, k, name="p"):
     return as_float_array(p, name, shape=(k,))
 
 
-def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None = False):
-    """The smallest total weight representing ``p`` by the rows of ``M`` (Theorem 1).
+class Representation(NamedTuple):
+    """The cheapest representation of a point by the rows of M (Theorem 1's alpha).
 
-    Solves (HiGHS)::
+    Attributes
+    ----------
+    cost : float
+        ``sum_i |alpha_i|``, the paper's alpha; ``inf`` when the point is
+        not reachable.
+    weights : (r,) ndarray or None
+        The ``alpha_i``; a negative entry uses the negated row; None when
+        ``cost`` is infinite.
+    """
+
+    cost: float
+    weights: np.ndarray | None
+
+
+def representation_weights(M, p, nonnegative_features: bool | None = False) -> Representation:
+    """The smallest total weight representing ``p`` by the rows of ``M``, and the weights.
+
+    Solves the paper's LP (Eq. 8, with HiGHS)::
 
         minimise  sum_i alpha_i   s.t.  p = sum_i alpha_i m_i,  alpha_i >= 0
 
@@ -99,8 +123,6 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None 
         Row i is ``m_i = psi(tau_i)``.
     p : (k,) array
         A point of feature space, e.g. ``mu`` of a policy.
-    return_weights : bool
-        Also return the weights.
     nonnegative_features : bool or None
         False (default): add the negated rows (signed weights), valid for
         any M and never larger than the sign-constrained value. True: the
@@ -109,12 +131,11 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None 
 
     Returns
     -------
-    alpha : float
-        ``sum_i |alpha_i|``; ``inf`` when p is not reachable (outside the
-        cone of the rows, or outside the row space of M).
-    weights : (r,) ndarray or None
-        Only with ``return_weights``; negative entries use the negated row;
-        None when alpha is infinite.
+    Representation
+        ``(cost, weights)``: ``cost = sum_i |alpha_i|`` (``inf`` when p is
+        not reachable: outside the cone of the rows, or outside the row
+        space of M) and the ``(r,)`` weights (None when the cost is
+        infinite).
     """
     A = _as_M(M)
     r, k = A.shape
@@ -125,17 +146,52 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None 
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
     res = linprog(np.ones(rows.shape[0]), A_eq=rows.T / scale, b_eq=q / scale,
                   bounds=(0, None), method="highs")
-    value, weights = np.inf, None
     if res.status == 0:
         a = res.x
         w = a if nonnegative_features else a[:r] - a[r:]
         # HiGHS works to absolute tolerances: reject representations that miss p.
         miss = np.abs(A.T @ w - q).max()
         if miss <= _REP_RTOL * scale * max(1.0, float(np.abs(w).sum())):
-            value, weights = float(np.abs(w).sum()), w
-    elif res.status not in (2,):
-        raise RuntimeError(f"alpha: the LP solver failed ({res.message})")
-    return (value, weights) if return_weights else value
+            return Representation(float(np.abs(w).sum()), w)
+    elif res.status != 2:
+        raise RuntimeError(f"representation_weights: the LP solver failed ({res.message})")
+    return Representation(np.inf, None)
+
+
+def representation_cost(M, p, nonnegative_features: bool | None = False) -> float:
+    """The paper's alpha of Theorem 1: the smallest total weight representing ``p``.
+
+    ``min sum_i |alpha_i|`` over ``p = sum_i alpha_i m_i`` (signed, or
+    ``alpha_i >= 0``); the weights themselves are :func:`representation_weights`.
+
+    Parameters
+    ----------
+    M : (r, k) array
+        Row i is ``m_i = psi(tau_i)``.
+    p : (k,) array
+        A point of feature space, e.g. ``mu`` of a policy.
+    nonnegative_features : bool or None
+        See :func:`representation_weights`.
+
+    Returns
+    -------
+    float
+        ``inf`` when p is not reachable by the rows of M.
+    """
+    return representation_weights(M, p, nonnegative_features).cost
+
+
+def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None = False):
+    """Deprecated: :func:`representation_cost`, or :func:`representation_weights` for the weights.
+
+    Returns ``cost`` or, with ``return_weights``, ``(cost, weights)``, as
+    before; warns ``FutureWarning``. To be removed in the next release.
+    """
+    new = "representation_weights" if return_weights else "representation_cost"
+    warnings.warn(f"dmirl.bounds.alpha is deprecated: use dmirl.bounds.{new}",
+                  FutureWarning, stacklevel=2)
+    rep = representation_weights(M, p, nonnegative_features)
+    return tuple(rep) if return_weights else rep.cost
 
 
 def in_convex_hull(M, p) -> bool:
@@ -190,7 +246,7 @@ def evaluation_bound(M, p, delta: float, eps: float,
     eps : float >= 0
         Fit residual ``||M w_hat - v||_inf``.
     nonnegative_features : bool, optional
-        See :func:`alpha`.
+        See :func:`representation_weights`.
 
     Returns
     -------
@@ -198,7 +254,7 @@ def evaluation_bound(M, p, delta: float, eps: float,
         The bound (``inf`` when p is not representable).
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
-    return _times(alpha(M, p, nonnegative_features=nonnegative_features), d)
+    return _times(representation_cost(M, p, nonnegative_features), d)
 
 
 def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
@@ -217,20 +273,19 @@ def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
         ``alpha* <= 1``, and returns ``(1 + alpha_hat) (delta + eps)`` — at
         most ``2 (delta + eps)`` when ``p_hat`` is in the hull too.
     nonnegative_features : bool, optional
-        See :func:`alpha`.
+        See :func:`representation_weights`.
 
     Returns
     -------
     float
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
-    a_hat = alpha(M, p_hat, nonnegative_features=nonnegative_features)
-    a_star = 1.0 if p_star is None else alpha(M, p_star,
-                                               nonnegative_features=nonnegative_features)
+    a_hat = representation_cost(M, p_hat, nonnegative_features)
+    a_star = 1.0 if p_star is None else representation_cost(M, p_star, nonnegative_features)
     return _times(a_hat + a_star, d)
 
 
-def estimate_delta(scores, groups) -> float:
+def estimate_delta(scores, groups) -> float | None:
     """Judge-noise estimate from trajectories scored more than once.
 
     Two scores ``v_a, v_b`` of one trajectory satisfy ``|v_a - v_b| <= 2
@@ -246,7 +301,9 @@ def estimate_delta(scores, groups) -> float:
     Returns
     -------
     float or None
-        None when no trajectory was scored twice.
+        The estimate; None when no trajectory was scored twice, so the data
+        say nothing about delta (:meth:`BoundReport.from_fit` then reports
+        the bounds as functions of an unknown delta).
     """
     v = as_float_array(scores, "scores", ndim=1)
     g = np.asarray(groups)
@@ -271,7 +328,7 @@ def _repeat_groups(M):
 
 @dataclass(frozen=True, eq=False)
 class BoundReport:
-    """The a-posteriori guarantees of one DM-IRL fit (SPEC §4).
+    """The a-posteriori guarantees of one DM-IRL fit (docs/design.md, "Bounds").
 
     Build it with :meth:`from_fit`. All bounds are ``alpha (delta + eps)``
     forms: with ``delta`` unknown, :meth:`to_text` prints them as affine
@@ -296,7 +353,8 @@ class BoundReport:
     mu_hat : (k,) ndarray
         Feature expectation of the learned policy in the learner's MDP.
     alpha_hat : float
-        :func:`alpha` of ``mu_hat`` (inf when it is not representable).
+        :func:`representation_cost` of ``mu_hat`` (inf when it is not
+        representable).
     in_hull : bool
         Whether ``mu_hat`` lies in the convex hull of the rows of M.
     evaluation_bound : float or None
@@ -354,7 +412,7 @@ class BoundReport:
         groups : (r,) array, optional
             Labels marking scores of the same trajectory.
         nonnegative_features : bool or None
-            See :func:`alpha`. The default False (as everywhere in this
+            See :func:`representation_weights`. The default False (as everywhere in this
             module) uses signed weights (negated rows): always valid, never larger than the paper's
             sign-constrained alpha, and finite whenever M has full column
             rank. The sign-constrained program (True) is usually infinite for
@@ -386,14 +444,14 @@ class BoundReport:
         reward = np.asarray(mdp.features @ coef).ravel()
         _, pol = solve(mdp, reward)
         mu_hat = feature_expectations(mdp, pol)
-        a_hat = alpha(A, mu_hat, nonnegative_features=nonnegative_features)
+        a_hat = representation_cost(A, mu_hat, nonnegative_features)
         hull = in_convex_hull(A, mu_hat)
         a_star = t_eval = t_sub = None
         if true_weights is not None:
             w_true = as_float_array(true_weights, "true_weights", shape=(k,))
             _, pol_star = solve(mdp, np.asarray(mdp.features @ w_true).ravel())
             mu_star = feature_expectations(mdp, pol_star)
-            a_star = alpha(A, mu_star, nonnegative_features=nonnegative_features)
+            a_star = representation_cost(A, mu_star, nonnegative_features)
             t_eval = float(abs(w_true @ mu_hat - coef @ mu_hat))
             t_sub = float(w_true @ mu_star - w_true @ mu_hat)
         ev = sub = None
@@ -461,8 +519,6 @@ class BoundReport:
         return "\n".join(lines)
 
 
-# ---------------------------------------------------------------------------
-# choosing what to have scored next: moved to dmirl.active (query design lives
-# there); re-exported so that ``dmirl.bounds.propose_policies`` keeps working.
-
-from .active import _difference_basis, _null_directions, propose_policies  # noqa: E402,F401
+# Query design (which policies to have scored next) lives in dmirl.active;
+# the name stays importable from here too.
+from .active import propose_policies  # noqa: E402,F401
