@@ -1,5 +1,5 @@
-"""Every bad input of issue 9 through the CLI: exit code 2, one line naming the file or the
-option and the problem, no traceback, --out untouched."""
+"""Every bad input through the CLI: exit code 2, one line naming the file or the option
+and the problem, no traceback, --out untouched; an internal error: exit code 1 and its traceback."""
 
 import zipfile
 
@@ -382,3 +382,35 @@ def test_missing_input_file_is_named(learn_inputs, prior_out, fails):
     out, unchanged = prior_out
     fails(_learn_argv(d, out, scores=d / "nope.csv"), f"{d / 'nope.csv'}: no such file")
     unchanged()
+
+
+# ------------------------------------------------- user errors against internal errors
+
+
+@pytest.mark.parametrize("error", [TypeError("unsupported operand"), KeyError("coef"),
+                                   IndexError("index 7 is out of bounds")])
+def test_an_internal_error_exits_1_with_its_traceback(learn_inputs, tmp_path, monkeypatch,
+                                                     capsys, error):
+    import dmirl.cli.core as cli_core
+
+    def broken_fit(*args, **kwargs):
+        raise error
+
+    d, argv = learn_inputs
+    monkeypatch.setattr(cli_core.DMIRL, "fit", broken_fit)
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback (most recent call last)" in err and "broken_fit" in err
+    assert f"{type(error).__name__}: " in err
+    assert err.strip().splitlines()[-1] == (
+        "dmirl learn: internal error: a bug in dmirl, not in the input; the traceback "
+        "above shows where")
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_bad_input_exits_2_with_one_line_naming_it(learn_inputs, tmp_path, fails):
+    d, argv = learn_inputs
+    (d / "scores.csv").write_text("trajectory_id,score\nT0,1.5\nT1,not-a-number\n")
+    line = fails(argv + ["--out", tmp_path / "o"], "scores.csv", "'not-a-number'")
+    assert line.startswith("dmirl learn: error: ")
+    assert not (tmp_path / "o").exists()

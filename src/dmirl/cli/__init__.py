@@ -3,6 +3,10 @@
 Each command group lives in its own module exporting ``register(subparsers)``,
 which adds its parsers and sets ``func`` (a callable taking the parsed
 arguments and returning an exit code). No algorithm lives here.
+
+Exit codes: 0 success; 2 the user's input is wrong (one line naming the file
+or option and the problem); 1 an internal error, a bug, shown with its
+traceback so that it is never mistaken for a user's mistake; 130 interrupted.
 """
 
 from __future__ import annotations
@@ -10,9 +14,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import traceback
 import warnings
 
-__all__ = ["main", "build_parser"]
+__all__ = ["UsageError", "main", "build_parser"]
 
 # Modules whose ``register`` adds command groups, in help order.
 _COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness", "judge", "compare")
@@ -20,6 +25,14 @@ _COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness", "judge", "compar
 
 class UsageError(Exception):
     """A problem with the user's input files or options (printed, exit code 2)."""
+
+
+#: What the user's input can cause: the command modules' own checks
+#: (:class:`UsageError`), the library's validation at its public boundary
+#: (``ValueError``, and its subclasses such as ``dmirl.io.FormatError``) and
+#: the user's files (``OSError``: missing, a directory, unreadable, a full disk).
+#: Anything else (``TypeError``, ``KeyError``, ...) is a bug in dmirl.
+_INPUT_ERRORS = (UsageError, ValueError, OSError)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -86,6 +99,7 @@ def _warning_printer(command: str):
 
 
 def main(argv=None) -> int:
+    """Run ``dmirl`` on ``argv`` (default ``sys.argv[1:]``); return the exit code (module docs)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
@@ -99,13 +113,18 @@ def main(argv=None) -> int:
             # one line per warning, never the source line warnings would print
             warnings.showwarning = _warning_printer(command)
             return int(args.func(args) or 0)
-    except (UsageError, ValueError, TypeError, OSError) as exc:
+    except _INPUT_ERRORS as exc:
         print(f"dmirl {command}: error: {_message(exc, _option_names(parser))}",
               file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"dmirl {command}: interrupted", file=sys.stderr)
         return 130
+    except Exception:
+        traceback.print_exc(file=sys.stderr)
+        print(f"dmirl {command}: internal error: a bug in dmirl, not in the input; "
+              "the traceback above shows where", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover
