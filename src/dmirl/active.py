@@ -14,7 +14,7 @@ A strategy is a small object with one method::
 ``pool`` : :class:`CandidatePool` (or an ``(N, k)`` array of psi rows for the
     rules that do not need the MDP)
     ``pool.psi`` is the ``(N, k)`` matrix of the candidates' discounted
-    feature sums ``psi(tau) = sum_t gamma^t phi(s_t)`` (SPEC §1);
+    feature sums ``psi(tau) = sum_t gamma^t phi(s_t)`` (docs/design.md, "Conventions");
     ``pool.mdp`` the learner's MDP, whose ``features`` (S, k) have the same
     k columns (needed by the policy-aware rules).
 ``scored`` : (m,) int array
@@ -665,7 +665,7 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
     one whose ``mu`` is L1-closest to that target, from the occupancy LP of
     :func:`dmirl.targeting.target_policy` -- typically a strict mixture, which
     is why randomisation matters here: aiming a *deterministic* policy at a
-    point is NP-hard (SPEC §4).
+    point is NP-hard (the paper, Theorem 3).
 
     Parameters
     ----------

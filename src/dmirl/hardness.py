@@ -1,4 +1,6 @@
-"""Targeted feature expectations: the 3-SAT reduction and exact solvers (SPEC §4).
+"""Targeted feature expectations: the 3-SAT reduction and exact solvers.
+
+The paper's Theorem 3, as working code (docs/design.md, "Hardness").
 
 Having a policy produce trajectories with a chosen feature expectation would
 let a learner ask the judge about exactly what it knows least. For
@@ -6,7 +8,7 @@ let a learner ask the judge about exactly what it knows least. For
 hardness result); for *randomised* policies it is a linear program over
 discounted occupancy measures. This module makes both statements executable:
 
-* :func:`cnf_to_mdp` builds the reduction of SPEC §4 from a CNF formula, with
+* :func:`cnf_to_mdp` builds the reduction below from a CNF formula, with
   target ``mu = 0``; :func:`assignment_from_policy` reads the truth assignment
   off a policy and :func:`is_satisfied` checks it.
 * :func:`~dmirl.targeting.target_policy` (in :mod:`dmirl.targeting`, re-exported
@@ -307,7 +309,7 @@ def reduction_layout(clauses, n_vars=None) -> ReductionLayout:
 
 
 def cnf_to_mdp(clauses, gamma: float = 0.9, n_vars=None):
-    """The MDP of the 3-SAT reduction and its target feature expectation (SPEC §4).
+    """The MDP of the 3-SAT reduction and its target feature expectation (module docs).
 
     Parameters
     ----------
@@ -559,7 +561,7 @@ class ReductionCheck:
 
 def check_reduction(clauses, gamma: float = 0.9, n_vars=None,
                     backend: str = "auto") -> ReductionCheck:
-    """Run the reduction on one formula and compare with a SAT solver (SPEC §4).
+    """Run the reduction on one formula and compare with a SAT solver (docs/design.md, "Hardness").
 
     Builds :func:`cnf_to_mdp`, searches a deterministic policy with mu = 0
     (exact MILP) and a randomised one (LP), and checks the deterministic

@@ -1,4 +1,6 @@
-"""Policy targeting: a policy whose feature expectation is a chosen point (SPEC §4).
+"""Policy targeting: a policy whose feature expectation is a chosen point.
+
+The LP and MILP of docs/design.md, "Hardness".
 
 The achievable feature expectations ``mu(pi) = sum_{s, a} x(s, a) phi(s)`` of
 *randomised* policies are the image of the polytope of discounted occupancy
@@ -99,7 +101,7 @@ def _max_occupancy(mdp: TabularMDP, sweeps: int = 12) -> np.ndarray:
 def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
                   atol: float = 1e-7, closest: bool = False,
                   time_limit: float | None = None):
-    """A policy whose feature expectation equals ``target`` (SPEC §4).
+    """A policy whose feature expectation equals ``target`` (docs/design.md, "Hardness").
 
     Randomised (``deterministic=False``): the linear program over discounted
     occupancy measures ``x(s, a) >= 0``::

@@ -1,4 +1,4 @@
-"""Gabor bank by FFT against direct spatial convolution (SPEC §5, issue 3)."""
+"""Gabor bank by FFT against direct spatial convolution."""
 
 import math
 

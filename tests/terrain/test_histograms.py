@@ -15,7 +15,7 @@ from dmirl.terrain.histograms import (
     rgb_to_ycbcr,
 )
 
-SPEC = ((1, (1, 2, 3)), (3, (1, 3)), (5, (1,)))
+WINDOWS = ((1, (1, 2, 3)), (3, (1, 3)), (5, (1,)))
 
 
 def _direct_counts(bins, n_bins, regions, n_rows, n_cols, pad):
@@ -59,7 +59,7 @@ def test_region_set_rejects_bad_specs(spec, message):
 def test_histograms_equal_direct_loop():
     rng = np.random.default_rng(1)
     cell, n_rows, n_cols, n_bins = 6, 3, 4, 7
-    regions = region_set(cell, SPEC)
+    regions = region_set(cell, WINDOWS)
     pad = regions.margin
     bins = rng.integers(0, n_bins, size=(n_rows * cell + 2 * pad, n_cols * cell + 2 * pad))
     got = region_histograms(bins, n_bins, regions, n_rows, n_cols, pad)
@@ -85,7 +85,7 @@ def test_multichannel_histograms_count_each_channel_once():
 def test_fractions_fill_a_strided_view_in_place():
     rng = np.random.default_rng(3)
     cell, n_rows, n_cols, n_bins = 4, 2, 2, 5
-    regions = region_set(cell, SPEC)
+    regions = region_set(cell, WINDOWS)
     pad = regions.margin
     bins = rng.integers(0, n_bins, size=(n_rows * cell + 2 * pad, n_cols * cell + 2 * pad))
     big = np.full((n_rows * n_cols, 3 + regions.n_regions * n_bins + 2), -1.0, dtype=np.float32)
@@ -99,7 +99,7 @@ def test_fractions_fill_a_strided_view_in_place():
 def test_region_sums_equal_direct_loop():
     rng = np.random.default_rng(4)
     cell, n_rows, n_cols = 6, 3, 2
-    regions = region_set(cell, SPEC)
+    regions = region_set(cell, WINDOWS)
     pad = regions.margin + 2
     values = rng.random((n_rows * cell + 2 * pad, n_cols * cell + 2 * pad))
     got = region_sums(values, regions, n_rows, n_cols, pad)
@@ -112,7 +112,7 @@ def test_region_sums_equal_direct_loop():
 
 
 def test_pooling_rejects_wrong_shapes_and_short_padding():
-    regions = region_set(5, SPEC)
+    regions = region_set(5, WINDOWS)
     with pytest.raises(ValueError, match="pad"):
         RegionPooler(regions, 2, 2, regions.margin - 1)
     pooler = RegionPooler(regions, 2, 2, regions.margin)

@@ -73,7 +73,7 @@ def test_show_unknown_name_is_an_error(tmp_path, capsys):
     assert "neither a shipped terrain" in capsys.readouterr().err
 
 
-# ---------------------------------------------------------------- image modes (issue 9)
+# ------------------------------------------------------------------------ image modes
 
 
 def test_16_bit_greyscale_png_is_scaled_not_clipped(tmp_path):
@@ -88,7 +88,7 @@ def test_16_bit_greyscale_png_is_scaled_not_clipped(tmp_path):
     assert img.shape == (40, 60, 3) and img.dtype == np.uint8
     for c in range(3):
         np.testing.assert_array_equal(img[:, :, c], expected)
-    # the issue's symptom: Pillow's convert("RGB") clips at 255, almost all white
+    # the symptom to avoid: Pillow's convert("RGB") clips at 255, almost all white
     assert (np.asarray(Image.open(tmp_path / "g16.png").convert("RGB")) == 255).mean() > 0.99
     assert (img == 255).mean() < 0.01
 

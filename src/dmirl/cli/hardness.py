@@ -1,4 +1,4 @@
-"""``dmirl hardness``: the 3-SAT reduction of SPEC §4 from the command line.
+"""``dmirl hardness``: the 3-SAT reduction (docs/design.md, "Hardness") from the command line.
 
 ``dmirl hardness reduce FILE.cnf`` builds the MDP of a DIMACS formula, looks
 for a deterministic policy with mu = 0 (exact search) and a randomised one

@@ -1,4 +1,4 @@
-"""Adapters between dmirl and other libraries (issue 13).
+"""Adapters between dmirl and other libraries.
 
 * :mod:`dmirl.integrations.gym` -- Gymnasium: a toy-text environment's model
   as a :class:`dmirl.TabularMDP`, episodes of any environment collected with

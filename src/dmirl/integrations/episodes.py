@@ -3,7 +3,8 @@
 :class:`EpisodeSet` is what :func:`dmirl.integrations.gym.collect` and the
 ``imitation`` readers return: per-step observations (discrete or continuous),
 actions, the environment's rewards, the features ``phi(o_t)`` of every
-observation and ``psi(tau) = sum_t gamma^t phi(o_t)`` (SPEC §1). DM-IRL needs
+observation and ``psi(tau) = sum_t gamma^t phi(o_t)`` (docs/design.md,
+"Conventions"). DM-IRL needs
 only ``psi`` and one score per episode, so ``DMIRL().fit(episodes.psi,
 scores)`` works unchanged on continuous tasks.
 """
@@ -95,7 +96,7 @@ class EpisodeSet:
         How each episode ended (both False: stopped by ``max_steps``).
     psi : (r, k) float64 ndarray, read-only (derived)
         ``psi_i = sum_t gamma^t phi(o_t)`` over the episode's observations,
-        the final one included (SPEC §1): the rows of ``M``.
+        the final one included (docs/design.md, "Conventions"): the rows of ``M``.
     returns : (r,) float64 ndarray or None (derived)
         Discounted environment return ``sum_t gamma^t r_{t+1}``.
     """

@@ -1,4 +1,4 @@
-"""Gymnasium interop: environments in, a learned-reward wrapper out (issue 13).
+"""Gymnasium interop: environments in, a learned-reward wrapper out.
 
 Needs the ``gym`` extra (``pip install 'dmirl[gym]'``); the core never imports
 this module.
@@ -18,7 +18,7 @@ How a Gymnasium model maps to dmirl's
 Gymnasium's ``P[s][a]`` lists ``(prob, next_state, reward, terminated)``;
 dmirl's MDP has transitions and state features only (rewards are learned or
 given separately as a state reward ``R(s)`` counted in every state occupied,
-the first included, SPEC §1). Termination becomes absorption: a state entered
+the first included; docs/design.md, "Conventions"). Termination becomes absorption: a state entered
 with ``terminated=True`` is *terminal*; with ``terminal="sink"`` (default)
 every terminal state moves, under every action, to one extra absorbing *end*
 state (index ``n`` = the env's number of states, zero features), so a

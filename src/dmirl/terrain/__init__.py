@@ -1,4 +1,4 @@
-"""Terrain navigation on aerial imagery (SPEC §5).
+"""Terrain navigation on aerial imagery (docs/design.md, "Terrain").
 
 ``dmirl.terrain.load("yell-road")`` returns a :class:`Terrain`: the NEON image, its
 per-pixel labels, the true cell rewards, the learner's grid MDP and the small and

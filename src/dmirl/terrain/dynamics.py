@@ -1,4 +1,4 @@
-"""Demonstrator dynamics of the transfer experiment (SPEC §5, Figure 2c).
+"""Demonstrator dynamics of the transfer experiment (the paper, "Transfer Experiment", Fig. 2c).
 
 On the left half of the terrain, demonstrations come from three demonstrators
 whose dynamics differ from the learner's deterministic 4-connected grid:
@@ -144,7 +144,7 @@ def noisy_policy(policy, n_actions: int = 4, p_follow: float = 0.75) -> np.ndarr
 
 
 def transfer_demonstrators(terrain, features=None, gamma=None):
-    """The three demonstrator MDPs of SPEC §5 over a terrain's grid.
+    """The three demonstrator MDPs of the paper's transfer experiment over a terrain's grid.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """The expanded feature pool (about 63,000 features per cell).
 
-SPEC §5 and the paper's "Expanded Feature Pool": Gabor filter outputs (8
+The paper's "Expanded Feature Pool" (docs/design.md, "Terrain"): Gabor filter outputs (8
 orientations x 5 scales), colour histograms at several spatial granularities
 and 512 GIST features, for LASSO DM-IRL when features vastly outnumber scored
 trajectories. With the default parameters and 25 px cells the pool has

@@ -1,6 +1,6 @@
 """Gabor filter bank applied by FFT convolution.
 
-Part of the expanded feature pool (SPEC §5; the paper's "Gabor filter outputs
+Part of the expanded feature pool (docs/design.md, "Terrain"; the paper's "Gabor filter outputs
 (8 orientations and 5 scales)", after Fogel and Sagi 1989). The kernels are
 the complex Gabor kernels of ``skimage.filters.gabor_kernel`` (same
 parametrisation: frequency in cycles per pixel, orientation ``theta``,

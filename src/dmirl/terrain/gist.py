@@ -1,6 +1,6 @@
 """GIST descriptor (Oliva and Torralba 2001), in numpy, batched over patches.
 
-Part of the expanded feature pool (SPEC §5: "512 GIST features"). The
+Part of the expanded feature pool (the paper: "512 GIST features"). The
 descriptor of a grey-level patch follows the construction of Oliva and
 Torralba's "spatial envelope" and of its widely used reference implementation:
 

@@ -1,6 +1,6 @@
 """Colour histograms and region pooling on the terrain's cell grid.
 
-Part of the expanded feature pool (SPEC §5, issue 3: "colour histograms at
+Part of the expanded feature pool (the paper: "colour histograms at
 several spatial granularities"). Two ingredients live here:
 
 * **Region sets.** A region is a rectangle placed relative to a cell: a

@@ -1,10 +1,10 @@
-"""Ground-truth land-cover labels and the cell rewards they imply (SPEC §5).
+"""Ground-truth land-cover labels and the cell rewards they imply (docs/design.md, "Terrain").
 
 A label map is an ``(H, W)`` integer array with one class index per pixel, in the
 order of :data:`CLASS_NAMES`. It is stored on disk as a palette PNG whose palette
 entries are :data:`PALETTE`. The synthetic expert's reward of a grid cell is the
-area-weighted mean of the class rewards of its pixels (SPEC §5, footnote 5 of the
-paper): road 10, grass 1, dirt 0, shrub -5, tree -10.
+area-weighted mean of the class rewards of its pixels (the paper, footnote
+5): road 10, grass 1, dirt 0, shrub -5, tree -10.
 
 The labelling *rules* used to make the shipped label maps from the committed
 annotations are also here (so they can be tested); ``tools/make_labels.py`` only
@@ -48,7 +48,7 @@ __all__ = [
 
 CLASS_NAMES = ("road", "grass", "dirt", "shrub", "tree")
 ROAD, GRASS, DIRT, SHRUB, TREE = range(5)
-#: Class rewards in the order of CLASS_NAMES (SPEC §5).
+#: Class rewards in the order of CLASS_NAMES (the paper, footnote 5).
 CLASS_REWARDS = np.array([10.0, 1.0, 0.0, -5.0, -10.0])
 #: Palette colours (RGB) of the label PNGs, in the order of CLASS_NAMES.
 PALETTE = np.array(
@@ -232,7 +232,7 @@ def cell_class_fractions(labels, cell: int, n_classes: int = len(CLASS_NAMES)) -
 
 
 def cell_rewards(labels, cell: int, class_rewards=CLASS_REWARDS) -> np.ndarray:
-    """True reward per cell: area-weighted mean of the class rewards (SPEC §5).
+    """True reward per cell: area-weighted mean of the class rewards (the paper, footnote 5).
 
     Returns
     -------

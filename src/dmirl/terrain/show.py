@@ -13,7 +13,7 @@ def expanded_summary(X, n_components: int = 3, rng=0) -> np.ndarray:
     """``(S, 3)`` in [0, 1]: the first principal components of the expanded pool, for display.
 
     Columns are scaled by their maximum absolute value first (as the learner does,
-    SPEC §7), then projected on the top ``n_components`` right singular vectors
+    docs/design.md, "Findings"), then projected on the top ``n_components`` right singular vectors
     (randomised SVD, uncentred) and min-max scaled per component.
     """
     import scipy.sparse as sp

@@ -1,4 +1,6 @@
-"""The small feature pool (k = 5): per-class colour mixtures, cell-mean posteriors (SPEC §5).
+"""The small feature pool (k = 5): per-class colour mixtures, cell-mean posteriors.
+
+The paper's "Small Feature Pool" (docs/design.md, "Terrain").
 
 For each class (road, grass, dirt, shrub, tree) a 2-component Gaussian mixture is
 fitted to the YCbCr colours of hand-chosen training rectangles (committed data,

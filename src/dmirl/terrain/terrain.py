@@ -1,4 +1,6 @@
-"""The Terrain type: an overhead image cut into a grid of cells, with its true reward (SPEC §5).
+"""The Terrain type: an overhead image cut into a grid of cells, with its true reward.
+
+The domain of the paper's experiments (docs/design.md, "Terrain").
 
 States are cells in row-major order, ``s = row * width + col`` (the order of
 :func:`dmirl.mdp.grid_mdp`). A terrain knows its image, its per-pixel labels (if
@@ -22,9 +24,9 @@ from .small_features import ColourModel, fit_colour_model, pixel_posteriors, tra
 __all__ = ["Terrain", "load", "build", "available", "save", "from_files", "read_image", "read_cell_rewards",
            "DEFAULT_GAMMA", "DEFAULT_CELL"]
 
-#: Discount used by the experiments (SPEC §7: gamma 0.95, trajectory length 50).
+#: Discount used by the experiments (docs/design.md, "Experiments": gamma 0.95, length 50).
 DEFAULT_GAMMA = 0.95
-#: Cell side in pixels (SPEC §5: 25 x 25 pixel cells).
+#: Cell side in pixels (the paper's 25 x 25 pixel cells).
 DEFAULT_CELL = 25
 
 _SHIPPED = ("yell-road", "yell-meadow")
@@ -55,7 +57,7 @@ class Terrain:
     class_names : tuple of str
     class_rewards : (n_classes,) ndarray
     cell_reward : (S,) float ndarray
-        True reward per cell in row-major order (SPEC §5: area-weighted class rewards).
+        True reward per cell in row-major order (area-weighted class rewards, the paper's footnote 5).
     cell : int
         Cell side in pixels.
     height, width : int
@@ -106,8 +108,8 @@ class Terrain:
         ----------
         kind : {"small", "expanded"}
             ``"small"``: the five cell-mean class posteriors of the colour
-            mixtures, ``(S, 5)`` (SPEC §5). ``"expanded"``: the ~63,000-feature
-            pool (Gabor, colour histograms, GIST) of
+            mixtures, ``(S, 5)`` (docs/design.md, "Terrain"). ``"expanded"``:
+            the ~63,000-feature pool (Gabor, colour histograms, GIST) of
             :func:`dmirl.terrain.expanded.expanded_features`, ``(S, D)`` float32.
         cache_dir : path, optional
             Passed to the expanded extractor's on-disk cache.
@@ -136,7 +138,7 @@ class Terrain:
                 phi = expanded_features(self.image, self.cell, cache_dir=cache_dir)
             if isinstance(phi, np.ndarray):
                 # phi was made here (computed, loaded or gathered): freeze it in
-                # place; a copy of the 341 MB expanded pool cost seconds
+                # place rather than copy it, the expanded pool is hundreds of MB
                 phi.setflags(write=False)
             store[kind] = phi
         return store[kind]
@@ -182,7 +184,7 @@ class Terrain:
         return (rows * pw + np.arange(self._cols[0], self._cols[1])[None, :]).ravel()
 
     def split_halves(self):
-        """Cut the terrain into a left and a right half at a cell boundary (SPEC §5, Fig. 2c).
+        """Cut the terrain into a left and a right half at a cell boundary (the paper's transfer experiment, Fig. 2c).
 
         The left half has ``width // 2`` columns, the right half the rest (for 45
         columns: 22 and 23). Both keep the whole terrain's feature map: their
@@ -255,7 +257,7 @@ def load(name: str = "yell-road", gamma: float = DEFAULT_GAMMA) -> Terrain:
     reward = _readonly(L.cell_rewards(labels, DEFAULT_CELL))
     t = Terrain(name, image, labels, reward, DEFAULT_CELL, gamma, _shipped_colour_model(name))
     # The small pool does not depend on gamma: every load of a shipped terrain shares it.
-    # (The expanded pool, 341 MB, is kept per Terrain; its extractor caches it on disk.)
+    # (The expanded pool, hundreds of MB, is kept per Terrain; its extractor caches it on disk.)
     t._small = _SHIPPED_SMALL.setdefault(name, {})
     return t
 
