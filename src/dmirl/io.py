@@ -22,6 +22,9 @@ from .trajectories import TrajectorySet
 __all__ = [
     "FormatError",
     "check_input_file",
+    "csv_rows",
+    "describe_lines",
+    "is_float",
     "read_features",
     "read_scores",
     "read_trajectories",
@@ -72,10 +75,29 @@ def read_text(path) -> str:
         raise _decode_error(path, exc) from None
 
 
-def _csv_rows(path: Path, strip: bool = True):
-    """``(rows, lines)``: the non-blank CSV rows of ``path`` and the 1-based file line on
-    which each row ends (the header is line 1). With ``strip`` every cell is stripped;
-    without, callers strip whole columns at once (the fast path for big files)."""
+def csv_rows(path, strip: bool = True):
+    """The non-blank rows of a UTF-8 CSV file, and the file line each one ends on.
+
+    Parameters
+    ----------
+    path : path
+        Checked by :func:`check_input_file`; a byte-order mark is accepted.
+    strip : bool
+        Strip every cell; without it, callers strip whole columns at once (the
+        fast path for big files).
+
+    Returns
+    -------
+    rows : list of list of str
+    lines : (n,) int64 ndarray
+        The 1-based file line on which each row ends (the header is line 1;
+        blank lines and quoted line breaks count).
+
+    Raises
+    ------
+    FormatError
+        When the file is not UTF-8 text or not readable as CSV.
+    """
     path = check_input_file(path)
     rows, lines = [], []
     try:
@@ -104,7 +126,7 @@ def describe_lines(lines) -> str:
 def _read_csv_table(path: Path, required: tuple[str, ...]):
     """``(columns, lines)``: column name -> (n,) str array of stripped cells, and each data
     row's file line."""
-    rows, lines = _csv_rows(path, strip=False)
+    rows, lines = csv_rows(path, strip=False)
     if not rows:
         raise FormatError(f"{path}: the file is empty")
     header, body, lines = [h.strip() for h in rows[0]], rows[1:], lines[1:]
@@ -129,7 +151,7 @@ def _numeric_column(path, name, values, lines, integer=False):
     try:
         arr = np.asarray(values, dtype=str).astype(np.float64)
     except (ValueError, OverflowError):
-        bad = [i for i, x in enumerate(values) if not _is_float(x)]
+        bad = [i for i, x in enumerate(values) if not is_float(x)]
         raise FormatError(f"{path}: column {name} has non-numeric values "
                           f"({describe_lines(lines[bad])}: {str(values[bad[0]])!r})") from None
     if not np.all(np.isfinite(arr)):
@@ -143,8 +165,8 @@ def _numeric_column(path, name, values, lines, integer=False):
     return arr
 
 
-def _is_float(x) -> bool:
-    """Whether numpy parses ``x`` as a float (the same parser as the columns use)."""
+def is_float(x) -> bool:
+    """Whether numpy parses the string ``x`` as a float (the parser every numeric column uses)."""
     try:
         np.asarray([x], dtype=str).astype(np.float64)
         return True
@@ -388,11 +410,11 @@ def read_features(path):
 
 
 def _read_features_csv(path: Path) -> np.ndarray:
-    rows, lines = _csv_rows(path)
+    rows, lines = csv_rows(path)
     if not rows:
         raise FormatError(f"{path}: the file is empty")
     header = None
-    if not all(_is_float(c) for c in rows[0]):
+    if not all(is_float(c) for c in rows[0]):
         header, rows, lines = rows[0], rows[1:], lines[1:]
     if not rows:
         raise FormatError(f"{path}: the file has a header but no rows")
@@ -404,7 +426,7 @@ def _read_features_csv(path: Path) -> np.ndarray:
     try:
         data = np.asarray(rows, dtype=str).astype(np.float64)
     except ValueError:
-        bad = [i for i, r in enumerate(rows) if not all(_is_float(c) for c in r)]
+        bad = [i for i, r in enumerate(rows) if not all(is_float(c) for c in r)]
         raise FormatError(f"{path}: non-numeric values below the header "
                           f"({describe_lines(lines[bad])})") from None
     if header is not None and header[0].lower() == "state":

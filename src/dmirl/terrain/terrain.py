@@ -392,16 +392,16 @@ def read_cell_rewards(path, height: int, width: int) -> np.ndarray:
     order), or ``height`` rows of ``width`` numbers (the grid as it looks), or one
     number per line (row-major).
     """
-    from ..io import _csv_rows, _is_float, describe_lines
+    from ..io import csv_rows, describe_lines, is_float
 
-    rows, lines = _csv_rows(path)
+    rows, lines = csv_rows(path)
     if not rows:
         raise ValueError(f"{path}: the file is empty")
     S = height * width
     header = None
-    if not all(_is_float(c) for c in rows[0]):
+    if not all(is_float(c) for c in rows[0]):
         header, rows, lines = [c.lower() for c in rows[0]], rows[1:], lines[1:]
-    bad = [i for i, r in enumerate(rows) if not all(_is_float(c) for c in r)]
+    bad = [i for i, r in enumerate(rows) if not all(is_float(c) for c in r)]
     if bad:
         raise ValueError(f"{path}: non-numeric values below the header "
                          f"({describe_lines(lines[bad])})")
