@@ -154,7 +154,7 @@ def test_negated_rows_are_the_default_whatever_the_sign_of_M():
 def test_evaluation_bound_and_report_agree_on_theorem1_at_mu_hat():
     """The same "Theorem 1 at mu_hat" from the report and from evaluation_bound."""
     mdp, _, M, v, _, est = _grid_setting(seed=0)
-    assert np.all(M >= 0)  # the case where the defaults used to differ
+    assert np.all(M >= 0)  # where the paper's rule would pick the sign-constrained LP
     rep = BoundReport.from_fit(est, M, v, mdp, delta=1.0)
     direct = evaluation_bound(M, rep.mu_hat, 1.0, rep.eps)
     assert np.isfinite(direct)
@@ -431,7 +431,7 @@ def test_bound_report_rejects_mismatched_inputs():
 
 
 def test_bound_report_rank_is_the_estimators_rank_even_for_wide_M():
-    """Above 5000 columns the rank used to be reported as min(r, k) without computing it."""
+    """A wide M (5200 columns) of rank 3 reports rank 3, not min(r, k)."""
     rng = np.random.default_rng(0)
     S, k, r = 6, 5200, 10
     Phi = rng.random((S, 3)) @ rng.random((3, k))  # every psi lies in a 3-D subspace
@@ -447,7 +447,7 @@ def test_bound_report_rank_is_the_estimators_rank_even_for_wide_M():
 
 def test_bound_report_rank_is_computed_whatever_the_size(monkeypatch):
     """The rank comes from the shared numerical_rank on every call: there is no size
-    above which min(r, k) is reported instead (it used to be, above 5000 x 5000)."""
+    above which min(r, k) is reported instead."""
     import dmirl.bounds as bounds_module
     from dmirl.linalg import numerical_rank
     mdp, _, M, v, _, est = _grid_setting(seed=3)
