@@ -133,9 +133,9 @@ def bench_feature_expectations(repeat):
 
 def bench_lasso(repeat):
     try:
-        from dmirl._lasso import lasso  # noqa: F401
+        from dmirl.estimators import lasso  # noqa: F401
     except ImportError:
-        print("\nlasso: dmirl._lasso not available in this build; skipped")
+        print("\nlasso: dmirl.estimators.lasso not available in this build; skipped")
         return
     from sklearn.linear_model import LassoLars
 

@@ -1,16 +1,17 @@
-"""Benchmark: exact LASSO (``dmirl._lasso.lasso``) on 30 x 63,000 dense non-negative
+"""Benchmark: exact LASSO (``dmirl.lasso``) on 30 x 63,000 dense non-negative
 problems against scikit-learn's ``Lasso`` (coordinate descent) and ``LassoLars``.
 
 Run from the repository root::
 
     PYTHONPATH=src python benchmarks/bench_lasso.py [--runs 7] [--cd-budget 60]
 
-Target (issue 2): under 100 ms median at a relative duality gap <= 1e-6, and faster
-than both peers reaching the same objective.  All relative gaps below are computed
-by the same certificate (``dmirl._lasso.duality_gap``) for every solver.
+Target: under 100 ms median at a relative duality gap <= 1e-6, and faster than both
+peers reaching the same objective.  All relative gaps below are computed by the same
+certificate (``dmirl.estimators.duality_gap``) for every solver.
 
-Problems (n = 30 rows, p = 63,000 columns, each column divided by its maximum as in
-SPEC §7; y = X w_true + noise with 10 non-zero weights; alpha = 1e-3):
+Problems (n = 30 rows, p = 63,000 columns, each column divided by its maximum as
+``DMIRL(method="lasso")`` does; y = X w_true + noise with 10 non-zero weights;
+alpha = 1e-3):
 
 - ``gamma``: i.i.d. Gamma(0.5) entries (skewed, like sparse histogram bins);
 - ``uniform``: i.i.d. Uniform(0, 1) entries (strongly correlated columns after
@@ -18,7 +19,8 @@ SPEC §7; y = X w_true + noise with 10 non-zero weights; alpha = 1e-3):
 - ``trajectory``: the DM-IRL structure itself.  Non-negative state features on a
   45 x 30 grid (exponentiated smooth random fields, so neighbouring features are
   correlated), 30 random-walk trajectories of length 50, gamma 0.95, and
-  ``X = M`` with rows ``psi(tau_i) = sum_t gamma^t phi(s_t)`` (SPEC §1).
+  ``X = M`` with rows ``psi(tau_i) = sum_t gamma^t phi(s_t)`` (docs/design.md,
+  "Conventions").
 
 ``--real`` instead times the fits of the paper's figures on their real matrices
 (module function :func:`real_main`)::
@@ -32,19 +34,12 @@ each trial's 30 trajectories and scores exactly as the runner does, and fits
 ``DMIRL(method="lasso", alpha=1e-3, max_iter=50)`` to the first n of them for
 every judge level, with ``warm_start`` along n as in the runner.  It reports the
 median and worst time per fit, the homotopy path events (steps of
-``_Path.run``), the working-set iterations and the fits that stopped above the
+``HomotopyPath.run``), the working-set iterations and the fits that stopped above the
 1e-6 relative gap.  The peer, on the first trial only, is scikit-learn's
 ``LassoLars`` on the same (max-scaled, zero columns dropped) problems, scored by
 the same certificate.
 
-Measured (2 shared cores; ``--real --trials 3``, then ``--trials 10 --no-peer``):
-before the degenerate-data rules of ``dmirl._lasso`` (commit f6914e5), Fig. 1d
-took 12.8 s for 72 fits (median 30 ms, max 3.0 s, mean 2,933 path events, 5 fits
-not converged) and Fig. 2c 32.8 s (median 34 ms, max 4.8 s, mean 6,581 events,
-13 not converged); after, 2.1 s and 2.3 s (medians 28 ms, max 55 / 224 ms, mean
-120 / 140 events, none not converged; 0 of 240 + 240 with 10 trials).  LassoLars
-takes 2-4x longer on the same problems and misses our objective by more than
-1e-6 in 4 / 9 of 24.
+The measured numbers are quoted in docs/performance.md ("The exact LASSO").
 
 scikit-learn's ``Lasso`` is run twice: at its default settings, and continued with
 ``warm_start`` in blocks of 1,000 epochs at ``tol=0`` until its objective is within
@@ -63,7 +58,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Lasso, LassoLars
 from threadpoolctl import threadpool_limits
 
-from dmirl._lasso import duality_gap, lasso, lasso_path
+from dmirl.estimators import duality_gap, lasso, lasso_path
 
 N, P, ALPHA = 30, 63_000, 1e-3
 
@@ -184,18 +179,18 @@ def _scaled_used(M):
 
 def real_main(args):
     """Time DMIRL lasso fits on the real Fig. 1d / Fig. 2c matrices (module docstring)."""
-    import dmirl._lasso as L
     from dmirl.estimators import DMIRL
+    from dmirl.estimators._homotopy import HomotopyPath
 
     counter = {"steps": 0}
-    run = L._Path.run
+    run = HomotopyPath.run
 
     def counting_run(self, alpha, max_steps):
         steps = run(self, alpha, max_steps)
         counter["steps"] += steps
         return steps
 
-    L._Path.run = counting_run
+    HomotopyPath.run = counting_run
     counts = [int(c) for c in args.counts.split(",")]
     print(f"real matrices: DMIRL(method='lasso', alpha=1e-3, max_iter=50, warm_start "
           f"along n), trials 0..{args.trials - 1}, n in {counts}")
@@ -251,7 +246,7 @@ def real_main(args):
                   f" = {np.median(dl) / np.median(do):.1f}x ours; reached our objective "
                   f"(1e-6) in {sum(p[2] for p in peer)} of {len(peer)} fits; median rel. gap "
                   f"{np.median([p[3] for p in peer]):.1e}")
-    L._Path.run = run
+    HomotopyPath.run = run
 
 
 def main(argv=None):

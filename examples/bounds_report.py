@@ -3,7 +3,7 @@
 A 20 x 20 grid whose 5 features are class probabilities (Dirichlet rows, as
 the terrain's per-cell class means), a true reward linear in them, random-walk
 trajectories from uniform starts scored by a synthetic judge with
-multiplicative noise eta (SPEC §2), DM-IRL fits, and for every run the
+multiplicative noise eta (docs/design.md, "Scores and noise"), DM-IRL fits, and for every run the
 bounds of Theorems 1 and 2 (with delta computed from the known true scores)
 next to the true errors they bound.
 
@@ -33,10 +33,21 @@ from dmirl import (
     grid_mdp,
     rollout,
 )
-from dmirl.bounds import BoundReport, _difference_basis, alpha, propose_policies
+from dmirl.bounds import BoundReport, alpha, propose_policies
 
 ETAS = (0.0, 0.25, 0.5, 1.0, 2.0)
 RS = (5, 9, 15, 20, 30)
+
+
+def difference_basis(Phi, tol=1e-10):
+    """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where feature expectations differ.
+
+    Every occupancy measure has the same total mass, so two policies' feature
+    expectations differ by ``Phi^T z`` with ``sum z = 0``.
+    """
+    C = Phi - Phi.mean(axis=0)
+    _, s, Vt = np.linalg.svd(C, full_matrices=False)
+    return Vt[s > tol * max(1.0, s.max())].T
 
 
 def make_world(seed, height=20, width=20, k=5, gamma=0.9):
@@ -113,7 +124,7 @@ def main(argv=None):
           f"linf {np.median(eps[:, 1]):.3g}")
 
     # propose_policies: does aiming at the least-covered directions cover them?
-    B = _difference_basis(mdp.features)
+    B = difference_basis(np.asarray(mdp.features))
     gains = []
     for t in range(trials):
         r0 = np.random.default_rng(1000 + t)

@@ -1,10 +1,11 @@
 """Calibration of Bayesian DM-IRL: do its intervals cover held-out trajectories' scores?
 
 For every (feature pool, judge noise eta, truth) and many runs: score
-``--train`` uniform-random trajectories with the judge of SPEC §2 (noise level
-eta), fit :class:`dmirl.estimators.BayesianDMIRL` with the matching
-multiplicative noise model -- its relative variance known (eta^2 / 12) or
-found by evidence maximisation, the prior variance always by evidence -- and check on ``--test`` held-out random trajectories how often
+``--train`` uniform-random trajectories with the paper's judge (docs/design.md,
+"Scores and noise"; noise level eta), fit :class:`dmirl.BayesianDMIRL` with the
+matching multiplicative noise model -- its relative variance known (eta^2 / 12)
+or found by evidence maximisation, the prior variance always by evidence -- and
+check on ``--test`` held-out random trajectories how often
 
 * the central credible interval of the *true* score ``psi . w`` contains the
   true score (``predict(return_std=True)``), and
@@ -31,14 +32,25 @@ from scipy.stats import norm
 from threadpoolctl import threadpool_limits
 
 import dmirl
-from dmirl._bayes import multiplicative_noise_var
-from dmirl.estimators import BayesianDMIRL
+from dmirl.active import gram_features
+from dmirl.estimators import BayesianDMIRL, multiplicative_noise_var
 from dmirl.evaluation import linear_ceiling_reward
-from dmirl.experiments.active import _expanded_factor
 from dmirl.terrain import load
 
 LEVELS = (0.0, 0.5, 2.0)
 NOMINAL = (0.5, 0.8, 0.9, 0.95)
+
+
+def expanded_factor(Phi) -> np.ndarray:
+    """Gram factor of the std-scaled expanded pool (constant features dropped).
+
+    Under the isotropic prior the posterior depends on the features only through
+    ``Phi Phi^T``, so this (S, <= S) factor replaces the 63,000 columns exactly.
+    """
+    arr = np.ascontiguousarray(Phi)
+    sd = arr.std(axis=0, dtype=np.float64)
+    keep = np.flatnonzero(sd > 0)
+    return gram_features((arr[:, keep] / sd[keep]).astype(np.float32))
 
 
 def coverage(model, Mt, v_true, v_noisy):
@@ -68,7 +80,7 @@ def main(argv=None):
     feats = {}
     for p in args.pools.split(","):
         feats[p] = np.asarray(t.features("small"), float) if p == "small" else \
-            _expanded_factor(t.features("expanded"))
+            expanded_factor(t.features("expanded"))
     lines = [f"Runs {args.runs} per row, {args.train} scored and {args.test} held-out "
              f"uniform-random trajectories of length {args.length} each (yell-road, gamma "
              "0.95); cells: observed coverage at nominal "

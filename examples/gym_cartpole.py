@@ -1,12 +1,13 @@
 """DM-IRL on a continuous-observation Gymnasium task (CartPole-v1), end to end.
 
 A synthetic judge scores random episodes by a hidden reward that is linear in
-radial-basis features of the observation (with multiplicative noise, SPEC §2);
-DM-IRL learns the weights from the scores and the episodes' psi alone; then a
-policy is planned on the learned reward and another on the true reward, with
-the same short model-based tabular method (a discretisation of the
-observations, a transition model counted from random play, dmirl.solve), and
-both are run in the real environment. Numbers are quoted in docs/gym.md.
+radial-basis features of the observation (with multiplicative noise:
+docs/design.md, "Scores and noise"); DM-IRL learns the weights from the scores
+and the episodes' psi alone; then a policy is planned on the learned reward and
+another on the true reward, with the same short model-based tabular method (a
+discretisation of the observations, a transition model counted from random
+play, dmirl.solve), and both are run in the real environment. Numbers are
+quoted in docs/gym.md.
 
     python examples/gym_cartpole.py [--seed 0] [--episodes 60] [--eta 0.5]
 
@@ -86,7 +87,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--episodes", type=int, default=60, help="scored episodes")
-    ap.add_argument("--eta", type=float, default=0.5, help="judge noise level (SPEC §2)")
+    ap.add_argument("--eta", type=float, default=0.5,
+                    help="judge noise level (docs/design.md, 'Scores and noise')")
     ap.add_argument("--model-episodes", type=int, default=400,
                     help="random episodes counted into the planning model")
     ap.add_argument("--eval-episodes", type=int, default=50)

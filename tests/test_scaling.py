@@ -4,7 +4,7 @@ import scipy.sparse as sp
 from sklearn.linear_model import Lasso
 
 import dmirl
-from dmirl.estimators import DMIRL
+from dmirl import DMIRL
 from dmirl.scaling import FeatureScaler, feature_scale
 
 
@@ -73,7 +73,7 @@ def test_bad_arguments_are_named():
         DMIRL(feature_scale=np.ones(3)).fit(np.ones((4, 7)), np.ones(4))
     with pytest.raises(ValueError, match="feature_scale: every scale must be positive"):
         DMIRL(feature_scale=np.r_[np.ones(6), 0.0]).fit(np.ones((4, 7)), np.ones(4))
-    with pytest.raises(ValueError, match="not both"):
+    with pytest.raises(ValueError, match="not both"), pytest.warns(FutureWarning):
         DMIRL(feature_scale=np.ones(7), column_scaling="max").fit(np.ones((4, 7)), np.ones(4))
 
 
@@ -97,7 +97,7 @@ def test_every_scaling_returns_original_units_and_identical_predictions(method, 
     # the estimator with the scale passed ...
     fitted = DMIRL(feature_scale=scaler.scale_, **est).fit(M, v)
     # ... and by hand: fit on the scaled copies, then map the weights back
-    u = DMIRL(column_scaling="none", **est).fit(scaler.transform(M), v).coef_
+    u = DMIRL(feature_scale="none", **est).fit(scaler.transform(M), v).coef_
     np.testing.assert_allclose(fitted.coef_, scaler.coef_to_original(u), rtol=1e-7,
                                atol=1e-10 * np.abs(fitted.coef_).max())
     np.testing.assert_allclose(scaler.coef_to_scaled(fitted.coef_), u, rtol=1e-7,
@@ -171,7 +171,7 @@ def test_m_max_scaling_picks_a_barely_visited_feature_and_phi_std_does_not():
     assert not _a_only_kkt(M / m_max, v, alpha)    # b must enter
     assert _a_only_kkt(M / phi_std, v, alpha)      # b stays out
     # the estimator agrees, and so does an independent solver
-    by_m = DMIRL("lasso", alpha=alpha, column_scaling="max").fit(M, v)
+    by_m = DMIRL("lasso", alpha=alpha, feature_scale="max").fit(M, v)
     by_phi = DMIRL("lasso", alpha=alpha, feature_scale=phi_std).fit(M, v)
     assert by_m.coef_[1] != 0 and by_phi.coef_[1] == 0
     peer = Lasso(alpha=alpha, fit_intercept=False, tol=1e-12, max_iter=100000)

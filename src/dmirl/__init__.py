@@ -6,7 +6,9 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   :func:`feature_expectations` — the tabular MDP engine (``dmirl.mdp``);
 * :class:`TrajectorySet`, :func:`rollout`, :func:`discounted_feature_sums` —
   trajectories and their discounted accrued features (``dmirl.trajectories``);
-* :class:`DMIRL`, :class:`DMIRLCV` — the estimators (``dmirl.estimators``);
+* :class:`DMIRL`, :class:`DMIRLCV`, :class:`BayesianDMIRL` — the estimators, and
+  :func:`lasso`, :func:`lasso_path`, :func:`elastic_net` — their exact solvers
+  for wide ``M`` (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
   (``dmirl.scaling``);
 * :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
@@ -25,13 +27,17 @@ The terrain domain is ``dmirl.terrain`` (images and features, built on the core)
 """
 
 from . import bounds, hardness, linalg, targeting  # noqa: F401  (submodules as dmirl.bounds, ...)
-from ._lasso import LassoConvergenceWarning
 from .estimators import (
     DMIRL,
     DMIRLCV,
     BayesianDMIRL,
+    LassoConvergenceWarning,
     RankDeficiencyWarning,
     ZeroWeightsWarning,
+    elastic_net,
+    lasso,
+    lasso_path,
+    multiplicative_noise_var,
 )
 from .evaluation import (
     ScoreRangeWarning,
@@ -77,13 +83,17 @@ __all__ = [
     "discounted_feature_sums",
     "discounted_occupancy",
     "discounted_visitation",
+    "elastic_net",
     "feature_expectations",
     "feature_scale",
     "grid_mdp",
     "grid_next_states",
+    "lasso",
+    "lasso_path",
     "learning_score",
     "linear_ceiling_reward",
     "multiplicative_noise",
+    "multiplicative_noise_var",
     "policy_score",
     "policy_values",
     "quantise",

@@ -4,6 +4,12 @@ Every public function of the core validates its arguments once, here, and
 then trusts them. Messages name the argument and the problem and, where
 useful, the offending indices ("scores: 3 values are not finite (at 4, 7,
 9)").
+
+Estimators declare their parameters' constraints in the scikit-learn manner
+(``_parameter_constraints = {"alpha": [Interval(numbers.Real, 0, None,
+closed="left")], ...}``) and check them in ``fit`` with
+:func:`validate_parameters`; the messages keep this module's form
+("alpha: must be a finite number >= 0, got -1").
 """
 
 from __future__ import annotations
@@ -14,6 +20,11 @@ import numpy as np
 import scipy.sparse as sp
 
 __all__ = [
+    "Hidden",
+    "InstanceOf",
+    "Interval",
+    "InvalidParameterError",
+    "Options",
     "as_float_array",
     "as_features",
     "as_int_array",
@@ -24,6 +35,7 @@ __all__ = [
     "check_positive_int",
     "check_rng",
     "describe_indices",
+    "validate_parameters",
 ]
 
 
@@ -246,5 +258,180 @@ def as_reward(mdp, reward, name: str = "reward"):
     return R, False
 
 
-#: Former private name, kept for code that imported it.
-_finite_check = check_finite
+# -- declarative parameter constraints ------------------------------------------------
+
+
+class InvalidParameterError(ValueError, TypeError):
+    """A parameter has a value none of its constraints accepts.
+
+    Both a ``ValueError`` and a ``TypeError``, as scikit-learn's error of the same
+    name: a wrong type and a wrong value are told apart by the message only.
+    """
+
+
+class Interval:
+    """Numbers of one kind in a range: ``Interval(numbers.Real, 0, 1, closed="left")``.
+
+    Parameters
+    ----------
+    kind : numbers.Real or numbers.Integral
+        Booleans never qualify; a real number must also be finite.
+    left, right : number or None
+        Bounds; None is unbounded.
+    closed : {"both", "left", "right", "neither"}
+        Which bounds belong to the interval.
+    """
+
+    def __init__(self, kind, left, right, *, closed="both"):
+        if kind not in (numbers.Real, numbers.Integral):
+            raise ValueError(f"kind: must be numbers.Real or numbers.Integral, got {kind!r}")
+        if closed not in ("both", "left", "right", "neither"):
+            raise ValueError(f"closed: must be 'both', 'left', 'right' or 'neither', got "
+                             f"{closed!r}")
+        self.kind, self.left, self.right, self.closed = kind, left, right, closed
+
+    def is_satisfied_by(self, value) -> bool:
+        if isinstance(value, bool) or not isinstance(value, self.kind):
+            return False
+        if self.kind is numbers.Real and not np.isfinite(value):
+            return False
+        left_in = self.closed in ("both", "left")
+        right_in = self.closed in ("both", "right")
+        if self.left is not None and not (value >= self.left if left_in else value > self.left):
+            return False
+        return self.right is None or (value <= self.right if right_in else value < self.right)
+
+    def __str__(self):
+        noun = "an integer" if self.kind is numbers.Integral else "a finite number"
+        left_in = self.closed in ("both", "left")
+        right_in = self.closed in ("both", "right")
+        if self.right is None and self.left is None:
+            return noun
+        if self.right is None:
+            return f"{noun} {'>=' if left_in else '>'} {self.left:g}"
+        if self.left is None:
+            return f"{noun} {'<=' if right_in else '<'} {self.right:g}"
+        noun = "an integer" if self.kind is numbers.Integral else "a number"
+        return (f"{noun} in {'[' if left_in else '('}{self.left:g}, {self.right:g}"
+                f"{']' if right_in else ')'}")
+
+
+class Options:
+    """A fixed set of allowed values: ``Options("l2", "linf", "lasso")``.
+
+    Equality within the same type only, so that ``True`` does not pass for ``1``
+    and ``1.0`` does not pass for ``True``.
+    """
+
+    def __init__(self, *values):
+        self.values = values
+
+    def is_satisfied_by(self, value) -> bool:
+        return any(type(value) is type(v) and value == v for v in self.values)
+
+    def __str__(self):
+        if len(self.values) == 1:
+            return repr(self.values[0])
+        return f"one of {self.values}"
+
+
+class InstanceOf:
+    """Instances of a type (or tuple of types), described as ``description``."""
+
+    def __init__(self, kind, description: str | None = None):
+        self.kind = kind
+        self.description = description or f"an instance of {getattr(kind, '__name__', kind)}"
+
+    def is_satisfied_by(self, value) -> bool:
+        return isinstance(value, self.kind)
+
+    def __str__(self):
+        return self.description
+
+
+class Hidden:
+    """A constraint left out of error messages (the ``"deprecated"`` sentinel of a
+    renamed parameter, which nobody should pass on purpose)."""
+
+    def __init__(self, constraint):
+        self.constraint = constraint
+
+    def is_satisfied_by(self, value) -> bool:
+        return self.constraint.is_satisfied_by(value)
+
+
+class _ArrayLike:
+    def is_satisfied_by(self, value) -> bool:
+        return (isinstance(value, (np.ndarray, list, tuple)) or sp.issparse(value)
+                or hasattr(value, "__array__"))
+
+    def __str__(self):
+        return "an array"
+
+
+class _Boolean:
+    def is_satisfied_by(self, value) -> bool:
+        return isinstance(value, (bool, np.bool_))
+
+    def __str__(self):
+        return "True or False"
+
+
+class _NoneConstraint:
+    def is_satisfied_by(self, value) -> bool:
+        return value is None
+
+    def __str__(self):
+        return "None"
+
+
+_NAMED = {"array-like": _ArrayLike(), "boolean": _Boolean()}
+
+
+def _make_constraint(c):
+    if c is None:
+        return _NoneConstraint()
+    if isinstance(c, str):
+        if c not in _NAMED:
+            raise ValueError(f"constraint: unknown name {c!r} (one of {tuple(_NAMED)})")
+        return _NAMED[c]
+    return c
+
+
+def _short_repr(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def validate_parameters(params: dict, constraints: dict) -> None:
+    """Check every parameter against its declared constraints (any one may accept it).
+
+    Parameters
+    ----------
+    params : dict
+        Name to value, as ``estimator.get_params(deep=False)``.
+    constraints : dict
+        Name to a list of constraints: :class:`Interval`, :class:`Options`,
+        :class:`InstanceOf`, :class:`Hidden`, ``"array-like"``, ``"boolean"``
+        or ``None`` (the value None); ``"no_validation"`` instead of a list
+        skips the parameter.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``"alpha: must be a finite number >= 0, got -1"``: the first parameter
+        (in ``params`` order) that no constraint accepts.
+    """
+    for name, value in params.items():
+        spec = constraints.get(name)
+        if spec is None:
+            raise ValueError(f"{name}: has no declared constraint (declare one, or "
+                             "'no_validation')")
+        if spec == "no_validation":
+            continue
+        checks = [_make_constraint(c) for c in spec]
+        if any(c.is_satisfied_by(value) for c in checks):
+            continue
+        words = [str(c) for c in checks if not isinstance(c, Hidden)]
+        raise InvalidParameterError(f"{name}: must be {' or '.join(words)}, got "
+                                    f"{_short_repr(value)}")

@@ -1,12 +1,16 @@
 """Dense linear algebra shared by the core: rank, Gram matrices, blocked products.
 
 One definition of the numerical rank (used by :class:`dmirl.DMIRL` for
-``rank_`` and by :class:`dmirl.bounds.BoundReport`), and the float64
+``rank_`` and by :class:`dmirl.bounds.BoundReport`), the float64
 products over large float32 feature matrices (the expanded terrain pool has
-about 63,000 columns) that never copy or upcast the whole matrix.
+about 63,000 columns) that never copy or upcast the whole matrix, and the
+single-threaded BLAS context and ``X^T v`` product of the wide solvers
+(:mod:`dmirl.estimators`).
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import numpy as np
 import scipy.linalg as sla
@@ -20,6 +24,8 @@ __all__ = [
     "numerical_rank",
     "psd_solve",
     "rank_tolerance",
+    "single_threaded_blas",
+    "transposed_product",
 ]
 
 #: Bytes of float64 per block in the blocked products (about 16 MB).
@@ -158,3 +164,45 @@ def psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
     evals, evecs = np.linalg.eigh(G)
     keep = evals > evals.max() * G.shape[0] * np.finfo(float).eps
     return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])
+
+
+_CONTROLLER = []
+
+
+def single_threaded_blas():
+    """Context limiting BLAS to one thread while it lasts (process-wide).
+
+    The wide solvers' BLAS work is on tiny matrices (r x |W|, |A| x |A|), where
+    threads only add synchronisation and, on shared cores, spin between calls.
+    Uses threadpoolctl, a scikit-learn dependency.
+
+    Returns
+    -------
+    context manager
+    """
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - scikit-learn always ships it
+        return contextlib.nullcontext()
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    return _CONTROLLER[0].limit(limits=1, user_api="blas")
+
+
+def transposed_product(X, v):
+    """``X^T v`` for a dense or scipy.sparse ``X``.
+
+    Parameters
+    ----------
+    X : (n, p) array or scipy.sparse matrix
+    v : (n,) array
+
+    Returns
+    -------
+    (p,) ndarray
+        Dense ``X``: a row-streaming ``einsum`` rather than BLAS ``gemv``, whose
+        threads slow down many times over on shared cores while the loop does not.
+    """
+    if sp.issparse(X):
+        return X.T @ v
+    return np.einsum("ij,i->j", X, v)

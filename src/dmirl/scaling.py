@@ -1,16 +1,16 @@
-"""Feature scaling computed from the feature map ``Phi``, never from ``M`` (SPEC §1, §7).
+"""Feature scaling computed from the feature map ``Phi``, never from ``M``.
 
-A penalised estimator (LASSO, ridge, elastic net) weighs every feature alike,
-so the units of the features decide which features it prefers. DM-IRL knows
-``phi(s)`` for every state of the MDPs it learns in and acts in, so a
-feature's scale can be measured over those *states*, independently of which
-trajectories happened to be drawn. Scaling the columns of ``M`` by their own
-maxima instead (the older ``DMIRL(column_scaling="max")``) gives a feature that
-one trajectory barely touched the same penalty as one that every trajectory
-crossed all along.
+(docs/design.md, "Conventions" and "Findings".) A penalised estimator (LASSO,
+ridge, elastic net) weighs every feature alike, so the units of the features
+decide which features it prefers. DM-IRL knows ``phi(s)`` for every state of the
+MDPs it learns in and acts in, so a feature's scale can be measured over those
+*states*, independently of which trajectories happened to be drawn. Scaling the columns of ``M`` by their own
+maxima instead (``DMIRL(feature_scale="max")``) gives a feature that one
+trajectory barely touched the same penalty as one that every trajectory crossed
+all along.
 
 The scale is a divisor per feature, never a shift: centring would remove the
-constant offset that the scores need to stay representable (SPEC §7).
+constant offset that the scores need to stay representable.
 Because ``M = Z @ Phi`` is linear in ``Phi``, dividing the columns of ``Phi``
 by ``s`` divides the columns of ``M`` by the same ``s``; a weight ``u`` fitted
 on the scaled features is ``w = u / s`` in the original units, and
@@ -152,9 +152,9 @@ class FeatureScaler:
     Examples
     --------
     >>> scaler = FeatureScaler("std").fit(Phi)                 # doctest: +SKIP
-    >>> est = DMIRL("lasso", feature_scale=scaler.scale_).fit(M, v)  # doctest: +SKIP
+    >>> est = DMIRL("lasso", feature_scale=scaler).fit(M, v)    # doctest: +SKIP
     >>> # or by hand: fit on scaled copies, map the weights back
-    >>> u = DMIRL("lasso", column_scaling="none").fit(scaler.transform(M), v).coef_  # doctest: +SKIP
+    >>> u = DMIRL("lasso", feature_scale="none").fit(scaler.transform(M), v).coef_  # doctest: +SKIP
     >>> w = scaler.coef_to_original(u)                         # doctest: +SKIP
     """
 

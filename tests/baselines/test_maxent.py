@@ -55,8 +55,8 @@ def test_maxent_fixed_point_of_the_three_state_case(with_actions):
     """Demos from state 0 go to state 1 with frequency p. Only d = r1 - r2 moves
     the likelihood, L(d) = p log s(kd) + (1 - p) log s(-kd) with k = gamma / (1 - gamma):
     without penalty the MLE has pi(a=0|0) = p, d = logit(p) / k; with the
-    penalty (l2 / 2)|theta|^2 the optimum is r0 = 0, r1 = -r2 = d / 2 with
-    k (p - s(kd)) = l2 d / 2 (solved here by a scalar root finder)."""
+    penalty (alpha / 2)|theta|^2 the optimum is r0 = 0, r1 = -r2 = d / 2 with
+    k (p - s(kd)) = alpha d / 2 (solved here by a scalar root finder)."""
     from scipy.optimize import brentq
     from scipy.special import expit
     gamma = 0.8
@@ -67,15 +67,15 @@ def test_maxent_fixed_point_of_the_three_state_case(with_actions):
     seqs = [[0, 1, 1, 1]] * n1 + [[0, 2, 2, 2]] * n2
     acts = [[0, 0, 1, 0]] * n1 + [[1, 1, 0, 0]] * n2
     traj = dmirl.TrajectorySet.from_sequences(seqs, acts if with_actions else None, 3)
-    est = MaxEntIRL(mdp, l2=0.0, tol=1e-10).fit(traj)
+    est = MaxEntIRL(mdp, alpha=0.0, tol=1e-10).fit(traj)
     assert est.converged_
     np.testing.assert_allclose(est.coef_[1] - est.coef_[2], np.log(p / (1 - p)) / kappa,
                                rtol=1e-7)
     np.testing.assert_allclose(est.policy_[0, 0], p, rtol=1e-7)
     np.testing.assert_allclose(est.start_distribution_, [1, 0, 0])
-    l2 = 0.05
-    d = brentq(lambda d: kappa * (p - expit(kappa * d)) - l2 * d / 2, 0.0, 10.0, xtol=1e-14)
-    est = MaxEntIRL(mdp, l2=l2, tol=1e-11).fit(traj)
+    alpha = 0.05
+    d = brentq(lambda d: kappa * (p - expit(kappa * d)) - alpha * d / 2, 0.0, 10.0, xtol=1e-14)
+    est = MaxEntIRL(mdp, alpha=alpha, tol=1e-11).fit(traj)
     np.testing.assert_allclose(est.coef_, [0.0, d / 2, -d / 2], atol=1e-8)
 
 
@@ -125,7 +125,7 @@ def test_maxent_recovers_the_reward_of_soft_optimal_demonstrations():
     theta_true = np.array([2.0, -1.5, 0.5, 1.0])
     _, pi = soft_values(mdp, Phi @ theta_true)
     traj = dmirl.rollout(mdp, pi, n=3000, length=30, rng=rng)
-    est = MaxEntIRL(mdp, l2=0.0).fit(traj)
+    est = MaxEntIRL(mdp, alpha=0.0).fit(traj)
     assert est.converged_
     # identifiable up to a constant reward offset (the policy ignores it)
     ones = np.linalg.lstsq(Phi, np.ones(20), rcond=None)[0]
@@ -143,7 +143,7 @@ def test_maxent_on_a_grid_prefers_the_demonstrated_goal():
     mdp = dmirl.grid_mdp(1, 6, np.eye(6), gamma=0.9)
     _, pol = dmirl.solve(mdp, np.arange(6.0))
     traj = dmirl.rollout(mdp, pol, n=20, length=12, rng=0)
-    est = MaxEntIRL(mdp, l2=1e-2).fit(traj)
+    est = MaxEntIRL(mdp, alpha=1e-2).fit(traj)
     R = est.reward(np.eye(6))
     assert np.argmax(R) == 5
     assert dmirl.learning_score(mdp, np.arange(6.0), R) == pytest.approx(1.0)
@@ -164,8 +164,8 @@ def test_score_filtered_maxent_keeps_the_top_fraction_with_ties():
 def test_lbfgs_and_newton_agree():
     mdp = dmirl.random_mdp(15, 3, 3, gamma=0.9, deterministic=True, rng=2)
     traj = dmirl.rollout(mdp, "random", n=20, length=10, rng=3)
-    a = MaxEntIRL(mdp, l2=0.1, solver="newton").fit(traj)
-    b = MaxEntIRL(mdp, l2=0.1, solver="lbfgs", tol=1e-9).fit(traj)
+    a = MaxEntIRL(mdp, alpha=0.1, solver="newton").fit(traj)
+    b = MaxEntIRL(mdp, alpha=0.1, solver="lbfgs", tol=1e-9).fit(traj)
     np.testing.assert_allclose(a.coef_, b.coef_, atol=1e-5)
 
 
@@ -173,8 +173,8 @@ def test_feature_scaling_std_reports_original_units():
     mdp = dmirl.random_mdp(15, 3, 3, gamma=0.9, deterministic=True, rng=2)
     traj = dmirl.rollout(mdp, "random", n=20, length=10, rng=3)
     Phi = np.asarray(mdp.features)
-    a = MaxEntIRL(mdp, l2=0.0, feature_scaling="std").fit(traj)
-    b = MaxEntIRL(mdp, l2=0.0).fit(traj)
+    a = MaxEntIRL(mdp, alpha=0.0, feature_scale="std").fit(traj)
+    b = MaxEntIRL(mdp, alpha=0.0).fit(traj)
     np.testing.assert_allclose(a.reward(Phi), b.reward(Phi), atol=1e-5)
 
 
@@ -192,8 +192,8 @@ def test_bad_inputs_give_one_line_errors():
     mdp = dmirl.random_mdp(5, 2, 2, gamma=0.9, deterministic=False, rng=0)
     with pytest.raises(TypeError, match="mdp"):
         MaxEntIRL("grid").fit([[0, 1]])
-    with pytest.raises(ValueError, match="l2"):
-        MaxEntIRL(mdp, l2=-1).fit([[0, 1]])
+    with pytest.raises(ValueError, match="alpha"):
+        MaxEntIRL(mdp, alpha=-1).fit([[0, 1]])
     with pytest.raises(ValueError, match="needs the demonstrated actions"):
         MaxEntIRL(mdp).fit([[0, 1, 2]])
     det = dmirl.TabularMDP(np.array([[1, 2, 0], [0, 1, 2]]), np.eye(3), 0.9)
@@ -210,8 +210,8 @@ def test_bad_inputs_give_one_line_errors():
 def test_warm_start_reaches_the_same_optimum():
     mdp = dmirl.random_mdp(15, 3, 3, gamma=0.9, deterministic=True, rng=2)
     traj = dmirl.rollout(mdp, "random", n=20, length=10, rng=3)
-    warm = MaxEntIRL(mdp, l2=0.1, warm_start=True)
+    warm = MaxEntIRL(mdp, alpha=0.1, warm_start=True)
     warm.fit(traj.subset(np.arange(10)))
     warm.fit(traj)
-    cold = MaxEntIRL(mdp, l2=0.1).fit(traj)
+    cold = MaxEntIRL(mdp, alpha=0.1).fit(traj)
     np.testing.assert_allclose(warm.coef_, cold.coef_, atol=1e-6)

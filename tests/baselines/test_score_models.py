@@ -34,7 +34,7 @@ def test_pairwise_comparisons_drop_ties_and_orient_winner_first():
 
 def test_bradley_terry_recovers_the_direction_from_noiseless_comparisons(linear_scores):
     M, w, v = linear_scores
-    est = BradleyTerry(C=1e4).fit(M, v)
+    est = BradleyTerry(alpha=1e-4).fit(M, v)
     assert _cos(est.coef_, w) > 0.99
     assert est.n_comparisons_ == 40 * 39 // 2
     # the scale: predicted scores span the scores' range
@@ -49,7 +49,7 @@ def test_bradley_terry_is_the_maximum_likelihood_of_the_comparisons(linear_score
     M, w, v = linear_scores
     v = v + np.random.default_rng(1).normal(0, 5, size=v.size)  # not separable
     C = 0.5
-    est = BradleyTerry(C=C).fit(M, v)
+    est = BradleyTerry(alpha=1 / C).fit(M, v)
     D, _ = pairwise_comparisons(M, v)
 
     def loss(x):
@@ -129,8 +129,8 @@ def test_score_models_validate_inputs():
     M = np.ones((3, 2))
     with pytest.raises(ValueError, match="scores: got 2 scores for 3"):
         BradleyTerry().fit(M, [1.0, 2.0])
-    with pytest.raises(ValueError, match="C"):
-        BradleyTerry(C=0).fit(M, [1.0, 2.0, 3.0])
+    with pytest.raises(ValueError, match="alpha: must be a finite number > 0"):
+        BradleyTerry(alpha=0).fit(M, [1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="not finite"):
         OrdinalRegression().fit(M, [1.0, np.nan, 3.0])
     with pytest.raises(ValueError, match="n_classes"):

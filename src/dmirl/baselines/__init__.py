@@ -1,8 +1,10 @@
 """Baselines: what a user would run instead of DM-IRL on the same trajectories.
 
 All of them learn a linear state reward ``R = Phi @ coef_`` on the same
-features as :class:`dmirl.DMIRL` and expose ``reward(Phi)``, so that the same
-learning score f compares them (SPEC §3):
+features as :class:`dmirl.DMIRL` and expose ``reward(Phi)``
+(:class:`dmirl.estimators.RewardMixin`), so that the same learning score f
+compares them (docs/design.md, "The learning score"); they validate their input
+and declared parameters as the estimators do (:mod:`dmirl.estimators.base`):
 
 * :class:`MaxEntIRL` — maximum causal entropy IRL (discounted) on the
   learner's MDP, the trajectories as demonstrations, the scores ignored

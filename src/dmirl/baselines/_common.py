@@ -1,28 +1,10 @@
-"""Helpers shared by the score-based baselines (validation, the score scale)."""
+"""The score scale shared by the comparison and rating baselines."""
 
 from __future__ import annotations
 
 import numpy as np
-from sklearn.utils.validation import check_is_fitted
 
-from .._validation import as_features, as_float_array, check_finite
-
-__all__ = ["check_scored", "range_scale", "RewardMixin"]
-
-
-def check_scored(X, y, who: str):
-    """``M (r, k)`` and ``scores (r,)`` as float64, checked; errors name the argument."""
-    if y is None:
-        raise ValueError(f"scores: {who} needs y, one score per trajectory")
-    M = as_float_array(X, "M", ndim=2)
-    v = as_float_array(y, "scores", ndim=1)
-    if v.size != M.shape[0]:
-        raise ValueError(f"scores: got {v.size} scores for {M.shape[0]} trajectories "
-                         "(rows of M)")
-    if M.shape[1] == 0:
-        raise ValueError("M: has no columns (features)")
-    check_finite(M, "M")
-    return M, v
+__all__ = ["range_scale"]
 
 
 def range_scale(M: np.ndarray, v: np.ndarray, w: np.ndarray):
@@ -43,25 +25,3 @@ def range_scale(M: np.ndarray, v: np.ndarray, w: np.ndarray):
     spread = float(p.max() - p.min())
     a = float(v.max() - v.min()) / spread if spread > 0 else 0.0
     return a, float(v.mean() - a * p.mean())
-
-
-class RewardMixin:
-    """``predict(M)`` and ``reward(Phi)`` of a fitted linear score model."""
-
-    def predict(self, X):
-        """Predicted scores ``M @ coef_ + score_offset_``: (r,) for ``X = M (r, k)``."""
-        check_is_fitted(self, "coef_")
-        M = as_float_array(X, "M", ndim=2)
-        if M.shape[1] != self.n_features_in_:
-            raise ValueError(f"M: has {M.shape[1]} columns, but the model was fitted with "
-                             f"{self.n_features_in_} features")
-        return M @ self.coef_ + self.score_offset_
-
-    def reward(self, features) -> np.ndarray:
-        """The learned state reward ``Phi @ coef_``: (S,) for ``features (S, k)``."""
-        check_is_fitted(self, "coef_")
-        Phi = as_features(features, "features")
-        if Phi.shape[1] != self.n_features_in_:
-            raise ValueError(f"features: has {Phi.shape[1]} columns, but the model was "
-                             f"fitted with {self.n_features_in_} features")
-        return np.asarray(Phi @ self.coef_).ravel()

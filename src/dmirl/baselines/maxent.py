@@ -8,8 +8,8 @@ the reward ``R_theta = Phi @ theta`` that makes them most likely is learned.
 
 The model
 ---------
-Soft value iteration on the learner's own MDP (SPEC §1 transitions ``P[a]``,
-state rewards received in the state occupied)::
+Soft value iteration on the learner's own MDP (transitions ``P[a]``, state
+rewards received in the state occupied: docs/design.md, "Conventions")::
 
     Q(s, a) = R(s) + gamma * sum_s' P[a][s, s'] V(s')
     V(s)    = log sum_a exp Q(s, a)
@@ -18,7 +18,7 @@ state rewards received in the state occupied)::
 The objective is the discounted causal log-likelihood of the demonstrated
 state-action pairs, averaged over the r trajectories, with an L2 penalty::
 
-    J(theta) = (1/r) sum_i sum_t gamma^t log pi_theta(a_t | s_t)  -  (l2 / 2) ||theta||^2
+    J(theta) = (1/r) sum_i sum_t gamma^t log pi_theta(a_t | s_t)  -  (alpha / 2) ||theta||^2
 
 Because ``log pi(a|s) = R(s) + gamma (P[a] V)(s) - V(s)``, ``J`` is linear in
 ``R`` plus a linear functional of ``V``: ``J = z . R + u . V(R)`` with ``z`` the
@@ -26,7 +26,7 @@ demonstrations' mean discounted visitation (so ``Phi^T z`` is the empirical
 feature expectation, the mean row of ``M``) and ``u = (1/r) sum gamma^t
 (gamma P[a_t][s_t, :] - e_{s_t})``. Its gradient is one adjoint solve::
 
-    grad J = Phi^T (z + y) - l2 * theta,     (I - gamma P_pi)^T y = u
+    grad J = Phi^T (z + y) - alpha * theta,     (I - gamma P_pi)^T y = u
 
 For infinitely long demonstrations in the learner's dynamics ``u = -D`` (the
 demonstrations' start distribution) and this is the textbook "empirical minus
@@ -64,7 +64,8 @@ stationary point, started from ``theta = 0`` (or the previous fit).
 
 The Hessian, for the trust-region method::
 
-    H = sum_s y(s) Cov_{a ~ pi(.|s)}[gamma (P[a] F)(s, .)] - l2 I,   F = (I - gamma P_pi)^{-1} Phi
+    H = sum_s y(s) Cov_{a ~ pi(.|s)}[gamma (P[a] F)(s, .)] - alpha I,
+    F = (I - gamma P_pi)^{-1} Phi
 """
 
 from __future__ import annotations
@@ -77,9 +78,15 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import minimize
 from sklearn.base import BaseEstimator
-from sklearn.utils.validation import check_is_fitted
 
-from .._validation import as_features, as_float_array
+from .._validation import Hidden, InstanceOf, Interval, Options, as_features, as_float_array
+from ..estimators.base import (
+    DEPRECATED,
+    ParameterConstraintsMixin,
+    RewardMixin,
+    fit_context,
+    renamed_parameter,
+)
 from ..mdp import TabularMDP, stacked_transitions
 from ..trajectories import as_trajectory_set
 
@@ -320,8 +327,8 @@ def demonstration_statistics(mdp: TabularMDP, trajectories, use_actions="auto"):
 class _Objective:
     """``-J``, its gradient and Hessian in theta, caching the soft solution."""
 
-    def __init__(self, mdp, Phi, z, u, pairs, l2):
-        self.mdp, self.Phi, self.z, self.u, self.l2 = mdp, Phi, z, u, l2
+    def __init__(self, mdp, Phi, z, u, pairs, alpha):
+        self.mdp, self.Phi, self.z, self.u, self.alpha = mdp, Phi, z, u, alpha
         self.s, self.a, self.w, self.logmult = pairs
         self.const = float(self.w @ self.logmult)
         self.z_feat = Phi.T @ z
@@ -341,8 +348,8 @@ class _Objective:
         self.n_factor += sol.n_factor
         y = _refined_solve(self.mdp, sol, self.u, trans=True)
         J = float(self.w @ sol.logpi[self.s, self.a]) + self.const
-        J -= 0.5 * self.l2 * float(theta @ theta)
-        grad = self.z_feat + self.Phi.T @ y - self.l2 * theta
+        J -= 0.5 * self.alpha * float(theta @ theta)
+        grad = self.z_feat + self.Phi.T @ y - self.alpha * theta
         self._key, self._V, self._lu = key, sol.V, sol.lu
         self.sol, self.y, self.J, self.grad = sol, y, J, grad
         self._H = None
@@ -367,12 +374,12 @@ class _Objective:
             pw = sol.pi.T * self.y[None, :]  # (A, S)
             mean = np.einsum("as,ask->sk", sol.pi.T, Gm)
             H = np.einsum("as,asi,asj->ij", pw, Gm, Gm) - (mean * self.y[:, None]).T @ mean
-            H = 0.5 * (H + H.T) - self.l2 * np.eye(H.shape[0])
+            H = 0.5 * (H + H.T) - self.alpha * np.eye(H.shape[0])
             self._H = -H
         return self._H
 
 
-class MaxEntIRL(BaseEstimator):
+class MaxEntIRL(ParameterConstraintsMixin, RewardMixin, BaseEstimator):
     """Maximum causal entropy IRL (discounted) on the learner's MDP; scores ignored.
 
     Parameters
@@ -382,14 +389,14 @@ class MaxEntIRL(BaseEstimator):
         unless ``features`` is given.
     features : (S, k) array, optional
         ``Phi`` to learn the reward on (default ``mdp.features``).
-    l2 : float >= 0
-        Weight of the penalty ``(l2 / 2) ||theta||^2`` (on the scaled features),
-        against the per-trajectory mean log-likelihood. It keeps ``theta``
-        finite when the demonstrations are deterministic in some state.
-    feature_scaling : {"none", "std"}
+    alpha : float >= 0
+        Weight of the penalty ``(alpha / 2) ||theta||^2`` (on the scaled
+        features), against the per-trajectory mean log-likelihood. It keeps
+        ``theta`` finite when the demonstrations are deterministic in some state.
+    feature_scale : {"none", "std"}
         ``"std"`` divides every feature by its standard deviation over the
-        states (no centring, SPEC §7) before fitting; ``coef_`` is reported in
-        the original units.
+        states (no centring: docs/design.md, "Findings") before fitting;
+        ``coef_`` is reported in the original units.
     solver : {"auto", "newton", "lbfgs"}
         ``"auto"``: trust-region Newton with the exact Hessian for k <= 64,
         L-BFGS beyond.
@@ -402,6 +409,9 @@ class MaxEntIRL(BaseEstimator):
     warm_start : bool
         Start from the previous fit's ``coef_`` (same features) instead of 0,
         as along a growing set of demonstrations.
+    l2, feature_scaling
+        Deprecated former names of ``alpha`` and ``feature_scale``; they warn
+        (``FutureWarning``) and are removed in the next release.
 
     Attributes
     ----------
@@ -427,35 +437,40 @@ class MaxEntIRL(BaseEstimator):
     difference gradient and a hand-solved 3-state MDP in the tests.
     """
 
-    def __init__(self, mdp=None, features=None, l2=1e-3, feature_scaling="none",
+    _parameter_constraints = {
+        "mdp": [InstanceOf(TabularMDP, "a dmirl.TabularMDP (the learner's MDP)")],
+        "features": ["array-like", None],
+        "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "feature_scale": [Options(*_SCALINGS)],
+        "solver": [Options(*_SOLVERS)],
+        "tol": [Interval(numbers.Real, 0, None, closed="neither")],
+        "max_iter": [Interval(numbers.Integral, 1, None)],
+        "use_actions": [Options("auto", True, False)],
+        "warm_start": ["boolean"],
+        "l2": [Hidden(Options(DEPRECATED)), Interval(numbers.Real, 0, None, closed="left")],
+        "feature_scaling": [Hidden(Options(DEPRECATED)), Options(*_SCALINGS)],
+    }
+
+    def __init__(self, mdp=None, features=None, alpha=1e-3, feature_scale="none",
                  solver="auto", tol=1e-7, max_iter=200, use_actions="auto",
-                 warm_start=False):
+                 warm_start=False, l2=DEPRECATED, feature_scaling=DEPRECATED):
         self.mdp = mdp
         self.features = features
-        self.l2 = l2
-        self.feature_scaling = feature_scaling
+        self.alpha = alpha
+        self.feature_scale = feature_scale
         self.solver = solver
         self.tol = tol
         self.max_iter = max_iter
         self.use_actions = use_actions
         self.warm_start = warm_start
+        self.l2 = l2
+        self.feature_scaling = feature_scaling
 
-    def _check_params(self):
-        if not isinstance(self.mdp, TabularMDP):
-            raise TypeError(f"mdp: expected a dmirl.TabularMDP (the learner's MDP), got "
-                            f"{type(self.mdp).__name__}")
-        if (isinstance(self.l2, bool) or not isinstance(self.l2, numbers.Real)
-                or not np.isfinite(self.l2) or self.l2 < 0):
-            raise ValueError(f"l2: must be a finite number >= 0, got {self.l2!r}")
-        if self.feature_scaling not in _SCALINGS:
-            raise ValueError(f"feature_scaling: must be one of {_SCALINGS}, got "
-                             f"{self.feature_scaling!r}")
-        if self.solver not in _SOLVERS:
-            raise ValueError(f"solver: must be one of {_SOLVERS}, got {self.solver!r}")
-        if not (isinstance(self.tol, numbers.Real) and self.tol > 0):
-            raise ValueError(f"tol: must be a positive number, got {self.tol!r}")
-        if not (isinstance(self.max_iter, numbers.Integral) and self.max_iter >= 1):
-            raise ValueError(f"max_iter: must be a positive integer, got {self.max_iter!r}")
+    def _renamed(self):
+        """``(alpha, feature_scale)``, from their former names where those were given."""
+        return (renamed_parameter(self, "l2", "alpha", defaults=(1e-3,), stacklevel=5),
+                renamed_parameter(self, "feature_scaling", "feature_scale",
+                                  defaults=("none",), stacklevel=5))
 
     def _features(self):
         Phi = self.mdp.features if self.features is None else as_features(
@@ -464,6 +479,7 @@ class MaxEntIRL(BaseEstimator):
             Phi = Phi.toarray()
         return np.asarray(Phi, dtype=np.float64)
 
+    @fit_context
     def fit(self, X, y=None):
         """Learn ``theta`` from demonstrations.
 
@@ -478,21 +494,20 @@ class MaxEntIRL(BaseEstimator):
         -------
         self
         """
-        self._check_params()
-        return self._fit_trajectories(X)
+        return self._fit_trajectories(X, *self._renamed())
 
-    def _fit_trajectories(self, trajectories):
+    def _fit_trajectories(self, trajectories, alpha, feature_scale):
         mdp = self.mdp
         Phi = self._features()
         k = Phi.shape[1]
-        if self.feature_scaling == "std":
+        if feature_scale == "std":
             scale = Phi.std(axis=0)
             scale[scale == 0] = 1.0
         else:
             scale = np.ones(k)
         Phis = Phi / scale
         z, u, pairs, start = demonstration_statistics(mdp, trajectories, self.use_actions)
-        obj = _Objective(mdp, Phis, z, u, pairs, float(self.l2))
+        obj = _Objective(mdp, Phis, z, u, pairs, float(alpha))
         solver = self.solver
         if solver == "auto":
             solver = "newton" if k <= _NEWTON_MAX_K else "lbfgs"
@@ -531,15 +546,6 @@ class MaxEntIRL(BaseEstimator):
         self.n_demonstrations_ = len(as_trajectory_set(trajectories))
         self._soft_warm = (mdp, obj.sol.V, obj.sol.lu)
         return self
-
-    def reward(self, features) -> np.ndarray:
-        """The learned state reward ``Phi @ coef_``: (S,) for ``features (S, k)``."""
-        check_is_fitted(self, "coef_")
-        Phi = as_features(features, "features")
-        if Phi.shape[1] != self.n_features_in_:
-            raise ValueError(f"features: has {Phi.shape[1]} columns, but the model was "
-                             f"fitted with {self.n_features_in_} features")
-        return np.asarray(Phi @ self.coef_).ravel()
 
 
 def top_fraction_indices(scores, top_fraction: float) -> np.ndarray:
@@ -584,14 +590,21 @@ class ScoreFilteredMaxEnt(MaxEntIRL):
     (others as :class:`MaxEntIRL`)
     """
 
-    def __init__(self, mdp=None, features=None, top_fraction=0.5, l2=1e-3,
-                 feature_scaling="none", solver="auto", tol=1e-7, max_iter=200,
-                 use_actions="auto", warm_start=False):
-        super().__init__(mdp=mdp, features=features, l2=l2, feature_scaling=feature_scaling,
+    _parameter_constraints = {
+        **MaxEntIRL._parameter_constraints,
+        "top_fraction": [Interval(numbers.Real, 0, 1, closed="right")],
+    }
+
+    def __init__(self, mdp=None, features=None, top_fraction=0.5, alpha=1e-3,
+                 feature_scale="none", solver="auto", tol=1e-7, max_iter=200,
+                 use_actions="auto", warm_start=False, l2=DEPRECATED,
+                 feature_scaling=DEPRECATED):
+        super().__init__(mdp=mdp, features=features, alpha=alpha, feature_scale=feature_scale,
                          solver=solver, tol=tol, max_iter=max_iter, use_actions=use_actions,
-                         warm_start=warm_start)
+                         warm_start=warm_start, l2=l2, feature_scaling=feature_scaling)
         self.top_fraction = top_fraction
 
+    @fit_context
     def fit(self, X, y=None):
         """Keep the top-q trajectories by score ``y (r,)`` and fit MaxEnt on them.
 
@@ -599,16 +612,13 @@ class ScoreFilteredMaxEnt(MaxEntIRL):
         -------
         self
         """
-        self._check_params()
-        q = self.top_fraction
-        if isinstance(q, bool) or not isinstance(q, numbers.Real) or not 0 < q <= 1:
-            raise ValueError(f"top_fraction: must lie in (0, 1], got {q!r}")
+        alpha, feature_scale = self._renamed()
         if y is None:
             raise ValueError("scores: ScoreFilteredMaxEnt needs y, one score per trajectory")
         traj = as_trajectory_set(X, n_states=self.mdp.n_states)
         v = as_float_array(y, "scores", ndim=1)
         if v.size != len(traj):
             raise ValueError(f"scores: got {v.size} scores for {len(traj)} trajectories")
-        kept = top_fraction_indices(v, q)
+        kept = top_fraction_indices(v, self.top_fraction)
         self.kept_ = kept
-        return self._fit_trajectories(traj.subset(kept))
+        return self._fit_trajectories(traj.subset(kept), alpha, feature_scale)

@@ -12,8 +12,9 @@ so ``Pr(y_i = j) = sigma(theta_j - eta_i) - sigma(theta_{j-1} - eta_i)`` with
 ``eta_i = w . psi_i``, ``theta_{-1} = -inf`` and ``theta_{J-1} = +inf``. The
 thresholds stay ordered through the parametrisation ``theta_0 = c_0``,
 ``theta_j = theta_{j-1} + exp(c_j)``. ``(w, c)`` minimise the mean negative
-log-likelihood plus ``(alpha / 2) ||w||^2`` (on columns of M divided by their
-largest absolute value, as DM-IRL's lasso does), by L-BFGS with the analytic
+log-likelihood plus ``(alpha / 2) ||w||^2`` (on columns of M divided by
+``feature_scale``, by default their largest absolute value, as DM-IRL's lasso
+does), by L-BFGS with the analytic
 gradient (scipy). Like comparisons, ratings fix the reward's direction only;
 its scale is set from the scores' range
 (:func:`dmirl.baselines._common.range_scale`).
@@ -32,9 +33,18 @@ import warnings
 import numpy as np
 from scipy.optimize import minimize
 from scipy.special import expit, log_expit
-from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.base import BaseEstimator
 
-from ._common import RewardMixin, check_scored, range_scale
+from .._validation import InstanceOf, Interval, Options
+from ..estimators.base import (
+    ParameterConstraintsMixin,
+    ScoreRegressorMixin,
+    column_divisor,
+    fit_context,
+    validate_scored,
+)
+from ..scaling import FeatureScaler
+from ._common import range_scale
 
 __all__ = ["OrdinalConvergenceWarning", "OrdinalRegression", "rating_classes"]
 
@@ -123,7 +133,7 @@ def _objective(x, Ms, labels, J, alpha):
     return f, np.concatenate([g_w, g_c])
 
 
-class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
+class OrdinalRegression(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     """Cumulative-link logistic model of ratings on discounted feature sums.
 
     Parameters
@@ -138,6 +148,9 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
     warm_start : bool
         Start from the previous fit's weights and thresholds when it had the
         same number of features and classes (as along a growing set).
+    feature_scale : "max", "none", (k,) array or FeatureScaler
+        The per-feature divisor of the columns of ``M`` the penalty sees, as in
+        :class:`dmirl.DMIRL` (``"max"``: each column's largest absolute value).
 
     Attributes
     ----------
@@ -154,16 +167,31 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
     log_likelihood_ : float
         Mean log-likelihood at the optimum (penalty excluded).
     converged_ : bool
+    scale_ : (k,) ndarray
+        The divisor of every column of ``M`` used.
     n_features_in_ : int
     """
 
+    _parameter_constraints = {
+        "n_classes": [None, Interval(numbers.Integral, 2, None)],
+        "alpha": [Interval(numbers.Real, 0, None, closed="left")],
+        "tol": [Interval(numbers.Real, 0, None, closed="neither")],
+        "max_iter": [Interval(numbers.Integral, 1, None)],
+        "warm_start": ["boolean"],
+        "feature_scale": [Options("max", "none"), "array-like",
+                          InstanceOf(FeatureScaler, "a fitted FeatureScaler")],
+    }
+
     def __init__(self, n_classes=None, alpha=1e-3, tol=1e-8, max_iter=1000,
-                 warm_start=False):
+                 warm_start=False, feature_scale="max"):
         self.n_classes = n_classes
         self.alpha = alpha
         self.tol = tol
         self.max_iter = max_iter
         self.warm_start = warm_start
+        self.feature_scale = feature_scale
+
+    @fit_context
 
     def fit(self, X, y):
         """Fit ``(w, thresholds)`` to the ratings implied by the scores ``y``.
@@ -179,21 +207,13 @@ class OrdinalRegression(RewardMixin, RegressorMixin, BaseEstimator):
         -------
         self
         """
-        if self.n_classes is not None and (isinstance(self.n_classes, bool) or not isinstance(
-                self.n_classes, numbers.Integral) or self.n_classes < 2):
-            raise ValueError(f"n_classes: must be None or an integer >= 2, got "
-                             f"{self.n_classes!r}")
-        if (isinstance(self.alpha, bool) or not isinstance(self.alpha, numbers.Real)
-                or not np.isfinite(self.alpha) or self.alpha < 0):
-            raise ValueError(f"alpha: must be a finite number >= 0, got {self.alpha!r}")
-        M, v = check_scored(X, y, "OrdinalRegression")
+        M, v = validate_scored(self, X, y)
         r, k = M.shape
         labels, J = rating_classes(v, self.n_classes)
-        self.n_features_in_ = k
         self.classes_ = labels
         self.n_classes_ = J
-        scale = np.abs(M).max(axis=0)
-        scale[scale == 0] = 1.0
+        scale = column_divisor(self.feature_scale, M)
+        self.scale_ = scale
         Ms = M / scale
         if J < 2:
             w = np.zeros(k)

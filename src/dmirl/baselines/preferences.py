@@ -19,10 +19,19 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.base import BaseEstimator
 from sklearn.linear_model import LogisticRegression
 
-from ._common import RewardMixin, check_scored, range_scale
+from .._validation import Hidden, Interval, Options
+from ..estimators.base import (
+    DEPRECATED,
+    ParameterConstraintsMixin,
+    ScoreRegressorMixin,
+    fit_context,
+    renamed_parameter,
+    validate_scored,
+)
+from ._common import range_scale
 
 __all__ = ["BradleyTerry", "pairwise_comparisons"]
 
@@ -44,7 +53,7 @@ def pairwise_comparisons(M, scores):
     pairs : (p, 2) int ndarray
         ``(winner, loser)`` indices.
     """
-    M, v = check_scored(M, scores, "pairwise_comparisons")
+    M, v = validate_scored(None, M, scores)
     i, j = np.triu_indices(v.size, k=1)
     keep = v[i] != v[j]
     i, j = i[keep], j[keep]
@@ -54,19 +63,23 @@ def pairwise_comparisons(M, scores):
     return M[win] - M[lose], np.column_stack([win, lose])
 
 
-class BradleyTerry(RewardMixin, RegressorMixin, BaseEstimator):
+class BradleyTerry(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     """Reward weights from all pairwise comparisons implied by the scores.
 
     Parameters
     ----------
-    C : float > 0
-        Inverse L2 strength of the logistic regression, scikit-learn's
-        convention: the penalty ``||w||^2 / 2`` against ``C`` times the summed
+    alpha : float > 0
+        Weight of the L2 penalty ``(alpha / 2) ||w||^2`` against the summed
         log-loss of the comparisons (each comparison entered once in each
-        orientation, so the sum counts it twice).
+        orientation, so the sum counts it twice): ``1 / alpha`` is the ``C`` of
+        scikit-learn's logistic regression.
     tol : float
         Tolerance of scikit-learn's lbfgs solver.
     max_iter : int
+    C : float > 0
+        Deprecated: the former parameter, ``1 / alpha``; it warns
+        (``FutureWarning``), is used as scikit-learn's ``C``, and is removed in the
+        next release.
 
     Attributes
     ----------
@@ -81,10 +94,20 @@ class BradleyTerry(RewardMixin, RegressorMixin, BaseEstimator):
     n_features_in_ : int
     """
 
-    def __init__(self, C=1.0, tol=1e-8, max_iter=1000):
-        self.C = C
+    _parameter_constraints = {
+        "alpha": [Interval(numbers.Real, 0, None, closed="neither")],
+        "tol": [Interval(numbers.Real, 0, None, closed="neither")],
+        "max_iter": [Interval(numbers.Integral, 1, None)],
+        "C": [Hidden(Options(DEPRECATED)), Interval(numbers.Real, 0, None, closed="neither")],
+    }
+
+    def __init__(self, alpha=1.0, tol=1e-8, max_iter=1000, C=DEPRECATED):
+        self.alpha = alpha
         self.tol = tol
         self.max_iter = max_iter
+        self.C = C
+
+    @fit_context
 
     def fit(self, X, y):
         """Fit ``w`` to the comparisons implied by ``y``.
@@ -100,13 +123,13 @@ class BradleyTerry(RewardMixin, RegressorMixin, BaseEstimator):
         -------
         self
         """
-        if (isinstance(self.C, bool) or not isinstance(self.C, numbers.Real)
-                or not np.isfinite(self.C) or self.C <= 0):
-            raise ValueError(f"C: must be a finite number > 0, got {self.C!r}")
-        M, v = check_scored(X, y, "BradleyTerry")
+        if isinstance(self.C, str):
+            C = 1.0 / float(self.alpha)
+        else:
+            C = float(renamed_parameter(self, "C", "alpha", defaults=(1.0,)))
+        M, v = validate_scored(self, X, y)
         k = M.shape[1]
         D, _ = pairwise_comparisons(M, v)
-        self.n_features_in_ = k
         self.n_comparisons_ = int(D.shape[0])
         if D.shape[0] == 0:
             # All scores tie: no comparison, no information about w.
@@ -114,7 +137,7 @@ class BradleyTerry(RewardMixin, RegressorMixin, BaseEstimator):
         else:
             Xp = np.vstack([D, -D])
             yp = np.concatenate([np.ones(len(D)), np.zeros(len(D))])
-            lr = LogisticRegression(C=float(self.C), fit_intercept=False, tol=float(self.tol),
+            lr = LogisticRegression(C=C, fit_intercept=False, tol=float(self.tol),
                                     max_iter=int(self.max_iter))
             lr.fit(Xp, yp)
             w = lr.coef_.ravel().copy()

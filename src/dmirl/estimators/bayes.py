@@ -1,14 +1,14 @@
 """Bayesian DM-IRL: Bayesian linear regression of scores on psi, in the r x r dual form.
 
-Model (SPEC §1, §2)
--------------------
+Model (docs/design.md, "The method" and "Scores and noise")
+-----------------------------------------------------------
 The judge's score of trajectory i is ``v_i = psi_i . w + e_i`` with
 
 * prior ``w ~ N(0, tau^2 I_k)`` (``prior_var = tau^2``, given or set by
   empirical Bayes: maximising the evidence ``p(v | tau^2, sigma^2)``);
 * noise ``e_i ~ N(0, sigma^2 h_i)``, independent, with ``h_i = 1``
   (``noise="homoscedastic"``) or ``h_i = v_true_i^2`` (``noise="multiplicative"``,
-  the judge of SPEC §2, ``v = v_true (1 + U / 2)``, ``U ~ Uniform(-eta, eta)``,
+  the paper's judge, ``v = v_true (1 + U / 2)``, ``U ~ Uniform(-eta, eta)``,
   whose relative variance is ``sigma^2 = eta^2 / 12``:
   :func:`multiplicative_noise_var`). The multiplicative weights use the
   posterior's own estimate of ``v_true_i^2`` (mean squared plus variance),
@@ -42,7 +42,9 @@ import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted
 
-from ._validation import as_features, check_finite, check_rng
+from .._validation import Interval, Options, check_finite, check_rng
+from ..evaluation import learning_score
+from .base import ParameterConstraintsMixin, RewardMixin, fit_context, validate_scored
 
 __all__ = ["BayesianDMIRL", "multiplicative_noise_var", "posterior_learning_scores"]
 
@@ -52,8 +54,9 @@ _GRID11 = np.linspace(-1.0, 1.0, 11)
 
 
 def multiplicative_noise_var(eta: float) -> float:
-    """Relative noise variance ``sigma^2 = eta^2 / 12`` of the judge of SPEC §2.
+    """Relative noise variance ``sigma^2 = eta^2 / 12`` of the paper's judge.
 
+    The judge of docs/design.md, "Scores and noise" (the paper, caption of Fig. 1):
     ``v = v_true + 0.5 U v_true`` with ``U ~ Uniform(-eta, eta)`` has
     ``Var(v | v_true) = 0.25 * eta^2 / 3 * v_true^2``.
     """
@@ -77,22 +80,16 @@ def _log_evidence(log_tau2, log_s2, lam, y2, log_h_sum):
                    + lam.size * np.log(2 * np.pi))
 
 
-def _check_var(value, name):
-    if isinstance(value, str):
-        if value != "evidence":
-            raise ValueError(f"{name}: must be a positive number or 'evidence', got {value!r}")
-        return None
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or \
-            not np.isfinite(value) or value < 0:
-        raise ValueError(f"{name}: must be a finite number >= 0 or 'evidence', got {value!r}")
-    return float(value)
+def _given(value):
+    """A variance given as a number, or None for "evidence" (fit it)."""
+    return None if isinstance(value, str) else float(value)
 
 
-class BayesianDMIRL(RegressorMixin, BaseEstimator):
+class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEstimator):
     """Bayesian DM-IRL: a Gaussian posterior over ``w`` from scored trajectories.
 
     ``X`` is the ``(r, k)`` matrix ``M`` of discounted feature sums
-    ``psi(tau_i)`` (SPEC §1) and ``y`` the scores ``v``. The posterior mean
+    ``psi(tau_i)`` (docs/design.md, "Conventions") and ``y`` the scores ``v``. The posterior mean
     ``coef_`` plays the role of DMIRL's ``w_hat`` (it is the ridge solution
     with penalty ``sigma^2 / tau^2``); the posterior covariance says how sure
     each prediction is. See the module docstring for the model and the dual
@@ -106,7 +103,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
     noise_var : float >= 0 or "evidence"
         ``sigma^2``: the score noise variance (homoscedastic) or the relative
         variance ``Var(v_i) / v_true_i^2`` (multiplicative; ``eta^2 / 12`` for
-        SPEC §2's judge, :func:`multiplicative_noise_var`). 0 means exact
+        the paper's judge, :func:`multiplicative_noise_var`). 0 means exact
         scores (a floor of ``jitter`` times the mean squared score on every
         noise variance keeps ``K`` invertible).
     noise : {"homoscedastic", "multiplicative"}
@@ -132,6 +129,14 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
     n_features_in_ : int
     """
 
+    _parameter_constraints = {
+        "prior_var": [Interval(numbers.Real, 0, None, closed="neither"), Options("evidence")],
+        "noise_var": [Interval(numbers.Real, 0, None, closed="left"), Options("evidence")],
+        "noise": [Options(*_NOISES)],
+        "n_reweight": [Interval(numbers.Integral, 1, None)],
+        "jitter": [Interval(numbers.Real, 0, None, closed="left")],
+    }
+
     def __init__(self, prior_var="evidence", noise_var="evidence", noise="homoscedastic",
                  n_reweight=3, jitter=1e-10):
         self.prior_var = prior_var
@@ -140,34 +145,20 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         self.n_reweight = n_reweight
         self.jitter = jitter
 
-    # -- validation -----------------------------------------------------------
-    def _check_params(self):
-        tau2 = _check_var(self.prior_var, "prior_var")
-        if tau2 is not None and tau2 <= 0:
-            raise ValueError(f"prior_var: must be > 0, got {self.prior_var!r}")
-        s2 = _check_var(self.noise_var, "noise_var")
-        if self.noise not in _NOISES:
-            raise ValueError(f"noise: must be one of {_NOISES}, got {self.noise!r}")
-        if isinstance(self.n_reweight, bool) or not isinstance(self.n_reweight, numbers.Integral) \
-                or self.n_reweight < 1:
-            raise ValueError(f"n_reweight: must be an integer >= 1, got {self.n_reweight!r}")
-        if not (isinstance(self.jitter, numbers.Real) and self.jitter >= 0):
-            raise ValueError(f"jitter: must be a number >= 0, got {self.jitter!r}")
-        return tau2, s2
-
-    def _validate(self, X, y=None, reset=True):
-        # one input rule for every estimator on M (issue 9's short messages)
-        from .estimators import validate_scored
-
-        if sp.issparse(X):
-            X = X.toarray()  # M is r x k with r small
-        return validate_scored(self, X, y, reset)
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.sparse = True  # M is densified: it is r x k with r small
+        return tags
 
     # -- fitting --------------------------------------------------------------
+    @fit_context
     def fit(self, X, y):
-        """Posterior of ``w`` given ``M = X (r, k)`` and scores ``y (r,)``; returns self."""
-        tau2_fixed, s2_fixed = self._check_params()
-        M, v = self._validate(X, y)
+        """Posterior of ``w`` given ``M = X (r, k)`` and scores ``y (r,)``; returns self.
+
+        A scipy.sparse ``M`` is densified (``M`` is r x k with r small).
+        """
+        tau2_fixed, s2_fixed = _given(self.prior_var), _given(self.noise_var)
+        M, v = validate_scored(self, X, y, accept_sparse=True)
         r = M.shape[0]
         G = M @ M.T
         # absolute floor on every noise variance, on the scale of the scores
@@ -340,7 +331,8 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         mean : (n,) ndarray
         std : (n,) ndarray, if ``return_std``
         """
-        M = self._validate(X, reset=False)[0]
+        check_is_fitted(self, "coef_")
+        M = validate_scored(self, X, reset=False, accept_sparse=True)[0]
         mean, var = self._mean_var(M)
         if not return_std:
             return mean
@@ -348,12 +340,6 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
             var = var + self.noise_var_ * (mean ** 2 + var if self.noise == "multiplicative"
                                            else 1.0)
         return mean, np.sqrt(var)
-
-    def reward(self, features) -> np.ndarray:
-        """Posterior mean of the state reward, ``Phi @ coef_``: (S,) for ``Phi (S, k)``."""
-        check_is_fitted(self, "coef_")
-        Phi = self._features(features)
-        return np.asarray(Phi @ self.coef_).ravel()
 
     def reward_std(self, features) -> np.ndarray:
         """Posterior standard deviation of the reward of every state.
@@ -368,15 +354,7 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
         (S,) ndarray
             ``sqrt(phi(s)^T Sigma phi(s))``, in the dual form (O(S r k)).
         """
-        check_is_fitted(self, "coef_")
-        return np.sqrt(self._mean_var(self._features(features))[1])
-
-    def _features(self, features):
-        Phi = as_features(features, "features", keep_float32=True)
-        if Phi.shape[1] != self.n_features_in_:
-            raise ValueError(f"features: has {Phi.shape[1]} columns, but BayesianDMIRL was "
-                             f"fitted with {self.n_features_in_} features")
-        return Phi
+        return np.sqrt(self._mean_var(self._reward_features(features))[1])
 
     def sample_coef(self, n: int, rng=None) -> np.ndarray:
         """``n`` exact posterior samples of w by Matheron's rule (no (k, k) matrix).
@@ -406,14 +384,14 @@ class BayesianDMIRL(RegressorMixin, BaseEstimator):
 
     def sample_reward(self, features, n: int, rng=None) -> np.ndarray:
         """``(S, n)`` posterior samples of the state reward ``Phi w``."""
-        Phi = self._features(features)
+        Phi = self._reward_features(features)
         W = self.sample_coef(n, rng)
         return np.asarray(Phi @ W.T)
 
 
 def posterior_learning_scores(model: BayesianDMIRL, mdp, true_reward, n_samples: int = 100,
                               features=None, rng=None) -> np.ndarray:
-    """The posterior of the learning score f (SPEC §3), by sampling.
+    """The posterior of the learning score f (docs/design.md, "The learning score").
 
     Each posterior sample ``w`` gives a reward ``Phi w``, its optimal policy
     in ``mdp`` and that policy's f against ``true_reward``; all samples are
@@ -436,8 +414,6 @@ def posterior_learning_scores(model: BayesianDMIRL, mdp, true_reward, n_samples:
     f : (n_samples,) ndarray
         In [0, 1]; summarise with its mean or quantiles.
     """
-    from .evaluation import learning_score
-
     Phi = mdp.features if features is None else features
     R = model.sample_reward(Phi, n_samples, rng)
     return np.atleast_1d(learning_score(mdp, true_reward, R))

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from sklearn.linear_model import ElasticNet, Ridge
 
-from dmirl._enet import elastic_net, enet_duality_gap, ridge_dual
+from dmirl.estimators import elastic_net, enet_duality_gap, ridge_dual
 
 
 def _wide(seed=0, n=30, p=4000):
@@ -56,7 +56,7 @@ def test_elastic_net_refuses_l1_ratio_one_and_warns_when_stopped_early():
     X, y = _wide(p=500)
     with pytest.raises(ValueError, match="l1_ratio"):
         elastic_net(X, y, 1e-2, 1.0)
-    from dmirl._lasso import LassoConvergenceWarning
+    from dmirl import LassoConvergenceWarning
     with pytest.warns(LassoConvergenceWarning, match="duality gap"):
         res = elastic_net(X, y, 1e-3, 0.5, tol=1e-15, max_iter=1)
     assert not res.converged

@@ -1,4 +1,4 @@
-"""Tests for the exact LASSO solver (``dmirl._lasso``), against scikit-learn and
+"""Tests for the exact LASSO solver (``dmirl.estimators.lasso``), against scikit-learn and
 against the optimality conditions written out independently of the solver."""
 
 import warnings
@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import Lasso, LassoLars
 
-from dmirl._lasso import (
+from dmirl.estimators.lasso import (
     LassoConvergenceWarning,
     alpha_max,
     duality_gap,
@@ -372,7 +372,7 @@ def test_duplicate_groups_give_the_lassolars_objective_of_the_collapsed_problem(
 
 
 def test_working_set_never_holds_two_copies_of_a_column():
-    from dmirl._lasso import _N_ADD, _N_CHECK, _N_INIT, _solve_on, _WorkingSet
+    from dmirl.estimators.lasso import _N_ADD, _N_CHECK, _N_INIT, _solve_on, _WorkingSet
 
     X, y = _histogram_problem(19)
     n = X.shape[0]
@@ -397,9 +397,9 @@ def test_active_gram_inverse_stays_accurate_with_nearly_dependent_columns():
     # Columns that are sparse combinations of 12 base columns plus a 1e-6
     # perturbation: many joins at squared sines far below 1e-3.  The explicit
     # inverse of the active Gram block must keep matching a fresh inverse (a
-    # drifted one once let a dependent column in: cond(G_AA) = 1e16 on Fig. 2c
-    # data), and the active Gram block must stay non-singular.
-    from dmirl._lasso import _Path
+    # drifted one lets a dependent column in), and the active Gram block must stay
+    # non-singular.
+    from dmirl.estimators._homotopy import HomotopyPath
 
     for seed in range(3):
         rng = np.random.default_rng(seed)
@@ -411,7 +411,7 @@ def test_active_gram_inverse_stays_accurate_with_nearly_dependent_columns():
         X = np.hstack([B, B @ C + 1e-6 * rng.random((n, 300)) * rng.random(300)])
         X /= X.max(axis=0)
         y = -(X[:, :12] @ rng.uniform(1, 3, 12))
-        path = _Path(X.T @ X, X.T @ y, n)
+        path = HomotopyPath(X.T @ X, X.T @ y, n)
         while path.lam > 1e-3 and path.run(1e-3, 1):
             A = path.active
             GA = path.G[np.ix_(A, A)]
@@ -450,9 +450,9 @@ def test_copies_share_the_weight_of_their_group_equally():
         (3, 285, 1391484133, -3.6456931644058557, "uniform"),
     ],
 )
-def test_tied_tiny_problems_that_used_to_stall_now_converge(n, p, seed, log_frac, kind):
-    # Before columns beyond the boundary joined at once, these stopped with
-    # relative gaps of 0.01-1 (40 of 1,500 random tiny tied problems; now none).
+def test_tied_tiny_problems_converge(n, p, seed, log_frac, kind):
+    # Tied columns left beyond the boundary must join at once, or these stall with
+    # relative gaps of 0.01-1.
     X, y, _ = _problem(n, p, seed, kind=kind)
     alpha = 10**log_frac * np.max(np.abs(X.T @ y)) / n
     res = lasso(X, y, alpha)
@@ -462,10 +462,11 @@ def test_tied_tiny_problems_that_used_to_stall_now_converge(n, p, seed, log_frac
 
 
 def test_a_join_whose_gram_block_is_exactly_singular_is_skipped(monkeypatch):
-    # Regression (Fig. 2c data): the re-inversion of an ill-conditioned join met a
-    # G_AA that is singular in floating point. Such a column must be skipped, and
-    # the solve still certified, not crash with LinAlgError.
-    import dmirl._lasso as L
+    # The re-inversion of an ill-conditioned join can meet a G_AA that is singular
+    # in floating point (as on Fig. 2c data): such a column must be skipped and the
+    # solve still certified, not crash with LinAlgError.
+    import dmirl.estimators._homotopy as H
+    from dmirl.estimators import lasso
 
     real_inv = np.linalg.inv
     calls = {"n": 0}
@@ -476,18 +477,18 @@ def test_a_join_whose_gram_block_is_exactly_singular_is_skipped(monkeypatch):
             raise np.linalg.LinAlgError("Singular matrix")
         return real_inv(a)
 
-    monkeypatch.setattr(L, "_ILL_UPDATE", 1.0)  # every join takes the re-inversion
-    monkeypatch.setattr(L.np.linalg, "inv", flaky_inv)
+    monkeypatch.setattr(H, "_ILL_UPDATE", 1.0)  # every join takes the re-inversion
+    monkeypatch.setattr(H.np.linalg, "inv", flaky_inv)
     rng = np.random.default_rng(0)
     X = rng.random((12, 60))
     y = X[:, :4] @ np.array([1.0, -2.0, 0.5, 3.0])
-    res = L.lasso(X, y, 1e-3, tol=1e-6)
+    res = lasso(X, y, 1e-3, tol=1e-6)
     assert calls["n"] == 1
     assert res.converged and res.relative_gap <= 1e-6
 
 
 def test_lasso_results_compare_by_identity_and_hash():
-    from dmirl._lasso import lasso
+    from dmirl.estimators import lasso
     X = np.random.default_rng(0).normal(size=(8, 4))
     y = X @ np.array([1.0, 0.0, -2.0, 0.0])
     a, b = lasso(X, y, 0.01), lasso(X, y, 0.01)

@@ -1,7 +1,7 @@
 """Ridge and elastic net for few rows and many columns, solved in the dual.
 
 DM-IRL's wide problems (``n`` about 30 scored trajectories, ``p`` about 63,000
-features, SPEC §5) are cheap in the ``n``-dimensional dual space.
+features, docs/design.md, "Terrain") are cheap in the ``n``-dimensional dual space.
 
 Objective (scikit-learn's ``ElasticNet`` scaling, no intercept)::
 
@@ -26,7 +26,7 @@ which makes the method globally convergent (``D`` is strongly concave) and
 locally quadratic. An iteration costs one ``X^T d`` over all ``p`` columns
 and ``O(n^2 |A|)`` for the Gram block. Convergence is certified by the
 relative duality gap ``(P(w(u)) - D(u)) / P(w(u)) <= tol``, as for the
-LASSO of :mod:`dmirl._lasso`.
+LASSO of :mod:`dmirl.estimators.lasso`.
 """
 
 from __future__ import annotations
@@ -37,7 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from ._lasso import LassoConvergenceWarning, _single_threaded_blas, _xt
+from ..linalg import single_threaded_blas, transposed_product
+from .lasso import LassoConvergenceWarning
 
 __all__ = ["ElasticNetResult", "elastic_net", "enet_duality_gap", "ridge_dual"]
 
@@ -90,7 +91,7 @@ def ridge_dual(X, y, alpha) -> np.ndarray:
         ``X^T (X X^T + n alpha I)^{-1} y``.
     """
     n = X.shape[0]
-    with _single_threaded_blas():
+    with single_threaded_blas():
         K = X @ X.T
         K[np.diag_indices(n)] += n * float(alpha)
         u = scipy.linalg.solve(K, y, assume_a="pos")
@@ -139,7 +140,7 @@ def _newton(X, y, u, lam1, lam2, tol, max_iter):
     ``tol`` or no step raises ``D`` any more.
     """
     n = X.shape[0]
-    c = _xt(X, u)
+    c = transposed_product(X, u)
     D = _dual_value(y, u, c, lam1, lam2, n)
     steps = 0
     while steps < int(max_iter):
@@ -155,7 +156,7 @@ def _newton(X, y, u, lam1, lam2, tol, max_iter):
         H = (XA @ XA.T) / lam2
         H[np.diag_indices(n)] += n
         d = scipy.linalg.solve(H, g, assume_a="pos")
-        cd = _xt(X, d)
+        cd = transposed_product(X, d)
         slope = float(g @ d)
         t = 1.0
         while True:
@@ -192,7 +193,7 @@ def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
     max_iter : int
         Newton steps at most, over all working-set rounds.
     warn : bool
-        Warn (:class:`dmirl._lasso.LassoConvergenceWarning`) when ``tol`` was
+        Warn (:class:`dmirl.LassoConvergenceWarning`) when ``tol`` was
         not reached.
 
     Returns
@@ -203,8 +204,8 @@ def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
     X = np.asarray(X, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     n, p = X.shape
-    with _single_threaded_blas():
-        c = _xt(X, y)
+    with single_threaded_blas():
+        c = transposed_product(X, y)
         size = min(p, 10 * n)
         work = np.sort(np.argpartition(-np.abs(c), size - 1)[:size]) if size < p \
             else np.arange(p)
@@ -216,7 +217,7 @@ def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
         while True:
             u, s = _newton(X[:, work], y, u, lam1, lam2, 0.1 * tol, int(max_iter) - steps)
             steps += s
-            c = _xt(X, u)
+            c = transposed_product(X, u)
             active = np.flatnonzero(np.abs(c) > lam1)
             w = np.zeros(p)
             w[active] = (c[active] - lam1 * np.sign(c[active])) / lam2

@@ -6,7 +6,7 @@ from sklearn.base import clone
 from sklearn.model_selection import GridSearchCV
 
 import dmirl
-from dmirl._bayes import BayesianDMIRL, multiplicative_noise_var, posterior_learning_scores
+from dmirl.estimators import BayesianDMIRL, multiplicative_noise_var, posterior_learning_scores
 
 
 def _data(r=12, k=7, noise=0.3, seed=0):

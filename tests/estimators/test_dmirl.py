@@ -71,7 +71,7 @@ def test_rank_warning_can_be_silenced():
 def test_max_column_scaling_reports_coef_in_original_units():
     Phi, w, M, v = _linear_instance(seed=4)
     Ms = M * np.array([1e3, 1, 1e-3, 1, 1])
-    est = DMIRL(column_scaling="max").fit(Ms, v)
+    est = DMIRL(feature_scale="max").fit(Ms, v)
     np.testing.assert_allclose(Ms @ est.coef_, v, atol=1e-8)
     assert not np.allclose(est.scale_, 1)
 
@@ -203,25 +203,25 @@ def test_lasso_passes_scikit_learn_estimator_checks():
 @pytest.mark.parametrize("shape, rank", [((30, 500), 30), ((30, 500), 7), ((200, 6), 4),
                                          ((5, 5), 5)])
 def test_rank_matches_numpy_matrix_rank(shape, rank):
-    from dmirl.estimators import _numerical_rank
+    from dmirl.linalg import numerical_rank
 
     rng = np.random.default_rng(rank)
     r, k = shape
     M = rng.normal(size=(r, rank)) @ rng.normal(size=(rank, k))
     sv = np.linalg.svd(M, compute_uv=False)
     tol = sv[0] * np.sqrt(max(M.shape) * np.finfo(float).eps)
-    assert _numerical_rank(M) == np.linalg.matrix_rank(M, tol=tol) == rank
+    assert numerical_rank(M) == np.linalg.matrix_rank(M, tol=tol) == rank
 
 
 def test_rank_counts_a_nearly_dependent_direction_as_missing():
-    from dmirl.estimators import _numerical_rank
+    from dmirl.linalg import numerical_rank
 
     rng = np.random.default_rng(0)
     M = rng.normal(size=(40, 4))
     M[:, 3] = M[:, 2] + 1e-9 * rng.normal(size=40)
-    assert _numerical_rank(M) == 3
+    assert numerical_rank(M) == 3
     M[:, 3] = M[:, 2] + 1e-3 * rng.normal(size=40)
-    assert _numerical_rank(M) == 4
+    assert numerical_rank(M) == 4
 
 
 def test_lasso_ignores_all_zero_columns_exactly():
@@ -314,13 +314,38 @@ def test_lasso_cv_matches_grid_search_with_the_same_folds():
 
     _, M, v = _wide_instance(k=120)
     alphas = [1.0, 0.3, 0.1, 0.03]
-    cv = DMIRLCV(method="lasso", alphas=alphas, cv=4, column_scaling="none").fit(M, v)
-    gs = GridSearchCV(DMIRL(method="lasso", column_scaling="none"), {"alpha": alphas},
+    cv = DMIRLCV(method="lasso", alphas=alphas, cv=4, feature_scale="none").fit(M, v)
+    gs = GridSearchCV(DMIRL(method="lasso", feature_scale="none"), {"alpha": alphas},
                       cv=KFold(4), scoring="neg_mean_squared_error").fit(M, v)
     # equal folds of 30 / 4: the fold-averaged MSE equals the pooled one up to weights
     assert cv.alpha_ == gs.best_params_["alpha"]
-    ref = DMIRL(method="lasso", alpha=cv.alpha_, column_scaling="none").fit(M, v)
+    ref = DMIRL(method="lasso", alpha=cv.alpha_, feature_scale="none").fit(M, v)
     np.testing.assert_allclose(cv.coef_, ref.coef_, atol=1e-8)
+
+
+def _largest_fold_alpha_max(M, v, folds):
+    """max over the training folds of ||M_train^T v_train||_inf / r_train, by hand."""
+    from sklearn.model_selection import KFold
+
+    return max(float(np.abs(M[tr].T @ v[tr]).max()) / tr.size
+               for tr, _ in KFold(folds).split(M))
+
+
+def test_cv_ties_go_to_the_larger_alpha():
+    # Above alpha_max of every training fold the lasso zeroes every weight: the
+    # held-out predictions are all 0, so the CV errors of such alphas tie exactly.
+    _, M, v = _wide_instance(k=120)
+    amax = _largest_fold_alpha_max(M, v, 3)
+    tied = [2.0 * amax, 4.0 * amax, 3.0 * amax]
+    cv = DMIRLCV(method="lasso", alphas=tied, cv=3, feature_scale="none").fit(M, v)
+    assert cv.cv_mse_[0] == cv.cv_mse_[1] == cv.cv_mse_[2]
+    assert cv.cv_mse_[0] == pytest.approx(np.mean(v ** 2), rel=1e-12)
+    assert cv.alpha_ == 4.0 * amax
+    assert not np.any(cv.coef_)
+    # a strictly better alpha still wins over the tied ones
+    cv = DMIRLCV(method="lasso", alphas=tied + [0.01 * amax], cv=3,
+                 feature_scale="none").fit(M, v)
+    assert cv.cv_mse_[-1] < cv.cv_mse_[0] and cv.alpha_ == 0.01 * amax
 
 
 def test_cv_uses_the_feature_scale_and_reports_original_units():
@@ -328,12 +353,12 @@ def test_cv_uses_the_feature_scale_and_reports_original_units():
     from dmirl.scaling import feature_scale
     s = feature_scale(Phi, "std")
     cv = DMIRLCV(method="ridge", feature_scale=s).fit(M, v)
-    u = DMIRL(method="ridge", alpha=cv.alpha_, column_scaling="none").fit(M / s, v).coef_
+    u = DMIRL(method="ridge", alpha=cv.alpha_, feature_scale="none").fit(M / s, v).coef_
     np.testing.assert_allclose(cv.coef_, u / s, rtol=1e-8)
     np.testing.assert_allclose(cv.reward(Phi), Phi @ cv.coef_)
 
 
-# -- issue 9: one rule for M and the scores, short messages ---------------------------
+# -- one rule for M and the scores, short messages ----------------------------------
 
 
 @pytest.mark.parametrize("X, kind, pattern", [
@@ -375,11 +400,11 @@ def test_alpha_above_the_largest_useful_one_warns_with_that_alpha(method, extra)
     l1 = extra.get("l1_ratio", 1.0)
     amax = np.abs((M / scale).T @ v).max() / M.shape[0] / l1
     with pytest.warns(ZeroWeightsWarning, match=f"largest useful alpha .* = {amax:.4g}"):
-        est = DMIRL(method=method, alpha=1.01 * amax, column_scaling="max", **extra).fit(M, v)
+        est = DMIRL(method=method, alpha=1.01 * amax, feature_scale="max", **extra).fit(M, v)
     assert not est.coef_.any()
     with warnings.catch_warnings():
         warnings.simplefilter("error", ZeroWeightsWarning)
-        est = DMIRL(method=method, alpha=0.9 * amax, column_scaling="max", **extra).fit(M, v)
+        est = DMIRL(method=method, alpha=0.9 * amax, feature_scale="max", **extra).fit(M, v)
     assert est.coef_.any()
 
 

@@ -1,11 +1,12 @@
 """Exact LASSO for few rows and many columns, certified by a duality gap.
 
-The DM-IRL LASSO variant (SPEC §1, §7) fits ``r`` (about 30) scores with a pool of
-``k`` (about 63,000) non-negative features at ``alpha = 1e-3``.  At an ``alpha`` this
-small the solution interpolates the scores with about ``r`` features, and
-coordinate descent stalls far from it (SPEC §7: scikit-learn's ``Lasso`` at default
-settings stops at ``max_iter`` with ~2,000 non-zeros and a poor reward).  This
-module solves the problem exactly instead.
+The DM-IRL LASSO variant (docs/design.md, "The method") fits ``r`` (about 30)
+scores with a pool of ``k`` (about 63,000) non-negative features at ``alpha =
+1e-3``.  At an ``alpha`` this small the solution interpolates the scores with
+about ``r`` features, and coordinate descent stalls far from it (docs/design.md,
+"Findings": scikit-learn's ``Lasso`` at default settings stops at ``max_iter``
+with ~2,000 non-zeros and a poor reward).  This module solves the problem
+exactly instead.
 
 Objective (scikit-learn's scaling, no intercept)::
 
@@ -18,11 +19,12 @@ Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
    ``y`` (plus the support of ``coef_init``).
 2. Follow the LARS/homotopy path (Efron et al. 2004, lasso modification) of the
    LASSO restricted to ``W``, from ``alpha_max(W)`` down to ``alpha``, on the small
-   Gram matrix ``X_W^T X_W``; the active set has at most ``n`` columns, so the
-   inverse of its Gram block is updated by blocks at each join or drop.  Every
-   segment of the path is recorded.  The weights of the final active set ``A``
-   with signs ``s`` are then polished from a QR factorisation of ``X_A`` (the
-   stationarity equations ``X_A^T (y - X_A w_A) = n alpha s``).
+   Gram matrix ``X_W^T X_W`` (:mod:`dmirl.estimators._homotopy`); the active set
+   has at most ``n`` columns, so the inverse of its Gram block is updated by
+   blocks at each join or drop.  Every segment of the path is recorded.  The
+   weights of the final active set ``A`` with signs ``s`` are then polished from a
+   QR factorisation of ``X_A`` (the stationarity equations ``X_A^T (y - X_A w_A) =
+   n alpha s``).
 3. One product ``c = X^T r / n`` over all ``p`` columns gives the duality gap
    (below).  Stop when ``gap <= tol * P(w)``.  Otherwise add the ``3 n`` columns
    violating ``|c_j| <= alpha`` most strongly to ``W`` and resume the recorded
@@ -33,22 +35,20 @@ Method (measured in ``benchmarks/bench_lasso.py``): a working-set loop in the
    ``W`` roughly in path order and resumes happen near the end of the path.
 
 Every step is vectorised over the working set; the only loops are over path
-events and working-set iterations.  On 30 x 63,000 problems this takes 1-2
-working-set iterations (plus the 8 checks) and 90-220 path events on the small
-Gram matrix, against 60-100 steps of the full-problem LARS path, each of which
-costs an ``X^T u`` product over all p columns.
+events and working-set iterations, each far cheaper than the ``X^T u`` product
+over all ``p`` columns that every step of a full-problem LARS path costs.
 
 Degenerate inputs.  The DM-IRL matrices themselves are degenerate: on the
 paper's Fig. 1d / 2c data (the expanded terrain pool summed over 5-30
 trajectories, max-scaled) groups of up to ~400 columns are exactly identical, and
 at small n thousands of columns tie at a single vertex of the path (all columns
-whose largest entry is in the same row).  Four rules keep the path exact and short
-there (measured with ``benchmarks/bench_lasso.py --real``):
+whose largest entry is in the same row).  Four rules keep the path exact and
+short there (``benchmarks/bench_lasso.py --real`` exercises them):
 
 - exact copies of a column never enter ``W`` (equal hashes of the column's
-  bits, confirmed by comparing the columns); the weight found for a column is finally split equally
-  among all its copies in ``X`` -- any split is optimal, the equal one is the
-  least-norm one and does not depend on the column order;
+  bits, confirmed by comparing the columns); the weight found for a column is
+  finally split equally among all its copies in ``X`` -- any split is optimal,
+  the equal one is the least-norm one and does not depend on the column order;
 - once ``|A| = n`` (``X_A`` spans ``R^n``) no column can join, so none is tested;
   columns in the span of the active set are skipped without taking a step;
 - a column found beyond the boundary ``|c_j| > lam`` (left there by a tie at a
@@ -61,15 +61,11 @@ there (measured with ``benchmarks/bench_lasso.py --real``):
   join beyond the boundary the weights are re-solved from the stationarity
   equations (otherwise the excess stays as an offset in ``c``).
 
-Before these rules, 5 of 72 Fig. 1d fits and 13 of 72 Fig. 2c fits (3 trials)
-stopped at the 50-iteration cap with relative gaps near 1 (up to 76,000 path
-events per fit); now none of 480 + 480 (10 trials) does: a median of 90-100
-events and 1 working-set iteration, at most 1,051 events and 21 iterations.  On random
-tiny tied problems (n = 2-8 rows, up to 300 max-scaled columns, the generator of
-``tests/test_lasso_solver.py``) 40 of 1,500 stalled before, none after.  Should
-the path still go wrong, it is re-run once from ``alpha_max`` and, if that fails
-too, the certificate reports it (``converged=False`` and a
-:class:`LassoConvergenceWarning`): it never overstates convergence.
+Without these rules the working-set loop stalls at its iteration cap with
+relative gaps near 1 on such data.  Should the path still go wrong, it is re-run
+once from ``alpha_max`` and, if that fails too, the certificate reports it
+(``converged=False`` and a :class:`LassoConvergenceWarning`): it never
+overstates convergence.
 
 Duality gap.  With ``r = y - X w`` and ``c = X^T r / n`` the dual point is the
 residual scaled into the dual feasible set ``{theta : ||X^T theta||_inf <= n alpha}``::
@@ -88,14 +84,15 @@ The relative gap reported and tested against ``tol`` is ``gap / P(w)``.
 
 from __future__ import annotations
 
-import contextlib
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse
 from sklearn.exceptions import ConvergenceWarning
+
+from ..linalg import single_threaded_blas, transposed_product
+from ._homotopy import HomotopyPath, polish
 
 __all__ = [
     "LassoConvergenceWarning",
@@ -239,44 +236,7 @@ def _check_tol(tol):
 
 
 # --------------------------------------------------------------------------------------
-# BLAS threads
-
-_CONTROLLER = []
-
-
-def _single_threaded_blas():
-    """Context limiting BLAS to one thread for the duration of a solve.
-
-    All BLAS work here is on tiny matrices (n x |W|, |A| x |A|), where threads
-    only add synchronisation; when the cores are shared, OpenBLAS threads that
-    spin between calls made a 30 x 63,000 solve 2.5x slower in wall time and
-    CPU time (measured: 106 ms -> 43 ms wall, 77 ms -> 29 ms CPU).  The limit is
-    process-wide while it lasts (threadpoolctl, a scikit-learn dependency).
-    """
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - scikit-learn always ships it
-        return contextlib.nullcontext()
-    if not _CONTROLLER:
-        _CONTROLLER.append(ThreadpoolController())
-    return _CONTROLLER[0].limit(limits=1, user_api="blas")
-
-
-# --------------------------------------------------------------------------------------
 # certificates
-
-
-def _xt(X, v):
-    """``X^T v`` for dense or sparse ``X``.
-
-    Dense: a row-streaming ``einsum`` rather than BLAS ``gemv``.  For (30, 63000)
-    both take about 0.3-0.6 ms on an idle 2-core machine, but threaded ``gemv``
-    slows down 5-30x when the cores are shared (measured 5-25 ms per product
-    under load), while the single-threaded loop stays at ~0.6 ms.
-    """
-    if scipy.sparse.issparse(X):
-        return X.T @ v
-    return np.einsum("ij,i->j", X, v)
 
 
 def _gap(r, w_nz, c, c_inf, alpha, n):
@@ -304,7 +264,7 @@ def alpha_max(X, y):
         ``||X^T y||_inf / n``.
     """
     X, y = _check_X_y(X, y)
-    return float(np.max(np.abs(_xt(X, y)))) / X.shape[0]
+    return float(np.max(np.abs(transposed_product(X, y)))) / X.shape[0]
 
 
 def duality_gap(X, y, coef, alpha):
@@ -333,373 +293,9 @@ def duality_gap(X, y, coef, alpha):
         raise ValueError(f"coef: expected shape ({X.shape[1]},), got {coef.shape}")
     n = X.shape[0]
     r = y - X @ coef
-    c = _xt(X, r) / n
+    c = transposed_product(X, r) / n
     primal, gap = _gap(r, coef, c, float(np.max(np.abs(c))), alpha, n)
     return primal, gap, (gap / primal if primal > 0 else 0.0)
-
-
-# --------------------------------------------------------------------------------------
-# the restricted problem: LARS/homotopy on a small Gram matrix
-
-
-# A column joins the active set only if its squared sine with the span of the
-# active columns exceeds this (below it the Gram inverse is rounding noise; the
-# column is skipped and the duality gap judges the result).
-_COLLINEAR = 1e-9
-# A join candidate whose squared sine with the active set comes out below _ILL
-# is tested again with a fresh inverse of the active Gram block (_Path._schur);
-# joins and drops of columns with squared sine below _ILL_UPDATE refresh the
-# inverse afterwards (block updates lose about eps / sine^2 each).
-_ILL = 1e-5
-_ILL_UPDATE = 1e-6
-
-
-def _join_steps(lam, c, a, separate=False):
-    """Decrease of the penalty at which each inactive column reaches the boundary.
-
-    Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
-    ``lam - g``; column j joins when ``|c_j - g a_j| = lam - g`` moving
-    outwards (``1 - a_j > 0`` for the upper boundary, ``1 + a_j > 0`` for the
-    lower).  Columns on the boundary (ties, common with duplicated or
-    max-scaled columns) *or already beyond it* and moving outwards join at
-    ``g = 0``.  On the exact path no column is beyond the boundary; one that is
-    got there through a degenerate vertex (several columns tied where
-    ``|A| = n``, where the tied ones are skipped) or rounding, and joining it at
-    once puts the path back on the restricted optimum.  (Requiring ``|c_j| <=
-    lam`` here instead left such columns violating for the rest of the path:
-    on Fig. 1d data with n = 5 thousands of columns tie at one vertex, and the
-    working-set loop then stalled at the 50-iteration cap with relative gaps
-    near 1.)
-    """
-    up, lo = 1.0 - a, 1.0 + a
-    with np.errstate(divide="ignore", invalid="ignore"):
-        g1 = np.where(up > 0, np.maximum(lam - c, 0.0) / up, np.inf)
-        g2 = np.where(lo > 0, np.maximum(lam + c, 0.0) / lo, np.inf)
-    return (g1, g2) if separate else np.minimum(g1, g2)
-
-
-class _Path:
-    """LARS/homotopy path (lasso modification) on a growing working set.
-
-    The working set ``W`` is append-only, so positions stay valid when columns
-    are added.  Every segment of the path is recorded so that (i) the solution
-    at any penalty above the current end can be read off, and (ii) when columns
-    are added, the path is resumed from the first point where one of them would
-    have joined, instead of being recomputed from ``alpha_max``.
-
-    Parameters
-    ----------
-    G : (m, m) ndarray
-        Gram matrix ``X_W^T X_W``.
-    b : (m,) ndarray
-        ``X_W^T y``.
-    n : int
-        Number of rows (objective scaling ``1 / (2 n)``).
-    """
-
-    _TINY = np.finfo(float).eps * 16
-
-    def __init__(self, G, b, n):
-        self.n = n
-        self.G = G
-        self.b = b
-        self._reset()
-
-    def _reset(self):
-        # Segment k starts at penalty lams[k] with state (active, signs, w, Ginv),
-        # moves w_A by +g * d for a decrease g of the penalty, and has length gams[k].
-        self.hist = []
-        c = self.b / self.n
-        j0 = int(np.argmax(np.abs(c)))
-        self.lam = float(abs(c[j0]))
-        self.lam0 = self.lam
-        # The active set holds at most n columns, so its Gram inverse is kept
-        # explicitly and updated by blocks: O(a^2) per event, and cheaper in
-        # call overhead than refactorising at this size.
-        self.excluded = np.zeros(self.b.shape[0], dtype=bool)
-        self.skipped = []
-        self._last_schur = (None, None)  # (j, version) -> (v, schur), _schur
-        self._version = 0  # bumped whenever the active set or its inverse changes
-        self._reanchor = False
-        self.dropped = -1
-        self.c = c
-        if self.lam == 0.0:  # y orthogonal to every column: w = 0 for all penalties
-            self.active = np.zeros(0, dtype=np.intp)
-            self.signs, self.w, self.Ginv = np.zeros(0), np.zeros(0), np.zeros((0, 0))
-            return
-        self.active = np.array([j0], dtype=np.intp)
-        self.signs = np.array([np.sign(c[j0])])
-        self.w = np.zeros(1)
-        self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
-        self.excluded[j0] = True
-
-    def _invert(self):
-        """Recompute the Gram inverse of the active set from scratch."""
-        A = self.active
-        if A.size == 0:
-            Ginv = np.zeros((0, 0))
-        else:
-            GAA = self.G[np.ix_(A, A)]
-            try:
-                Ginv = np.linalg.inv(GAA)
-            except np.linalg.LinAlgError:  # exactly singular in floating point
-                Ginv = np.linalg.pinv(GAA, hermitian=True)
-        self.Ginv = (Ginv + Ginv.T) / 2
-        self._version += 1
-
-    def _schur(self, j):
-        """``(v, schur)``: ``G_AA^{-1} g_Aj`` and the Schur complement of column j.
-
-        The explicit inverse drifts after joins of nearly dependent columns
-        (measured on Fig. 2c data: ``||Ginv G_AA - I|| = 2e-7`` after a join at
-        squared sine 1e-6, then a dependent column passed the test below and
-        the active Gram matrix became singular, cond 1e16).  So a small Schur
-        complement is recomputed from a fresh inverse before it is trusted.
-        """
-        key = (j, self._version)
-        if self._last_schur[0] == key:
-            return self._last_schur[1]
-        G = self.G
-        gA = G[self.active, j]
-        v = self.Ginv @ gA
-        schur = G[j, j] - gA @ v
-        if schur < _ILL * G[j, j]:
-            self._invert()
-            v = self.Ginv @ gA
-            schur = G[j, j] - gA @ v
-        self._last_schur = (key, (v, schur))
-        return v, schur
-
-    def _dependent(self, j):
-        """Whether column ``j`` is (numerically) in the span of the active columns."""
-        if self.active.size >= self.n:
-            return True
-        return not self._schur(j)[1] > _COLLINEAR * self.G[j, j]
-
-    def _join(self, j):
-        """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
-        G = self.G
-        self.excluded[j] = True
-        if self.active.size >= self.n:
-            self.skipped.append(j)
-            return False
-        v, schur = self._schur(j)
-        if not schur > _COLLINEAR * G[j, j]:
-            # Column dependent on the active set (|A| = n already, or columns
-            # not in general position): skip it until the active
-            # set changes; the outer duality-gap certificate judges the result.
-            self.skipped.append(j)
-            return False
-        a = self.active.size
-        new = np.empty((a + 1, a + 1))
-        new[:a, :a] = self.Ginv + np.outer(v, v) / schur
-        new[:a, a] = new[a, :a] = -v / schur
-        new[a, a] = 1.0 / schur
-        A_new = np.append(self.active, j)
-        if schur < _ILL_UPDATE * G[j, j]:
-            # A badly conditioned update: not trusted either.  Nor is a join
-            # that leaves any active column nearly dependent on the others
-            # (squared sine 1 / (Ginv_kk G_kk) below _COLLINEAR): measured on
-            # Fig. 2c data, such a join made G_AA singular (cond 1e17) and put
-            # the path off by 1e-5 in c, 2% of alpha at the end.
-            GAA = G[np.ix_(A_new, A_new)]
-            try:
-                new = np.linalg.inv(GAA)
-            except np.linalg.LinAlgError:
-                # exactly singular in floating point: j is dependent
-                self.skipped.append(j)
-                return False
-            new = (new + new.T) / 2
-            if not np.min(1.0 / (np.diag(new) * np.diag(GAA))) > _COLLINEAR:
-                self.skipped.append(j)
-                return False
-        self._unskip()
-        self.Ginv = new
-        self.active = A_new
-        self._version += 1
-        self.signs = np.append(self.signs, np.sign(self.c[j]))
-        self.w = np.append(self.w, 0.0)
-        return True
-
-    def _unskip(self):
-        for j in self.skipped:
-            self.excluded[j] = False
-        self.skipped = []
-
-    def _drop(self, k):
-        self._unskip()
-        self.dropped = int(self.active[k])  # stays excluded for one step
-        self.dropped_sign = self.signs[k]
-        keep = np.arange(self.active.size) != k
-        e = self.Ginv[keep, k]
-        ill = self.Ginv[k, k] * self.G[self.active[k], self.active[k]] > 1.0 / _ILL_UPDATE
-        self.Ginv = self.Ginv[np.ix_(keep, keep)] - np.outer(e, e) / self.Ginv[k, k]
-        self.active, self.signs, self.w = self.active[keep], self.signs[keep], self.w[keep]
-        self._version += 1
-        if ill:  # the dropped column was nearly dependent: downdate not trusted
-            self._invert()
-
-    def _refresh(self):
-        # Correlations from scratch, to stop rounding drift along the path.
-        self.c = (self.b - self.w @ self.G[self.active]) / self.n
-
-    def run(self, alpha, max_steps):
-        """Follow the path down to penalty ``alpha``; returns steps taken."""
-        n, G = self.n, self.G
-        steps = 0
-        while self.lam > alpha and self.active.size and steps < max_steps:
-            steps += 1
-            lam = self.lam
-            GA = G[self.active]
-            if self._reanchor:
-                # A column joined beyond the boundary (|c_j| > lam): re-solve the
-                # stationarity equations G_AA w = b_A - n lam s_A (the exact path
-                # on this active set) instead of keeping the accumulated
-                # weights, or its excess stays as a fixed offset that becomes a
-                # large relative error as lam -> alpha (measured: |c_j| = 1.02
-                # alpha at the end of a Fig. 2c path).  Weights this pushes to
-                # the wrong side of zero are set to zero.
-                self._reanchor = False
-                w = self.Ginv @ (self.b[self.active] - n * lam * self.signs)
-                w[w * self.signs < 0] = 0.0
-                self.w = w
-            # Correlations from scratch each step, to stop rounding drift.
-            self.c = (self.b - self.w @ GA) / n
-            # Equiangular direction: (G_AA / n) d = s_A keeps active |c_j| = lam.
-            d = n * (self.Ginv @ self.signs)
-            a = d @ GA / n  # rate of decrease of c; a_A = s_A
-            gamma, event, idx = lam - alpha, 0, -1
-            g1, g2 = _join_steps(lam, self.c, a, separate=True)
-            if self.dropped >= 0:
-                # A column that just left sits on the boundary of its old sign;
-                # it must not re-enter there through rounding (it left because
-                # its weight hit 0), but may still reach the opposite boundary.
-                j, sj = self.dropped, self.dropped_sign
-                self.excluded[j] = False
-                (g1 if sj > 0 else g2)[j] = np.inf
-                self.dropped = -1
-            g = np.minimum(g1, g2)
-            g[self.excluded] = np.inf
-            if self.active.size >= n:
-                # |A| = n with G_AA invertible: X_A spans R^n, so every c_j is
-                # proportional to the penalty along the segment (c_j / lam is
-                # constant) and no inactive column can reach the boundary.
-                # Only drops remain.  Without this, the columns tied at the
-                # boundary (many, on histogram data) each cost a step of
-                # rounding-noise length and are then skipped.
-                g[:] = np.inf
-            with np.errstate(divide="ignore", invalid="ignore"):
-                gd = -self.w / d
-            while True:
-                j = int(np.argmin(g))
-                if not g[j] < gamma or not self._dependent(j):
-                    break
-                # Column j lies in the span of the active columns: its c_j / lam
-                # is constant, so it cannot cross; skip it without moving (the
-                # step it would end is followed by one in the same direction).
-                self.excluded[j] = True
-                self.skipped.append(j)
-                g[j] = np.inf
-            if g[j] < gamma:
-                gamma, event, idx = float(g[j]), 1, j
-            gd = np.where(gd > 0, gd, np.inf)
-            k = int(np.argmin(gd))
-            if gd[k] < gamma:
-                gamma, event, idx = float(gd[k]), 2, k
-            self.hist.append((lam, self.active, self.signs, self.w, self.Ginv, d, gamma))
-            self.w = self.w + gamma * d
-            self.lam = lam - gamma
-            if event == 1:
-                self.c = self.c - gamma * a
-                beyond = abs(self.c[idx]) > self.lam * (1 + 1e-9)
-                if self._join(idx) and beyond:
-                    self._reanchor = True
-            elif event == 2:
-                self._drop(idx)
-        return steps
-
-    def at(self, alpha):
-        """Active positions and weights at penalty ``alpha >= self.lam``."""
-        if alpha >= self.lam0 or not self.hist and self.active.size == 0:
-            return np.zeros(0, dtype=np.intp), np.zeros(0)
-        if alpha <= self.lam:
-            return self.active, self.w
-        for lam, active, _signs, w, _Ginv, d, _gamma in reversed(self.hist):
-            if lam >= alpha:
-                return active, w + (lam - alpha) * d
-        raise AssertionError("unreachable: alpha above the path start")
-
-    def extend(self, G, b):
-        """Add columns (positions ``m_old:``) and resume where the first would join.
-
-        ``G`` and ``b`` are the Gram matrix and ``X^T y`` of the enlarged set,
-        whose leading block is the old one.
-        """
-        m_old, n = self.b.shape[0], self.n
-        self.G, self.b = G, b
-        self.excluded = np.append(self.excluded, np.zeros(b.shape[0] - m_old, dtype=bool))
-        V = np.arange(m_old, b.shape[0])
-        bV = b[V] / n
-        if not self.hist or np.max(np.abs(bV)) > self.lam0:
-            self._reset()
-            return
-        K = len(self.hist)
-        Wd = np.zeros((K, m_old))
-        Dd = np.zeros((K, m_old))
-        lams = np.empty(K)
-        gams = np.empty(K)
-        for k, (lam, active, _signs, w, _Ginv, d, gamma) in enumerate(self.hist):
-            Wd[k, active] = w
-            Dd[k, active] = d
-            lams[k], gams[k] = lam, gamma
-        GV = G[m_old:, :m_old]
-        cV = bV[None, :] - Wd @ GV.T / n  # (K, |V|) correlations at segment starts
-        aV = Dd @ GV.T / n  # their rates of decrease
-        g = _join_steps(lams[:, None], cV, aV)
-        g[g > gams[:, None] * (1 + self._TINY)] = np.inf
-        rows = np.flatnonzero(np.isfinite(g).any(axis=1))
-        if rows.size == 0:
-            self._reset()  # no crossing found through rounding: start afresh
-            return
-        k = int(rows[0])
-        j = int(np.argmin(g[k]))
-        gamma = max(float(g[k, j]), 0.0)
-        lam, active, signs, w, Ginv, d, _ = self.hist[k]
-        # Keep the part of segment k above the crossing, drop everything below.
-        del self.hist[k:]
-        if gamma > 0:
-            self.hist.append((lam, active, signs, w, Ginv, d, gamma))
-        self.lam = lam - gamma
-        self.active, self.signs, self.Ginv = active, signs, Ginv
-        self._version += 1
-        self.w = w + gamma * d
-        self.excluded[:] = False
-        self.excluded[active] = True
-        self.skipped = []
-        self.dropped = -1
-        self._refresh()
-        self._join(m_old + j)
-        self._refresh()
-
-
-def _polish(XA, y, signs, n, alpha):
-    """Stationarity on a fixed active set, from a QR factorisation of ``X_A``.
-
-    Solves ``X_A^T (y - X_A w) = n alpha s`` with ``X_A = Q R``:
-    ``R^T z = s`` then ``R w = Q^T y - n alpha z``.  Returns None if ``X_A`` is
-    rank deficient or the signs do not agree (the path weights are then kept).
-    """
-    if XA.shape[1] == 0 or XA.shape[1] > XA.shape[0]:
-        return None
-    Q, R = np.linalg.qr(XA)
-    diag = np.abs(np.diag(R))
-    if diag.min() <= 1e-13 * diag.max():
-        return None
-    z = scipy.linalg.solve_triangular(R, signs, trans="T", check_finite=False)
-    w = scipy.linalg.solve_triangular(R, Q.T @ y - n * alpha * z, check_finite=False)
-    if np.any(np.sign(w) != signs):
-        return None
-    return w
 
 
 def _columns(X, idx):
@@ -747,7 +343,7 @@ class _WorkingSet:
         self.idx = self._initial(c_y, w0, n_init)
         self.XW = _columns(X, self.idx)
         self.wkey = self._key(self.XW)
-        self.path = _Path(self.XW.T @ self.XW, self.XW.T @ y, self.n)
+        self.path = HomotopyPath(self.XW.T @ self.XW, self.XW.T @ y, self.n)
         self.member[self.idx] = True
 
     def _key(self, cols):
@@ -807,7 +403,7 @@ class _WorkingSet:
         """``X^T r / n`` on all columns for the path's (unpolished) solution."""
         pos, w = self.path.at(alpha)
         r = self.y - self.XW[:, pos] @ w
-        return np.asarray(_xt(self.X, r)).ravel() / self.n
+        return np.asarray(transposed_product(self.X, r)).ravel() / self.n
 
     def certify(self, alpha):
         """Solution at ``alpha`` read off the path, polished, with its certificate.
@@ -819,7 +415,7 @@ class _WorkingSet:
         pos, w = self.path.at(alpha)
         if pos.size:
             XA = self.XW[:, pos]
-            wp = _polish(XA, y, np.sign(w), n, alpha)
+            wp = polish(XA, y, np.sign(w), n, alpha)
             if wp is not None:
                 w = wp
             r = y - XA @ w
@@ -827,7 +423,7 @@ class _WorkingSet:
             r = y.copy()
         keep = w != 0
         support, w = self.idx[pos[keep]], w[keep]
-        c = np.asarray(_xt(X, r)).ravel() / n
+        c = np.asarray(transposed_product(X, r)).ravel() / n
         primal, gap = _gap(r, w, c[support], float(np.max(np.abs(c))), alpha, n)
         return support, w, c, primal, gap
 
@@ -910,7 +506,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
             if restarted:
                 break
             restarted = True
-            ws.path._reset()
+            ws.path.restart()
             continue
         ws.add(viol)
     support, w = ws.spread(support, w, c)
@@ -941,14 +537,15 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
 
     Minimises ``||y - X w||^2 / (2 n) + alpha * ||w||_1`` (scikit-learn's
     ``Lasso`` scaling; no intercept: centre ``y`` and ``X`` yourself if you need
-    one -- DM-IRL does not, SPEC §7) by a working-set loop around an exact
+    one -- DM-IRL does not: docs/design.md, "Findings") by a working-set loop around an exact
     homotopy on the working set (module docstring).  Built for ``n << p``.
 
     Parameters
     ----------
     X : (n, p) array or scipy.sparse matrix
-        Design matrix (for DM-IRL: ``M``, rows ``psi(tau_i)``, SPEC §1).  Converted
-        to float64 (float32 and integer input accepted); never modified.
+        Design matrix (for DM-IRL: ``M``, rows ``psi(tau_i)``: docs/design.md,
+        "Conventions").  Converted to float64 (float32 and integer input
+        accepted); never modified.
     y : (n,) array
         Targets (the scores ``v``).
     alpha : float
@@ -991,8 +588,8 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
             raise ValueError(f"coef_init: expected shape ({p},), got {w0.shape}")
         if not np.all(np.isfinite(w0)):
             raise ValueError("coef_init: contains values that are not finite")
-    with _single_threaded_blas():
-        c_y = np.asarray(_xt(X, y)).ravel()
+    with single_threaded_blas():
+        c_y = np.asarray(transposed_product(X, y)).ravel()
         ws = _WorkingSet(X, y, c_y, w0, _N_INIT * n)
         res = _solve_on(ws, alpha, tol, max_iter, _N_ADD * n, _N_CHECK)
     if not res.converged:
@@ -1026,13 +623,13 @@ def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
     for a in alphas:
         _check_alpha(a, name="alphas")
     alphas = np.sort(alphas)[::-1]
-    with _single_threaded_blas():
+    with single_threaded_blas():
         return _path(X, y, alphas, tol, int(max_iter))
 
 
 def _path(X, y, alphas, tol, max_iter):
     n, p = X.shape
-    c_y = np.asarray(_xt(X, y)).ravel()
+    c_y = np.asarray(transposed_product(X, y)).ravel()
     coefs = np.zeros((p, alphas.size))
     stats = np.zeros((4, alphas.size))
     conv = np.zeros(alphas.size, dtype=bool)
