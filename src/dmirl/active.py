@@ -95,6 +95,7 @@ __all__ = [
     "RandomSelection",
     "STRATEGIES",
     "candidate_pool",
+    "difference_basis",
     "gram_features",
     "make_strategy",
     "propose_policies",
@@ -606,7 +607,7 @@ def make_strategy(name: str, **kwargs):
 # policies that cover what the scored trajectories cover least
 
 
-def _difference_basis(Phi, tol=1e-10):
+def difference_basis(Phi, tol=1e-10):
     """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where mu's can differ.
 
     Every occupancy measure has total mass 1 / (1 - gamma), so two policies'
@@ -702,7 +703,7 @@ def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
         raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
     rng = check_rng(rng)
     if k <= max_features:
-        B = _difference_basis(mdp.features)
+        B = difference_basis(mdp.features)
         if B.shape[1] == 0:
             raise ValueError("mdp: every state has the same features; all policies have "
                              "the same feature expectations")
