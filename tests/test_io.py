@@ -145,3 +145,17 @@ def test_feature_file_error_names_the_path_once(tmp_path):
     with pytest.raises(ValueError) as exc:
         dio.read_features(tmp_path / "phi_1d.npy")
     assert str(exc.value).count("phi_1d.npy") == 1
+
+
+@pytest.mark.parametrize("bad", ["(", "[", "{", "'"])
+def test_npy_with_a_damaged_header_is_a_format_error(tmp_path, bad):
+    # numpy parses the header with the tokenizer: an unbalanced bracket or quote
+    # surfaces as TokenError or SyntaxError, which must become a message naming the file
+    path = tmp_path / "phi.npy"
+    np.save(path, np.ones((3, 2)))
+    raw = bytearray(path.read_bytes())
+    at = raw.index(b"(3") + 1
+    raw[at] = ord(bad)
+    path.write_bytes(bytes(raw))
+    with pytest.raises(dio.FormatError, match="phi.npy: a truncated or corrupt .npy file"):
+        dio.read_features(path)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import json
+import tokenize
 from pathlib import Path
 
 import numpy as np
@@ -193,7 +194,8 @@ def _load_npy(path: Path) -> np.ndarray:
             raise FormatError(f"{path}: holds an object array, which dmirl does not load "
                               "(unpickling can run code); save a numeric array") from None
         raise FormatError(f"{path}: a truncated or corrupt .npy file ({exc})") from None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, SyntaxError, tokenize.TokenError) as exc:
+        # numpy parses the header with ast.literal_eval: a damaged header is a syntax error
         raise FormatError(f"{path}: a truncated or corrupt .npy file ({exc})") from None
 
 
