@@ -21,7 +21,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", _default))
 # The core subset (`pytest -m core`): what CI runs again on the pure-numpy solver and
 # from the built wheel. Marked by path so the test files need no edit.
 _CORE = ("tests/test_evaluation.py", "tests/test_bounds.py", "tests/test_mdp.py",
-         "tests/test_trajectories.py", "tests/test_judges.py", "tests/test_estimators.py",
+         "tests/test_trajectories.py", "tests/ratings/", "tests/test_estimators.py",
          "tests/test_linalg.py", "tests/experiments/test_runner.py",
          "tests/cli/")
 

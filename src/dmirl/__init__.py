@@ -9,7 +9,7 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
 * :class:`DMIRL`, :class:`DMIRLCV` — the estimators (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
   (``dmirl.scaling``);
-* :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
+* :class:`SyntheticJudge` and friends — scores (``dmirl.ratings``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
 * ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
@@ -40,7 +40,6 @@ from .evaluation import (
     policy_score,
     random_policy,
 )
-from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .mdp import (
     SolverConvergenceWarning,
     TabularMDP,
@@ -52,6 +51,7 @@ from .mdp import (
     random_mdp,
     solve,
 )
+from .ratings import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .scaling import FeatureScaler, feature_scale
 from .trajectories import (
     TrajectorySet,

@@ -190,8 +190,8 @@ def _init(args) -> int:
             new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
             if args.trajectories or args.gold:
                 from ..judge.study import gold_reference_scores
-                from ..judges import true_scores
                 from ..mdp import grid_mdp
+                from ..ratings import true_scores
                 from ..trajectories import rollout
 
                 mdp = grid_mdp(terrain["height"], terrain["width"], terrain["features"],
@@ -220,6 +220,8 @@ def _init(args) -> int:
     finally:
         storage.close()
     return 0
+
+
 
 
 def _set_planned_judges(storage, n):
@@ -357,7 +359,7 @@ def _serve(args) -> int:
 def _export(args) -> int:
     _need_extra()
     from ..judge.export import export_study, export_targets
-    from ..judge.results import snapshot
+    from ..judge.snapshot import calibrated_values, snapshot
     from ..judge.storage import Storage
     from ..judge.study import Study
 
@@ -367,10 +369,8 @@ def _export(args) -> int:
     try:
         values = None
         if args.calibration != "raw":
-            from ..judge import _backend
-
             study = Study(storage)
-            values, note = _backend.calibrate(snapshot(storage), args.calibration, study.scale)
+            values, note = calibrated_values(snapshot(storage), args.calibration, study.scale)
             print(f"calibration: {note}")
         info = export_study(storage, args.out, values=values, trajectories=args.trajectories,
                             features=args.features)

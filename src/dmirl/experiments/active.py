@@ -48,7 +48,7 @@ import scipy.sparse as sp
 from ..active import CandidatePool, gram_features, make_strategy, propose_policies
 from ..estimators import BayesianDMIRL
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
-from ..judges import multiplicative_noise
+from ..ratings import multiplicative_noise
 from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
 from . import runner as _runner
 from .config import ConfigError

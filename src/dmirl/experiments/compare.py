@@ -50,7 +50,7 @@ import scipy.sparse as sp
 from .._outdir import OutputDir
 from ..estimators import DMIRL
 from ..evaluation import learning_score
-from ..judges import multiplicative_noise, quantise
+from ..ratings import multiplicative_noise, quantise
 from ..trajectories import TrajectorySet, discounted_visitation, rollout, visitation_feature_sums
 from . import runner as _runner
 from .config import ConfigError, ExperimentConfig, TrialConfig, load_config

@@ -39,8 +39,8 @@ import scipy.sparse as sp
 
 from ..estimators import DMIRL, DMIRLCV, RankDeficiencyWarning, ZeroWeightsWarning
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
-from ..judges import multiplicative_noise, quantise
 from ..mdp import TabularMDP, solve
+from ..ratings import multiplicative_noise, quantise
 from ..scaling import feature_scale
 from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
 from .config import ExperimentConfig

@@ -212,7 +212,7 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     trajectories : TrajectorySet, (r, T) int array, list of 1-D int arrays, or None
         The study's trajectories (scored or not); None when ``psi`` is given.
     scores : (r,) array
-        One consensus score per trajectory (see :mod:`dmirl.judge.calibration`),
+        One consensus score per trajectory (see :mod:`dmirl.ratings.calibration`),
         NaN for trajectories not scored yet.
     grid_shape : (height, width), optional
         Needed for the picture; ``height * width == S``, states row-major.

@@ -3,10 +3,10 @@
 :class:`Refitter` runs one daemon thread. Whenever the study's submissions
 change (or the admin picks another calibration) it takes a snapshot of the
 effective scores, maps them with the chosen calibration
-(:mod:`dmirl.judge.calibration`: ``raw``, per-judge ``zscore``, or ``gold``:
+(:mod:`dmirl.ratings.calibration`: ``raw``, per-judge ``zscore``, or ``gold``:
 a linear map per judge fitted on its gold items), refits DM-IRL and draws the
 reward heatmap and the learned policy over the image (:mod:`dmirl.judge.live`),
-and computes agreement (:mod:`dmirl.judge.agreement`). Fits are numbered;
+and computes agreement (:mod:`dmirl.ratings.agreement`). Fits are numbered;
 the page shows which fit it shows, on how many scores, and when. A fit runs
 on a snapshot, so a slow fit never blocks a judge; when several scores arrive
 during a fit, the next fit takes all of them at once (fits coalesce), so the
@@ -18,9 +18,10 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
+
+from .snapshot import Snapshot, agreement_of, calibrated_values, snapshot
 
 __all__ = ["Refitter", "Snapshot", "CALIBRATIONS", "snapshot", "compute_results"]
 
@@ -34,40 +35,6 @@ CALIBRATIONS = {
 }
 
 
-@dataclass(frozen=True)
-class Snapshot:
-    """The effective scores at one moment (one row per score).
-
-    Attributes
-    ----------
-    judge : (m,) int ndarray
-    trajectory : (m,) int ndarray
-        Trajectory ids (rows of ``Study.psi``).
-    value : (m,) float ndarray
-    gold_reference : (m,) float ndarray
-        The item's reference score for gold items, NaN otherwise.
-    counter : int
-        The storage change counter it was taken at.
-    """
-
-    judge: np.ndarray
-    trajectory: np.ndarray
-    value: np.ndarray
-    gold_reference: np.ndarray
-    counter: int
-
-
-def snapshot(storage) -> Snapshot:
-    counter = storage.change_counter()
-    rows = storage.effective_scores()
-    return Snapshot(np.array([r.judge_id for r in rows], dtype=np.int64),
-                    np.array([r.trajectory_id for r in rows], dtype=np.int64),
-                    np.array([r.value for r in rows], dtype=np.float64),
-                    np.array([np.nan if r.gold_score is None else r.gold_score for r in rows],
-                             dtype=np.float64),
-                    counter)
-
-
 def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number: int = 1,
                     time_budget: float = 10.0) -> dict:
     """One refit on a snapshot.
@@ -77,11 +44,15 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number:
     out : dict with ``summary`` (strict-JSON page data), ``png`` (bytes of the
         reward map) and ``model`` (the fitted estimator or None).
     """
-    from . import _backend
+    from .live import refit_summary
 
-    values, cal_note = _backend.calibrate(snap, calibration, study.scale)
-    agreement = _backend.agreement(snap)
-    fit = _backend.refit(study, snap.trajectory, values, fit_number, time_budget)
+    values, cal_note = calibrated_values(snap, calibration, study.scale)
+    agreement = agreement_of(snap)
+    # one row per score, so repeated scores of a trajectory let the bound report
+    # estimate the judges' noise
+    fit = refit_summary(study, np.asarray(snap.trajectory, dtype=np.int64), values,
+                        method=study.config.get("method", "l2"), fit_number=fit_number,
+                        time_budget=time_budget)
     summary = {**fit["summary"], "n_scores": int(snap.value.size),
                "n_trajectories_scored": int(np.unique(snap.trajectory).size),
                "calibration": calibration, "calibration_note": cal_note,
@@ -186,8 +157,7 @@ class Refitter:
         with self._lock:
             png = None if self._latest is None else self._latest.get("png")
         if png is None:
-            from . import _backend
-            png = _backend.image_only_png(self.study)
+            png = _plain_image_png(self.study)
         return png
 
     def judge_table(self) -> list:
@@ -212,3 +182,15 @@ class Refitter:
                         "spread": row.get("spread"), "n_shared": row.get("n_shared"),
                         "consent": j.consent_at is not None})
         return out
+
+
+def _plain_image_png(study) -> bytes:
+    """The study's image alone, shown before the first fit."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.open(io.BytesIO(study.image_png)).convert("RGB").save(buf, format="PNG",
+                                                                 compress_level=1)
+    return buf.getvalue()

@@ -10,7 +10,7 @@ reference score from the ground-truth reward: the true discounted return
 ``sum_t gamma^t R(s_t)`` (SPEC §2) mapped linearly onto the scale, the
 lowest true return of the study's trajectories to the scale's lowest value and
 the highest to its highest. A judge's scores on gold items are then the data
-of the gold-calibrated linear map (:mod:`dmirl.judge.calibration`).
+of the gold-calibrated linear map (:mod:`dmirl.ratings.calibration`).
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ import time
 
 import numpy as np
 
-from ..judges import true_scores
 from ..mdp import grid_mdp
+from ..ratings import true_scores
 from ..trajectories import TrajectorySet, discounted_feature_sums, rollout
 from .scale import Scale
 

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from dmirl.judge.agreement import (
+from dmirl.ratings.agreement import (
     Ratings,
     agreement_summary,
     icc,

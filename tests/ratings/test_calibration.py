@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dmirl.judge.calibration import calibrate
+from dmirl.ratings.calibration import calibrate
 
 
 def _affine_judges(rng, n_items=12, slopes=(1.0, 0.5, 2.0), shifts=(0.0, 3.0, -1.0)):
@@ -101,7 +101,7 @@ def test_bad_input_is_named(kwargs, rows, match):
 
 
 def test_calibrate_scores_on_parallel_arrays():
-    from dmirl.judge.calibration import calibrate_scores
+    from dmirl.ratings.calibration import calibrate_scores
 
     truth, rows = _affine_judges(np.random.default_rng(2))
     judges = [r[0] for r in rows]

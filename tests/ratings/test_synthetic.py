@@ -5,7 +5,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import dmirl
-from dmirl.judges import SyntheticJudge, gaussian_noise, multiplicative_noise, quantise
+from dmirl.ratings import SyntheticJudge, gaussian_noise, multiplicative_noise, quantise
 
 scores = arrays(np.float64, st.integers(1, 40), elements=st.floats(-1e3, 1e3))
 

@@ -1,0 +1,52 @@
+"""Ratings: what raters give and what their scores say, with no web stack.
+
+Pure numpy, one floor below the doors (the judge app, the experiments, the CLI):
+
+* :mod:`~dmirl.ratings.synthetic` -- synthetic raters: true discounted scores,
+  multiplicative and Gaussian noise, quantisation, :class:`SyntheticJudge`
+  (docs/design.md, "Scores and noise");
+* :mod:`~dmirl.ratings.agreement` -- agreement between raters: Krippendorff's
+  alpha, ICC, per-rater bias and scale;
+* :mod:`~dmirl.ratings.calibration` -- from many raters' scores to one
+  consensus score per trajectory (raw, z-scored or gold-calibrated).
+"""
+
+from .agreement import (
+    ICCResult,
+    JudgeBias,
+    Ratings,
+    agreement_summary,
+    icc,
+    judge_bias,
+    krippendorff_alpha,
+    largest_crossed_subset,
+    ratings_from_rows,
+)
+from .calibration import Calibration, calibrate, calibrate_scores
+from .synthetic import (
+    SyntheticJudge,
+    gaussian_noise,
+    multiplicative_noise,
+    quantise,
+    true_scores,
+)
+
+__all__ = [
+    "Calibration",
+    "ICCResult",
+    "JudgeBias",
+    "Ratings",
+    "SyntheticJudge",
+    "agreement_summary",
+    "calibrate",
+    "calibrate_scores",
+    "gaussian_noise",
+    "icc",
+    "judge_bias",
+    "krippendorff_alpha",
+    "largest_crossed_subset",
+    "multiplicative_noise",
+    "quantise",
+    "ratings_from_rows",
+    "true_scores",
+]
