@@ -208,7 +208,7 @@ def _init(args) -> int:
             study_from_terrain(storage, terrain, n=args.trajectories, length=args.length,
                                k=args.raters_per_trajectory, scale=scale, gold=args.gold,
                                rng=args.seed, **opts)
-        _set_planned_judges(storage, len(names))
+        storage.set_config("n_judges_planned", len(names))
         study = Study(storage)
         print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
               f"({sum(g is not None for g in study.gold_scores)} gold), "
@@ -222,16 +222,6 @@ def _init(args) -> int:
     return 0
 
 
-
-
-def _set_planned_judges(storage, n):
-    import json
-
-    from ..judge.storage import config_table
-
-    with storage.engine.begin() as conn:
-        conn.execute(config_table.insert().values(key="n_judges_planned", value=json.dumps(n)))
-    storage._config = None
 
 
 def _terrain_from_dir(d: Path, image: Path | None) -> dict:

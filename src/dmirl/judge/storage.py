@@ -1,31 +1,45 @@
 """Durable storage of a judging study (SQLAlchemy Core; SQLite or any SQLAlchemy URL).
 
-All SQL of the judge app lives here. The rules it keeps (docs/judge.md):
+All SQL of the judge app lives here (the tables are declared in
+:mod:`dmirl.judge.schema`). The rules it keeps (docs/design.md, "The judge app"),
+each pinned by a test in ``tests/judge/test_storage*.py``:
 
-* **Nothing acknowledged is lost.** SQLite runs in WAL mode with
-  ``synchronous=FULL`` (a commit returns only after the log is on disk), and
-  every write is one transaction (``BEGIN IMMEDIATE`` on SQLite, so writers
-  queue instead of failing). The acknowledgement is sent after the commit.
-* **Scores are append-only.** ``dmirl_scores`` and ``dmirl_cant_judge`` rows
-  are never updated or deleted; an undo is a new row in ``dmirl_audit``, and the
-  effective scores are those without an undo row.
-* **Idempotent submissions.** Every state-changing submission carries a
-  ``client_submission_id``; ``dmirl_submissions`` has a unique key on
-  ``(judge_id, client_submission_id)`` and stores the acknowledgement in the same
-  transaction, so a retry is answered with the original acknowledgement and
-  stores nothing twice, also when two copies race (the second insert waits on
-  the unique index and then fails).
-* **Claims with leases.** Each ordinary trajectory has ``k`` slots; a judge
-  holds a slot through a claim that expires after the lease. Claiming is one
-  conditional ``UPDATE`` (free, or expired and not done), which is atomic on
-  SQLite (one writer) and on PostgreSQL (READ COMMITTED re-checks the WHERE
-  clause on the row's newest version), so two judges never hold one slot, and a
-  unique key on ``(trajectory_id, judge_id)`` keeps a judge from holding two
-  slots of one trajectory. Gold trajectories get one slot per judge, made on
-  demand.
-* **Versioned schema.** ``dmirl_schema_migrations`` records the applied numbered
-  migrations (see :data:`MIGRATIONS`); opening a database applies the missing
-  ones in order and refuses a database newer than the code.
+1. **Durable commits.** SQLite runs in WAL mode with ``synchronous=FULL`` (a
+   commit returns only after the log is on disk), and every write is one
+   transaction, begun with ``BEGIN IMMEDIATE`` on SQLite so that concurrent
+   writers queue on the lock instead of failing.
+2. **Append-only records.** Rows of ``dmirl_scores`` and ``dmirl_cant_judge``
+   are never updated or deleted; an undo is a new row in ``dmirl_audit``.
+3. **Effective records.** A score or "can't judge" counts while it has no undo
+   row (:func:`effective`); counts, the pool, the refit and exports read only
+   effective records.
+4. **Idempotent submissions.** Every state-changing submission carries a
+   ``client_submission_id``; ``dmirl_submissions`` has a unique key on
+   ``(judge_id, client_submission_id)``, so a retry is answered with the
+   original acknowledgement and stores nothing twice, also when two copies race
+   (the second insert waits on the unique index and then fails). The same id
+   with another submission is a :class:`Conflict`.
+5. **The acknowledgement commits with its record.** The submission row, the
+   record and its acknowledgement are written in one transaction, and the app
+   answers after the commit: a crash leaves nothing, or a record whose retry
+   replays its acknowledgement.
+6. **One judge per slot.** Each ordinary trajectory has ``k`` slots. A claim is
+   one conditional ``UPDATE`` that re-checks the slot is open
+   (:func:`open_slot`): atomic on SQLite (one writer) and on PostgreSQL (READ
+   COMMITTED re-evaluates the WHERE clause on the row's newest version), so of
+   two judges who saw the last open slot only one gets it.
+7. **Leases.** A claim expires after its lease; its unfinished slot is open
+   again, and the judge can score only through a live claim it holds
+   (:func:`held_by`): a late submission is :class:`ClaimExpired` and stores
+   nothing.
+8. **One slot per judge and trajectory.** A unique key on ``(trajectory_id,
+   judge_id)`` keeps a judge from holding two slots of one trajectory, so an
+   ordinary trajectory is scored by ``k`` different judges. Gold trajectories
+   get one slot per judge, made on demand.
+9. **Versioned schema.** ``dmirl_schema_migrations`` records the applied
+   numbered migrations (:data:`~dmirl.judge.schema.MIGRATIONS`); opening a
+   database applies the missing ones in order and refuses a database newer than
+   the code.
 """
 
 from __future__ import annotations
@@ -40,16 +54,39 @@ import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.exc import IntegrityError
 
+from .schema import (
+    MIGRATIONS,
+    SCHEMA_VERSION,
+    admins_table,
+    audit_table,
+    blobs_table,
+    cant_judge_table,
+    claims_log_table,
+    config_table,
+    judges_table,
+    migrations_table,
+    scores_table,
+    sessions_table,
+    slots_table,
+    submissions_table,
+    trajectories_table,
+)
+
 __all__ = [
     "Storage",
+    "Claim",
     "StudyError",
     "NotFound",
     "NotClaimed",
     "ClaimExpired",
     "Conflict",
     "MIGRATIONS",
+    "SCHEMA_VERSION",
     "database_url",
+    "effective",
     "hash_token",
+    "held_by",
+    "open_slot",
 ]
 
 
@@ -74,155 +111,6 @@ class ClaimExpired(StudyError):
 
 class Conflict(StudyError):
     status = 409
-
-
-# ----------------------------------------------------------------------------- schema
-metadata = sa.MetaData()
-
-migrations_table = sa.Table(
-    "dmirl_schema_migrations", metadata,
-    sa.Column("version", sa.Integer, primary_key=True, autoincrement=False),
-    sa.Column("name", sa.Text, nullable=False),
-    sa.Column("applied_at", sa.Double, nullable=False),
-)
-config_table = sa.Table(
-    "dmirl_config", metadata,
-    sa.Column("key", sa.String(100), primary_key=True),
-    sa.Column("value", sa.Text, nullable=False),
-)
-blobs_table = sa.Table(
-    "dmirl_blobs", metadata,
-    sa.Column("name", sa.String(100), primary_key=True),
-    sa.Column("data", sa.LargeBinary, nullable=False),
-)
-trajectories_table = sa.Table(
-    "dmirl_trajectories", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=False),
-    sa.Column("ext_id", sa.String(200), nullable=False, unique=True),
-    sa.Column("states", sa.Text, nullable=False),  # JSON list of ints
-    sa.Column("n_steps", sa.Integer, nullable=False),
-    sa.Column("gold_score", sa.Double, nullable=True),  # reference score of a gold item
-    sa.Column("created_at", sa.Double, nullable=False),
-)
-judges_table = sa.Table(
-    "dmirl_judges", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("name", sa.Text, nullable=False),
-    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
-    sa.Column("created_at", sa.Double, nullable=False),
-    sa.Column("params", sa.Text, nullable=False, default="{}"),  # PROLIFIC_PID & co (JSON)
-    sa.Column("consent_at", sa.Double, nullable=True),
-)
-admins_table = sa.Table(
-    "dmirl_admins", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
-    sa.Column("created_at", sa.Double, nullable=False),
-)
-sessions_table = sa.Table(
-    "dmirl_sessions", metadata,
-    sa.Column("id_hash", sa.String(64), primary_key=True),
-    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
-    sa.Column("is_admin", sa.Boolean, nullable=False),
-    sa.Column("csrf", sa.String(64), nullable=False),
-    sa.Column("created_at", sa.Double, nullable=False),
-)
-slots_table = sa.Table(
-    "dmirl_slots", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
-              nullable=False),
-    # 0 .. k-1 for ordinary trajectories; -judge_id for a judge's slot on a gold item
-    sa.Column("slot_no", sa.Integer, nullable=False),
-    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
-    sa.Column("claim_id", sa.String(64), nullable=True),
-    sa.Column("claimed_at", sa.Double, nullable=True),
-    sa.Column("lease_expires_at", sa.Double, nullable=True),
-    sa.Column("done_kind", sa.String(10), nullable=True),  # 'score' when scored
-    sa.Column("done_id", sa.Integer, nullable=True),
-    sa.UniqueConstraint("trajectory_id", "slot_no", name="uq_slot_no"),
-    sa.UniqueConstraint("trajectory_id", "judge_id", name="uq_slot_judge"),
-)
-claims_log_table = sa.Table(
-    "dmirl_claims", metadata,  # append-only history of every claim handed out
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("claim_id", sa.String(64), nullable=False, unique=True),
-    sa.Column("judge_id", sa.Integer, nullable=False),
-    sa.Column("trajectory_id", sa.Integer, nullable=False),
-    sa.Column("slot_id", sa.Integer, nullable=False),
-    sa.Column("claimed_at", sa.Double, nullable=False),
-    sa.Column("lease_expires_at", sa.Double, nullable=False),
-)
-scores_table = sa.Table(
-    "dmirl_scores", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
-    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
-              nullable=False),
-    sa.Column("value", sa.Double, nullable=False),
-    sa.Column("submitted_at", sa.Double, nullable=False),
-    sa.Column("client_submission_id", sa.String(100), nullable=False),
-    sa.Column("claim_id", sa.String(64), nullable=False),
-    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_score_csid"),
-)
-cant_judge_table = sa.Table(
-    "dmirl_cant_judge", metadata,
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
-    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
-              nullable=False),
-    sa.Column("submitted_at", sa.Double, nullable=False),
-    sa.Column("client_submission_id", sa.String(100), nullable=False),
-    sa.Column("claim_id", sa.String(64), nullable=False),
-    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_cant_csid"),
-)
-audit_table = sa.Table(
-    "dmirl_audit", metadata,  # undo (and any later edit kinds): never an update in place
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("judge_id", sa.Integer, nullable=False),
-    sa.Column("kind", sa.String(20), nullable=False),  # 'undo'
-    sa.Column("target_kind", sa.String(10), nullable=False),  # 'score' or 'cant'
-    sa.Column("target_id", sa.Integer, nullable=False),
-    sa.Column("at", sa.Double, nullable=False),
-    sa.Column("client_submission_id", sa.String(100), nullable=False),
-    sa.UniqueConstraint("target_kind", "target_id", "kind", name="uq_audit_target"),
-)
-submissions_table = sa.Table(
-    "dmirl_submissions", metadata,  # idempotency: one row per client_submission_id
-    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
-    sa.Column("judge_id", sa.Integer, nullable=False),
-    sa.Column("client_submission_id", sa.String(100), nullable=False),
-    sa.Column("kind", sa.String(10), nullable=False),  # 'score', 'cant', 'undo'
-    sa.Column("fingerprint", sa.Text, nullable=False),
-    sa.Column("target_id", sa.Integer, nullable=True),
-    sa.Column("ack", sa.Text, nullable=False),
-    sa.Column("created_at", sa.Double, nullable=False),
-    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_submission"),
-)
-
-_V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
-              sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
-              audit_table, submissions_table]
-
-
-def _migration_1(conn):
-    metadata.create_all(conn, tables=_V1_TABLES)
-    conn.execute(sa.text("CREATE INDEX ix_slots_open ON dmirl_slots (done_kind, trajectory_id)"))
-    conn.execute(sa.text("CREATE INDEX ix_slots_judge ON dmirl_slots (judge_id, done_kind)"))
-    conn.execute(sa.text("CREATE INDEX ix_scores_traj ON dmirl_scores (trajectory_id)"))
-    conn.execute(sa.text("CREATE INDEX ix_scores_judge ON dmirl_scores (judge_id)"))
-    conn.execute(sa.text("CREATE INDEX ix_cant_judge ON dmirl_cant_judge (judge_id)"))
-    conn.execute(sa.text("CREATE INDEX ix_claims_judge ON dmirl_claims (judge_id, trajectory_id)"))
-    conn.execute(sa.text("CREATE INDEX ix_submissions_judge ON dmirl_submissions "
-                         "(judge_id, id)"))
-
-
-#: Numbered migrations ``(version, name, function(connection))``, applied in order.
-#: A new schema change appends an entry; an applied entry is never edited.
-MIGRATIONS = [
-    (1, "initial schema", _migration_1),
-]
-SCHEMA_VERSION = MIGRATIONS[-1][0]
 
 
 def database_url(db) -> str:
@@ -253,6 +141,33 @@ class Claim:
     claimed_at: float
     lease_expires_at: float
     gold: bool
+
+
+# ------------------------------------------------------------------ the rules' predicates
+def open_slot(now: float):
+    """Slots anyone may claim at ``now``: unfinished, and free or with an expired lease.
+
+    Rules 6 and 7: every claim re-checks it in its ``UPDATE``.
+    """
+    s = slots_table
+    return s.c.done_kind.is_(None) & (s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
+
+
+def held_by(judge_id: int, now: float):
+    """Slots the judge holds at ``now``: its claim, unfinished, the lease not over (rule 7)."""
+    s = slots_table
+    return (s.c.judge_id == judge_id) & s.c.done_kind.is_(None) & (s.c.lease_expires_at >= now)
+
+
+_UNDO_TARGET = {"dmirl_scores": "score", "dmirl_cant_judge": "cant"}
+
+
+def effective(table):
+    """Rows of ``table`` (the scores or the "can't judge" records) that no undo row
+    marks (rule 3)."""
+    a = audit_table
+    return ~sa.exists().where((a.c.target_kind == _UNDO_TARGET[table.name])
+                              & (a.c.target_id == table.c.id))
 
 
 # ---------------------------------------------------------------------------- storage
@@ -343,6 +258,15 @@ class Storage:
                 rows = conn.execute(sa.select(config_table)).all()
             self._config = {r.key: json.loads(r.value) for r in rows}
         return self._config
+
+    def set_config(self, key: str, value) -> None:
+        """Set one configuration entry (JSON-encodable ``value``), added or replaced."""
+        c = config_table
+        with self.engine.begin() as conn:
+            if not conn.execute(c.update().where(c.c.key == key).values(
+                    value=json.dumps(value))).rowcount:
+                conn.execute(c.insert().values(key=key, value=json.dumps(value)))
+        self._config = None
 
     def blob(self, name: str) -> bytes | None:
         with self._reader.connect() as conn:
@@ -488,37 +412,28 @@ class Storage:
                           s.c.lease_expires_at, t.c.ext_id, t.c.gold_score)
                 .join(t, t.c.id == s.c.trajectory_id)
                 .join(claims_log_table, claims_log_table.c.claim_id == s.c.claim_id)
-                .where((s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
-                       & (s.c.lease_expires_at >= now))
+                .where(held_by(judge_id, now))
                 # newest claim first (the log's id orders claims made at the same time)
                 .order_by(claims_log_table.c.id.desc())).all()
         return [Claim(r.claim_id, r.trajectory_id, r.ext_id, r.id, r.claimed_at,
                       r.lease_expires_at, r.gold_score is not None) for r in rows]
 
-    def _cant_judged(self, judge_id):
-        c, a = cant_judge_table, audit_table
-        return sa.select(c.c.trajectory_id).where(
-            (c.c.judge_id == judge_id) & ~sa.exists().where(
-                (a.c.target_kind == "cant") & (a.c.target_id == c.c.id)))
-
     def claimable(self, judge_id: int, now: float) -> tuple[list[int], list[int]]:
         """Trajectories this judge may claim now: ``(ordinary ids, gold ids)``.
 
-        Ordinary: a slot is free or its claim expired unfinished, and the judge has
-        no live or finished slot on the trajectory and has not said "can't judge"
-        on it. Gold: the judge has no live or finished slot on it.
+        Ordinary: a slot is open, and the judge has no live or finished slot on the
+        trajectory and has not said "can't judge" on it. Gold: the judge has no live
+        or finished slot on it and has not said "can't judge" on it.
         """
-        s, t = slots_table, trajectories_table
+        s, t, c = slots_table, trajectories_table, cant_judge_table
         mine = sa.select(s.c.trajectory_id).where(
             (s.c.judge_id == judge_id)
             & (s.c.done_kind.is_not(None) | (s.c.lease_expires_at >= now)))
-        cant = self._cant_judged(judge_id)
-        open_slot = s.c.done_kind.is_(None) & (s.c.judge_id.is_(None)
-                                               | (s.c.lease_expires_at < now))
+        cant = sa.select(c.c.trajectory_id).where((c.c.judge_id == judge_id) & effective(c))
         with self._reader.connect() as conn:
             ordinary = conn.execute(
                 sa.select(s.c.trajectory_id).distinct().where(
-                    (s.c.slot_no >= 0) & open_slot & s.c.trajectory_id.not_in(mine)
+                    (s.c.slot_no >= 0) & open_slot(now) & s.c.trajectory_id.not_in(mine)
                     & s.c.trajectory_id.not_in(cant))
                 .order_by(s.c.trajectory_id)).scalars().all()
             gold = conn.execute(
@@ -543,57 +458,51 @@ class Storage:
                 if tr is None:
                     return None
                 gold = tr.gold_score is not None
-                if gold:
-                    sid = conn.execute(sa.select(s.c.id).where(
-                        (s.c.trajectory_id == trajectory_id) & (s.c.slot_no == -judge_id)
-                    )).scalar()
-                    if sid is None:
-                        sid = conn.execute(s.insert().values(
-                            trajectory_id=trajectory_id, slot_no=-judge_id, judge_id=judge_id,
-                            claim_id=claim_id, claimed_at=now, lease_expires_at=expires)
-                        ).inserted_primary_key[0]
-                        n = 1
-                    else:
-                        n = conn.execute(s.update().where(
-                            (s.c.id == sid) & s.c.done_kind.is_(None)
-                            & (s.c.judge_id.is_(None) | (s.c.lease_expires_at < now)))
-                            .values(judge_id=judge_id, claim_id=claim_id, claimed_at=now,
-                                    lease_expires_at=expires)).rowcount
+                if gold and conn.execute(sa.select(s.c.id).where(
+                        (s.c.trajectory_id == trajectory_id)
+                        & (s.c.slot_no == -judge_id))).first() is None:
+                    sid = conn.execute(s.insert().values(
+                        trajectory_id=trajectory_id, slot_no=-judge_id, judge_id=judge_id,
+                        claim_id=claim_id, claimed_at=now, lease_expires_at=expires)
+                    ).inserted_primary_key[0]
                 else:
-                    open_slot = s.c.done_kind.is_(None) & (
-                        s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
-                    # the judge's own expired slot first (the unique key forbids a second)
-                    sid = conn.execute(
-                        sa.select(s.c.id).where((s.c.trajectory_id == trajectory_id)
-                                                & (s.c.slot_no >= 0) & open_slot)
-                        .order_by(sa.case((s.c.judge_id == judge_id, 0), else_=1), s.c.slot_no)
-                        .limit(1)).scalar()
+                    sid = self._take_slot(conn, judge_id, trajectory_id, claim_id, now, expires)
                     if sid is None:
                         return None
-                    n = conn.execute(s.update().where((s.c.id == sid) & open_slot).values(
-                        judge_id=judge_id, claim_id=claim_id, claimed_at=now,
-                        lease_expires_at=expires)).rowcount
-                if n != 1:
-                    conn.rollback()
-                    return None
                 conn.execute(claims_log_table.insert().values(
                     claim_id=claim_id, judge_id=judge_id, trajectory_id=trajectory_id,
                     slot_id=sid, claimed_at=now, lease_expires_at=expires))
         except IntegrityError:
-            return None  # a concurrent claim by the same judge on this trajectory
+            return None  # a concurrent claim by the same judge on this trajectory (rule 8)
         return Claim(claim_id, trajectory_id, tr.ext_id, int(sid), now, expires, gold)
 
+    def _take_slot(self, conn, judge_id, trajectory_id, claim_id, now, expires):
+        """Claim an open slot of the trajectory in ``conn``: its id, or None if none is open.
+
+        The judge's own expired slot comes first (rule 8 forbids it a second one),
+        then the judge's gold slot or the ordinary slots in order.
+        """
+        s = slots_table
+        sid = conn.execute(
+            sa.select(s.c.id).where(
+                (s.c.trajectory_id == trajectory_id)
+                & ((s.c.slot_no >= 0) | (s.c.slot_no == -judge_id)) & open_slot(now))
+            .order_by(sa.case((s.c.judge_id == judge_id, 0), else_=1), s.c.slot_no)
+            .limit(1)).scalar()
+        if sid is None:
+            return None
+        # re-check the slot is open: another judge may have claimed it since the select
+        n = conn.execute(s.update().where((s.c.id == sid) & open_slot(now)).values(
+            judge_id=judge_id, claim_id=claim_id, claimed_at=now,
+            lease_expires_at=expires)).rowcount
+        return sid if n == 1 else None
+
     def n_done(self, judge_id: int) -> int:
-        """Effective (not undone) scores plus "can't judge" records of the judge."""
-        sc, c, a = scores_table, cant_judge_table, audit_table
+        """Effective scores plus effective "can't judge" records of the judge."""
         with self._reader.connect() as conn:
-            n1 = conn.execute(sa.select(sa.func.count()).select_from(sc).where(
-                (sc.c.judge_id == judge_id) & ~sa.exists().where(
-                    (a.c.target_kind == "score") & (a.c.target_id == sc.c.id)))).scalar()
-            n2 = conn.execute(sa.select(sa.func.count()).select_from(c).where(
-                (c.c.judge_id == judge_id) & ~sa.exists().where(
-                    (a.c.target_kind == "cant") & (a.c.target_id == c.c.id)))).scalar()
-        return int(n1) + int(n2)
+            return sum(int(conn.execute(sa.select(sa.func.count()).select_from(table).where(
+                (table.c.judge_id == judge_id) & effective(table))).scalar())
+                for table in (scores_table, cant_judge_table))
 
     # -------------------------------------------------------------- submissions
     def _replay(self, judge_id, csid, fingerprint):
@@ -608,13 +517,39 @@ class Storage:
                            "submission")
         return json.loads(row.ack)
 
+    def _submit(self, judge_id, csid, kind, fingerprint, now, record):
+        """Store a submission once per ``client_submission_id``; ``(ack, replayed)``.
+
+        ``record(conn, submission_id) -> (target_id, ack)`` writes the record. The
+        submission row (taken first, so a racing copy waits on its unique index), the
+        record and the acknowledgement are one transaction (rules 4 and 5).
+        """
+        replay = self._replay(judge_id, csid, fingerprint)
+        if replay is not None:
+            return replay, True
+        st = submissions_table
+        try:
+            with self.engine.begin() as conn:
+                sub = conn.execute(st.insert().values(
+                    judge_id=judge_id, client_submission_id=csid, kind=kind,
+                    fingerprint=fingerprint, ack="", created_at=now)).inserted_primary_key[0]
+                target_id, ack = record(conn, sub)
+                conn.execute(st.update().where(st.c.id == sub).values(
+                    target_id=target_id, ack=json.dumps(ack)))
+        except IntegrityError:
+            # a concurrent copy of the same submission committed first
+            replay = self._replay(judge_id, csid, fingerprint)
+            if replay is None:
+                raise
+            return replay, True
+        return ack, False
+
     def _held_slot(self, conn, judge_id, trajectory_id, now):
         """The judge's live slot on the trajectory, or the right error."""
         s = slots_table
         row = conn.execute(sa.select(s).where(
-            (s.c.trajectory_id == trajectory_id) & (s.c.judge_id == judge_id)
-            & s.c.done_kind.is_(None))).first()
-        if row is not None and row.lease_expires_at >= now:
+            (s.c.trajectory_id == trajectory_id) & held_by(judge_id, now))).first()
+        if row is not None:
             return row
         ever = conn.execute(sa.select(sa.func.count()).select_from(claims_log_table).where(
             (claims_log_table.c.judge_id == judge_id)
@@ -630,28 +565,19 @@ class Storage:
                                "went back to the pool; load the next one")
         raise NotClaimed("trajectory_id: this trajectory is not assigned to you")
 
-    def _begin_submission(self, conn, judge_id, csid, kind, fingerprint, now):
-        return conn.execute(submissions_table.insert().values(
-            judge_id=judge_id, client_submission_id=csid, kind=kind, fingerprint=fingerprint,
-            ack="", created_at=now)).inserted_primary_key[0]
+    def _finish_slot(self, conn, slot, judge_id, now, values: dict) -> None:
+        """Update the judge's held slot; :class:`ClaimExpired` if the claim ended meanwhile."""
+        s = slots_table
+        n = conn.execute(s.update().where(
+            (s.c.id == slot.id) & (s.c.claim_id == slot.claim_id) & held_by(judge_id, now))
+            .values(values)).rowcount
+        if n != 1:
+            raise ClaimExpired("trajectory_id: your claim on this trajectory expired "
+                               "while you submitted; load the next one")
 
-    def _finish_submission(self, conn, sub_id, target_id, ack):
-        conn.execute(submissions_table.update().where(submissions_table.c.id == sub_id)
-                     .values(target_id=target_id, ack=json.dumps(ack)))
-
-    def _idempotent(self, judge_id, csid, fingerprint, work):
-        replay = self._replay(judge_id, csid, fingerprint)
-        if replay is not None:
-            return replay, True
-        try:
-            with self.engine.begin() as conn:
-                return work(conn), False
-        except IntegrityError:
-            # a concurrent copy of the same submission committed first
-            replay = self._replay(judge_id, csid, fingerprint)
-            if replay is None:
-                raise
-            return replay, True
+    def _ext_id(self, conn, trajectory_id) -> str:
+        return conn.execute(sa.select(trajectories_table.c.ext_id).where(
+            trajectories_table.c.id == trajectory_id)).scalar()
 
     def submit_score(self, judge_id: int, trajectory_id: int, value: float, csid: str,
                      now: float):
@@ -662,122 +588,87 @@ class Storage:
         """
         fp = json.dumps(["score", int(trajectory_id), float(value)])
 
-        def work(conn):
-            sub = self._begin_submission(conn, judge_id, csid, "score", fp, now)
+        def record(conn, _sub):
             slot = self._held_slot(conn, judge_id, trajectory_id, now)
             score_id = conn.execute(scores_table.insert().values(
                 judge_id=judge_id, trajectory_id=trajectory_id, value=float(value),
                 submitted_at=now, client_submission_id=csid, claim_id=slot.claim_id)
             ).inserted_primary_key[0]
-            s = slots_table
-            n = conn.execute(s.update().where(
-                (s.c.id == slot.id) & (s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
-                & (s.c.claim_id == slot.claim_id) & (s.c.lease_expires_at >= now))
-                .values(done_kind="score", done_id=score_id)).rowcount
-            if n != 1:
-                raise ClaimExpired("trajectory_id: your claim on this trajectory expired "
-                                   "while you submitted; load the next one")
-            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
-                trajectories_table.c.id == trajectory_id)).scalar()
-            ack = {"ok": True, "kind": "score", "score_id": int(score_id),
-                   "trajectory_id": ext, "value": float(value), "submitted_at": now,
-                   "client_submission_id": csid}
-            self._finish_submission(conn, sub, score_id, ack)
-            return ack
+            self._finish_slot(conn, slot, judge_id, now,
+                              {"done_kind": "score", "done_id": score_id})
+            return score_id, {"ok": True, "kind": "score", "score_id": int(score_id),
+                              "trajectory_id": self._ext_id(conn, trajectory_id),
+                              "value": float(value), "submitted_at": now,
+                              "client_submission_id": csid}
 
-        return self._idempotent(judge_id, csid, fp, work)
+        return self._submit(judge_id, csid, "score", fp, now, record)
 
     def submit_cant_judge(self, judge_id: int, trajectory_id: int, csid: str, now: float):
         """Record "can't judge" (its own table; the slot goes back to the pool)."""
         fp = json.dumps(["cant", int(trajectory_id)])
 
-        def work(conn):
-            sub = self._begin_submission(conn, judge_id, csid, "cant", fp, now)
+        def record(conn, _sub):
             slot = self._held_slot(conn, judge_id, trajectory_id, now)
             cid = conn.execute(cant_judge_table.insert().values(
                 judge_id=judge_id, trajectory_id=trajectory_id, submitted_at=now,
                 client_submission_id=csid, claim_id=slot.claim_id)).inserted_primary_key[0]
-            s = slots_table
-            n = conn.execute(s.update().where(
-                (s.c.id == slot.id) & (s.c.judge_id == judge_id) & s.c.done_kind.is_(None)
-                & (s.c.claim_id == slot.claim_id) & (s.c.lease_expires_at >= now))
-                .values(judge_id=None, claim_id=None, claimed_at=None,
-                        lease_expires_at=None)).rowcount
-            if n != 1:
-                raise ClaimExpired("trajectory_id: your claim on this trajectory expired")
-            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
-                trajectories_table.c.id == trajectory_id)).scalar()
-            ack = {"ok": True, "kind": "cant_judge", "cant_judge_id": int(cid),
-                   "trajectory_id": ext, "submitted_at": now, "client_submission_id": csid}
-            self._finish_submission(conn, sub, cid, ack)
-            return ack
+            self._finish_slot(conn, slot, judge_id, now, {
+                "judge_id": None, "claim_id": None, "claimed_at": None,
+                "lease_expires_at": None})
+            return cid, {"ok": True, "kind": "cant_judge", "cant_judge_id": int(cid),
+                         "trajectory_id": self._ext_id(conn, trajectory_id),
+                         "submitted_at": now, "client_submission_id": csid}
 
-        return self._idempotent(judge_id, csid, fp, work)
+        return self._submit(judge_id, csid, "cant", fp, now, record)
 
     def undo_last(self, judge_id: int, csid: str, now: float, window: float, lease: float):
         """Undo the judge's last score or "can't judge" if it is at most ``window`` s old.
 
-        An audit row marks it undone (the score row stays); an undone score's slot
-        goes back to the judge under a new claim, so the next page asks again.
+        An audit row marks it undone (the record stays); the trajectory goes back to
+        the judge under a new claim (an undone score's own slot; after an undone
+        "can't judge", an open slot if one is left), so the next page asks again.
         """
         fp = json.dumps(["undo"])
 
-        def work(conn):
-            sub = self._begin_submission(conn, judge_id, csid, "undo", fp, now)
-            st = submissions_table
+        def record(conn, sub):
+            st, s = submissions_table, slots_table
             last = conn.execute(sa.select(st).where(
                 (st.c.judge_id == judge_id) & st.c.kind.in_(("score", "cant"))
                 & (st.c.id != sub)).order_by(st.c.id.desc()).limit(1)).first()
             if last is None:
                 raise Conflict("undo: there is nothing to undo")
-            a = audit_table
-            if conn.execute(sa.select(a.c.id).where(
-                    (a.c.target_kind == last.kind) & (a.c.target_id == last.target_id))).first():
+            table = scores_table if last.kind == "score" else cant_judge_table
+            tid, live = conn.execute(sa.select(
+                table.c.trajectory_id, effective(table).label("live")).where(
+                table.c.id == last.target_id)).one()
+            if not live:
                 raise Conflict("undo: your last submission was already undone")
             if now - last.created_at > window:
                 raise Conflict(f"undo: too late; a submission can be undone for {window:g} s")
-            conn.execute(a.insert().values(judge_id=judge_id, kind="undo",
-                                           target_kind=last.kind, target_id=last.target_id,
-                                           at=now, client_submission_id=csid))
-            s = slots_table
+            conn.execute(audit_table.insert().values(judge_id=judge_id, kind="undo",
+                                                     target_kind=last.kind,
+                                                     target_id=last.target_id, at=now,
+                                                     client_submission_id=csid))
             claim_id = new_token(18)
             if last.kind == "score":
-                row = conn.execute(sa.select(scores_table.c.trajectory_id).where(
-                    scores_table.c.id == last.target_id)).first()
-                tid = row.trajectory_id
                 slot_id = conn.execute(sa.select(s.c.id).where(
                     (s.c.done_kind == "score") & (s.c.done_id == last.target_id))).scalar()
                 conn.execute(s.update().where(s.c.id == slot_id).values(
                     done_kind=None, done_id=None, judge_id=judge_id, claim_id=claim_id,
                     claimed_at=now, lease_expires_at=now + lease))
-            else:
-                tid = conn.execute(sa.select(cant_judge_table.c.trajectory_id).where(
-                    cant_judge_table.c.id == last.target_id)).scalar()
-                # the slot went back to the pool: take it again if it is still open
-                open_slot = s.c.done_kind.is_(None) & (
-                    s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
-                slot_id = conn.execute(sa.select(s.c.id).where(
-                    (s.c.trajectory_id == tid) & ((s.c.slot_no >= 0) | (s.c.slot_no == -judge_id))
-                    & open_slot).order_by(s.c.slot_no).limit(1)).scalar()
-                if slot_id is not None:
-                    n = conn.execute(s.update().where((s.c.id == slot_id) & open_slot).values(
-                        judge_id=judge_id, claim_id=claim_id, claimed_at=now,
-                        lease_expires_at=now + lease)).rowcount
-                    slot_id = slot_id if n == 1 else None
+            else:  # the slot went back to the pool: take one again if one is still open
+                slot_id = self._take_slot(conn, judge_id, tid, claim_id, now, now + lease)
             if slot_id is not None:
                 conn.execute(claims_log_table.insert().values(
                     claim_id=claim_id, judge_id=judge_id, trajectory_id=tid, slot_id=slot_id,
                     claimed_at=now, lease_expires_at=now + lease))
-            ext = conn.execute(sa.select(trajectories_table.c.ext_id).where(
-                trajectories_table.c.id == tid)).scalar()
-            ack = {"ok": True, "kind": "undo", "undone": "score" if last.kind == "score"
-                   else "cant_judge", "undone_id": int(last.target_id), "trajectory_id": ext,
-                   "at": now, "client_submission_id": csid}
-            self._finish_submission(conn, sub, last.target_id, ack)
-            return ack
+            return last.target_id, {
+                "ok": True, "kind": "undo",
+                "undone": "score" if last.kind == "score" else "cant_judge",
+                "undone_id": int(last.target_id), "trajectory_id": self._ext_id(conn, tid),
+                "at": now, "client_submission_id": csid}
 
-        ack, replayed = self._idempotent(judge_id, csid, fp, work)
-        return ack, replayed
+        return self._submit(judge_id, csid, "undo", fp, now, record)
 
     # ------------------------------------------------------------------ reading
     def effective_scores(self):
@@ -788,25 +679,23 @@ class Storage:
         rows : list of Row with ``id, judge_id, trajectory_id, ext_id, value,
             submitted_at, client_submission_id, gold_score``.
         """
-        sc, a, t = scores_table, audit_table, trajectories_table
+        sc, t = scores_table, trajectories_table
         with self._reader.connect() as conn:
             return conn.execute(
                 sa.select(sc.c.id, sc.c.judge_id, sc.c.trajectory_id, t.c.ext_id, sc.c.value,
                           sc.c.submitted_at, sc.c.client_submission_id, t.c.gold_score)
-                .join(t, t.c.id == sc.c.trajectory_id)
-                .where(~sa.exists().where((a.c.target_kind == "score")
-                                          & (a.c.target_id == sc.c.id)))
+                .join(t, t.c.id == sc.c.trajectory_id).where(effective(sc))
                 .order_by(sc.c.id)).all()
 
     def effective_cant_judge(self):
-        c, a, t = cant_judge_table, audit_table, trajectories_table
+        """"Can't judge" records without an undo, in submission order (``id, judge_id,
+        trajectory_id, ext_id, submitted_at, client_submission_id``)."""
+        c, t = cant_judge_table, trajectories_table
         with self._reader.connect() as conn:
             return conn.execute(
                 sa.select(c.c.id, c.c.judge_id, c.c.trajectory_id, t.c.ext_id,
                           c.c.submitted_at, c.c.client_submission_id)
-                .join(t, t.c.id == c.c.trajectory_id)
-                .where(~sa.exists().where((a.c.target_kind == "cant")
-                                          & (a.c.target_id == c.c.id)))
+                .join(t, t.c.id == c.c.trajectory_id).where(effective(c))
                 .order_by(c.c.id)).all()
 
     def all_score_rows(self):

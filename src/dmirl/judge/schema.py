@@ -1,0 +1,176 @@
+"""The judge app's database schema: its tables and numbered migrations (SQLAlchemy Core).
+
+What the rows mean and which rules they keep is :mod:`dmirl.judge.storage`'s to
+say; this module only declares them. A schema change appends a migration to
+:data:`MIGRATIONS`; an applied migration is never edited.
+"""
+
+from __future__ import annotations
+
+import sqlalchemy as sa
+
+__all__ = [
+    "MIGRATIONS",
+    "SCHEMA_VERSION",
+    "metadata",
+    "migrations_table",
+    "config_table",
+    "blobs_table",
+    "trajectories_table",
+    "judges_table",
+    "admins_table",
+    "sessions_table",
+    "slots_table",
+    "claims_log_table",
+    "scores_table",
+    "cant_judge_table",
+    "audit_table",
+    "submissions_table",
+]
+
+metadata = sa.MetaData()
+
+migrations_table = sa.Table(
+    "dmirl_schema_migrations", metadata,
+    sa.Column("version", sa.Integer, primary_key=True, autoincrement=False),
+    sa.Column("name", sa.Text, nullable=False),
+    sa.Column("applied_at", sa.Double, nullable=False),
+)
+config_table = sa.Table(
+    "dmirl_config", metadata,
+    sa.Column("key", sa.String(100), primary_key=True),
+    sa.Column("value", sa.Text, nullable=False),
+)
+blobs_table = sa.Table(
+    "dmirl_blobs", metadata,
+    sa.Column("name", sa.String(100), primary_key=True),
+    sa.Column("data", sa.LargeBinary, nullable=False),
+)
+trajectories_table = sa.Table(
+    "dmirl_trajectories", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=False),
+    sa.Column("ext_id", sa.String(200), nullable=False, unique=True),
+    sa.Column("states", sa.Text, nullable=False),  # JSON list of ints
+    sa.Column("n_steps", sa.Integer, nullable=False),
+    sa.Column("gold_score", sa.Double, nullable=True),  # reference score of a gold item
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+judges_table = sa.Table(
+    "dmirl_judges", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("name", sa.Text, nullable=False),
+    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
+    sa.Column("created_at", sa.Double, nullable=False),
+    sa.Column("params", sa.Text, nullable=False, default="{}"),  # PROLIFIC_PID & co (JSON)
+    sa.Column("consent_at", sa.Double, nullable=True),
+)
+admins_table = sa.Table(
+    "dmirl_admins", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+sessions_table = sa.Table(
+    "dmirl_sessions", metadata,
+    sa.Column("id_hash", sa.String(64), primary_key=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
+    sa.Column("is_admin", sa.Boolean, nullable=False),
+    sa.Column("csrf", sa.String(64), nullable=False),
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+slots_table = sa.Table(
+    "dmirl_slots", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    # 0 .. k-1 for ordinary trajectories; -judge_id for a judge's slot on a gold item
+    sa.Column("slot_no", sa.Integer, nullable=False),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=True),
+    sa.Column("claim_id", sa.String(64), nullable=True),
+    sa.Column("claimed_at", sa.Double, nullable=True),
+    sa.Column("lease_expires_at", sa.Double, nullable=True),
+    sa.Column("done_kind", sa.String(10), nullable=True),  # 'score' when scored
+    sa.Column("done_id", sa.Integer, nullable=True),
+    sa.UniqueConstraint("trajectory_id", "slot_no", name="uq_slot_no"),
+    sa.UniqueConstraint("trajectory_id", "judge_id", name="uq_slot_judge"),
+)
+claims_log_table = sa.Table(
+    "dmirl_claims", metadata,  # append-only history of every claim handed out
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("claim_id", sa.String(64), nullable=False, unique=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("trajectory_id", sa.Integer, nullable=False),
+    sa.Column("slot_id", sa.Integer, nullable=False),
+    sa.Column("claimed_at", sa.Double, nullable=False),
+    sa.Column("lease_expires_at", sa.Double, nullable=False),
+)
+scores_table = sa.Table(
+    "dmirl_scores", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    sa.Column("value", sa.Double, nullable=False),
+    sa.Column("submitted_at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("claim_id", sa.String(64), nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_score_csid"),
+)
+cant_judge_table = sa.Table(
+    "dmirl_cant_judge", metadata,
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=False),
+    sa.Column("submitted_at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("claim_id", sa.String(64), nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_cant_csid"),
+)
+audit_table = sa.Table(
+    "dmirl_audit", metadata,  # undo (and any later edit kinds): never an update in place
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("kind", sa.String(20), nullable=False),  # 'undo'
+    sa.Column("target_kind", sa.String(10), nullable=False),  # 'score' or 'cant'
+    sa.Column("target_id", sa.Integer, nullable=False),
+    sa.Column("at", sa.Double, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.UniqueConstraint("target_kind", "target_id", "kind", name="uq_audit_target"),
+)
+submissions_table = sa.Table(
+    "dmirl_submissions", metadata,  # idempotency: one row per client_submission_id
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, nullable=False),
+    sa.Column("client_submission_id", sa.String(100), nullable=False),
+    sa.Column("kind", sa.String(10), nullable=False),  # 'score', 'cant', 'undo'
+    sa.Column("fingerprint", sa.Text, nullable=False),
+    sa.Column("target_id", sa.Integer, nullable=True),
+    sa.Column("ack", sa.Text, nullable=False),
+    sa.Column("created_at", sa.Double, nullable=False),
+    sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_submission"),
+)
+
+_V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
+              sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
+              audit_table, submissions_table]
+
+
+def _migration_1(conn):
+    metadata.create_all(conn, tables=_V1_TABLES)
+    conn.execute(sa.text("CREATE INDEX ix_slots_open ON dmirl_slots (done_kind, trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_slots_judge ON dmirl_slots (judge_id, done_kind)"))
+    conn.execute(sa.text("CREATE INDEX ix_scores_traj ON dmirl_scores (trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_scores_judge ON dmirl_scores (judge_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_cant_judge ON dmirl_cant_judge (judge_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_claims_judge ON dmirl_claims (judge_id, trajectory_id)"))
+    conn.execute(sa.text("CREATE INDEX ix_submissions_judge ON dmirl_submissions "
+                         "(judge_id, id)"))
+
+
+#: Numbered migrations ``(version, name, function(connection))``, applied in order.
+#: A new schema change appends an entry; an applied entry is never edited.
+MIGRATIONS = [
+    (1, "initial schema", _migration_1),
+]
+SCHEMA_VERSION = MIGRATIONS[-1][0]
