@@ -93,7 +93,7 @@ def test_serve_warns_off_loopback_and_loads_strategies(tmp_path, capsys, monkeyp
     assert "warning" not in capsys.readouterr().err
     assert cj._is_loopback("127.0.0.1") and cj._is_loopback("::1")
     assert not cj._is_loopback("192.168.1.4")
-    assert cj._load_strategy("dmirl.judge.assignment:RandomSelection").select
+    assert cj._load_strategy("dmirl.judge.assignment:RandomAssignment").select
     for bad in ("nope", "dmirl.judge.assignment:Nothing", "json:dumps"):
         with pytest.raises(ValueError, match="--strategy"):
             cj._load_strategy(bad)

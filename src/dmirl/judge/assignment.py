@@ -10,8 +10,8 @@ strategy*: any object with a method
 
     ``select(pool, scored, model, b, rng) -> (b,) int array``
 
-* ``pool`` : ``(N, k)`` array -- the discounted feature sums ``psi(tau)`` (SPEC
-  §1) of the candidates: the trajectories this judge may claim now, followed
+* ``pool`` : ``(N, k)`` array -- the discounted feature sums ``psi(tau)``
+  (docs/design.md, "Conventions") of the candidates: the trajectories this judge may claim now, followed
   by the other trajectories that already have a score;
 * ``scored`` : ``(m,)`` int array -- indices into ``pool`` of the candidates
   that already have at least one score (never to be picked);
@@ -25,7 +25,7 @@ This is the protocol of :mod:`dmirl.active` (``pool`` may be a plain psi
 array there). It returns distinct indices into ``pool``, best first; the app hands out
 those that are claimable, then the remaining claimable ones (already scored
 by someone, or not ranked) in random order. The default,
-:class:`RandomSelection`, picks uniformly at random; the active-selection
+:class:`RandomAssignment`, picks uniformly at random; the active-selection
 strategies of :mod:`dmirl.active` follow the same signature. A strategy must
 be quick (it runs inside a request); the app falls back to random order if
 it raises.
@@ -38,12 +38,15 @@ not scored yet, when one is left.
 from __future__ import annotations
 
 import logging
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from .._validation import check_rng
+from .storage import Claim
 
-__all__ = ["RandomSelection", "Assigner", "SelectionStrategy"]
+__all__ = ["RandomAssignment", "Assigner", "NextClaim", "SelectionStrategy"]
 
 log = logging.getLogger("dmirl.judge")
 
@@ -56,12 +59,37 @@ except ImportError:  # pragma: no cover
     SelectionStrategy = object
 
 
-class RandomSelection:
-    """Uniformly random order (the default strategy)."""
+class RandomAssignment:
+    """Uniformly random order over all claimable trajectories (the default strategy).
+
+    Unlike :class:`dmirl.active.RandomSelection` it may pick scored candidates:
+    the assignment fills every trajectory's ``k`` slots, not only unscored ones.
+    """
 
     def select(self, pool, scored, model, b, rng):
         n = np.asarray(pool).shape[0]
         return check_rng(rng).permutation(n)[: min(int(b), n)]
+
+
+@dataclass(frozen=True)
+class NextClaim:
+    """What :meth:`Assigner.next_claim` hands a judge.
+
+    Attributes
+    ----------
+    claim : Claim or None
+        The trajectory slot the judge holds now; None when there is nothing to do.
+    reason : str
+        ``"current"`` (a live claim the judge already held), ``"claimed"`` (a new
+        one), ``"quota"`` (the judge has done its share) or ``"empty"`` (no
+        trajectory is open for this judge now).
+    done : int
+        The judge's finished tasks (effective scores and "can't judge" records).
+    """
+
+    claim: Claim | None
+    reason: str
+    done: int
 
 
 class Assigner:
@@ -89,14 +117,14 @@ class Assigner:
         self.lease = float(lease)
         self.quota = int(quota)
         self.gold_rate = float(gold_rate)
-        self.strategy = RandomSelection() if strategy is None else strategy
+        self.strategy = RandomAssignment() if strategy is None else strategy
         self.model = model if model is not None else (lambda: None)
         self.rng = check_rng(rng)
 
     def _order(self, pool):
         if len(pool) <= 1:
             return list(pool)
-        if isinstance(self.strategy, RandomSelection):  # needs no scores: skip the query
+        if isinstance(self.strategy, RandomAssignment):  # needs no scores: skip the query
             return [pool[i] for i in self.rng.permutation(len(pool))]
         in_pool = set(pool)
         scored_ids = sorted({r.trajectory_id for r in self.storage.effective_scores()})
@@ -122,32 +150,25 @@ class Assigner:
         self.rng.shuffle(rest)
         return ordered + rest
 
-    def next_claim(self, judge_id: int, now: float, with_done: bool = False):
-        """The judge's current claim, or a new one; None when there is nothing to do.
+    def next_claim(self, judge_id: int, now: float, *, with_done=None) -> NextClaim:
+        """The judge's current claim, or a new one, with why and the judge's progress.
 
-        Returns
-        -------
-        claim : Claim or None
-        reason : str
-            ``"claimed"``, ``"current"``, ``"quota"`` (the judge has done its
-            share) or ``"empty"`` (no trajectory is open for this judge now).
-        done : int
-            With ``with_done``: the judge's finished tasks.
+        ``with_done`` is deprecated and ignored: the result always carries ``done``.
         """
+        if with_done is not None:
+            warnings.warn("Assigner.next_claim(with_done=) is deprecated and ignored; "
+                          "next_claim returns a NextClaim with claim, reason and done",
+                          DeprecationWarning, stacklevel=2)
         done = self.storage.n_done(judge_id)
-
-        def out(claim, reason):
-            return (claim, reason, done) if with_done else (claim, reason)
-
         current = self.storage.current_claims(judge_id, now)
         if current:
-            return out(current[0], "current")
+            return NextClaim(current[0], "current", done)
         if done >= self.quota:
-            return out(None, "quota")
+            return NextClaim(None, "quota", done)
         for _ in range(4):
             ordinary, gold = self.storage.claimable(judge_id, now)
             if not ordinary and not gold:
-                return out(None, "empty")
+                return NextClaim(None, "empty", done)
             use_gold = bool(gold) and (not ordinary or self.rng.random() < self.gold_rate)
             if use_gold:
                 candidates = list(self.rng.permutation(gold)[:4])
@@ -156,5 +177,13 @@ class Assigner:
             for tid in candidates:
                 claim = self.storage.try_claim(judge_id, int(tid), now, self.lease)
                 if claim is not None:
-                    return out(claim, "claimed")
-        return out(None, "empty")
+                    return NextClaim(claim, "claimed", done)
+        return NextClaim(None, "empty", done)
+
+
+def __getattr__(name):
+    if name == "RandomSelection":
+        warnings.warn("dmirl.judge.assignment.RandomSelection is deprecated; use "
+                      "RandomAssignment", DeprecationWarning, stacklevel=2)
+        return RandomAssignment
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -161,7 +161,10 @@ def _is_grid(mdp: TabularMDP, grid) -> bool:
 
 
 def study_reference(mdp: TabularMDP, true_reward, features=None):
-    """The floor and roof of f for a study (SPEC §7), computed once.
+    """The floor and roof of f for a study, computed once.
+
+    f of the uniform-random policy and of the best linear-in-features reward
+    (docs/design.md, "The learning score").
 
     Parameters
     ----------
@@ -208,7 +211,7 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     ----------
     mdp : TabularMDP
         The learner's MDP; its ``features`` are ``Phi`` (S, k) and its
-        ``gamma`` discounts the feature sums ``psi`` (SPEC §1).
+        ``gamma`` discounts the feature sums ``psi`` (docs/design.md, "Conventions").
     trajectories : TrajectorySet, (r, T) int array, list of 1-D int arrays, or None
         The study's trajectories (scored or not); None when ``psi`` is given.
     scores : (r,) array

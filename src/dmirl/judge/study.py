@@ -7,9 +7,9 @@ cell reward when there is one, and the trajectories with their ``k`` slots.
 
 Gold items. With ``gold > 0`` that many extra random trajectories get a
 reference score from the ground-truth reward: the true discounted return
-``sum_t gamma^t R(s_t)`` (SPEC §2) mapped linearly onto the scale, the
-lowest true return of the study's trajectories to the scale's lowest value and
-the highest to its highest. A judge's scores on gold items are then the data
+``sum_t gamma^t R(s_t)`` (docs/design.md, "Scores and noise") mapped linearly
+onto the scale, the lowest true return of the study's trajectories to the
+scale's lowest value and the highest to its highest. A judge's scores on gold items are then the data
 of the gold-calibrated linear map (:mod:`dmirl.ratings.calibration`).
 """
 
@@ -119,7 +119,7 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
 
 def study_from_terrain(storage, terrain, *, n: int, length: int, k: int, scale: Scale,
                        gold: int = 0, rng=None, **options) -> None:
-    """A study on a terrain: ``n`` random walks of ``length`` states (SPEC §5), k raters each.
+    """A study on a terrain: ``n`` random walks of ``length`` states, k raters each.
 
     ``gold`` extra walks become gold items (reference scores from the terrain's
     true reward, :func:`gold_reference_scores`). ``options`` go to :func:`new_study`.
@@ -157,7 +157,7 @@ class Study:
     sequences : list of (n_i,) int lists
     gold_scores : list of float or None
     psi : (r, k) ndarray
-        ``psi(tau)`` of every trajectory (SPEC §1).
+        ``psi(tau)`` of every trajectory (docs/design.md, "Conventions").
     """
 
     def __init__(self, storage):

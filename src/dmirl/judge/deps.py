@@ -1,0 +1,246 @@
+"""What the judge app's routes share: the app's context and the request dependencies.
+
+A route states what it needs as FastAPI dependencies, resolved in the order of its
+parameters before its body runs:
+
+* :func:`context` -- the :class:`AppContext` of the app (study, storage, settings);
+* :func:`judge_session`, :func:`admin_session`, :func:`any_session` -- the
+  session of the request's cookie, or 401/403;
+* :func:`judge_post`, :func:`admin_post` -- the same, with the session's CSRF
+  token checked against the ``X-CSRF-Token`` header (403);
+* :func:`json_body` -- the JSON object of a POST, at most ``max_body`` bytes
+  (415, 413, 400);
+* :func:`submission_id` -- the body's ``client_submission_id`` (422).
+
+A refused request raises :class:`JudgeAppError`, answered by the app's handler.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hmac
+import json
+import re
+import threading
+from importlib import resources
+from typing import Annotated, Any
+
+from fastapi import Depends, Request
+from fastapi.responses import HTMLResponse, JSONResponse
+from jinja2 import Environment, FileSystemLoader, select_autoescape
+
+__all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
+           "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
+           "judge_session", "submission_id", "AdminPost", "AdminSession", "AnySession",
+           "Body", "Context", "JudgePost", "JudgeSession", "SubmissionId"]
+
+JUDGE_COOKIE = "dmirl_judge"
+ADMIN_COOKIE = "dmirl_admin"
+STATIC_FILES = {"judge.js": "text/javascript", "admin.js": "text/javascript",
+                "style.css": "text/css"}
+_CSID = re.compile(r"^[A-Za-z0-9_.:\-]{1,100}$")
+_CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
+        "connect-src 'self'; form-action 'self'; frame-ancestors 'none'; base-uri 'none'")
+
+
+class JudgeAppError(Exception):
+    """A refused request: an HTTP status and a clear one-line message."""
+
+    def __init__(self, status: int, message: str):
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+def security_headers() -> dict:
+    """The headers of every HTML page (the CSP forbids inline scripts)."""
+    return {"Content-Security-Policy": _CSP, "X-Content-Type-Options": "nosniff",
+            "Referrer-Policy": "same-origin", "X-Frame-Options": "DENY",
+            "Cache-Control": "no-store"}
+
+
+def json_ok(data, status: int = 200, replayed: bool = False) -> JSONResponse:
+    """A JSON answer that no cache keeps; ``Idempotent-Replay: true`` for a replay."""
+    headers = {"Cache-Control": "no-store"}
+    if replayed:
+        headers["Idempotent-Replay"] = "true"
+    return JSONResponse(data, status_code=status, headers=headers)
+
+
+class AppContext:
+    """What every request of one app reads.
+
+    Parameters
+    ----------
+    storage : Storage
+    study : Study
+    refitter : Refitter
+    assigner : Assigner
+    clock : callable returning seconds
+    max_body : int
+        Largest accepted request body in bytes.
+    secure_cookies : bool
+    """
+
+    def __init__(self, storage, study, refitter, assigner, *, clock, max_body: int,
+                 secure_cookies: bool):
+        self.storage, self.study, self.cfg = storage, study, study.config
+        self.refitter, self.assigner = refitter, assigner
+        self.clock, self.max_body, self.secure_cookies = clock, int(max_body), secure_cookies
+        package = resources.files("dmirl.judge")
+        self.templates = Environment(loader=FileSystemLoader(str(package.joinpath("templates"))),
+                                     autoescape=select_autoescape(["html"], default=True))
+        self.static = {name: package.joinpath("static", name).read_bytes()
+                       for name in STATIC_FILES}
+        self._assign_lock = threading.Lock()
+        self._consented = set()  # consent is never withdrawn: remember it, skip the query
+
+    def page(self, name: str, status: int = 200, **values) -> HTMLResponse:
+        """The template ``name`` rendered with the study's title."""
+        html = self.templates.get_template(name).render(title=self.cfg["title"], **values)
+        return HTMLResponse(html, status_code=status, headers=security_headers())
+
+    def error_page(self, status: int, message: str) -> HTMLResponse:
+        return self.page("error.html", status=status, status_code=status, message=message)
+
+    def assigning(self):
+        """Held while a claim is handed out: SQLite has one writer, so its claims queue
+        here instead of on the database lock."""
+        return self._assign_lock if self.storage.is_sqlite else contextlib.nullcontext()
+
+    def check_consent(self, judge_id: int) -> None:
+        """403 unless the judge has consented (when the study asks for consent)."""
+        if self.cfg.get("consent_text") and judge_id not in self._consented:
+            if self.storage.judge(judge_id).consent_at is None:
+                raise JudgeAppError(403, "consent: please read and accept the consent text first")
+            self._consented.add(judge_id)
+
+    def trajectory_of(self, data: dict):
+        """The trajectory row a body's ``trajectory_id`` names (422 or 404)."""
+        ext = data.get("trajectory_id")
+        if not isinstance(ext, str) or not ext or len(ext) > 200:
+            raise JudgeAppError(422, "trajectory_id: expected the id of the trajectory shown")
+        row = self.storage.trajectory_by_ext(ext)
+        if row is None:
+            raise JudgeAppError(404, f"trajectory_id: no trajectory {ext[:60]!r} in this study")
+        return row
+
+
+# -------------------------------------------------------------------- dependencies
+async def context(request: Request) -> AppContext:
+    return request.app.state.ctx
+
+
+Context = Annotated[AppContext, Depends(context)]
+
+
+def _session(request, ctx, cookie):
+    sid = request.cookies.get(cookie)
+    if not sid or len(sid) > 200:
+        return None
+    return ctx.storage.session(sid)
+
+
+def judge_session(request: Request, ctx: Context):
+    """The judge's session (401 without one, 403 for an admin session)."""
+    s = _session(request, ctx, JUDGE_COOKIE)
+    if s is None or s.judge_id is None:
+        if _session(request, ctx, ADMIN_COOKIE) is not None:
+            raise JudgeAppError(403, "this is an admin session; judges' pages need a "
+                                     "judge's invitation link")
+        raise JudgeAppError(401, "no judge session: open the invitation link you were given")
+    return s
+
+
+def admin_session(request: Request, ctx: Context):
+    """The admin's session (401 without one, 403 for a judge's session)."""
+    s = _session(request, ctx, ADMIN_COOKIE)
+    if s is None or not s.is_admin:
+        if _session(request, ctx, JUDGE_COOKIE) is not None:
+            raise JudgeAppError(403, "admin pages need the admin link; a judge's "
+                                     "invitation does not open them")
+        raise JudgeAppError(401, "no admin session: open the admin link")
+    return s
+
+
+def any_session(request: Request, ctx: Context):
+    """A judge's or the admin's session (401 without one)."""
+    for cookie in (JUDGE_COOKIE, ADMIN_COOKIE):
+        s = _session(request, ctx, cookie)
+        if s is not None:
+            return s
+    raise JudgeAppError(401, "no session: open the invitation link you were given")
+
+
+JudgeSession = Annotated[Any, Depends(judge_session)]
+AdminSession = Annotated[Any, Depends(admin_session)]
+AnySession = Annotated[Any, Depends(any_session)]
+
+
+def _check_csrf(request, s):
+    got = request.headers.get("x-csrf-token", "")
+    if not got:
+        raise JudgeAppError(403, "missing CSRF token (X-CSRF-Token header); reload the page")
+    if not hmac.compare_digest(got.encode(), s.csrf.encode()):
+        raise JudgeAppError(403, "wrong CSRF token; reload the page")
+
+
+def judge_post(request: Request, s: JudgeSession):
+    """The judge's session of a state-changing request, its CSRF token checked."""
+    _check_csrf(request, s)
+    return s
+
+
+def admin_post(request: Request, s: AdminSession):
+    """The admin's session of a state-changing request, its CSRF token checked."""
+    _check_csrf(request, s)
+    return s
+
+
+JudgePost = Annotated[Any, Depends(judge_post)]
+AdminPost = Annotated[Any, Depends(admin_post)]
+
+
+async def json_body(request: Request, ctx: Context) -> dict:
+    """The request's JSON object, read in chunks and refused past ``max_body`` bytes."""
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "application/json":
+        raise JudgeAppError(415, "expected a JSON body (Content-Type: application/json)")
+    max_body = ctx.max_body
+    length = request.headers.get("content-length")
+    if length is not None:
+        try:
+            n = int(length)
+        except ValueError:
+            raise JudgeAppError(400, "malformed Content-Length header") from None
+        if n > max_body:
+            raise JudgeAppError(413, f"request body too large ({n} bytes; at most "
+                                     f"{max_body})")
+    chunks, size = [], 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > max_body:
+            raise JudgeAppError(413, f"request body too large (over {max_body} bytes)")
+        chunks.append(chunk)
+    try:
+        data = json.loads(b"".join(chunks).decode("utf-8")) if size else {}
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise JudgeAppError(400, f"malformed JSON body: {exc}") from None
+    if not isinstance(data, dict):
+        raise JudgeAppError(400, "the JSON body must be an object")
+    return data
+
+
+Body = Annotated[dict, Depends(json_body)]
+
+
+def submission_id(data: Body) -> str:
+    """The body's ``client_submission_id``: 1-100 characters of ``[A-Za-z0-9_.:-]``."""
+    csid = data.get("client_submission_id")
+    if not isinstance(csid, str) or not _CSID.match(csid):
+        raise JudgeAppError(422, "client_submission_id: expected 1-100 characters of "
+                                 "letters, digits, '_', '-', '.', ':'")
+    return csid
+
+
+SubmissionId = Annotated[str, Depends(submission_id)]

@@ -1,0 +1,68 @@
+"""The admin's results page, its JSON API, the reward map and the scores export."""
+
+from __future__ import annotations
+
+import io
+
+from fastapi import APIRouter, Request
+from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
+
+from ..deps import AdminPost, AdminSession, Body, Context, JudgeAppError, json_ok
+from ..export import write_scores_csv
+from ..results import CALIBRATIONS
+
+router = APIRouter(prefix="/admin")
+
+
+@router.get("")
+def admin_page(s: AdminSession, ctx: Context):
+    refitter, study = ctx.refitter, ctx.study
+    boot = {"csrf": s.csrf, "calibrations": list(CALIBRATIONS)}
+    return ctx.page("admin.html", boot=boot, results=refitter.summary(),
+                    judges=refitter.judge_table(), calibrations=CALIBRATIONS,
+                    calibration=refitter.calibration, study=study.public_config(),
+                    has_truth=study.true_reward is not None)
+
+
+@router.get("/api/results")
+def admin_results(_s: AdminSession, ctx: Context):
+    return json_ok({"ok": True, "results": ctx.refitter.summary(),
+                    "judges": ctx.refitter.judge_table()})
+
+
+@router.get("/reward.png")
+def admin_reward(_s: AdminSession, ctx: Context):
+    return Response(ctx.refitter.png(), media_type="image/png",
+                    headers={"Cache-Control": "no-store"})
+
+
+@router.post("/api/calibration")
+async def admin_calibration(_s: AdminPost, data: Body,
+                            ctx: Context):
+    mode = data.get("mode")
+    if mode not in CALIBRATIONS:
+        raise JudgeAppError(422, f"mode: expected one of {', '.join(CALIBRATIONS)}")
+    ctx.refitter.set_calibration(mode)
+    return json_ok({"ok": True, "mode": mode})
+
+
+@router.post("/api/judges")
+async def admin_new_judge(request: Request, _s: AdminPost,
+                          data: Body, ctx: Context):
+    name = data.get("name")
+    if not isinstance(name, str) or not name.strip() or len(name) > 200:
+        raise JudgeAppError(422, "name: expected 1-200 characters")
+    jid, token = await run_in_threadpool(ctx.storage.add_judge, name.strip())
+    base = str(request.base_url).rstrip("/")
+    return json_ok({"ok": True, "judge_id": jid, "name": name.strip(),
+                    "link": f"{base}/join/{token}"})
+
+
+@router.get("/export.csv")
+def admin_export(_s: AdminSession, ctx: Context):
+    buf = io.StringIO()
+    write_scores_csv(buf, ctx.storage)
+    return Response(buf.getvalue(), media_type="text/csv",
+                    headers={"Content-Disposition": 'attachment; filename="scores.csv"',
+                             "Cache-Control": "no-store"})
