@@ -1,0 +1,56 @@
+"""dmirl.judge.assignment: one result shape for every reason, the deprecated names."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from dmirl.judge import assignment
+from dmirl.judge.assignment import Assigner, NextClaim, RandomAssignment
+from dmirl.judge.study import Study
+
+from .conftest import make_study
+
+NOW = 1000.0
+
+
+def _assigner(st, quota):
+    return Assigner(st, Study(st).psi, lease=600, quota=quota, rng=0)
+
+
+def test_next_claim_is_one_frozen_shape_for_every_reason(sqlite_url):
+    st = make_study(sqlite_url, n=2, k=1)
+    a, _ = st.add_judge("a")
+    b, _ = st.add_judge("b")
+    asg = _assigner(st, quota=1)
+    first = asg.next_claim(a, NOW)
+    assert first.reason == "claimed" and first.claim is not None and first.done == 0
+    assert asg.next_claim(a, NOW + 1) == NextClaim(first.claim, "current", 0)
+    st.submit_score(a, first.claim.trajectory_id, 3.0, "s1", NOW + 2)
+    assert asg.next_claim(a, NOW + 3) == NextClaim(None, "quota", 1)
+    other = asg.next_claim(b, NOW)
+    assert other.reason == "claimed" and other.claim.trajectory_id != first.claim.trajectory_id
+    c, _ = st.add_judge("c")
+    assert asg.next_claim(c, NOW) == NextClaim(None, "empty", 0)  # both slots taken
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        first.done = 5
+    st.close()
+
+
+def test_with_done_is_deprecated_and_changes_nothing(sqlite_url):
+    st = make_study(sqlite_url, n=1, k=1)
+    a, _ = st.add_judge("a")
+    asg = _assigner(st, quota=1)
+    with pytest.warns(DeprecationWarning, match="with_done"):
+        got = asg.next_claim(a, NOW, with_done=True)
+    assert isinstance(got, NextClaim) and got.reason == "claimed"
+    st.close()
+
+
+def test_random_selection_is_a_deprecated_alias_of_random_assignment():
+    with pytest.warns(DeprecationWarning, match="RandomAssignment"):
+        alias = assignment.RandomSelection
+    assert alias is RandomAssignment
+    picks = RandomAssignment().select([[0.0]] * 5, [0, 1], None, 5, 0)
+    assert sorted(picks.tolist()) == [0, 1, 2, 3, 4]  # scored candidates too
