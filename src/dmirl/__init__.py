@@ -11,7 +11,7 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   for wide ``M`` (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
   (``dmirl.scaling``);
-* :class:`SyntheticJudge` and friends — scores (``dmirl.judges``);
+* :class:`SyntheticJudge` and friends — scores (``dmirl.ratings``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
 * ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
@@ -46,7 +46,6 @@ from .evaluation import (
     policy_score,
     random_policy,
 )
-from .judges import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .mdp import (
     SolverConvergenceWarning,
     TabularMDP,
@@ -58,6 +57,7 @@ from .mdp import (
     random_mdp,
     solve,
 )
+from .ratings import SyntheticJudge, multiplicative_noise, quantise, true_scores
 from .scaling import FeatureScaler, feature_scale
 from .trajectories import (
     TrajectorySet,

@@ -190,8 +190,8 @@ def _init(args) -> int:
             new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
             if args.trajectories or args.gold:
                 from ..judge.study import gold_reference_scores
-                from ..judges import true_scores
                 from ..mdp import grid_mdp
+                from ..ratings import true_scores
                 from ..trajectories import rollout
 
                 mdp = grid_mdp(terrain["height"], terrain["width"], terrain["features"],
@@ -208,7 +208,7 @@ def _init(args) -> int:
             study_from_terrain(storage, terrain, n=args.trajectories, length=args.length,
                                k=args.raters_per_trajectory, scale=scale, gold=args.gold,
                                rng=args.seed, **opts)
-        _set_planned_judges(storage, len(names))
+        storage.set_config("n_judges_planned", len(names))
         study = Study(storage)
         print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
               f"({sum(g is not None for g in study.gold_scores)} gold), "
@@ -222,14 +222,6 @@ def _init(args) -> int:
     return 0
 
 
-def _set_planned_judges(storage, n):
-    import json
-
-    from ..judge.storage import config_table
-
-    with storage.engine.begin() as conn:
-        conn.execute(config_table.insert().values(key="n_judges_planned", value=json.dumps(n)))
-    storage._config = None
 
 
 def _terrain_from_dir(d: Path, image: Path | None) -> dict:
@@ -357,7 +349,7 @@ def _serve(args) -> int:
 def _export(args) -> int:
     _need_extra()
     from ..judge.export import export_study, export_targets
-    from ..judge.results import snapshot
+    from ..judge.snapshot import calibrated_values, snapshot
     from ..judge.storage import Storage
     from ..judge.study import Study
 
@@ -367,10 +359,8 @@ def _export(args) -> int:
     try:
         values = None
         if args.calibration != "raw":
-            from ..judge import _backend
-
             study = Study(storage)
-            values, note = _backend.calibrate(snapshot(storage), args.calibration, study.scale)
+            values, note = calibrated_values(snapshot(storage), args.calibration, study.scale)
             print(f"calibration: {note}")
         info = export_study(storage, args.out, values=values, trajectories=args.trajectories,
                             features=args.features)
