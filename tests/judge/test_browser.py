@@ -1,8 +1,8 @@
 """A real browser (Debian's chromium driven by Playwright): invitation link, image and path,
 10 scores by keyboard, 2 by mouse, can't judge, undo, and the admin's reward map changing.
 
-Writes screenshots of the judge page and the admin page to ``DMIRL_SCREENSHOT_DIR``
-when set (they were committed once to docs/img/ for the README).
+Writes a screenshot of the admin page to ``DMIRL_SCREENSHOT_DIR`` when set (committed to
+docs/img/ for the README; test_page_browser.py makes the judge page's).
 """
 
 from __future__ import annotations
@@ -60,15 +60,12 @@ def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
             cookie = [c for c in ctx.cookies() if c["name"] == "dmirl_judge"][0]
             assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
             # the image is loaded and the path drawn over it
-            page.wait_for_function("document.getElementById('terrain').naturalWidth > 0")
+            page.wait_for_function("document.getElementById('overlay').dataset.image === 'loaded'")
             page.wait_for_selector("#path")
             assert page.locator("#start").count() == 1 and page.locator("#end").count() == 1
             assert page.locator(".arrow").count() >= 1
             assert len(page.get_attribute("#path", "points").split()) == 30
             assert page.inner_text("#progress") == "1 of 14"
-            if shots:
-                page.wait_for_timeout(1200)  # the walker part-way along
-                page.screenshot(path=os.path.join(shots, "judge_page.png"))
 
             def current():
                 return page.evaluate("document.getElementById('path').getAttribute('points')")

@@ -78,9 +78,13 @@
 
   document.querySelectorAll('input[name="calibration"]').forEach((r) =>
     r.addEventListener("change", () => post("/admin/api/calibration", {mode: r.value})));
-  $("invite").addEventListener("click", async () => {
+  async function invite() {
     const r = await post("/admin/api/judges", {name: $("invite-name").value});
     $("invite-link").textContent = r.status === 200 ? `${r.data.name}: ${r.data.link}` : r.data.error;
-  });
+  }
+  $("invite").addEventListener("click", invite);
+  // the CSP forbids inline handlers: stop the forms' own submission (Enter in the name) here
+  $("invite-form").addEventListener("submit", (e) => { e.preventDefault(); invite(); });
+  $("calibration-form").addEventListener("submit", (e) => e.preventDefault());
   poll();
 })();

@@ -1,46 +1,102 @@
-// The judge's page: draw the trajectory, replay it, take a score, talk to /api/*.
-// Plain JS, no build step. Identity is the session cookie; every POST carries the
-// CSRF token; every submission carries a client_submission_id, reused on retries.
+// The judge's page: draw the walk over the image, replay it, take a score, talk to /api/*.
+// Plain JS, no build step. The page's CSP forbids inline script and style: everything is
+// wired here, and the sizes set from here go through the CSSOM (which the CSP allows).
+// Identity is the session cookie; every POST carries the CSRF token; every answer carries
+// a client_submission_id, reused when the same answer is sent again after a lost connection.
 (function () {
   "use strict";
-  const boot = JSON.parse(document.getElementById("boot").textContent);
+  const $ = (id) => document.getElementById(id);
+  const boot = JSON.parse($("boot").textContent);
   const scale = boot.scale;
   const cell = boot.cell;
-  const $ = (id) => document.getElementById(id);
+  const W = boot.width * cell, H = boot.height * cell;
   const svg = $("overlay");
   const NS = "http://www.w3.org/2000/svg";
-  let task = null, value = null, anim = null, playing = false, busy = false;
 
-  function newId() {
-    const a = new Uint8Array(16);
-    crypto.getRandomValues(a);
-    return Array.from(a, (b) => b.toString(16).padStart(2, "0")).join("");
-  }
+  const STEPS_PER_SECOND = 6;           // replay speed at 1x
+  const LEASE_WARNING = 60;             // s: the claim's countdown is shown in its last minute
+  const RETRY_DELAYS = [1, 2, 4, 8, 16]; // s to wait before each new try after a lost connection
+  const RETRY_STATUS = new Set([502, 503, 504]);  // a proxy's answer while the app restarts
+  const MIN_CELL_PX = 12;               // zoom in by default when a step is smaller on screen
+  const WALK_PX = 300;                  // zoomed in, the walk spans about this many pixels
+  const MAX_ZOOM = 2;                   // ... at most this many screen pixels per image pixel
 
-  function status(msg, isError) {
-    const s = $("status");
+  let task = null;          // the task on screen (/api/next's "task")
+  let pts = [];             // the walk's cell centres in image pixels
+  let value = null;         // the chosen score, null while none is chosen
+  let busy = false;         // a request is on its way: no second answer meanwhile
+  let leaseDeadline = null; // performance.now() at which the claim on the task ends
+  let undoUntil = null;     // performance.now() until which Undo works; null when unknown
+  let lastAnswer = null;    // {kind, value, trajectory_id} of the last answer sent from here
+  let zoomChoice = null;    // the judge's own zoom choice (true / false); null: automatic
+  let view = {x: 0, y: 0, w: W, h: H};
+
+  svg.style.setProperty("--ar", String(W / H));
+
+  // ----------------------------------------------------------------- messages
+  function status(msg, kind) {
+    const s = $("task").hidden ? $("page-status") : $("status");
     s.textContent = msg || "";
-    s.className = "status" + (isError ? " error" : "");
+    s.className = "status" + (kind ? " " + kind : "");
+  }
+  function fmt(v) {
+    if (scale.kind === "points") {
+      const p = scale.points.find((q) => q[0] === v);
+      return p ? `${v} (${p[1]})` : String(v);
+    }
+    return String(v);
+  }
+  // the server's refusals name the field first ("undo: too late; ..."): say it as a sentence
+  function plain(r) {
+    if (r.status === 401) return "Your session has ended. Open your invitation link again to go on.";
+    if (r.status === 403 && /CSRF/i.test(r.data.error || "")) return "This page is out of date. Reload it to go on.";
+    if (r.status >= 500) return `The server had a problem (error ${r.status}). Wait a moment, then try again.`;
+    const e = String(r.data.error || `The request was refused (error ${r.status}).`)
+      .replace(/^[a-z_]+: /, "");
+    return e.charAt(0).toUpperCase() + e.slice(1) + (/[.!?]$/.test(e) ? "" : ".");
   }
 
-  async function post(path, body, tries) {
-    // retry network failures with the same body (and so the same client_submission_id)
-    tries = tries || 3;
-    for (let i = 0; i < tries; i++) {
+  // ------------------------------------------------------------------ network
+  const sleep = (ms) => new Promise((res) => setTimeout(res, ms));
+
+  // POST a JSON body; a lost connection is tried again with the same body after 1, 2, 4, 8
+  // and 16 s, saying so on the page. Returns {status, data}; status 0 when every try failed.
+  async function post(path, body) {
+    const text = JSON.stringify(body || {});
+    for (let attempt = 0; ; attempt++) {
+      let r = null, data = null;
       try {
-        const r = await fetch(path, {
+        r = await fetch(path, {
           method: "POST", credentials: "same-origin",
           headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
-          body: JSON.stringify(body || {}),
+          body: text,
         });
-        let data = null;
-        try { data = await r.json(); } catch (e) { data = {ok: false, error: "bad reply"}; }
-        return {status: r.status, data: data};
+        try { data = await r.json(); } catch (e) { data = null; }
       } catch (e) {
-        if (i === tries - 1) return {status: 0, data: {ok: false, error: "network error: " + e}};
-        await new Promise((res) => setTimeout(res, 500 * (i + 1)));
+        r = null;
       }
+      // an unreadable 200 may hide a stored answer: sending it again is safe (same id)
+      if (r !== null && !RETRY_STATUS.has(r.status) && !(r.status === 200 && data === null)) {
+        if (attempt > 0) status("Connected again.", "ok");
+        return {status: r.status, data: data && typeof data === "object" ? data : {ok: false}};
+      }
+      if (attempt >= RETRY_DELAYS.length) return {status: 0, data: {ok: false}};
+      const what = r === null ? "Connection lost" : "The server is not answering";
+      for (let s = RETRY_DELAYS[attempt]; s > 0; s--) {
+        status(`${what}, retrying in ${s} s...`, "warn");
+        await sleep(1000);
+      }
+      status(`${what}, retrying now...`, "warn");
     }
+  }
+
+  // every try failed: say what is kept and offer to try again by hand
+  function offline(again, kept) {
+    status("Connection lost. Check your internet connection, then press Try again." +
+           (kept ? " " + kept : ""), "error");
+    const b = $("task").hidden ? $("page-retry") : $("retry");
+    b.hidden = false;
+    b.onclick = () => { b.hidden = true; again(); };
   }
 
   // ------------------------------------------------------------------ drawing
@@ -50,64 +106,163 @@
     return e;
   }
   function centre(rc) { return [(rc[1] + 0.5) * cell, (rc[0] + 0.5) * cell]; }
+  // the frame may be of other proportions than the view (a phone's is squarer than the
+  // picture): the view is shown whole, centred ("meet"), at this many screen px per image px
+  function shownScale(v) {
+    const r = svg.getBoundingClientRect();
+    return r.width > 0 && r.height > 0 ? Math.min(r.width / v.w, r.height / v.h) : 0;
+  }
 
-  function draw(cells) {
-    while (svg.firstChild) svg.removeChild(svg.firstChild);
-    const pts = cells.map(centre);
-    svg.appendChild(el("polyline", {points: pts.map((p) => p.join(",")).join(" "),
-      fill: "none", stroke: "#ffffff", "stroke-width": 6, "stroke-opacity": 0.7,
-      "stroke-linejoin": "round"}));
-    svg.appendChild(el("polyline", {id: "path", points: pts.map((p) => p.join(",")).join(" "),
-      fill: "none", stroke: "#1f4fd6", "stroke-width": 3, "stroke-linejoin": "round"}));
-    // direction arrows on every 4th move
+  // sizes are in screen pixels whatever the zoom: u is one screen pixel in image pixels
+  function render() {
+    const g = $("drawing");
+    while (g.firstChild) g.removeChild(g.firstChild);
+    if (!pts.length) return;
+    svg.setAttribute("viewBox", `${view.x} ${view.y} ${view.w} ${view.h}`);
+    const u = 1 / (shownScale(view) || 1);
+    const line = pts.map((p) => p.join(",")).join(" ");
+    g.appendChild(el("polyline", {points: line, fill: "none", stroke: "#ffffff",
+      "stroke-width": 7 * u, "stroke-opacity": 0.75, "stroke-linejoin": "round",
+      "stroke-linecap": "round"}));
+    g.appendChild(el("polyline", {id: "path", points: line, fill: "none", stroke: "#1f4fd6",
+      "stroke-width": 3.5 * u, "stroke-linejoin": "round", "stroke-linecap": "round"}));
+    const drawn = [];  // a direction arrow on every third move, none on top of another
     let n = 0;
     for (let i = 1; i < pts.length; i++) {
       const [x0, y0] = pts[i - 1], [x1, y1] = pts[i];
       if (x0 === x1 && y0 === y1) continue;
-      if (n++ % 4 !== 0) continue;
-      const ang = Math.atan2(y1 - y0, x1 - x0) * 180 / Math.PI;
+      if (n++ % 3 !== 0) continue;
       const mx = (x0 + x1) / 2, my = (y0 + y1) / 2;
-      svg.appendChild(el("path", {d: "M -7 -6 L 7 0 L -7 6 Z", fill: "#ffd400", stroke: "#000",
-        "stroke-width": 1, transform: `translate(${mx},${my}) rotate(${ang})`, class: "arrow"}));
+      if (drawn.some((q) => Math.hypot(q[0] - mx, q[1] - my) < 18 * u)) continue;
+      drawn.push([mx, my]);
+      const ang = Math.atan2(y1 - y0, x1 - x0) * 180 / Math.PI;
+      g.appendChild(el("path", {d: `M ${-7 * u} ${-6 * u} L ${7 * u} 0 L ${-7 * u} ${6 * u} Z`,
+        fill: "#ffd400", stroke: "#000", "stroke-width": u, class: "arrow",
+        transform: `translate(${mx},${my}) rotate(${ang})`}));
     }
     const [sx, sy] = pts[0], [ex, ey] = pts[pts.length - 1];
-    svg.appendChild(el("circle", {id: "start", cx: sx, cy: sy, r: 9, fill: "#19c23a",
-      stroke: "#000", "stroke-width": 2}));
-    svg.appendChild(el("rect", {id: "end", x: ex - 8, y: ey - 8, width: 16, height: 16,
-      fill: "#e02020", stroke: "#000", "stroke-width": 2}));
-    svg.appendChild(el("circle", {id: "walker", cx: sx, cy: sy, r: 7, fill: "#fff",
-      stroke: "#1f4fd6", "stroke-width": 3}));
+    g.appendChild(el("circle", {id: "start", cx: sx, cy: sy, r: 8 * u, fill: "#19c23a",
+      stroke: "#000", "stroke-width": 2 * u}));
+    g.appendChild(el("rect", {id: "end", x: ex - 7 * u, y: ey - 7 * u, width: 14 * u,
+      height: 14 * u, fill: "#e02020", stroke: "#000", "stroke-width": 2 * u}));
+    g.appendChild(el("circle", {id: "walker", cx: sx, cy: sy, r: 6.5 * u, fill: "#fff",
+      stroke: "#1f4fd6", "stroke-width": 3 * u}));
+    place(performance.now());
+  }
+
+  // --------------------------------------------------------------------- zoom
+  // the walk's neighbourhood: the walk's bounding box at WALK_PX screen pixels (or 70% of
+  // the frame's shorter side) on its longer side, but no closer than MAX_ZOOM screen pixels
+  // per image pixel (the image would only blur) and never smaller than the whole picture;
+  // in the frame's proportions (so it fills the frame) as far as the picture reaches
+  function walkBox() {
+    const xs = pts.map((p) => p[0]), ys = pts.map((p) => p[1]);
+    return {x0: Math.min(...xs), x1: Math.max(...xs), y0: Math.min(...ys), y1: Math.max(...ys)};
+  }
+  function walkView() {
+    const r = svg.getBoundingClientRect(), b = walkBox();
+    const span = Math.max(b.x1 - b.x0, b.y1 - b.y0, 2 * cell);
+    const full = shownScale({w: W, h: H});
+    const px = Math.max(full, Math.min(Math.min(WALK_PX, 0.7 * Math.min(r.width, r.height)) / span,
+                                       MAX_ZOOM));
+    const w = Math.min(W, r.width / px), h = Math.min(H, r.height / px);
+    const clamp = (v, lo, hi) => Math.min(Math.max(v, lo), hi);
+    return {x: clamp((b.x0 + b.x1) / 2 - w / 2, 0, W - w), y: clamp((b.y0 + b.y1) / 2 - h / 2, 0, H - h),
+            w: w, h: h};
+  }
+  function zoomWanted() {
+    if (zoomChoice !== null) return zoomChoice;
+    const px = shownScale({w: W, h: H});  // in the whole picture
+    return px > 0 && px * cell < MIN_CELL_PX;
+  }
+  function applyZoom() {
+    const on = pts.length > 0 && zoomWanted();
+    view = on ? walkView() : {x: 0, y: 0, w: W, h: H};
+    const really = view.w < W || view.h < H;
+    svg.dataset.zoom = really ? "on" : "off";
+    $("zoom-note").hidden = !really;
+    const b = $("zoom");
+    b.setAttribute("aria-pressed", String(really));
+    b.firstChild.textContent = really ? "Zoom out " : "Zoom in ";
+    // a walk already shown large has nothing to zoom in on
+    b.disabled = !really && pts.length > 0 && walkView().w >= W && walkView().h >= H;
+    render();
+  }
+  function toggleZoom() {
+    if (!task || $("zoom").disabled) return;
+    zoomChoice = !(svg.dataset.zoom === "on");
+    applyZoom();
   }
 
   // ------------------------------------------------------------------- replay
+  // The walker's progress (in steps) is a pure function of the time: a virtual clock that
+  // runs at the chosen speed while playing, clamped to [0, last step]. The first frame's
+  // timestamp may come before t0, hence max(0, now - t0).
+  const clock = {t0: 0, base: 0, speed: 1, playing: false};
+  let anim = null;
+
+  function virtual(now) {
+    return clock.base + (clock.playing ? Math.max(0, now - clock.t0) * clock.speed : 0);
+  }
+  function stepAt(now) {
+    const last = Math.max(pts.length - 1, 0);
+    return Math.min(Math.max(virtual(now) * STEPS_PER_SECOND / 1000, 0), last);
+  }
+  function place(now) {
+    const walker = $("walker");
+    if (!walker || !pts.length) return;
+    const s = stepAt(now);
+    const i = Math.min(Math.floor(s), Math.max(pts.length - 2, 0));
+    const f = Math.min(s - i, 1);
+    const a = pts[i], b = pts[Math.min(i + 1, pts.length - 1)];
+    walker.setAttribute("cx", (a[0] + (b[0] - a[0]) * f).toFixed(2));
+    walker.setAttribute("cy", (a[1] + (b[1] - a[1]) * f).toFixed(2));
+    svg.dataset.step = s.toFixed(3);   // the replay's progress, for tests and tools
+  }
+  function frame(now) {
+    anim = null;
+    place(now);
+    if (clock.playing && stepAt(now) >= pts.length - 1) {
+      clock.base = virtual(now);
+      clock.playing = false;
+      showPlaying();
+    }
+    if (clock.playing) anim = requestAnimationFrame(frame);
+  }
+  function run() { if (anim === null) anim = requestAnimationFrame(frame); }
+  function showPlaying() {
+    $("play").textContent = clock.playing ? "Pause" : "Play";
+    svg.dataset.playing = String(clock.playing);
+  }
   function replay() {
     if (!task) return;
-    stop();
-    const pts = task.cells.map(centre);
-    const walker = $("walker");
-    const t0 = performance.now();
-    playing = true;
-    $("play").textContent = "Pause";
-    let elapsed = 0, last = t0;
-    function frame(now) {
-      if (!playing) { last = now; anim = requestAnimationFrame(frame); return; }
-      elapsed += (now - last) * parseFloat($("speed").value);
-      last = now;
-      const pos = elapsed / 1000 * 6;  // 6 steps per second at 1x
-      const i = Math.min(Math.floor(pos), pts.length - 1);
-      const f = Math.min(pos - i, 1);
-      const a = pts[i], b = pts[Math.min(i + 1, pts.length - 1)];
-      walker.setAttribute("cx", a[0] + (b[0] - a[0]) * f);
-      walker.setAttribute("cy", a[1] + (b[1] - a[1]) * f);
-      if (i >= pts.length - 1) { anim = null; playing = false; $("play").textContent = "Play"; return; }
-      anim = requestAnimationFrame(frame);
-    }
-    anim = requestAnimationFrame(frame);
+    Object.assign(clock, {t0: performance.now(), base: 0, playing: true});
+    place(clock.t0);
+    showPlaying();
+    run();
   }
-  function stop() { if (anim) cancelAnimationFrame(anim); anim = null; playing = false; }
   function togglePlay() {
-    if (anim) { playing = !playing; $("play").textContent = playing ? "Pause" : "Play"; }
-    else replay();
+    if (!task) return;
+    const now = performance.now();
+    if (clock.playing) {
+      Object.assign(clock, {base: virtual(now), playing: false});
+    } else if (stepAt(now) >= pts.length - 1) {
+      replay();
+      return;
+    } else {
+      Object.assign(clock, {t0: now, playing: true});
+      run();
+    }
+    showPlaying();
+  }
+  function setSpeed(x) {
+    const now = performance.now();
+    Object.assign(clock, {base: virtual(now), t0: now, speed: x});
+  }
+  function stop() {
+    if (anim !== null) cancelAnimationFrame(anim);
+    anim = null;
+    clock.playing = false;
   }
 
   // -------------------------------------------------------------------- scale
@@ -117,131 +272,288 @@
     for (let i = 0; i <= n; i++) out.push(+(scale.lo + i * scale.step).toFixed(10));
     return out;
   })();
+  const middle = values[Math.floor((values.length - 1) / 2)];
+  const range = $("score-range");
 
-  function setValue(v) {
-    value = v;
-    if (scale.kind === "points") {
-      document.querySelectorAll('input[name="score"]').forEach((r) => {
-        r.checked = (parseFloat(r.value) === v);
-      });
-    } else {
-      $("score-range").value = v;
-      $("score-value").textContent = String(v);
-    }
-  }
   function nearestIndex(v) {
     let best = 0;
     values.forEach((x, i) => { if (Math.abs(x - v) < Math.abs(values[best] - v)) best = i; });
     return best;
   }
-  function stepBy(d) {
-    if (value === null) { setValue(values[d > 0 ? 0 : values.length - 1]); return; }
-    const i = Math.max(0, Math.min(values.length - 1, nearestIndex(value) + d));
-    setValue(values[i]);
+  const onScale = (d) => values.some((x) => Math.abs(x - d) < 1e-9);
+  // On a range scale that has most digits on it (0-10, 1-7, 0-100, -5-5) a digit sets its
+  // own value; on a short range (0-1, 0-2) digit d sets the value nearest d tenths of the
+  // way from the lowest to the highest. The help on the page is made from this function.
+  const digitsAreValues = scale.kind !== "points" &&
+    [0, 1, 2, 3, 4, 5, 6, 7, 8, 9].filter(onScale).length >= 5;
+  function digitValue(d) {
+    if (scale.kind === "points") return d >= 1 && d <= values.length ? values[d - 1] : null;
+    if (digitsAreValues) return onScale(d) ? values[nearestIndex(d)] : null;
+    return values[nearestIndex(scale.lo + (scale.hi - scale.lo) * d / 10)];
   }
-  function digit(d) {
-    if (scale.kind === "points") {
-      if (d >= 1 && d <= values.length) setValue(values[d - 1]);
-      return;
-    }
-    // a digit sets that value when it is on the scale, else that tenth of the range
-    if (d >= scale.lo && d <= scale.hi) setValue(values[nearestIndex(d)]);
-    else setValue(values[nearestIndex(scale.lo + (scale.hi - scale.lo) * d / 9)]);
+  function digitHelp() {
+    const ds = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9].filter((d) => digitValue(d) !== null);
+    if (!ds.length) return "not used on this scale";
+    const span = `${ds[0]}\u2013${ds[ds.length - 1]}`;
+    const rest = ds.length < 10 ? "; other digits do nothing" : "";
+    if (scale.kind === "points") return `${span}: pick that point (its number above)${rest}`;
+    if (digitsAreValues) return `${span}: set the score to that number${rest}`;
+    return ds.map((d) => `${d} \u2192 ${fmt(digitValue(d))}`).join(", ");
   }
 
-  // --------------------------------------------------------------- the flow
+  function setValue(v) {
+    value = v;
+    const out = $("score-value");
+    out.textContent = v === null ? "not set" : String(v);
+    out.classList.toggle("unset", v === null);
+    const label = scale.kind === "points" && v !== null ? scale.points.find((q) => q[0] === v) : null;
+    $("score-label").textContent = label ? label[1] : "";
+    if (scale.kind === "points") {
+      document.querySelectorAll('input[name="score"]').forEach((r) => {
+        r.checked = v !== null && parseFloat(r.value) === v;
+      });
+    } else {
+      range.value = String(v === null ? middle : v);
+      range.classList.toggle("unset", v === null);
+    }
+  }
+  function stepBy(d) {
+    if (value === null) { setValue(middle); return; }
+    setValue(values[Math.max(0, Math.min(values.length - 1, nearestIndex(value) + d))]);
+  }
+  function digit(d) {
+    const v = digitValue(d);
+    if (v !== null) setValue(v);
+  }
+  function ticks() {
+    const box = $("ticks");
+    if (!box) return;
+    let marks = values;
+    if (values.length > 11) {
+      const ints = values.filter((v) => Number.isInteger(v));
+      marks = ints.length >= 2 && ints.length <= 11 ? ints : [values[0], middle, values[values.length - 1]];
+    }
+    for (const v of marks) {
+      const s = document.createElement("span");
+      s.textContent = String(v);
+      const frac = (v - scale.lo) / (scale.hi - scale.lo);
+      s.style.left = `calc(var(--thumb) / 2 + (100% - var(--thumb)) * ${frac})`;
+      box.appendChild(s);
+    }
+  }
+
+  // ------------------------------------------------------------ countdowns
+  function tick() {
+    const now = performance.now();
+    const lease = $("lease");
+    if (task && leaseDeadline !== null && (leaseDeadline - now) / 1000 <= LEASE_WARNING) {
+      const left = Math.ceil((leaseDeadline - now) / 1000);
+      lease.hidden = false;
+      lease.classList.toggle("over", left <= 0);
+      lease.textContent = left > 0
+        ? `Time left for this walk: ${left} s`
+        : "Time is up for this walk: a score for it can no longer be saved. Press Submit for the next walk.";
+    } else {
+      lease.hidden = true;
+    }
+    const left = undoUntil === null ? null : Math.ceil((undoUntil - now) / 1000);
+    $("undo").disabled = left !== null && left <= 0;
+    $("undo-left").textContent = left !== null && left > 0 ? `${left} s` : "";
+    // the last walk's answer can still be undone from the thank-you page
+    $("finished-undo").hidden = !(left !== null && left > 0);
+    $("finished-undo-left").textContent = left !== null && left > 0 ? `(${left} s)` : "";
+  }
+
+  // ----------------------------------------------------------------- the flow
   function show(section) {
     for (const id of ["consent", "task", "finished"]) $(id).hidden = (id !== section);
+    if (section === "task") { $("page-status").textContent = ""; $("page-retry").hidden = true; }
   }
-  function progress(p) {
-    if (p) $("progress").textContent = `${Math.min(p.done + (task ? 1 : 0), p.total)} of ${p.total}`;
+  function progress(p, current) {
+    if (p) $("progress").textContent = `${Math.min(p.done + (current ? 1 : 0), p.total)} of ${p.total}`;
   }
 
   async function next() {
     const r = await post("/api/next", {});
-    if (r.status !== 200) { status(r.data.error || "could not load the next trajectory", true); return; }
+    if (r.status === 0) { offline(next, ""); return false; }
+    if (r.status !== 200) { status(plain(r), "error"); return false; }
     const d = r.data;
     if (d.state !== "task") {
-      task = null; stop();
+      task = null; pts = []; leaseDeadline = null;
+      stop();
       show("finished");
       $("finished-message").textContent = d.message;
-      $("progress").textContent = `${d.progress.done} of ${d.progress.total}`;
+      progress(d.progress, false);
       if (d.completion_code) {
         $("completion-code").textContent = d.completion_code;
         $("completion").hidden = false;
       }
-      return;
+      return true;
     }
     task = d.task;
-    value = null;
-    if (scale.kind === "points") document.querySelectorAll('input[name="score"]').forEach((x) => { x.checked = false; });
-    else $("score-value").textContent = "not set";
+    pts = task.cells.map(centre);
+    leaseDeadline = typeof task.lease_expires_in === "number"
+      ? performance.now() + task.lease_expires_in * 1000 : null;
+    setValue(null);
     show("task");
-    progress(d.progress);
-    draw(task.cells);
+    progress(d.progress, true);
+    applyZoom();
     replay();
+    tick();
+    return true;
   }
 
-  async function submit() {
+  // send an answer (score or can't judge); on a lost connection the same body goes again
+  async function answer(path, body, what) {
+    busy = true;
+    const r = await post(path, body);
+    busy = false;
+    const score = what.kind === "score" ? `your score ${fmt(what.value)}` : "your answer";
+    if (r.status === 200) {
+      lastAnswer = what;
+      undoUntil = performance.now() + boot.undo_window * 1000;
+      status(what.kind === "score" ? `Saved: ${fmt(what.value)} for the last walk.`
+                                   : "Recorded: you can't judge the last walk.", "ok");
+      await next();
+      tick();
+    } else if (r.status === 410) {
+      status(`Your claim on that walk expired, so ${score} was not saved. The next walk is loaded.`, "error");
+      await next();
+    } else if (r.status === 409) {
+      status(plain(r) + " The next walk is loaded.", "error");
+      await next();
+    } else if (r.status === 0) {
+      offline(() => answer(path, body, what),
+              what.kind === "score" ? `Your score ${fmt(what.value)} is kept.` : "");
+    } else {
+      status(plain(r), "error");
+    }
+  }
+
+  function submit() {
     if (!task || busy) return;
-    if (value === null) { status("Set a score first (digits, arrows or the mouse).", true); return; }
-    busy = true;
-    const body = {trajectory_id: task.trajectory_id, value: value, client_submission_id: newId()};
-    const r = await post("/api/score", body);
-    busy = false;
-    if (r.status === 200) { status(`Saved ${value} for this trajectory.`); await next(); }
-    else if (r.status === 410 || r.status === 409) { status(r.data.error, true); await next(); }
-    else status(r.data.error || `error ${r.status}`, true);
+    if (value === null && leaseDeadline !== null && performance.now() >= leaseDeadline) {
+      next();  // the claim is over and nothing was chosen: just go on
+      return;
+    }
+    if (value === null) {
+      status("Choose a score first: " + (scale.kind === "points" ? "click a point or press its number."
+        : "click on the scale, press a digit or use the arrow keys."), "error");
+      return;
+    }
+    answer("/api/score", {trajectory_id: task.trajectory_id, value: value,
+                          client_submission_id: newId()},
+           {kind: "score", value: value, trajectory_id: task.trajectory_id});
   }
-
-  async function cantJudge() {
+  function cantJudge() {
     if (!task || busy) return;
+    answer("/api/cant-judge", {trajectory_id: task.trajectory_id, client_submission_id: newId()},
+           {kind: "cant", value: null, trajectory_id: task.trajectory_id});
+  }
+  async function undo(body) {
+    if (busy || (!$("task").hidden && $("undo").disabled)) return;
+    body = body || {client_submission_id: newId()};
     busy = true;
-    const r = await post("/api/cant-judge", {trajectory_id: task.trajectory_id, client_submission_id: newId()});
+    const r = await post("/api/undo", body);
     busy = false;
-    if (r.status === 200) { status("Recorded: can't judge this one."); await next(); }
-    else if (r.status === 410 || r.status === 409) { status(r.data.error, true); await next(); }
-    else status(r.data.error || `error ${r.status}`, true);
+    if (r.status === 200) {
+      undoUntil = 0;  // only the last answer can be undone
+      const was = lastAnswer;
+      lastAnswer = null;
+      const kind = r.data.undone === "cant_judge" ? "your \"can't judge\"" : "your score";
+      const v = was && was.kind === "score" && was.trajectory_id === r.data.trajectory_id ? was.value : null;
+      await next();
+      if (task && v !== null && task.trajectory_id === r.data.trajectory_id) setValue(v);
+      status(`Undone: ${v !== null ? "your score " + fmt(v) : kind} was withdrawn` +
+             (task && task.trajectory_id === r.data.trajectory_id ? "; that walk is shown again." : "."), "ok");
+      tick();
+    } else if (r.status === 0) {
+      offline(() => undo(body), "");
+    } else {
+      if (r.status === 409) undoUntil = 0;
+      status(plain(r), "error");
+      tick();
+    }
   }
 
-  async function undo() {
-    if (busy) return;
-    busy = true;
-    const r = await post("/api/undo", {client_submission_id: newId()});
-    busy = false;
-    if (r.status === 200) { status("Undone: your last answer was withdrawn."); await next(); }
-    else status(r.data.error || `error ${r.status}`, true);
+  function newId() {
+    const a = new Uint8Array(16);
+    crypto.getRandomValues(a);
+    return Array.from(a, (b) => b.toString(16).padStart(2, "0")).join("");
   }
 
   // ----------------------------------------------------------------- wiring
+  // a mouse or touch click leaves no focus behind, so Enter and space keep their page-wide
+  // meaning; keyboard users (who tab to a button) keep the focus
+  document.querySelectorAll("button").forEach((b) => b.addEventListener("click", (e) => {
+    if (e.detail > 0) b.blur();
+  }));
   $("submit").addEventListener("click", submit);
   $("cant").addEventListener("click", cantJudge);
-  $("undo").addEventListener("click", undo);
+  $("undo").addEventListener("click", () => undo());
+  $("finished-undo").addEventListener("click", () => undo());
   $("replay").addEventListener("click", replay);
   $("play").addEventListener("click", togglePlay);
+  $("zoom").addEventListener("click", toggleZoom);
+  $("speed").addEventListener("change", (e) => setSpeed(parseFloat(e.target.value)));
+  $("scale-form").addEventListener("submit", (e) => e.preventDefault());
   if (scale.kind === "points") {
     document.querySelectorAll('input[name="score"]').forEach((r) =>
       r.addEventListener("change", () => setValue(parseFloat(r.value))));
   } else {
-    $("score-range").addEventListener("input", (e) => setValue(parseFloat(e.target.value)));
+    // "input" when the thumb moves; "change" also when the judge clicks where the hidden
+    // thumb rests (the middle), which is a choice too
+    range.addEventListener("input", () => setValue(parseFloat(range.value)));
+    range.addEventListener("change", () => setValue(parseFloat(range.value)));
   }
   document.addEventListener("keydown", (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
-    if ($("task").hidden) return;
-    const k = e.key;
-    if (/^[0-9]$/.test(k)) { digit(parseInt(k, 10)); e.preventDefault(); }
-    else if (k === "ArrowRight" || k === "ArrowUp") { stepBy(1); e.preventDefault(); }
-    else if (k === "ArrowLeft" || k === "ArrowDown") { stepBy(-1); e.preventDefault(); }
-    else if (k === "Enter") { submit(); e.preventDefault(); }
-    else if (k === "r" || k === "R") { replay(); e.preventDefault(); }
-    else if (k === "s" || k === "S") { cantJudge(); e.preventDefault(); }
-    else if (k === "u" || k === "U") { undo(); e.preventDefault(); }
-    else if (k === " ") { togglePlay(); e.preventDefault(); }
+    if ($("task").hidden) {
+      if (!$("finished-undo").hidden && (e.key === "u" || e.key === "U")) undo();
+      return;
+    }
+    const k = e.key, t = e.target;
+    if (t && t.tagName === "SELECT") return;
+    if (t && t.tagName === "BUTTON" && (k === "Enter" || k === " ")) return;
+    let done = true;
+    if (/^[0-9]$/.test(k)) digit(parseInt(k, 10));
+    else if (k === "ArrowRight" || k === "ArrowUp") stepBy(1);
+    else if (k === "ArrowLeft" || k === "ArrowDown") stepBy(-1);
+    else if (k === "Home") setValue(values[0]);
+    else if (k === "End") setValue(values[values.length - 1]);
+    else if (k === "Enter") submit();
+    else if (k === "r" || k === "R") replay();
+    else if (k === "s" || k === "S") cantJudge();
+    else if (k === "u" || k === "U") undo();
+    else if (k === "z" || k === "Z") toggleZoom();
+    else if (k === " ") togglePlay();
+    else done = false;
+    if (done) e.preventDefault();
   });
   $("consent-agree").addEventListener("click", async () => {
     const r = await post("/api/consent", {agree: true});
-    if (r.status === 200) next(); else status(r.data.error, true);
+    if (r.status === 200) next();
+    else if (r.status === 0) offline(() => $("consent-agree").click(), "");
+    else status(plain(r), "error");
   });
+  if (window.ResizeObserver) {
+    let last = "";
+    new ResizeObserver(() => {
+      const r = svg.getBoundingClientRect(), size = `${Math.round(r.width)}x${Math.round(r.height)}`;
+      if (task && size !== last) { last = size; applyZoom(); }
+    }).observe(svg);
+  }
+  // the image may load before this script runs: ask for it again (it is cached)
+  const probe = new Image();
+  probe.onload = () => { svg.dataset.image = "loaded"; };
+  probe.src = $("terrain").getAttribute("href");
 
+  $("digit-help").textContent = digitHelp();
+  $("arrow-help").textContent = scale.kind === "points"
+    ? "one point down / up (the first press picks the middle one)"
+    : `one step (${scale.step}) down / up; the first press sets ${fmt(middle)}`;
+  ticks();
+  setValue(null);
+  setInterval(tick, 250);
   if (boot.consent_required) show("consent"); else next();
 })();
