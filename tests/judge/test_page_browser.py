@@ -183,8 +183,11 @@ def test_the_whole_task_is_visible_without_scrolling(study_server, browser, size
         assert pic["height"] >= 0.75 * (h - 60) or pic["width"] >= 0.6 * w
         assert not j.errors, j.errors
         if os.environ.get("DMIRL_SCREENSHOT_DIR") and size == (1366, 768):
-            j.page.click("#replay")
-            j.page.wait_for_timeout(1500)
+            j.page.keyboard.press("r")
+            j.page.keyboard.press("6")
+            j.page.keyboard.press("ArrowRight")
+            j.page.mouse.move(0, 0)
+            j.page.wait_for_timeout(1500)  # the walker part-way along
             j.page.screenshot(path=os.path.join(os.environ["DMIRL_SCREENSHOT_DIR"],
                                                 "judge_page.png"))
     finally:
@@ -241,8 +244,9 @@ def test_a_phone_gets_no_sideways_scrolling_no_key_help_and_a_readable_path(stud
             assert b["y"] + b["height"] <= 844, id_  # the controls fit on the phone's screen
         assert not j.errors, j.errors
         if os.environ.get("DMIRL_SCREENSHOT_DIR"):
-            j.page.keyboard.press("6")
-            j.page.wait_for_timeout(1500)
+            rng = j.box("score-range")
+            j.page.touchscreen.tap(rng["x"] + rng["width"] * 0.65, rng["y"] + rng["height"] / 2)
+            j.page.wait_for_timeout(3000)  # the walker part-way along, the zoom note faded
             j.page.screenshot(path=os.path.join(os.environ["DMIRL_SCREENSHOT_DIR"],
                                                 "judge_page_phone.png"))
     finally:

@@ -30,6 +30,7 @@
   let lastAnswer = null;    // {kind, value, trajectory_id} of the last answer sent from here
   let zoomChoice = null;    // the judge's own zoom choice (true / false); null: automatic
   let view = {x: 0, y: 0, w: W, h: H};
+  let zoomedTask = null;    // the task the view was last fitted to
 
   svg.style.setProperty("--ar", String(W / H));
 
@@ -179,8 +180,13 @@
     const on = pts.length > 0 && zoomWanted();
     view = on ? walkView() : {x: 0, y: 0, w: W, h: H};
     const really = view.w < W || view.h < H;
+    if (svg.dataset.zoom !== (really ? "on" : "off") || task !== zoomedTask) {
+      const note = $("zoom-note");  // shown again (its fade restarts) when the view changes
+      note.hidden = true;
+      if (really) { void note.offsetWidth; note.hidden = false; }
+    }
+    zoomedTask = task;
     svg.dataset.zoom = really ? "on" : "off";
-    $("zoom-note").hidden = !really;
     const b = $("zoom");
     b.setAttribute("aria-pressed", String(really));
     b.firstChild.textContent = really ? "Zoom out " : "Zoom in ";
@@ -550,8 +556,8 @@
 
   $("digit-help").textContent = digitHelp();
   $("arrow-help").textContent = scale.kind === "points"
-    ? "one point down / up (the first press picks the middle one)"
-    : `one step (${scale.step}) down / up; the first press sets ${fmt(middle)}`;
+    ? "one point down / up; first press: the middle one"
+    : `one step (${scale.step}) down / up; first press: ${fmt(middle)}`;
   ticks();
   setValue(null);
   setInterval(tick, 250);
