@@ -33,7 +33,6 @@ from dmirl import (
     grid_mdp,
     rollout,
 )
-from dmirl.active import difference_basis
 from dmirl.bounds import BoundReport, propose_policies, representation_cost
 
 ETAS = (0.0, 0.25, 0.5, 1.0, 2.0)
