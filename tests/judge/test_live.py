@@ -161,8 +161,8 @@ def test_no_arrows_for_non_grid_dynamics():
     mdp, traj, v, Phi, R = _study()
     stoch = dmirl.TabularMDP(list(mdp.P), Phi, GAMMA)
     assert not stoch.is_deterministic
-    dark_grid = (_rgb(fit_live(mdp, traj, v, grid_shape=(H, W)).png).sum(axis=2) < 100).sum()
-    dark_mat = (_rgb(fit_live(stoch, traj, v, grid_shape=(H, W)).png).sum(axis=2) < 100).sum()
+    dark_grid = (_rgb(fit_live(mdp, traj, v, grid_shape=(H, W), time_budget=600).png).sum(axis=2) < 100).sum()
+    dark_mat = (_rgb(fit_live(stoch, traj, v, grid_shape=(H, W), time_budget=600).png).sum(axis=2) < 100).sum()
     assert dark_grid > dark_mat + 200
 
 
