@@ -248,3 +248,51 @@ def test_candidate_pool_stacks_random_and_proposed_rollouts():
 
 def test_propose_policies_lives_in_active_and_stays_importable_from_bounds():
     assert bounds.propose_policies is active.propose_policies
+
+
+def _brute_force_feature_expectations(next_state, Phi, gamma):
+    """mu of every deterministic policy and of the uniform random one, by dense solves.
+
+    ``next_state[a, s]`` deterministic successors, uniform start; mu =
+    Phi^T (I - gamma P_pi)^{-T} D. Returns ``(mus (A^S, k), mu_random (k,))``.
+    """
+    import itertools
+
+    A, S = next_state.shape
+    D = np.full(S, 1.0 / S)
+    P = np.zeros((A, S, S))
+    P[np.repeat(np.arange(A), S), np.tile(np.arange(S), A), next_state.ravel()] = 1.0
+
+    def mu(P_pi):
+        return Phi.T @ np.linalg.solve((np.eye(S) - gamma * P_pi).T, D)
+
+    mus = np.array([mu(P[list(pol), np.arange(S)])
+                    for pol in itertools.product(range(A), repeat=S)])
+    return mus, mu(P.mean(axis=0))
+
+
+def test_propose_policies_extends_each_direction_along_its_further_side():
+    """Every proposed direction u points to the side of the achievable set that
+    reaches further from the random policy's mu: max_pi (mu_pi - c) . u, found by
+    enumerating all deterministic policies, beats the same along -u."""
+    from dmirl.active import propose_policies
+    from dmirl.mdp import TabularMDP
+
+    rng = np.random.default_rng(3)
+    S, A, k, gamma = 6, 2, 3, 0.8
+    next_state = rng.integers(0, S, size=(A, S))
+    Phi = rng.random((S, k)) ** 3  # skewed features: the set is lopsided around c
+    mdp = TabularMDP(next_state, Phi, gamma)
+    mus, c = _brute_force_feature_expectations(next_state, Phi, gamma)
+    np.testing.assert_allclose(dmirl.feature_expectations(mdp, np.full((S, A), 1 / A)), c,
+                               rtol=1e-10)
+    M = rng.random((4, k))
+    policies, dirs = propose_policies(mdp, M, 6, rng=0, reach=0.9)
+    assert dirs.shape == (6, k)
+    for u, pol in zip(dirs, policies):
+        further, other = np.max((mus - c) @ u), np.max((mus - c) @ -u)
+        assert abs(further - other) > 1e-3  # the two sides differ: the choice matters
+        assert further > other
+        # and the policy moves along u, no further than the set reaches
+        step = (dmirl.feature_expectations(mdp, pol) - c) @ u
+        assert 0 < step <= further + 1e-9
