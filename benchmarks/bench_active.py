@@ -3,7 +3,7 @@
     python benchmarks/bench_active.py            # selection steps + the full protocol
     python benchmarks/bench_active.py --no-full  # selection steps only
 
-Targets (issue 12): one step < 50 ms with the small pool (k = 5), < 500 ms with
+Targets: one step < 50 ms with the small pool (k = 5), < 500 ms with
 the expanded pool (k ~ 63,000, used through its exact (S, S) Gram factor, see
 dmirl.active.gram_features); ``dmirl reproduce active`` < 60 s on 2 cores.
 Each rule is timed as the median of repeated single picks (b = 1) from a pool of
@@ -27,7 +27,7 @@ from threadpoolctl import threadpool_limits
 
 from dmirl.active import CandidatePool, make_strategy
 from dmirl.estimators import BayesianDMIRL
-from dmirl.experiments.active import _expanded_factor
+from dmirl.experiments.protocols.active_selection import scaled_gram_factor
 from dmirl.terrain import load
 from dmirl.trajectories import discounted_visitation, rollout, visitation_feature_sums
 
@@ -64,7 +64,7 @@ def main(argv=None):
     v = np.asarray(Z @ t.cell_reward).ravel()
     scored = np.arange(15)
     feats = {"small": np.asarray(t.features("small"), float),
-             "expanded": _expanded_factor(t.features("expanded"))}
+             "expanded": scaled_gram_factor(t.features("expanded"))}
     limits = {"small": 0.050, "expanded": 0.500}
     with threadpool_limits(1):
         for pool_name, F in feats.items():

@@ -1,4 +1,4 @@
-"""Wall time of ``dmirl compare`` (issue 12: under 60 s on 2 cores) and per-method cost.
+"""Wall time of ``dmirl compare`` (target: under 60 s on 2 cores) and per-method cost.
 
 Runs the command in a fresh subprocess (``--jobs 2`` by default) and prints its
 wall time, the machine's load average before and after (the machine may be

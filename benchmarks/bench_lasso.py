@@ -156,7 +156,8 @@ def _cd_until(X, y, target, budget):
 def _real_problems(figure, trials, counts):
     """Yield ``(trial, level, n, M_n, v_n)`` of a figure, as its runner builds them."""
     from dmirl.experiments import build_context, load_config
-    from dmirl.experiments import runner as R
+    from dmirl.experiments import context as C
+    from dmirl.experiments import seeding as R
     from dmirl.trajectories import visitation_feature_sums
 
     cfg = load_config(figure)
@@ -164,13 +165,12 @@ def _real_problems(figure, trials, counts):
     length, gamma = cfg.trajectories.length, cfg.terrain.gamma
     for trial in range(trials):
         seed = R.trial_seed(cfg, trial)
-        Z = R._visitation(ctx, max(counts), length, gamma, np.random.SeedSequence([seed, 0]))
+        Z = C.trial_visitation(ctx, max(counts), length, gamma, R.trajectory_stream(seed))
         M = visitation_feature_sums(Z, ctx.train_features)
         v_true = Z @ ctx.train_reward
         for level in cfg.judge.levels:
-            rng = np.random.default_rng(np.random.SeedSequence(
-                [seed, 1, R._word(cfg.judge.condition), R._level_word(level)]))
-            v = R._judge(cfg, ctx, v_true, level, rng)
+            rng = R.judge_noise_rng(seed, cfg.judge.condition, level)
+            v = C.judge_scores(cfg, v_true, level, rng)
             for n in counts:
                 yield trial, level, n, M[:n], v[:n]
 

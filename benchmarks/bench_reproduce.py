@@ -1,4 +1,4 @@
-"""Wall time of ``dmirl reproduce all`` (issue 4: < 60 s warm, < 90 s cold on 2 cores).
+"""Wall time of ``dmirl reproduce all`` (target: < 60 s warm, < 90 s cold on 2 cores).
 
 Runs the command in fresh subprocesses: first with an empty feature cache
 (``DMIRL_CACHE_DIR`` pointing to a new directory: "cold", the expanded pools are

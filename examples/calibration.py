@@ -34,7 +34,7 @@ import dmirl
 from dmirl._bayes import multiplicative_noise_var
 from dmirl.estimators import BayesianDMIRL
 from dmirl.evaluation import linear_ceiling_reward
-from dmirl.experiments.active import _expanded_factor
+from dmirl.experiments.protocols.active_selection import scaled_gram_factor
 from dmirl.terrain import load
 
 LEVELS = (0.0, 0.5, 2.0)
@@ -68,7 +68,7 @@ def main(argv=None):
     feats = {}
     for p in args.pools.split(","):
         feats[p] = np.asarray(t.features("small"), float) if p == "small" else \
-            _expanded_factor(t.features("expanded"))
+            scaled_gram_factor(t.features("expanded"))
     lines = [f"Runs {args.runs} per row, {args.train} scored and {args.test} held-out "
              f"uniform-random trajectories of length {args.length} each (yell-road, gamma "
              "0.95); cells: observed coverage at nominal "

@@ -23,6 +23,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", _default))
 _CORE = ("tests/test_evaluation.py", "tests/test_bounds.py", "tests/test_mdp.py",
          "tests/test_trajectories.py", "tests/test_judges.py", "tests/test_estimators.py",
          "tests/test_linalg.py", "tests/experiments/test_runner.py",
+         "tests/experiments/protocols/test_figures.py",
          "tests/cli/")
 
 
@@ -91,11 +92,11 @@ class StandInTerrain:
 def install_stand_in(monkeypatch):
     """``install(big=False, shared_rng=False)``: runs on :class:`StandInTerrain`.
 
-    Patches the runner's terrain loader (the names asked for are recorded in
-    the returned list) and its transfer demonstrators (three random MDPs,
+    Patches the experiments' terrain loader (the names asked for are recorded
+    in the returned list) and their transfer demonstrators (three random MDPs,
     seeded 0, 1, 2, or drawn from one generator seeded 1 with ``shared_rng``).
     """
-    from dmirl.experiments import runner
+    from dmirl.experiments import context
 
     def install(big=False, shared_rng=False):
         calls = []
@@ -106,13 +107,13 @@ def install_stand_in(monkeypatch):
 
         def demonstrators(train, gamma):
             rng = np.random.default_rng(1) if shared_rng else None
-            return tuple(runner.Demonstrator(
+            return tuple(context.Demonstrator(
                 dmirl.random_mdp(train.mdp.n_states, 4, 1, gamma,
                                  rng=rng if shared_rng else i), "random", f"d{i}")
                 for i in range(3))
 
-        monkeypatch.setattr(runner, "load_terrain", load)
-        monkeypatch.setattr(runner, "_transfer_demonstrators", demonstrators)
+        monkeypatch.setattr(context, "load_terrain", load)
+        monkeypatch.setattr(context, "transfer_demonstrators", demonstrators)
         return calls
 
     return install

@@ -1,4 +1,4 @@
-"""``dmirl compare``: a door onto dmirl.experiments.compare (stand-in terrain, quick runs)."""
+"""``dmirl compare``: a door onto the method-comparison protocol (stand-in terrain, quick runs)."""
 
 import csv
 import json
@@ -56,7 +56,7 @@ _SMALL = ["compare", "--quick", "--trials", "1", "--protocol", "bins", "--method
 @pytest.fixture
 def no_work(monkeypatch):
     """Any comparison run fails the test: --out must be refused before the work."""
-    import dmirl.experiments.compare as C
+    import dmirl.experiments.protocols.method_comparison as C
 
     def run_compare(*a, **k):
         raise AssertionError("the comparison ran before --out was checked")
@@ -71,7 +71,7 @@ def test_foreign_directory_is_refused_before_any_work_unless_forced(stand_in, tm
     (out / "notes.txt").write_text("mine")
     before = tree.snapshot(tmp_path)
     with monkeypatch.context() as m:
-        m.setattr("dmirl.experiments.compare.run_compare",
+        m.setattr("dmirl.experiments.protocols.method_comparison.run_compare",
                   lambda *a, **k: pytest.fail("the comparison ran before --out was checked"))
         fails([*_SMALL, "--out", out], "--out", "not empty", "notes.txt", "--force")
     assert tree.snapshot(tmp_path) == before
@@ -104,7 +104,7 @@ def test_other_commands_directories_and_the_current_one_are_refused(tmp_path, no
                                    OSError(28, "No space left on device", "bins.png")])
 def test_failure_while_writing_leaves_out_byte_for_byte(stand_in, tmp_path, tree, fails,
                                                        monkeypatch, error):
-    import dmirl.experiments.compare as C
+    import dmirl.experiments.protocols.method_comparison as C
 
     out = tmp_path / "cmp"
     assert main([*_SMALL, "--out", str(out)]) == 0

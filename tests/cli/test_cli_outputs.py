@@ -255,8 +255,8 @@ def _stand_in_run(monkeypatch):
 
     monkeypatch.setattr(E, "run", lambda cfg, **kw: Result(cfg))
     monkeypatch.setattr(E, "write_outputs", write_outputs)
-    import dmirl.experiments.report as R
-    monkeypatch.setattr(R, "target_rows", lambda result: [])
+    import dmirl.experiments.protocols.figures as F
+    monkeypatch.setattr(F, "target_rows", lambda result: [])
 
 
 def test_reproduce_keeps_other_figures_and_replaces_its_own(tmp_path, monkeypatch, capsys):

@@ -27,7 +27,7 @@ def test_shipped_figures_are_the_papers_four():
     assert available_figures("companion") == ("fig1d_estimators", "fig2c_estimators")
 
 
-def test_fig1c_follows_the_paper_and_spec():
+def test_fig1c_follows_the_paper():
     cfg = load_config("fig1c")
     assert cfg.terrain.features == "small" and cfg.estimator.method == "l2"
     assert cfg.judge.levels == (0.0, 0.25, 0.5, 1.0, 2.0)

@@ -29,3 +29,13 @@ def test_local_cluster_results_equal_the_local_run(tmp_path):
     local.to_csv(tmp_path / "a.csv")
     by_address.to_csv(tmp_path / "b.csv")
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_run_trials_on_a_cluster_keeps_the_order_of_the_work():
+    from dmirl.experiments.runner import run_trials
+
+    work = [(3, t) for t in (4, 0, 2)] + [(2, 10)]
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster:
+        assert run_trials(pow, work, backend="dask",
+                          scheduler=cluster.scheduler_address) == [81, 1, 9, 1024]

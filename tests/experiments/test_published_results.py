@@ -2,10 +2,12 @@
 the command that wrote it (docs/RESULTS.md, docs/comparison.md, docs/active.md), byte
 for byte: a change of seeding, order, formatting or arithmetic shows up here.
 
-The paper's four figures are regenerated whole. The other runs cost minutes each on
-two cores, so by default they run a subset of their trials (``--trials K``; a trial's
-rows do not depend on how many trials run) and the test compares the bytes of exactly
-those rows; ``DMIRL_REGENERATE_ALL=1`` regenerates every file whole.
+The paper's four figures and their two companions are regenerated whole (a companion's
+sensitive LASSO fits show a change in the last bits of one trial's features). The
+yell-meadow companion, the comparison and active selection cost minutes more on two
+cores, so by default they run a subset of their trials (``--trials K``; a trial's rows
+do not depend on how many trials run) and the test compares exactly those rows;
+``DMIRL_REGENERATE_ALL=1`` regenerates every file whole.
 """
 
 import csv
@@ -26,9 +28,9 @@ FULL = os.environ.get("DMIRL_REGENERATE_ALL") == "1"
 RUNS = {
     "paper": (["reproduce", "all"], None,
               {f"results/{f}.csv": f"{f}.csv" for f in ("fig1b", "fig1c", "fig1d", "fig2c")}),
-    "fig1d_estimators": (["reproduce", "fig1d_estimators"], 4,
+    "fig1d_estimators": (["reproduce", "fig1d_estimators"], None,
                          {"results/fig1d_estimators.csv": "fig1d_estimators.csv"}),
-    "fig2c_estimators": (["reproduce", "fig2c_estimators"], 3,
+    "fig2c_estimators": (["reproduce", "fig2c_estimators"], None,
                          {"results/fig2c_estimators.csv": "fig2c_estimators.csv"}),
     "yell-meadow": (["reproduce", "fig1d_estimators", "--terrain", "yell-meadow"], 3,
                     {"results/yell-meadow/fig1d_estimators.csv": "fig1d_estimators.csv"}),

@@ -1,9 +1,9 @@
 """``dmirl compare``: DM-IRL against MaxEnt IRL, preferences and ratings (a door).
 
 Parses the options, loads the comparison config, calls
-:func:`dmirl.experiments.compare.run_compare` and writes ``compare.csv``,
-``compare.md``, ``compare.json`` and one plot per protocol into ``--out``
-(all or nothing, :class:`dmirl._outdir.OutputDir`). No algorithm lives here.
+:func:`dmirl.experiments.protocols.method_comparison.run_compare` and writes
+``compare.csv``, ``compare.md``, ``compare.json`` and one plot per protocol into
+``--out`` (all or nothing, :class:`dmirl._outdir.OutputDir`). No algorithm lives here.
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ def register(subparsers) -> None:
 
 
 def _compare(args) -> int:
-    from ..experiments.compare import (
+    from ..experiments.protocols.method_comparison import (
         check_output_dir,
         load_compare_config,
         run_compare,

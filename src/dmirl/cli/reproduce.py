@@ -60,7 +60,7 @@ def register(subparsers) -> None:
 
 def _reproduce(args) -> int:
     from ..experiments import available_figures, load_config, run, write_outputs
-    from ..experiments.report import target_rows
+    from ..experiments.protocols.figures import target_rows
     from . import UsageError
 
     if args.figure == "active":
@@ -122,8 +122,12 @@ def _reproduce(args) -> int:
 
 
 def _reproduce_active(args) -> int:
-    """``dmirl reproduce active``: the protocol of :mod:`dmirl.experiments.active`."""
-    from ..experiments.active import load_active_config, run_active, write_active_outputs
+    """``dmirl reproduce active``: :mod:`dmirl.experiments.protocols.active_selection`."""
+    from ..experiments.protocols.active_selection import (
+        load_active_config,
+        run_active,
+        write_active_outputs,
+    )
     from . import UsageError
 
     if args.trials is not None and args.trials < 1:

@@ -1,12 +1,24 @@
-"""Reproduce the paper's experiments: figure configs (data) and one runner.
+"""Reproduce the paper's experiments: configs (data), protocols and one runner.
 
-* :mod:`~dmirl.experiments.config` — :class:`ExperimentConfig` frozen
-  dataclasses read from TOML (:func:`load_config`, :func:`available_figures`);
-* :mod:`~dmirl.experiments.runner` — :func:`run` executes any config
-  (trials in parallel with joblib/loky or on a Dask cluster), seeded from the
+The framework, one module per concept:
+
+* :mod:`~dmirl.experiments.config` -- TOML read into frozen dataclasses
+  (:func:`load_config`, :func:`available_figures`, and the loader every
+  protocol's config goes through);
+* :mod:`~dmirl.experiments.seeding` -- the seeds of every trial, from the
   config alone;
-* :mod:`~dmirl.experiments.plotting` and :mod:`~dmirl.experiments.report` —
-  ``FIG.png`` and ``FIG.md`` (our numbers beside the paper's).
+* :mod:`~dmirl.experiments.context` -- what trials run on (MDPs, rewards,
+  features, demonstrators) and the trajectories and judge's scores they share;
+* :mod:`~dmirl.experiments.runner` -- the trial loop (this process, joblib/loky
+  workers, or a Dask cluster);
+* :mod:`~dmirl.experiments.result`, :mod:`~dmirl.experiments.report`,
+  :mod:`~dmirl.experiments.plotting`, :mod:`~dmirl.experiments.output` -- the
+  rows and their CSV, the Markdown tables, the plots, the files.
+
+The protocols (:mod:`dmirl.experiments.protocols`) say what a trial does and
+which tables and plots it produces: ``figures`` (the paper's figures,
+``dmirl reproduce``), ``method_comparison`` (``dmirl compare``) and
+``active_selection`` (``dmirl reproduce active``).
 
 Example
 -------
@@ -15,6 +27,9 @@ Example
 >>> result = run(cfg, jobs=2)                            # doctest: +SKIP
 >>> write_outputs(result, "out/")                        # doctest: +SKIP
 """
+
+import importlib as _importlib
+import warnings as _warnings
 
 from .config import (
     ConfigError,
@@ -29,19 +44,24 @@ from .config import (
     load_config,
     parse_config,
 )
-from .report import load_result, read_csv, write_outputs
-from .runner import (
-    COMPARISON_CSV_COLUMNS,
-    CSV_COLUMNS,
+from .context import (
     Demonstrator,
     ExperimentContext,
-    ExperimentResult,
     build_context,
     compute_baselines,
+    load_terrain,
+)
+from .protocols.figures import (
+    COMPARISON_CSV_COLUMNS,
+    CSV_COLUMNS,
+    ExperimentResult,
+    load_result,
+    read_csv,
     run,
     run_trial,
-    trial_seed,
+    write_outputs,
 )
+from .seeding import trial_seed
 
 __all__ = [
     "COMPARISON_CSV_COLUMNS",
@@ -62,6 +82,7 @@ __all__ = [
     "compute_baselines",
     "load_config",
     "load_result",
+    "load_terrain",
     "parse_config",
     "read_csv",
     "run",
@@ -69,3 +90,17 @@ __all__ = [
     "trial_seed",
     "write_outputs",
 ]
+
+# Protocol modules under their names before they moved: kept for one release.
+_MOVED_MODULES = {
+    "compare": "dmirl.experiments.protocols.method_comparison",
+    "active": "dmirl.experiments.protocols.active_selection",
+}
+
+
+def __getattr__(name):
+    if name in _MOVED_MODULES:
+        _warnings.warn(f"dmirl.experiments.{name} is deprecated; use {_MOVED_MODULES[name]}",
+                       DeprecationWarning, stacklevel=2)
+        return _importlib.import_module(_MOVED_MODULES[name])
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,11 +1,17 @@
-"""Experiment configurations: a figure is data (TOML) read into frozen dataclasses.
+"""Experiment configurations: TOML read into frozen dataclasses, in one place.
+
+Every protocol reads its TOML with :func:`read_toml` and checks it with the
+validators here (:func:`section`, :func:`check_keys`, :func:`one_of`, ...), so
+errors look alike and name the key.
 
 One :class:`ExperimentConfig` describes everything a figure of the paper
-varies (SPEC §5): the terrain and feature pool, the demonstrators and the
-trajectory length, the judge's corruption (noise level ``eta`` or number of
-quantisation ``bins``), the estimator, the trajectory counts and the trials,
-and the numbers the paper states for it. :func:`dmirl.experiments.run`
-executes any config; adding a figure means adding a TOML file.
+varies (docs/design.md, "Experiments"): the terrain and feature pool, the
+demonstrators and the trajectory length, the judge's corruption (noise level
+``eta`` or number of quantisation ``bins``), the estimator, the trajectory
+counts and the trials, and the numbers the paper states for it.
+:func:`dmirl.experiments.run` executes any config; adding a figure means
+adding a TOML file. The method comparison and active selection reuse its
+sections where they can (:mod:`dmirl.experiments.protocols`).
 
 The shipped configs live in ``dmirl/experiments/configs/*.toml`` and are
 listed by :func:`available_figures`. The file format, section by section::
@@ -23,7 +29,7 @@ listed by :func:`available_figures`. The file format, section by section::
     split = "none"                # or "halves": learn on the left, score on the right
 
     [trajectories]
-    demonstrators = "random"      # or "transfer" (the three of SPEC §5)
+    demonstrators = "random"      # or "transfer" (three demonstrators on the left half)
     length = 50                   # states per trajectory
     counts = [5, 10, 30]          # or {start = 5, stop = 30, step = 1}
     nested = true                 # a trial's first n trajectories (learning curve)
@@ -71,6 +77,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -83,6 +90,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
     import tomli as _toml
 
 __all__ = [
+    "ConfigError",
     "EstimatorConfig",
     "ExperimentConfig",
     "JudgeConfig",
@@ -91,8 +99,16 @@ __all__ = [
     "TrajectoryConfig",
     "TrialConfig",
     "available_figures",
+    "check_keys",
+    "finite_real",
     "load_config",
+    "one_of",
     "parse_config",
+    "positive_int",
+    "read_toml",
+    "require",
+    "section",
+    "shipped_config",
 ]
 
 _FEATURE_POOLS = ("small", "expanded")
@@ -115,25 +131,29 @@ class ConfigError(ValueError):
     """A config file or mapping is malformed; the message names the key."""
 
 
-def _need(mapping: Mapping, key: str, where: str):
+def require(mapping: Mapping, key: str, where: str):
+    """``mapping[key]``, or a :class:`ConfigError` naming the missing key."""
     if key not in mapping:
         raise ConfigError(f"{where}: missing required key {key!r}")
     return mapping[key]
 
 
-def _choice(value, allowed, name):
+def one_of(value, allowed, name):
+    """``value`` if it is one of ``allowed``, else a :class:`ConfigError` naming ``name``."""
     if value not in allowed:
         raise ConfigError(f"{name}: must be one of {allowed}, got {value!r}")
     return value
 
 
-def _pos_int(value, name, minimum=1):
+def positive_int(value, name, minimum=1):
+    """``value`` as an int if it is an integer >= ``minimum`` (not a bool)."""
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ConfigError(f"{name}: must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
-def _real(value, name, low=None, high=None, high_open=False):
+def finite_real(value, name, low=None, high=None, high_open=False):
+    """``value`` as a float if it is finite and in ``[low, high]`` (``high`` open)."""
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise ConfigError(f"{name}: must be a finite number, got {value!r}")
     value = float(value)
@@ -144,7 +164,8 @@ def _real(value, name, low=None, high=None, high_open=False):
     return value
 
 
-def _check_unknown(mapping: Mapping, allowed, where: str):
+def check_keys(mapping: Mapping, allowed, where: str):
+    """Raise a :class:`ConfigError` listing the keys of ``mapping`` not in ``allowed``."""
     unknown = sorted(set(mapping) - set(allowed))
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
@@ -152,7 +173,7 @@ def _check_unknown(mapping: Mapping, allowed, where: str):
 
 @dataclass(frozen=True)
 class TerrainConfig:
-    """Which terrain, feature pool, discount and split (SPEC §5, §7)."""
+    """Which terrain, feature pool, discount and split (docs/design.md, "Terrain")."""
 
     name: str = "yell-road"
     features: str = "small"
@@ -162,15 +183,15 @@ class TerrainConfig:
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"terrain.name: must be a non-empty string, got {self.name!r}")
-        _choice(self.features, _FEATURE_POOLS, "terrain.features")
-        object.__setattr__(self, "gamma", _real(self.gamma, "terrain.gamma", 0.0, 1.0,
+        one_of(self.features, _FEATURE_POOLS, "terrain.features")
+        object.__setattr__(self, "gamma", finite_real(self.gamma, "terrain.gamma", 0.0, 1.0,
                                                 high_open=True))
-        _choice(self.split, _SPLITS, "terrain.split")
+        one_of(self.split, _SPLITS, "terrain.split")
 
 
 @dataclass(frozen=True)
 class TrajectoryConfig:
-    """Who demonstrates, how long, and how many trajectories (SPEC §5)."""
+    """Who demonstrates, how long, and how many trajectories (docs/design.md, "Experiments")."""
 
     counts: tuple = (5, 10, 15, 20, 25, 30)
     length: int = 50
@@ -178,43 +199,46 @@ class TrajectoryConfig:
     nested: bool = True
 
     def __post_init__(self):
-        counts = tuple(_pos_int(c, "trajectories.counts[]") for c in self.counts)
+        counts = tuple(positive_int(c, "trajectories.counts[]") for c in self.counts)
         if not counts:
             raise ConfigError("trajectories.counts: needs at least one count")
         if len(set(counts)) != len(counts):
             raise ConfigError(f"trajectories.counts: duplicates in {counts}")
         object.__setattr__(self, "counts", tuple(sorted(counts)))
-        object.__setattr__(self, "length", _pos_int(self.length, "trajectories.length"))
-        _choice(self.demonstrators, _DEMONSTRATORS, "trajectories.demonstrators")
+        object.__setattr__(self, "length", positive_int(self.length, "trajectories.length"))
+        one_of(self.demonstrators, _DEMONSTRATORS, "trajectories.demonstrators")
         if not isinstance(self.nested, bool):
             raise ConfigError(f"trajectories.nested: must be true or false, got {self.nested!r}")
 
 
 @dataclass(frozen=True)
 class JudgeConfig:
-    """The synthetic expert's corruption: noise ``eta`` or quantisation ``bins`` (SPEC §2)."""
+    """The synthetic expert's corruption: noise ``eta`` or quantisation ``bins``.
+
+    See docs/design.md, "Scores and noise".
+    """
 
     condition: str = "eta"
     levels: tuple = (0.0,)
     bin_range: str = "possible"
 
     def __post_init__(self):
-        _choice(self.condition, _CONDITIONS, "judge.condition")
+        one_of(self.condition, _CONDITIONS, "judge.condition")
         if not self.levels:
             raise ConfigError("judge.levels: needs at least one level")
         if self.condition == "eta":
-            levels = tuple(_real(v, "judge.levels[]", 0.0) for v in self.levels)
+            levels = tuple(finite_real(v, "judge.levels[]", 0.0) for v in self.levels)
         else:
-            levels = tuple(_pos_int(v, "judge.levels[] (bins)") for v in self.levels)
+            levels = tuple(positive_int(v, "judge.levels[] (bins)") for v in self.levels)
         if len(set(levels)) != len(levels):
             raise ConfigError(f"judge.levels: duplicates in {levels}")
         object.__setattr__(self, "levels", levels)
-        _choice(self.bin_range, _BIN_RANGES, "judge.bin_range")
+        one_of(self.bin_range, _BIN_RANGES, "judge.bin_range")
 
 
 @dataclass(frozen=True)
 class EstimatorConfig:
-    """Arguments of :class:`dmirl.DMIRL` / :class:`dmirl.DMIRLCV` (SPEC §1, §7).
+    """Arguments of :class:`dmirl.DMIRL` / :class:`dmirl.DMIRLCV` (docs/design.md, "The method").
 
     ``feature_scale`` (None: not used) is a :func:`dmirl.scaling.feature_scale`
     method computed from ``Phi`` over the training states (``scale_states =
@@ -235,16 +259,16 @@ class EstimatorConfig:
     label: str = ""
 
     def __post_init__(self):
-        _choice(self.method, _METHODS, "estimator.method")
-        object.__setattr__(self, "alpha", _real(self.alpha, "estimator.alpha", 0.0))
-        _choice(self.column_scaling, _SCALINGS, "estimator.column_scaling")
+        one_of(self.method, _METHODS, "estimator.method")
+        object.__setattr__(self, "alpha", finite_real(self.alpha, "estimator.alpha", 0.0))
+        one_of(self.column_scaling, _SCALINGS, "estimator.column_scaling")
         if self.feature_scale is not None:
-            _choice(self.feature_scale, _FEATURE_SCALES, "estimator.feature_scale")
+            one_of(self.feature_scale, _FEATURE_SCALES, "estimator.feature_scale")
             if self.column_scaling != "auto":
                 raise ConfigError("estimator.feature_scale, estimator.column_scaling: give "
                                   "one of them, not both")
-        _choice(self.scale_states, _SCALE_STATES, "estimator.scale_states")
-        l1 = _real(self.l1_ratio, "estimator.l1_ratio", 0.0, 1.0, high_open=True)
+        one_of(self.scale_states, _SCALE_STATES, "estimator.scale_states")
+        l1 = finite_real(self.l1_ratio, "estimator.l1_ratio", 0.0, 1.0, high_open=True)
         object.__setattr__(self, "l1_ratio", l1)
         if not isinstance(self.cv, bool):
             raise ConfigError(f"estimator.cv: must be true or false, got {self.cv!r}")
@@ -258,11 +282,11 @@ class EstimatorConfig:
             raise ConfigError(f"estimator.label: must be a string, got {self.label!r}")
         if not self.label:
             object.__setattr__(self, "label", self.describe())
-        tol = _real(self.tol, "estimator.tol", 0.0)
+        tol = finite_real(self.tol, "estimator.tol", 0.0)
         if tol <= 0:
             raise ConfigError(f"estimator.tol: must be > 0, got {tol}")
         object.__setattr__(self, "tol", tol)
-        object.__setattr__(self, "max_iter", _pos_int(self.max_iter, "estimator.max_iter"))
+        object.__setattr__(self, "max_iter", positive_int(self.max_iter, "estimator.max_iter"))
 
     def describe(self) -> str:
         """A short name: ``"lasso α=0.001, Phi-std (train+eval)"``."""
@@ -292,8 +316,8 @@ class TrialConfig:
     seed: int = 0
 
     def __post_init__(self):
-        object.__setattr__(self, "count", _pos_int(self.count, "trials.count"))
-        object.__setattr__(self, "seed", _pos_int(self.seed, "trials.seed", minimum=0))
+        object.__setattr__(self, "count", positive_int(self.count, "trials.count"))
+        object.__setattr__(self, "seed", positive_int(self.seed, "trials.seed", minimum=0))
 
 
 @dataclass(frozen=True)
@@ -307,12 +331,12 @@ class PaperTarget:
     statement: str = ""
 
     def __post_init__(self):
-        object.__setattr__(self, "level", _real(self.level, "paper.level"))
-        object.__setattr__(self, "value", _real(self.value, "paper.value"))
-        _choice(self.relation, _RELATIONS, "paper.relation")
+        object.__setattr__(self, "level", finite_real(self.level, "paper.level"))
+        object.__setattr__(self, "value", finite_real(self.value, "paper.value"))
+        one_of(self.relation, _RELATIONS, "paper.relation")
         if self.n_trajectories is not None:
             object.__setattr__(self, "n_trajectories",
-                               _pos_int(self.n_trajectories, "paper.n_trajectories"))
+                               positive_int(self.n_trajectories, "paper.n_trajectories"))
 
     def met(self, measured: float, tolerance: float = 0.02) -> bool:
         """Whether ``measured`` satisfies the stated relation ('~' within ``tolerance``)."""
@@ -349,8 +373,8 @@ class ExperimentConfig:
         if not isinstance(self.figure, str) or not self.figure.isidentifier():
             raise ConfigError(f"figure: must be a short identifier such as 'fig1c', "
                               f"got {self.figure!r}")
-        _choice(self.x, _X_AXES, "x")
-        _choice(self.band, _BANDS, "band")
+        one_of(self.x, _X_AXES, "x")
+        one_of(self.band, _BANDS, "band")
         if self.x == "level" and len(self.trajectories.counts) != 1:
             raise ConfigError("x = 'level' needs exactly one trajectory count, got "
                               f"{self.trajectories.counts}")
@@ -370,7 +394,7 @@ class ExperimentConfig:
         if self.variants and self.x != "n_trajectories":
             raise ConfigError("variants: a comparison figure needs x = 'n_trajectories'")
         if self.quick is not None:
-            _check_unknown(self.quick, ("trials", "counts", "levels"), "quick")
+            check_keys(self.quick, ("trials", "counts", "levels"), "quick")
 
     # -- derived configs ---------------------------------------------------
     def replace(self, **changes) -> ExperimentConfig:
@@ -425,10 +449,10 @@ class ExperimentConfig:
 
 def _counts(value, where="trajectories.counts"):
     if isinstance(value, Mapping):
-        _check_unknown(value, ("start", "stop", "step"), where)
-        start = _pos_int(_need(value, "start", where), f"{where}.start")
-        stop = _pos_int(_need(value, "stop", where), f"{where}.stop")
-        step = _pos_int(value.get("step", 1), f"{where}.step")
+        check_keys(value, ("start", "stop", "step"), where)
+        start = positive_int(require(value, "start", where), f"{where}.start")
+        stop = positive_int(require(value, "stop", where), f"{where}.stop")
+        step = positive_int(value.get("step", 1), f"{where}.step")
         if stop < start:
             raise ConfigError(f"{where}: stop {stop} < start {start}")
         return tuple(range(start, stop + 1, step))
@@ -438,15 +462,21 @@ def _counts(value, where="trajectories.counts"):
                       f"{{start, stop, step}}, got {value!r}")
 
 
-def _section(raw: Mapping, name: str, cls, keys, convert=None):
+def section(raw: Mapping, name: str, keys) -> dict:
+    """The TOML table ``raw[name]`` (empty when absent) as a dict, its keys checked.
+
+    Lists become tuples (config dataclasses are frozen and hashable).
+
+    Raises
+    ------
+    ConfigError
+        ``[name]`` is not a table, or has a key not in ``keys``.
+    """
     sec = raw.get(name, {})
     if not isinstance(sec, Mapping):
         raise ConfigError(f"[{name}]: must be a table, got {type(sec).__name__}")
-    _check_unknown(sec, keys, f"[{name}]")
-    kwargs = dict(sec)
-    if convert:
-        kwargs = convert(kwargs)
-    return cls(**kwargs)
+    check_keys(sec, keys, f"[{name}]")
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in sec.items()}
 
 
 def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
@@ -459,7 +489,7 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
     """
     if not isinstance(raw, Mapping):
         raise ConfigError(f"config: expected a mapping, got {type(raw).__name__}")
-    _check_unknown(raw, ("figure", "title", "x", "band", "terrain", "trajectories",
+    check_keys(raw, ("figure", "title", "x", "band", "terrain", "trajectories",
                          "judge", "estimator", "trials", "quick", "paper", "variants",
                          "companion_of"),
                    "config")
@@ -469,20 +499,15 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
             kw["counts"] = _counts(kw["counts"])
         return kw
 
-    def judge_convert(kw):
-        if "levels" in kw:
-            kw["levels"] = tuple(kw["levels"])
-        return kw
-
     paper = raw.get("paper", [])
     if not isinstance(paper, list):
         raise ConfigError("[[paper]]: must be an array of tables")
     targets = []
     for i, p in enumerate(paper):
-        _check_unknown(p, ("level", "value", "relation", "n_trajectories", "statement"),
+        check_keys(p, ("level", "value", "relation", "n_trajectories", "statement"),
                        f"[[paper]] #{i}")
-        targets.append(PaperTarget(level=_need(p, "level", f"[[paper]] #{i}"),
-                                   value=_need(p, "value", f"[[paper]] #{i}"),
+        targets.append(PaperTarget(level=require(p, "level", f"[[paper]] #{i}"),
+                                   value=require(p, "value", f"[[paper]] #{i}"),
                                    relation=p.get("relation", "~"),
                                    n_trajectories=p.get("n_trajectories"),
                                    statement=p.get("statement", "")))
@@ -493,7 +518,7 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
     for i, v in enumerate(variants):
         if not isinstance(v, Mapping):
             raise ConfigError(f"[[variants]] #{i}: must be a table")
-        _check_unknown(v, _ESTIMATOR_KEYS + ("label",), f"[[variants]] #{i}")
+        check_keys(v, _ESTIMATOR_KEYS + ("label",), f"[[variants]] #{i}")
         try:
             parsed_variants.append(EstimatorConfig(**v))
         except ConfigError as exc:
@@ -504,15 +529,15 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
         if "counts" in quick:
             quick["counts"] = _counts(quick["counts"], "quick.counts")
     return ExperimentConfig(
-        figure=_need(raw, "figure", "config"),
+        figure=require(raw, "figure", "config"),
         title=raw.get("title", ""),
-        terrain=_section(raw, "terrain", TerrainConfig, ("name", "features", "gamma", "split")),
-        trajectories=_section(raw, "trajectories", TrajectoryConfig,
-                              ("counts", "length", "demonstrators", "nested"), traj_convert),
-        judge=_section(raw, "judge", JudgeConfig, ("condition", "levels", "bin_range"),
-                       judge_convert),
-        estimator=_section(raw, "estimator", EstimatorConfig, _ESTIMATOR_KEYS),
-        trials=_section(raw, "trials", TrialConfig, ("count", "seed")),
+        terrain=TerrainConfig(**section(raw, "terrain", ("name", "features", "gamma",
+                                                         "split"))),
+        trajectories=TrajectoryConfig(**traj_convert(section(
+            raw, "trajectories", ("counts", "length", "demonstrators", "nested")))),
+        judge=JudgeConfig(**section(raw, "judge", ("condition", "levels", "bin_range"))),
+        estimator=EstimatorConfig(**section(raw, "estimator", _ESTIMATOR_KEYS)),
+        trials=TrialConfig(**section(raw, "trials", ("count", "seed"))),
         paper=tuple(targets),
         x=raw.get("x", "n_trajectories"),
         band=raw.get("band", "se"),
@@ -522,12 +547,57 @@ def parse_config(raw: Mapping[str, Any]) -> ExperimentConfig:
     )
 
 
-def _configs_dir():
-    return resources.files("dmirl.experiments") / "configs"
+def shipped_config(name: str, folder: str = ""):
+    """The resource of a shipped config ``configs/[folder/]name.toml`` (may not exist)."""
+    base = resources.files("dmirl.experiments") / "configs"
+    return (base / folder if folder else base) / f"{name}.toml"
+
+
+def read_toml(name_or_path, *, kind: str = "figure", folder: str = "",
+              choices=()) -> dict:
+    """The parsed TOML of a shipped config (by name) or of any file (by path).
+
+    Every protocol reads its config here, then builds its frozen dataclass.
+
+    Parameters
+    ----------
+    name_or_path : str, Path or importlib.resources.abc.Traversable
+        A path (ending in ``.toml`` or existing), the name of a shipped config,
+        or a package resource (:func:`shipped_config`).
+    kind : str
+        What the config is (``"figure"``, ``"comparison"``), for the messages.
+    folder : str
+        The shipped configs' subfolder of ``configs/``.
+    choices : sequence of str
+        The shipped names, listed when ``name_or_path`` is none of them.
+
+    Raises
+    ------
+    FileNotFoundError
+        A path that is not a file.
+    ConfigError
+        An unknown name, or invalid TOML.
+    """
+    if not isinstance(name_or_path, (str, os.PathLike)):  # a resource of a package
+        text = name_or_path.read_text(encoding="utf-8")
+    elif (path := Path(name_or_path)).suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise FileNotFoundError(f"config: no such file {path}")
+        text = path.read_text(encoding="utf-8")
+    else:
+        res = shipped_config(str(name_or_path), folder)
+        if not res.is_file():
+            listed = f"; shipped {kind}s: {', '.join(choices)}" if choices else ""
+            raise ConfigError(f"config: unknown {kind} {name_or_path!r}{listed}")
+        text = res.read_text(encoding="utf-8")
+    try:
+        return _toml.loads(text)
+    except _toml.TOMLDecodeError as exc:
+        raise ConfigError(f"config {name_or_path}: invalid TOML: {exc}") from None
 
 
 #: Shipped configs of other protocols (read by their own modules, e.g.
-#: ``active.toml`` by :mod:`dmirl.experiments.active`), not figure configs.
+#: ``active.toml`` by :mod:`dmirl.experiments.protocols.active_selection`).
 _PROTOCOL_CONFIGS = frozenset({"active"})
 
 
@@ -541,33 +611,17 @@ def available_figures(kind: str = "any") -> tuple:
         figures beside them (configs with ``companion_of``); ``"any"``: both.
         Configs of other protocols (``active``) are never listed.
     """
-    names = tuple(sorted(p.name[:-5] for p in _configs_dir().iterdir()
+    base = resources.files("dmirl.experiments") / "configs"
+    names = tuple(sorted(p.name[:-5] for p in base.iterdir()
                          if p.name.endswith(".toml") and p.name[:-5] not in _PROTOCOL_CONFIGS))
     if kind == "any":
         return names
     if kind not in ("paper", "companion"):
         raise ValueError(f"kind: must be 'any', 'paper' or 'companion', got {kind!r}")
-    companion = {n for n in names
-                 if _toml.loads((_configs_dir() / f"{n}.toml").read_text("utf-8"))
-                 .get("companion_of") is not None}
+    companion = {n for n in names if read_toml(n).get("companion_of") is not None}
     return tuple(n for n in names if (n in companion) == (kind == "companion"))
 
 
 def load_config(name_or_path) -> ExperimentConfig:
     """Load a shipped figure config by name (``"fig1c"``) or any TOML file by path."""
-    path = Path(str(name_or_path))
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise FileNotFoundError(f"config: no such file {path}")
-        text = path.read_text(encoding="utf-8")
-    else:
-        res = _configs_dir() / f"{name_or_path}.toml"
-        if not res.is_file():
-            raise ConfigError(f"config: unknown figure {name_or_path!r}; shipped figures: "
-                              f"{', '.join(available_figures())}")
-        text = res.read_text(encoding="utf-8")
-    try:
-        raw = _toml.loads(text)
-    except _toml.TOMLDecodeError as exc:
-        raise ConfigError(f"config {name_or_path}: invalid TOML: {exc}") from None
-    return parse_config(raw)
+    return parse_config(read_toml(name_or_path, choices=available_figures()))

@@ -1,26 +1,24 @@
-"""Figures of a sweep: the paper's plots re-drawn from an :class:`ExperimentResult`.
+"""Plots of every protocol: panels of curves of f, drawn the same way for all.
 
-Matplotlib with the non-interactive Agg canvas (no display needed). Every
-figure shows the floor (uniform-random policy) and the roof (best
-linear-in-features reward) as horizontal lines (SPEC §7).
+A protocol says *what* it plots as data -- a list of :class:`Panel`, each
+with its :class:`Curve` objects (mean f and its error bars or band) and its
+reference lines (floor and roof, docs/design.md, "The learning score") --
+and :func:`draw` draws them with matplotlib on the non-interactive Agg
+canvas (no display needed).
 """
 
 from __future__ import annotations
 
+import importlib
+import warnings
+from dataclasses import dataclass, field
+
 import numpy as np
 
-__all__ = ["plot_comparison", "plot_f_histogram", "plot_result"]
+__all__ = ["BASELINE_STYLE", "Curve", "Panel", "Rule", "baseline_rules", "draw"]
 
-
-def _figure(figsize=(6.4, 4.4)):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=figsize, dpi=110)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-_BASELINE_STYLE = {
+#: How the figures draw their baselines (label, colour, line style).
+BASELINE_STYLE = {
     "floor": dict(color="0.45", linestyle=":", label="floor: uniform-random policy"),
     "roof": dict(color="0.2", linestyle="--", label="roof: best linear reward"),
     "roof_transfer": dict(color="0.55", linestyle="-.",
@@ -28,140 +26,150 @@ _BASELINE_STYLE = {
 }
 
 
-def _level_label(condition, level):
-    return f"η = {float(level):g}" if condition == "eta" else f"{int(level)} bins"
+@dataclass
+class Curve:
+    """One line of a panel: ``y`` against ``x`` with an error ``err``.
 
-
-def plot_result(result, path=None):
-    """Draw a figure's mean f against trajectories (or against bins for Fig. 1b).
-
-    Parameters
-    ----------
-    result : ExperimentResult
-    path : str or Path, optional
-        Write a PNG there.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        ``x = "n_trajectories"``: one line per level, standard-error bars.
-        ``x = "level"``: mean f against the number of bins with a shaded
-        1-s.d. band (``band = "sd"``) or s.e. bars.
+    ``kind = "bars"``: error bars (:meth:`matplotlib.axes.Axes.errorbar`
+    with ``style``); ``"band"``: a line (``style``) and a shaded band
+    ``y +- err`` in its colour (``band``: ``fill_between`` keywords; ``top``
+    clips the band from above).
     """
-    cfg = result.config
-    summ = result.summary()
-    fig = _figure()
-    ax = fig.add_subplot(1, 1, 1)
-    if cfg.x == "n_trajectories":
-        for level in cfg.judge.levels:
-            pts = [s for s in summ if s["level"] == level]
-            n = np.array([s["n"] for s in pts])
-            mean = np.array([s["mean"] for s in pts])
-            err = np.array([s["se" if cfg.band == "se" else "sd"] for s in pts])
-            ax.errorbar(n, mean, yerr=err, marker="o", markersize=3, capsize=2,
-                        linewidth=1.2, label=_level_label(cfg.judge.condition, level))
-        ax.set_xlabel("number of trajectories scored")
-    else:
-        x = np.array([float(s["level"]) for s in summ])
-        mean = np.array([s["mean"] for s in summ])
-        err = np.array([s["sd" if cfg.band == "sd" else "se"] for s in summ])
-        ax.plot(x, mean, color="C3", marker="o", markersize=3, label="mean f")
-        ax.fill_between(x, mean - err, np.minimum(mean + err, 1.0), color="C3", alpha=0.25,
-                        label="±1 s.d." if cfg.band == "sd" else "±1 s.e.")
-        ax.set_xlabel("number of bins" if cfg.judge.condition == "bins" else "η")
-    for name, value in result.baselines.items():
-        style = _BASELINE_STYLE.get(name, dict(color="0.6", linestyle=":", label=name))
-        ax.axhline(value, linewidth=1.0, **{k: v for k, v in style.items() if k != "label"},
-                   label=f"{style['label']} ({value:.2f})")
-    ax.set_ylabel("learning score f(ŵ)")
-    ax.set_ylim(0.0, 1.02)
-    ax.grid(True, alpha=0.3)
-    trials = cfg.trials.count
-    ax.set_title(f"{cfg.title or cfg.figure} ({trials} trials)", fontsize=10)
-    ax.legend(fontsize=7, loc="lower right")
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path)
-    return fig
+
+    x: np.ndarray
+    y: np.ndarray
+    err: np.ndarray | None = None
+    label: str | None = None
+    kind: str = "bars"
+    style: dict = field(default_factory=dict)
+    band: dict = field(default_factory=dict)
+    top: float | None = None
 
 
-def plot_comparison(result, path=None):
-    """A comparison figure: mean f against trajectories, one line per estimator.
+@dataclass
+class Rule:
+    """A horizontal (or, with ``vertical``, vertical) reference line at ``value``."""
 
-    One panel per judge level; every estimator was fitted to the same
-    trajectories and scores (``config.variants``).
+    value: float
+    style: dict = field(default_factory=dict)
+    vertical: bool = False
 
-    Parameters
-    ----------
-    result : ExperimentResult
-        Of a config with ``[[variants]]``.
-    path : str or Path, optional
-        Write a PNG there.
 
-    Returns
-    -------
-    matplotlib.figure.Figure
+@dataclass
+class Panel:
+    """One axes: curves, reference lines, an optional histogram, labels, limits."""
+
+    curves: list = field(default_factory=list)
+    rules: list = field(default_factory=list)
+    title: str = ""
+    title_size: float = 9
+    xlabel: str = ""
+    ylabel: str = ""
+    xscale: str | None = None
+    ylim: tuple | None = (0.0, 1.02)
+    grid: bool = True
+    legend: float | None = None  # font size of a legend in the lower right, or none
+    histogram: tuple | None = None  # (values, bin edges)
+
+
+def baseline_rules(baselines: dict, styles=None, *, width: float = 1.0,
+                   labelled: bool = True) -> list:
+    """:class:`Rule` lines for a run's baselines, labelled ``"name (0.73)"``.
+
+    ``styles`` maps a baseline's name to its colour, line style and label
+    (:data:`BASELINE_STYLE` by default; unknown names get a grey dotted line).
     """
-    cfg = result.config
-    levels = cfg.judge.levels
-    summ = result.summary_by_estimator()
-    fig = _figure(figsize=(5.2 * len(levels), 5.2))
-    styles = ["-", "--", "-.", ":"]
-    for i, level in enumerate(levels):
-        ax = fig.add_subplot(1, len(levels), i + 1)
-        for j, est in enumerate(cfg.variants):
-            pts = [s for s in summ if s["estimator"] == est.label and s["level"] == level]
-            n = np.array([s["n"] for s in pts])
-            mean = np.array([s["mean"] for s in pts])
-            err = np.array([s["se" if cfg.band == "se" else "sd"] for s in pts])
-            ax.errorbar(n + 0.15 * (j - len(cfg.variants) / 2), mean, yerr=err, marker="o",
-                        markersize=3, capsize=2, linewidth=1.2,
-                        linestyle=styles[(j // 10) % len(styles)], color=f"C{j % 10}",
-                        label=est.label)
-        for name, value in result.baselines.items():
-            style = _BASELINE_STYLE.get(name, dict(color="0.6", linestyle=":", label=name))
-            ax.axhline(value, linewidth=1.0,
-                       **{k: v for k, v in style.items() if k != "label"},
-                       label=f"{style['label']} ({value:.2f})")
-        ax.set_xlabel("number of trajectories scored")
-        ax.set_ylabel("learning score f(ŵ)")
-        ax.set_ylim(0.0, 1.02)
+    styles = BASELINE_STYLE if styles is None else styles
+    rules = []
+    for name, value in baselines.items():
+        style = dict(styles.get(name, dict(color="0.6", linestyle=":", label=name)))
+        label = style.pop("label", name)
+        if labelled:
+            style["label"] = f"{label} ({value:.2f})"
+        rules.append(Rule(value, dict(linewidth=width, **style)))
+    return rules
+
+
+def _draw_panel(ax, panel: Panel) -> None:
+    if panel.histogram is not None:
+        values, bins = panel.histogram
+        ax.hist(values, bins=bins, color="C0", edgecolor="white")
+    for c in panel.curves:
+        if c.kind == "bars":
+            ax.errorbar(c.x, c.y, yerr=c.err, label=c.label, **c.style)
+            continue
+        (line,) = ax.plot(c.x, c.y, label=c.label, **c.style)
+        if c.err is not None:
+            hi = c.y + c.err if c.top is None else np.minimum(c.y + c.err, c.top)
+            ax.fill_between(c.x, c.y - c.err, hi, **{"color": line.get_color(), **c.band})
+    for r in panel.rules:
+        (ax.axvline if r.vertical else ax.axhline)(r.value, **r.style)
+    if panel.xscale:
+        ax.set_xscale(panel.xscale)
+    if panel.xlabel:
+        ax.set_xlabel(panel.xlabel)
+    if panel.ylabel:
+        ax.set_ylabel(panel.ylabel)
+    if panel.ylim is not None:
+        ax.set_ylim(*panel.ylim)
+    if panel.grid:
         ax.grid(True, alpha=0.3)
-        ax.set_title(f"{cfg.title or cfg.figure}: {_level_label(cfg.judge.condition, level)}"
-                     f" ({cfg.trials.count} trials)", fontsize=9)
-        if i == 0:
-            ax.legend(fontsize=6, loc="lower right")
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path)
-    return fig
+    if panel.title:
+        ax.set_title(panel.title, fontsize=panel.title_size)
+    if panel.legend is not None:
+        ax.legend(fontsize=panel.legend, loc="lower right")
 
 
-def plot_f_histogram(result, cells, path=None, bins=20):
-    """Histograms of f over trials at chosen (level, n) cells (bimodality, SPEC §7).
+def draw(panels, path=None, *, ncols: int | None = None, figsize=(6.4, 4.4), dpi: int = 110,
+         suptitle: str | None = None, sharex: bool = False):
+    """Draw ``panels`` in a grid (``ncols`` per row, all in one row by default).
 
     Parameters
     ----------
-    result : ExperimentResult
-    cells : sequence of (level, n_trajectories)
+    panels : sequence of Panel
     path : str or Path, optional
-    bins : int
+        Write a PNG there.
+    ncols : int, optional
+    figsize : (float, float)
+    dpi : int
+    suptitle : str, optional
+        A title over all panels (font size 10).
+    sharex : bool
+        Share the x axis between panels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
-    cfg = result.config
-    fig = _figure(figsize=(3.2 * len(cells), 3.0))
-    for i, (level, n) in enumerate(cells):
-        ax = fig.add_subplot(1, len(cells), i + 1)
-        f = result.f_values(level, n)
-        ax.hist(f, bins=np.linspace(0, 1, bins + 1), color="C0", edgecolor="white")
-        for name, value in result.baselines.items():
-            ax.axvline(value, color="0.3", linestyle=":" if name == "floor" else "--",
-                       linewidth=1)
-        ax.set_title(f"{cfg.figure}: {_level_label(cfg.judge.condition, level)}, "
-                     f"n = {n} ({f.size} trials)", fontsize=8)
-        ax.set_xlabel("f(ŵ)")
-        if i == 0:
-            ax.set_ylabel("trials")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    panels = list(panels)
+    ncols = ncols or len(panels)
+    nrows = -(-len(panels) // ncols)
+    fig = Figure(figsize=figsize, dpi=dpi)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=sharex).ravel()
+    for ax, panel in zip(axes, panels):
+        _draw_panel(ax, panel)
+    for ax in axes[len(panels):]:
+        ax.remove()
+    if suptitle:
+        fig.suptitle(suptitle, fontsize=10)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path)
     return fig
+
+
+# Names this module held before the protocols were split out: kept for one release.
+_MOVED = ("plot_comparison", "plot_f_histogram", "plot_result")
+
+
+def __getattr__(name):
+    if name in _MOVED:
+        new = "dmirl.experiments.protocols.figures"
+        warnings.warn(f"dmirl.experiments.plotting.{name} is deprecated; use {new}.{name}",
+                      DeprecationWarning, stacklevel=2)
+        return getattr(importlib.import_module(new), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

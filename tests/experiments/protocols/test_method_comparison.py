@@ -1,4 +1,4 @@
-"""dmirl.experiments.compare: same trajectories and judges as the figures, config, outputs."""
+"""The method comparison: same trajectories and judges as the figures, config, outputs."""
 
 import csv
 from pathlib import Path
@@ -8,10 +8,11 @@ import pytest
 
 import dmirl
 from dmirl._outdir import MARKER, OutputError, read_marker
-from dmirl.experiments import compare, load_config, run, runner
+from dmirl.experiments import context, load_config, run, seeding
 from dmirl.experiments.config import ConfigError
+from dmirl.experiments.protocols import method_comparison as compare
 
-DOCS = Path(__file__).resolve().parents[2] / "docs"
+DOCS = Path(__file__).resolve().parents[3] / "docs"
 
 
 @pytest.fixture
@@ -40,17 +41,27 @@ def _small_config(**proto_changes):
 
 
 @pytest.mark.parametrize("figure", ["fig1c", "fig2c"])
-def test_trial_trajectories_are_the_runners(stand_in, figure):
+def test_trial_trajectories_come_round_robin_from_the_demonstrators_streams(stand_in, figure):
     cfg = load_config(figure)
     if figure == "fig2c":
         import dataclasses
         cfg = cfg.replace(terrain=dataclasses.replace(cfg.terrain, features="small"))
-    ctx = runner.build_context(cfg)
-    ss = np.random.SeedSequence([runner.trial_seed(cfg, 3), 0])
+    ctx = context.build_context(cfg)
+    ss = np.random.SeedSequence([seeding.trial_seed(cfg, 3), 0])
     traj = compare.trial_trajectories(ctx, 10, 7, ss)
-    Z = dmirl.discounted_visitation(traj, ctx.demonstrators[0].mdp.n_states, 0.95)
-    Z_ref = runner._visitation(ctx, 10, 7, 0.95, np.random.SeedSequence(ss.entropy))
-    np.testing.assert_array_equal(Z.toarray(), Z_ref.toarray())
+    # by hand: demonstrator d draws its share from child d; trajectory j is its j // D-th
+    demos = ctx.demonstrators
+    D = len(demos)
+    streams = np.random.SeedSequence(ss.entropy).spawn(D)
+    per_demo = [dmirl.rollout(d.mdp, d.policy, len(range(i, 10, D)), 7,
+                              rng=np.random.default_rng(streams[i])).to_padded()
+                for i, d in enumerate(demos)]
+    np.testing.assert_array_equal(traj.to_padded(),
+                                  np.stack([per_demo[j % D][j // D] for j in range(10)]))
+    # and the figures' visitation is theirs (up to the order of summing repeated states)
+    Z = dmirl.discounted_visitation(traj, demos[0].mdp.n_states, 0.95)
+    Z_ref = context.trial_visitation(ctx, 10, 7, 0.95, np.random.SeedSequence(ss.entropy))
+    np.testing.assert_allclose(Z.toarray(), Z_ref.toarray(), rtol=1e-13)
     assert traj.actions is not None and len(traj) == 10
 
 
@@ -87,12 +98,12 @@ def test_filtered_maxent_rows_equal_a_direct_fit(stand_in):
     cfg = _small_config().select(protocols=["noise"], methods=["MaxEnt top half"])
     res = compare.run_compare(cfg)
     exp = res.experiments["noise"]
-    ctx = runner.build_context(exp)
-    seed = runner.trial_seed(exp, 1)
+    ctx = context.build_context(exp)
+    seed = seeding.trial_seed(exp, 1)
     traj = compare.trial_trajectories(ctx, 8, exp.trajectories.length,
                                       np.random.SeedSequence([seed, 0]))
     v_true = dmirl.true_scores(traj, ctx.train_reward, 0.95)
-    v = dmirl.multiplicative_noise(v_true, 2.0, compare._noise_rng(seed, "eta", 2.0))[:5]
+    v = dmirl.multiplicative_noise(v_true, 2.0, seeding.judge_noise_rng(seed, "eta", 2.0))[:5]
     from dmirl.baselines import ScoreFilteredMaxEnt
     est = ScoreFilteredMaxEnt(ctx.demonstrators[0].mdp, features=ctx.train_features,
                               top_fraction=0.5, l2=1e-2).fit(traj.subset(np.arange(5)), v)
@@ -251,11 +262,11 @@ def test_f_train_is_in_domain_f_for_the_transfer_protocol(stand_in):
     cfg = _small_config().select(protocols=["transfer", "bins"], methods=["DM-IRL l2"])
     res = compare.run_compare(cfg)
     exp = res.experiments["transfer"]
-    ctx = runner.build_context(exp)
-    learner = compare._learner_mdp(exp, ctx)
+    ctx = context.build_context(exp)
+    learner = context.learner_mdp(exp, ctx)
     assert learner.n_states == ctx.train_features.shape[0]
     assert learner is not ctx.eval_mdp
-    seed = runner.trial_seed(exp, 0)
+    seed = seeding.trial_seed(exp, 0)
     traj = compare.trial_trajectories(ctx, 9, exp.trajectories.length,
                                       np.random.SeedSequence([seed, 0]))
     M = dmirl.discounted_feature_sums(traj, ctx.train_features, 0.95)

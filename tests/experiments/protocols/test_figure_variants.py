@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from test_runner import StandInTerrain
+from test_figures import StandInTerrain
 
 from dmirl.estimators import DMIRL
 from dmirl.experiments import (
@@ -15,7 +15,8 @@ from dmirl.experiments import (
     run,
     write_outputs,
 )
-from dmirl.experiments.runner import _visitation, context_feature_scale, trial_seed
+from dmirl.experiments.context import context_feature_scale, trial_visitation
+from dmirl.experiments.seeding import trial_seed
 from dmirl.scaling import feature_scale
 from dmirl.trajectories import visitation_feature_sums
 
@@ -56,7 +57,7 @@ def test_every_variant_is_fitted_on_the_same_trajectories_and_scores(terrain):
     # and a row recomputed by hand (trajectories of the trial seed, scaling from Phi)
     ctx = build_context(cfg, terrain)
     seed = trial_seed(cfg, 0)
-    Z = _visitation(ctx, 9, 10, 0.9, np.random.SeedSequence([seed, 0]))
+    Z = trial_visitation(ctx, 9, 10, 0.9, np.random.SeedSequence([seed, 0]))
     M = visitation_feature_sums(Z, ctx.train_features)
     v = Z @ ctx.train_reward
     s = feature_scale(ctx.train_features, "std")

@@ -1,4 +1,4 @@
-"""``dmirl reproduce active``: config, determinism, summaries, outputs (stand-in terrain)."""
+"""The active-selection protocol: config, determinism, summaries, outputs (stand-in terrain)."""
 
 import csv
 import dataclasses
@@ -7,31 +7,15 @@ import json
 import numpy as np
 import pytest
 
-import dmirl
 from dmirl.cli import main
-from dmirl.experiments import active as A
-from dmirl.experiments import runner
 from dmirl.experiments.config import available_figures
-
-
-class _Terrain:
-    def __init__(self, gamma=0.95):
-        rng = np.random.default_rng(0)
-        self.height, self.width = 4, 6
-        S = 24
-        self._small = rng.random((S, 5))
-        self._big = np.concatenate([self._small, rng.random((S, 40))], 1).astype(np.float32)
-        self.cell_reward = self._small @ np.array([10, 1, 0, -5, -10.0])
-        self.mdp = dmirl.grid_mdp(4, 6, self._small, gamma)
-
-    def features(self, pool):
-        return self._small if pool == "small" else self._big
+from dmirl.experiments.protocols import active_selection as A
 
 
 @pytest.fixture
-def stand_in(monkeypatch, tmp_path):
+def stand_in(install_stand_in, monkeypatch, tmp_path):
     monkeypatch.setenv("DMIRL_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(runner, "load_terrain", lambda name, gamma: _Terrain(gamma))
+    install_stand_in(big=True)
 
 
 def _cfg(**kw):
@@ -41,7 +25,7 @@ def _cfg(**kw):
     return dataclasses.replace(A.load_active_config(), **base)
 
 
-def test_shipped_config_is_the_issue_protocol_and_not_a_figure():
+def test_shipped_config_is_the_documented_protocol_and_not_a_figure():
     cfg = A.load_active_config()
     assert cfg.levels == (0.0, 0.5, 2.0) and cfg.pools == ("small", "expanded")
     assert cfg.trials >= 20 and "random" in cfg.strategies and len(cfg.strategies) == 5
@@ -54,7 +38,7 @@ def test_shipped_config_is_the_issue_protocol_and_not_a_figure():
 def test_bad_config_keys_are_named(tmp_path):
     p = tmp_path / "a.toml"
     p.write_text('[selection]\nstrategies = ["random"]\nbogus = 1\n')
-    with pytest.raises(ValueError, match=r"\[selection\]: unknown key 'bogus'"):
+    with pytest.raises(ValueError, match=r"\[selection\]: unknown key\(s\) \['bogus'\]"):
         A.load_active_config(p)
     p.write_text('[selection]\nstrategies = ["greedy", "random"]\n')
     with pytest.raises(ValueError, match="strategy: must be one of"):
@@ -91,9 +75,9 @@ def test_needed_and_goal_summaries_match_a_hand_count():
     g = res.goal("small", 0.0, at=5, random_at=9)
     assert g["random"] == pytest.approx(0.93)
     assert g["rules"]["idrl"]["mean"] == pytest.approx(0.78) and not g["rules"]["idrl"]["met"]
-    assert "1 never" in A._fmt_needed(res.needed("small", 0.0, "idrl", 0.9))
+    assert "1 never" in A.format_needed(res.needed("small", 0.0, "idrl", 0.9))
     # quantiles are data values: a count or "never", never an interpolation
-    assert A._fmt_needed(np.array([5.0, 7, np.inf, np.inf])) == "7 [5, >30] (2 never)"
+    assert A.format_needed(np.array([5.0, 7, np.inf, np.inf])) == "7 [5, >30] (2 never)"
 
 
 def test_cli_reproduce_active_quick_writes_outputs(stand_in, tmp_path, capsys):

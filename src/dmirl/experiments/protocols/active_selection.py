@@ -1,32 +1,33 @@
-"""``dmirl reproduce active``: f against the number of scored trajectories, per selection rule.
+"""The active-selection protocol (``dmirl reproduce active``): f per selection rule.
 
-Protocol (config ``dmirl/experiments/configs/active.toml``)
-----------------------------------------------------------
+f against the number of scored trajectories, for each rule of
+:mod:`dmirl.active` (config ``dmirl/experiments/configs/active.toml``).
+
 For every trial, a candidate pool is drawn on the learner's terrain MDP:
 ``n_random`` uniform-random rollouts and ``per_policy`` rollouts of each of
 ``n_policies`` randomised policies of :func:`dmirl.active.propose_policies`.
 The policies are proposed once per run (from ``n_random`` seeded random
 rollouts; their occupancy LPs are the slow part) and rolled out afresh in
 every trial. The judge's scores of every candidate are drawn once per
-(trial, eta) (SPEC §2), so every rule sees the same score for the same
-trajectory (common random numbers). Every rule starts from the same
-``initial`` uniformly chosen candidates and then picks one trajectory at a
-time up to ``single_until`` scored, then batches of ``batch`` up to
-``max_scored``. After each pick the Bayesian model
+(trial, eta) (docs/design.md, "Scores and noise"), so every rule sees the
+same score for the same trajectory (common random numbers). Every rule
+starts from the same ``initial`` uniformly chosen candidates and then picks
+one trajectory at a time up to ``single_until`` scored, then batches of
+``batch`` up to ``max_scored``. After each pick the Bayesian model
 (:class:`dmirl.estimators.BayesianDMIRL`, evidence-maximised prior and noise
-variances, the configured noise model) is refitted; f (SPEC §3) of its
-posterior mean reward is recorded at every count.
+variances, the configured noise model) is refitted; f (docs/design.md, "The
+learning score") of its posterior mean reward is recorded at every count.
 
 Both feature pools see the same trajectories: ``small`` (k = 5) as it is and
 ``expanded`` (k ~ 63,000) with every column divided by its spread over the
-states (constant columns dropped, SPEC §7), replaced exactly by the
-``(S, S)`` factor of its Gram matrix (:func:`dmirl.active.gram_features`,
-cached on disk next to the features).
+states (constant columns dropped, docs/design.md, "Findings"), replaced
+exactly by the ``(S, S)`` factor of its Gram matrix
+(:func:`dmirl.active.gram_features`, cached on disk next to the features).
 
-Seeding: trial ``t`` has seed ``SeedSequence((trials.seed, "active",
-t))``; from it the pool, the initial picks, the judge's noise per level and
-each rule's randomness per (pool, level, rule) are derived, so results do
-not depend on ``jobs``.
+Seeding: trial ``t`` has seed ``seed_from(trials.seed, word("active"), t)``
+(:mod:`dmirl.experiments.seeding`); from it the pool, the initial picks, the
+judge's noise per level and each rule's randomness per (pool, level, rule)
+are derived, so results do not depend on ``jobs``.
 """
 
 from __future__ import annotations
@@ -35,31 +36,31 @@ import dataclasses
 import hashlib
 import json
 import math
-import platform
 import time
-import zlib
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse as sp
 
-from ..active import CandidatePool, gram_features, make_strategy, propose_policies
-from ..estimators import BayesianDMIRL
-from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
-from ..judges import multiplicative_noise
-from ..trajectories import discounted_visitation, rollout, visitation_feature_sums
-from . import runner as _runner
-from .config import ConfigError
+from ...active import CandidatePool, gram_features, make_strategy, propose_policies
+from ...estimators import BayesianDMIRL
+from ...evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from ...judges import multiplicative_noise
+from ...trajectories import discounted_visitation, rollout, visitation_feature_sums
+from .. import context as _context
+from ..config import ConfigError, check_keys, read_toml, section, shipped_config
+from ..output import environment, json_writer, text_writer, write_files
+from ..plotting import Curve, Panel, Rule, draw
+from ..report import Report
+from ..result import Result, cell_stats
+from ..runner import check_jobs, run_trials
+from ..seeding import level_word, seed_from, word
 
-try:  # Python >= 3.11
-    import tomllib as _toml
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as _toml
-
-__all__ = ["ActiveConfig", "ActiveContext", "ActiveResult", "build_active_context",
-           "load_active_config", "load_active_result", "run_active", "write_active_outputs"]
+__all__ = ["CSV_COLUMNS", "ActiveConfig", "ActiveContext", "ActiveResult",
+           "build_active_context", "format_needed", "load_active_config",
+           "load_active_result", "markdown_report", "output_files", "plot_active",
+           "run_active", "scaled_gram_factor", "write_active_outputs"]
 
 CSV_COLUMNS = ("pool", "level", "strategy", "n_scored", "trial", "seed", "f")
 
@@ -117,6 +118,10 @@ class ActiveConfig:
             out.append(min(out[-1] + self.batch, self.max_scored))
         return tuple(out)
 
+    def trial_seed(self, trial: int) -> int:
+        """The seed of a trial: ``seed_from(seed, word(name), trial)``, the CSV's ``seed``."""
+        return seed_from(self.seed, word(self.name), int(trial))
+
     def quick_version(self) -> ActiveConfig:
         return dataclasses.replace(self, **self.quick) if self.quick else self
 
@@ -135,37 +140,23 @@ _SECTIONS = {
     "model": ("noise",),
     "trials": ("count", "seed"),
 }
+#: TOML keys whose field of :class:`ActiveConfig` has another name.
 _RENAME = {("terrain", "name"): "terrain", ("trials", "count"): "trials"}
 
 
 def load_active_config(path=None) -> ActiveConfig:
     """Read the protocol's TOML (the shipped ``active.toml`` when ``path`` is None)."""
-    if path is None:
-        text = (resources.files("dmirl.experiments") / "configs" / "active.toml").read_text(
-            encoding="utf-8")
-    else:
-        text = Path(path).read_text(encoding="utf-8")
-    raw = _toml.loads(text)
-    kw = {}
-    for key in raw:
-        if key not in ("protocol", "name", "title", "quick", *_SECTIONS):
-            raise ConfigError(f"config: unknown key {key!r}")
+    raw = read_toml(shipped_config("active") if path is None else Path(path),
+                    kind="active-selection config")
+    check_keys(raw, ("protocol", "name", "title", "quick", *_SECTIONS), "config")
     if raw.get("protocol", "active") != "active":
         raise ConfigError(f"protocol: expected 'active', got {raw['protocol']!r}")
-    for key in ("name", "title"):
-        if key in raw:
-            kw[key] = raw[key]
+    kw = {key: raw[key] for key in ("name", "title") if key in raw}
     for sec, keys in _SECTIONS.items():
-        for key, val in raw.get(sec, {}).items():
-            if key not in keys:
-                raise ConfigError(f"[{sec}]: unknown key {key!r}")
-            kw[_RENAME.get((sec, key), key)] = tuple(val) if isinstance(val, list) else val
-    quick = {k: tuple(v) if isinstance(v, list) else v for k, v in raw.get("quick", {}).items()}
+        for key, val in section(raw, sec, keys).items():
+            kw[_RENAME.get((sec, key), key)] = val
     allowed = {f.name for f in dataclasses.fields(ActiveConfig)} - {"quick"}
-    for k in quick:
-        if k not in allowed:
-            raise ConfigError(f"[quick]: unknown key {k!r}")
-    return ActiveConfig(**kw, quick=quick)
+    return ActiveConfig(**kw, quick=section(raw, "quick", allowed))
 
 
 # ---------------------------------------------------------------------------
@@ -185,9 +176,24 @@ class ActiveContext:
     description: str = ""
 
 
-def _expanded_factor(Phi, cache_dir=None) -> np.ndarray:
-    """Gram factor of the std-scaled expanded pool, cached on disk (keyed by content)."""
-    from ..terrain.expanded import default_cache_dir
+def scaled_gram_factor(Phi, cache_dir=None) -> np.ndarray:
+    """The ``(S, S)`` Gram factor of a feature pool with its columns divided by their spread.
+
+    Constant columns are dropped; the factor (:func:`dmirl.active.gram_features`)
+    gives the Bayesian model the posterior of the full std-scaled pool. Cached
+    on disk (``cache_dir``, default :func:`dmirl.terrain.expanded.default_cache_dir`),
+    keyed by the content of ``Phi``.
+
+    Parameters
+    ----------
+    Phi : (S, k) array
+    cache_dir : path, optional
+
+    Returns
+    -------
+    L : (S, S) ndarray
+    """
+    from ...terrain.expanded import default_cache_dir
 
     arr = np.ascontiguousarray(Phi)
     h = hashlib.blake2b(digest_size=12)
@@ -214,7 +220,7 @@ def _expanded_factor(Phi, cache_dir=None) -> np.ndarray:
 
 def _run_policies(cfg: ActiveConfig, small) -> tuple:
     """The run's proposed policies (small pool), cached on disk: their LPs are slow."""
-    from ..terrain.expanded import default_cache_dir
+    from ...terrain.expanded import default_cache_dir
 
     if not cfg.n_policies:
         return ()
@@ -230,8 +236,7 @@ def _run_policies(cfg: ActiveConfig, small) -> tuple:
             return tuple(np.load(path))
         except (OSError, ValueError):
             pass
-    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed,
-                                                        zlib.crc32(b"active-policies")]))
+    rng = np.random.default_rng(np.random.SeedSequence([cfg.seed, word("active-policies")]))
     base = rollout(small, "random", cfg.n_random, cfg.length, rng=rng)
     M0 = visitation_feature_sums(discounted_visitation(base, small.n_states, cfg.gamma),
                                  small.features)
@@ -246,13 +251,13 @@ def _run_policies(cfg: ActiveConfig, small) -> tuple:
 
 def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
     """Load the terrain, build both pools' features and propose the run's policies."""
-    t = _runner.load_terrain(cfg.terrain, cfg.gamma) if terrain is None else terrain
-    mdp = t.mdp if t.mdp.gamma == cfg.gamma else t.mdp.with_gamma(cfg.gamma)
+    t = _context.load_terrain(cfg.terrain, cfg.gamma) if terrain is None else terrain
+    mdp = _context.with_gamma(t.mdp, cfg.gamma)
     R = np.asarray(t.cell_reward, dtype=np.float64)
     feats, mdps = {}, {}
     for p in cfg.pools:
         F = np.asarray(t.features("small"), dtype=np.float64) if p == "small" else \
-            _expanded_factor(t.features("expanded"))
+            scaled_gram_factor(t.features("expanded"))
         feats[p] = F
         mdps[p] = mdp.with_features(F)
     small = mdp.with_features(np.asarray(t.features("small"), dtype=np.float64))
@@ -271,30 +276,16 @@ def build_active_context(cfg: ActiveConfig, terrain=None) -> ActiveContext:
 # one trial
 
 
-def _seed(cfg: ActiveConfig, trial: int) -> int:
-    ss = np.random.SeedSequence([cfg.seed, zlib.crc32(cfg.name.encode()), int(trial)])
-    return int(ss.generate_state(1, np.uint32)[0])
+@dataclass(frozen=True, eq=False)
+class _Inputs:
+    config: ActiveConfig
+    context: ActiveContext
 
 
-def _word(text: str) -> int:
-    return zlib.crc32(text.encode())
-
-
-def _fit(M, v, noise):
-    return BayesianDMIRL(noise=noise).fit(M, v)
-
-
-def _trial(cfg: ActiveConfig, ctx: ActiveContext, trial: int):
+def _trial(inputs: _Inputs, trial: int):
     """Rows ``(pool, level, strategy, n, trial, seed, f)`` and pick statistics of one trial."""
-    from threadpoolctl import threadpool_limits
-
-    # small dense algebra in a loop: BLAS threads only contend (trials run in parallel)
-    with threadpool_limits(1):
-        return _trial_body(cfg, ctx, trial)
-
-
-def _trial_body(cfg, ctx, trial):
-    seed = _seed(cfg, trial)
+    cfg, ctx = inputs.config, inputs.context
+    seed = cfg.trial_seed(trial)
     mdp = ctx.mdp
     S = mdp.n_states
     rng = np.random.default_rng(np.random.SeedSequence([seed, 0]))
@@ -310,7 +301,7 @@ def _trial_body(cfg, ctx, trial):
     init = np.random.default_rng(np.random.SeedSequence([seed, 1])).choice(
         N, cfg.initial, replace=False)
     scores = {lv: multiplicative_noise(v_true, lv, np.random.default_rng(
-        np.random.SeedSequence([seed, 2, int(round(lv * 1e6))]))) for lv in cfg.levels}
+        np.random.SeedSequence([seed, 2, level_word(lv)]))) for lv in cfg.levels}
     schedule = cfg.schedule
     strategies = {s: make_strategy(s, n_samples=cfg.n_samples) if s in ("epd", "idrl")
                   else make_strategy(s) for s in cfg.strategies}
@@ -323,10 +314,10 @@ def _trial_body(cfg, ctx, trial):
             v = scores[lv]
             for name, strat in strategies.items():
                 srng = np.random.default_rng(np.random.SeedSequence(
-                    [seed, 3, _word(p), int(round(lv * 1e6)), _word(name)]))
+                    [seed, 3, word(p), level_word(lv), word(name)]))
                 scored = list(init)
                 for i, n in enumerate(schedule):
-                    model = _fit(pool.psi[scored], v[scored], cfg.noise)
+                    model = BayesianDMIRL(noise=cfg.noise).fit(pool.psi[scored], v[scored])
                     keys.append((lv, name, n))
                     W.append(model.coef_)
                     if i + 1 < len(schedule):
@@ -352,16 +343,21 @@ def _trial_body(cfg, ctx, trial):
 # the run and its summary
 
 
+def _se(x) -> float:
+    return cell_stats(x)["se"] if np.size(x) > 1 else 0.0
+
+
 @dataclass(frozen=True, eq=False)
-class ActiveResult:
+class ActiveResult(Result):
     """Rows of the protocol, the baselines, timing and pick statistics."""
 
-    config: ActiveConfig
-    rows: list
-    baselines: dict
-    wall_time: float = 0.0
-    info: dict = field(default_factory=dict)
     policy_pick_fraction: dict = field(default_factory=dict)
+
+    columns = CSV_COLUMNS
+
+    def csv_fields(self, row) -> list:
+        p, lv, s, n, t, seed, f = row
+        return [p, repr(float(lv)), s, str(n), str(t), str(seed), repr(f)]
 
     def f(self, pool, level, strategy) -> np.ndarray:
         """``(trials, len(schedule))`` f of one curve."""
@@ -401,36 +397,18 @@ class ActiveResult:
                                    met=bool(fa.mean() >= fr.mean()))
         return out
 
-    def to_csv(self, path) -> None:
-        lines = [",".join(CSV_COLUMNS)]
-        lines += [f"{p},{float(lv)!r},{s},{n},{t},{seed},{f!r}"
-                  for p, lv, s, n, t, seed, f in self.rows]
-        Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def _se(x) -> float:
-    x = np.asarray(x, dtype=float)
-    return float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else 0.0
-
 
 def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs: int = 1,
                terrain=None) -> ActiveResult:
     """Run every trial of the protocol (in ``jobs`` loky processes; rows do not depend on it)."""
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
-        raise ValueError(f"jobs: must be a positive integer or -1, got {jobs!r}")
+    check_jobs(jobs)
     t0 = time.perf_counter()
     ctx = build_active_context(cfg, terrain) if context is None else context
     t_ctx = time.perf_counter() - t0
-    trials = range(cfg.trials)
-    if jobs == 1:
-        results = [_trial(cfg, ctx, t) for t in trials]
-    else:
-        from joblib import Parallel, delayed
-
-        from .._fast import call_with_solver_threads, worker_solver_threads
-        threads = worker_solver_threads(jobs)
-        results = Parallel(n_jobs=jobs, backend="loky")(
-            delayed(call_with_solver_threads)(threads, _trial, cfg, ctx, t) for t in trials)
+    inputs = _Inputs(cfg, ctx)
+    # small dense algebra in a loop: one BLAS thread per trial
+    results = run_trials(_trial, [(inputs, t) for t in range(cfg.trials)], jobs=jobs,
+                         blas_threads=1)
     rows, picks = [], {}
     for r, pk in results:
         rows += r
@@ -447,14 +425,14 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
 
 
 # ---------------------------------------------------------------------------
-# outputs
+# tables and plots
 
 
 _LABELS = {"random": "random (control)", "d-optimal": "D-optimal", "max-variance":
            "max posterior variance", "epd": "expected policy divergence", "idrl": "IDRL"}
 
 
-def _fmt_needed(x, cap: int = 30) -> str:
+def format_needed(x, cap: int = 30) -> str:
     """``median [q1, q3] (m never)`` of per-trial counts; ``>cap`` stands for never."""
     miss = int((~np.isfinite(x)).sum())
     if miss == x.size:
@@ -466,115 +444,110 @@ def _fmt_needed(x, cap: int = 30) -> str:
 
 
 def markdown_report(res: ActiveResult, command=None) -> str:
+    """``active.md``: per pool and level, f at chosen counts and the counts to reach targets."""
     cfg = res.config
     sched = list(cfg.schedule)
-    lines = [f"# {cfg.title}", ""]
+    label = lambda s: _LABELS.get(s, s)  # noqa: E731
+    doc = Report(cfg.title)
     if command:
-        lines += ["```bash", command, "```", ""]
-    lines += [f"{res.info.get('context', '')}; {cfg.trials} trials, seed {cfg.seed}; pool of "
-              f"{res.info.get('n_pool')} candidates ({cfg.n_random} random rollouts + "
-              f"{cfg.n_policies} proposed policies x {cfg.per_policy}), length {cfg.length}; "
-              f"{cfg.initial} random picks first, then one at a time to {cfg.single_until}, "
-              f"then batches of {cfg.batch}; model: BayesianDMIRL({cfg.noise} noise, "
-              "evidence-maximised); wall time "
-              f"{res.wall_time:.1f} s with {res.info.get('jobs')} job(s).", "",
-              "Baselines: " + ", ".join(f"{k} {v:.3f}" for k, v in res.baselines.items()), ""]
+        doc.paragraph("```bash", command, "```")
+    doc.paragraph(f"{res.info.get('context', '')}; {cfg.trials} trials, seed {cfg.seed}; "
+                  f"pool of {res.info.get('n_pool')} candidates ({cfg.n_random} random "
+                  f"rollouts + {cfg.n_policies} proposed policies x {cfg.per_policy}), "
+                  f"length {cfg.length}; {cfg.initial} random picks first, then one at a "
+                  f"time to {cfg.single_until}, then batches of {cfg.batch}; model: "
+                  f"BayesianDMIRL({cfg.noise} noise, evidence-maximised); wall time "
+                  f"{res.wall_time:.1f} s with {res.info.get('jobs')} job(s).")
+    doc.paragraph("Baselines: " + ", ".join(f"{k} {v:.3f}" for k, v in res.baselines.items()))
     show = [n for n in (5, 10, 15, 20, 30) if n in sched]
     for p in cfg.pools:
-        lines += [f"## {p} pool", ""]
+        doc.heading(f"{p} pool", 2)
         for lv in cfg.levels:
-            lines += [f"### eta = {lv:g}", "",
-                      "| rule | " + " | ".join(f"f at {n}" for n in show) + " | "
-                      + " | ".join(f"n to f >= {t:g}" for t in cfg.targets)
-                      + " | picks from policies |",
-                      "|---|" + "---|" * (len(show) + len(cfg.targets) + 1)]
+            doc.heading(f"eta = {lv:g}", 3)
+            rows = []
             for s in cfg.strategies:
                 F = res.f(p, lv, s)
                 cells = [f"{np.nanmean(F[:, sched.index(n)]):.3f} ± "
                          f"{_se(F[:, sched.index(n)]):.3f}" for n in show]
-                need = [_fmt_needed(res.needed(p, lv, s, t), cfg.max_scored) for t in cfg.targets]
+                need = [format_needed(res.needed(p, lv, s, t), cfg.max_scored)
+                        for t in cfg.targets]
                 frac = res.policy_pick_fraction.get(f"{p}|{lv:g}|{s}")
-                lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(cells + need)
-                             + f" | {frac:.0%} |")
-            lines.append("")
-    lines += [f"## Adaptivity: picks shared between eta = {cfg.levels[0]:g} and eta = "
-              f"{cfg.levels[-1]:g}", "",
-              "Same trial, same pool of candidates, different judge's scores: the fraction "
-              "of a rule's picks made at both noise levels (a rule that ignores the scores "
-              "shares all of them; random shares by chance).", "",
-              "| rule | " + " | ".join(cfg.pools) + " |", "|---|" + "---|" * len(cfg.pools)]
-    for s in cfg.strategies:
-        cells = [res.policy_pick_fraction.get(f"{p}|shared|{s}") for p in cfg.pools]
-        lines.append(f"| {_LABELS.get(s, s)} | " + " | ".join(
-            "-" if c is None else f"{c:.0%}" for c in cells) + " |")
-    lines += ["", "## Goal: <= 15 scored (actively chosen) reach random's f at "
-              f"{cfg.max_scored}", "",
-              "| pool | eta | random at 30 | best rule at 15 | met by |", "|---|---|---|---|---|"]
+                rows.append([label(s), *cells, *need, f"{frac:.0%}"])
+            doc.table(["rule"] + [f"f at {n}" for n in show]
+                      + [f"n to f >= {t:g}" for t in cfg.targets] + ["picks from policies"],
+                      rows)
+    doc.heading(f"Adaptivity: picks shared between eta = {cfg.levels[0]:g} and eta = "
+                f"{cfg.levels[-1]:g}", 2)
+    doc.table(["rule", *cfg.pools],
+              [[label(s)] + ["-" if c is None else f"{c:.0%}" for c in
+                             (res.policy_pick_fraction.get(f"{p}|shared|{s}")
+                              for p in cfg.pools)] for s in cfg.strategies],
+              caption="Same trial, same pool of candidates, different judge's scores: the "
+                      "fraction of a rule's picks made at both noise levels (a rule that "
+                      "ignores the scores shares all of them; random shares by chance).")
+    doc.heading(f"Goal: <= 15 scored (actively chosen) reach random's f at {cfg.max_scored}",
+                2)
+    rows = []
     for p in cfg.pools:
         for lv in cfg.levels:
             if 15 not in sched or cfg.max_scored not in sched:
                 continue
             g = res.goal(p, lv)
             best = max(g["rules"].items(), key=lambda kv: kv[1]["mean"])
-            met = [_LABELS.get(s, s) for s, d in g["rules"].items() if d["met"]] or ["none"]
-            lines.append(f"| {p} | {lv:g} | {g['random']:.3f} ± {g['random_se']:.3f} | "
-                         f"{_LABELS.get(best[0], best[0])} {best[1]['mean']:.3f} ± "
-                         f"{best[1]['se']:.3f} | {', '.join(met)} |")
-    lines += ["", "f is the paper's learning score of the posterior-mean reward; ± one "
-              "standard error over trials; 'n to f >= x' is the median over trials of the "
-              "fewest scored trajectories (the counts of the schedule) from which on f stays "
-              ">= x, with the "
-              "interquartile range, and how many trials never got there within "
-              f"{cfg.max_scored}.", ""]
-    return "\n".join(lines)
+            met = [label(s) for s, d in g["rules"].items() if d["met"]] or ["none"]
+            rows.append([p, f"{lv:g}", f"{g['random']:.3f} ± {g['random_se']:.3f}",
+                         f"{label(best[0])} {best[1]['mean']:.3f} ± {best[1]['se']:.3f}",
+                         ", ".join(met)])
+    doc.table(["pool", "eta", "random at 30", "best rule at 15", "met by"], rows)
+    doc.paragraph("f is the paper's learning score of the posterior-mean reward; ± one "
+                  "standard error over trials; 'n to f >= x' is the median over trials of "
+                  "the fewest scored trajectories (the counts of the schedule) from which on "
+                  "f stays >= x, with the interquartile range, and how many trials never got "
+                  f"there within {cfg.max_scored}.")
+    return str(doc)
 
 
-def plot_active(res: ActiveResult, path) -> None:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def plot_active(res: ActiveResult, path=None):
+    """f against the number scored, one panel per (pool, level), one line per rule.
 
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Mean f ± one standard error over trials; dotted floor, dashed roof.
+    """
     cfg = res.config
     sched = np.array(cfg.schedule)
-    fig = Figure(figsize=(4.2 * len(cfg.levels), 3.4 * len(cfg.pools)), dpi=100)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(len(cfg.pools), len(cfg.levels), squeeze=False, sharex=True)
+    panels = []
     for i, p in enumerate(cfg.pools):
         for j, lv in enumerate(cfg.levels):
-            ax = axes[i, j]
+            curves = []
             for s in cfg.strategies:
                 F = res.f(p, lv, s)
-                m = np.nanmean(F, 0)
                 se = np.nanstd(F, 0, ddof=1) / math.sqrt(F.shape[0]) if F.shape[0] > 1 else 0
-                style = dict(color="k", lw=2) if s == "random" else dict(lw=1.3)
-                ax.plot(sched, m, label=_LABELS.get(s, s), **style)
-                ax.fill_between(sched, m - se, m + se, alpha=0.15,
-                                color=ax.lines[-1].get_color())
-            ax.axhline(res.baselines["floor"], color="0.5", ls=":", lw=1)
+                curves.append(Curve(sched, np.nanmean(F, 0), se, _LABELS.get(s, s),
+                                    kind="band", band=dict(alpha=0.15),
+                                    style=dict(color="k", lw=2) if s == "random"
+                                    else dict(lw=1.3)))
+            rules = [Rule(res.baselines["floor"], dict(color="0.5", ls=":", lw=1))]
             roof = res.baselines.get(f"roof_{p}")
             if roof is not None:
-                ax.axhline(roof, color="0.3", ls="--", lw=1)
-            ax.set_title(f"{p} pool, eta = {lv:g}", fontsize=9)
-            ax.grid(alpha=0.3)
-            if i == len(cfg.pools) - 1:
-                ax.set_xlabel("scored trajectories")
-            if j == 0:
-                ax.set_ylabel("f")
-    axes[0, 0].legend(fontsize=7, loc="lower right")
-    fig.suptitle(f"{cfg.title} ({cfg.trials} trials, ± s.e.; dotted floor, dashed roof)",
-                 fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path)
+                rules.append(Rule(roof, dict(color="0.3", ls="--", lw=1)))
+            panels.append(Panel(curves, rules, title=f"{p} pool, eta = {lv:g}",
+                                xlabel="scored trajectories" if i == len(cfg.pools) - 1
+                                else "", ylabel="f" if j == 0 else "", ylim=None,
+                                legend=7 if i == j == 0 else None))
+    return draw(panels, path, ncols=len(cfg.levels), dpi=100, sharex=True,
+                figsize=(4.2 * len(cfg.levels), 3.4 * len(cfg.pools)),
+                suptitle=f"{cfg.title} ({cfg.trials} trials, ± s.e.; dotted floor, "
+                         "dashed roof)")
 
 
-def write_active_outputs(res: ActiveResult, out_dir, command=None) -> dict:
-    """Write ``active.csv``, ``active.md``, ``active.png`` and ``active.json`` into ``out_dir``."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    name = res.config.name
-    paths = {k: out / f"{name}.{k}" for k in ("csv", "md", "png", "json")}
-    res.to_csv(paths["csv"])
-    paths["md"].write_text(markdown_report(res, command), encoding="utf-8")
-    plot_active(res, paths["png"])
+# ---------------------------------------------------------------------------
+# outputs
+
+
+def output_files(res: ActiveResult, command=None, plot: bool = True) -> dict:
+    """The files of the protocol: ``{key: (name, write)}`` for ``csv``, ``md``, ``png``, ``json``."""
     cfg = res.config
     goal = {f"{p}|{lv:g}": res.goal(p, lv) for p in cfg.pools for lv in cfg.levels
             if 15 in cfg.schedule}
@@ -585,9 +558,18 @@ def write_active_outputs(res: ActiveResult, out_dir, command=None) -> dict:
     meta = dict(config={k: v for k, v in dataclasses.asdict(cfg).items() if k != "quick"},
                 baselines=res.baselines, wall_time_s=res.wall_time, info=res.info,
                 goal=goal, needed=needed, policy_pick_fraction=res.policy_pick_fraction,
-                machine=platform.platform(), python=platform.python_version())
-    paths["json"].write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
-    return paths
+                **environment())
+    files = {"csv": (f"{cfg.name}.csv", res.to_csv),
+             "md": (f"{cfg.name}.md", text_writer(markdown_report(res, command)))}
+    if plot:
+        files["png"] = (f"{cfg.name}.png", lambda path: plot_active(res, path))
+    files["json"] = (f"{cfg.name}.json", json_writer(meta))
+    return files
+
+
+def write_active_outputs(res: ActiveResult, out_dir, command=None, plot: bool = True) -> dict:
+    """Write ``active.csv``, ``active.md``, ``active.png`` and ``active.json`` into ``out_dir``."""
+    return write_files(out_dir, output_files(res, command, plot))
 
 
 def load_active_result(out_dir, name: str = "active") -> ActiveResult:

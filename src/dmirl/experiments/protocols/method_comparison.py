@@ -1,4 +1,4 @@
-"""``dmirl compare``: DM-IRL against the baselines on identical trajectories and judges.
+"""The method-comparison protocol (``dmirl compare``): DM-IRL against the baselines.
 
 A comparison is data (``configs/compare/*.toml``, read into
 :class:`CompareConfig`): a list of *protocols*, each a figure config of
@@ -8,15 +8,15 @@ and a list of *methods* (DM-IRL variants and the :mod:`dmirl.baselines`).
 Same trajectories, same judges, same f
 --------------------------------------
 Trial ``t`` of a protocol is seeded exactly like trial ``t`` of its figure
-(:func:`dmirl.experiments.trial_seed`, nested design): the trial draws
-``max(counts)`` trajectories once (demonstrators round robin, the same
-streams as the runner), the judge's noise at every level comes from the same
-stream as the figure's, and the run with n trajectories uses the first n.
-Every method of a trial sees these trajectories and these scores; all
-learned rewards of a trial are scored in one batched
-:func:`dmirl.learning_score` on the figure's evaluation MDP. So the DM-IRL l2
-rows of protocol ``noise`` are the Fig. 1c CSV's rows for those cells (a test
-checks it).
+(:func:`~dmirl.experiments.seeding.trial_seed`, nested design): the trial
+draws ``max(counts)`` trajectories once
+(:func:`~dmirl.experiments.context.trial_trajectories`, the figures' streams),
+the judge's noise at every level comes from the figure's stream, and the run
+with n trajectories uses the first n. Every method of a trial sees these
+trajectories and these scores; all learned rewards of a trial are scored in
+one batched :func:`dmirl.learning_score` on the figure's evaluation MDP. So
+the DM-IRL l2 rows of protocol ``noise`` are the Fig. 1c CSV's rows for those
+cells (a test checks it).
 
 Methods (``kind``)
 ------------------
@@ -29,16 +29,18 @@ learner's MDP of the training states; scores ignored, so one fit per
 ``ordinal`` (:class:`~dmirl.baselines.OrdinalRegression`, keys
 ``n_classes``, ``alpha``; under a quantising judge the judge's bins are the
 classes). A method may list ``protocols = [...]`` to run only there.
+
+Outputs: ``compare.csv`` (:data:`COMPARE_COLUMNS`), ``compare.md`` (per
+protocol and level, methods x n), ``compare.json`` (timing, load) and one
+``PROTOCOL.png`` per protocol, written all or nothing.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 import time
 import warnings
-import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -47,19 +49,33 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse as sp
 
-from .._outdir import OutputDir
-from ..estimators import DMIRL
-from ..evaluation import learning_score
-from ..judges import multiplicative_noise, quantise
-from ..trajectories import TrajectorySet, discounted_visitation, rollout, visitation_feature_sums
-from . import runner as _runner
-from .config import ConfigError, ExperimentConfig, TrialConfig, load_config
-from .runner import ExperimentContext, build_context, trial_seed
-
-try:  # Python >= 3.11
-    import tomllib as _toml
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as _toml
+from ..._outdir import OutputDir
+from ...estimators import DMIRL
+from ...evaluation import learning_score
+from ...trajectories import discounted_visitation, visitation_feature_sums
+from ..config import (
+    ConfigError,
+    ExperimentConfig,
+    TrialConfig,
+    check_keys,
+    load_config,
+    read_toml,
+    require,
+)
+from ..context import (
+    ExperimentContext,
+    build_context,
+    judge_scores,
+    judged_prefix,
+    learner_mdp,
+    trial_trajectories,
+)
+from ..output import environment, json_writer, text_writer, write_all_or_nothing
+from ..plotting import Curve, Panel, baseline_rules, draw
+from ..report import Report, level_label, mean_se
+from ..result import Result, cell_stats, csv_field
+from ..runner import check_jobs, run_trials
+from ..seeding import judge_noise_rng, trajectory_stream, trial_seed
 
 __all__ = [
     "COMPARE_COLUMNS",
@@ -70,6 +86,7 @@ __all__ = [
     "check_output_dir",
     "load_compare_config",
     "markdown_report",
+    "output_files",
     "parse_compare_config",
     "plot_protocol",
     "run_compare",
@@ -220,160 +237,71 @@ class CompareConfig:
             cfg = dataclasses.replace(cfg, methods=tuple(m for m in cfg.methods
                                                          if m.name in methods))
         keep = {p.name for p in cfg.protocols}
-        cfg = dataclasses.replace(cfg, methods=tuple(
+        return dataclasses.replace(cfg, methods=tuple(
             dataclasses.replace(m, protocols=tuple(p for p in m.protocols if p in keep))
             if m.protocols is not None else m for m in cfg.methods))
-        return cfg
+
+
+_PROTOCOL_KEYS = ("name", "figure", "levels", "counts", "trials", "features", "title")
 
 
 def parse_compare_config(raw: Mapping) -> CompareConfig:
     """A :class:`CompareConfig` from a parsed TOML mapping (errors name the key)."""
     if not isinstance(raw, Mapping):
         raise ConfigError(f"config: expected a mapping, got {type(raw).__name__}")
-    allowed = ("name", "title", "protocol", "method", "quick")
-    unknown = sorted(set(raw) - set(allowed))
-    if unknown:
-        raise ConfigError(f"config: unknown key(s) {unknown}; allowed: {list(allowed)}")
+    check_keys(raw, ("name", "title", "protocol", "method", "quick"), "config")
     protos = []
     for i, p in enumerate(raw.get("protocol", [])):
-        keys = ("name", "figure", "levels", "counts", "trials", "features", "title")
-        bad = sorted(set(p) - set(keys))
-        if bad:
-            raise ConfigError(f"[[protocol]] #{i}: unknown key(s) {bad}; allowed: {list(keys)}")
+        where = f"[[protocol]] #{i}"
+        check_keys(p, _PROTOCOL_KEYS, where)
         for need in ("name", "figure"):
-            if need not in p:
-                raise ConfigError(f"[[protocol]] #{i}: missing required key {need!r}")
+            require(p, need, where)
         protos.append(ProtocolConfig(**p))
     methods = []
     for i, m in enumerate(raw.get("method", [])):
         m = dict(m)
         for need in ("name", "kind"):
-            if need not in m:
-                raise ConfigError(f"[[method]] #{i}: missing required key {need!r}")
+            require(m, need, f"[[method]] #{i}")
         name, kind = m.pop("name"), m.pop("kind")
         protocols = m.pop("protocols", None)
         methods.append(MethodConfig(name, kind, m, protocols))
-    if "name" not in raw:
-        raise ConfigError("config: missing required key 'name'")
+    require(raw, "name", "config")
     quick = raw.get("quick")
     if quick is not None:
-        bad = sorted(set(quick) - {"trials", "counts"})
-        if bad:
-            raise ConfigError(f"[quick]: unknown key(s) {bad}; allowed: ['counts', 'trials']")
+        check_keys(quick, ("trials", "counts"), "[quick]")
     return CompareConfig(name=raw["name"], title=raw.get("title", ""),
                          protocols=tuple(protos), methods=tuple(methods),
                          quick=dict(quick) if quick is not None else None)
 
 
+def _shipped_comparisons() -> tuple:
+    base = resources.files("dmirl.experiments") / "configs" / "compare"
+    return tuple(sorted(p.name[:-5] for p in base.iterdir() if p.name.endswith(".toml")))
+
+
 def load_compare_config(name_or_path="compare") -> CompareConfig:
     """Load a shipped comparison (``"compare"``) or any TOML file by path."""
-    path = Path(str(name_or_path))
-    if path.suffix == ".toml" or path.exists():
-        if not path.is_file():
-            raise FileNotFoundError(f"config: no such file {path}")
-        text = path.read_text(encoding="utf-8")
-    else:
-        res = resources.files("dmirl.experiments") / "configs" / "compare" / \
-            f"{name_or_path}.toml"
-        if not res.is_file():
-            raise ConfigError(f"config: unknown comparison {name_or_path!r}")
-        text = res.read_text(encoding="utf-8")
-    try:
-        raw = _toml.loads(text)
-    except _toml.TOMLDecodeError as exc:
-        raise ConfigError(f"config {name_or_path}: invalid TOML: {exc}") from None
-    return parse_compare_config(raw)
+    return parse_compare_config(read_toml(name_or_path, kind="comparison", folder="compare",
+                                          choices=_shipped_comparisons()))
 
 
 # ---------------------------------------------------------------------------
 # one trial
 
 
-def trial_trajectories(ctx: ExperimentContext, n: int, length: int,
-                       ss: np.random.SeedSequence) -> TrajectorySet:
-    """The n trajectories of a trial, demonstrators round robin (trajectory i
-    from ``demonstrators[i % D]``), drawn from the same streams as the
-    figures' runner: child d of ``ss.spawn(D)`` drives demonstrator d."""
-    demos = ctx.demonstrators
-    D = len(demos)
-    streams = ss.spawn(D)
-    parts = []
-    for d, (demo, child) in enumerate(zip(demos, streams)):
-        count = len(range(d, n, D))
-        if count:
-            parts.append(rollout(demo.mdp, demo.policy, count, length,
-                                 rng=np.random.default_rng(child)))
-        else:
-            parts.append(None)
-    if D == 1:
-        return parts[0]
-    order = np.concatenate([np.arange(d, n, D) for d in range(D)])
-    inverse = np.empty(n, dtype=np.int64)
-    inverse[order] = np.arange(n)
-    used = [p for p in parts if p is not None]
-    states = np.concatenate([p.states for p in used])
-    actions = np.concatenate([p.actions for p in used])
-    lengths = np.concatenate([p.lengths for p in used])
-    joined = TrajectorySet(states, np.concatenate([[0], np.cumsum(lengths)]), actions,
-                           demos[0].mdp.n_states)
-    return joined.subset(inverse)
-
-
-def _word(text: str) -> int:
-    # the runner's seeding words (runner.trial_seed and its noise streams)
-    return zlib.crc32(text.encode("utf-8"))
-
-
-def _level_word(level) -> int:
-    return int(round(float(level) * 1_000_000))
-
-
-def _noise_rng(seed: int, condition: str, level) -> np.random.Generator:
-    """The judge-noise stream of the runner for (trial seed, condition, level)."""
-    return np.random.default_rng(
-        np.random.SeedSequence([seed, 1, _word(condition), _level_word(level)]))
-
-
-def _possible_range(ctx, length, gamma):
-    horizon = (1.0 - gamma ** length) / (1.0 - gamma)
-    return float(ctx.train_reward.min()) * horizon, float(ctx.train_reward.max()) * horizon
-
-
-def _judged(cfg: ExperimentConfig, ctx, v_true, level, n, rng_scores):
-    """Scores of the first n trajectories at one level (the figures' judge)."""
-    if cfg.judge.condition == "eta":
-        return rng_scores[:n]
-    if cfg.judge.bin_range == "possible":
-        lo, hi = _possible_range(ctx, cfg.trajectories.length, cfg.terrain.gamma)
-        return quantise(v_true[:n], int(level), lo, hi)
-    return quantise(v_true[:n], int(level))
-
-
 @dataclass(frozen=True, eq=False)
-class _ProtocolData:
+class _Inputs:
     """What one protocol's trials need, shipped to the workers."""
 
     protocol: ProtocolConfig
     config: ExperimentConfig
     context: ExperimentContext
     learner_mdp: object
+    methods: tuple
 
 
-def _learner_mdp(cfg: ExperimentConfig, ctx: ExperimentContext, terrain=None):
-    """The learner's own MDP over the training states (MaxEnt's soft VI runs there)."""
-    if cfg.terrain.split == "halves":
-        t = _runner.load_terrain(cfg.terrain.name, cfg.terrain.gamma) if terrain is None \
-            else terrain
-        mdp = t.split_halves()[0].mdp
-    else:
-        mdp = ctx.demonstrators[0].mdp
-    if mdp.gamma != cfg.terrain.gamma:
-        mdp = mdp.with_gamma(cfg.terrain.gamma)
-    return mdp
-
-
-def _make(method: MethodConfig, data: _ProtocolData, condition: str):
-    from .. import baselines as bl
+def _make(method: MethodConfig, data: _Inputs, condition: str):
+    from ... import baselines as bl
     p = method.params
     if method.kind == "dmirl":
         return DMIRL(method=p.get("method", "l2"), alpha=p.get("alpha", 1e-3),
@@ -393,19 +321,11 @@ def _make(method: MethodConfig, data: _ProtocolData, condition: str):
                                 warm_start=True)
 
 
-def _protocol_trial(data: _ProtocolData, methods: tuple, trial: int):
+def _protocol_trial(data: _Inputs, trial: int):
     """Rows ``(protocol, method, condition, level, n, trial, seed, f, f_train)``
     of one trial and the seconds each method spent fitting. ``f_train`` is f
     in the learner's MDP of the training states (equal to f without a split)."""
-    from threadpoolctl import threadpool_limits
-
-    # Tiny dense problems: BLAS threads only contend (5x slower on a busy machine).
-    with threadpool_limits(1):
-        return _protocol_trial_body(data, methods, trial)
-
-
-def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
-    from ..baselines import (
+    from ...baselines import (
         MaxEntConvergenceWarning,
         MaxEntIRL,
         OrdinalConvergenceWarning,
@@ -416,13 +336,13 @@ def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
     gamma, length = cfg.terrain.gamma, cfg.trajectories.length
     counts, levels, cond = cfg.trajectories.counts, cfg.judge.levels, cfg.judge.condition
     seed = trial_seed(cfg, trial)
-    traj = trial_trajectories(ctx, counts[-1], length, np.random.SeedSequence([seed, 0]))
+    traj = trial_trajectories(ctx, counts[-1], length, trajectory_stream(seed))
     Z = discounted_visitation(traj, ctx.demonstrators[0].mdp.n_states, gamma)
     M = visitation_feature_sums(Z, ctx.train_features)
     v_true = np.asarray(Z @ ctx.train_reward).ravel()
-    noisy = {lv: (multiplicative_noise(v_true, float(lv), _noise_rng(seed, cond, lv))
-                  if cond == "eta" else None) for lv in levels}
-    active = [m for m in methods if m.runs_in(proto.name)]
+    scores = {lv: judge_scores(cfg, v_true, lv, judge_noise_rng(seed, cond, lv))
+              for lv in levels}
+    active = [m for m in data.methods if m.runs_in(proto.name)]
     keys, W = [], []
     seconds = {m.name: 0.0 for m in active}
     cpu = {m.name: 0.0 for m in active}
@@ -449,7 +369,7 @@ def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
         for level in levels:
             models = {m.name: _make(m, data, cond) for m in active if m.kind != "maxent"}
             for n in counts:
-                v = _judged(cfg, ctx, v_true, level, n, noisy[level])
+                v = judged_prefix(cfg, ctx, scores[level], level, n)
                 for m in active:
                     if m.kind == "maxent":
                         w = score_free[(m.name, n)]
@@ -495,11 +415,11 @@ def _protocol_trial_body(data: _ProtocolData, methods: tuple, trial: int):
 
 
 # ---------------------------------------------------------------------------
-# the sweep
+# the run
 
 
 @dataclass(frozen=True, eq=False)
-class CompareResult:
+class CompareResult(Result):
     """Rows of a comparison plus floors, roofs and timing.
 
     Attributes
@@ -507,23 +427,26 @@ class CompareResult:
     config : CompareConfig
     rows : list of tuples in :data:`COMPARE_COLUMNS` order
     baselines : dict protocol -> {"floor", "roof", ("roof_transfer")}
-    experiments : dict protocol -> ExperimentConfig actually run
     wall_time : float
+    info : dict
+    experiments : dict protocol -> ExperimentConfig actually run
     method_seconds : dict method -> wall seconds spent fitting (summed over workers;
         ``info["method_cpu_seconds"]`` has the CPU seconds, which a busy machine
         inflates less)
     method_fits : dict method -> number of fits
-    info : dict
     """
 
-    config: CompareConfig
-    rows: list
-    baselines: dict
-    experiments: dict
-    wall_time: float = 0.0
+    experiments: dict = field(default_factory=dict)
     method_seconds: dict = field(default_factory=dict)
     method_fits: dict = field(default_factory=dict)
-    info: dict = field(default_factory=dict)
+
+    columns = COMPARE_COLUMNS
+
+    def csv_fields(self, row) -> list:
+        proto, method, cond, level, n, trial, seed, f, ft = row
+        lv = str(int(level)) if cond == "bins" else repr(float(level))
+        return [proto, csv_field(method), cond, lv, str(n), str(trial), str(seed), repr(f),
+                repr(ft)]
 
     def f_values(self, protocol, method, level, n, column: str = "f") -> np.ndarray:
         """(trials,) f (or ``column="f_train"``) of one cell."""
@@ -533,8 +456,8 @@ class CompareResult:
                          and float(r[3]) == lv and r[4] == n])
 
     def summary(self, protocol, column: str = "f") -> list:
-        """Per (method, level, n): dict(method, level, n, mean, se, count) of f
-        (or of ``column="f_train"``)."""
+        """Per (method, level, n) with runs: ``dict(method, level, n, mean, sd, se,
+        count)`` of f (or of ``column="f_train"``)."""
         exp = self.experiments[protocol]
         out = []
         for m in self.config.methods:
@@ -543,20 +466,9 @@ class CompareResult:
             for level in exp.judge.levels:
                 for n in exp.trajectories.counts:
                     f = self.f_values(protocol, m.name, level, n, column)
-                    if not f.size:
-                        continue
-                    sd = float(f.std(ddof=1)) if f.size > 1 else 0.0
-                    out.append(dict(method=m.name, level=level, n=n, mean=float(f.mean()),
-                                    se=sd / math.sqrt(f.size), count=int(f.size)))
+                    if f.size:
+                        out.append(dict(method=m.name, level=level, n=n, **cell_stats(f)))
         return out
-
-    def to_csv(self, path) -> None:
-        lines = [",".join(COMPARE_COLUMNS)]
-        for proto, method, cond, level, n, trial, seed, f, ft in self.rows:
-            lv = str(int(level)) if cond == "bins" else repr(float(level))
-            lines.append(f"{proto},{method},{cond},{lv},{n},{trial},{seed},{f!r},{ft!r}")
-        with open(path, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write("\n".join(lines) + "\n")
 
 
 def _load_average():
@@ -588,8 +500,7 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
     -------
     CompareResult
     """
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs == 0 or jobs < -1:
-        raise ValueError(f"jobs: must be a positive integer or -1, got {jobs!r}")
+    check_jobs(jobs)
     t0 = time.perf_counter()
     load_before = _load_average()
     datas, experiments, baselines = [], {}, {}
@@ -599,23 +510,16 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
             ctx, learner = contexts[proto.name]
         else:
             ctx = build_context(cfg)
-            learner = _learner_mdp(cfg, ctx)
-        datas.append(_ProtocolData(proto, cfg, ctx, learner))
+            learner = learner_mdp(cfg, ctx)
+        datas.append(_Inputs(proto, cfg, ctx, learner, config.methods))
         experiments[proto.name] = cfg
         baselines[proto.name] = dict(ctx.baselines)
     setup = time.perf_counter() - t0
-    tasks = [(d, t) for d in datas for t in range(d.config.trials.count)]
+    # tiny dense problems: one BLAS thread per trial
+    results = run_trials(_protocol_trial, [(d, t) for d in datas
+                                           for t in range(d.config.trials.count)],
+                         jobs=jobs, blas_threads=1)
     methods = config.methods
-    if jobs == 1:
-        results = [_protocol_trial(d, methods, t) for d, t in tasks]
-    else:
-        from joblib import Parallel, delayed
-
-        from .._fast import call_with_solver_threads, worker_solver_threads
-        threads = worker_solver_threads(jobs)
-        results = Parallel(n_jobs=jobs, backend="loky")(
-            delayed(call_with_solver_threads)(threads, _protocol_trial, d, methods, t)
-            for d, t in tasks)
     rows, seconds, fits = [], {m.name: 0.0 for m in methods}, {m.name: 0 for m in methods}
     cpu = {m.name: 0.0 for m in methods}
     eval_seconds = 0.0
@@ -638,117 +542,90 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
                 load_average_before=load_before, load_average_after=_load_average(),
                 cpu_count=os.cpu_count(),
                 contexts={d.protocol.name: d.context.description for d in datas})
-    return CompareResult(config, rows, baselines, experiments, time.perf_counter() - t0,
-                         seconds, fits, info)
+    return CompareResult(config, rows, baselines, time.perf_counter() - t0, info,
+                         experiments=experiments, method_seconds=seconds, method_fits=fits)
 
 
 # ---------------------------------------------------------------------------
-# outputs
+# tables and plots
 
 
-def _fmt_level(cond, level):
-    return f"{int(level)} bins" if cond == "bins" else f"η = {float(level):g}"
+def _method_rows(methods, cells, by) -> list:
+    """Table rows: each method's ``mean ± se`` per cell, the best of each cell in bold."""
+    best = {c: max(by[(m, *c)]["mean"] for m in methods if (m, *c) in by) for c in cells}
+    rows = []
+    for name in methods:
+        row = [name]
+        for c in cells:
+            s = by.get((name, *c))
+            txt = "" if s is None else mean_se(s["mean"], s["se"])
+            row.append(f"**{txt}**" if s is not None and s["mean"] == best[c] else txt)
+        rows.append(row)
+    return rows
 
 
 def markdown_report(result: CompareResult, command: str | None = None) -> str:
     """``compare.md``: per protocol and level a table of mean f ± s.e., methods x n."""
     cfg = result.config
-    lines = [f"# {cfg.title or cfg.name}", ""]
+    doc = Report(cfg.title or cfg.name)
     if command:
-        lines += [f"Command: `{command}`", ""]
-    lines.append(f"Wall time {result.wall_time:.1f} s (jobs = {result.info.get('jobs')}, "
-                 f"load average before/after {result.info.get('load_average_before')} / "
-                 f"{result.info.get('load_average_after')}).")
-    lines.append("")
-    lines += ["| method | fits | fitting wall time (s, all workers) | CPU time (s) | "
-              "CPU per fit (ms) |", "|---|---|---|---|---|"]
+        doc.paragraph(f"Command: `{command}`")
+    doc.paragraph(f"Wall time {result.wall_time:.1f} s (jobs = {result.info.get('jobs')}, "
+                  f"load average before/after {result.info.get('load_average_before')} / "
+                  f"{result.info.get('load_average_after')}).")
     cpu = result.info.get("method_cpu_seconds", {})
+    rows = []
     for m in cfg.methods:
         nf = result.method_fits.get(m.name, 0)
-        sec = result.method_seconds.get(m.name, 0.0)
         c = cpu.get(m.name, 0.0)
-        per = f"{1000 * c / nf:.1f}" if nf else "-"
-        lines.append(f"| {m.name} | {nf} | {sec:.2f} | {c:.2f} | {per} |")
-    lines.append(f"| (scoring every reward: learning_score) | | "
-                 f"{result.info.get('evaluation_seconds', 0.0):.2f} | | |")
-    lines.append("")
+        rows.append([m.name, nf, f"{result.method_seconds.get(m.name, 0.0):.2f}", f"{c:.2f}",
+                     f"{1000 * c / nf:.1f}" if nf else "-"])
+    rows.append(["(scoring every reward: learning_score)", "",
+                 f"{result.info.get('evaluation_seconds', 0.0):.2f}", "", ""])
+    doc.table(["method", "fits", "fitting wall time (s, all workers)", "CPU time (s)",
+               "CPU per fit (ms)"], rows)
     for proto in cfg.protocols:
         exp = result.experiments[proto.name]
         cond = exp.judge.condition
         base = result.baselines[proto.name]
-        lines += [f"## {proto.title or proto.name}", ""]
-        lines.append(f"Protocol `{proto.name}` = figure `{exp.figure}` seeding, "
-                     f"{exp.trials.count} trials, terrain {result.info['contexts'][proto.name]}, "
-                     f"demonstrators `{exp.trajectories.demonstrators}`. "
-                     + ", ".join(f"{k} {v:.3f}" for k, v in base.items()) + ".")
-        lines.append("")
-        summ = result.summary(proto.name)
-        by = {(s["method"], s["level"], s["n"]): s for s in summ}
+        levels, counts = exp.judge.levels, exp.trajectories.counts
+        doc.heading(proto.title or proto.name, 2)
+        doc.paragraph(f"Protocol `{proto.name}` = figure `{exp.figure}` seeding, "
+                      f"{exp.trials.count} trials, terrain "
+                      f"{result.info['contexts'][proto.name]}, demonstrators "
+                      f"`{exp.trajectories.demonstrators}`. "
+                      + ", ".join(f"{k} {v:.3f}" for k, v in base.items()) + ".")
+        by = {(s["method"], s["level"], s["n"]): s for s in result.summary(proto.name)}
         methods = [m.name for m in cfg.methods if m.runs_in(proto.name)]
-        counts = exp.trajectories.counts
         if len(counts) == 1:
-            n = counts[0]
-            lines += [f"Mean f ± s.e., n = {n} (columns: judge)", "",
-                      "| method | " + " | ".join(_fmt_level(cond, lv) for lv in exp.judge.levels)
-                      + " |", "|---|" + "---|" * len(exp.judge.levels)]
-            best = {lv: max(by[(mm, lv, n)]["mean"] for mm in methods if (mm, lv, n) in by)
-                    for lv in exp.judge.levels}
-            for name in methods:
-                cells = []
-                for lv in exp.judge.levels:
-                    s = by.get((name, lv, n))
-                    if s is None:
-                        cells.append("")
-                        continue
-                    txt = f"{s['mean']:.3f} ± {s['se']:.3f}"
-                    cells.append(f"**{txt}**" if s["mean"] == best[lv] else txt)
-                lines.append(f"| {name} | " + " | ".join(cells) + " |")
-            lines.append("")
+            doc.table(["method"] + [level_label(cond, lv) for lv in levels],
+                      _method_rows(methods, [(lv, counts[0]) for lv in levels], by),
+                      caption=f"Mean f ± s.e., n = {counts[0]} (columns: judge)")
         else:
-            for lv in exp.judge.levels:
-                lines += [f"{_fmt_level(cond, lv)}: mean f ± s.e. (columns: trajectories)", "",
-                          "| method | " + " | ".join(f"n = {n}" for n in counts) + " |",
-                          "|---|" + "---|" * len(counts)]
-                best = {n: max(by[(mm, lv, n)]["mean"] for mm in methods if (mm, lv, n) in by)
-                        for n in counts}
-                for name in methods:
-                    cells = []
-                    for n in counts:
-                        s = by.get((name, lv, n))
-                        if s is None:
-                            cells.append("")
-                            continue
-                        txt = f"{s['mean']:.3f} ± {s['se']:.3f}"
-                        cells.append(f"**{txt}**" if s["mean"] == best[n] else txt)
-                    lines.append(f"| {name} | " + " | ".join(cells) + " |")
-                lines.append("")
+            for lv in levels:
+                doc.table(["method"] + [f"n = {n}" for n in counts],
+                          _method_rows(methods, [(lv, n) for n in counts], by),
+                          caption=f"{level_label(cond, lv)}: mean f ± s.e. (columns: "
+                                  "trajectories)")
         if exp.terrain.split == "halves":
             n = counts[-1]
             tr = {(s["method"], s["level"]): s for s in result.summary(proto.name, "f_train")
                   if s["n"] == n}
-            lines += [f"In-domain check, n = {n}: f of the same rewards in the learner's MDP "
-                      "of the demonstration half (no transfer) beside f on the evaluation "
-                      "half:", "",
-                      "| method | " + " | ".join(f"{_fmt_level(cond, lv)}: in-domain / transfer"
-                                                for lv in exp.judge.levels) + " |",
-                      "|---|" + "---|" * len(exp.judge.levels)]
-            for name in methods:
-                cells = []
-                for lv in exp.judge.levels:
-                    a, b = tr.get((name, lv)), by.get((name, lv, n))
-                    cells.append("" if a is None else
-                                 f"{a['mean']:.3f} ± {a['se']:.3f} / {b['mean']:.3f}")
-                lines.append(f"| {name} | " + " | ".join(cells) + " |")
-            lines.append("")
-    return "\n".join(lines)
+            doc.table(["method"] + [f"{level_label(cond, lv)}: in-domain / transfer"
+                                    for lv in levels],
+                      [[name] + ["" if tr.get((name, lv)) is None else
+                                 f"{mean_se(tr[(name, lv)]['mean'], tr[(name, lv)]['se'])} / "
+                                 f"{by[(name, lv, n)]['mean']:.3f}" for lv in levels]
+                       for name in methods],
+                      caption=f"In-domain check, n = {n}: f of the same rewards in the "
+                              "learner's MDP of the demonstration half (no transfer) beside "
+                              "f on the evaluation half:")
+    return str(doc)
 
 
-def _figure(figsize):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    fig = Figure(figsize=figsize, dpi=110)
-    FigureCanvasAgg(fig)
-    return fig
+_RULES = {"floor": dict(color="0.4", linestyle=":", label="floor"),
+          "roof": dict(color="0.4", linestyle="--", label="roof"),
+          "roof_transfer": dict(color="0.4", linestyle="-.", label="roof_transfer")}
 
 
 def plot_protocol(result: CompareResult, protocol: str, path=None):
@@ -764,13 +641,11 @@ def plot_protocol(result: CompareResult, protocol: str, path=None):
     cond = exp.judge.condition
     summ = result.summary(protocol)
     methods = [m.name for m in result.config.methods if m.runs_in(protocol)]
-    counts = exp.trajectories.counts
-    levels = exp.judge.levels
-    panels = 1 if len(counts) == 1 else len(levels)
-    fig = _figure(figsize=(3.6 * panels + 0.4, 3.6))
-    base = result.baselines[protocol]
-    for i in range(panels):
-        ax = fig.add_subplot(1, panels, i + 1)
+    counts, levels = exp.trajectories.counts, exp.judge.levels
+    n_panels = 1 if len(counts) == 1 else len(levels)
+    panels = []
+    for i in range(n_panels):
+        curves = []
         for j, name in enumerate(methods):
             if len(counts) == 1:
                 pts = [s for s in summ if s["method"] == name]
@@ -778,39 +653,31 @@ def plot_protocol(result: CompareResult, protocol: str, path=None):
             else:
                 pts = [s for s in summ if s["method"] == name and s["level"] == levels[i]]
                 x = np.array([s["n"] for s in pts])
-            y = np.array([s["mean"] for s in pts])
-            e = np.array([s["se"] for s in pts])
-            ax.errorbar(x, y, yerr=e, marker="o", markersize=3, capsize=2, linewidth=1.1,
-                        color=f"C{j}", label=name)
-        for key, style in (("floor", ":"), ("roof", "--"), ("roof_transfer", "-.")):
-            if key in base:
-                ax.axhline(base[key], color="0.4", linestyle=style, linewidth=0.9,
-                           label=f"{key} ({base[key]:.2f})")
-        if len(counts) == 1:
-            ax.set_xscale("log")
-            ax.set_xlabel(f"number of bins (n = {counts[0]})")
-            ax.set_title(f"{protocol}", fontsize=9)
-        else:
-            ax.set_xlabel("number of trajectories scored")
-            ax.set_title(f"{protocol}: {_fmt_level(cond, levels[i])}", fontsize=9)
-        ax.set_ylim(0.0, 1.02)
-        ax.grid(True, alpha=0.3)
-        if i == 0:
-            ax.set_ylabel("learning score f")
-    fig.axes[-1].legend(fontsize=6, loc="lower right")
-    fig.tight_layout()
-    if path is not None:
-        fig.savefig(path)
-    return fig
+            curves.append(Curve(x, np.array([s["mean"] for s in pts]),
+                                np.array([s["se"] for s in pts]), name,
+                                style=dict(marker="o", markersize=3, capsize=2,
+                                           linewidth=1.1, color=f"C{j}")))
+        single = len(counts) == 1
+        panels.append(Panel(
+            curves, baseline_rules(result.baselines[protocol], _RULES, width=0.9),
+            title=protocol if single else f"{protocol}: {level_label(cond, levels[i])}",
+            xlabel=f"number of bins (n = {counts[0]})" if single
+            else "number of trajectories scored",
+            xscale="log" if single else None, ylabel="learning score f" if i == 0 else "",
+            legend=6 if i == n_panels - 1 else None))
+    return draw(panels, path, figsize=(3.6 * n_panels + 0.4, 3.6))
 
+
+# ---------------------------------------------------------------------------
+# outputs
 
 #: The files of a comparison's output besides one ``PROTOCOL.png`` per protocol.
 _OUTPUT_FILES = ("compare.csv", "compare.md", "compare.json")
 
 
 def _is_unmarked_compare_output(path: Path) -> bool:
-    """``path`` holds only a comparison's files, written before ``dmirl compare``
-    marked its output directory (:data:`dmirl._outdir.MARKER`)."""
+    """``path`` holds only a comparison's files and no marker
+    (:data:`dmirl._outdir.MARKER`): a comparison written before the marker existed."""
     import json
 
     try:
@@ -828,9 +695,9 @@ def check_output_dir(out_dir, *, force: bool = False, option: str = "--out") -> 
     """Check that ``out_dir`` may be replaced by a comparison's outputs, before any work.
 
     It may be absent, empty, or a previous comparison's output (marked by
-    :class:`dmirl._outdir.OutputDir` as written by ``compare``, or, from before
-    the marker, holding only ``compare.{csv,md,json}`` and PNGs); with
-    ``force``, any directory but the current one.
+    :class:`dmirl._outdir.OutputDir` as written by ``compare``, or, unmarked,
+    holding only ``compare.{csv,md,json}`` and PNGs); with ``force``, any
+    directory but the current one.
 
     Returns
     -------
@@ -845,6 +712,30 @@ def check_output_dir(out_dir, *, force: bool = False, option: str = "--out") -> 
     """
     return OutputDir(out_dir, "compare", force=force, option=option,
                      legacy=_is_unmarked_compare_output)
+
+
+def output_files(result: CompareResult, command: str | None = None,
+                 plot: bool = True) -> dict:
+    """The files of a comparison: ``{key: (name, write)}`` for ``csv``, ``md``,
+    ``json`` and ``png_PROTOCOL``."""
+    meta = dict(name=result.config.name, wall_time_s=result.wall_time,
+                method_seconds=result.method_seconds, method_fits=result.method_fits,
+                baselines=result.baselines, info=result.info,
+                protocols={k: dict(figure=v.figure, levels=list(v.judge.levels),
+                                   counts=list(v.trajectories.counts),
+                                   trials=v.trials.count, seed=v.trials.seed,
+                                   terrain=v.terrain.name, features=v.terrain.features)
+                           for k, v in result.experiments.items()},
+                **environment(), command=command)
+    csv_name, md_name, json_name = _OUTPUT_FILES
+    files = {"csv": (csv_name, result.to_csv),
+             "md": (md_name, text_writer(markdown_report(result, command))),
+             "json": (json_name, json_writer(meta))}
+    if plot:
+        for p in result.config.protocols:
+            files[f"png_{p.name}"] = (f"{p.name}.png", lambda path, name=p.name:
+                                      plot_protocol(result, name, path))
+    return files
 
 
 def write_compare_outputs(result: CompareResult, out_dir, command: str | None = None,
@@ -873,33 +764,6 @@ def write_compare_outputs(result: CompareResult, out_dir, command: str | None = 
     -------
     dict name -> path (inside ``out_dir``)
     """
-    import json
-    import platform
-
     target = out_dir if isinstance(out_dir, OutputDir) else check_output_dir(out_dir,
                                                                               force=force)
-    names = dict(zip(("csv", "md", "json"), _OUTPUT_FILES))
-    if plot:
-        names.update({f"png_{p.name}": f"{p.name}.png" for p in result.config.protocols})
-
-    def write(tmp: Path):
-        result.to_csv(tmp / names["csv"])
-        (tmp / names["md"]).write_text(markdown_report(result, command), encoding="utf-8")
-        meta = dict(name=result.config.name, wall_time_s=result.wall_time,
-                    method_seconds=result.method_seconds, method_fits=result.method_fits,
-                    baselines=result.baselines, info=result.info,
-                    protocols={k: dict(figure=v.figure, levels=list(v.judge.levels),
-                                       counts=list(v.trajectories.counts),
-                                       trials=v.trials.count, seed=v.trials.seed,
-                                       terrain=v.terrain.name, features=v.terrain.features)
-                               for k, v in result.experiments.items()},
-                    machine=platform.platform(), python=platform.python_version(),
-                    command=command)
-        (tmp / names["json"]).write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
-        if plot:
-            for p in result.config.protocols:
-                plot_protocol(result, p.name, tmp / names[f"png_{p.name}"])
-
-    with target.writing() as tmp:
-        write(tmp)
-    return {k: target.path / v for k, v in names.items()}
+    return write_all_or_nothing(target, output_files(result, command, plot))
