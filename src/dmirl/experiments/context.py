@@ -22,8 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
-from ..ratings import multiplicative_noise, quantise
 from ..mdp import TabularMDP, solve
+from ..ratings import multiplicative_noise, quantise
 from ..scaling import feature_scale
 from ..trajectories import TrajectorySet, discounted_visitation, rollout
 from .config import ExperimentConfig
