@@ -106,7 +106,7 @@ def test_filtered_maxent_rows_equal_a_direct_fit(stand_in):
     v = dmirl.multiplicative_noise(v_true, 2.0, seeding.judge_noise_rng(seed, "eta", 2.0))[:5]
     from dmirl.baselines import ScoreFilteredMaxEnt
     est = ScoreFilteredMaxEnt(ctx.demonstrators[0].mdp, features=ctx.train_features,
-                              top_fraction=0.5, l2=1e-2).fit(traj.subset(np.arange(5)), v)
+                              top_fraction=0.5, alpha=1e-2).fit(traj.subset(np.arange(5)), v)
     f = dmirl.learning_score(ctx.eval_mdp, ctx.eval_reward, est.reward(ctx.eval_features))
     got = [r[7] for r in res.rows if r[3] == 2.0 and r[4] == 5 and r[5] == 1]
     assert got == [pytest.approx(f, abs=1e-6)]
