@@ -34,8 +34,10 @@ PG_ENV = "DMIRL_TEST_PG_URL"
 H, W, CELL = 8, 10, 12
 
 
-def make_study(db, *, n=12, k=2, scale="0:10:0.5", gold=0, length=12, seed=0, **options):
-    """A small study (8 x 10 cells) with ``n`` ordinary and ``gold`` gold trajectories.
+def make_study(db, *, n=12, k=2, scale="0:10:0.5", gold=0, length=12, seed=0, min_view=0.0,
+               **options):
+    """A small study (8 x 10 cells) with ``n`` ordinary and ``gold`` gold trajectories
+    (no minimum viewing time unless ``min_view`` says so).
 
     Returns the open :class:`Storage`.
     """
@@ -47,7 +49,7 @@ def make_study(db, *, n=12, k=2, scale="0:10:0.5", gold=0, length=12, seed=0, **
     st = Storage(db, create=True)
     sc = parse_scale(scale)
     new_study(st, image=image, features=Phi, height=H, width=W, cell=CELL, gamma=0.9, scale=sc,
-              k=k, true_reward=R, terrain_name="test", **options)
+              k=k, true_reward=R, terrain_name="test", min_view=min_view, **options)
     mdp = grid_mdp(H, W, Phi, 0.9)
     trajs = rollout(mdp, "random", n + gold, length, rng=seed)
     ids = [f"t{i:03d}" for i in range(n)] + [f"g{i:03d}" for i in range(gold)]

@@ -53,13 +53,25 @@ class Judge:
         return r.json()
 
     def score(self, tid, value, csid):
-        return self.post("/api/score", {"trajectory_id": tid, "value": value,
+        return self.post("/api/score", {"task_id": tid, "value": value,
                                         "client_submission_id": csid})
+
+
+def ext(st, task_id):
+    """The trajectory id behind an opaque task id (the browser never sees it)."""
+    import sqlalchemy as sa
+
+    from dmirl.judge.schema import claims_log_table as cl
+    from dmirl.judge.schema import trajectories_table as t
+
+    with st.reader.connect() as conn:
+        return conn.execute(sa.select(t.c.ext_id).join(cl, cl.c.trajectory_id == t.c.id)
+                            .where(cl.c.claim_id == task_id)).scalar()
 
 
 @pytest.fixture
 def setup(db_url):
-    st = make_study(db_url, n=6, k=2, gold=0)
+    st = make_study(db_url, n=6, k=2, gold=0, protocol={"max_cant_judge": 1})
     clock = Clock()
     tokens = [st.add_judge(f"judge-{i}")[1] for i in range(3)]
     admin = st.add_admin()
@@ -126,7 +138,7 @@ def test_missing_or_wrong_csrf_token_is_refused_and_stores_nothing(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
     task = j.next()["task"]
-    body = {"trajectory_id": task["trajectory_id"], "value": 5, "client_submission_id": "c1"}
+    body = {"task_id": task["task_id"], "value": 5, "client_submission_id": "c1"}
     r = j.post("/api/score", body, csrf=False)
     assert r.status_code == 403 and "CSRF" in r.json()["error"]
     r = j.post("/api/score", body, csrf=False, headers={"X-CSRF-Token": "wrong"})
@@ -141,11 +153,11 @@ def test_missing_or_wrong_csrf_token_is_refused_and_stores_nothing(setup):
 def test_score_is_acknowledged_stored_once_and_replayed_on_duplicates(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     r1 = j.score(tid, 7.5, "sub-1")
     assert r1.status_code == 200
     ack = r1.json()
-    assert ack["trajectory_id"] == tid and ack["value"] == 7.5
+    assert ack["task_id"] == tid and ack["value"] == 7.5 and "trajectory_id" not in ack
     r2 = j.score(tid, 7.5, "sub-1")  # double click / retry
     assert r2.status_code == 200 and r2.json() == ack
     assert r2.headers.get("idempotent-replay") == "true"
@@ -165,18 +177,18 @@ def test_score_is_acknowledged_stored_once_and_replayed_on_duplicates(setup):
 def test_out_of_scale_scores_get_422_and_change_nothing(setup, value, status, words):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     r = j.score(tid, value, "bad")
     assert r.status_code == status and words in r.json()["error"]
     assert st.all_score_rows() == []
-    assert j.next()["task"]["trajectory_id"] == tid  # the claim is still there
+    assert j.next()["task"]["task_id"] == tid  # the claim is still there
 
 
 def test_nan_in_the_body_is_refused(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
-    r = j.c.post("/api/score", content=f'{{"trajectory_id": "{tid}", "value": NaN, '
+    tid = j.next()["task"]["task_id"]
+    r = j.c.post("/api/score", content=f'{{"task_id": "{tid}", "value": NaN, '
                                         '"client_submission_id": "n"}',
                  headers={"X-CSRF-Token": j.csrf, "Content-Type": "application/json"})
     assert r.status_code == 422 and "finite" in r.json()["error"]
@@ -186,14 +198,14 @@ def test_nan_in_the_body_is_refused(setup):
 def test_unknown_unclaimed_and_expired_trajectories(setup):
     app, st, clock, tokens, admin = setup
     a, b = Judge(app, tokens[0]), Judge(app, tokens[1])
-    ta = a.next()["task"]["trajectory_id"]
+    ta = a.next()["task"]["task_id"]
     r = a.score("no-such-id", 5, "u1")
-    assert r.status_code == 404 and "no trajectory" in r.json()["error"]
+    assert r.status_code == 404 and "no such task" in r.json()["error"]
     # b never claimed a's trajectory: a judge scores only its own claims
-    tb = b.next()["task"]["trajectory_id"]
+    tb = b.next()["task"]["task_id"]
     assert tb != ta
     r = b.score(ta, 5, "u2")
-    assert r.status_code == 409 and "not assigned to you" in r.json()["error"]
+    assert r.status_code == 404 and "no such task of yours" in r.json()["error"]
     # a's lease runs out; its slot returns to the pool
     clock.t += 601
     r = a.score(ta, 5, "u3")
@@ -207,11 +219,12 @@ def test_expired_claim_goes_back_to_the_pool(db_url):
     t1, t2 = st.add_judge("a")[1], st.add_judge("b")[1]
     app = create_app(st, clock=clock, refit=False)
     a, b = Judge(app, t1), Judge(app, t2)
-    tid = a.next()["task"]["trajectory_id"]
+    tid = a.next()["task"]["task_id"]
     assert b.next()["state"] == "empty"  # the only slot is held
     clock.t += 601
-    assert b.next()["task"]["trajectory_id"] == tid
-    assert b.score(tid, 4, "b1").status_code == 200
+    tb = b.next()["task"]["task_id"]
+    assert ext(st, tb) == ext(st, tid) and tb != tid  # the same walk, a new claim
+    assert b.score(tb, 4, "b1").status_code == 200
     assert a.score(tid, 4, "a1").status_code == 410
     st.close()
 
@@ -221,10 +234,10 @@ def test_expired_claim_goes_back_to_the_pool(db_url):
 def test_bad_bodies_get_4xx(setup, kind):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     h = {"X-CSRF-Token": j.csrf, "Content-Type": "application/json"}
     if kind == "oversized":
-        body = json.dumps({"trajectory_id": tid, "value": 5, "client_submission_id": "x",
+        body = json.dumps({"task_id": tid, "value": 5, "client_submission_id": "x",
                            "pad": "x" * 10000})
         r, want = j.c.post("/api/score", content=body, headers=h), 413
     elif kind == "malformed":
@@ -244,7 +257,7 @@ def test_bad_bodies_get_4xx(setup, kind):
 def test_bad_client_submission_ids_are_refused(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     for csid in ("", "x" * 101, "has space", 17, None):
         r = j.score(tid, 5, csid)
         assert r.status_code == 422 and "client_submission_id" in r.json()["error"]
@@ -253,21 +266,22 @@ def test_bad_client_submission_ids_are_refused(setup):
 def test_undo_is_an_audit_row_and_the_trajectory_comes_back(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     assert j.score(tid, 6, "s1").status_code == 200
-    nxt = j.next()["task"]["trajectory_id"]
+    nxt = j.next()["task"]["task_id"]
     assert nxt != tid
     clock.t += 5
     r = j.post("/api/undo", {"client_submission_id": "u1"})
     assert r.status_code == 200 and r.json()["undone"] == "score"
-    assert r.json()["trajectory_id"] == tid
+    again = r.json()["task_id"]
+    assert ext(st, again) == ext(st, tid) and "trajectory_id" not in r.json()
     # the score row stays (append-only), but it is no longer effective
     assert len(st.all_score_rows()) == 1 and st.effective_scores() == []
-    assert j.next()["task"]["trajectory_id"] == tid  # asked again
+    assert j.next()["task"]["task_id"] == again  # asked again
     assert j.post("/api/undo", {"client_submission_id": "u2"}).status_code == 409
-    assert j.score(tid, 8, "s2").status_code == 200
+    assert j.score(again, 8, "s2").status_code == 200
     eff = st.effective_scores()
-    assert [(r.ext_id, r.value) for r in eff] == [(tid, 8.0)]
+    assert [(r.ext_id, r.value) for r in eff] == [(ext(st, tid), 8.0)]
     assert len(st.all_score_rows()) == 2
     # too late
     clock.t += 31
@@ -279,18 +293,19 @@ def test_undo_is_an_audit_row_and_the_trajectory_comes_back(setup):
 
 
 def test_cant_judge_is_its_own_record_and_frees_the_slot(db_url):
-    st = make_study(db_url, n=1, k=1)
+    st = make_study(db_url, n=1, k=1, protocol={"max_cant_judge": 1})
     t1, t2 = st.add_judge("a")[1], st.add_judge("b")[1]
     app = create_app(st, clock=Clock(), refit=False)
     a, b = Judge(app, t1), Judge(app, t2)
-    tid = a.next()["task"]["trajectory_id"]
-    r = a.post("/api/cant-judge", {"trajectory_id": tid, "client_submission_id": "c1"})
+    tid = a.next()["task"]["task_id"]
+    r = a.post("/api/cant-judge", {"task_id": tid, "client_submission_id": "c1"})
     assert r.status_code == 200 and r.json()["kind"] == "cant_judge"
     assert st.all_score_rows() == []
-    assert [c.ext_id for c in st.effective_cant_judge()] == [tid]
+    assert [c.ext_id for c in st.effective_cant_judge()] == [ext(st, tid)]
     assert a.next()["state"] in ("done", "empty")  # never handed back to a
-    assert b.next()["task"]["trajectory_id"] == tid
-    assert b.score(tid, 3, "b1").status_code == 200
+    tb = b.next()["task"]["task_id"]
+    assert ext(st, tb) == ext(st, tid)
+    assert b.score(tb, 3, "b1").status_code == 200
     st.close()
 
 
@@ -305,7 +320,7 @@ def test_every_trajectory_is_scored_by_exactly_k_judges(db_url):
             d = j.next()
             if d["state"] != "task":
                 continue
-            tid = d["task"]["trajectory_id"]
+            tid = d["task"]["task_id"]
             assert tid not in seen[i]  # a judge never gets a trajectory twice
             seen[i].add(tid)
             assert j.score(tid, 5, f"{i}-{tid}").status_code == 200
@@ -323,11 +338,11 @@ def test_progress_and_completion_code(db_url):
     app = create_app(st, clock=Clock(), refit=False)
     j = Judge(app, token)
     d = j.next()
-    assert d["progress"] == {"done": 0, "total": 2}
-    j.score(d["task"]["trajectory_id"], 1, "a")
+    assert d["progress"] == {"done": 0, "total": 2, "cant_judge": 0, "cant_judge_max": 0}
+    j.score(d["task"]["task_id"], 1, "a")
     d = j.next()
     assert d["progress"]["done"] == 1
-    j.score(d["task"]["trajectory_id"], 1, "b")
+    j.score(d["task"]["task_id"], 1, "b")
     d = j.next()
     assert d["state"] == "done" and d["completion_code"] == "DONE-42"
     st.close()
@@ -382,7 +397,7 @@ def test_admin_endpoints(setup):
     j = Judge(app, tokens[0])
     for i in range(3):
         d = j.next()
-        j.score(d["task"]["trajectory_id"], float(i + 1), f"s{i}")
+        j.score(d["task"]["task_id"], float(i + 1), f"s{i}")
     a = TestClient(app)
     a.get(f"/join/{admin}")
     html = a.get("/admin")
@@ -426,7 +441,7 @@ def test_labelled_points_scale_accepts_only_its_points(db_url):
     j = Judge(app, token)
     page = j.c.get("/judge").text
     assert "very good" in page and 'type="radio"' in page
-    tid = j.next()["task"]["trajectory_id"]
+    tid = j.next()["task"]["task_id"]
     r = j.score(tid, 3.5, "x")
     assert r.status_code == 422 and "points" in r.json()["error"]
     assert j.score(tid, 4, "y").status_code == 200
@@ -441,9 +456,9 @@ def test_gold_items_are_mixed_in_once_per_judge(db_url):
         j = Judge(app, tok)
         got = []
         while (d := j.next())["state"] == "task":
-            got.append(d["task"]["trajectory_id"])
-            j.score(d["task"]["trajectory_id"], 5, f"{i}-{len(got)}")
-        assert sorted(g for g in got if g.startswith("g")) == ["g000", "g001"]
+            got.append(d["task"]["task_id"])
+            j.score(d["task"]["task_id"], 5, f"{i}-{len(got)}")
+        assert sorted(ext(st, g) for g in got if ext(st, g).startswith("g")) == ["g000", "g001"]
     rows = st.effective_scores()
     gold_rows = [r for r in rows if r.gold_score is not None]
     assert len(gold_rows) == 4  # each gold item by each judge
@@ -468,9 +483,10 @@ def test_selection_strategy_hook_orders_the_assignment(db_url):
     j = Judge(app, token)
     order = []
     while (d := j.next())["state"] == "task":
-        order.append(d["task"]["trajectory_id"])
+        order.append(d["task"]["task_id"])
         j.score(order[-1], 5, f"s{len(order)}")
     psi0 = {e: study.psi[i, 0] for i, e in enumerate(study.ext_ids)}
+    order = [ext(st, t) for t in order]
     assert order == sorted(order, key=lambda e: -psi0[e])
     assert calls[0][:2] == ((5, study.psi.shape[1]), (0,))
     assert calls[1][:2] == ((5, study.psi.shape[1]), (1,))  # 4 claimable + 1 scored
@@ -487,7 +503,7 @@ def test_export_is_read_by_dmirl_learn_unchanged(sqlite_url, tmp_path):
     vals = []
     while (d := j.next())["state"] == "task":
         vals.append(float(len(vals)))
-        j.score(d["task"]["trajectory_id"], vals[-1], f"s{len(vals)}")
+        j.score(d["task"]["task_id"], vals[-1], f"s{len(vals)}")
     d = j.next()
     st.close()
     out = tmp_path / "scores.csv"
@@ -506,15 +522,16 @@ def test_export_is_read_by_dmirl_learn_unchanged(sqlite_url, tmp_path):
 def test_undo_of_cant_judge_gives_the_trajectory_back(setup):
     app, st, clock, tokens, admin = setup
     j = Judge(app, tokens[0])
-    tid = j.next()["task"]["trajectory_id"]
-    assert j.post("/api/cant-judge", {"trajectory_id": tid,
+    tid = j.next()["task"]["task_id"]
+    assert j.post("/api/cant-judge", {"task_id": tid,
                                       "client_submission_id": "c1"}).status_code == 200
-    assert j.next()["task"]["trajectory_id"] != tid
+    assert ext(st, j.next()["task"]["task_id"]) != ext(st, tid)
     r = j.post("/api/undo", {"client_submission_id": "u1"})
     assert r.status_code == 200 and r.json()["undone"] == "cant_judge"
     assert st.effective_cant_judge() == [] and len(st.effective_scores()) == 0
-    assert j.next()["task"]["trajectory_id"] == tid
-    assert j.score(tid, 5, "s1").status_code == 200
+    again = j.next()["task"]["task_id"]
+    assert ext(st, again) == ext(st, tid) and again == r.json()["task_id"]
+    assert j.score(again, 5, "s1").status_code == 200
 
 
 def test_active_strategies_plug_into_the_assignment(db_url):
@@ -526,7 +543,7 @@ def test_active_strategies_plug_into_the_assignment(db_url):
     j = Judge(app, token)
     got = []
     while (d := j.next())["state"] == "task":
-        got.append(d["task"]["trajectory_id"])
+        got.append(d["task"]["task_id"])
         j.score(got[-1], 5, f"s{len(got)}")
     # the same greedy D-optimal order computed directly
     want, scored = [], []
@@ -537,5 +554,5 @@ def test_active_strategies_plug_into_the_assignment(db_url):
                                         np.random.default_rng(0))
         scored.append(int(pick[0]))
         want.append(study.ext_ids[int(pick[0])])
-    assert got[:5] == want[:5]
+    assert [ext(st, t) for t in got[:5]] == want[:5]
     st.close()

@@ -41,7 +41,7 @@ def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
     st = Storage(db, create=True)
     study_from_terrain(st, T.load("yell-road"), n=14, length=30, k=1,
                        scale=parse_scale("0:10:0.5"), gold=0, rng=0, tasks_per_judge=14,
-                       title="Score the walks")
+                       title="Score the walks", min_view=0.0)
     jid, token = st.add_judge("Ada")
     admin = st.add_admin()
     st.close()
@@ -57,6 +57,9 @@ def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
             page.goto(f"{server.base}/join/{token}")
             page.wait_for_url(re.compile(r".*/judge$"))
             assert token not in page.url
+            # the instructions come first; Start goes on to the first walk
+            page.wait_for_selector("#instructions:not([hidden])")
+            page.click("#instructions-close")
             cookie = [c for c in ctx.cookies() if c["name"] == "dmirl_judge"][0]
             assert cookie["httpOnly"] and cookie["sameSite"] == "Strict"
             # the image is loaded and the path drawn over it

@@ -56,13 +56,13 @@ def test_kill_dash_nine_at_three_random_points_loses_nothing(sqlite_url, tmp_log
                 assert status == 200, d
                 if d["state"] != "task":
                     continue
-                tid = d["task"]["trajectory_id"]
+                tid = d["task"]["task_id"]
                 if j in pending:
                     ptid, value, csid, gen = pending[j]
                     if ptid != tid:
                         # the pending score was committed before a kill and its ack lost:
                         # the retry with the same csid gets the original acknowledgement
-                        r = call(c.post, "/api/score", {"trajectory_id": ptid, "value": value,
+                        r = call(c.post, "/api/score", {"task_id": ptid, "value": value,
                                                         "client_submission_id": csid})
                         assert r.status_code == 200 and r.headers["idempotent-replay"] == "true"
                         with lock:

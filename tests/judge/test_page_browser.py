@@ -46,7 +46,7 @@ def study_server(tmp_path_factory):
     st = Storage(db, create=True)
     study_from_terrain(st, T.load("yell-road"), n=80, length=30, k=3,
                        scale=parse_scale("0:10:0.5"), gold=0, rng=0, tasks_per_judge=14,
-                       title="Score the walks")
+                       title="Score the walks", min_view=0.0)
     tokens = [st.add_judge(f"judge {i}")[1] for i in range(30)]
     st.close()
     server = Server(db, log=tmp / "server.log").start()
@@ -79,6 +79,8 @@ class Judge:
         self.page.on("console", self._console)
         self.page.goto(f"{server.base}/join/{token}")
         self.page.wait_for_url(re.compile(r".*/judge$"))
+        self.page.wait_for_selector("#instructions:not([hidden])")  # shown before the first walk
+        self.page.click("#instructions-close")
         self.page.wait_for_selector("#walker", state="attached")
 
     def _console(self, msg):

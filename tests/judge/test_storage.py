@@ -188,18 +188,19 @@ def test_opening_applies_the_missing_migrations_in_order(db_url, monkeypatch):
     st = make_study(db_url, n=2)
     st.close()
     applied = []
+    nxt = SCHEMA_VERSION + 1
 
     def add_column(conn):
-        applied.append(2)
+        applied.append(nxt)
         conn.execute(sa.text("ALTER TABLE dmirl_judges ADD COLUMN note TEXT"))
 
     monkeypatch.setattr(storage_module, "MIGRATIONS",
-                        [*MIGRATIONS, (2, "a judge's note", add_column)])
-    monkeypatch.setattr(storage_module, "SCHEMA_VERSION", 2)
+                        [*MIGRATIONS, (nxt, "a judge's note", add_column)])
+    monkeypatch.setattr(storage_module, "SCHEMA_VERSION", nxt)
     st = Storage(db_url)
-    assert applied == [2] and st.schema_version() == 2
+    assert applied == [nxt] and st.schema_version() == nxt
     st.close()
-    assert applied == [2] and Storage(db_url).schema_version() == 2  # applied once
+    assert applied == [nxt] and Storage(db_url).schema_version() == nxt  # applied once
     with sa.create_engine(storage_module.database_url(db_url)).connect() as conn:
         assert "note" in {c["name"] for c in sa.inspect(conn).get_columns("dmirl_judges")}
 

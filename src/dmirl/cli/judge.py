@@ -44,7 +44,8 @@ def register(sub) -> None:
     i.add_argument("--scale", default="0:10:0.5",
                    help="lo:hi:step (default 0:10:0.5), likert5, likert7, or "
                         "'1=bad,2=fair,3=good' labelled points")
-    i.add_argument("--judges", type=int, default=5, help="invitation links to make (default 5)")
+    i.add_argument("--judges", type=int, default=None,
+                   help="personal invitation links to make (default 5; 0 with --open-link)")
     i.add_argument("--names", help="comma-separated judge names (default judge-1, judge-2, ...)")
     i.add_argument("--gold", type=int, default=0, metavar="G",
                    help="extra gold trajectories with a reference score from the true reward")
@@ -66,6 +67,44 @@ def register(sub) -> None:
                    help="seed of the study's random trajectories (default 0)")
     i.add_argument("--base-url", default=_DEFAULT_BASE,
                    help=f"URL the links start with (default {_DEFAULT_BASE})")
+    pr = i.add_argument_group("study protocol (docs/judge.md, \"Protocol\")")
+    pr.add_argument("--instructions", type=Path, metavar="FILE.md",
+                    help="instructions in Markdown, shown before the first task and on I "
+                         "(default: a text on what a good walk is on the terrain)")
+    pr.add_argument("--anchors", type=int, default=0, metavar="N",
+                    help="example walks shown with the instructions, with reference scores "
+                         "spread over the scale (default 0)")
+    pr.add_argument("--practice", type=int, default=0, metavar="N",
+                    help="practice walks before the real ones, with feedback; never stored "
+                         "as scores (default 0)")
+    pr.add_argument("--qualify", metavar="TOL:M",
+                    help="pass only judges with at least M practice answers within TOL of "
+                         "the reference (needs --practice)")
+    pr.add_argument("--fail-code", help="completion code of a judge who fails --qualify or "
+                                        "is stopped by --gold-block")
+    pr.add_argument("--min-view", type=float, default=2.0, metavar="SECONDS",
+                    help="refuse a score sooner than this after the walk is shown "
+                         "(default 2; 0 off)")
+    pr.add_argument("--gold-tolerance", type=float, default=None,
+                    help="a gold answer farther than this from its reference is a miss "
+                         "(default 20%% of the scale's span)")
+    pr.add_argument("--gold-max-miss", type=int, default=None, metavar="M",
+                    help="flag a judge with more than M gold misses (default: no flag)")
+    pr.add_argument("--gold-block", action="store_true",
+                    help="give flagged judges no more tasks")
+    pr.add_argument("--exit-question", metavar="TEXT", help="asked once at the end")
+    pr.add_argument("--max-cant-judge", type=int, default=None, metavar="N",
+                    help="\"can't judge\" answers that count toward a share (default 20%% "
+                         "of the share, rounded down)")
+    pr.add_argument("--completion-url", metavar="URL",
+                    help="send a judge who finished here, {code} replaced by the code "
+                         "(http or https)")
+    pr.add_argument("--open-link", action="store_true",
+                    help="print one study link: each new participant (PROLIFIC_PID) "
+                         "becomes a new judge")
+    pr.add_argument("--max-judges", type=int, default=None, metavar="N",
+                    help="participants of the open link (beyond: the study is full)")
+    pr.add_argument("--full-code", help="code shown when the study is full")
     i.set_defaults(func=_init)
 
     im = jsub.add_parser("import", help="add trajectories of any origin to a study",
@@ -166,14 +205,18 @@ def _init(args) -> int:
     from ..judge.study import Study, new_study, study_from_terrain
 
     scale = parse_scale(args.scale)
+    if args.judges is None:
+        args.judges = 0 if args.open_link else 5
     if args.trajectories < 0 or args.length < 1 or args.judges < 0:
         raise ValueError("--trajectories and --judges must be >= 0 and --length >= 1")
     names = _names(args.names, args.judges)
     consent = args.consent_file.read_text() if args.consent_file else None
+    protocol, open_token = _protocol(args, scale)
     opts = dict(title=args.title, lease_seconds=args.lease, undo_window=args.undo_window,
                 gold_rate=args.gold_rate, consent_text=consent,
                 param_names=[x.strip() for x in args.params.split(",") if x.strip()],
-                completion_code=args.completion_code, tasks_per_judge=args.tasks_per_judge)
+                completion_code=args.completion_code, tasks_per_judge=args.tasks_per_judge,
+                min_view=args.min_view, protocol=protocol)
     if args.terrain_dir is not None:
         terrain = _terrain_from_dir(args.terrain_dir, args.image)
     else:
@@ -189,7 +232,7 @@ def _init(args) -> int:
         if isinstance(terrain, dict):
             new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
             if args.trajectories or args.gold:
-                from ..judge.study import gold_reference_scores
+                from ..judge.study import add_protocol_walks, gold_reference_scores
                 from ..mdp import grid_mdp
                 from ..ratings import true_scores
                 from ..trajectories import rollout
@@ -204,17 +247,38 @@ def _init(args) -> int:
                     v = true_scores(trajs, terrain["true_reward"], terrain["gamma"])
                     golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]
                 storage.add_trajectories(ids, [list(t) for t in trajs], golds)
+                if terrain["true_reward"] is not None:
+                    v_study = true_scores(trajs, terrain["true_reward"], terrain["gamma"])
+                else:
+                    v_study = []
+                add_protocol_walks(storage, mdp, terrain["true_reward"], terrain["gamma"],
+                                   scale, anchors=args.anchors, practice=args.practice,
+                                   length=args.length, v_study=v_study, rng=args.seed + 1)
+            elif args.anchors or args.practice:
+                raise ValueError("--anchors/--practice: need --trajectories > 0 or --gold "
+                                 "(the references are spread over their returns)")
         else:
             study_from_terrain(storage, terrain, n=args.trajectories, length=args.length,
                                k=args.raters_per_trajectory, scale=scale, gold=args.gold,
-                               rng=args.seed, **opts)
-        storage.set_config("n_judges_planned", len(names))
+                               rng=args.seed, anchors=args.anchors, practice=args.practice,
+                               **opts)
+        storage.set_config("n_judges_planned", args.max_judges or len(names))
         study = Study(storage)
         print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
               f"({sum(g is not None for g in study.gold_scores)} gold), "
               f"{args.raters_per_trajectory} raters each, scale {scale.describe()}, "
               f"{study.quota()} tasks per judge")
-        print("invitation links (send one to each judge; the admin link is for you):")
+        if open_token is not None:
+            from ..judge.links import absolute
+
+            query = "&".join(f"{p}={{{{%{p}%}}}}" for p in ("PROLIFIC_PID", "STUDY_ID",
+                                                            "SESSION_ID"))
+            print("open study link (one for everybody; on Prolific, as the study URL):")
+            print(f"  {absolute(args.base_url, '/study/' + open_token)}?{query}")
+            cap = f"at most {args.max_judges}" if args.max_judges else "any number of"
+            print(f"  ({cap} participants)")
+        print("invitation links (send one to each judge; the admin link is for you):"
+              if names else "admin link (for you):")
         _print_links(storage, names, args.base_url)
         print(f"serve it: dmirl judge serve --db {args.db}")
     finally:
@@ -222,6 +286,60 @@ def _init(args) -> int:
     return 0
 
 
+
+
+def _protocol(args, scale) -> tuple[dict, str | None]:
+    """The study protocol's config keys from init's options, and the open link's token."""
+    from ..judge.protocol import check_http_url, parse_qualify
+    from ..judge.storage import hash_token, new_token
+
+    for opt, v in (("--anchors", args.anchors), ("--practice", args.practice)):
+        if v < 0 or v > 50:
+            raise ValueError(f"{opt}: expected 0 to 50 walks, got {v}")
+    out = {"anchors": int(args.anchors), "practice": int(args.practice), "gold_block":
+           bool(args.gold_block)}
+    if args.instructions is not None:
+        if not args.instructions.exists():
+            raise FileNotFoundError(f"--instructions: {args.instructions}: no such file")
+        out["instructions_md"] = args.instructions.read_text(encoding="utf-8")
+    if args.qualify:
+        if not args.practice:
+            raise ValueError("--qualify: needs --practice N (the answers it judges)")
+        tol, m = parse_qualify(args.qualify)
+        if m > args.practice:
+            raise ValueError(f"--qualify: M={m} is more than the {args.practice} practice walks")
+        out["qualify_tol"], out["qualify_min"] = tol, m
+    if args.gold_tolerance is not None:
+        if args.gold_tolerance < 0:
+            raise ValueError("--gold-tolerance: must be >= 0")
+        out["gold_tolerance"] = float(args.gold_tolerance)
+    if args.gold_max_miss is not None:
+        if args.gold_max_miss < 0:
+            raise ValueError("--gold-max-miss: must be >= 0")
+        out["gold_max_miss"] = int(args.gold_max_miss)
+    if args.gold_block and args.gold_max_miss is None:
+        raise ValueError("--gold-block: needs --gold-max-miss (who is flagged)")
+    if args.max_cant_judge is not None:
+        if args.max_cant_judge < 0:
+            raise ValueError("--max-cant-judge: must be >= 0")
+        out["max_cant_judge"] = int(args.max_cant_judge)
+    if args.completion_url:
+        out["completion_url"] = check_http_url(args.completion_url, "--completion-url")
+    for key in ("fail_code", "exit_question", "full_code"):
+        if getattr(args, key):
+            out[key] = str(getattr(args, key))
+    token = None
+    if args.open_link:
+        if args.max_judges is None and args.tasks_per_judge is None:
+            raise ValueError("--open-link: give --max-judges N or --tasks-per-judge N (the "
+                             "share of a judge is unknown otherwise)")
+        token = new_token()
+        out["open_link"] = hash_token(token)
+    if args.max_judges is not None:
+        if args.max_judges < 1:
+            raise ValueError("--max-judges: must be >= 1")
+        out["max_judges"] = int(args.max_judges)
+    return out, token
 
 
 def _terrain_from_dir(d: Path, image: Path | None) -> dict:

@@ -56,11 +56,12 @@ class JudgeClient:
     def new_id() -> str:
         return secrets.token_hex(12)
 
-    def score(self, trajectory_id, value, csid=None):
-        """``(status, json, csid, seconds)`` of one score submission."""
+    def score(self, task_id, value, csid=None):
+        """``(status, json, csid, seconds)`` of one score submission for the task
+        ``task_id`` (the opaque id of ``next()``'s task)."""
         csid = csid or self.new_id()
         t0 = time.perf_counter()
-        r = self.post("/api/score", {"trajectory_id": trajectory_id, "value": value,
+        r = self.post("/api/score", {"task_id": task_id, "value": value,
                                      "client_submission_id": csid})
         return r.status_code, r.json(), csid, time.perf_counter() - t0
 

@@ -3,7 +3,10 @@
 ``scores.csv`` has one row per effective (not undone) score, with the columns
 ``dmirl learn --scores`` needs first (``trajectory_id,score``, docs/formats.md)
 and then ``judge, judge_name, submitted_at, client_submission_id,
-gold_reference``. "Can't judge" records go to a separate file
+gold_reference``, then the judge's protocol columns (``flagged`` (1 when the
+judge missed too many gold items), ``PROLIFIC_PID, STUDY_ID, SESSION_ID,
+qualification, exit_answer``; :mod:`dmirl.judge.participants`). "Can't judge"
+records go to a separate file
 (``scores.cant_judge.csv`` beside it) and never into the scores. The
 trajectories (``trajectory_id,t,state``) and the features (``.npy``) can be
 written too, so that ``dmirl learn --trajectories T --scores S --features F``
@@ -30,12 +33,13 @@ from pathlib import Path
 import numpy as np
 
 from .._outdir import OutputError, OutputFile
+from .participants import PARTICIPANT_COLUMNS, participant_rows
 
 __all__ = ["write_scores_csv", "write_cant_judge_csv", "write_trajectories_csv",
            "export_study", "export_targets", "SCORE_COLUMNS", "CANT_COLUMNS"]
 
 SCORE_COLUMNS = ("trajectory_id", "score", "judge", "judge_name", "submitted_at",
-                 "client_submission_id", "gold_reference")
+                 "client_submission_id", "gold_reference", *PARTICIPANT_COLUMNS)
 CANT_COLUMNS = ("trajectory_id", "judge", "judge_name", "submitted_at", "client_submission_id")
 
 
@@ -50,6 +54,8 @@ def write_scores_csv(fh, storage, values=None) -> int:
     scores (a calibrated export).
     """
     names = {j.id: j.name for j in storage.judges()}
+    who = {p["judge"]: [int(p["flagged"]) if k == "flagged" else p[k]
+                        for k in PARTICIPANT_COLUMNS] for p in participant_rows(storage)}
     rows = storage.effective_scores()
     w = csv.writer(fh)
     w.writerow(SCORE_COLUMNS)
@@ -57,7 +63,8 @@ def write_scores_csv(fh, storage, values=None) -> int:
         v = r.value if values is None else values[i]
         w.writerow([r.ext_id, repr(float(v)), r.judge_id, names.get(r.judge_id, ""),
                     _iso(r.submitted_at), r.client_submission_id,
-                    "" if r.gold_score is None else repr(float(r.gold_score))])
+                    "" if r.gold_score is None else repr(float(r.gold_score)),
+                    *who.get(r.judge_id, [""] * len(PARTICIPANT_COLUMNS))])
     return len(rows)
 
 

@@ -69,7 +69,7 @@ def run_judges(base, tokens, *, scores_per_judge, scale_values, duplicate_every=
                     time.sleep(0.25)  # other judges' claims may still expire or finish
                     continue
                 n += 1
-                tid = d["task"]["trajectory_id"]
+                tid = d["task"]["task_id"]
                 value = float(gen.choice(scale_values))
                 if stall_every and n % stall_every == 0:
                     time.sleep(stall_seconds)

@@ -26,6 +26,10 @@ __all__ = [
     "cant_judge_table",
     "audit_table",
     "submissions_table",
+    "protocol_items_table",
+    "practice_table",
+    "judge_protocol_table",
+    "open_seats_table",
 ]
 
 metadata = sa.MetaData()
@@ -151,6 +155,45 @@ submissions_table = sa.Table(
     sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_submission"),
 )
 
+# ------------------------------------------------- version 2: the study protocol
+protocol_items_table = sa.Table(
+    "dmirl_protocol_items", metadata,  # example walks (anchors) and practice walks
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("kind", sa.String(10), nullable=False),  # 'anchor' or 'practice'
+    sa.Column("position", sa.Integer, nullable=False),  # order shown
+    sa.Column("states", sa.Text, nullable=False),  # JSON list of ints
+    sa.Column("reference", sa.Double, nullable=False),  # reference score on the scale
+    sa.UniqueConstraint("kind", "position", name="uq_protocol_item"),
+)
+practice_table = sa.Table(
+    "dmirl_practice", metadata,  # a practice walk handed to a judge, and its answer
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("item_id", sa.Integer, sa.ForeignKey("dmirl_protocol_items.id"), nullable=False),
+    sa.Column("task_id", sa.String(64), nullable=False, unique=True),  # opaque, like claims
+    sa.Column("issued_at", sa.Double, nullable=False),
+    sa.Column("value", sa.Double, nullable=True),  # the judge's answer, once
+    sa.Column("answered_at", sa.Double, nullable=True),
+    sa.Column("client_submission_id", sa.String(100), nullable=True),
+    sa.UniqueConstraint("judge_id", "item_id", name="uq_practice_judge_item"),
+)
+judge_protocol_table = sa.Table(
+    "dmirl_judge_protocol", metadata,  # per judge: qualification and the exit answer
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), primary_key=True,
+              autoincrement=False),
+    sa.Column("qualified", sa.Boolean, nullable=True),  # None until decided, then once
+    sa.Column("decided_at", sa.Double, nullable=True),
+    sa.Column("exit_answer", sa.Text, nullable=True),
+    sa.Column("exit_at", sa.Double, nullable=True),
+)
+open_seats_table = sa.Table(
+    "dmirl_open_seats", metadata,  # one row per participant who came by the open link
+    sa.Column("seat", sa.Integer, primary_key=True, autoincrement=False),  # 1, 2, ...
+    sa.Column("participant", sa.String(120), nullable=False, unique=True),  # PID or anon:...
+    sa.Column("judge_id", sa.Integer, sa.ForeignKey("dmirl_judges.id"), nullable=False),
+    sa.Column("created_at", sa.Double, nullable=False),
+)
+
 _V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
               sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
               audit_table, submissions_table]
@@ -168,9 +211,18 @@ def _migration_1(conn):
                          "(judge_id, id)"))
 
 
+_V2_TABLES = [protocol_items_table, practice_table, judge_protocol_table, open_seats_table]
+
+
+def _migration_2(conn):
+    metadata.create_all(conn, tables=_V2_TABLES)
+    conn.execute(sa.text("CREATE INDEX ix_practice_judge ON dmirl_practice (judge_id, id)"))
+
+
 #: Numbered migrations ``(version, name, function(connection))``, applied in order.
 #: A new schema change appends an entry; an applied entry is never edited.
 MIGRATIONS = [
     (1, "initial schema", _migration_1),
+    (2, "study protocol", _migration_2),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]

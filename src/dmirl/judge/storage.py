@@ -40,6 +40,10 @@ each pinned by a test in ``tests/judge/test_storage*.py``:
    numbered migrations (:data:`~dmirl.judge.schema.MIGRATIONS`); opening a
    database applies the missing ones in order and refuses a database newer than
    the code.
+
+Rules 10-12 (practice answers are never scores, qualification and exit answers
+are decided once, one open-link seat per participant) are kept by the study
+protocol's queries, :mod:`dmirl.judge.protocol_store`.
 """
 
 from __future__ import annotations
@@ -80,6 +84,7 @@ __all__ = [
     "NotClaimed",
     "ClaimExpired",
     "Conflict",
+    "CantJudgeCap",
     "MIGRATIONS",
     "SCHEMA_VERSION",
     "database_url",
@@ -111,6 +116,12 @@ class ClaimExpired(StudyError):
 
 class Conflict(StudyError):
     status = 409
+
+
+class CantJudgeCap(StudyError):
+    """More "can't judge" answers than count toward a judge's share."""
+
+    status = 422
 
 
 def database_url(db) -> str:
@@ -206,6 +217,12 @@ class Storage:
             self._reader = self.engine
         self.migrate(create=create)
         self._config = None
+
+    @property
+    def reader(self):
+        """The engine for reads (on SQLite a second pool whose transactions take no write
+        lock; elsewhere the one engine)."""
+        return self._reader
 
     def close(self):
         self.engine.dispose()
@@ -603,11 +620,24 @@ class Storage:
 
         return self._submit(judge_id, csid, "score", fp, now, record)
 
-    def submit_cant_judge(self, judge_id: int, trajectory_id: int, csid: str, now: float):
-        """Record "can't judge" (its own table; the slot goes back to the pool)."""
+    def submit_cant_judge(self, judge_id: int, trajectory_id: int, csid: str, now: float,
+                          cap: int | None = None):
+        """Record "can't judge" (its own table; the slot goes back to the pool).
+
+        With ``cap``, a judge who already has ``cap`` effective "can't judge"
+        records is refused (:class:`CantJudgeCap`); the count is taken in the
+        record's transaction, after a retry's replay.
+        """
         fp = json.dumps(["cant", int(trajectory_id)])
 
         def record(conn, _sub):
+            if cap is not None:
+                c = cant_judge_table
+                n = conn.execute(sa.select(sa.func.count()).select_from(c).where(
+                    (c.c.judge_id == judge_id) & effective(c))).scalar()
+                if n >= cap:
+                    raise CantJudgeCap(f"cant_judge: you have used all {cap} \"can't judge\" "
+                                       "answers of your share; please give this walk a score")
             slot = self._held_slot(conn, judge_id, trajectory_id, now)
             cid = conn.execute(cant_judge_table.insert().values(
                 judge_id=judge_id, trajectory_id=trajectory_id, submitted_at=now,
@@ -666,6 +696,7 @@ class Storage:
                 "ok": True, "kind": "undo",
                 "undone": "score" if last.kind == "score" else "cant_judge",
                 "undone_id": int(last.target_id), "trajectory_id": self._ext_id(conn, tid),
+                "claim_id": claim_id if slot_id is not None else None,
                 "at": now, "client_submission_id": csid}
 
         return self._submit(judge_id, csid, "undo", fp, now, record)

@@ -26,10 +26,12 @@ import numpy as np
 from ..mdp import grid_mdp
 from ..ratings import true_scores
 from ..trajectories import TrajectorySet, discounted_feature_sums, rollout
+from .protocol import PROTOCOL_KEYS, Protocol
+from .protocol_store import ProtocolRecords
 from .scale import Scale
 
 __all__ = ["Study", "new_study", "study_from_terrain", "DEFAULT_PARAM_NAMES",
-           "gold_reference_scores"]
+           "gold_reference_scores", "add_protocol_walks"]
 
 #: Query parameters stored with a judge when the invitation link carries them.
 DEFAULT_PARAM_NAMES = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
@@ -70,8 +72,21 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
               lease_seconds: float = 600.0, undo_window: float = 30.0,
               gold_rate: float = 0.1, consent_text: str | None = None,
               param_names=DEFAULT_PARAM_NAMES, completion_code: str | None = None,
-              tasks_per_judge: int | None = None, method: str = "l2") -> None:
-    """Write a new study's configuration and assets into ``storage`` (no trajectories yet)."""
+              tasks_per_judge: int | None = None, method: str = "l2", min_view: float = 2.0,
+              protocol: dict | None = None) -> None:
+    """Write a new study's configuration and assets into ``storage`` (no trajectories yet).
+
+    ``min_view`` is the seconds a walk must be on screen before its score is
+    accepted (0: off); ``protocol`` holds the other protocol settings, keys of
+    :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see :class:`~dmirl.judge.protocol.Protocol`).
+    """
+    protocol = dict(protocol or {})
+    unknown = sorted(set(protocol) - set(PROTOCOL_KEYS))
+    if unknown:
+        raise ValueError(f"protocol: unknown settings {', '.join(unknown)}")
+    if min_view < 0 or not math.isfinite(min_view):
+        raise ValueError(f"--min-view: must be a non-negative number of seconds, got {min_view}")
+    protocol["min_view"] = float(min_view)
     features = np.asarray(features, dtype=np.float64)
     S = int(height) * int(width)
     if features.ndim != 2 or features.shape[0] != S:
@@ -107,6 +122,7 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
         "tasks_per_judge": None if tasks_per_judge is None else int(tasks_per_judge),
         "method": method,
         "created_at": time.time(),
+        **protocol,
     }
     blobs = {"image.png": _png_bytes(image), "features.npy": _npy_bytes(features)}
     if true_reward is not None:
@@ -117,12 +133,48 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
     storage.init_study(config, blobs)
 
 
+def add_protocol_walks(storage, mdp, true_reward, gamma, scale: Scale, *, anchors: int,
+                       practice: int, length: int, v_study, rng=None) -> None:
+    """Add ``anchors`` example and ``practice`` practice walks with reference scores.
+
+    Random walks of ``length`` states whose true returns are mapped onto the scale
+    like gold items' (against ``v_study``, the true returns of the study's own
+    walks, joined by the candidates' so every reference lies on the scale), rounded
+    to the nearest scale value, and picked so that each kind spreads over the scale
+    (:func:`~dmirl.judge.protocol.spread_items`).
+    """
+    need = int(anchors) + int(practice)
+    if need == 0:
+        return
+    if true_reward is None:
+        raise ValueError("--anchors/--practice: the walks' reference scores come from the "
+                         "terrain's true reward, and this terrain has none")
+    from .protocol import spread_items
+
+    cands = rollout(mdp, "random", max(40, 12 * need), length, rng=rng)
+    v = true_scores(cands, true_reward, gamma)
+    span = np.concatenate([np.asarray(v_study, dtype=np.float64).ravel(), v])
+    values = np.asarray(scale.values, dtype=np.float64)
+    refs = [float(values[np.argmin(np.abs(values - x))])
+            for x in gold_reference_scores(v, span, scale)]
+    a = spread_items(refs, anchors, scale.lo, scale.hi)
+    p = spread_items(refs, practice, scale.lo, scale.hi, exclude=a)
+    # practice in a mixed order (low, high, middle...), not a staircase
+    p = [p[i] for i in np.random.default_rng(0).permutation(len(p))]
+    rec = ProtocolRecords(storage)
+    rec.add_protocol_items("anchor", [np.asarray(cands[i]) for i in a], [refs[i] for i in a])
+    rec.add_protocol_items("practice", [np.asarray(cands[i]) for i in p], [refs[i] for i in p])
+
+
 def study_from_terrain(storage, terrain, *, n: int, length: int, k: int, scale: Scale,
-                       gold: int = 0, rng=None, **options) -> None:
+                       gold: int = 0, rng=None, anchors: int = 0, practice: int = 0,
+                       **options) -> None:
     """A study on a terrain: ``n`` random walks of ``length`` states, k raters each.
 
     ``gold`` extra walks become gold items (reference scores from the terrain's
-    true reward, :func:`gold_reference_scores`). ``options`` go to :func:`new_study`.
+    true reward, :func:`gold_reference_scores`); ``anchors`` example and
+    ``practice`` practice walks are added by :func:`add_protocol_walks`.
+    ``options`` go to :func:`new_study`.
     """
     if n < 0 or gold < 0:
         raise ValueError("--trajectories and --gold must be non-negative")
@@ -131,16 +183,19 @@ def study_from_terrain(storage, terrain, *, n: int, length: int, k: int, scale: 
     new_study(storage, image=terrain.image, features=Phi, height=terrain.height,
               width=terrain.width, cell=terrain.cell, gamma=terrain.gamma, scale=scale, k=k,
               true_reward=terrain.cell_reward, terrain_name=terrain.name, **options)
-    if n + gold == 0:
-        return
-    trajs = rollout(mdp, "random", n + gold, length, rng=rng)
-    seqs = [np.asarray(t) for t in trajs]
-    ids = [f"t{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(gold)]
-    golds = [None] * n
-    if gold:
+    v = np.zeros(0)
+    if n + gold:
+        trajs = rollout(mdp, "random", n + gold, length, rng=rng)
+        seqs = [np.asarray(t) for t in trajs]
+        ids = [f"t{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(gold)]
+        golds = [None] * n
         v = true_scores(trajs, terrain.cell_reward, terrain.gamma)
-        golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]
-    storage.add_trajectories(ids, seqs, golds)
+        if gold:
+            golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]
+        storage.add_trajectories(ids, seqs, golds)
+    add_protocol_walks(storage, mdp, terrain.cell_reward, terrain.gamma, scale,
+                       anchors=anchors, practice=practice, length=length, v_study=v,
+                       rng=None if rng is None else np.random.default_rng(rng).integers(2**31))
 
 
 class Study:
@@ -174,6 +229,7 @@ class Study:
         self.cell = int(self.config["cell"])
         self.gamma = float(self.config["gamma"])
         self._mdp = None
+        self.protocol = Protocol.from_config(self.config, self.scale)
         self.reload_trajectories()
 
     def reload_trajectories(self):
@@ -218,7 +274,13 @@ class Study:
 
     def cells(self, tid: int) -> list:
         """``[[row, col], ...]`` of trajectory ``tid``'s states (row-major grid)."""
-        s = np.asarray(self.sequences[tid], dtype=np.int64)
+        return self.cells_of(self.sequences[tid])
+
+    def cells_of(self, states) -> list:
+        """``[[row, col], ...]`` of a list of states (a JSON list is accepted too)."""
+        if isinstance(states, str):
+            states = json.loads(states)
+        s = np.asarray(states, dtype=np.int64).reshape(-1)
         return np.stack(np.divmod(s, self.width), axis=1).tolist()
 
     def public_config(self) -> dict:

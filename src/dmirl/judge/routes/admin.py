@@ -10,6 +10,7 @@ from starlette.concurrency import run_in_threadpool
 
 from ..deps import AdminPost, AdminSession, Body, Context, JudgeAppError, json_ok
 from ..export import write_scores_csv
+from ..participants import participant_rows
 from ..results import CALIBRATIONS
 
 router = APIRouter(prefix="/admin")
@@ -22,7 +23,8 @@ def admin_page(s: AdminSession, ctx: Context):
     return ctx.page("admin.html", boot=boot, results=refitter.summary(),
                     judges=refitter.judge_table(), calibrations=CALIBRATIONS,
                     calibration=refitter.calibration, study=study.public_config(),
-                    has_truth=study.true_reward is not None)
+                    has_truth=study.true_reward is not None,
+                    participants=participant_rows(ctx.storage))
 
 
 @router.get("/api/results")

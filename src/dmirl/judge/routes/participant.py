@@ -1,6 +1,11 @@
-"""The pages a judge opens: the invitation link, the judge page, the image, static files."""
+"""The pages a judge opens: the invitation link, the open study link, the judge page (with
+the instructions and example walks), the image, static files."""
 
 from __future__ import annotations
+
+import hmac
+import re
+import secrets
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -14,8 +19,14 @@ from ..deps import (
     JudgeAppError,
     JudgeSession,
 )
+from ..markdown import render_markdown
+from ..protocol import completion_link
+from ..protocol_store import ProtocolRecords
+from ..storage import hash_token
 
 router = APIRouter()
+
+_PID = re.compile(r"^[A-Za-z0-9_\-]{1,100}$")
 
 
 @router.get("/")
@@ -45,7 +56,12 @@ def join(token: str, request: Request, ctx: Context):
                 params[name] = val[:200]
         if params:
             storage.set_judge_params(judge_id, params)
-    target = "/judge" if kind == "judge" else "/admin"
+    return _signed_in(request, ctx, sid, kind)
+
+
+def _signed_in(request, ctx, sid, kind):
+    """The same-site redirect page that sets the session cookie."""
+    target = request.scope.get("root_path", "") + ("/judge" if kind == "judge" else "/admin")
     resp = ctx.page("join.html", target=target)
     resp.set_cookie(JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE, sid,
                     httponly=True, samesite="strict", secure=ctx.secure_cookies, path="/")
@@ -54,16 +70,63 @@ def join(token: str, request: Request, ctx: Context):
     return resp
 
 
+@router.get("/study/{token}")
+def open_study(token: str, request: Request, ctx: Context):
+    """The study's one open link: each new participant becomes a new judge.
+
+    A participant is known by ``PROLIFIC_PID`` (the same id returns to the same judge
+    and their claims, in a new session); without one, a browser that already holds
+    this study's judge session goes on with it, any other gets a fresh anonymous
+    judge. Beyond ``max_judges`` participants the study is full.
+    """
+    proto, storage = ctx.study.protocol, ctx.storage
+    if (not proto.open_link or len(token) > 200
+            or not hmac.compare_digest(hash_token(token), proto.open_link)):
+        raise JudgeAppError(403, "unknown study link (check that it was copied whole)")
+    params = {}
+    for name in ctx.cfg.get("param_names", []):
+        val = request.query_params.get(name)
+        if val is not None and _PID.match(val):  # an unfilled {{%PROLIFIC_PID%}} is no id
+            params[name] = val
+    pid = params.get("PROLIFIC_PID")
+    if pid is None:
+        sid = request.cookies.get(JUDGE_COOKIE)
+        s = storage.session(sid) if sid and len(sid) <= 200 else None
+        if s is not None and s.judge_id is not None:
+            return _signed_in(request, ctx, sid, "judge")
+        anon = secrets.token_hex(8)
+        participant, name = f"anon:{anon}", f"anonymous {anon[:6]}"
+    else:
+        participant, name = f"pid:{pid}", pid
+    jid, new = ProtocolRecords(storage).open_seat(participant, name, params, proto.max_judges,
+                                                  ctx.clock())
+    if jid is None:
+        code = proto.full_code
+        return ctx.page("full.html", code=code,
+                        link=completion_link(proto.completion_url, code))
+    if not new and params:
+        storage.set_judge_params(jid, params)
+    sid, _ = storage.new_session(jid, False)
+    return _signed_in(request, ctx, sid, "judge")
+
+
 @router.get("/judge")
-def judge_page(s: JudgeSession, ctx: Context):
+def judge_page(request: Request, s: JudgeSession, ctx: Context):
     study, cfg = ctx.study, ctx.cfg
     j = ctx.storage.judge(s.judge_id)
+    rec = ProtocolRecords(ctx.storage)
+    anchors = [{"cells": study.cells_of(a.states), "reference": a.reference}
+               for a in rec.protocol_items("anchor")]
+    started = any(rec.n_effective(s.judge_id)) or bool(rec.practice_answers(s.judge_id))
     boot = {"csrf": s.csrf, "scale": study.scale.to_dict(), "cell": study.cell,
             "width": study.width, "height": study.height,
             "undo_window": float(cfg["undo_window"]),
-            "consent_required": bool(cfg.get("consent_text")) and j.consent_at is None}
+            "consent_required": bool(cfg.get("consent_text")) and j.consent_at is None,
+            "root": request.scope.get("root_path", ""), "instructions_first": not started,
+            "anchors": anchors, "min_view": study.protocol.min_view}
     return ctx.page("judge.html", boot=boot, consent_text=cfg.get("consent_text"),
                     judge_name=j.name, scale=study.scale,
+                    instructions_html=render_markdown(study.protocol.instructions_md),
                     img_w=study.width * study.cell, img_h=study.height * study.cell)
 
 

@@ -7,6 +7,7 @@
   "use strict";
   const $ = (id) => document.getElementById(id);
   const boot = JSON.parse($("boot").textContent);
+  const root = boot.root || "";   // the app's root path: every URL starts with it
   const scale = boot.scale;
   const cell = boot.cell;
   const W = boot.width * cell, H = boot.height * cell;
@@ -27,7 +28,11 @@
   let busy = false;         // a request is on its way: no second answer meanwhile
   let leaseDeadline = null; // performance.now() at which the claim on the task ends
   let undoUntil = null;     // performance.now() until which Undo works; null when unknown
-  let lastAnswer = null;    // {kind, value, trajectory_id} of the last answer sent from here
+  let lastAnswer = null;    // {kind, value, task_id} of the last answer sent from here
+  let practice = false;     // the task on screen is a practice walk
+  let feedback = false;     // a practice answer's feedback is on screen
+  let cantLeft = null;      // "can't judge" answers left in the share (null: unknown)
+  let pollTimer = null;     // asks again for a task when the pool was empty
   let zoomChoice = null;    // the judge's own zoom choice (true / false); null: automatic
   let view = {x: 0, y: 0, w: W, h: H};
   let zoomedTask = null;    // the task the view was last fitted to
@@ -67,7 +72,7 @@
     for (let attempt = 0; ; attempt++) {
       let r = null, data = null;
       try {
-        r = await fetch(path, {
+        r = await fetch(root + path, {
           method: "POST", credentials: "same-origin",
           headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
           body: text,
@@ -372,11 +377,120 @@
 
   // ----------------------------------------------------------------- the flow
   function show(section) {
-    for (const id of ["consent", "task", "finished"]) $(id).hidden = (id !== section);
+    for (const id of ["consent", "instructions", "task", "finished"]) $(id).hidden = (id !== section);
     if (section === "task") { $("page-status").textContent = ""; $("page-retry").hidden = true; }
   }
   function progress(p, current) {
-    if (p) $("progress").textContent = `${Math.min(p.done + (current ? 1 : 0), p.total)} of ${p.total}`;
+    if (!p) return;
+    $("progress").textContent = `${Math.min(p.done + (current ? 1 : 0), p.total)} of ${p.total}`;
+    if (typeof p.cant_judge_max === "number") {
+      cantLeft = Math.max(0, p.cant_judge_max - (p.cant_judge || 0));
+      $("cant-left").textContent = `(${cantLeft} left)`;
+      $("cant").disabled = cantLeft <= 0;
+      $("cant").title = cantLeft > 0 ? "skip this walk: you cannot judge it (S)"
+        : "you have used all your \"can't judge\" answers: please give a score";
+    }
+  }
+
+  // the instructions: before the first task, and again on I or the header's button
+  let before = null;  // the section shown before the instructions were opened
+  function openInstructions() {
+    if (!$("instructions").hidden || !$("consent").hidden) return;
+    before = $("task").hidden ? ($("finished").hidden ? null : "finished") : "task";
+    stop();
+    $("instructions-close").firstChild.textContent = before ? "Back " : "Start ";
+    show("instructions");
+    drawAnchors();
+    window.scrollTo(0, 0);
+  }
+  function closeInstructions() {
+    if ($("instructions").hidden) return;
+    const back = before;
+    before = null;
+    if (back === "task" && task) { show("task"); applyZoom(); replay(); }
+    else if (back === "finished") show("finished");
+    else next();
+  }
+  // each example walk on its own small picture, zoomed to the walk, its score beside it
+  let anchorsDrawn = false;
+  function drawAnchors() {
+    const box = $("anchors");
+    if (!box || anchorsDrawn) return;
+    anchorsDrawn = true;
+    for (const a of boot.anchors) {
+      const p = a.cells.map(centre);
+      const xs = p.map((q) => q[0]), ys = p.map((q) => q[1]);
+      const m = 3 * cell;
+      let x0 = Math.max(0, Math.min(...xs) - m), y0 = Math.max(0, Math.min(...ys) - m);
+      let w = Math.min(W, Math.max(...xs) + m) - x0, h = Math.min(H, Math.max(...ys) + m) - y0;
+      const side = Math.max(w, h * 1.25, 8 * cell);  // a 5:4 frame around the walk
+      const fw = Math.min(W, side), fh = Math.min(H, side / 1.25);
+      x0 = Math.min(Math.max(0, x0 + w / 2 - fw / 2), W - fw);
+      y0 = Math.min(Math.max(0, y0 + h / 2 - fh / 2), H - fh);
+      const u = fw / 240;  // the thumbnail is about 240 px wide
+      const fig = document.createElement("figure");
+      fig.className = "anchor";
+      const s = el("svg", {viewBox: `${x0} ${y0} ${fw} ${fh}`, role: "img",
+        "aria-label": `an example walk scored ${fmt(a.reference)}`});
+      s.appendChild(el("image", {href: root + "/image.png", x: 0, y: 0, width: W, height: H}));
+      const line = p.map((q) => q.join(",")).join(" ");
+      s.appendChild(el("polyline", {points: line, fill: "none", stroke: "#fff", "stroke-width": 6 * u,
+        "stroke-opacity": 0.75, "stroke-linejoin": "round"}));
+      s.appendChild(el("polyline", {points: line, fill: "none", stroke: "#1f4fd6", "stroke-width": 3 * u,
+        "stroke-linejoin": "round"}));
+      s.appendChild(el("circle", {cx: p[0][0], cy: p[0][1], r: 6 * u, fill: "#19c23a", stroke: "#000",
+        "stroke-width": 1.5 * u}));
+      const e = p[p.length - 1];
+      s.appendChild(el("rect", {x: e[0] - 5 * u, y: e[1] - 5 * u, width: 10 * u, height: 10 * u,
+        fill: "#e02020", stroke: "#000", "stroke-width": 1.5 * u}));
+      const cap = document.createElement("figcaption");
+      cap.textContent = `Score ${fmt(a.reference)}`;
+      fig.appendChild(s);
+      fig.appendChild(cap);
+      box.appendChild(fig);
+    }
+  }
+
+  function finished(d) {
+    task = null; pts = []; leaseDeadline = null; practice = false;
+    stop();
+    show("finished");
+    $("finished-title").textContent = d.state === "done" ? "All done"
+      : d.state === "failed" ? "Thank you" : d.state === "full" ? "The study is full" : "Please wait";
+    $("finished-message").textContent = d.message;
+    progress(d.progress, false);
+    $("completion").hidden = true;
+    if (pollTimer !== null) { clearTimeout(pollTimer); pollTimer = null; }
+    if (typeof d.poll_after === "number" && !d.completion_code) {
+      pollTimer = setTimeout(() => { pollTimer = null; next(); }, d.poll_after * 1000);
+    }
+    if (d.exit_question) {
+      $("exit-question").textContent = d.exit_question;
+      $("exit").hidden = false;
+      $("exit-send").onclick = () => sendExit($("exit-answer").value, d);
+      $("exit-skip").onclick = () => sendExit("", d);
+      return;
+    }
+    $("exit").hidden = true;
+    complete(d);
+  }
+  async function sendExit(text, d) {
+    const r = await post("/api/exit", {answer: text.slice(0, 1000)});
+    if (r.status === 0) { offline(() => sendExit(text, d), ""); return; }
+    if (r.status !== 200 && r.status !== 409) { status(plain(r), "error"); return; }
+    $("exit").hidden = true;
+    complete(d);
+  }
+  // the completion code, and the study site's completion URL (after a moment to read it)
+  function complete(d) {
+    if (!d.completion_code) return;
+    $("completion-code").textContent = d.completion_code;
+    $("completion").hidden = false;
+    if (d.completion_url) {
+      $("redirect-link").href = d.completion_url;
+      $("redirect").hidden = false;
+      setTimeout(() => { window.location.assign(d.completion_url); }, 2500);
+    }
   }
 
   async function next() {
@@ -384,29 +498,42 @@
     if (r.status === 0) { offline(next, ""); return false; }
     if (r.status !== 200) { status(plain(r), "error"); return false; }
     const d = r.data;
-    if (d.state !== "task") {
-      task = null; pts = []; leaseDeadline = null;
-      stop();
-      show("finished");
-      $("finished-message").textContent = d.message;
-      progress(d.progress, false);
-      if (d.completion_code) {
-        $("completion-code").textContent = d.completion_code;
-        $("completion").hidden = false;
-      }
-      return true;
-    }
+    if (d.state !== "task" && d.state !== "practice") { finished(d); return true; }
     task = d.task;
+    practice = d.state === "practice";
+    feedback = false;
+    $("feedback").hidden = true;
+    $("practice-note").hidden = !practice;
+    if (practice) {
+      $("practice-note").textContent = `${d.message}: practice, it does not count. ` +
+        "After your answer you see the score we expected.";
+    }
     pts = task.cells.map(centre);
     leaseDeadline = typeof task.lease_expires_in === "number"
       ? performance.now() + task.lease_expires_in * 1000 : null;
     setValue(null);
     show("task");
-    progress(d.progress, true);
+    progress(d.progress, !practice);
+    if (practice) $("progress").textContent = "Practice";
+    $("cant").disabled = practice || cantLeft === 0;
     applyZoom();
     replay();
     tick();
     return true;
+  }
+
+  // after a practice answer: the expected score beside the judge's, until Next
+  function showFeedback(ack) {
+    feedback = true;
+    const diff = Math.abs(ack.value - ack.reference);
+    const near = diff <= (scale.hi - scale.lo) * 0.15;
+    $("feedback-text").textContent = `You gave ${fmt(ack.value)}; the expected score was ` +
+      `${fmt(ack.reference)}. ` + (diff < 1e-9 ? "Exactly right!" : near ? "Close." :
+      ack.value > ack.reference ? "This walk is worse than you thought." :
+      "This walk is better than you thought.");
+    $("feedback").className = "feedback " + (near ? "near" : "far");
+    $("feedback").hidden = false;
+    status("", "");
   }
 
   // send an answer (score or can't judge); on a lost connection the same body goes again
@@ -415,7 +542,9 @@
     const r = await post(path, body);
     busy = false;
     const score = what.kind === "score" ? `your score ${fmt(what.value)}` : "your answer";
-    if (r.status === 200) {
+    if (r.status === 200 && r.data.kind === "practice") {
+      showFeedback(r.data);
+    } else if (r.status === 200) {
       lastAnswer = what;
       undoUntil = performance.now() + boot.undo_window * 1000;
       status(what.kind === "score" ? `Saved: ${fmt(what.value)} for the last walk.`
@@ -425,18 +554,24 @@
     } else if (r.status === 410) {
       status(`Your claim on that walk expired, so ${score} was not saved. The next walk is loaded.`, "error");
       await next();
-    } else if (r.status === 409) {
+    } else if (r.status === 409 || r.status === 404) {
       status(plain(r) + " The next walk is loaded.", "error");
       await next();
     } else if (r.status === 0) {
       offline(() => answer(path, body, what),
               what.kind === "score" ? `Your score ${fmt(what.value)} is kept.` : "");
     } else {
+      // 425: too soon (watch the walk first); 422: the "can't judge" answers are used up
       status(plain(r), "error");
+      if (r.status === 422 && what.kind === "cant" && !practice) {
+        cantLeft = 0;
+        $("cant").disabled = true;
+      }
     }
   }
 
   function submit() {
+    if (feedback) { next(); return; }
     if (!task || busy) return;
     if (value === null && leaseDeadline !== null && performance.now() >= leaseDeadline) {
       next();  // the claim is over and nothing was chosen: just go on
@@ -447,17 +582,24 @@
         : "click on the scale, press a digit or use the arrow keys."), "error");
       return;
     }
-    answer("/api/score", {trajectory_id: task.trajectory_id, value: value,
-                          client_submission_id: newId()},
-           {kind: "score", value: value, trajectory_id: task.trajectory_id});
+    answer("/api/score", {task_id: task.task_id, value: value, client_submission_id: newId()},
+           {kind: "score", value: value, task_id: task.task_id});
   }
   function cantJudge() {
-    if (!task || busy) return;
-    answer("/api/cant-judge", {trajectory_id: task.trajectory_id, client_submission_id: newId()},
-           {kind: "cant", value: null, trajectory_id: task.trajectory_id});
+    if (!task || busy || feedback) return;
+    if (practice) {
+      status("Practice walks need a score: they help you learn the scale.", "error");
+      return;
+    }
+    if (cantLeft === 0) {
+      status("You have used all your \"can't judge\" answers: please give this walk a score.", "error");
+      return;
+    }
+    answer("/api/cant-judge", {task_id: task.task_id, client_submission_id: newId()},
+           {kind: "cant", value: null, task_id: task.task_id});
   }
   async function undo(body) {
-    if (busy || (!$("task").hidden && $("undo").disabled)) return;
+    if (busy || feedback || (!$("task").hidden && $("undo").disabled)) return;
     body = body || {client_submission_id: newId()};
     busy = true;
     const r = await post("/api/undo", body);
@@ -467,11 +609,12 @@
       const was = lastAnswer;
       lastAnswer = null;
       const kind = r.data.undone === "cant_judge" ? "your \"can't judge\"" : "your score";
-      const v = was && was.kind === "score" && was.trajectory_id === r.data.trajectory_id ? was.value : null;
+      const v = was && was.kind === "score" ? was.value : null;
       await next();
-      if (task && v !== null && task.trajectory_id === r.data.trajectory_id) setValue(v);
-      status(`Undone: ${v !== null ? "your score " + fmt(v) : kind} was withdrawn` +
-             (task && task.trajectory_id === r.data.trajectory_id ? "; that walk is shown again." : "."), "ok");
+      const same = task && r.data.task_id && task.task_id === r.data.task_id;
+      if (same && v !== null) setValue(v);
+      status(`Undone: ${same && v !== null ? "your score " + fmt(v) : kind} was withdrawn` +
+             (same ? "; that walk is shown again." : "."), "ok");
       tick();
     } else if (r.status === 0) {
       offline(() => undo(body), "");
@@ -495,6 +638,10 @@
     if (e.detail > 0) b.blur();
   }));
   $("submit").addEventListener("click", submit);
+  $("feedback-next").addEventListener("click", () => { if (feedback) next(); });
+  $("show-instructions").addEventListener("click", openInstructions);
+  $("instructions-close").addEventListener("click", closeInstructions);
+  $("exit").addEventListener("submit", (e) => e.preventDefault());
   $("cant").addEventListener("click", cantJudge);
   $("undo").addEventListener("click", () => undo());
   $("finished-undo").addEventListener("click", () => undo());
@@ -514,12 +661,20 @@
   }
   document.addEventListener("keydown", (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
-    if ($("task").hidden) {
-      if (!$("finished-undo").hidden && (e.key === "u" || e.key === "U")) undo();
+    const k = e.key, t = e.target;
+    if (t && (t.tagName === "TEXTAREA" || t.tagName === "SELECT")) return;
+    if (!$("instructions").hidden) {
+      if (k === "i" || k === "I" || k === "Escape" || (k === "Enter" && !(t && t.tagName === "BUTTON"))) {
+        e.preventDefault();
+        closeInstructions();
+      }
       return;
     }
-    const k = e.key, t = e.target;
-    if (t && t.tagName === "SELECT") return;
+    if ((k === "i" || k === "I") && $("consent").hidden) { e.preventDefault(); openInstructions(); return; }
+    if ($("task").hidden) {
+      if (!$("finished-undo").hidden && (k === "u" || k === "U")) undo();
+      return;
+    }
     if (t && t.tagName === "BUTTON" && (k === "Enter" || k === " ")) return;
     let done = true;
     if (/^[0-9]$/.test(k)) digit(parseInt(k, 10));
@@ -538,7 +693,7 @@
   });
   $("consent-agree").addEventListener("click", async () => {
     const r = await post("/api/consent", {agree: true});
-    if (r.status === 200) next();
+    if (r.status === 200) { if (boot.instructions_first) openInstructions(); else next(); }
     else if (r.status === 0) offline(() => $("consent-agree").click(), "");
     else status(plain(r), "error");
   });
@@ -561,5 +716,7 @@
   ticks();
   setValue(null);
   setInterval(tick, 250);
-  if (boot.consent_required) show("consent"); else next();
+  if (boot.consent_required) show("consent");
+  else if (boot.instructions_first) openInstructions();
+  else next();
 })();
