@@ -144,7 +144,7 @@ ends.
 ## How to score
 
 {how} Scores in the middle are for walks that are partly good and partly bad.
-Use the whole scale: the example walks below show what low and high scores look like.
+Use the whole scale: the example walks show what low and high scores look like.
 
 ## "Can't judge"
 

@@ -378,6 +378,7 @@
   // ----------------------------------------------------------------- the flow
   function show(section) {
     for (const id of ["consent", "instructions", "task", "finished"]) $(id).hidden = (id !== section);
+    document.querySelector("main.judge").classList.toggle("tasking", section === "task");
     if (section === "task") { $("page-status").textContent = ""; $("page-retry").hidden = true; }
   }
   function progress(p, current) {
@@ -505,8 +506,8 @@
     $("feedback").hidden = true;
     $("practice-note").hidden = !practice;
     if (practice) {
-      $("practice-note").textContent = `${d.message}: practice, it does not count. ` +
-        "After your answer you see the score we expected.";
+      $("practice-note").textContent = `${d.message} (does not count): after your answer ` +
+        "you see the score we expected.";
     }
     pts = task.cells.map(centre);
     leaseDeadline = typeof task.lease_expires_in === "number"
@@ -516,6 +517,7 @@
     progress(d.progress, !practice);
     if (practice) $("progress").textContent = "Practice";
     $("cant").disabled = practice || cantLeft === 0;
+    $("cant-left").hidden = practice;
     applyZoom();
     replay();
     tick();
