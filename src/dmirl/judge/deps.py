@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import hmac
 import json
+import math
 import re
 import threading
 from importlib import resources
@@ -31,7 +32,8 @@ from jinja2 import Environment, FileSystemLoader, select_autoescape
 
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
            "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
-           "judge_session", "submission_id", "AdminPost", "AdminSession", "AnySession",
+           "judge_session", "submission_id", "json_depth", "parse_json_object",
+           "MAX_DEPTH", "MAX_NUMBER_CHARS", "AdminPost", "AdminSession", "AnySession",
            "Body", "Context", "JudgePost", "JudgeSession", "SubmissionId"]
 
 JUDGE_COOKIE = "dmirl_judge"
@@ -222,13 +224,117 @@ async def json_body(request: Request, ctx: Context) -> dict:
         if size > max_body:
             raise JudgeAppError(413, f"request body too large (over {max_body} bytes)")
         chunks.append(chunk)
+    data = parse_json_object(b"".join(chunks)) if size else {}
+    return data
+
+
+#: Deepest nesting of arrays and objects a request body may have.
+MAX_DEPTH = 8
+#: Longest number literal a request body may hold (digits, sign, point, exponent).
+MAX_NUMBER_CHARS = 32
+
+
+def _json_int(text: str) -> int:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _Refused(f"a number literal of {len(text)} characters (at most "
+                       f"{MAX_NUMBER_CHARS})")
+    return int(text)
+
+
+def _json_float(text: str) -> float:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _Refused(f"a number literal of {len(text)} characters (at most "
+                       f"{MAX_NUMBER_CHARS})")
+    x = float(text)
+    if not math.isfinite(x):
+        raise _Refused(f"{text[:20]} is beyond the range of a finite number")
+    return x
+
+
+def _json_constant(text: str):
+    raise _Refused(f"{text} is not a number JSON allows")
+
+
+class _Refused(ValueError):
+    """A body refused before or while it is parsed (answered 400)."""
+
+
+def json_depth(raw: bytes) -> int:
+    """The deepest nesting of arrays and objects in ``raw``, brackets inside strings
+    not counted; it never recurses, so any body can be measured."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for b in raw:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif b == 0x5C:  # backslash
+                escaped = True
+            elif b == 0x22:  # quote
+                in_string = False
+        elif b == 0x22:
+            in_string = True
+        elif b in (0x5B, 0x7B):  # [ {
+            depth += 1
+            deepest = max(deepest, depth)
+        elif b in (0x5D, 0x7D):  # ] }
+            depth -= 1
+    return deepest
+
+
+def parse_json_object(raw: bytes) -> dict:
+    """A request body as a JSON object, refused (400) before any parsing that could
+    recurse or overflow.
+
+    The nesting is measured first (at most :data:`MAX_DEPTH`), then :func:`json.loads`
+    runs with hooks that refuse number literals longer than
+    :data:`MAX_NUMBER_CHARS` (``10**400`` written out would overflow a float later)
+    and the non-JSON constants ``NaN`` and ``Infinity``.
+
+    Raises
+    ------
+    JudgeAppError
+        400 with one line saying what is wrong.
+    """
     try:
-        data = json.loads(b"".join(chunks).decode("utf-8")) if size else {}
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise JudgeAppError(400, f"malformed JSON body: not UTF-8 ({exc.reason})") from None
+    depth = 0 if raw.count(b"[") + raw.count(b"{") <= MAX_DEPTH else json_depth(raw)
+    if depth > MAX_DEPTH:
+        raise JudgeAppError(400, f"malformed JSON body: nested {depth} deep (at most "
+                                 f"{MAX_DEPTH})")
+    try:
+        data = json.loads(text, parse_int=_json_int, parse_float=_json_float,
+                          parse_constant=_json_constant)
+    except _Refused as exc:
+        raise JudgeAppError(400, f"malformed JSON body: {exc}") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise JudgeAppError(400, f"malformed JSON body: {exc}") from None
     if not isinstance(data, dict):
         raise JudgeAppError(400, "the JSON body must be an object")
+    if b"\\u" in raw and not _encodable(data):
+        raise JudgeAppError(400, "malformed JSON body: a string holds a lone surrogate "
+                                 "(\\ud800-\\udfff), which is not text")
     return data
+
+
+def _encodable(data) -> bool:
+    """Whether every string (keys too) of a parsed body is valid UTF-8 text."""
+    stack = [data]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, dict):
+            stack.extend(x.keys())
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            stack.extend(x)
+        elif isinstance(x, str):
+            try:
+                x.encode("utf-8")
+            except UnicodeEncodeError:
+                return False
+    return True
 
 
 Body = Annotated[dict, Depends(json_body)]

@@ -73,7 +73,11 @@ class Scale:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"value: expected a number on the scale {self.describe()}, "
                              f"got {value!r}")
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an int beyond any float
+            raise ValueError(f"value: a number too large for any float is outside the "
+                             f"scale {self.describe()}") from None
         if not math.isfinite(x):
             raise ValueError(f"value: {value!r} is not a finite number")
         if self.kind == "points":

@@ -41,7 +41,7 @@ def admin_reward(_s: AdminSession, ctx: Context):
 async def admin_calibration(_s: AdminPost, data: Body,
                             ctx: Context):
     mode = data.get("mode")
-    if mode not in CALIBRATIONS:
+    if not isinstance(mode, str) or mode not in CALIBRATIONS:
         raise JudgeAppError(422, f"mode: expected one of {', '.join(CALIBRATIONS)}")
     ctx.refitter.set_calibration(mode)
     return json_ok({"ok": True, "mode": mode})
