@@ -109,8 +109,9 @@ def free_port() -> int:
 class Server:
     """``dmirl judge serve`` as a subprocess on a loopback port."""
 
-    def __init__(self, db, port=None, log=None):
+    def __init__(self, db, port=None, log=None, args=()):
         self.db, self.port = db, port or free_port()
+        self.args = list(args)
         self.base = f"http://127.0.0.1:{self.port}"
         self.log = log
         self.proc = None
@@ -119,7 +120,7 @@ class Server:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         out = open(self.log, "ab") if self.log else subprocess.DEVNULL
         self.proc = subprocess.Popen([sys.executable, "-m", "dmirl", "judge", "serve", "--db",
-                                      str(self.db), "--port", str(self.port)],
+                                      str(self.db), "--port", str(self.port), *self.args],
                                      stdout=out, stderr=out, env=env)
         import httpx
 

@@ -179,7 +179,7 @@ def test_nan_in_the_body_is_refused(setup):
     r = j.c.post("/api/score", content=f'{{"trajectory_id": "{tid}", "value": NaN, '
                                         '"client_submission_id": "n"}',
                  headers={"X-CSRF-Token": j.csrf, "Content-Type": "application/json"})
-    assert r.status_code == 422 and "finite" in r.json()["error"]
+    assert r.status_code == 400 and "NaN" in r.json()["error"]  # not JSON: refused unparsed
     assert st.all_score_rows() == []
 
 

@@ -77,28 +77,46 @@ def test_init_from_a_terrain_dir_then_import_and_invite(tmp_path, capsys):
     st.close()
 
 
-def test_serve_warns_off_loopback_and_loads_strategies(tmp_path, capsys, monkeypatch):
+def test_serve_refuses_off_loopback_without_secure_cookies(tmp_path, capsys, monkeypatch):
     import uvicorn
 
-    from dmirl.cli import judge as cj
+    from dmirl.judge.serving import OPTIONS_ENV, ServeOptions, is_loopback, load_strategy
 
     db = tmp_path / "s.sqlite"
     assert main(["judge", "init", "--trajectories", "2", "--judges", "1", "--db", str(db)]) == 0
     calls = []
-    monkeypatch.setattr(uvicorn, "run", lambda app, host, port, **kw: calls.append((host, port)))
-    assert main(["judge", "serve", "--db", str(db), "--host", "0.0.0.0", "--port", "8123"]) == 0
-    assert calls == [("0.0.0.0", 8123)]
+    monkeypatch.setattr(uvicorn, "run",
+                        lambda app, host, port, **kw: calls.append((app, host, port, kw)))
+    monkeypatch.delenv(OPTIONS_ENV, raising=False)
+    assert main(["judge", "serve", "--db", str(db), "--host", "0.0.0.0", "--port", "8123"]) == 2
+    assert "--secure-cookies" in capsys.readouterr().err and calls == []
+    assert main(["judge", "serve", "--db", str(db), "--host", "0.0.0.0", "--port", "8123",
+                 "--insecure-http"]) == 0
     assert "warning: --host 0.0.0.0" in capsys.readouterr().err
+    app, host, port, kw = calls.pop()
+    assert (app, host, port, kw["factory"]) == ("dmirl.judge.serving:app_from_env", "0.0.0.0",
+                                                8123, True)
+    import os
+    assert ServeOptions.from_env(os.environ[OPTIONS_ENV]).base_url == "http://0.0.0.0:8123"
+    assert main(["judge", "serve", "--db", str(db), "--host", "0.0.0.0", "--secure-cookies",
+                 "--base-url", "https://example.org/study/", "--root-path", "study"]) == 0
+    err = capsys.readouterr()
+    assert "warning" not in err.err and "at https://example.org/study " in err.out
+    opts = ServeOptions.from_env(os.environ[OPTIONS_ENV])
+    assert (opts.base_url, opts.root_path) == ("https://example.org/study", "/study")
     assert main(["judge", "serve", "--db", str(db)]) == 0
     assert "warning" not in capsys.readouterr().err
-    assert cj._is_loopback("127.0.0.1") and cj._is_loopback("::1")
-    assert not cj._is_loopback("192.168.1.4")
-    assert cj._load_strategy("dmirl.judge.assignment:RandomAssignment").select
+    assert is_loopback("127.0.0.1") and is_loopback("::1") and is_loopback("localhost")
+    assert not is_loopback("192.168.1.4")
+    assert load_strategy("dmirl.judge.assignment:RandomAssignment").select
     for bad in ("nope", "dmirl.judge.assignment:Nothing", "json:dumps"):
         with pytest.raises(ValueError, match="--strategy"):
-            cj._load_strategy(bad)
+            load_strategy(bad)
     assert main(["judge", "serve", "--db", str(tmp_path / "none.sqlite")]) == 2
     assert "no such study" in capsys.readouterr().err
+    for bad in (["--base-url", "ftp://x"], ["--root-path", "/a b"], ["--workers", "0"]):
+        assert main(["judge", "serve", "--db", str(db), *bad]) == 2
+        assert bad[0] in capsys.readouterr().err
 
 
 def test_export_writes_atomically_and_separates_cant_judge(tmp_path, capsys):

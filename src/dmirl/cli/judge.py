@@ -7,13 +7,29 @@ writes the scores for ``dmirl learn``. A door: the work is in :mod:`dmirl.judge`
 
 from __future__ import annotations
 
-import ipaddress
+import os
 import sys
 from pathlib import Path
 
 __all__ = ["register"]
 
 _DEFAULT_BASE = "http://127.0.0.1:8000"
+#: The environment variable ``--db`` defaults to (keeps a password off the command line).
+DB_ENV = "DMIRL_JUDGE_DB"
+
+
+def _db_option(parser, help="the study (SQLite file or SQLAlchemy URL)") -> None:
+    parser.add_argument("--db", default=None,
+                        help=f"{help}; default: the {DB_ENV} environment variable")
+
+
+def _db(args) -> str:
+    """``--db``, or the :data:`DB_ENV` environment variable."""
+    db = args.db or os.environ.get(DB_ENV)
+    if not db:
+        raise ValueError(f"--db: give the study database (an SQLite file or an SQLAlchemy "
+                         f"URL), or set {DB_ENV}")
+    return db
 
 
 def register(sub) -> None:
@@ -29,8 +45,7 @@ def register(sub) -> None:
                                     "dmirl terrain build), random trajectories on it, the "
                                     "scale, k raters per trajectory; prints one invitation "
                                     "link per judge and the admin link.")
-    i.add_argument("--db", required=True, help="SQLite file to create, or an SQLAlchemy URL "
-                                               "(postgresql+psycopg://...)")
+    _db_option(i, "SQLite file to create, or an SQLAlchemy URL (postgresql+psycopg://...)")
     src = i.add_mutually_exclusive_group()
     src.add_argument("--terrain", default=None, help="shipped terrain (default yell-road)")
     src.add_argument("--terrain-dir", type=Path, help="a directory written by dmirl terrain "
@@ -74,12 +89,12 @@ def register(sub) -> None:
                                      "listed become gold items with that reference score.")
     im.add_argument("trajectories", type=Path,
                     help="trajectories CSV (trajectory_id,t,state) or NPZ, see dmirl learn --formats")
-    im.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(im)
     im.add_argument("--gold-scores", type=Path, help="CSV trajectory_id,score of gold items")
     im.set_defaults(func=_import)
 
     iv = jsub.add_parser("invite", help="make more invitation links (or an admin link)")
-    iv.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(iv)
     iv.add_argument("--judges", type=int, default=1, help="how many links (default 1)")
     iv.add_argument("--names", help="comma-separated names")
     iv.add_argument("--admin", action="store_true", help="make an admin link instead")
@@ -90,10 +105,30 @@ def register(sub) -> None:
     s = jsub.add_parser("serve", help="run the web app",
                         description="Serve the judge and admin pages. Binds to 127.0.0.1 "
                                     "unless --host says otherwise.")
-    s.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(s)
     s.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; others are warned about)")
+                   help="address to bind (default 127.0.0.1; any other needs --secure-cookies "
+                        "or --insecure-http)")
     s.add_argument("--port", type=int, default=8000, help="port to bind (default 8000)")
+    s.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="worker processes (default 1); they share everything through the "
+                        "database (SQLite: see docs/judge.md on its limits)")
+    s.add_argument("--base-url", default=None,
+                   help="the study's public URL (https://example.org/study): the only source "
+                        "of the links the app makes (default http://HOST:PORT/ROOT-PATH)")
+    s.add_argument("--root-path", default="",
+                   help="serve under this path prefix behind a reverse proxy (/study)")
+    s.add_argument("--forwarded-allow-ips", default="127.0.0.1",
+                   help="proxies whose X-Forwarded-For/-Proto headers are trusted "
+                        "(comma-separated IPs, default 127.0.0.1; '*' trusts all)")
+    s.add_argument("--access-log", default="-", metavar="FILE",
+                   help="one line per request (tokens redacted) to FILE (default '-': "
+                        "stderr; 'off' for none)")
+    s.add_argument("--session-ttl", type=float, default=86400.0, metavar="SECONDS",
+                   help="a session ends this long after its last use (default 86400)")
+    s.add_argument("--insecure-http", action="store_true",
+                   help="allow a non-loopback --host without --secure-cookies (plain HTTP "
+                        "on a network you trust)")
     s.add_argument("--strategy", default="random",
                    help="assignment order: random, or module:attribute of an object (or "
                         "class) with select(pool, scored, model, b, rng)")
@@ -108,7 +143,7 @@ def register(sub) -> None:
                                     "and the can't-judge records to OUT's .cant_judge.csv "
                                     "sibling (and the trajectories and features when asked); "
                                     "all files are complete or none is changed.")
-    e.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(e)
     e.add_argument("--out", required=True, type=Path,
                    help="scores CSV to write (written whole or not at all)")
     e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
@@ -163,6 +198,7 @@ def _open_new(db):
 def _init(args) -> int:
     _need_extra()
     from ..judge.scale import parse_scale
+    from ..judge.storage import mask_url
     from ..judge.study import Study, new_study, study_from_terrain
 
     scale = parse_scale(args.scale)
@@ -184,7 +220,7 @@ def _init(args) -> int:
             raise ValueError(f"--terrain: unknown terrain {name!r}; shipped: "
                              f"{', '.join(T.available())}")
         terrain = T.load(name)
-    storage = _open_new(args.db)
+    storage = _open_new(_db(args))
     try:
         if isinstance(terrain, dict):
             new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
@@ -210,13 +246,13 @@ def _init(args) -> int:
                                rng=args.seed, **opts)
         storage.set_config("n_judges_planned", len(names))
         study = Study(storage)
-        print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
+        print(f"study in {mask_url(_db(args))}: {len(study.ext_ids)} trajectories "
               f"({sum(g is not None for g in study.gold_scores)} gold), "
               f"{args.raters_per_trajectory} raters each, scale {scale.describe()}, "
               f"{study.quota()} tasks per judge")
         print("invitation links (send one to each judge; the admin link is for you):")
         _print_links(storage, names, args.base_url)
-        print(f"serve it: dmirl judge serve --db {args.db}")
+        print(f"serve it: dmirl judge serve --db {mask_url(_db(args))}")
     finally:
         storage.close()
     return 0
@@ -258,10 +294,10 @@ def _terrain_from_dir(d: Path, image: Path | None) -> dict:
 def _import(args) -> int:
     _need_extra()
     from .. import io as dio
-    from ..judge.storage import Storage
+    from ..judge.storage import Storage, mask_url
     from ..judge.study import Study
 
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         study = Study(storage)
         trajs, ids = dio.read_trajectories(args.trajectories, n_states=study.Phi.shape[0])
@@ -274,7 +310,8 @@ def _import(args) -> int:
             for r, v in zip(rows.tolist(), scores.tolist()):
                 golds[r] = study.scale.check(v) if study.scale.kind == "points" else float(v)
         n = storage.add_trajectories(ids, [list(t) for t in trajs], golds)
-        print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to {args.db}")
+        print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to "
+              f"{mask_url(_db(args))}")
     finally:
         storage.close()
     return 0
@@ -284,7 +321,7 @@ def _invite(args) -> int:
     _need_extra()
     from ..judge.storage import Storage
 
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         if args.admin:
             print(f"  admin: {args.base_url.rstrip('/')}/join/{storage.add_admin()}")
@@ -297,52 +334,39 @@ def _invite(args) -> int:
     return 0
 
 
-def _load_strategy(spec: str):
-    if spec == "random":
-        return None
-    import importlib
-
-    mod, _, attr = spec.partition(":")
-    if not attr:
-        raise ValueError(f"--strategy: expected random or module:attribute, got {spec!r}")
-    try:
-        obj = getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"--strategy: cannot load {spec!r}: {exc}") from None
-    if isinstance(obj, type):
-        obj = obj()
-    if not callable(getattr(obj, "select", None)):
-        raise ValueError(f"--strategy: {spec!r} has no select(pool, scored, model, b, rng)")
-    return obj
-
-
 def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+    from ..judge.serving import is_loopback
+
+    return is_loopback(host)
 
 
 def _serve(args) -> int:
     _need_extra()
+    import os
+
     import uvicorn
 
-    from ..judge.app import create_app
-    from ..judge.storage import Storage
+    from ..judge.serving import OPTIONS_ENV, ServeOptions
+    from ..judge.storage import Storage, mask_url
 
-    strategy = _load_strategy(args.strategy)
-    storage = Storage(args.db)
-    app = create_app(storage, strategy=strategy, rng=args.seed,
-                     secure_cookies=args.secure_cookies)
-    if not _is_loopback(args.host):
-        print(f"warning: --host {args.host}: the app is reachable from other machines; serve "
-              "it behind HTTPS (with --secure-cookies) and share links only with your judges",
-              file=sys.stderr)
-    print(f"dmirl judge: serving {args.db} on http://{args.host}:{args.port} "
-          "(open the invitation links printed by dmirl judge init)", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    db = _db(args)
+    opts = ServeOptions(db=db, host=args.host, port=args.port, strategy=args.strategy,
+                        seed=args.seed, secure_cookies=args.secure_cookies,
+                        insecure_http=args.insecure_http, base_url=args.base_url,
+                        root_path=args.root_path,
+                        access_log=None if args.access_log == "off" else args.access_log,
+                        session_ttl=args.session_ttl, workers=args.workers).checked()
+    Storage(db).close()  # a missing or foreign database fails here, in plain words
+    if not _is_loopback(args.host) and not args.secure_cookies:
+        print(f"warning: --host {args.host} with --insecure-http: session cookies travel "
+              "in clear text", file=sys.stderr)
+    print(f"dmirl judge: serving {mask_url(db)} at {opts.base_url} (bound to "
+          f"{args.host}:{args.port}, {opts.workers} worker{'s' * (opts.workers > 1)}; open "
+          "the invitation links printed by dmirl judge init)", flush=True)
+    os.environ[OPTIONS_ENV] = opts.to_env()
+    uvicorn.run("dmirl.judge.serving:app_from_env", factory=True, host=args.host,
+                port=args.port, workers=opts.workers, log_level="warning", access_log=False,
+                proxy_headers=True, forwarded_allow_ips=args.forwarded_allow_ips)
     return 0
 
 
@@ -355,7 +379,7 @@ def _export(args) -> int:
 
     # every output path is checked before the study is opened or calibrated
     export_targets(args.out, trajectories=args.trajectories, features=args.features)
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         values = None
         if args.calibration != "raw":

@@ -23,6 +23,7 @@ Security model (docs/judge.md):
 
 from __future__ import annotations
 
+import logging
 import time
 from contextlib import asynccontextmanager
 
@@ -32,6 +33,8 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from .assignment import Assigner
 from .deps import ADMIN_COOKIE, JUDGE_COOKIE, AppContext, JudgeAppError
+from .links import check_base_url, check_root_path
+from .middleware import AccessLog, RootPath, access_logger
 from .results import Refitter
 from .routes import ROUTERS
 from .storage import Storage, StudyError
@@ -42,7 +45,8 @@ __all__ = ["create_app", "JudgeAppError", "JUDGE_COOKIE", "ADMIN_COOKIE"]
 
 def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 4096,
                refit: bool = True, refit_poll: float = 0.5, secure_cookies: bool = False,
-               lease=None) -> FastAPI:
+               lease=None, base_url: str | None = None, root_path: str = "",
+               access_log=None, session_ttl: float = 86400.0) -> FastAPI:
     """Build the app for a study database.
 
     Parameters
@@ -65,7 +69,22 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
         Mark the session cookies ``Secure`` (serving behind HTTPS).
     lease : float, optional
         Claim lease in seconds, instead of the study's.
+    base_url : str, optional
+        The study's public URL (``https://example.org/study``): the only source of
+        the absolute links the app makes (:func:`dmirl.judge.links.absolute`);
+        without it, the links it makes are root-relative. Never the ``Host`` header.
+    root_path : str
+        Serve under a path prefix (``/study``) behind a reverse proxy; every URL of
+        the pages and scripts starts with it.
+    access_log : str or logging.Logger, optional
+        One line per request (:mod:`dmirl.judge.middleware`): ``"-"`` for stderr,
+        a file path, or a logger; None: no access log.
+    session_ttl : float
+        Seconds a session lives after its last use (sliding; default 24 h).
     """
+    root = check_root_path(root_path)
+    if base_url is not None:
+        base_url = check_base_url(base_url)
     storage = db if isinstance(db, Storage) else Storage(db)
     study = Study(storage)
     cfg = study.config
@@ -74,7 +93,8 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
                         study.quota(), cfg.get("gold_rate", 0.0), strategy,
                         model=lambda: refitter.latest_model, rng=rng)
     ctx = AppContext(storage, study, refitter, assigner, clock=clock, max_body=max_body,
-                     secure_cookies=secure_cookies)
+                     secure_cookies=secure_cookies, root=root, base_url=base_url,
+                     session_ttl=session_ttl)
 
     @asynccontextmanager
     async def lifespan(app):
@@ -91,11 +111,20 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     for router in ROUTERS:
         app.include_router(router)
     _answer_refusals(app, ctx)
+    if access_log is not None:
+        logger = access_log if isinstance(access_log, logging.Logger) \
+            else access_logger(str(access_log))
+        app.add_middleware(AccessLog, logger=logger)
+    if root:  # outermost: the access log sees the prefixed path
+        app.add_middleware(RootPath, root_path=root)
     return app
 
 
 def _wants_json(request) -> bool:
-    return request.url.path.startswith(("/api/", "/admin/api/")) or request.method == "POST"
+    path, root = request.scope.get("path", ""), request.scope.get("root_path", "")
+    if root and path.startswith(root):
+        path = path[len(root):]
+    return path.startswith(("/api/", "/admin/api/")) or request.method == "POST"
 
 
 def _answer_refusals(app: FastAPI, ctx: AppContext) -> None:

@@ -30,6 +30,8 @@ from fastapi import Depends, Request
 from fastapi.responses import HTMLResponse, JSONResponse
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from .links import absolute
+
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
            "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
            "judge_session", "submission_id", "json_depth", "parse_json_object",
@@ -82,13 +84,22 @@ class AppContext:
     max_body : int
         Largest accepted request body in bytes.
     secure_cookies : bool
+    root : str
+        The app's root path (``""`` or ``/prefix``); every URL of a page starts with it.
+    base_url : str or None
+        The study's public URL, the only source of absolute links
+        (:func:`dmirl.judge.links.absolute`); None: links are root-relative.
+    session_ttl : float
+        Seconds a session lives after its last use.
     """
 
     def __init__(self, storage, study, refitter, assigner, *, clock, max_body: int,
-                 secure_cookies: bool):
+                 secure_cookies: bool, root: str = "", base_url: str | None = None,
+                 session_ttl: float = 86400.0):
         self.storage, self.study, self.cfg = storage, study, study.config
         self.refitter, self.assigner = refitter, assigner
         self.clock, self.max_body, self.secure_cookies = clock, int(max_body), secure_cookies
+        self.root, self.base_url, self.session_ttl = root, base_url, float(session_ttl)
         package = resources.files("dmirl.judge")
         self.templates = Environment(loader=FileSystemLoader(str(package.joinpath("templates"))),
                                      autoescape=select_autoescape(["html"], default=True))
@@ -98,8 +109,12 @@ class AppContext:
         self._consented = set()  # consent is never withdrawn: remember it, skip the query
 
     def page(self, name: str, status: int = 200, **values) -> HTMLResponse:
-        """The template ``name`` rendered with the study's title."""
-        html = self.templates.get_template(name).render(title=self.cfg["title"], **values)
+        """The template ``name`` rendered with the study's title and the root path
+        (``{{ root }}``, and ``"root"`` in the page's boot JSON)."""
+        if "boot" in values:
+            values["boot"] = {**values["boot"], "root": self.root}
+        html = self.templates.get_template(name).render(title=self.cfg["title"],
+                                                        root=self.root, **values)
         return HTMLResponse(html, status_code=status, headers=security_headers())
 
     def error_page(self, status: int, message: str) -> HTMLResponse:
@@ -109,6 +124,11 @@ class AppContext:
         """Held while a claim is handed out: SQLite has one writer, so its claims queue
         here instead of on the database lock."""
         return self._assign_lock if self.storage.is_sqlite else contextlib.nullcontext()
+
+    def link(self, path: str) -> str:
+        """The link of the app's ``path``: absolute under the base URL, else root-relative
+        (never built from the request's ``Host`` header)."""
+        return absolute(self.base_url, path) if self.base_url else self.root + path
 
     def check_consent(self, judge_id: int) -> None:
         """403 unless the judge has consented (when the study asks for consent)."""

@@ -83,6 +83,7 @@ __all__ = [
     "MIGRATIONS",
     "SCHEMA_VERSION",
     "database_url",
+    "mask_url",
     "effective",
     "hash_token",
     "held_by",
@@ -119,6 +120,17 @@ def database_url(db) -> str:
     if "://" in s:
         return s
     return f"sqlite:///{s}"
+
+
+def mask_url(db) -> str:
+    """``db`` fit to print: a URL's password replaced by ``***``, a path as given."""
+    s = str(db)
+    if "://" not in s:
+        return s
+    try:
+        return sa.engine.make_url(s).render_as_string(hide_password=True)
+    except Exception:  # not a URL SQLAlchemy can read: show only its scheme
+        return s.split("://", 1)[0] + "://***"
 
 
 def hash_token(token: str) -> str:
@@ -227,7 +239,7 @@ class Storage:
             raise RuntimeError(f"database schema version {current} is newer than this dmirl "
                                f"(version {SCHEMA_VERSION}); upgrade dmirl")
         if current == 0 and not create:
-            raise ValueError(f"--db: {self.url} holds no dmirl study (make one with "
+            raise ValueError(f"--db: {mask_url(self.url)} holds no dmirl study (make one with "
                              "dmirl judge init)")
         for version, name, fn in MIGRATIONS:
             if version <= current:
@@ -244,7 +256,7 @@ class Storage:
         """Write the study's configuration and blobs (image, features) once."""
         with self.engine.begin() as conn:
             if conn.execute(sa.select(sa.func.count()).select_from(config_table)).scalar():
-                raise ValueError(f"--db: {self.url} already holds a study")
+                raise ValueError(f"--db: {mask_url(self.url)} already holds a study")
             conn.execute(config_table.insert(), [{"key": k, "value": json.dumps(v)}
                                                  for k, v in config.items()])
             if blobs:

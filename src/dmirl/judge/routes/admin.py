@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import io
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
@@ -48,15 +48,14 @@ async def admin_calibration(_s: AdminPost, data: Body,
 
 
 @router.post("/api/judges")
-async def admin_new_judge(request: Request, _s: AdminPost,
+async def admin_new_judge(_s: AdminPost,
                           data: Body, ctx: Context):
     name = data.get("name")
     if not isinstance(name, str) or not name.strip() or len(name) > 200:
         raise JudgeAppError(422, "name: expected 1-200 characters")
     jid, token = await run_in_threadpool(ctx.storage.add_judge, name.strip())
-    base = str(request.base_url).rstrip("/")
     return json_ok({"ok": True, "judge_id": jid, "name": name.strip(),
-                    "link": f"{base}/join/{token}"})
+                    "link": ctx.link(f"/join/{token}")})
 
 
 @router.get("/export.csv")

@@ -45,10 +45,11 @@ def join(token: str, request: Request, ctx: Context):
                 params[name] = val[:200]
         if params:
             storage.set_judge_params(judge_id, params)
-    target = "/judge" if kind == "judge" else "/admin"
+    target = ctx.root + ("/judge" if kind == "judge" else "/admin")
     resp = ctx.page("join.html", target=target)
     resp.set_cookie(JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE, sid,
-                    httponly=True, samesite="strict", secure=ctx.secure_cookies, path="/")
+                    httponly=True, samesite="strict", secure=ctx.secure_cookies,
+                    path=ctx.root or "/")
     resp.headers["Referrer-Policy"] = "no-referrer"
     resp.headers["Cache-Control"] = "no-store"
     return resp

@@ -3,6 +3,7 @@
   "use strict";
   const boot = JSON.parse(document.getElementById("boot").textContent);
   const $ = (id) => document.getElementById(id);
+  const root = boot.root || "";
   let shownFit = -1;
 
   function fmt(x, d) {
@@ -19,7 +20,7 @@
     }
   }
   async function post(path, body) {
-    const r = await fetch(path, {method: "POST", credentials: "same-origin",
+    const r = await fetch(root + path, {method: "POST", credentials: "same-origin",
       headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
       body: JSON.stringify(body)});
     return {status: r.status, data: await r.json()};
@@ -29,7 +30,7 @@
     $("fit-info").textContent = res.fit_no ? `fit #${res.fit_no} on ${res.n_scores} scores (${res.calibration})` : "no fit yet";
     if (res.fit_no && res.fit_no !== shownFit) {
       shownFit = res.fit_no;
-      $("reward-map").src = `/admin/reward.png?fit=${res.fit_no}`;
+      $("reward-map").src = `${root}/admin/reward.png?fit=${res.fit_no}`;
       $("reward-map").dataset.fit = String(res.fit_no);
     }
     $("fit-detail").textContent = res.fitted_at ? `Fit #${res.fit_no}, ${new Date(res.fitted_at * 1000).toLocaleTimeString()}, ${fmt(res.seconds)} s.` : "";
@@ -70,7 +71,7 @@
 
   async function poll() {
     try {
-      const r = await fetch("/admin/api/results", {credentials: "same-origin"});
+      const r = await fetch(root + "/admin/api/results", {credentials: "same-origin"});
       if (r.ok) { const d = await r.json(); render(d.results, d.judges); }
     } catch (e) { /* server restarting: try again */ }
     setTimeout(poll, 1500);

@@ -67,7 +67,7 @@
     for (let attempt = 0; ; attempt++) {
       let r = null, data = null;
       try {
-        r = await fetch(path, {
+        r = await fetch((boot.root || "") + path, {
           method: "POST", credentials: "same-origin",
           headers: {"Content-Type": "application/json", "X-CSRF-Token": boot.csrf},
           body: text,
