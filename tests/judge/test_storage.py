@@ -193,13 +193,13 @@ def test_opening_applies_the_missing_migrations_in_order(db_url, monkeypatch):
         applied.append(2)
         conn.execute(sa.text("ALTER TABLE dmirl_judges ADD COLUMN note TEXT"))
 
+    # a migration numbered below the newest applied one (2 merged after 3) is applied too
     monkeypatch.setattr(storage_module, "MIGRATIONS",
-                        [*MIGRATIONS, (2, "a judge's note", add_column)])
-    monkeypatch.setattr(storage_module, "SCHEMA_VERSION", 2)
+                        sorted([*MIGRATIONS, (2, "a judge's note", add_column)]))
     st = Storage(db_url)
-    assert applied == [2] and st.schema_version() == 2
+    assert applied == [2] and st.schema_version() == SCHEMA_VERSION
     st.close()
-    assert applied == [2] and Storage(db_url).schema_version() == 2  # applied once
+    assert applied == [2] and Storage(db_url).schema_version() == SCHEMA_VERSION  # once
     with sa.create_engine(storage_module.database_url(db_url)).connect() as conn:
         assert "note" in {c["name"] for c in sa.inspect(conn).get_columns("dmirl_judges")}
 

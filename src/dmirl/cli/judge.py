@@ -2,7 +2,8 @@
 
 ``init`` makes a study database, ``import`` adds trajectories of any origin,
 ``invite`` makes more invitation links, ``serve`` runs the web app, ``export``
-writes the scores for ``dmirl learn``. A door: the work is in :mod:`dmirl.judge`.
+writes the scores for ``dmirl learn``; ``status``, ``pause``, ``resume``,
+``close`` and ``revoke`` run a study in operation. A door: the work is in :mod:`dmirl.judge`.
 """
 
 from __future__ import annotations
@@ -151,6 +152,30 @@ def register(sub) -> None:
     e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
                    help="scores as given (default), per-judge z-scored, or gold-calibrated")
     e.set_defaults(func=_export)
+    st = jsub.add_parser("status", help="judges, trajectories, leases, the last fit",
+                         description="How the study stands: judges done / in progress / "
+                                     "flagged, trajectories by number of scores, leases held "
+                                     "and expiring, the last fit and agreement.")
+    _db_option(st)
+    st.add_argument("--json", action="store_true", help="print JSON instead of text")
+    st.set_defaults(func=_status)
+    for name, what in (("pause", "judges keep their claims but get no new task"),
+                       ("resume", "judges get tasks again"),
+                       ("close", "judges see the completion page; no answer is taken")):
+        sp = jsub.add_parser(name, help=f"{name} the study: {what}")
+        _db_option(sp)
+        sp.set_defaults(func=_set_state, state={"pause": "paused", "resume": "open",
+                                                "close": "closed"}[name])
+    rv = jsub.add_parser("revoke", help="revoke a judge's link (or every admin link)",
+                         description="The judge's link stops working and its sessions end "
+                                     "at once; its unfinished claims go back to the pool, its "
+                                     "scores stay. --admin revokes every admin link (make a "
+                                     "new one with invite --admin).")
+    _db_option(rv)
+    who = rv.add_mutually_exclusive_group(required=True)
+    who.add_argument("--judge", type=int, metavar="ID", help="the judge's id (see status)")
+    who.add_argument("--admin", action="store_true", help="every admin link and session")
+    rv.set_defaults(func=_revoke)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -395,4 +420,80 @@ def _export(args) -> int:
     for key in ("trajectories", "features"):
         if key in info:
             print(f"wrote {key} to {info[key]}")
+    return 0
+
+
+def _status(args) -> int:
+    _need_extra()
+    import json
+
+    from ..judge.storage import Storage, mask_url
+    from ..judge.study import Study
+
+    storage = Storage(_db(args))
+    try:
+        info = storage.status(Study(storage).quota())
+    finally:
+        storage.close()
+    if args.json:
+        print(json.dumps(info, indent=2, sort_keys=True))
+        return 0
+    j, lz = info["judges"], info["leases"]
+    print(f"study {mask_url(_db(args))}: {info['state']}, calibration {info['calibration']}")
+    print(f"judges: {j['total']} ({j['done']} done, {j['in_progress']} in progress, "
+          f"{j['not_started']} not started, {j['revoked']} revoked, {j['flagged']} flagged)")
+    print("trajectories by number of scores: " + (", ".join(
+        f"{n} scores: {c}" for n, c in info["trajectories_by_scores"].items()) or "none"))
+    print(f"leases: {lz['held']} held, {lz['expiring']} ending within "
+          f"{lz['expiring_within_s']:g} s")
+    fit = info["last_fit"]
+    if fit is None:
+        print("last fit: none yet (serve the study; it refits as scores come in)")
+    else:
+        print(f"last fit: #{fit['fit_no']} on {fit['n_scores']} scores ({fit['calibration']})"
+              + (f", error: {fit['error']}" if fit.get("error") else ""))
+    agreement = info["agreement"] or {}
+    shown = {k: v for k, v in agreement.items() if isinstance(v, (int, float, str))}
+    print("agreement: " + (", ".join(f"{k} {_num(v)}" for k, v in shown.items()) or "none yet"))
+    return 0
+
+
+def _num(v):
+    if isinstance(v, float):
+        return "0" if abs(v) < 1e-12 else f"{v:.3g}"
+    return str(v)
+
+
+def _set_state(args) -> int:
+    _need_extra()
+    from ..judge.storage import Storage
+
+    storage = Storage(_db(args))
+    try:
+        storage.set_study_state(args.state)
+    finally:
+        storage.close()
+    print({"paused": "paused: judges keep their claims and get no new task (resume with "
+                     "dmirl judge resume)",
+           "open": "open: judges get tasks again",
+           "closed": "closed: judges see the completion page; no answer is taken"}[args.state])
+    return 0
+
+
+def _revoke(args) -> int:
+    _need_extra()
+    from ..judge.storage import Storage
+
+    storage = Storage(_db(args))
+    try:
+        if args.admin:
+            n = storage.revoke_admins()
+            print(f"revoked every admin link; {n} admin session(s) ended (a new link: "
+                  "dmirl judge invite --admin)")
+        else:
+            n = storage.revoke_judge(args.judge)
+            print(f"revoked judge {args.judge}: the link no longer works, {n} session(s) "
+                  "ended, unfinished claims went back to the pool; the scores stay")
+    finally:
+        storage.close()
     return 0

@@ -35,13 +35,15 @@ from .links import absolute
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
            "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
            "judge_session", "submission_id", "json_depth", "parse_json_object",
-           "MAX_DEPTH", "MAX_NUMBER_CHARS", "AdminPost", "AdminSession", "AnySession",
+           "MAX_DEPTH", "MAX_NUMBER_CHARS", "POLL_AFTER", "session_of", "AdminPost", "AdminSession", "AnySession",
            "Body", "Context", "JudgePost", "JudgeSession", "SubmissionId"]
 
 JUDGE_COOKIE = "dmirl_judge"
 ADMIN_COOKIE = "dmirl_admin"
 STATIC_FILES = {"judge.js": "text/javascript", "admin.js": "text/javascript",
                 "style.css": "text/css"}
+#: Seconds after which the judge page asks again when paused or the pool is empty.
+POLL_AFTER = 30
 _CSID = re.compile(r"^[A-Za-z0-9_.:\-]{1,100}$")
 _CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
         "connect-src 'self'; form-action 'self'; frame-ancestors 'none'; base-uri 'none'")
@@ -125,6 +127,33 @@ class AppContext:
         here instead of on the database lock."""
         return self._assign_lock if self.storage.is_sqlite else contextlib.nullcontext()
 
+    def study_gate(self, judge_id: int) -> dict | None:
+        """The reply of ``/api/next`` when the study is paused or closed, else None.
+
+        Paused: the judge keeps its claims and gets none, the page asks again after
+        ``poll_after`` seconds. Closed: the completion page, with the completion code
+        when the judge answered anything (the same policy as a finished share).
+        """
+        state = self.storage.study_state()
+        if state == "open":
+            return None
+        done = self.storage.n_done(judge_id)
+        out = {"ok": True, "state": state, "task": None, "completion_url": None,
+               "progress": {"done": done, "total": self.assigner.quota}}
+        if state == "paused":
+            out.update(message="The study is paused for a moment; this page checks again "
+                               "by itself.", completion_code=None, poll_after=POLL_AFTER)
+        else:
+            out.update(message="The study is closed. Thank you for taking part!",
+                       completion_code=self.cfg.get("completion_code") if done > 0 else None,
+                       poll_after=None)
+        return out
+
+    def check_not_closed(self) -> None:
+        """409 once the study is closed (a late answer stores nothing)."""
+        if self.storage.study_state() == "closed":
+            raise JudgeAppError(409, "the study is closed; answers are no longer taken")
+
     def link(self, path: str) -> str:
         """The link of the app's ``path``: absolute under the base URL, else root-relative
         (never built from the request's ``Host`` header)."""
@@ -157,10 +186,16 @@ Context = Annotated[AppContext, Depends(context)]
 
 
 def _session(request, ctx, cookie):
+    """The live session of the cookie (not ended, used within the TTL, not revoked)."""
     sid = request.cookies.get(cookie)
     if not sid or len(sid) > 200:
         return None
-    return ctx.storage.session(sid)
+    return ctx.storage.live_session(sid, ctx.clock(), ctx.session_ttl)
+
+
+def session_of(request: Request, ctx: AppContext, cookie: str):
+    """The live session of ``cookie`` in the request, or None (one session per join)."""
+    return _session(request, ctx, cookie)
 
 
 def judge_session(request: Request, ctx: Context):

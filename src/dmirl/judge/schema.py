@@ -26,6 +26,7 @@ __all__ = [
     "cant_judge_table",
     "audit_table",
     "submissions_table",
+    "state_table",
 ]
 
 metadata = sa.MetaData()
@@ -63,12 +64,14 @@ judges_table = sa.Table(
     sa.Column("created_at", sa.Double, nullable=False),
     sa.Column("params", sa.Text, nullable=False, default="{}"),  # PROLIFIC_PID & co (JSON)
     sa.Column("consent_at", sa.Double, nullable=True),
+    sa.Column("revoked_at", sa.Double, nullable=True),  # migration 3
 )
 admins_table = sa.Table(
     "dmirl_admins", metadata,
     sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
     sa.Column("token_hash", sa.String(64), nullable=False, unique=True),
     sa.Column("created_at", sa.Double, nullable=False),
+    sa.Column("revoked_at", sa.Double, nullable=True),  # migration 3
 )
 sessions_table = sa.Table(
     "dmirl_sessions", metadata,
@@ -77,6 +80,8 @@ sessions_table = sa.Table(
     sa.Column("is_admin", sa.Boolean, nullable=False),
     sa.Column("csrf", sa.String(64), nullable=False),
     sa.Column("created_at", sa.Double, nullable=False),
+    sa.Column("last_seen_at", sa.Double, nullable=True),  # migration 3: sliding expiry
+    sa.Column("ended_at", sa.Double, nullable=True),  # migration 3: logout, revoke
 )
 slots_table = sa.Table(
     "dmirl_slots", metadata,
@@ -151,6 +156,13 @@ submissions_table = sa.Table(
     sa.UniqueConstraint("judge_id", "client_submission_id", name="uq_submission"),
 )
 
+state_table = sa.Table(
+    "dmirl_state", metadata,  # the study's mutable state, one row per key (migration 3)
+    sa.Column("key", sa.String(100), primary_key=True),
+    sa.Column("value", sa.Text, nullable=False),
+    sa.Column("updated_at", sa.Double, nullable=False),
+)
+
 _V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
               sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
               audit_table, submissions_table]
@@ -168,9 +180,31 @@ def _migration_1(conn):
                          "(judge_id, id)"))
 
 
+#: Columns migration 3 adds to tables of version 1 (absent there on a database made
+#: by an older dmirl; present when migration 1 ran with this module's tables).
+_V3_COLUMNS = {"dmirl_judges": [("revoked_at", "DOUBLE PRECISION")],
+               "dmirl_admins": [("revoked_at", "DOUBLE PRECISION")],
+               "dmirl_sessions": [("last_seen_at", "DOUBLE PRECISION"),
+                                  ("ended_at", "DOUBLE PRECISION")]}
+
+
+def _migration_3(conn):
+    """Operations: the mutable state table (study state, calibration mode, the refit's
+    result and lease), revocations and session ends. Independent of migration 2."""
+    metadata.create_all(conn, tables=[state_table])
+    inspector = sa.inspect(conn)
+    for table, columns in _V3_COLUMNS.items():
+        have = {c["name"] for c in inspector.get_columns(table)}
+        for name, sql_type in columns:
+            if name not in have:
+                conn.execute(sa.text(f"ALTER TABLE {table} ADD COLUMN {name} {sql_type}"))
+    conn.execute(sa.text("CREATE INDEX ix_sessions_judge ON dmirl_sessions (judge_id)"))
+
+
 #: Numbered migrations ``(version, name, function(connection))``, applied in order.
 #: A new schema change appends an entry; an applied entry is never edited.
 MIGRATIONS = [
     (1, "initial schema", _migration_1),
+    (3, "operations", _migration_3),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]

@@ -1,7 +1,8 @@
 """Durable storage of a judging study (SQLAlchemy Core; SQLite or any SQLAlchemy URL).
 
-All SQL of the judge app lives here (the tables are declared in
-:mod:`dmirl.judge.schema`). The rules it keeps (docs/design.md, "The judge app"),
+All SQL of the judge app lives here and in the operator's mixin
+:mod:`dmirl.judge._lifecycle` (state, sessions, revocations, status; the tables are
+declared in :mod:`dmirl.judge.schema`). The rules it keeps (docs/design.md, "The judge app"),
 each pinned by a test in ``tests/judge/test_storage*.py``:
 
 1. **Durable commits.** SQLite runs in WAL mode with ``synchronous=FULL`` (a
@@ -54,6 +55,7 @@ import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.exc import IntegrityError
 
+from ._lifecycle import STUDY_STATES, LifecycleStore
 from .schema import (
     MIGRATIONS,
     SCHEMA_VERSION,
@@ -74,6 +76,7 @@ from .schema import (
 
 __all__ = [
     "Storage",
+    "STUDY_STATES",
     "Claim",
     "StudyError",
     "NotFound",
@@ -183,7 +186,7 @@ def effective(table):
 
 
 # ---------------------------------------------------------------------------- storage
-class Storage:
+class Storage(LifecycleStore):
     """A study's database.
 
     Parameters
@@ -219,6 +222,9 @@ class Storage:
         self.migrate(create=create)
         self._config = None
 
+    #: The rows of a table that count (rule 3), for the mixin's queries.
+    effective_rows = staticmethod(effective)
+
     def close(self):
         self.engine.dispose()
         if self._reader is not self.engine:
@@ -232,6 +238,10 @@ class Storage:
             v = conn.execute(sa.select(sa.func.max(migrations_table.c.version))).scalar()
             return int(v or 0)
 
+    def _applied_versions(self) -> set:
+        with self._reader.connect() as conn:
+            return set(conn.execute(sa.select(migrations_table.c.version)).scalars())
+
     def migrate(self, create: bool = False) -> int:
         """Apply the missing migrations; returns the schema version."""
         current = self.schema_version()
@@ -241,9 +251,10 @@ class Storage:
         if current == 0 and not create:
             raise ValueError(f"--db: {mask_url(self.url)} holds no dmirl study (make one with "
                              "dmirl judge init)")
+        applied = self._applied_versions() if current else set()
         for version, name, fn in MIGRATIONS:
-            if version <= current:
-                continue
+            if version in applied:  # by number, not "above the highest": 2 and 3 are
+                continue  # independent, and either may have been applied first
             with self.engine.begin() as conn:
                 migrations_table.create(conn, checkfirst=True)
                 fn(conn)
@@ -368,21 +379,23 @@ class Storage:
         h = hash_token(token)
         with self._reader.connect() as conn:
             jid = conn.execute(sa.select(judges_table.c.id).where(
-                judges_table.c.token_hash == h)).scalar()
+                (judges_table.c.token_hash == h) & judges_table.c.revoked_at.is_(None))).scalar()
             if jid is not None:
                 return ("judge", int(jid))
             if conn.execute(sa.select(admins_table.c.id).where(
-                    admins_table.c.token_hash == h)).scalar() is not None:
+                    (admins_table.c.token_hash == h) & admins_table.c.revoked_at.is_(None))
+                    ).scalar() is not None:
                 return ("admin", None)
         return None
 
-    def new_session(self, judge_id, is_admin: bool) -> tuple[str, str]:
+    def new_session(self, judge_id, is_admin: bool, now=None) -> tuple[str, str]:
         """A server-side session; returns ``(session_id, csrf_token)``."""
         sid, csrf = new_token(32), new_token(24)
+        now = time.time() if now is None else now
         with self.engine.begin() as conn:
             conn.execute(sessions_table.insert().values(
                 id_hash=hash_token(sid), judge_id=judge_id, is_admin=bool(is_admin),
-                csrf=csrf, created_at=time.time()))
+                csrf=csrf, created_at=now, last_seen_at=now))
         return sid, csrf
 
     def session(self, session_id: str):

@@ -11,6 +11,7 @@ from starlette.concurrency import run_in_threadpool
 from ..deps import AdminPost, AdminSession, Body, Context, JudgeAppError, json_ok
 from ..export import write_scores_csv
 from ..results import CALIBRATIONS
+from ..storage import STUDY_STATES
 
 router = APIRouter(prefix="/admin")
 
@@ -18,7 +19,8 @@ router = APIRouter(prefix="/admin")
 @router.get("")
 def admin_page(s: AdminSession, ctx: Context):
     refitter, study = ctx.refitter, ctx.study
-    boot = {"csrf": s.csrf, "calibrations": list(CALIBRATIONS)}
+    boot = {"csrf": s.csrf, "calibrations": list(CALIBRATIONS),
+            "state": ctx.storage.study_state()}
     return ctx.page("admin.html", boot=boot, results=refitter.summary(),
                     judges=refitter.judge_table(), calibrations=CALIBRATIONS,
                     calibration=refitter.calibration, study=study.public_config(),
@@ -45,6 +47,16 @@ async def admin_calibration(_s: AdminPost, data: Body,
         raise JudgeAppError(422, f"mode: expected one of {', '.join(CALIBRATIONS)}")
     ctx.refitter.set_calibration(mode)
     return json_ok({"ok": True, "mode": mode})
+
+
+@router.post("/api/state")
+async def admin_state(_s: AdminPost, data: Body, ctx: Context):
+    """Open, pause or close the study (``{"state": "open" | "paused" | "closed"}``)."""
+    state = data.get("state")
+    if not isinstance(state, str) or state not in STUDY_STATES:
+        raise JudgeAppError(422, f"state: expected one of {', '.join(STUDY_STATES)}")
+    await run_in_threadpool(ctx.storage.set_study_state, state, ctx.clock())
+    return json_ok({"ok": True, "state": state})
 
 
 @router.post("/api/judges")

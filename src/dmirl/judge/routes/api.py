@@ -10,13 +10,25 @@ from __future__ import annotations
 from fastapi import APIRouter
 from starlette.concurrency import run_in_threadpool
 
-from ..deps import AppContext, Body, Context, JudgeAppError, JudgePost, SubmissionId, json_ok
+from ..deps import (
+    POLL_AFTER,
+    AppContext,
+    Body,
+    Context,
+    JudgeAppError,
+    JudgePost,
+    SubmissionId,
+    json_ok,
+)
 
 router = APIRouter(prefix="/api")
 
 
 def _task(ctx: AppContext, judge_id: int) -> dict:
     """The judge's next task (or why there is none) and its progress."""
+    gate = ctx.study_gate(judge_id)  # paused or closed: no claim is handed out
+    if gate is not None:
+        return gate
     now = ctx.clock()
     with ctx.assigning():
         nxt = ctx.assigner.next_claim(judge_id, now)
@@ -26,7 +38,9 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
         out["state"] = "done" if nxt.reason == "quota" or done > 0 else "empty"
         out["completion_code"] = ctx.cfg.get("completion_code") if done > 0 else None
         out["message"] = ("Thank you: you have scored your share." if nxt.reason == "quota"
-                          else "There is nothing left to score right now. Thank you!")
+                          else "There is nothing left to score right now; this page checks "
+                               "again by itself.")
+        out["poll_after"] = None if nxt.reason == "quota" else POLL_AFTER
         return out
     out["state"] = "task"
     out["task"] = {"trajectory_id": claim.ext_id,
@@ -60,6 +74,7 @@ async def api_score(s: JudgePost, data: Body,
         raise JudgeAppError(422, str(exc)) from None
 
     def work():
+        ctx.check_not_closed()
         ctx.check_consent(s.judge_id)
         row = ctx.trajectory_of(data)
         return ctx.storage.submit_score(s.judge_id, row.id, value, csid, ctx.clock())

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hmac
+
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
@@ -13,6 +15,8 @@ from ..deps import (
     Context,
     JudgeAppError,
     JudgeSession,
+    json_ok,
+    session_of,
 )
 
 router = APIRouter()
@@ -36,7 +40,12 @@ def join(token: str, request: Request, ctx: Context):
     if who is None:
         raise JudgeAppError(403, "unknown invitation link (check that it was copied whole)")
     kind, judge_id = who
-    sid, _ = storage.new_session(judge_id, kind == "admin")
+    cookie = JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE
+    mine = session_of(request, ctx, cookie)  # one session per join, not one per GET
+    if mine is not None and mine.judge_id == judge_id and mine.is_admin == (kind == "admin"):
+        sid = request.cookies[cookie]
+    else:
+        sid, _ = storage.new_session(judge_id, kind == "admin", ctx.clock())
     if kind == "judge":
         params = {}
         for name in ctx.cfg.get("param_names", []):
@@ -47,11 +56,28 @@ def join(token: str, request: Request, ctx: Context):
             storage.set_judge_params(judge_id, params)
     target = ctx.root + ("/judge" if kind == "judge" else "/admin")
     resp = ctx.page("join.html", target=target)
-    resp.set_cookie(JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE, sid,
+    resp.set_cookie(cookie, sid,
                     httponly=True, samesite="strict", secure=ctx.secure_cookies,
                     path=ctx.root or "/")
     resp.headers["Referrer-Policy"] = "no-referrer"
     resp.headers["Cache-Control"] = "no-store"
+    return resp
+
+
+@router.post("/logout")
+def logout(request: Request, s: AnySession, ctx: Context):
+    """End the request's sessions (CSRF checked) and clear their cookies."""
+    got = request.headers.get("x-csrf-token", "")
+    if not got or not hmac.compare_digest(got.encode(), s.csrf.encode()):
+        raise JudgeAppError(403, "missing or wrong CSRF token (X-CSRF-Token header)")
+    for cookie in (JUDGE_COOKIE, ADMIN_COOKIE):
+        sid = request.cookies.get(cookie)
+        if sid and len(sid) <= 200:
+            ctx.storage.end_session(sid, ctx.clock())
+    resp = json_ok({"ok": True})
+    for cookie in (JUDGE_COOKIE, ADMIN_COOKIE):
+        resp.delete_cookie(cookie, path=ctx.root or "/", secure=ctx.secure_cookies,
+                           httponly=True, samesite="strict")
     return resp
 
 

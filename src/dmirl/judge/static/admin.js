@@ -87,5 +87,16 @@
   // the CSP forbids inline handlers: stop the forms' own submission (Enter in the name) here
   $("invite-form").addEventListener("submit", (e) => { e.preventDefault(); invite(); });
   $("calibration-form").addEventListener("submit", (e) => e.preventDefault());
+  // open / pause / close the study, and log out
+  for (const state of ["open", "paused", "closed"]) {
+    $(`state-${state}`).addEventListener("click", async () => {
+      const r = await post("/admin/api/state", {state: state});
+      if (r.status === 200) $("study-state").textContent = r.data.state;
+    });
+  }
+  $("logout").addEventListener("click", async () => {
+    const r = await post("/logout", {});
+    if (r.status === 200) window.location.replace(root + "/");
+  });
   poll();
 })();
