@@ -15,7 +15,11 @@ work is bounded by one fit at a time whatever the rate of scores.
 
 from __future__ import annotations
 
+import base64
+import json
 import logging
+import os
+import secrets
 import threading
 import time
 
@@ -26,6 +30,12 @@ from .snapshot import Snapshot, agreement_of, calibrated_values, snapshot
 __all__ = ["Refitter", "Snapshot", "CALIBRATIONS", "snapshot", "compute_results"]
 
 log = logging.getLogger("dmirl.judge")
+
+#: The ``dmirl_state`` keys every process shares.
+CALIBRATION_KEY, SUMMARY_KEY, PNG_KEY, FIT_KEY = ("calibration", "refit_summary",
+                                                   "refit_png", "refit_key")
+#: The lease row: at most one process refits at a time.
+LEASE_KEY = "refit_lease"
 
 #: Calibrations offered on the results page (docs/judge.md).
 CALIBRATIONS = {
@@ -61,13 +71,22 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number:
 
 
 class Refitter:
-    """The background refit loop of a running app (thread-safe readers)."""
+    """The background refit loop of a running app (thread-safe readers).
+
+    Several worker processes may serve one study: everything they share is in the
+    database (``dmirl_state``): the calibration mode, and the latest fit (its summary,
+    its picture and the key ``(counter, calibration)`` it was made for). Exactly one
+    process fits at a time, the one holding the refit lease (:data:`LEASE_KEY`, a
+    conditional ``UPDATE``, not a file lock); every other one loads the stored fit, so
+    every process serves the latest. The fitted estimator itself (``latest_model``,
+    for active assignment strategies) stays in the process that fitted it.
+    """
 
     def __init__(self, storage, study, poll: float = 0.5, min_interval: float = 2.0):
         self.storage, self.study, self.poll = storage, study, float(poll)
         self.min_interval = float(min_interval)
         self.time_budget = 10.0  # seconds per fit (dmirl.judge.live skips late stages)
-        self.calibration = "raw"
+        self.owner = f"{os.getpid()}-{secrets.token_hex(4)}"
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
@@ -94,21 +113,57 @@ class Refitter:
         """Ask for a refit soon (after a score)."""
         self._wake.set()
 
+    @property
+    def calibration(self) -> str:
+        """The calibration mode, shared by every process (``dmirl_state``)."""
+        return self.storage.state(CALIBRATION_KEY, "raw")
+
     def set_calibration(self, mode: str):
         if mode not in CALIBRATIONS:
             raise ValueError(f"mode: expected one of {', '.join(CALIBRATIONS)}, got {mode!r}")
-        self.calibration = mode
+        self.storage.set_state(CALIBRATION_KEY, mode)
         self._wake.set()
 
+    def load_shared(self) -> bool:
+        """Take the stored fit if it is newer than this process's; True if it was."""
+        text = self.storage.state(SUMMARY_KEY)
+        if not text:
+            return False
+        summary = json.loads(text)
+        with self._lock:
+            if summary.get("fit_no", 0) <= self._fit_no:
+                return False
+        png = self.storage.state(PNG_KEY)
+        key = json.loads(self.storage.state(FIT_KEY, "null") or "null")
+        with self._lock:
+            self._fit_no = int(summary.get("fit_no", 0))
+            self._latest = {"summary": summary,
+                            "png": base64.b64decode(png) if png else None, "model": None}
+            self._seen = None if key is None else tuple(key)
+        return True
+
     def refit_now(self) -> bool:
-        """Fit once if anything changed since the last fit; True if it fitted."""
+        """Fit once if anything changed since the last fit and this process holds the
+        refit lease; True if it fitted."""
+        self.load_shared()
         snap = snapshot(self.storage)
         key = (snap.counter, self.calibration)
         if key == self._seen:
             return False
+        if not self.storage.take_lease(LEASE_KEY, self.owner, 3.0 * self.time_budget + 30.0):
+            return False  # another process is fitting; its result is loaded next time
+        try:
+            self.load_shared()  # it may have finished just before the lease was taken
+            if key == self._seen:
+                return False
+            return self._fit(snap, key)
+        finally:
+            self.storage.release_lease(LEASE_KEY, self.owner)
+
+    def _fit(self, snap, key) -> bool:
         t0 = time.perf_counter()
         try:
-            out = compute_results(self.study, snap, self.calibration, self._fit_no + 1,
+            out = compute_results(self.study, snap, key[1], self._fit_no + 1,
                                   self.time_budget)
             error = None
         except Exception as exc:  # shown on the page; the app keeps serving
@@ -126,6 +181,11 @@ class Refitter:
                 self._latest = out
                 self.latest_model = out.get("model")
             self._seen = key
+            latest = self._latest
+        self.storage.set_state(SUMMARY_KEY, json.dumps(latest["summary"]))
+        if latest.get("png") is not None:
+            self.storage.set_state(PNG_KEY, base64.b64encode(latest["png"]).decode("ascii"))
+        self.storage.set_state(FIT_KEY, json.dumps(list(key)))
         return True
 
     def _run(self):

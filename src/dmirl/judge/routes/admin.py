@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import io
+import os
 
 from fastapi import APIRouter
 from fastapi.responses import Response
@@ -30,7 +31,9 @@ def admin_page(s: AdminSession, ctx: Context):
 @router.get("/api/results")
 def admin_results(_s: AdminSession, ctx: Context):
     return json_ok({"ok": True, "results": ctx.refitter.summary(),
-                    "judges": ctx.refitter.judge_table()})
+                    "judges": ctx.refitter.judge_table(),
+                    "calibration": ctx.refitter.calibration, "state": ctx.storage.study_state(),
+                    "worker": os.getpid()})
 
 
 @router.get("/reward.png")
