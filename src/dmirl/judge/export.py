@@ -31,12 +31,30 @@ import numpy as np
 
 from .._outdir import OutputError, OutputFile
 
-__all__ = ["write_scores_csv", "write_cant_judge_csv", "write_trajectories_csv",
+__all__ = ["safe_cell", "write_scores_csv", "write_cant_judge_csv", "write_trajectories_csv",
            "export_study", "export_targets", "SCORE_COLUMNS", "CANT_COLUMNS"]
 
 SCORE_COLUMNS = ("trajectory_id", "score", "judge", "judge_name", "submitted_at",
                  "client_submission_id", "gold_reference")
 CANT_COLUMNS = ("trajectory_id", "judge", "judge_name", "submitted_at", "client_submission_id")
+# Every text cell goes through safe_cell (the same way in every file, so the
+# trajectory ids of scores.csv and the trajectories CSV still match).
+
+
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def safe_cell(text) -> str:
+    """A text cell a spreadsheet will not run: one that starts with ``=``, ``+``,
+    ``-``, ``@``, a tab or a carriage return gets a leading ``'``, unless it is a plain
+    number (``-3.5`` stays a number ``dmirl learn`` reads)."""
+    s = str(text)
+    if s.startswith(_FORMULA_START):
+        try:
+            float(s)
+        except ValueError:
+            return "'" + s
+    return s
 
 
 def _iso(t: float) -> str:
@@ -55,8 +73,9 @@ def write_scores_csv(fh, storage, values=None) -> int:
     w.writerow(SCORE_COLUMNS)
     for i, r in enumerate(rows):
         v = r.value if values is None else values[i]
-        w.writerow([r.ext_id, repr(float(v)), r.judge_id, names.get(r.judge_id, ""),
-                    _iso(r.submitted_at), r.client_submission_id,
+        w.writerow([safe_cell(r.ext_id), repr(float(v)), r.judge_id,
+                    safe_cell(names.get(r.judge_id, "")), _iso(r.submitted_at),
+                    safe_cell(r.client_submission_id),
                     "" if r.gold_score is None else repr(float(r.gold_score))])
     return len(rows)
 
@@ -68,8 +87,8 @@ def write_cant_judge_csv(fh, storage) -> int:
     w = csv.writer(fh)
     w.writerow(CANT_COLUMNS)
     for r in rows:
-        w.writerow([r.ext_id, r.judge_id, names.get(r.judge_id, ""), _iso(r.submitted_at),
-                    r.client_submission_id])
+        w.writerow([safe_cell(r.ext_id), r.judge_id, safe_cell(names.get(r.judge_id, "")),
+                    _iso(r.submitted_at), safe_cell(r.client_submission_id)])
     return len(rows)
 
 
@@ -79,7 +98,7 @@ def write_trajectories_csv(fh, ext_ids, sequences) -> int:
     w.writerow(("trajectory_id", "t", "state"))
     for e, seq in zip(ext_ids, sequences):
         for t, s in enumerate(seq):
-            w.writerow((e, t, int(s)))
+            w.writerow((safe_cell(e), t, int(s)))
     return len(ext_ids)
 
 
