@@ -3,7 +3,8 @@ mutable state, sessions that expire and end, revocations, and the status report.
 
 The state lives in ``dmirl_state`` (one row per key, migration 3), so every worker
 process of one study reads the same values: the study state (:data:`STUDY_STATES`),
-the calibration mode, the latest refit and the refit lease.
+the calibration mode, the latest refit and the refit lease (docs/design.md,
+"The judge app").
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ With ``--workers N`` uvicorn starts N processes that each import
 :func:`app_from_env` and build their own app from the options the parent put in
 the environment (:data:`OPTIONS_ENV`, JSON). Nothing the processes share lives in
 memory: study state, calibration mode and the latest refit are in the database
-(:mod:`dmirl.judge.state`), so any worker answers like any other.
+(``dmirl_state``: :mod:`dmirl.judge._lifecycle`, :class:`dmirl.judge.results.Refitter`),
+so any worker answers like any other (docs/design.md, "The judge app").
 """
 
 from __future__ import annotations
