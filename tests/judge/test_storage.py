@@ -194,6 +194,7 @@ def test_opening_applies_the_missing_migrations_in_order(db_url, monkeypatch):
         applied.append(nxt)
         conn.execute(sa.text("ALTER TABLE dmirl_judges ADD COLUMN note TEXT"))
 
+    # a migration numbered below the newest applied one (2 merged after 3) is applied too
     monkeypatch.setattr(storage_module, "MIGRATIONS",
                         [*MIGRATIONS, (nxt, "a judge's note", add_column)])
     monkeypatch.setattr(storage_module, "SCHEMA_VERSION", nxt)

@@ -2,18 +2,35 @@
 
 ``init`` makes a study database, ``import`` adds trajectories of any origin,
 ``invite`` makes more invitation links, ``serve`` runs the web app, ``export``
-writes the scores for ``dmirl learn``. A door: the work is in :mod:`dmirl.judge`.
+writes the scores for ``dmirl learn``; ``status``, ``pause``, ``resume``,
+``close`` and ``revoke`` run a study in operation. A door: the work is in :mod:`dmirl.judge`.
 """
 
 from __future__ import annotations
 
-import ipaddress
+import os
 import sys
 from pathlib import Path
 
 __all__ = ["register"]
 
 _DEFAULT_BASE = "http://127.0.0.1:8000"
+#: The environment variable ``--db`` defaults to (keeps a password off the command line).
+DB_ENV = "DMIRL_JUDGE_DB"
+
+
+def _db_option(parser, help="the study (SQLite file or SQLAlchemy URL)") -> None:
+    parser.add_argument("--db", default=None,
+                        help=f"{help}; default: the {DB_ENV} environment variable")
+
+
+def _db(args) -> str:
+    """``--db``, or the :data:`DB_ENV` environment variable."""
+    db = args.db or os.environ.get(DB_ENV)
+    if not db:
+        raise ValueError(f"--db: give the study database (an SQLite file or an SQLAlchemy "
+                         f"URL), or set {DB_ENV}")
+    return db
 
 
 def register(sub) -> None:
@@ -29,8 +46,7 @@ def register(sub) -> None:
                                     "dmirl terrain build), random trajectories on it, the "
                                     "scale, k raters per trajectory; prints one invitation "
                                     "link per judge and the admin link.")
-    i.add_argument("--db", required=True, help="SQLite file to create, or an SQLAlchemy URL "
-                                               "(postgresql+psycopg://...)")
+    _db_option(i, "SQLite file to create, or an SQLAlchemy URL (postgresql+psycopg://...)")
     src = i.add_mutually_exclusive_group()
     src.add_argument("--terrain", default=None, help="shipped terrain (default yell-road)")
     src.add_argument("--terrain-dir", type=Path, help="a directory written by dmirl terrain "
@@ -113,12 +129,12 @@ def register(sub) -> None:
                                      "listed become gold items with that reference score.")
     im.add_argument("trajectories", type=Path,
                     help="trajectories CSV (trajectory_id,t,state) or NPZ, see dmirl learn --formats")
-    im.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(im)
     im.add_argument("--gold-scores", type=Path, help="CSV trajectory_id,score of gold items")
     im.set_defaults(func=_import)
 
     iv = jsub.add_parser("invite", help="make more invitation links (or an admin link)")
-    iv.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(iv)
     iv.add_argument("--judges", type=int, default=1, help="how many links (default 1)")
     iv.add_argument("--names", help="comma-separated names")
     iv.add_argument("--admin", action="store_true", help="make an admin link instead")
@@ -129,10 +145,30 @@ def register(sub) -> None:
     s = jsub.add_parser("serve", help="run the web app",
                         description="Serve the judge and admin pages. Binds to 127.0.0.1 "
                                     "unless --host says otherwise.")
-    s.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(s)
     s.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; others are warned about)")
+                   help="address to bind (default 127.0.0.1; any other needs --secure-cookies "
+                        "or --insecure-http)")
     s.add_argument("--port", type=int, default=8000, help="port to bind (default 8000)")
+    s.add_argument("--workers", type=int, default=1, metavar="N",
+                   help="worker processes (default 1); they share everything through the "
+                        "database (SQLite: see docs/judge.md on its limits)")
+    s.add_argument("--base-url", default=None,
+                   help="the study's public URL (https://example.org/study): the only source "
+                        "of the links the app makes (default http://HOST:PORT/ROOT-PATH)")
+    s.add_argument("--root-path", default="",
+                   help="serve under this path prefix behind a reverse proxy (/study)")
+    s.add_argument("--forwarded-allow-ips", default="127.0.0.1",
+                   help="proxies whose X-Forwarded-For/-Proto headers are trusted "
+                        "(comma-separated IPs, default 127.0.0.1; '*' trusts all)")
+    s.add_argument("--access-log", default="-", metavar="FILE",
+                   help="one line per request (tokens redacted) to FILE (default '-': "
+                        "stderr; 'off' for none)")
+    s.add_argument("--session-ttl", type=float, default=86400.0, metavar="SECONDS",
+                   help="a session ends this long after its last use (default 86400)")
+    s.add_argument("--insecure-http", action="store_true",
+                   help="allow a non-loopback --host without --secure-cookies (plain HTTP "
+                        "on a network you trust)")
     s.add_argument("--strategy", default="random",
                    help="assignment order: random, or module:attribute of an object (or "
                         "class) with select(pool, scored, model, b, rng)")
@@ -147,7 +183,7 @@ def register(sub) -> None:
                                     "and the can't-judge records to OUT's .cant_judge.csv "
                                     "sibling (and the trajectories and features when asked); "
                                     "all files are complete or none is changed.")
-    e.add_argument("--db", required=True, help="the study (SQLite file or SQLAlchemy URL)")
+    _db_option(e)
     e.add_argument("--out", required=True, type=Path,
                    help="scores CSV to write (written whole or not at all)")
     e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
@@ -155,6 +191,30 @@ def register(sub) -> None:
     e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
                    help="scores as given (default), per-judge z-scored, or gold-calibrated")
     e.set_defaults(func=_export)
+    st = jsub.add_parser("status", help="judges, trajectories, leases, the last fit",
+                         description="How the study stands: judges done / in progress / "
+                                     "flagged, trajectories by number of scores, leases held "
+                                     "and expiring, the last fit and agreement.")
+    _db_option(st)
+    st.add_argument("--json", action="store_true", help="print JSON instead of text")
+    st.set_defaults(func=_status)
+    for name, what in (("pause", "judges keep their claims but get no new task"),
+                       ("resume", "judges get tasks again"),
+                       ("close", "judges see the completion page; no answer is taken")):
+        sp = jsub.add_parser(name, help=f"{name} the study: {what}")
+        _db_option(sp)
+        sp.set_defaults(func=_set_state, state={"pause": "paused", "resume": "open",
+                                                "close": "closed"}[name])
+    rv = jsub.add_parser("revoke", help="revoke a judge's link (or every admin link)",
+                         description="The judge's link stops working and its sessions end "
+                                     "at once; its unfinished claims go back to the pool, its "
+                                     "scores stay. --admin revokes every admin link (make a "
+                                     "new one with invite --admin).")
+    _db_option(rv)
+    who = rv.add_mutually_exclusive_group(required=True)
+    who.add_argument("--judge", type=int, metavar="ID", help="the judge's id (see status)")
+    who.add_argument("--admin", action="store_true", help="every admin link and session")
+    rv.set_defaults(func=_revoke)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
 
 
@@ -202,6 +262,7 @@ def _open_new(db):
 def _init(args) -> int:
     _need_extra()
     from ..judge.scale import parse_scale
+    from ..judge.storage import mask_url
     from ..judge.study import Study, new_study, study_from_terrain
 
     scale = parse_scale(args.scale)
@@ -227,7 +288,7 @@ def _init(args) -> int:
             raise ValueError(f"--terrain: unknown terrain {name!r}; shipped: "
                              f"{', '.join(T.available())}")
         terrain = T.load(name)
-    storage = _open_new(args.db)
+    storage = _open_new(_db(args))
     try:
         if isinstance(terrain, dict):
             new_study(storage, k=args.raters_per_trajectory, scale=scale, **terrain, **opts)
@@ -264,7 +325,7 @@ def _init(args) -> int:
                                **opts)
         storage.set_config("n_judges_planned", args.max_judges or len(names))
         study = Study(storage)
-        print(f"study in {args.db}: {len(study.ext_ids)} trajectories "
+        print(f"study in {mask_url(_db(args))}: {len(study.ext_ids)} trajectories "
               f"({sum(g is not None for g in study.gold_scores)} gold), "
               f"{args.raters_per_trajectory} raters each, scale {scale.describe()}, "
               f"{study.quota()} tasks per judge")
@@ -280,7 +341,7 @@ def _init(args) -> int:
         print("invitation links (send one to each judge; the admin link is for you):"
               if names else "admin link (for you):")
         _print_links(storage, names, args.base_url)
-        print(f"serve it: dmirl judge serve --db {args.db}")
+        print(f"serve it: dmirl judge serve --db {mask_url(_db(args))}")
     finally:
         storage.close()
     return 0
@@ -376,10 +437,10 @@ def _terrain_from_dir(d: Path, image: Path | None) -> dict:
 def _import(args) -> int:
     _need_extra()
     from .. import io as dio
-    from ..judge.storage import Storage
+    from ..judge.storage import Storage, mask_url
     from ..judge.study import Study
 
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         study = Study(storage)
         trajs, ids = dio.read_trajectories(args.trajectories, n_states=study.Phi.shape[0])
@@ -392,7 +453,8 @@ def _import(args) -> int:
             for r, v in zip(rows.tolist(), scores.tolist()):
                 golds[r] = study.scale.check(v) if study.scale.kind == "points" else float(v)
         n = storage.add_trajectories(ids, [list(t) for t in trajs], golds)
-        print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to {args.db}")
+        print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to "
+              f"{mask_url(_db(args))}")
     finally:
         storage.close()
     return 0
@@ -402,7 +464,7 @@ def _invite(args) -> int:
     _need_extra()
     from ..judge.storage import Storage
 
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         if args.admin:
             print(f"  admin: {args.base_url.rstrip('/')}/join/{storage.add_admin()}")
@@ -415,52 +477,39 @@ def _invite(args) -> int:
     return 0
 
 
-def _load_strategy(spec: str):
-    if spec == "random":
-        return None
-    import importlib
-
-    mod, _, attr = spec.partition(":")
-    if not attr:
-        raise ValueError(f"--strategy: expected random or module:attribute, got {spec!r}")
-    try:
-        obj = getattr(importlib.import_module(mod), attr)
-    except (ImportError, AttributeError) as exc:
-        raise ValueError(f"--strategy: cannot load {spec!r}: {exc}") from None
-    if isinstance(obj, type):
-        obj = obj()
-    if not callable(getattr(obj, "select", None)):
-        raise ValueError(f"--strategy: {spec!r} has no select(pool, scored, model, b, rng)")
-    return obj
-
-
 def _is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return False
+    from ..judge.serving import is_loopback
+
+    return is_loopback(host)
 
 
 def _serve(args) -> int:
     _need_extra()
+    import os
+
     import uvicorn
 
-    from ..judge.app import create_app
-    from ..judge.storage import Storage
+    from ..judge.serving import OPTIONS_ENV, ServeOptions
+    from ..judge.storage import Storage, mask_url
 
-    strategy = _load_strategy(args.strategy)
-    storage = Storage(args.db)
-    app = create_app(storage, strategy=strategy, rng=args.seed,
-                     secure_cookies=args.secure_cookies)
-    if not _is_loopback(args.host):
-        print(f"warning: --host {args.host}: the app is reachable from other machines; serve "
-              "it behind HTTPS (with --secure-cookies) and share links only with your judges",
-              file=sys.stderr)
-    print(f"dmirl judge: serving {args.db} on http://{args.host}:{args.port} "
-          "(open the invitation links printed by dmirl judge init)", flush=True)
-    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    db = _db(args)
+    opts = ServeOptions(db=db, host=args.host, port=args.port, strategy=args.strategy,
+                        seed=args.seed, secure_cookies=args.secure_cookies,
+                        insecure_http=args.insecure_http, base_url=args.base_url,
+                        root_path=args.root_path,
+                        access_log=None if args.access_log == "off" else args.access_log,
+                        session_ttl=args.session_ttl, workers=args.workers).checked()
+    Storage(db).close()  # a missing or foreign database fails here, in plain words
+    if not _is_loopback(args.host) and not args.secure_cookies:
+        print(f"warning: --host {args.host} with --insecure-http: session cookies travel "
+              "in clear text", file=sys.stderr)
+    print(f"dmirl judge: serving {mask_url(db)} at {opts.base_url} (bound to "
+          f"{args.host}:{args.port}, {opts.workers} worker{'s' * (opts.workers > 1)}; open "
+          "the invitation links printed by dmirl judge init)", flush=True)
+    os.environ[OPTIONS_ENV] = opts.to_env()
+    uvicorn.run("dmirl.judge.serving:app_from_env", factory=True, host=args.host,
+                port=args.port, workers=opts.workers, log_level="warning", access_log=False,
+                proxy_headers=True, forwarded_allow_ips=args.forwarded_allow_ips)
     return 0
 
 
@@ -473,7 +522,7 @@ def _export(args) -> int:
 
     # every output path is checked before the study is opened or calibrated
     export_targets(args.out, trajectories=args.trajectories, features=args.features)
-    storage = Storage(args.db)
+    storage = Storage(_db(args))
     try:
         values = None
         if args.calibration != "raw":
@@ -489,4 +538,80 @@ def _export(args) -> int:
     for key in ("trajectories", "features"):
         if key in info:
             print(f"wrote {key} to {info[key]}")
+    return 0
+
+
+def _status(args) -> int:
+    _need_extra()
+    import json
+
+    from ..judge.storage import Storage, mask_url
+    from ..judge.study import Study
+
+    storage = Storage(_db(args))
+    try:
+        info = storage.status(Study(storage).quota())
+    finally:
+        storage.close()
+    if args.json:
+        print(json.dumps(info, indent=2, sort_keys=True))
+        return 0
+    j, lz = info["judges"], info["leases"]
+    print(f"study {mask_url(_db(args))}: {info['state']}, calibration {info['calibration']}")
+    print(f"judges: {j['total']} ({j['done']} done, {j['in_progress']} in progress, "
+          f"{j['not_started']} not started, {j['revoked']} revoked, {j['flagged']} flagged)")
+    print("trajectories by number of scores: " + (", ".join(
+        f"{n} scores: {c}" for n, c in info["trajectories_by_scores"].items()) or "none"))
+    print(f"leases: {lz['held']} held, {lz['expiring']} ending within "
+          f"{lz['expiring_within_s']:g} s")
+    fit = info["last_fit"]
+    if fit is None:
+        print("last fit: none yet (serve the study; it refits as scores come in)")
+    else:
+        print(f"last fit: #{fit['fit_no']} on {fit['n_scores']} scores ({fit['calibration']})"
+              + (f", error: {fit['error']}" if fit.get("error") else ""))
+    agreement = info["agreement"] or {}
+    shown = {k: v for k, v in agreement.items() if isinstance(v, (int, float, str))}
+    print("agreement: " + (", ".join(f"{k} {_num(v)}" for k, v in shown.items()) or "none yet"))
+    return 0
+
+
+def _num(v):
+    if isinstance(v, float):
+        return "0" if abs(v) < 1e-12 else f"{v:.3g}"
+    return str(v)
+
+
+def _set_state(args) -> int:
+    _need_extra()
+    from ..judge.storage import Storage
+
+    storage = Storage(_db(args))
+    try:
+        storage.set_study_state(args.state)
+    finally:
+        storage.close()
+    print({"paused": "paused: judges keep their claims and get no new task (resume with "
+                     "dmirl judge resume)",
+           "open": "open: judges get tasks again",
+           "closed": "closed: judges see the completion page; no answer is taken"}[args.state])
+    return 0
+
+
+def _revoke(args) -> int:
+    _need_extra()
+    from ..judge.storage import Storage
+
+    storage = Storage(_db(args))
+    try:
+        if args.admin:
+            n = storage.revoke_admins()
+            print(f"revoked every admin link; {n} admin session(s) ended (a new link: "
+                  "dmirl judge invite --admin)")
+        else:
+            n = storage.revoke_judge(args.judge)
+            print(f"revoked judge {args.judge}: the link no longer works, {n} session(s) "
+                  "ended, unfinished claims went back to the pool; the scores stay")
+    finally:
+        storage.close()
     return 0

@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import hmac
 import json
+import math
 import re
 import threading
 from importlib import resources
@@ -29,15 +30,20 @@ from fastapi import Depends, Request
 from fastapi.responses import HTMLResponse, JSONResponse
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from .links import absolute
+
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
            "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
-           "judge_session", "submission_id", "AdminPost", "AdminSession", "AnySession",
+           "judge_session", "submission_id", "json_depth", "parse_json_object",
+           "MAX_DEPTH", "MAX_NUMBER_CHARS", "POLL_AFTER", "session_of", "AdminPost", "AdminSession", "AnySession",
            "Body", "Context", "JudgePost", "JudgeSession", "SubmissionId"]
 
 JUDGE_COOKIE = "dmirl_judge"
 ADMIN_COOKIE = "dmirl_admin"
 STATIC_FILES = {"judge.js": "text/javascript", "admin.js": "text/javascript",
                 "style.css": "text/css"}
+#: Seconds after which the judge page asks again when paused or the pool is empty.
+POLL_AFTER = 30
 _CSID = re.compile(r"^[A-Za-z0-9_.:\-]{1,100}$")
 _CSP = ("default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self'; "
         "connect-src 'self'; form-action 'self'; frame-ancestors 'none'; base-uri 'none'")
@@ -80,13 +86,22 @@ class AppContext:
     max_body : int
         Largest accepted request body in bytes.
     secure_cookies : bool
+    root : str
+        The app's root path (``""`` or ``/prefix``); every URL of a page starts with it.
+    base_url : str or None
+        The study's public URL, the only source of absolute links
+        (:func:`dmirl.judge.links.absolute`); None: links are root-relative.
+    session_ttl : float
+        Seconds a session lives after its last use.
     """
 
     def __init__(self, storage, study, refitter, assigner, *, clock, max_body: int,
-                 secure_cookies: bool):
+                 secure_cookies: bool, root: str = "", base_url: str | None = None,
+                 session_ttl: float = 86400.0):
         self.storage, self.study, self.cfg = storage, study, study.config
         self.refitter, self.assigner = refitter, assigner
         self.clock, self.max_body, self.secure_cookies = clock, int(max_body), secure_cookies
+        self.root, self.base_url, self.session_ttl = root, base_url, float(session_ttl)
         package = resources.files("dmirl.judge")
         self.templates = Environment(loader=FileSystemLoader(str(package.joinpath("templates"))),
                                      autoescape=select_autoescape(["html"], default=True))
@@ -96,8 +111,12 @@ class AppContext:
         self._consented = set()  # consent is never withdrawn: remember it, skip the query
 
     def page(self, name: str, status: int = 200, **values) -> HTMLResponse:
-        """The template ``name`` rendered with the study's title."""
-        html = self.templates.get_template(name).render(title=self.cfg["title"], **values)
+        """The template ``name`` rendered with the study's title and the root path
+        (``{{ root }}``, and ``"root"`` in the page's boot JSON)."""
+        if "boot" in values:
+            values["boot"] = {**values["boot"], "root": self.root}
+        html = self.templates.get_template(name).render(title=self.cfg["title"],
+                                                        root=self.root, **values)
         return HTMLResponse(html, status_code=status, headers=security_headers())
 
     def error_page(self, status: int, message: str) -> HTMLResponse:
@@ -107,6 +126,38 @@ class AppContext:
         """Held while a claim is handed out: SQLite has one writer, so its claims queue
         here instead of on the database lock."""
         return self._assign_lock if self.storage.is_sqlite else contextlib.nullcontext()
+
+    def study_gate(self, judge_id: int) -> dict | None:
+        """The reply of ``/api/next`` when the study is paused or closed, else None.
+
+        Paused: the judge keeps its claims and gets none, the page asks again after
+        ``poll_after`` seconds. Closed: the completion page, with the completion code
+        when the judge answered anything (the same policy as a finished share).
+        """
+        state = self.storage.study_state()
+        if state == "open":
+            return None
+        done = self.storage.n_done(judge_id)
+        out = {"ok": True, "state": state, "task": None, "completion_url": None,
+               "progress": {"done": done, "total": self.assigner.quota}}
+        if state == "paused":
+            out.update(message="The study is paused for a moment; this page checks again "
+                               "by itself.", completion_code=None, poll_after=POLL_AFTER)
+        else:
+            out.update(message="The study is closed. Thank you for taking part!",
+                       completion_code=self.cfg.get("completion_code") if done > 0 else None,
+                       poll_after=None)
+        return out
+
+    def check_not_closed(self) -> None:
+        """409 once the study is closed (a late answer stores nothing)."""
+        if self.storage.study_state() == "closed":
+            raise JudgeAppError(409, "the study is closed; answers are no longer taken")
+
+    def link(self, path: str) -> str:
+        """The link of the app's ``path``: absolute under the base URL, else root-relative
+        (never built from the request's ``Host`` header)."""
+        return absolute(self.base_url, path) if self.base_url else self.root + path
 
     def check_consent(self, judge_id: int) -> None:
         """403 unless the judge has consented (when the study asks for consent)."""
@@ -135,10 +186,16 @@ Context = Annotated[AppContext, Depends(context)]
 
 
 def _session(request, ctx, cookie):
+    """The live session of the cookie (not ended, used within the TTL, not revoked)."""
     sid = request.cookies.get(cookie)
     if not sid or len(sid) > 200:
         return None
-    return ctx.storage.session(sid)
+    return ctx.storage.live_session(sid, ctx.clock(), ctx.session_ttl)
+
+
+def session_of(request: Request, ctx: AppContext, cookie: str):
+    """The live session of ``cookie`` in the request, or None (one session per join)."""
+    return _session(request, ctx, cookie)
 
 
 def judge_session(request: Request, ctx: Context):
@@ -222,13 +279,117 @@ async def json_body(request: Request, ctx: Context) -> dict:
         if size > max_body:
             raise JudgeAppError(413, f"request body too large (over {max_body} bytes)")
         chunks.append(chunk)
+    data = parse_json_object(b"".join(chunks)) if size else {}
+    return data
+
+
+#: Deepest nesting of arrays and objects a request body may have.
+MAX_DEPTH = 8
+#: Longest number literal a request body may hold (digits, sign, point, exponent).
+MAX_NUMBER_CHARS = 32
+
+
+def _json_int(text: str) -> int:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _Refused(f"a number literal of {len(text)} characters (at most "
+                       f"{MAX_NUMBER_CHARS})")
+    return int(text)
+
+
+def _json_float(text: str) -> float:
+    if len(text) > MAX_NUMBER_CHARS:
+        raise _Refused(f"a number literal of {len(text)} characters (at most "
+                       f"{MAX_NUMBER_CHARS})")
+    x = float(text)
+    if not math.isfinite(x):
+        raise _Refused(f"{text[:20]} is beyond the range of a finite number")
+    return x
+
+
+def _json_constant(text: str):
+    raise _Refused(f"{text} is not a number JSON allows")
+
+
+class _Refused(ValueError):
+    """A body refused before or while it is parsed (answered 400)."""
+
+
+def json_depth(raw: bytes) -> int:
+    """The deepest nesting of arrays and objects in ``raw``, brackets inside strings
+    not counted; it never recurses, so any body can be measured."""
+    depth = deepest = 0
+    in_string = escaped = False
+    for b in raw:
+        if in_string:
+            if escaped:
+                escaped = False
+            elif b == 0x5C:  # backslash
+                escaped = True
+            elif b == 0x22:  # quote
+                in_string = False
+        elif b == 0x22:
+            in_string = True
+        elif b in (0x5B, 0x7B):  # [ {
+            depth += 1
+            deepest = max(deepest, depth)
+        elif b in (0x5D, 0x7D):  # ] }
+            depth -= 1
+    return deepest
+
+
+def parse_json_object(raw: bytes) -> dict:
+    """A request body as a JSON object, refused (400) before any parsing that could
+    recurse or overflow.
+
+    The nesting is measured first (at most :data:`MAX_DEPTH`), then :func:`json.loads`
+    runs with hooks that refuse number literals longer than
+    :data:`MAX_NUMBER_CHARS` (``10**400`` written out would overflow a float later)
+    and the non-JSON constants ``NaN`` and ``Infinity``.
+
+    Raises
+    ------
+    JudgeAppError
+        400 with one line saying what is wrong.
+    """
     try:
-        data = json.loads(b"".join(chunks).decode("utf-8")) if size else {}
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise JudgeAppError(400, f"malformed JSON body: not UTF-8 ({exc.reason})") from None
+    depth = 0 if raw.count(b"[") + raw.count(b"{") <= MAX_DEPTH else json_depth(raw)
+    if depth > MAX_DEPTH:
+        raise JudgeAppError(400, f"malformed JSON body: nested {depth} deep (at most "
+                                 f"{MAX_DEPTH})")
+    try:
+        data = json.loads(text, parse_int=_json_int, parse_float=_json_float,
+                          parse_constant=_json_constant)
+    except _Refused as exc:
+        raise JudgeAppError(400, f"malformed JSON body: {exc}") from None
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise JudgeAppError(400, f"malformed JSON body: {exc}") from None
     if not isinstance(data, dict):
         raise JudgeAppError(400, "the JSON body must be an object")
+    if b"\\u" in raw and not _encodable(data):
+        raise JudgeAppError(400, "malformed JSON body: a string holds a lone surrogate "
+                                 "(\\ud800-\\udfff), which is not text")
     return data
+
+
+def _encodable(data) -> bool:
+    """Whether every string (keys too) of a parsed body is valid UTF-8 text."""
+    stack = [data]
+    while stack:
+        x = stack.pop()
+        if isinstance(x, dict):
+            stack.extend(x.keys())
+            stack.extend(x.values())
+        elif isinstance(x, list):
+            stack.extend(x)
+        elif isinstance(x, str):
+            try:
+                x.encode("utf-8")
+            except UnicodeEncodeError:
+                return False
+    return True
 
 
 Body = Annotated[dict, Depends(json_body)]

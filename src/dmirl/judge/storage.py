@@ -1,7 +1,8 @@
 """Durable storage of a judging study (SQLAlchemy Core; SQLite or any SQLAlchemy URL).
 
-All SQL of the judge app lives here (the tables are declared in
-:mod:`dmirl.judge.schema`). The rules it keeps (docs/design.md, "The judge app"),
+All SQL of the judge app lives here and in the operator's mixin
+:mod:`dmirl.judge._lifecycle` (state, sessions, revocations, status; the tables are
+declared in :mod:`dmirl.judge.schema`). The rules it keeps (docs/design.md, "The judge app"),
 each pinned by a test in ``tests/judge/test_storage*.py``:
 
 1. **Durable commits.** SQLite runs in WAL mode with ``synchronous=FULL`` (a
@@ -58,6 +59,7 @@ import sqlalchemy as sa
 from sqlalchemy import event
 from sqlalchemy.exc import IntegrityError
 
+from ._lifecycle import STUDY_STATES, LifecycleStore
 from .schema import (
     MIGRATIONS,
     SCHEMA_VERSION,
@@ -78,6 +80,7 @@ from .schema import (
 
 __all__ = [
     "Storage",
+    "STUDY_STATES",
     "Claim",
     "StudyError",
     "NotFound",
@@ -88,6 +91,7 @@ __all__ = [
     "MIGRATIONS",
     "SCHEMA_VERSION",
     "database_url",
+    "mask_url",
     "effective",
     "hash_token",
     "held_by",
@@ -130,6 +134,17 @@ def database_url(db) -> str:
     if "://" in s:
         return s
     return f"sqlite:///{s}"
+
+
+def mask_url(db) -> str:
+    """``db`` fit to print: a URL's password replaced by ``***``, a path as given."""
+    s = str(db)
+    if "://" not in s:
+        return s
+    try:
+        return sa.engine.make_url(s).render_as_string(hide_password=True)
+    except Exception:  # not a URL SQLAlchemy can read: show only its scheme
+        return s.split("://", 1)[0] + "://***"
 
 
 def hash_token(token: str) -> str:
@@ -182,7 +197,7 @@ def effective(table):
 
 
 # ---------------------------------------------------------------------------- storage
-class Storage:
+class Storage(LifecycleStore):
     """A study's database.
 
     Parameters
@@ -223,6 +238,8 @@ class Storage:
         """The engine for reads (on SQLite a second pool whose transactions take no write
         lock; elsewhere the one engine)."""
         return self._reader
+    #: The rows of a table that count (rule 3), for the mixin's queries.
+    effective_rows = staticmethod(effective)
 
     def close(self):
         self.engine.dispose()
@@ -237,6 +254,10 @@ class Storage:
             v = conn.execute(sa.select(sa.func.max(migrations_table.c.version))).scalar()
             return int(v or 0)
 
+    def _applied_versions(self) -> set:
+        with self._reader.connect() as conn:
+            return set(conn.execute(sa.select(migrations_table.c.version)).scalars())
+
     def migrate(self, create: bool = False) -> int:
         """Apply the missing migrations; returns the schema version."""
         current = self.schema_version()
@@ -244,11 +265,12 @@ class Storage:
             raise RuntimeError(f"database schema version {current} is newer than this dmirl "
                                f"(version {SCHEMA_VERSION}); upgrade dmirl")
         if current == 0 and not create:
-            raise ValueError(f"--db: {self.url} holds no dmirl study (make one with "
+            raise ValueError(f"--db: {mask_url(self.url)} holds no dmirl study (make one with "
                              "dmirl judge init)")
+        applied = self._applied_versions() if current else set()
         for version, name, fn in MIGRATIONS:
-            if version <= current:
-                continue
+            if version in applied:  # by number, not "above the highest": 2 and 3 are
+                continue  # independent, and either may have been applied first
             with self.engine.begin() as conn:
                 migrations_table.create(conn, checkfirst=True)
                 fn(conn)
@@ -261,7 +283,7 @@ class Storage:
         """Write the study's configuration and blobs (image, features) once."""
         with self.engine.begin() as conn:
             if conn.execute(sa.select(sa.func.count()).select_from(config_table)).scalar():
-                raise ValueError(f"--db: {self.url} already holds a study")
+                raise ValueError(f"--db: {mask_url(self.url)} already holds a study")
             conn.execute(config_table.insert(), [{"key": k, "value": json.dumps(v)}
                                                  for k, v in config.items()])
             if blobs:
@@ -373,21 +395,23 @@ class Storage:
         h = hash_token(token)
         with self._reader.connect() as conn:
             jid = conn.execute(sa.select(judges_table.c.id).where(
-                judges_table.c.token_hash == h)).scalar()
+                (judges_table.c.token_hash == h) & judges_table.c.revoked_at.is_(None))).scalar()
             if jid is not None:
                 return ("judge", int(jid))
             if conn.execute(sa.select(admins_table.c.id).where(
-                    admins_table.c.token_hash == h)).scalar() is not None:
+                    (admins_table.c.token_hash == h) & admins_table.c.revoked_at.is_(None))
+                    ).scalar() is not None:
                 return ("admin", None)
         return None
 
-    def new_session(self, judge_id, is_admin: bool) -> tuple[str, str]:
+    def new_session(self, judge_id, is_admin: bool, now=None) -> tuple[str, str]:
         """A server-side session; returns ``(session_id, csrf_token)``."""
         sid, csrf = new_token(32), new_token(24)
+        now = time.time() if now is None else now
         with self.engine.begin() as conn:
             conn.execute(sessions_table.insert().values(
                 id_hash=hash_token(sid), judge_id=judge_id, is_admin=bool(is_admin),
-                csrf=csrf, created_at=time.time()))
+                csrf=csrf, created_at=now, last_seen_at=now))
         return sid, csrf
 
     def session(self, session_id: str):

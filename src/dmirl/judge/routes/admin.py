@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import io
+import os
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
@@ -12,6 +13,7 @@ from ..deps import AdminPost, AdminSession, Body, Context, JudgeAppError, json_o
 from ..export import write_scores_csv
 from ..participants import participant_rows
 from ..results import CALIBRATIONS
+from ..storage import STUDY_STATES
 
 router = APIRouter(prefix="/admin")
 
@@ -19,7 +21,8 @@ router = APIRouter(prefix="/admin")
 @router.get("")
 def admin_page(s: AdminSession, ctx: Context):
     refitter, study = ctx.refitter, ctx.study
-    boot = {"csrf": s.csrf, "calibrations": list(CALIBRATIONS)}
+    boot = {"csrf": s.csrf, "calibrations": list(CALIBRATIONS),
+            "state": ctx.storage.study_state()}
     return ctx.page("admin.html", boot=boot, results=refitter.summary(),
                     judges=refitter.judge_table(), calibrations=CALIBRATIONS,
                     calibration=refitter.calibration, study=study.public_config(),
@@ -30,7 +33,9 @@ def admin_page(s: AdminSession, ctx: Context):
 @router.get("/api/results")
 def admin_results(_s: AdminSession, ctx: Context):
     return json_ok({"ok": True, "results": ctx.refitter.summary(),
-                    "judges": ctx.refitter.judge_table()})
+                    "judges": ctx.refitter.judge_table(),
+                    "calibration": ctx.refitter.calibration, "state": ctx.storage.study_state(),
+                    "worker": os.getpid()})
 
 
 @router.get("/reward.png")
@@ -43,22 +48,31 @@ def admin_reward(_s: AdminSession, ctx: Context):
 async def admin_calibration(_s: AdminPost, data: Body,
                             ctx: Context):
     mode = data.get("mode")
-    if mode not in CALIBRATIONS:
+    if not isinstance(mode, str) or mode not in CALIBRATIONS:
         raise JudgeAppError(422, f"mode: expected one of {', '.join(CALIBRATIONS)}")
     ctx.refitter.set_calibration(mode)
     return json_ok({"ok": True, "mode": mode})
 
 
+@router.post("/api/state")
+async def admin_state(_s: AdminPost, data: Body, ctx: Context):
+    """Open, pause or close the study (``{"state": "open" | "paused" | "closed"}``)."""
+    state = data.get("state")
+    if not isinstance(state, str) or state not in STUDY_STATES:
+        raise JudgeAppError(422, f"state: expected one of {', '.join(STUDY_STATES)}")
+    await run_in_threadpool(ctx.storage.set_study_state, state, ctx.clock())
+    return json_ok({"ok": True, "state": state})
+
+
 @router.post("/api/judges")
-async def admin_new_judge(request: Request, _s: AdminPost,
+async def admin_new_judge(_s: AdminPost,
                           data: Body, ctx: Context):
     name = data.get("name")
     if not isinstance(name, str) or not name.strip() or len(name) > 200:
         raise JudgeAppError(422, "name: expected 1-200 characters")
     jid, token = await run_in_threadpool(ctx.storage.add_judge, name.strip())
-    base = str(request.base_url).rstrip("/")
     return json_ok({"ok": True, "judge_id": jid, "name": name.strip(),
-                    "link": f"{base}/join/{token}"})
+                    "link": ctx.link(f"/join/{token}")})
 
 
 @router.get("/export.csv")

@@ -16,7 +16,16 @@ from __future__ import annotations
 from fastapi import APIRouter
 from starlette.concurrency import run_in_threadpool
 
-from ..deps import AppContext, Body, Context, JudgeAppError, JudgePost, SubmissionId, json_ok
+from ..deps import (
+    POLL_AFTER,
+    AppContext,
+    Body,
+    Context,
+    JudgeAppError,
+    JudgePost,
+    SubmissionId,
+    json_ok,
+)
 from ..protocol import cant_judge_cap, completion_link
 from ..protocol_store import ProtocolRecords
 
@@ -38,6 +47,9 @@ def _finished(out: dict, state: str, message: str, code, url) -> dict:
 
 def _task(ctx: AppContext, judge_id: int) -> dict:
     """The judge's next task (or why there is none) and its progress."""
+    gate = ctx.study_gate(judge_id)  # paused or closed: no claim is handed out
+    if gate is not None:
+        return gate
     now = ctx.clock()
     proto, rec = ctx.study.protocol, ProtocolRecords(ctx.storage)
     quota = ctx.assigner.quota
@@ -77,7 +89,7 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
             if proto.exit_question and (jp is None or jp.exit_answer is None):
                 out["exit_question"] = proto.exit_question
             return out
-        out.update(state="empty", poll_after=30,
+        out.update(state="empty", poll_after=POLL_AFTER,
                    message="There is nothing left to score right now. Please wait a moment: "
                            "walks others did not finish come back.")
         return out
@@ -135,6 +147,7 @@ async def api_score(s: JudgePost, data: Body,
     task_id = _task_id(data)
 
     def work():
+        ctx.check_not_closed()
         ctx.check_consent(s.judge_id)
         now, rec = ctx.clock(), ProtocolRecords(ctx.storage)
         practice = rec.practice_by_task(task_id)

@@ -18,6 +18,8 @@ from ..deps import (
     Context,
     JudgeAppError,
     JudgeSession,
+    json_ok,
+    session_of,
 )
 from ..markdown import render_markdown
 from ..protocol import completion_link
@@ -47,7 +49,12 @@ def join(token: str, request: Request, ctx: Context):
     if who is None:
         raise JudgeAppError(403, "unknown invitation link (check that it was copied whole)")
     kind, judge_id = who
-    sid, _ = storage.new_session(judge_id, kind == "admin")
+    cookie = JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE
+    mine = session_of(request, ctx, cookie)  # one session per join, not one per GET
+    if mine is not None and mine.judge_id == judge_id and mine.is_admin == (kind == "admin"):
+        sid = request.cookies[cookie]
+    else:
+        sid, _ = storage.new_session(judge_id, kind == "admin", ctx.clock())
     if kind == "judge":
         params = {}
         for name in ctx.cfg.get("param_names", []):
@@ -61,10 +68,12 @@ def join(token: str, request: Request, ctx: Context):
 
 def _signed_in(request, ctx, sid, kind):
     """The same-site redirect page that sets the session cookie."""
-    target = request.scope.get("root_path", "") + ("/judge" if kind == "judge" else "/admin")
+    target = ctx.root + ("/judge" if kind == "judge" else "/admin")
+    cookie = JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE
     resp = ctx.page("join.html", target=target)
-    resp.set_cookie(JUDGE_COOKIE if kind == "judge" else ADMIN_COOKIE, sid,
-                    httponly=True, samesite="strict", secure=ctx.secure_cookies, path="/")
+    resp.set_cookie(cookie, sid,
+                    httponly=True, samesite="strict", secure=ctx.secure_cookies,
+                    path=ctx.root or "/")
     resp.headers["Referrer-Policy"] = "no-referrer"
     resp.headers["Cache-Control"] = "no-store"
     return resp
@@ -106,8 +115,25 @@ def open_study(token: str, request: Request, ctx: Context):
                         link=completion_link(proto.completion_url, code))
     if not new and params:
         storage.set_judge_params(jid, params)
-    sid, _ = storage.new_session(jid, False)
+    sid, _ = storage.new_session(jid, False, ctx.clock())
     return _signed_in(request, ctx, sid, "judge")
+
+
+@router.post("/logout")
+def logout(request: Request, s: AnySession, ctx: Context):
+    """End the request's sessions (CSRF checked) and clear their cookies."""
+    got = request.headers.get("x-csrf-token", "")
+    if not got or not hmac.compare_digest(got.encode(), s.csrf.encode()):
+        raise JudgeAppError(403, "missing or wrong CSRF token (X-CSRF-Token header)")
+    for cookie in (JUDGE_COOKIE, ADMIN_COOKIE):
+        sid = request.cookies.get(cookie)
+        if sid and len(sid) <= 200:
+            ctx.storage.end_session(sid, ctx.clock())
+    resp = json_ok({"ok": True})
+    for cookie in (JUDGE_COOKIE, ADMIN_COOKIE):
+        resp.delete_cookie(cookie, path=ctx.root or "/", secure=ctx.secure_cookies,
+                           httponly=True, samesite="strict")
+    return resp
 
 
 @router.get("/judge")
@@ -122,7 +148,7 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
             "width": study.width, "height": study.height,
             "undo_window": float(cfg["undo_window"]),
             "consent_required": bool(cfg.get("consent_text")) and j.consent_at is None,
-            "root": request.scope.get("root_path", ""), "instructions_first": not started,
+            "instructions_first": not started,
             "anchors": anchors, "min_view": study.protocol.min_view}
     return ctx.page("judge.html", boot=boot, consent_text=cfg.get("consent_text"),
                     judge_name=j.name, scale=study.scale,
