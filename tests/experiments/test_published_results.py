@@ -39,18 +39,6 @@ RUNS = {
     "active": (["reproduce", "active"], 3, {"results/active.csv": "active.csv"}),
 }
 
-#: Published by an earlier version of the code: the current code gives the same rows,
-#: seeds and labels, and f within this absolute difference (checked instead of bytes).
-#: yell-meadow's companion predates the MDP solver's changes (docs/RESULTS.md); active
-#: and compare were written before the figures' last regeneration, whose evaluation
-#: changes moved f in the last bits only.
-STALE = {
-    "results/yell-meadow/fig1d_estimators.csv": 5e-3,
-    "results/active.csv": 1e-15,
-    "results_compare/compare.csv": 1e-15,
-}
-
-
 def _rows(text: str, trials=None) -> tuple:
     """``(header, lines)`` of a CSV's text, the lines of the first ``trials`` trials only."""
     header, *lines = text.split("\n")
@@ -60,10 +48,6 @@ def _rows(text: str, trials=None) -> tuple:
         col = header.split(",").index("trial")
         lines = [line for line in lines if int(next(csv.reader([line]))[col]) < trials]
     return header, lines
-
-
-def _f_columns(header: str) -> list:
-    return [i for i, name in enumerate(header.split(",")) if name in ("f", "f_train")]
 
 
 @pytest.mark.parametrize("run", sorted(RUNS))
@@ -80,25 +64,10 @@ def test_published_csvs_are_regenerated_byte_for_byte(run, tmp_path):
         got_header, got = _rows(text, None)
         assert want and got_header == want_header, published
         expected = "\n".join([want_header, *want]) + "\n"
-        if published not in STALE:
-            if text.encode() != expected.encode():
-                bad = next((i for i, (a, b) in enumerate(zip(got + [""], want + [""]))
-                            if a != b), 0)
-                problems.append(f"{published}: {len(got)} rows vs {len(want)}; first "
-                                f"difference at row {bad}:\n  got  {got[bad:bad + 1]}\n"
-                                f"  want {want[bad:bad + 1]}")
-            continue
-        # an earlier code version's file: every field but f identical, f within STALE
-        assert text.encode() != expected.encode(), \
-            f"{published} is reproduced byte for byte now: remove it from STALE"
-        assert len(got) == len(want), published
-        fcols = _f_columns(want_header)
-        worst = 0.0
-        for a, b in zip(csv.reader(got), csv.reader(want)):
-            assert [x for i, x in enumerate(a) if i not in fcols] == \
-                [x for i, x in enumerate(b) if i not in fcols], (published, a, b)
-            worst = max([worst] + [abs(float(a[i]) - float(b[i])) for i in fcols])
-        if worst > STALE[published]:
-            problems.append(f"{published}: f differs by up to {worst:.3g} "
-                            f"(> {STALE[published]:g})")
+        if text.encode() != expected.encode():
+            bad = next((i for i, (a, b) in enumerate(zip(got + [""], want + [""]))
+                        if a != b), 0)
+            problems.append(f"{published}: {len(got)} rows vs {len(want)}; first "
+                            f"difference at row {bad}:\n  got  {got[bad:bad + 1]}\n"
+                            f"  want {want[bad:bad + 1]}")
     assert not problems, "\n".join(problems)
