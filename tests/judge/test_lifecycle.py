@@ -56,7 +56,7 @@ def test_pause_holds_claims_close_shows_the_completion_page(setup):
     assert other["state"] == "paused"
     assert st.status(3, now=clock())["leases"]["held"] == 1  # the claim is held, no new one
     # the held claim can still be scored
-    ok = j.post("/api/score", {"trajectory_id": task["trajectory_id"], "value": 5,
+    ok = j.post("/api/score", {"task_id": task["task_id"], "value": 5,
                                "client_submission_id": "s1"})
     assert ok.status_code == 200, ok.text
     a.post("/admin/api/state", {"state": "open"})
@@ -66,7 +66,7 @@ def test_pause_holds_claims_close_shows_the_completion_page(setup):
     r = j.post("/api/next").json()
     assert r["state"] == "closed" and r["completion_code"] == st.config()["completion_code"]
     assert r["poll_after"] is None
-    late = j.post("/api/score", {"trajectory_id": task["trajectory_id"], "value": 5,
+    late = j.post("/api/score", {"task_id": task["task_id"], "value": 5,
                                  "client_submission_id": "s2"})
     assert late.status_code == 409 and "closed" in late.json()["error"]
     assert len(st.effective_scores()) == 1
@@ -79,8 +79,8 @@ def test_an_exhausted_pool_is_empty_and_asks_again(setup):
     first, second = Client(app, tokens[0]), Client(app, tokens[1])
     for _ in range(3):
         assert first.post("/api/next").json()["state"] == "task"  # holds all three
-        tid = first.post("/api/next").json()["task"]["trajectory_id"]
-        first.post("/api/score", {"trajectory_id": tid, "value": 1,
+        tid = first.post("/api/next").json()["task"]["task_id"]
+        first.post("/api/score", {"task_id": tid, "value": 1,
                                   "client_submission_id": f"x{tid}"})
     r = second.post("/api/next").json()
     assert (r["state"], r["poll_after"]) == ("empty", 30)
