@@ -439,7 +439,7 @@ def test_a_version_1_database_gets_the_protocol_tables(db_url, monkeypatch):
     st.close()
     monkeypatch.undo()
     st = Storage(db_url)
-    assert st.schema_version() == 2
+    assert st.schema_version() == storage_module.SCHEMA_VERSION  # 2 and every later one
     ProtocolRecords(st).add_protocol_items("practice", [[0, 1]], [3.0])
     assert len(ProtocolRecords(st).protocol_items("practice")) == 1
     st.close()

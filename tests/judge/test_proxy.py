@@ -72,7 +72,8 @@ def test_every_url_of_the_pages_starts_with_the_root_path(study):
     page = c.get("/study/judge").text
     assert '"root": "/study"' in page
     urls = re.findall(r'(?:href|src)="([^"]+)"', page)
-    assert urls and all(u.startswith("/study/") for u in urls), urls
+    # in-page anchors ("#") never reach the server; every other URL is under the prefix
+    assert urls and all(u.startswith(("/study/", "#")) for u in urls), urls
     a = TestClient(app)
     a.get(f"/study/join/{admin}")
     admin_page = a.get("/study/admin").text
@@ -217,6 +218,8 @@ def test_a_judge_scores_through_nginx_with_tls_under_a_prefix(tmp_path, tmp_log,
             page.wait_for_url(re.compile(r".*/study/judge$"))
             cookie = [c for c in ctx.cookies() if c["name"] == "dmirl_judge"][0]
             assert cookie["secure"] and cookie["httpOnly"] and cookie["path"] == "/study"
+            page.wait_for_selector("#instructions:not([hidden])")  # the instructions first
+            page.click("#instructions-close")
             page.wait_for_selector("#path")
             for i in range(2):
                 page.keyboard.press(str(3 + i))
