@@ -26,6 +26,7 @@ A strategy is a small object with one method::
 ``b`` : int >= 1
     How many to pick.
 ``rng`` : Generator, int or None
+    The random stream of a randomised strategy.
 
 Returns ``(b,)`` int ndarray: distinct indices into the pool, not in
 ``scored``, in the order they were picked (a batch is chosen greedily: each

@@ -172,7 +172,7 @@ _CONTROLLER = []
 def single_threaded_blas():
     """Context limiting BLAS to one thread while it lasts (process-wide).
 
-    The wide solvers' BLAS work is on tiny matrices (r x |W|, |A| x |A|), where
+    The wide solvers' BLAS work is on tiny matrices (``r x |W|``, ``|A| x |A|``), where
     threads only add synchronisation and, on shared cores, spin between calls.
     Uses threadpoolctl, a scikit-learn dependency.
 

@@ -18,14 +18,17 @@ on the scaled features is ``w = u / s`` in the original units, and
 object, :class:`FeatureScaler`, owns the scale so that ``M`` and ``Phi``
 cannot be scaled differently by mistake.
 
-Methods (``s_j`` for feature ``j``, over the chosen states)
+Methods (``s_j`` for feature ``j``, over the chosen states):
 
-``"none"``  ``s_j = 1``.
-``"max"``   ``s_j = max_s |phi_j(s)|``.
-``"std"``   ``s_j = sqrt(mean_s phi_j(s)^2 - (mean_s phi_j(s))^2)``, the
-            population standard deviation over states. The data are *not*
-            centred; only the divisor uses the spread. A feature that is
-            constant over the states (std 0) falls back to ``max |phi_j|``.
+``"none"``
+    ``s_j = 1``.
+``"max"``
+    ``s_j = max_s |phi_j(s)|``.
+``"std"``
+    ``s_j = sqrt(mean_s phi_j(s)^2 - (mean_s phi_j(s))^2)``, the
+    population standard deviation over states. The data are *not*
+    centred; only the divisor uses the spread. A feature that is
+    constant over the states (std 0) falls back to ``max |phi_j|``.
 
 A feature that is zero on every state gets ``s_j = 1`` (its weight is
 irrelevant to every reward on those states).

@@ -84,12 +84,12 @@ class EpisodeSet:
 
     Attributes
     ----------
-    observations : (N, *obs_shape) ndarray, read-only
+    observations : ``(N, *obs_shape)`` ndarray, read-only
     offsets : (r + 1,) int64 ndarray, read-only
     features : (N, k) float64 ndarray, read-only
         ``phi(o)`` of every observation.
     gamma : float in [0, 1]
-    actions : (N - r, *act_shape) ndarray or None, read-only
+    actions : ``(N - r, *act_shape)`` ndarray or None, read-only
     rewards : (N - r,) float64 ndarray or None, read-only
         The environment's reward after each step.
     terminated, truncated : (r,) bool ndarray, read-only

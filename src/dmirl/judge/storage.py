@@ -676,8 +676,9 @@ class Storage:
 
         Returns
         -------
-        rows : list of Row with ``id, judge_id, trajectory_id, ext_id, value,
-            submitted_at, client_submission_id, gold_score``.
+        rows : list of Row
+            With ``id, judge_id, trajectory_id, ext_id, value, submitted_at,
+            client_submission_id, gold_score``.
         """
         sc, t = scores_table, trajectories_table
         with self._reader.connect() as conn:
