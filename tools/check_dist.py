@@ -22,7 +22,7 @@ from pathlib import Path, PurePosixPath
 
 TOP_LEVEL = ["pyproject.toml", "README.md", "LICENSE", "CHANGELOG.md", "PKG-INFO"]
 CACHE_PARTS = {"__pycache__", ".pytest_cache", ".hypothesis", ".dmirl-cache", "_build",
-               ".venv", ".venv-wheel", ".ruff_cache"}
+               ".venv", ".venv-wheel", ".venv-sdist", ".ruff_cache"}
 
 
 def tracked_package_files(root: Path) -> list[str]:
@@ -61,7 +61,7 @@ def check(dist: Path, root: Path) -> list[str]:
     if not wheels[0].name.startswith(f"dmirl-{version}-"):
         problems.append(f"sdist is version {version}, the wheel is {wheels[0].name}")
     print(f"check_dist: {sdists[0].name} ({len(sdist)} files), {wheels[0].name} "
-          f"({len(wheel)} files), {len(wanted)} tracked package files in both")
+          f"({len(wheel)} files), {len(wanted)} tracked package files looked for in each")
     return problems
 
 
