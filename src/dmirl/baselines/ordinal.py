@@ -192,7 +192,6 @@ class OrdinalRegression(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEsti
         self.feature_scale = feature_scale
 
     @fit_context
-
     def fit(self, X, y):
         """Fit ``(w, thresholds)`` to the ratings implied by the scores ``y``.
 

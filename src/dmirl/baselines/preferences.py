@@ -108,7 +108,6 @@ class BradleyTerry(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator
         self.C = C
 
     @fit_context
-
     def fit(self, X, y):
         """Fit ``w`` to the comparisons implied by ``y``.
 
