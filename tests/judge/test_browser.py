@@ -103,8 +103,11 @@ def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
                                  box["y"] + box["height"] / 2)
                 assert page.inner_text("#score-value") != "not set"
                 page.click("#submit")
-                page.wait_for_function("document.getElementById('status').textContent"
-                                       ".startsWith('Saved')")
+                # the next walk is shown once the score is stored: progress moves on
+                page.wait_for_function(f"document.getElementById('progress').textContent "
+                                       f"=== '{12 + i} of 14'")
+                assert page.inner_text("#status").startswith("Saved"), page.inner_text("#status")
+                assert page.inner_text("#score-value") == "not set"
                 page.evaluate("document.getElementById('status').textContent = ''")
             # the admin page: the map changes after more scores
             admin_page = ctx.new_page()

@@ -170,6 +170,7 @@ def test_the_whole_task_is_visible_without_scrolling(study_server, browser, size
     try:
         j.page.keyboard.press("7")
         j.page.keyboard.press("Enter")
+        j.wait_text("progress", r"^2 of 14$")            # the next walk is shown
         j.wait_text("status", r"^Saved: 7 ")             # a status message is on screen too
         w, h = size
         for id_ in SCORE_IDS:
@@ -281,6 +282,38 @@ def test_the_slider_is_reset_after_a_submit_and_undo_gives_the_score_back(study_
         assert j.js("document.getElementById('path').getAttribute('points')") == first
         assert j.text("score-value") == "8.5"
         assert j.js("document.getElementById('undo').disabled")  # only the last answer
+        assert not j.errors, j.errors
+    finally:
+        j.close()
+
+
+def test_keys_and_clicks_while_the_next_walk_loads_belong_to_no_walk(study_server, browser):
+    """A second Enter, a digit and a click on the scale sent while the answer is on its way
+    are ignored: one score is stored, the next walk starts unset, no refusal is shown."""
+    server, tokens = study_server
+    j = Judge(browser, server, next(tokens), 1366, 768)
+    try:
+        sent = []
+
+        def slow(route):
+            sent.append(route.request.url)
+            time.sleep(0.6)  # the answer and the next walk take a while to arrive
+            route.continue_()
+
+        j.page.route("**/api/score", slow)
+        j.page.route("**/api/next", slow)
+        j.page.keyboard.press("7")
+        j.page.keyboard.press("Enter")
+        j.page.keyboard.press("Enter")
+        j.page.keyboard.press("3")
+        j.page.keyboard.press("ArrowRight")
+        box = j.box("score-range")
+        j.page.mouse.click(box["x"] + box["width"] * 0.9, box["y"] + box["height"] / 2)
+        assert j.text("score-value") == "7"  # the value on its way stays on screen
+        j.wait_text("progress", r"^2 of 14$")
+        assert j.text("status") == "Saved: 7 for the last walk."
+        assert j.text("score-value") == "not set"
+        assert sum(u.endswith("/api/score") for u in sent) == 1, sent
         assert not j.errors, j.errors
     finally:
         j.close()

@@ -329,10 +329,12 @@
     }
   }
   function stepBy(d) {
+    if (busy) return;
     if (value === null) { setValue(middle); return; }
     setValue(values[Math.max(0, Math.min(values.length - 1, nearestIndex(value) + d))]);
   }
   function digit(d) {
+    if (busy) return;
     const v = digitValue(d);
     if (v !== null) setValue(v);
   }
@@ -539,10 +541,18 @@
   }
 
   // send an answer (score or can't judge); on a lost connection the same body goes again
+  // The answer and the loading of the next walk are one busy period: a second Enter, a digit
+  // or a click on the scale before the next walk is shown would belong to no walk.
   async function answer(path, body, what) {
     busy = true;
+    try {
+      await answerNow(path, body, what);
+    } finally {
+      busy = false;
+    }
+  }
+  async function answerNow(path, body, what) {
     const r = await post(path, body);
-    busy = false;
     const score = what.kind === "score" ? `your score ${fmt(what.value)}` : "your answer";
     if (r.status === 200 && r.data.kind === "practice") {
       showFeedback(r.data);
@@ -605,22 +615,23 @@
     body = body || {client_submission_id: newId()};
     busy = true;
     const r = await post("/api/undo", body);
-    busy = false;
     if (r.status === 200) {
       undoUntil = 0;  // only the last answer can be undone
       const was = lastAnswer;
       lastAnswer = null;
       const kind = r.data.undone === "cant_judge" ? "your \"can't judge\"" : "your score";
       const v = was && was.kind === "score" ? was.value : null;
-      await next();
+      try { await next(); } finally { busy = false; }
       const same = task && r.data.task_id && task.task_id === r.data.task_id;
       if (same && v !== null) setValue(v);
       status(`Undone: ${same && v !== null ? "your score " + fmt(v) : kind} was withdrawn` +
              (same ? "; that walk is shown again." : "."), "ok");
       tick();
     } else if (r.status === 0) {
+      busy = false;
       offline(() => undo(body), "");
     } else {
+      busy = false;
       if (r.status === 409) undoUntil = 0;
       status(plain(r), "error");
       tick();
@@ -654,12 +665,14 @@
   $("scale-form").addEventListener("submit", (e) => e.preventDefault());
   if (scale.kind === "points") {
     document.querySelectorAll('input[name="score"]').forEach((r) =>
-      r.addEventListener("change", () => setValue(parseFloat(r.value))));
+      r.addEventListener("change", () => setValue(busy ? value : parseFloat(r.value))));
   } else {
     // "input" when the thumb moves; "change" also when the judge clicks where the hidden
     // thumb rests (the middle), which is a choice too
-    range.addEventListener("input", () => setValue(parseFloat(range.value)));
-    range.addEventListener("change", () => setValue(parseFloat(range.value)));
+    // while an answer is being sent the scale keeps the value that was sent
+    const fromRange = () => { if (busy) setValue(value); else setValue(parseFloat(range.value)); };
+    range.addEventListener("input", fromRange);
+    range.addEventListener("change", fromRange);
   }
   document.addEventListener("keydown", (e) => {
     if (e.ctrlKey || e.metaKey || e.altKey) return;
@@ -679,6 +692,7 @@
     }
     if (t && t.tagName === "BUTTON" && (k === "Enter" || k === " ")) return;
     let done = true;
+    if (busy && (/^[0-9]$/.test(k) || k === "Home" || k === "End")) { e.preventDefault(); return; }
     if (/^[0-9]$/.test(k)) digit(parseInt(k, 10));
     else if (k === "ArrowRight" || k === "ArrowUp") stepBy(1);
     else if (k === "ArrowLeft" || k === "ArrowDown") stepBy(-1);
