@@ -3,10 +3,12 @@
 * Deterministic MDPs: the kernel evaluates a deterministic policy exactly in
   O(S) (a functional graph: closed-form cycle values, then back-substitution
   along the trees), which makes each Howard iteration a few microseconds.
-* Stochastic MDPs: inexact Howard policy iteration on a padded row layout
-  (:class:`Ell`) of the transitions, with BiCGSTAB evaluations certified on
-  the true residual; a batch of rewards is spread over threads
-  (:mod:`dmirl.mdp.threads`; the kernels release the GIL).
+* Stochastic MDPs: modified policy iteration on a padded row layout
+  (:class:`Ell`) of the transitions, with evaluations certified on the true
+  residual (value iteration with the value correction, or BiCGSTAB where the
+  chain mixes slowly) and greedy steps that skip the states whose choice is
+  known; a batch of rewards is spread over threads (:mod:`dmirl.mdp.threads`;
+  the kernels release the GIL).
 
 This module wraps the kernels of :mod:`dmirl.mdp._kernels` (imported on first
 use, and only here); their product budget and certificates come from the
@@ -157,7 +159,7 @@ def stack_ell(mdp: TabularMDP) -> Ell:
 def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.ndarray,
                               gamma: float, tie_tol: np.ndarray, eval_tol: np.ndarray,
                               max_iter: int, max_matvecs: int):
-    """Inexact Howard policy iteration on the stacked transitions, compiled.
+    """Modified policy iteration on the stacked transitions, compiled.
 
     Parameters
     ----------

@@ -2,9 +2,11 @@
 
 Deterministic MDPs: each evaluation is exact (an O(S) walk of the policy's
 functional graph when compiled, pointer doubling in numpy). Stochastic MDPs:
-inexact policy iteration whose evaluations are warm-started BiCGSTAB solves
-(:mod:`dmirl.mdp.bicgstab`), certified at the end. Either way the returned
-policy is canonical among ties and the returned values are its exact values.
+modified policy iteration whose evaluations are warm-started and stop by
+their residual, certified at the end (value iteration with the value
+correction where the chain mixes fast, BiCGSTAB, :mod:`dmirl.mdp.bicgstab`,
+where it does not). Either way the returned policy is canonical among ties and
+the returned values are its exact values.
 """
 
 from __future__ import annotations
@@ -52,14 +54,21 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
       O(S) walk of the policy's functional graph (:mod:`dmirl.mdp._compiled`);
       otherwise a few value-iteration sweeps warm-start policy iteration whose
       evaluations use pointer doubling, in pure numpy.
-    * Stochastic MDPs: inexact Howard policy iteration whose evaluations are
-      BiCGSTAB solves warm-started from the previous values (loose while the
+    * Stochastic MDPs: inexact Howard (modified) policy iteration whose
+      evaluations are warm-started from the previous values (loose while the
       policy changes, certified at the end: evaluation residual
       ``<= max(1e-13 (1 - gamma), 16 eps) max|R| / (1 - gamma)``). With numba
-      it runs on a padded row layout of the transitions built once per MDP,
-      and the rewards of a batch are spread over the cores (the environment
-      variable ``DMIRL_SOLVER_THREADS`` sets how many threads; the answer does
-      not depend on it); otherwise it is vectorised over the reward columns in
+      it runs on a padded row layout of the transitions built once per MDP:
+      an evaluation is value iteration with the value correction to the
+      middle of MacQueen's bounds (Puterman, Eq. 6.6.12), whose residual
+      falls at the chain's mixing rate whatever gamma, or BiCGSTAB where the
+      chain mixes slowly; a greedy step reads only the rows of the states
+      whose best action can have changed (a state's lead over its runner-up
+      against how far the values moved since). The rewards of a batch are
+      spread over the cores (the environment variable
+      ``DMIRL_SOLVER_THREADS`` sets how many threads; the answer does not
+      depend on it). Without numba the same policy iteration runs with
+      BiCGSTAB evaluations vectorised over the reward columns in
       numpy/scipy. A column that an iterative solve cannot certify falls back
       to sparse LU. See docs/performance.md for the measured speed.
 
@@ -126,13 +135,14 @@ def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, tie_tol: np.ndarray,
                       max_iter: int):
     """Stochastic path of :func:`solve`: ``(V (S, n), pol (S, n), converged (n,))``.
 
-    Inexact Howard policy iteration: each evaluation is a BiCGSTAB solve of
-    ``(I - gamma P_pi) V = R`` warm-started from the previous values, to a
-    tolerance of a tenth of the Bellman residual while the policy changes and
-    to the exactness certificate (:func:`dmirl.mdp.bicgstab.evaluation_tolerance`)
-    at the end; then the canonical tie pass and one more certified evaluation.
-    Compiled (:mod:`dmirl.mdp._compiled`) when numba is available, else the same
-    algorithm vectorised over the reward columns in numpy/scipy.
+    Inexact Howard policy iteration: each evaluation solves ``(I - gamma
+    P_pi) V = R`` from the previous values, to a tolerance of a tenth of the
+    Bellman residual while the policy changes and to the exactness certificate
+    (:func:`dmirl.mdp.bicgstab.evaluation_tolerance`) at the end; then the
+    canonical tie pass and, if a tie changed the policy, one more certified
+    evaluation. Compiled (:mod:`dmirl.mdp._compiled`, see
+    ``_kernels.solve_stochastic_column``) when numba is available, else with
+    BiCGSTAB evaluations vectorised over the reward columns in numpy/scipy.
     """
     scale = tie_tol / 1e-12
     eval_tol = evaluation_tolerance(scale, mdp.gamma)
