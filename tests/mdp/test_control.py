@@ -89,6 +89,7 @@ def test_constant_reward_breaks_ties_towards_action_zero():
 # ties: the lowest action index among near-optimal actions, on every path
 
 
+
 def _tie_tol(R, gamma):
     scale = np.abs(R).max() / (1 - gamma)
     return 1e-12 * (scale if scale > 0 else 1.0)
@@ -127,6 +128,23 @@ def _value_iteration_to_machine_precision(mdp, R):
             return Vn
         V = Vn
     raise AssertionError("oracle value iteration did not settle")
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_four_action_greedy_step_agrees_with_the_general_one(seed):
+    # grids take an unrolled greedy step (four actions); a copy of action 3
+    # as a fifth action takes the general one and can never win a tie
+    rng = np.random.default_rng(seed)
+    H, W = 9, 11
+    R = np.round(rng.normal(size=H * W), 1)  # rounded: many exact ties
+    mdp = dmirl.grid_mdp(H, W, np.ones((H * W, 1)), 0.9)
+    five = dmirl.TabularMDP(np.vstack([mdp.next_state, mdp.next_state[3]]),
+                            np.ones((H * W, 1)), 0.9)
+    V4, p4 = dmirl.solve(mdp, R)
+    V5, p5 = dmirl.solve(five, R)
+    np.testing.assert_array_equal(p4, p5)
+    np.testing.assert_array_equal(V4, V5)
+    np.testing.assert_array_equal(p4, _canonical_from_values(mdp, R, V4))
 
 
 def test_an_exact_tie_takes_action_zero():

@@ -32,7 +32,8 @@ from .model import TabularMDP, cached_layout
 from .threads import over_columns
 
 __all__ = ["Ell", "available", "ell_from_csr", "policy_ell", "solve_chain_compiled",
-           "solve_deterministic_compiled", "solve_stochastic_compiled", "stack_ell"]
+           "solve_deterministic_compiled", "solve_stochastic_compiled", "stack_ell",
+           "successor_table"]
 
 _OFF_VARIABLES = ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")
 
@@ -64,34 +65,39 @@ def _load():
     return _loaded or None
 
 
-def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: float,
-                                 tie_tol: np.ndarray, max_iter: int):
+def successor_table(mdp: TabularMDP) -> np.ndarray:
+    """``(S, A)`` int64 successors of a deterministic MDP, state by state (cached on the MDP).
+
+    The greedy step reads a state's A successors side by side.
+    """
+    return cached_layout(mdp, "successors",
+                         lambda m: np.ascontiguousarray(m.next_state.T, dtype=np.int64))
+
+
+def solve_deterministic_compiled(succ_of: np.ndarray, R: np.ndarray, gamma: float,
+                                 max_iter: int):
     """Howard policy iteration with O(S) exact evaluation, compiled.
 
     Parameters
     ----------
-    next_state : (A, S) int array
+    succ_of : (S, A) int64 array
+        :func:`successor_table`.
     R : (S, n) rewards
     gamma : float
-    tie_tol : (n,) tie tolerances on the values
     max_iter : int
         Cap on policy evaluations per reward.
 
     Returns
     -------
     V : (S, n), policy : (S, n) int64, converged : (n,) bool. The policy is
-    the canonical one (lowest index within ``tie_tol``) and V its exact values,
+    the canonical one (lowest index within ``1e-12 max|R| / (1 - gamma)`` of
+    the best, as :func:`dmirl.solve` documents) and V its exact values,
     converged or not.
     """
-    A, S = next_state.shape
-    RT = np.ascontiguousarray(R.T, dtype=np.float64)
-    n = RT.shape[0]
-    V = np.empty((n, S))
-    pol = np.empty((n, S), dtype=np.int64)
-    converged = np.zeros(n, dtype=np.bool_)
-    _load().solve_batch(np.ascontiguousarray(next_state, dtype=np.int64), RT,
-                        float(gamma), np.ascontiguousarray(tie_tol, dtype=np.float64),
-                        V, pol, int(max_iter), converged)
+    RT = R.T if R.shape[1] == 1 and R.dtype == np.float64 else np.ascontiguousarray(
+        R.T, dtype=np.float64)
+    V, pol, converged = _load().solve_batch(succ_of, np.ascontiguousarray(RT), float(gamma),
+                                            int(max_iter))
     return V.T, pol.T, converged
 
 

@@ -48,80 +48,111 @@ def evaluate(succ, r, gamma, V, color, path):  # pragma: no cover - compiled
             color[p] = 2
 
 @numba.njit(cache=True)
-def _improve(next_state, V, pol, t, only_if_better):  # pragma: no cover - compiled
+def _improve(succ_of, V, pol, succ, t, only_if_better):  # pragma: no cover
     """Greedy step on ``V[next]``: the lowest action within ``t`` of the best.
 
-    With ``only_if_better`` a state switches only when its current action is
-    more than ``t`` below the best (Howard's step); otherwise every state takes
-    the canonical action (the tie pass). Returns whether any action changed.
+    ``succ_of (S, A)`` is the successor table state by state. With
+    ``only_if_better`` a state switches only when its current action is more
+    than ``t`` below the best (Howard's step); otherwise every state takes the
+    canonical action (the tie pass). ``succ`` follows ``pol``. Returns whether
+    any action changed.
     """
-    A, S = next_state.shape
+    S, A = succ_of.shape
     changed = False
+    if A == 4:  # the grids: unrolled, the choice made without branches
+        for s in range(S):
+            q0 = V[succ_of[s, 0]]
+            q1 = V[succ_of[s, 1]]
+            q2 = V[succ_of[s, 2]]
+            q3 = V[succ_of[s, 3]]
+            qmax = max(max(q0, q1), max(q2, q3))
+            th = qmax - t
+            a = 3
+            a = 2 if q2 >= th else a
+            a = 1 if q1 >= th else a
+            a = 0 if q0 >= th else a
+            p = pol[s]
+            if only_if_better and qmax - V[succ[s]] <= t:
+                a = p
+            changed |= a != p
+            pol[s] = a
+            succ[s] = succ_of[s, a]
+        return changed
     for s in range(S):
-        qmax = V[next_state[0, s]]
+        qmax = V[succ_of[s, 0]]
         for a in range(1, A):
-            q = V[next_state[a, s]]
-            if q > qmax:
-                qmax = q
-        if only_if_better and qmax - V[next_state[pol[s], s]] <= t:
+            qmax = max(qmax, V[succ_of[s, a]])
+        if only_if_better and qmax - V[succ[s]] <= t:
             continue
         for a in range(A):
-            if V[next_state[a, s]] >= qmax - t:
+            if V[succ_of[s, a]] >= qmax - t:
                 if pol[s] != a:
                     pol[s] = a
+                    succ[s] = succ_of[s, a]
                     changed = True
                 break
     return changed
 
 
 @numba.njit(cache=True)
-def solve_column(next_state, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
+def solve_column(succ_of, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
     """Howard policy iteration for one reward; returns whether it converged.
 
-    At most ``max_iter`` evaluations; then the canonical tie pass and one
-    exact evaluation, so ``V`` are always the exact values of ``pol``.
+    ``succ_of (S, A)`` is the successor table state by state. At most
+    ``max_iter`` evaluations; then the canonical tie pass and one exact
+    evaluation, so ``V`` are always the exact values of ``pol``.
     """
-    A, S = next_state.shape
-    succ = np.empty(S, dtype=np.int64)
+    S, A = succ_of.shape
+    succ = np.empty(S, dtype=succ_of.dtype)
     color = np.empty(S, dtype=np.int8)
-    path = np.empty(S, dtype=np.int64)
+    path = np.empty(S, dtype=succ_of.dtype)
     t = tie / max(gamma, 1e-300)
     # initial policy: greedy for the immediate reward of the successor
     for s in range(S):
         best = 0
-        bv = r[next_state[0, s]]
+        bv = r[succ_of[s, 0]]
         for a in range(1, A):
-            v = r[next_state[a, s]]
+            v = r[succ_of[s, a]]
             if v > bv + t:
                 best = a
                 bv = v
         pol[s] = best
+        succ[s] = succ_of[s, best]
     converged = False
     n_eval = 0
     while True:
-        for s in range(S):
-            succ[s] = next_state[pol[s], s]
         evaluate(succ, r, gamma, V, color, path)
         n_eval += 1
         if n_eval >= max_iter:
             # the cap: converged only if no state improves
-            converged = not _improve(next_state, V, pol.copy(), t, True)
+            converged = not _improve(succ_of, V, pol.copy(), succ.copy(), t, True)
             break
-        if not _improve(next_state, V, pol, t, True):
+        if not _improve(succ_of, V, pol, succ, t, True):
             converged = True
             break
-    if _improve(next_state, V, pol, t, False):
-        for s in range(S):
-            succ[s] = next_state[pol[s], s]
+    if _improve(succ_of, V, pol, succ, t, False):
         evaluate(succ, r, gamma, V, color, path)
     return converged
 
 
 @numba.njit(cache=True)
-def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # pragma: no cover
-    n = R.shape[0]
+def solve_batch(succ_of, R, gamma, max_iter):  # pragma: no cover
+    """:func:`solve_column` for each row of ``R (n, S)``: ``(V, pol (n, S), converged (n,))``.
+
+    Each reward's tie tolerance is ``1e-12 max|r| / (1 - gamma)`` (1e-12 if r is 0).
+    """
+    n, S = R.shape
+    V = np.empty((n, S))
+    pol = np.empty((n, S), dtype=np.int64)
+    converged = np.zeros(n, dtype=np.bool_)
     for j in range(n):
-        converged[j] = solve_column(next_state, R[j], gamma, tie[j], V[j], pol[j], max_iter)
+        m = 0.0
+        for s in range(S):
+            m = max(m, abs(R[j, s]))
+        scale = m / (1.0 - gamma) if m > 0 else 1.0
+        converged[j] = solve_column(succ_of, R[j], gamma, 1e-12 * scale, V[j], pol[j],
+                                    max_iter)
+    return V, pol, converged
 
 
 # ---------------------------------------------------------------------------

@@ -106,13 +106,17 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
         raise ValueError(f"max_iter: must be a positive integer, got {max_iter!r}")
     max_iter = int(max_iter)
     gamma = mdp.gamma
+    if mdp.is_deterministic and _compiled.available():
+        # the kernel takes the tie tolerance below itself: no numpy pass here
+        V, pol, converged = _compiled.solve_deterministic_compiled(
+            _compiled.successor_table(mdp), R, gamma, max_iter)
+        if not converged.all():
+            _warn_unconverged(converged, max_iter)
+        return (V[:, 0], pol[:, 0]) if was_1d else (V, pol)
     scale = np.abs(R).max(axis=0) / (1.0 - gamma)  # (n,) bound on |V|
     scale = np.where(scale > 0, scale, 1.0)
     tie_tol = 1e-12 * scale
-    if mdp.is_deterministic and _compiled.available():
-        V, pol, converged = _compiled.solve_deterministic_compiled(mdp.next_state, R, gamma,
-                                                                   tie_tol, max_iter)
-    elif mdp.is_deterministic:
+    if mdp.is_deterministic:
         V, pol, converged = _solve_deterministic(mdp.next_state, R, gamma, tol * scale,
                                                  tie_tol, max_iter)
     else:

@@ -169,7 +169,8 @@ class TabularMDP:
 
     Layouts derived from the transitions (the matrices ``P`` of a
     deterministic MDP, :func:`stacked_transitions`, the compiled solver's
-    padded stack, the sampler's within-row cumulative sums) are built on
+    padded stack and successor table, the sampler's within-row cumulative
+    sums) are built on
     first use and kept for the MDP's life in one private cache object that
     the constructor creates and the MDP owns; :func:`cached_layout` is its
     only reader and writer. Since the transitions never change, a layout never
@@ -305,10 +306,10 @@ class TabularMDP:
 class _Layouts:
     """The cache of one :class:`TabularMDP`: a slot per layout, None until built."""
 
-    __slots__ = ("P", "stack", "ell", "cumsums")
+    __slots__ = ("P", "stack", "ell", "successors", "cumsums")
 
     def __init__(self):
-        self.P = self.stack = self.ell = self.cumsums = None
+        self.P = self.stack = self.ell = self.successors = self.cumsums = None
 
 
 def cached_layout(mdp: TabularMDP, name: str, build: Callable[[TabularMDP], object]):
@@ -316,7 +317,8 @@ def cached_layout(mdp: TabularMDP, name: str, build: Callable[[TabularMDP], obje
 
     ``name`` is one of ``"P"`` (a deterministic MDP's matrices), ``"stack"``
     (:func:`stacked_transitions`), ``"ell"`` (the compiled solver's padded
-    stack) and ``"cumsums"`` (the sampler's within-row cumulative sums).
+    stack), ``"successors"`` (its ``(S, A)`` table of deterministic
+    successors) and ``"cumsums"`` (the sampler's within-row cumulative sums).
     The layout is shared by every caller: do not modify it.
     """
     cache = mdp._layouts
