@@ -59,24 +59,26 @@ def _improve(succ_of, V, pol, succ, t, only_if_better):  # pragma: no cover
     """
     S, A = succ_of.shape
     changed = False
-    if A == 4:  # the grids: unrolled, the choice made without branches
+    if A == 4:  # the grids: unrolled, the choice among ties made without branches
         for s in range(S):
             q0 = V[succ_of[s, 0]]
             q1 = V[succ_of[s, 1]]
             q2 = V[succ_of[s, 2]]
             q3 = V[succ_of[s, 3]]
             qmax = max(max(q0, q1), max(q2, q3))
+            p = pol[s]
+            qp = q0 if p == 0 else (q1 if p == 1 else (q2 if p == 2 else q3))
+            if only_if_better and qmax - qp <= t:
+                continue
             th = qmax - t
             a = 3
             a = 2 if q2 >= th else a
             a = 1 if q1 >= th else a
             a = 0 if q0 >= th else a
-            p = pol[s]
-            if only_if_better and qmax - V[succ[s]] <= t:
-                a = p
-            changed |= a != p
-            pol[s] = a
-            succ[s] = succ_of[s, a]
+            if a != p:
+                pol[s] = a
+                succ[s] = succ_of[s, a]
+                changed = True
         return changed
     for s in range(S):
         qmax = V[succ_of[s, 0]]
