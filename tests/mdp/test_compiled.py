@@ -79,9 +79,9 @@ def test_either_environment_variable_switches_the_compiled_path_off(env, expecte
 def _kernels_or_skip(solver_path):
     if solver_path != "compiled":
         pytest.skip("the kernel is the compiled path's")
-    from dmirl.mdp import _kernels
+    from dmirl.mdp import _policy_iteration
 
-    return _kernels
+    return _policy_iteration
 
 
 def _tied_random_mdp(S=300, seed=0, gamma=0.95):
@@ -184,7 +184,7 @@ def test_a_slowly_mixing_chain_goes_on_with_bicgstab(solver_path):
     ok, slow, products, _ = fk.evaluate_span(*E.arrays, S, gamma, b, x.copy(), tol, 400,
                                              w.copy(), pv, w.min(), w.max(), np.abs(w).max())
     assert not ok and slow and products == 2
-    ok, slow = fk._evaluate_policy(*E.arrays, S, gamma, b, x, tol, 400, w, pv, w.min(),
+    ok, slow = fk.evaluate_policy(*E.arrays, S, gamma, b, x, tol, 400, w, pv, w.min(),
                                    w.max(), np.abs(w).max(), False)
     assert ok and slow
     assert np.abs(b - (x - gamma * P @ x)).max() <= 2 * tol

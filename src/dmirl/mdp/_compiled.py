@@ -10,8 +10,9 @@
   known; a batch of rewards is spread over threads (:mod:`dmirl.mdp.threads`;
   the kernels release the GIL).
 
-This module wraps the kernels of :mod:`dmirl.mdp._kernels` (imported on first
-use, and only here); their product budget and certificates come from the
+This module wraps the kernels of :mod:`dmirl.mdp._kernels` and, for the
+stochastic policy iteration, :mod:`dmirl.mdp._policy_iteration` (imported on
+first use, and only here); their product budget and certificates come from the
 callers (:mod:`dmirl.mdp.bicgstab`). The kernels are used when numba is
 installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor
 ``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
@@ -195,7 +196,9 @@ def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.n
     gap = np.zeros(n)
     tie_tol = np.ascontiguousarray(tie_tol, dtype=np.float64)
     eval_tol = np.ascontiguousarray(eval_tol, dtype=np.float64)
-    kernel = _load().solve_stochastic_batch
+    from . import _policy_iteration  # numba is there: _load() succeeded for the caller
+
+    kernel = _policy_iteration.solve_stochastic_batch
 
     def run(lo, hi):
         kernel(*stack.arrays, S, A, RT[lo:hi], float(gamma), tie_tol[lo:hi],

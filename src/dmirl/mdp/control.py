@@ -145,8 +145,9 @@ def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, tie_tol: np.ndarray,
     (:func:`dmirl.mdp.bicgstab.evaluation_tolerance`) at the end; then the
     canonical tie pass and, if a tie changed the policy, one more certified
     evaluation. Compiled (:mod:`dmirl.mdp._compiled`, see
-    ``_kernels.solve_stochastic_column``) when numba is available, else with
-    BiCGSTAB evaluations vectorised over the reward columns in numpy/scipy.
+    ``_policy_iteration.solve_stochastic_column``) when numba is available,
+    else with BiCGSTAB evaluations vectorised over the reward columns in
+    numpy/scipy.
     """
     scale = tie_tol / 1e-12
     eval_tol = evaluation_tolerance(scale, mdp.gamma)
