@@ -4,7 +4,7 @@
 
 Prints medians (ms) and ratios. Targets:
   * single solve on the 45 x 30 grid (gamma 0.95), values within 1e-8 of an
-    exact solve: >= 10x faster than pymdptoolbox's ValueIteration.run();
+    exact solve: >= 100x faster than pymdptoolbox's ValueIteration.run();
   * 100 rewards in one batched call vs 100 sequential pymdptoolbox runs: >= 10x;
   * 1000 x 1000 grid: solve + feature_expectations + a DM-IRL fit on 1,000
     trajectories of length 100: < 30 s and < 4 GB peak memory;
@@ -18,8 +18,8 @@ Stochastic section: slippery grids (each action moves as intended
 w.p. 0.5, otherwise uniformly to one of the 4 neighbours or stays: 5 successors
 per state-action), gamma 0.95, reward Phi @ w. Targets: 1,350 states <= 1 ms
 and >= 10x pymdptoolbox ValueIteration; 135,000 states <= 0.3 s; 10^6 states
-<= 3 s and <= 1.5 GB; 20 rewards batched <= 3x one solve;
-feature_expectations / discounted_occupancy at 135,000 states <= 100 ms; the
+<= 3 s and <= 1.5 GB; 20 rewards batched <= 5x one solve;
+feature_expectations at 135,000 states <= 80 ms; the
 pure-numpy path (run in a child with DMIRL_NO_NUMBA=1) within 3x of numba.
 The floor is a plain numpy value iteration over the stacked CSR matrix to a
 MacQueen bound of 1e-8 (relative).
