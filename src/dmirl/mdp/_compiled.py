@@ -3,13 +3,16 @@
 * Deterministic MDPs: the kernel evaluates a deterministic policy exactly in
   O(S) (a functional graph: closed-form cycle values, then back-substitution
   along the trees), which makes each Howard iteration a few microseconds.
-* Stochastic MDPs: inexact Howard policy iteration on a padded row layout
-  (:class:`Ell`) of the transitions, with BiCGSTAB evaluations certified on
-  the true residual; a batch of rewards is spread over threads
-  (:mod:`dmirl.mdp.threads`; the kernels release the GIL).
+* Stochastic MDPs: modified policy iteration on a padded row layout
+  (:class:`Ell`) of the transitions, with evaluations certified on the true
+  residual (value iteration with the value correction, or BiCGSTAB where the
+  chain mixes slowly) and greedy steps that skip the states whose choice is
+  known; a batch of rewards is spread over threads (:mod:`dmirl.mdp.threads`;
+  the kernels release the GIL).
 
-This module wraps the kernels of :mod:`dmirl.mdp._kernels` (imported on first
-use, and only here); their product budget and certificates come from the
+This module wraps the kernels of :mod:`dmirl.mdp._kernels` and, for the
+stochastic policy iteration, :mod:`dmirl.mdp._policy_iteration` (imported on
+first use, and only here); their product budget and certificates come from the
 callers (:mod:`dmirl.mdp.bicgstab`). The kernels are used when numba is
 installed (the ``fast`` extra) and neither ``DMIRL_NO_NUMBA`` nor
 ``DMIRL_PURE_NUMPY`` is set to a non-empty value other than ``0`` in the
@@ -30,7 +33,8 @@ from .model import TabularMDP, cached_layout
 from .threads import over_columns
 
 __all__ = ["Ell", "available", "ell_from_csr", "policy_ell", "solve_chain_compiled",
-           "solve_deterministic_compiled", "solve_stochastic_compiled", "stack_ell"]
+           "solve_deterministic_compiled", "solve_stochastic_compiled", "stack_ell",
+           "successor_table"]
 
 _OFF_VARIABLES = ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")
 
@@ -62,34 +66,39 @@ def _load():
     return _loaded or None
 
 
-def solve_deterministic_compiled(next_state: np.ndarray, R: np.ndarray, gamma: float,
-                                 tie_tol: np.ndarray, max_iter: int):
+def successor_table(mdp: TabularMDP) -> np.ndarray:
+    """``(S, A)`` int64 successors of a deterministic MDP, state by state (cached on the MDP).
+
+    The greedy step reads a state's A successors side by side.
+    """
+    return cached_layout(mdp, "successors",
+                         lambda m: np.ascontiguousarray(m.next_state.T, dtype=np.int64))
+
+
+def solve_deterministic_compiled(succ_of: np.ndarray, R: np.ndarray, gamma: float,
+                                 max_iter: int):
     """Howard policy iteration with O(S) exact evaluation, compiled.
 
     Parameters
     ----------
-    next_state : (A, S) int array
+    succ_of : (S, A) int64 array
+        :func:`successor_table`.
     R : (S, n) rewards
     gamma : float
-    tie_tol : (n,) tie tolerances on the values
     max_iter : int
         Cap on policy evaluations per reward.
 
     Returns
     -------
     V : (S, n), policy : (S, n) int64, converged : (n,) bool. The policy is
-    the canonical one (lowest index within ``tie_tol``) and V its exact values,
+    the canonical one (lowest index within ``1e-12 max|R| / (1 - gamma)`` of
+    the best, as :func:`dmirl.solve` documents) and V its exact values,
     converged or not.
     """
-    A, S = next_state.shape
-    RT = np.ascontiguousarray(R.T, dtype=np.float64)
-    n = RT.shape[0]
-    V = np.empty((n, S))
-    pol = np.empty((n, S), dtype=np.int64)
-    converged = np.zeros(n, dtype=np.bool_)
-    _load().solve_batch(np.ascontiguousarray(next_state, dtype=np.int64), RT,
-                        float(gamma), np.ascontiguousarray(tie_tol, dtype=np.float64),
-                        V, pol, int(max_iter), converged)
+    RT = R.T if R.shape[1] == 1 and R.dtype == np.float64 else np.ascontiguousarray(
+        R.T, dtype=np.float64)
+    V, pol, converged = _load().solve_batch(succ_of, np.ascontiguousarray(RT), float(gamma),
+                                            int(max_iter))
     return V.T, pol.T, converged
 
 
@@ -157,7 +166,7 @@ def stack_ell(mdp: TabularMDP) -> Ell:
 def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.ndarray,
                               gamma: float, tie_tol: np.ndarray, eval_tol: np.ndarray,
                               max_iter: int, max_matvecs: int):
-    """Inexact Howard policy iteration on the stacked transitions, compiled.
+    """Modified policy iteration on the stacked transitions, compiled.
 
     Parameters
     ----------
@@ -187,7 +196,9 @@ def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.n
     gap = np.zeros(n)
     tie_tol = np.ascontiguousarray(tie_tol, dtype=np.float64)
     eval_tol = np.ascontiguousarray(eval_tol, dtype=np.float64)
-    kernel = _load().solve_stochastic_batch
+    from . import _policy_iteration  # numba is there: _load() succeeded for the caller
+
+    kernel = _policy_iteration.solve_stochastic_batch
 
     def run(lo, hi):
         kernel(*stack.arrays, S, A, RT[lo:hi], float(gamma), tie_tol[lo:hi],

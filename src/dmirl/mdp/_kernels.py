@@ -48,80 +48,113 @@ def evaluate(succ, r, gamma, V, color, path):  # pragma: no cover - compiled
             color[p] = 2
 
 @numba.njit(cache=True)
-def _improve(next_state, V, pol, t, only_if_better):  # pragma: no cover - compiled
+def _improve(succ_of, V, pol, succ, t, only_if_better):  # pragma: no cover
     """Greedy step on ``V[next]``: the lowest action within ``t`` of the best.
 
-    With ``only_if_better`` a state switches only when its current action is
-    more than ``t`` below the best (Howard's step); otherwise every state takes
-    the canonical action (the tie pass). Returns whether any action changed.
+    ``succ_of (S, A)`` is the successor table state by state. With
+    ``only_if_better`` a state switches only when its current action is more
+    than ``t`` below the best (Howard's step); otherwise every state takes the
+    canonical action (the tie pass). ``succ`` follows ``pol``. Returns whether
+    any action changed.
     """
-    A, S = next_state.shape
+    S, A = succ_of.shape
     changed = False
+    if A == 4:  # the grids: unrolled, the choice among ties made without branches
+        for s in range(S):
+            q0 = V[succ_of[s, 0]]
+            q1 = V[succ_of[s, 1]]
+            q2 = V[succ_of[s, 2]]
+            q3 = V[succ_of[s, 3]]
+            qmax = max(max(q0, q1), max(q2, q3))
+            p = pol[s]
+            qp = q0 if p == 0 else (q1 if p == 1 else (q2 if p == 2 else q3))
+            if only_if_better and qmax - qp <= t:
+                continue
+            th = qmax - t
+            a = 3
+            a = 2 if q2 >= th else a
+            a = 1 if q1 >= th else a
+            a = 0 if q0 >= th else a
+            if a != p:
+                pol[s] = a
+                succ[s] = succ_of[s, a]
+                changed = True
+        return changed
     for s in range(S):
-        qmax = V[next_state[0, s]]
+        qmax = V[succ_of[s, 0]]
         for a in range(1, A):
-            q = V[next_state[a, s]]
-            if q > qmax:
-                qmax = q
-        if only_if_better and qmax - V[next_state[pol[s], s]] <= t:
+            qmax = max(qmax, V[succ_of[s, a]])
+        if only_if_better and qmax - V[succ[s]] <= t:
             continue
         for a in range(A):
-            if V[next_state[a, s]] >= qmax - t:
+            if V[succ_of[s, a]] >= qmax - t:
                 if pol[s] != a:
                     pol[s] = a
+                    succ[s] = succ_of[s, a]
                     changed = True
                 break
     return changed
 
 
 @numba.njit(cache=True)
-def solve_column(next_state, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
+def solve_column(succ_of, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
     """Howard policy iteration for one reward; returns whether it converged.
 
-    At most ``max_iter`` evaluations; then the canonical tie pass and one
-    exact evaluation, so ``V`` are always the exact values of ``pol``.
+    ``succ_of (S, A)`` is the successor table state by state. At most
+    ``max_iter`` evaluations; then the canonical tie pass and one exact
+    evaluation, so ``V`` are always the exact values of ``pol``.
     """
-    A, S = next_state.shape
-    succ = np.empty(S, dtype=np.int64)
+    S, A = succ_of.shape
+    succ = np.empty(S, dtype=succ_of.dtype)
     color = np.empty(S, dtype=np.int8)
-    path = np.empty(S, dtype=np.int64)
+    path = np.empty(S, dtype=succ_of.dtype)
     t = tie / max(gamma, 1e-300)
     # initial policy: greedy for the immediate reward of the successor
     for s in range(S):
         best = 0
-        bv = r[next_state[0, s]]
+        bv = r[succ_of[s, 0]]
         for a in range(1, A):
-            v = r[next_state[a, s]]
+            v = r[succ_of[s, a]]
             if v > bv + t:
                 best = a
                 bv = v
         pol[s] = best
+        succ[s] = succ_of[s, best]
     converged = False
     n_eval = 0
     while True:
-        for s in range(S):
-            succ[s] = next_state[pol[s], s]
         evaluate(succ, r, gamma, V, color, path)
         n_eval += 1
         if n_eval >= max_iter:
             # the cap: converged only if no state improves
-            converged = not _improve(next_state, V, pol.copy(), t, True)
+            converged = not _improve(succ_of, V, pol.copy(), succ.copy(), t, True)
             break
-        if not _improve(next_state, V, pol, t, True):
+        if not _improve(succ_of, V, pol, succ, t, True):
             converged = True
             break
-    if _improve(next_state, V, pol, t, False):
-        for s in range(S):
-            succ[s] = next_state[pol[s], s]
+    if _improve(succ_of, V, pol, succ, t, False):
         evaluate(succ, r, gamma, V, color, path)
     return converged
 
 
 @numba.njit(cache=True)
-def solve_batch(next_state, R, gamma, tie, V, pol, max_iter, converged):  # pragma: no cover
-    n = R.shape[0]
+def solve_batch(succ_of, R, gamma, max_iter):  # pragma: no cover
+    """:func:`solve_column` for each row of ``R (n, S)``: ``(V, pol (n, S), converged (n,))``.
+
+    Each reward's tie tolerance is ``1e-12 max|r| / (1 - gamma)`` (1e-12 if r is 0).
+    """
+    n, S = R.shape
+    V = np.empty((n, S))
+    pol = np.empty((n, S), dtype=np.int64)
+    converged = np.zeros(n, dtype=np.bool_)
     for j in range(n):
-        converged[j] = solve_column(next_state, R[j], gamma, tie[j], V[j], pol[j], max_iter)
+        m = 0.0
+        for s in range(S):
+            m = max(m, abs(R[j, s]))
+        scale = m / (1.0 - gamma) if m > 0 else 1.0
+        converged[j] = solve_column(succ_of, R[j], gamma, 1e-12 * scale, V[j], pol[j],
+                                    max_iter)
+    return V, pol, converged
 
 
 # ---------------------------------------------------------------------------
@@ -155,63 +188,6 @@ def fill_ell(indptr, indices, data, a, A, ix, d, oip, oix, od):  # pragma: no co
         for k in range(K, n):
             oix[oip[row] + k - K] = indices[lo + k]
             od[oip[row] + k - K] = data[lo + k]
-
-
-@numba.njit(cache=True)
-def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard, pix, pd,
-           sync):  # pragma: no cover
-    """One pass over every action's row: the greedy step and the Bellman residual.
-
-    ``Q[a, s]`` (the expected next value) is row ``s * A + a`` times ``V``. With
-    ``howard`` a state switches only when its action is more than ``t`` below
-    the best (then to the lowest action within ``t``); otherwise every state
-    takes the lowest action within ``t`` (the canonical tie pass). ``sync``
-    keeps the compact ``P_pi`` rows ``pix, pd (S, K)`` in step with ``pol``
-    while the rows are in cache: 0 leaves them alone (a stack with overflow:
-    the caller rebuilds them), 1 copies the rows of states that switch, 2
-    copies every state's row. Returns ``(changed, max_s |r + gamma max_a Q -
-    V|, greedy gap)``.
-    """
-    K = ix.shape[1]
-    has_over = oix.shape[0] > 0  # loop-invariant: the always-empty loop costs nothing
-    q = np.empty(A)
-    changed = False
-    res = 0.0
-    gap = 0.0
-    for s in range(S):
-        qmax = -np.inf
-        for a in range(A):
-            row = s * A + a
-            acc = 0.0
-            for k in range(K):
-                acc += d[row, k] * V[ix[row, k]]
-            if has_over:
-                for k in range(oip[row], oip[row + 1]):
-                    acc += od[k] * V[oix[k]]
-            q[a] = acc
-            if acc > qmax:
-                qmax = acc
-        dv = abs(r[s] + gamma * qmax - V[s])
-        if dv > res:
-            res = dv
-        switched = False
-        if not howard or qmax - q[pol[s]] > t:
-            for a in range(A):
-                if q[a] >= qmax - t:
-                    if pol[s] != a:
-                        pol[s] = a
-                        changed = True
-                        switched = True
-                    break
-        if sync == 2 or (sync == 1 and switched):
-            row = s * A + pol[s]
-            for k in range(K):
-                pix[s, k] = ix[row, k]
-                pd[s, k] = d[row, k]
-        g = gamma * (qmax - q[pol[s]])
-        if g > gap:
-            gap = g
-    return changed, res, gap
 
 
 @numba.njit(cache=True)
@@ -346,25 +322,35 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv,
+def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv,
               one_norm):  # pragma: no cover
-    """``r = b - (I - gamma P) x``; returns ``||r||_inf`` or ``||r||_1`` (inf if not finite)."""
-    _apply(pix, pd, poip, poix, pod, S, gamma, x, tv)
-    for i in range(S):
-        r[i] = b[i] - tv[i]
+    """``r = b - (I - gamma P) x`` and ``pv = P x``; returns ``||r||_inf`` or ``||r||_1``
+    (inf if not finite)."""
+    K = pix.shape[1]
+    has_over = poix.shape[0] > 0
+    for s in range(S):
+        acc = 0.0
+        for k in range(K):
+            acc += pd[s, k] * x[pix[s, k]]
+        if has_over:
+            for k in range(poip[s], poip[s + 1]):
+                acc += pod[k] * x[poix[k]]
+        pv[s] = acc
+        r[s] = b[s] - (x[s] - gamma * acc)
     return _norm(r, one_norm)
 
 
 @numba.njit(cache=True)
 def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matvecs,
-                        one_norm):  # pragma: no cover
+                        one_norm, pv):  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB, warm-started from ``x``.
 
     Stops when the *true* residual ``||b - (I - gamma P) x|| <= tol``, in the
     inf-norm, or the 1-norm with ``one_norm`` (occupancies), (the
     recursive one is only a trigger: on a false alarm, or a breakdown, the
     method restarts from the current x, which also cures stagnation).
-    Returns ``(converged, matvecs, true residual)``.
+    When it converged, ``pv (S,)`` holds ``P x`` for the returned x (from the
+    last true residual). Returns ``(converged, matvecs, true residual)``.
     """
     r = np.empty(S)
     rhat = np.empty(S)
@@ -372,7 +358,7 @@ def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matve
     v = np.zeros(S)
     sv = np.empty(S)
     tv = np.empty(S)
-    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
+    res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv, one_norm)
     nmv = 1
     restart = True
     rho = alpha = omega = 1.0
@@ -394,7 +380,7 @@ def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matve
         den = _dot(rhat, v)
         if den == 0.0 or den != den:
             restart = True  # breakdown: restart from the current x, exact residual
-            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
+            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv, one_norm)
             nmv += 1
             continue
         alpha = rho1 / den
@@ -412,90 +398,10 @@ def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matve
         if rho1 != rho1 or omega == 0.0 or rho1 == 0.0 or _fast_norm(r, one_norm) <= tol:
             # converged by the recursive residual, or a breakdown (NaN, a zero
             # omega or rho): the true residual decides, and the method restarts
-            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, tv, one_norm)
+            res = _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv, one_norm)
             nmv += 1
             restart = True
     return res <= tol, nmv, res
-
-
-@numba.njit(cache=True)
-def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, V, pol,
-                            max_iter, max_matvecs, pix, pd, poip, poix,
-                            pod):  # pragma: no cover
-    """Inexact Howard policy iteration for one reward of a stochastic MDP.
-
-    Evaluations are BiCGSTAB solves warm-started from the previous values, to a
-    tolerance that follows the Bellman residual (a tenth of it) while the
-    policy still changes and is ``eval_tol`` (the exactness certificate) at the
-    end. Then the canonical tie pass and, if it changed anything, one more
-    certified evaluation. Returns ``status`` (0 converged, 1 iteration cap, 2
-    an evaluation did not reach its tolerance), the final residual and gap.
-    """
-    t = tie / max(gamma, 1e-300)
-    for s in range(S):
-        V[s] = r[s]
-        pol[s] = 0
-    # without overflow the backups keep P_pi's rows in step, so no separate
-    # pass re-reads the stack to copy them
-    rebuild = oix.shape[0] > 0
-    sync = 0 if rebuild else 1
-    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False, pix,
-                               pd, 0 if rebuild else 2)
-    status = 1
-    tol = max(eval_tol, 0.1 * res)
-    for _ in range(max_iter):
-        if rebuild:
-            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
-        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V, tol,
-                                            max_matvecs, False)
-        if not ok and tol <= eval_tol:
-            return 2, eres, gap
-        changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, True,
-                                   pix, pd, sync)
-        if not changed:
-            if tol <= eval_tol:
-                status = 0
-                break
-            tol = eval_tol
-        else:
-            tol = max(eval_tol, 0.1 * res)
-    if status != 0:
-        # the cap: make the values exact for the current policy before the tie pass
-        if rebuild:
-            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
-        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
-                                            eval_tol, max_matvecs, False)
-        if not ok:
-            return 2, eres, gap
-    changed, res, gap = backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, False, pix,
-                               pd, sync)
-    eres = 0.0
-    if changed:
-        if rebuild:
-            policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod)
-        ok, nmv, eres = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, r, V,
-                                            eval_tol, max_matvecs, False)
-        if not ok:
-            return 2, eres, gap
-    return status, eres, gap
-
-
-@numba.njit(cache=True, nogil=True)
-def solve_stochastic_batch(ix, d, oip, oix, od, S, A, R, gamma, tie, eval_tol, V, pol,
-                           max_iter, max_matvecs, status, residual, gap):  # pragma: no cover
-    K = ix.shape[1]
-    pix = np.empty((S, K), dtype=ix.dtype)
-    pd = np.empty((S, K))
-    poip = np.zeros(S + 1, dtype=np.int64)
-    poix = np.empty(oix.shape[0], dtype=oix.dtype)
-    pod = np.empty(oix.shape[0])
-    for j in range(R.shape[0]):
-        st, res, g = solve_stochastic_column(ix, d, oip, oix, od, S, A, R[j], gamma, tie[j],
-                                             eval_tol[j], V[j], pol[j], max_iter,
-                                             max_matvecs, pix, pd, poip, poix, pod)
-        status[j] = st
-        residual[j] = res
-        gap[j] = g
 
 
 @numba.njit(cache=True)
@@ -698,6 +604,7 @@ def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs, o
     does not certify goes on with the plain one from where it stopped.
     """
     pre = poix.shape[0] == 0
+    pv = np.empty(S)
     if pre:
         Lix, Ld, Uix, Ud, dg = gs_split(pix, pd, S, gamma)
     for j in range(B.shape[0]):
@@ -708,5 +615,5 @@ def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs, o
                                       one_norm)[0]
         if not done:
             done = evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, B[j], X[j], tol[j],
-                                       max_matvecs, one_norm)[0]
+                                       max_matvecs, one_norm, pv)[0]
         ok[j] = done
