@@ -415,3 +415,45 @@ def test_penalised_methods_refuse_alpha_zero_and_say_why():
             DMIRL(method=method, alpha=0).fit(M, v)
     with pytest.raises(ValueError, match=r"l1_ratio: must be a number in \[0, 1\)"):
         DMIRL(method="enet", l1_ratio=1.0).fit(M, v)
+
+
+@pytest.mark.parametrize("wide", [False, True], ids=["tall", "wide"])
+def test_repeated_trajectories_collapse_to_the_same_fit(wide):
+    # a judge study: each trajectory scored by several judges, so rows of M repeat;
+    # the collapsed solve must give what the solve on every row gives
+    rng = np.random.default_rng(3)
+    q, k = (12, 5) if not wide else (8, 40)
+    Mq = rng.normal(size=(q, k))
+    reps = rng.integers(1, 5, size=q)
+    idx = rng.permutation(np.repeat(np.arange(q), reps))
+    M = Mq[idx]
+    v = rng.normal(size=M.shape[0])
+    from dmirl.estimators.dmirl import _chebyshev_fit, _min_norm_lstsq, _repeated_rows
+    from dmirl.estimators.enet import ridge_dual
+
+    assert _repeated_rows(M) is not None
+    l2 = DMIRL(method="l2", warn_rank=False).fit(M, v)
+    np.testing.assert_allclose(l2.coef_, _min_norm_lstsq(M, v), rtol=1e-9, atol=1e-12)
+    assert l2.rank_ == np.linalg.matrix_rank(M)
+    ridge = DMIRL(method="ridge", alpha=0.3).fit(M, v)
+    np.testing.assert_allclose(ridge.coef_, ridge_dual(M, v, 0.3), rtol=1e-9, atol=1e-12)
+    linf = DMIRL(method="linf", warn_rank=False).fit(M, v)
+    best = np.abs(M @ _chebyshev_fit(M, v) - v).max()
+    assert linf.residual_ == pytest.approx(best, rel=1e-7, abs=1e-10)
+    assert linf.rank_ == np.linalg.matrix_rank(M)
+
+
+def test_rows_equal_under_the_projection_but_different_are_not_merged():
+    from dmirl.estimators.dmirl import _repeated_rows
+
+    M = np.array([[1.0, 2.0], [1.0, 2.0], [3.0, 4.0]])
+    first, inverse, counts = _repeated_rows(M)
+    assert first.tolist() == [0, 2] and inverse.tolist() == [0, 0, 1]
+    assert counts.tolist() == [2, 1]
+    assert _repeated_rows(np.eye(3)) is None
+    # different rows with the same projection are told apart exactly
+    g = np.array([1.0, 1.0])
+    A = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]])   # all three project to 1
+    first, inverse, counts = _repeated_rows(A, direction=g)
+    assert first.tolist() == [0, 1] and inverse.tolist() == [0, 1, 0]
+    assert _repeated_rows(A[:2], direction=g) is None

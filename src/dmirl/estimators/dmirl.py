@@ -189,16 +189,40 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     def _fit(self, M, v, scale):
         r, k = M.shape
         Ms = M / scale
-        self.rank_ = numerical_rank(Ms)
         self.duality_gap_ = None
         self.n_iter_ = 1
         self.converged_ = True
+        # A trajectory scored by several judges is a row repeated in M. For the
+        # closed-form fits the repeats collapse exactly (same minimisers), so the
+        # dense work scales with the distinct trajectories, not with the scores.
+        rows = _repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
+        if rows is None:
+            self.rank_ = numerical_rank(Ms)
         if self.method == "l2":
-            w = _min_norm_lstsq(Ms, v)
+            if rows is None:
+                w = _min_norm_lstsq(Ms, v)
+            else:
+                Mc, vc = _collapse_squares(Ms, v, rows)
+                self.rank_ = numerical_rank(Mc)
+                w = _min_norm_lstsq(Mc, vc)
         elif self.method == "linf":
-            w = _chebyshev_fit(Ms, v)
+            if rows is None:
+                w = _chebyshev_fit(Ms, v)
+            else:
+                Mc, vc = _collapse_extremes(Ms, v, rows)
+                self.rank_ = numerical_rank(Mc[: len(rows[0])])
+                w = _chebyshev_fit(Mc, vc)
         elif self.method == "ridge":
-            w = ridge_dual(Ms, v, float(self.alpha))
+            if rows is None:
+                w = ridge_dual(Ms, v, float(self.alpha))
+            else:
+                Mc, vc = _collapse_squares(Ms, v, rows)
+                self.rank_ = numerical_rank(Mc)
+                # sum_i c_i (m_i w - vbar_i)^2 / (2 r): the rows scaled by sqrt(c_i q / r)
+                # keep ridge_dual's 1 / (2 q) normalisation equal to the original 1 / (2 r)
+                q = Mc.shape[0]
+                f = np.sqrt(q / r)
+                w = ridge_dual(Mc * f, vc * f, float(self.alpha))
         elif self.method == "enet":
             w = self._fit_enet(Ms, v)
         else:
@@ -446,6 +470,61 @@ def _ridge_loo_mse(K, v, alphas) -> np.ndarray:
     H_ii = G @ (U.T ** 2)                                       # (q, r)
     loo = (v[None, :] - fitted) / np.maximum(1.0 - H_ii, 1e-15)
     return (loo ** 2).mean(axis=1)
+
+
+def _repeated_rows(M, direction=None):
+    """Groups of identical rows of ``M (r, k)``, or None when every row is distinct.
+
+    Returns ``(first, inverse, counts)``: ``first (q,)`` the index of each distinct row's
+    first occurrence, in order of first occurrence; ``inverse (r,)`` the group of every
+    row; ``counts (q,)``. Rows are grouped by their projection on a fixed random
+    ``direction (k,)`` (one pass over ``M``); if two different rows share a projection,
+    they are grouped exactly instead (a sort of the rows).
+    """
+    r = M.shape[0]
+    if r < 2:
+        return None
+    if direction is None:
+        direction = np.random.default_rng(0).standard_normal(M.shape[1])
+    _, first, inverse = np.unique(M @ direction, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if first.size == r:
+        return None
+    if not np.array_equal(M[first[inverse]], M):
+        _, first, inverse = np.unique(M, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        if first.size == r:
+            return None
+    order = np.argsort(first, kind="stable")           # groups by first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    inverse = rank[inverse]
+    return first[order], inverse, np.bincount(inverse, minlength=order.size)
+
+
+def _collapse_squares(M, v, rows):
+    """Distinct rows for a sum of squares: ``sqrt(c_i) m_i`` and ``sqrt(c_i) vbar_i``.
+
+    ``sum_j (m_i w - v_ij)^2 = c_i (m_i w - vbar_i)^2 + const`` for the ``c_i`` repeats
+    of row ``m_i`` with mean score ``vbar_i``: the same minimisers, hence the same
+    minimum-norm solution, from q instead of r rows.
+    """
+    first, inverse, counts = rows
+    vbar = np.bincount(inverse, weights=v, minlength=counts.size) / counts
+    root = np.sqrt(counts)
+    return M[first] * root[:, None], vbar * root
+
+
+def _collapse_extremes(M, v, rows):
+    """Distinct rows for a maximum of ``|m_i w - v_ij|``: each with its lowest and highest
+    score (``max_j |m w - v_j| = max(|m w - min_j v_j|, |m w - max_j v_j|)``)."""
+    first, inverse, counts = rows
+    lo = np.full(counts.size, np.inf)
+    hi = np.full(counts.size, -np.inf)
+    np.minimum.at(lo, inverse, v)
+    np.maximum.at(hi, inverse, v)
+    Mq = M[first]
+    return np.vstack([Mq, Mq]), np.concatenate([lo, hi])
 
 
 def _min_norm_lstsq(M, v) -> np.ndarray:
