@@ -546,3 +546,38 @@ def test_propose_policies_with_a_large_pool_aims_into_the_null_space():
     np.testing.assert_allclose(M @ dirs.T, 0, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(dirs, axis=1), 1)
     assert len(pols) == 2
+
+
+def test_repeated_rows_change_neither_alpha_nor_the_hull():
+    # the same trajectory scored again repeats a row of M: the LPs see it once, and the
+    # weights come back in the original rows
+    rng = np.random.default_rng(5)
+    Mq = rng.normal(size=(6, 4))
+    idx = np.array([0, 1, 1, 2, 3, 3, 3, 4, 5, 0])
+    M = Mq[idx]
+    p = rng.dirichlet(np.ones(6)) @ Mq
+    rep = representation_weights(M, p)
+    assert rep.cost == pytest.approx(representation_weights(Mq, p).cost, rel=1e-9)
+    assert rep.weights.shape == (10,)
+    np.testing.assert_allclose(M.T @ rep.weights, p, atol=1e-9)
+    assert in_convex_hull(M, p) and in_convex_hull(Mq, p)
+    assert not in_convex_hull(M, 3.0 * Mq[0] - 2.0 * Mq[1])
+
+
+def test_a_point_outside_a_wide_row_space_is_refused_without_the_lp(monkeypatch):
+    import dmirl.bounds as B
+
+    rng = np.random.default_rng(6)
+    M = rng.normal(size=(5, 40))
+    inside = rng.normal(size=5) @ M
+    outside = inside + 1e-3 * np.linalg.norm(inside) * rng.normal(size=40)
+    assert np.isfinite(representation_cost(M, inside))
+    calls = []
+    real = B.linprog
+    monkeypatch.setattr(B, "linprog", lambda *a, **kw: calls.append(1) or real(*a, **kw))
+    assert representation_cost(M, outside) == np.inf
+    assert not in_convex_hull(M, outside)
+    assert calls == []
+    # a point in the row space, off by roundoff only, still goes to the LP
+    assert np.isfinite(representation_cost(M, inside * (1 + 1e-13)))
+    assert calls

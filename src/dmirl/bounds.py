@@ -53,11 +53,12 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
+import scipy.linalg
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ._validation import as_float_array
-from .linalg import numerical_rank
+from .linalg import numerical_rank, repeated_rows
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
@@ -75,6 +76,9 @@ __all__ = [
 
 #: Relative tolerance on ``||M^T alpha - p||_inf`` accepted from the LP solver.
 _REP_RTOL = 1e-7
+#: A point farther than this (relative, 2-norm, times sqrt(k)) from the row space of M
+#: is not representable: ten times what HiGHS's feasibility tolerance lets through.
+_SPAN_RTOL = 1e-6
 
 
 def _as_M(M, name="M"):
@@ -142,8 +146,21 @@ def representation_weights(M, p, nonnegative_features: bool | None = False) -> R
     q = _as_point(p, k)
     if nonnegative_features is None:
         nonnegative_features = bool(np.all(A >= 0))
-    rows = A if nonnegative_features else np.vstack([A, -A])
+    # a row repeated (a trajectory scored again) is the same LP column: one copy
+    # carries the weight, at the same cost
+    groups = repeated_rows(A)
+    if groups is not None:
+        first = groups[0]
+        rep = representation_weights(A[first], q, nonnegative_features)
+        if rep.weights is None:
+            return rep
+        w = np.zeros(r)
+        w[first] = rep.weights
+        return Representation(rep.cost, w)
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    if _outside_row_space(A, q, scale):
+        return Representation(np.inf, None)
+    rows = A if nonnegative_features else np.vstack([A, -A])
     res = linprog(np.ones(rows.shape[0]), A_eq=rows.T / scale, b_eq=q / scale,
                   bounds=(0, None), method="highs")
     if res.status == 0:
@@ -209,9 +226,14 @@ def in_convex_hull(M, p) -> bool:
         (to HiGHS's feasibility tolerance, about 1e-7 relative).
     """
     A = _as_M(M)
-    r, k = A.shape
-    q = _as_point(p, k)
+    q = _as_point(p, A.shape[1])
+    groups = repeated_rows(A)
+    if groups is not None:
+        A = A[groups[0]]  # the hull of the distinct rows
+    r = A.shape[0]
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    if _outside_row_space(A, q, scale):
+        return False  # the hull lies in the row space
     A_eq = np.vstack([A.T / scale, np.ones((1, r))])
     b_eq = np.concatenate([q / scale, [1.0]])
     res = linprog(np.zeros(r), A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
@@ -220,6 +242,24 @@ def in_convex_hull(M, p) -> bool:
     if res.status == 2:
         return False
     raise RuntimeError(f"in_convex_hull: the LP solver failed ({res.message})")
+
+
+def _outside_row_space(A, q, scale) -> bool:
+    """Whether ``q (k,)`` is clearly outside the row space of a wide ``A (r, k)``.
+
+    With more features than rows the LPs' ``k`` equalities in ``r`` unknowns are
+    usually inconsistent; an orthogonal projection on the row space (a thin QR of
+    ``A^T``, O(k r^2)) says so before HiGHS works through them. Only a distance above
+    ``_SPAN_RTOL * scale * sqrt(k)`` counts: ten times the largest violation HiGHS's
+    feasibility tolerance allows, so a point it could represent is never refused.
+    Tall ``A`` goes to the LP directly.
+    """
+    r, k = A.shape
+    if r >= k:
+        return False
+    Q, _ = scipy.linalg.qr(A.T, mode="economic", check_finite=False)
+    off = q - Q @ (Q.T @ q)
+    return bool(np.linalg.norm(off) > _SPAN_RTOL * scale * np.sqrt(k))
 
 
 def _nonneg_scalar(x, name):
@@ -322,8 +362,8 @@ def estimate_delta(scores, groups) -> float | None:
 
 def _repeat_groups(M):
     """Labels grouping identical rows of M (the same trajectory scored again)."""
-    _, inv = np.unique(M, axis=0, return_inverse=True)
-    return inv.ravel()
+    groups = repeated_rows(M)
+    return np.arange(M.shape[0]) if groups is None else groups[1]
 
 
 @dataclass(frozen=True, eq=False)

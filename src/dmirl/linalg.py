@@ -24,6 +24,7 @@ __all__ = [
     "numerical_rank",
     "psd_solve",
     "rank_tolerance",
+    "repeated_rows",
     "single_threaded_blas",
     "transposed_product",
 ]
@@ -206,3 +207,36 @@ def transposed_product(X, v):
     if sp.issparse(X):
         return X.T @ v
     return np.einsum("ij,i->j", X, v)
+
+
+def repeated_rows(M, direction=None):
+    """Groups of identical rows of ``M (r, k)``, or None when every row is distinct.
+
+    A trajectory scored by several judges is a row repeated in ``M``; the closed-form
+    fits, the noise estimate and the bounds' linear programs need each row once.
+
+    Returns ``(first, inverse, counts)``: ``first (q,)`` the index of each distinct row's
+    first occurrence, in order of first occurrence; ``inverse (r,)`` the group of every
+    row; ``counts (q,)``. Rows are grouped by their projection on a fixed random
+    ``direction (k,)`` (one pass over ``M``); if two different rows share a projection,
+    they are grouped exactly instead (a sort of the rows).
+    """
+    r = M.shape[0]
+    if r < 2:
+        return None
+    if direction is None:
+        direction = np.random.default_rng(0).standard_normal(M.shape[1])
+    _, first, inverse = np.unique(M @ direction, return_index=True, return_inverse=True)
+    inverse = inverse.ravel()
+    if first.size == r:
+        return None
+    if not np.array_equal(M[first[inverse]], M):
+        _, first, inverse = np.unique(M, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.ravel()
+        if first.size == r:
+            return None
+    order = np.argsort(first, kind="stable")           # groups by first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    inverse = rank[inverse]
+    return first[order], inverse, np.bincount(inverse, minlength=order.size)

@@ -428,7 +428,8 @@ def test_repeated_trajectories_collapse_to_the_same_fit(wide):
     idx = rng.permutation(np.repeat(np.arange(q), reps))
     M = Mq[idx]
     v = rng.normal(size=M.shape[0])
-    from dmirl.estimators.dmirl import _chebyshev_fit, _min_norm_lstsq, _repeated_rows
+    from dmirl.estimators.dmirl import _chebyshev_fit, _min_norm_lstsq
+    from dmirl.linalg import repeated_rows as _repeated_rows
     from dmirl.estimators.enet import ridge_dual
 
     assert _repeated_rows(M) is not None
@@ -444,7 +445,7 @@ def test_repeated_trajectories_collapse_to_the_same_fit(wide):
 
 
 def test_rows_equal_under_the_projection_but_different_are_not_merged():
-    from dmirl.estimators.dmirl import _repeated_rows
+    from dmirl.linalg import repeated_rows as _repeated_rows
 
     M = np.array([[1.0, 2.0], [1.0, 2.0], [3.0, 4.0]])
     first, inverse, counts = _repeated_rows(M)

@@ -21,7 +21,7 @@ from scipy.optimize import linprog
 from sklearn.base import BaseEstimator
 
 from .._validation import Hidden, InstanceOf, Interval, Options
-from ..linalg import numerical_rank, single_threaded_blas
+from ..linalg import numerical_rank, repeated_rows, single_threaded_blas
 from ..scaling import FeatureScaler
 from .base import (
     DEPRECATED,
@@ -195,7 +195,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         # A trajectory scored by several judges is a row repeated in M. For the
         # closed-form fits the repeats collapse exactly (same minimisers), so the
         # dense work scales with the distinct trajectories, not with the scores.
-        rows = _repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
+        rows = repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
         if rows is None:
             self.rank_ = numerical_rank(Ms)
         if self.method == "l2":
@@ -470,36 +470,6 @@ def _ridge_loo_mse(K, v, alphas) -> np.ndarray:
     H_ii = G @ (U.T ** 2)                                       # (q, r)
     loo = (v[None, :] - fitted) / np.maximum(1.0 - H_ii, 1e-15)
     return (loo ** 2).mean(axis=1)
-
-
-def _repeated_rows(M, direction=None):
-    """Groups of identical rows of ``M (r, k)``, or None when every row is distinct.
-
-    Returns ``(first, inverse, counts)``: ``first (q,)`` the index of each distinct row's
-    first occurrence, in order of first occurrence; ``inverse (r,)`` the group of every
-    row; ``counts (q,)``. Rows are grouped by their projection on a fixed random
-    ``direction (k,)`` (one pass over ``M``); if two different rows share a projection,
-    they are grouped exactly instead (a sort of the rows).
-    """
-    r = M.shape[0]
-    if r < 2:
-        return None
-    if direction is None:
-        direction = np.random.default_rng(0).standard_normal(M.shape[1])
-    _, first, inverse = np.unique(M @ direction, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    if first.size == r:
-        return None
-    if not np.array_equal(M[first[inverse]], M):
-        _, first, inverse = np.unique(M, axis=0, return_index=True, return_inverse=True)
-        inverse = inverse.ravel()
-        if first.size == r:
-            return None
-    order = np.argsort(first, kind="stable")           # groups by first occurrence
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    inverse = rank[inverse]
-    return first[order], inverse, np.bincount(inverse, minlength=order.size)
 
 
 def _collapse_squares(M, v, rows):
