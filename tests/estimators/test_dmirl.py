@@ -429,8 +429,8 @@ def test_repeated_trajectories_collapse_to_the_same_fit(wide):
     M = Mq[idx]
     v = rng.normal(size=M.shape[0])
     from dmirl.estimators.dmirl import _chebyshev_fit, _min_norm_lstsq
-    from dmirl.linalg import repeated_rows as _repeated_rows
     from dmirl.estimators.enet import ridge_dual
+    from dmirl.linalg import repeated_rows as _repeated_rows
 
     assert _repeated_rows(M) is not None
     l2 = DMIRL(method="l2", warn_rank=False).fit(M, v)
