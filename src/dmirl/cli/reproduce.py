@@ -51,6 +51,10 @@ def register(subparsers) -> None:
                         "every run finished; other figures' files already there are kept")
     p.add_argument("--force", "--overwrite", action="store_true",
                    help="replace --out even if it holds files dmirl reproduce did not write")
+    p.add_argument("--from-results", default=None, metavar="DIR",
+                   help="'active' only: run nothing; recompute the paired comparisons "
+                        "against random (active_paired.csv, active_paired.md) from the "
+                        "per-trial rows of DIR/active.csv and DIR/active.json")
     p.add_argument("--progress", dest="progress", action="store_const", const=True,
                    default=None, help="always show the progress bar")
     p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
@@ -65,6 +69,8 @@ def _reproduce(args) -> int:
 
     if args.figure == "active":
         return _reproduce_active(args)
+    if args.from_results is not None:
+        raise UsageError("--from-results: only with FIGURE 'active'")
     groups = {"all": "paper", "companions": "companion"}
     names = (available_figures(groups[args.figure]) if args.figure in groups
              else (args.figure,))
@@ -123,8 +129,10 @@ def _reproduce(args) -> int:
 
 def _reproduce_active(args) -> int:
     """``dmirl reproduce active``: :mod:`dmirl.experiments.protocols.active_selection`."""
+    from ..experiments.protocols.active_paired import write_paired_outputs
     from ..experiments.protocols.active_selection import (
         load_active_config,
+        load_active_result,
         run_active,
         write_active_outputs,
     )
@@ -138,19 +146,23 @@ def _reproduce_active(args) -> int:
         raise UsageError("--backend: 'active' runs on loky processes only")
     from .._outdir import OutputDir
 
+    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
+        if sys.argv and "reproduce" in sys.argv[1:] else None
+    if args.from_results is not None:
+        return _active_from_results(args, load_active_result, write_paired_outputs, command)
     cfg = load_active_config()
     if args.quick:
         cfg = cfg.quick_version()
     cfg = cfg.with_overrides(terrain=args.terrain, trials=args.trials, seed=args.seed)
     out = OutputDir(args.out, "reproduce", force=args.force,
-                    keep=lambda name: not name.startswith(f"{cfg.name}."))
-    command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:]) \
-        if sys.argv and "reproduce" in sys.argv[1:] else None
+                    keep=lambda name: not name.startswith((f"{cfg.name}.",
+                                                           f"{cfg.name}_paired.")))
     result = run_active(cfg, jobs=args.jobs)
     with out.writing() as tmp:
         write_active_outputs(result, tmp, command=command)
+        write_paired_outputs(result, tmp, command=command)
     print(f"active: {len(result.rows)} runs in {result.wall_time:.1f} s -> "
-          f"{out.path / cfg.name}.{{csv,png,md,json}}")
+          f"{out.path / cfg.name}.{{csv,png,md,json}}, {cfg.name}_paired.{{csv,md}}")
     for p in cfg.pools:
         for lv in cfg.levels:
             if 15 not in cfg.schedule:
@@ -159,4 +171,33 @@ def _reproduce_active(args) -> int:
             met = [s for s, d in g["rules"].items() if d["met"]]
             print(f"  {p:>8} eta {lv:g}: random@{cfg.max_scored} f = {g['random']:.3f}; "
                   f"reached at 15 by: {', '.join(met) or 'none'}")
+    return 0
+
+
+def _active_from_results(args, load_active_result, write_paired_outputs, command) -> int:
+    """``dmirl reproduce active --from-results DIR``: the paired tables of a finished run."""
+    from pathlib import Path
+
+    from .._outdir import OutputDir
+    from . import UsageError
+
+    if args.trials is not None or args.seed is not None or args.quick or args.terrain:
+        raise UsageError("--from-results: the run's own trials, seed and terrain are used; "
+                         "drop --trials, --seed, --quick and --terrain")
+    src = Path(args.from_results)
+    missing = [n for n in ("active.csv", "active.json") if not (src / n).is_file()]
+    if missing:
+        raise UsageError(f"--from-results {src}: no {' or '.join(missing)} there")
+    try:
+        result = load_active_result(src)
+    except (ValueError, KeyError, TypeError) as exc:
+        raise UsageError(f"--from-results {src}: not an active-selection run ({exc})") \
+            from None
+    name = result.config.name
+    out = OutputDir(args.out, "reproduce", force=args.force,
+                    keep=lambda n: not n.startswith(f"{name}_paired."))
+    with out.writing() as tmp:
+        write_paired_outputs(result, tmp, command=command)
+    print(f"active: paired comparisons of {len(result.rows)} rows from {src} -> "
+          f"{out.path / name}_paired.{{csv,md}}")
     return 0

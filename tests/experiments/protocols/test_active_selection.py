@@ -93,6 +93,9 @@ def test_cli_reproduce_active_quick_writes_outputs(stand_in, tmp_path, capsys):
     md = (out / "active.md").read_text()
     assert "n to f >= 0.9" in md and "IDRL" in md
     assert (out / "active.png").stat().st_size > 10_000
+    paired = (out / "active_paired.md").read_text()
+    assert "## Queries to threshold" in paired and "IDRL" in paired
+    assert (out / "active_paired.csv").read_text().startswith("pool,level,strategy,comparison")
     assert "active:" in capsys.readouterr().out
     back = A.load_active_result(out)
     assert back.rows == [tuple(r) for r in back.rows] and len(back.rows) == len(rows) - 1

@@ -60,7 +60,7 @@ from ..seeding import level_word, seed_from, word
 __all__ = ["CSV_COLUMNS", "ActiveConfig", "ActiveContext", "ActiveResult",
            "build_active_context", "format_needed", "load_active_config",
            "load_active_result", "markdown_report", "output_files", "plot_active",
-           "run_active", "scaled_gram_factor", "write_active_outputs"]
+           "rule_label", "run_active", "scaled_gram_factor", "write_active_outputs"]
 
 CSV_COLUMNS = ("pool", "level", "strategy", "n_scored", "trial", "seed", "f")
 
@@ -430,6 +430,11 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
 
 _LABELS = {"random": "random (control)", "d-optimal": "D-optimal", "max-variance":
            "max posterior variance", "epd": "expected policy divergence", "idrl": "IDRL"}
+
+
+def rule_label(strategy: str) -> str:
+    """A selection rule's name for people: ``"idrl"`` -> ``"IDRL"``."""
+    return _LABELS.get(strategy, strategy)
 
 
 def format_needed(x, cap: int = 30) -> str:
