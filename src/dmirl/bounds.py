@@ -43,6 +43,13 @@ Negated rows
 
 Both theorems assume the truth is linear in the features (``v_true = M
 w_true``); with a non-linear truth the representation error adds to delta.
+
+Credible bounds
+    With a Bayesian posterior over the weights (``BoundReport.from_fit(...,
+    posterior=BayesianDMIRL(...).fit(M, v))``), :meth:`BoundReport.credible`
+    gives the probabilistic counterpart of both theorems: bounds on the same
+    two quantities that hold with a stated posterior probability
+    (:mod:`dmirl.credible`).
 """
 
 from __future__ import annotations
@@ -57,11 +64,13 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ._validation import as_float_array
+from .credible import CredibleBound, PosteriorDraws, credible_bound, posterior_draws
 from .linalg import numerical_rank
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
     "BoundReport",
+    "CredibleBound",
     "Representation",
     "alpha",
     "estimate_delta",
@@ -368,6 +377,8 @@ class BoundReport:
     true_evaluation_error, true_suboptimality : float or None
         Only with ``true_weights`` (synthetic studies): the quantities the
         bounds bound.
+    posterior_draws : PosteriorDraws or None
+        Only with ``posterior``: what :meth:`credible` computes from.
     """
 
     method: str
@@ -386,11 +397,13 @@ class BoundReport:
     alpha_star: float | None = None
     true_evaluation_error: float | None = None
     true_suboptimality: float | None = None
+    posterior_draws: PosteriorDraws | None = field(default=None, repr=False)
 
     @classmethod
     def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
                  nonnegative_features: bool | None = False,
-                 true_weights=None) -> BoundReport:
+                 true_weights=None, posterior=None, n_samples: int = 1000,
+                 rng=None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters
@@ -422,6 +435,15 @@ class BoundReport:
         true_weights : (k,) array, optional
             For synthetic studies: ``w_true``; adds ``alpha_star`` and the
             true errors, and uses ``alpha_star`` in the suboptimality bound.
+        posterior : fitted BayesianDMIRL, optional
+            A posterior over the weights (fitted on the same ``M, v``, or
+            the estimator itself when it is one); enables :meth:`credible`.
+            ``n_samples`` posterior samples are drawn (with ``rng``) and
+            their optimal policies solved once, here.
+        n_samples : int
+            Posterior samples behind the credible suboptimality bound.
+        rng : Generator, int or None
+            Seeds the posterior samples.
         """
         coef = getattr(estimator, "coef_", None)
         if coef is None:
@@ -463,20 +485,59 @@ class BoundReport:
         rank = numerical_rank(scaled)
         mu_hat = np.array(mu_hat)
         mu_hat.setflags(write=False)
+        draws = None
+        if posterior is not None:
+            if not hasattr(posterior, "sample_coef") or \
+                    getattr(posterior, "coef_", None) is None:
+                raise ValueError("posterior: must be a fitted BayesianDMIRL (sample_coef and "
+                                 "coef_), e.g. BayesianDMIRL().fit(M, v)")
+            draws = posterior_draws(posterior, mdp, mu_hat, coef, n_samples, rng)
         return cls(str(getattr(estimator, "method", "?")), r, k, rank, eps, delta, source,
                    mu_hat, float(a_hat), bool(hull), bool(nonnegative_features), ev, sub,
-                   None if a_star is None else float(a_star), t_eval, t_sub)
+                   None if a_star is None else float(a_star), t_eval, t_sub, draws)
+
+    def credible(self, level: float = 0.95) -> CredibleBound:
+        """Posterior credible bounds on the learned policy at ``level`` (docs/design.md, "Bounds").
+
+        The probabilistic counterpart of Theorems 1 and 2 (the paper, Sec.
+        "Learning from Noisy Scores"): with posterior probability ``level``,
+        ``|e_true(mu_hat) - e_hat(mu_hat)| <= evaluation_bound``, the value
+        loss ``e_true(p*) - e_true(mu_hat) <= suboptimality_bound`` and the
+        learned policy's value ``e_true(mu_hat) >= value_lower``; exact for a
+        truth drawn from the prior under the model's likelihood, otherwise as
+        good as the posterior (:mod:`dmirl.credible`; measured in
+        docs/theory.md, "Credible bounds").
+
+        Parameters
+        ----------
+        level : float in (0, 1)
+
+        Returns
+        -------
+        CredibleBound
+            Monotone in ``level``; deterministic for a given report (the
+            samples were drawn by :meth:`from_fit`).
+        """
+        if self.posterior_draws is None:
+            raise ValueError("credible: this report has no posterior; build it with "
+                             "BoundReport.from_fit(..., posterior=BayesianDMIRL().fit(M, v))")
+        return credible_bound(self.posterior_draws, level)
 
     def to_dict(self) -> dict:
         """Plain-Python, strict-JSON fields: ``mu_hat`` as a list, and infinite
         values (a point that is not representable) as None, like unknown ones."""
         out = {}
         for name in self.__dataclass_fields__:
+            if name == "posterior_draws":
+                continue
             val = getattr(self, name)
             if isinstance(val, (float, np.floating)):
                 val = float(val) if np.isfinite(val) else None
             out[name] = val
         out["mu_hat"] = [float(x) for x in self.mu_hat]
+        if self.posterior_draws is not None:
+            out["credible"] = {k: float(v) if isinstance(v, float) else v
+                               for k, v in self.credible(0.95)._asdict().items()}
         return out
 
     def to_text(self) -> str:
@@ -513,6 +574,11 @@ class BoundReport:
             lines.append(f"  evaluation error   <= {self.evaluation_bound:.6g}")
             lines.append(f"  suboptimality      <= {self.suboptimality_bound:.6g}   "
                          f"[{star_note}]")
+        if self.posterior_draws is not None:
+            c = self.credible(0.95)
+            lines.append(f"  credible (posterior, 95 %, {c.n_samples} samples): evaluation "
+                         f"error <= {c.evaluation_bound:.6g}, suboptimality <= "
+                         f"{c.suboptimality_bound:.6g}, value >= {c.value_lower:.6g}")
         if self.true_suboptimality is not None:
             lines.append(f"  (true evaluation error {self.true_evaluation_error:.6g}, "
                          f"true suboptimality {self.true_suboptimality:.6g})")
