@@ -136,3 +136,18 @@ def test_without_a_posterior_credible_says_how_to_get_one():
     with pytest.raises(ValueError, match="n_samples"):
         BoundReport.from_fit(DMIRL("l2").fit(M, v), M, v, mdp,
                              posterior=BayesianDMIRL().fit(M, v), n_samples=0)
+
+
+def test_the_coverage_example_runs_and_theorem_1_holds_in_its_linear_world():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "credible_bounds.py"
+    spec = importlib.util.spec_from_file_location("credible_bounds_example", path)
+    ex = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ex)
+    mdp, R, length = ex.linear_world(0)
+    x = ex.one_run(mdp, R, length, 9, 0.5, np.random.default_rng(0), 0.95, 50)
+    assert x["true_eval"] <= x["thm_eval"] + 1e-9 and x["true_sub"] <= x["thm_sub"] + 1e-9
+    assert 0 < x["cred_eval"] < x["thm_eval"] and x["cred_value"] < x["best"]
+    assert "linear: 1 runs" in ex.summarise("linear", [x], 0.95)[0]
