@@ -233,17 +233,19 @@ def paired_markdown(res, rows=None, command=None) -> str:
                    "never (random / rule)", "verdict"], tab,
                   caption=f"**f >= {t:g}**")
 
-    doc.heading(f"f: rule at 15 against random at {sched[-1]}", 2)
-    tab = []
-    for p in cfg.pools:
-        for lv in cfg.levels:
-            for s in cfg.strategies:
-                if s == "random" or (p, float(lv), s, goal, 15, None) not in key:
-                    continue
-                r = key[(p, float(lv), s, goal, 15, None)]
-                tab.append([p, f"{lv:g}", label(s), _interval(r, 4),
-                            _verdict(r["low"], r["high"])])
-    doc.table(["pool", "eta", "rule", "f(rule, 15) - f(random, 30) [95 %]", "verdict"], tab)
+    if 15 in sched:
+        doc.heading(f"f: rule at 15 against random at {sched[-1]}", 2)
+        tab = []
+        for p in cfg.pools:
+            for lv in cfg.levels:
+                for s in cfg.strategies:
+                    if s == "random":
+                        continue
+                    r = key[(p, float(lv), s, goal, 15, None)]
+                    tab.append([p, f"{lv:g}", label(s), _interval(r, 4),
+                                _verdict(r["low"], r["high"])])
+        doc.table(["pool", "eta", "rule", f"f(rule, 15) - f(random, {sched[-1]}) [95 %]",
+                   "verdict"], tab)
 
     show = [n for n in (5, 10, 15, 20, 30) if n in sched]
     doc.heading("f at equal n: rule minus random", 2)
