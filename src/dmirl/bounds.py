@@ -369,12 +369,6 @@ def estimate_delta(scores, groups) -> float | None:
     return float(((hi - lo)[counts > 1]).max() / 2.0)
 
 
-def _repeat_groups(M):
-    """Labels grouping identical rows of M (the same trajectory scored again)."""
-    groups = repeated_rows(M)
-    return np.arange(M.shape[0]) if groups is None else groups[1]
-
-
 @dataclass(frozen=True, eq=False)
 class BoundReport:
     """The a-posteriori guarantees of one DM-IRL fit (docs/design.md, "Bounds").
@@ -497,23 +491,29 @@ class BoundReport:
         if nonnegative_features is None:
             nonnegative_features = bool(np.all(A >= 0))
         eps = float(np.abs(A @ coef - scores).max())
+        # a trajectory scored again is one row for the LPs and the rank
+        repeats = repeated_rows(A)
+        distinct = A if repeats is None else A[repeats[0]]
         if delta is not None:
             delta, source = _nonneg_scalar(delta, "delta"), "given"
         else:
-            labels = _repeat_groups(A) if groups is None else groups
+            if groups is not None:
+                labels = groups
+            else:
+                labels = np.arange(r) if repeats is None else repeats[1]
             delta = estimate_delta(scores, labels)
             source = "unknown" if delta is None else "repeats"
         reward = np.asarray(mdp.features @ coef).ravel()
         _, pol = solve(mdp, reward)
         mu_hat = feature_expectations(mdp, pol)
-        a_hat = representation_cost(A, mu_hat, nonnegative_features)
-        hull = in_convex_hull(A, mu_hat)
+        a_hat = representation_cost(distinct, mu_hat, nonnegative_features)
+        hull = in_convex_hull(distinct, mu_hat)
         a_star = t_eval = t_sub = None
         if true_weights is not None:
             w_true = as_float_array(true_weights, "true_weights", shape=(k,))
             _, pol_star = solve(mdp, np.asarray(mdp.features @ w_true).ravel())
             mu_star = feature_expectations(mdp, pol_star)
-            a_star = representation_cost(A, mu_star, nonnegative_features)
+            a_star = representation_cost(distinct, mu_star, nonnegative_features)
             t_eval = float(abs(w_true @ mu_hat - coef @ mu_hat))
             t_sub = float(w_true @ mu_star - w_true @ mu_hat)
         ev = sub = None
@@ -521,7 +521,7 @@ class BoundReport:
             ev = _times(a_hat, delta + eps)
             sub = _times(a_hat + (1.0 if a_star is None else a_star), delta + eps)
         scale = getattr(estimator, "scale_", None)
-        scaled = A / scale if scale is not None and np.shape(scale) == (k,) else A
+        scaled = distinct / scale if scale is not None and np.shape(scale) == (k,) else distinct
         rank = numerical_rank(scaled)
         mu_hat = np.array(mu_hat)
         mu_hat.setflags(write=False)
