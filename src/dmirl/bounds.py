@@ -60,13 +60,12 @@ from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
-import scipy.linalg
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ._validation import as_float_array
 from .credible import CredibleBound, PosteriorDraws, credible_bound, posterior_draws
-from .linalg import numerical_rank, repeated_rows
+from .linalg import numerical_rank, rank_tolerance, repeated_rows, single_threaded_blas
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
@@ -257,17 +256,27 @@ def _outside_row_space(A, q, scale) -> bool:
     """Whether ``q (k,)`` is clearly outside the row space of a wide ``A (r, k)``.
 
     With more features than rows the LPs' ``k`` equalities in ``r`` unknowns are
-    usually inconsistent; an orthogonal projection on the row space (a thin QR of
-    ``A^T``, O(k r^2)) says so before HiGHS works through them. Only a distance above
-    ``_SPAN_RTOL * scale * sqrt(k)`` counts: ten times the largest violation HiGHS's
-    feasibility tolerance allows, so a point it could represent is never refused.
-    Tall ``A`` goes to the LP directly.
+    usually inconsistent; the orthogonal projection on the row space says so before
+    HiGHS works through them. The projector ``A^T G^+ A`` uses the small Gram matrix
+    ``G = A A^T`` (O(k r^2), one BLAS-3 product) with the directions
+    :func:`~dmirl.linalg.numerical_rank` counts, applied twice (one refinement step).
+    Only a distance above ``_SPAN_RTOL * scale * sqrt(k)`` counts: ten times the
+    largest violation HiGHS's feasibility tolerance allows. A point whose
+    representation would need directions weaker than the rank tolerance counts as
+    outside, as it does for the rank. Tall ``A`` goes to the LP directly.
     """
     r, k = A.shape
     if r >= k:
         return False
-    Q, _ = scipy.linalg.qr(A.T, mode="economic", check_finite=False)
-    off = q - Q @ (Q.T @ q)
+    with single_threaded_blas():  # threads only contend on shared cores
+        d, U = np.linalg.eigh(A @ A.T)
+        keep = d > max(float(d[-1]), 0.0) * rank_tolerance(A.shape) ** 2
+        if not keep.any():
+            return bool(np.linalg.norm(q) > _SPAN_RTOL * scale * np.sqrt(k))
+        Uk = U[:, keep] / np.sqrt(d[keep])
+        off = q
+        for _ in range(2):
+            off = off - A.T @ (Uk @ (Uk.T @ (A @ off)))
     return bool(np.linalg.norm(off) > _SPAN_RTOL * scale * np.sqrt(k))
 
 
