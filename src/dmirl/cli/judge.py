@@ -8,30 +8,22 @@ writes the scores for ``dmirl learn``; ``status``, ``pause``, ``resume``,
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
+from . import judge_episodes
+from ._judge_common import (
+    _DEFAULT_BASE,
+    _db,
+    _db_option,
+    _names,
+    _need_extra,
+    _open_new,
+    _print_links,
+    _protocol,
+)
+
 __all__ = ["register"]
-
-_DEFAULT_BASE = "http://127.0.0.1:8000"
-#: The environment variable ``--db`` defaults to (keeps a password off the command line).
-DB_ENV = "DMIRL_JUDGE_DB"
-
-
-def _db_option(parser, help="the study (SQLite file or SQLAlchemy URL)") -> None:
-    parser.add_argument("--db", default=None,
-                        help=f"{help}; default: the {DB_ENV} environment variable")
-
-
-def _db(args) -> str:
-    """``--db``, or the :data:`DB_ENV` environment variable."""
-    db = args.db or os.environ.get(DB_ENV)
-    if not db:
-        raise ValueError(f"--db: give the study database (an SQLite file or an SQLAlchemy "
-                         f"URL), or set {DB_ENV}")
-    return db
-
 
 def register(sub) -> None:
     p = sub.add_parser("judge", help="a web app where people score trajectories (docs/judge.md)",
@@ -121,6 +113,7 @@ def register(sub) -> None:
     pr.add_argument("--max-judges", type=int, default=None, metavar="N",
                     help="participants of the open link (beyond: the study is full)")
     pr.add_argument("--full-code", help="code shown when the study is full")
+    judge_episodes.add_init_options(i)
     i.set_defaults(func=_init)
 
     im = jsub.add_parser("import", help="add trajectories of any origin to a study",
@@ -188,6 +181,8 @@ def register(sub) -> None:
                    help="scores CSV to write (written whole or not at all)")
     e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
     e.add_argument("--features", type=Path, help="also write the features (.npy)")
+    e.add_argument("--psi", type=Path, help="also write psi, one row per scored item, in "
+                                            "the scores' order (.npy, for DMIRL().fit)")
     e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
                    help="scores as given (default), per-judge z-scored, or gold-calibrated")
     e.set_defaults(func=_export)
@@ -215,52 +210,14 @@ def register(sub) -> None:
     who.add_argument("--judge", type=int, metavar="ID", help="the judge's id (see status)")
     who.add_argument("--admin", action="store_true", help="every admin link and session")
     rv.set_defaults(func=_revoke)
+    judge_episodes.register(jsub)
     p.set_defaults(func=lambda args: (p.print_help(), 1)[1])
-
-
-def _need_extra():
-    try:
-        import fastapi  # noqa: F401
-        import jinja2  # noqa: F401
-        import sqlalchemy  # noqa: F401
-        import uvicorn  # noqa: F401
-    except ImportError as exc:
-        raise ValueError(f"the judge app needs the judge extra ({exc.name} is missing): "
-                         "pip install 'dmirl[judge]'") from None
-
-
-def _names(text, n, start=1):
-    if text:
-        names = [x.strip() for x in text.split(",")]
-        if any(not x for x in names):
-            raise ValueError("--names: empty name in the list")
-        return names
-    return [f"judge-{start + j}" for j in range(n)]
-
-
-def _print_links(storage, names, base, admin=True):
-    base = base.rstrip("/")
-    for name in names:
-        jid, token = storage.add_judge(name)
-        print(f"  judge {jid} ({name}): {base}/join/{token}")
-    if admin:
-        print(f"  admin: {base}/join/{storage.add_admin()}")
-
-
-def _open_new(db):
-    from ..judge.storage import Storage, database_url
-
-    url = database_url(db)
-    if url.startswith("sqlite"):
-        path = Path(url.split("sqlite:///", 1)[1])
-        if path.exists():
-            raise ValueError(f"--db: {path} already exists (a study is made once; use "
-                             "dmirl judge import / invite to add to it)")
-    return Storage(db, create=True)
 
 
 def _init(args) -> int:
     _need_extra()
+    if args.env is not None:
+        return judge_episodes.init_episodes(args)
     from ..judge.scale import parse_scale
     from ..judge.storage import mask_url
     from ..judge.study import Study, new_study, study_from_terrain
@@ -349,60 +306,6 @@ def _init(args) -> int:
 
 
 
-def _protocol(args, scale) -> tuple[dict, str | None]:
-    """The study protocol's config keys from init's options, and the open link's token."""
-    from ..judge.protocol import check_http_url, parse_qualify
-    from ..judge.storage import hash_token, new_token
-
-    for opt, v in (("--anchors", args.anchors), ("--practice", args.practice)):
-        if v < 0 or v > 50:
-            raise ValueError(f"{opt}: expected 0 to 50 walks, got {v}")
-    out = {"anchors": int(args.anchors), "practice": int(args.practice), "gold_block":
-           bool(args.gold_block)}
-    if args.instructions is not None:
-        if not args.instructions.exists():
-            raise FileNotFoundError(f"--instructions: {args.instructions}: no such file")
-        out["instructions_md"] = args.instructions.read_text(encoding="utf-8")
-    if args.qualify:
-        if not args.practice:
-            raise ValueError("--qualify: needs --practice N (the answers it judges)")
-        tol, m = parse_qualify(args.qualify)
-        if m > args.practice:
-            raise ValueError(f"--qualify: M={m} is more than the {args.practice} practice walks")
-        out["qualify_tol"], out["qualify_min"] = tol, m
-    if args.gold_tolerance is not None:
-        if args.gold_tolerance < 0:
-            raise ValueError("--gold-tolerance: must be >= 0")
-        out["gold_tolerance"] = float(args.gold_tolerance)
-    if args.gold_max_miss is not None:
-        if args.gold_max_miss < 0:
-            raise ValueError("--gold-max-miss: must be >= 0")
-        out["gold_max_miss"] = int(args.gold_max_miss)
-    if args.gold_block and args.gold_max_miss is None:
-        raise ValueError("--gold-block: needs --gold-max-miss (who is flagged)")
-    if args.max_cant_judge is not None:
-        if args.max_cant_judge < 0:
-            raise ValueError("--max-cant-judge: must be >= 0")
-        out["max_cant_judge"] = int(args.max_cant_judge)
-    if args.completion_url:
-        out["completion_url"] = check_http_url(args.completion_url, "--completion-url")
-    for key in ("fail_code", "exit_question", "full_code"):
-        if getattr(args, key):
-            out[key] = str(getattr(args, key))
-    token = None
-    if args.open_link:
-        if args.max_judges is None and args.tasks_per_judge is None:
-            raise ValueError("--open-link: give --max-judges N or --tasks-per-judge N (the "
-                             "share of a judge is unknown otherwise)")
-        token = new_token()
-        out["open_link"] = hash_token(token)
-    if args.max_judges is not None:
-        if args.max_judges < 1:
-            raise ValueError("--max-judges: must be >= 1")
-        out["max_judges"] = int(args.max_judges)
-    return out, token
-
-
 def _terrain_from_dir(d: Path, image: Path | None) -> dict:
     import json
 
@@ -452,7 +355,7 @@ def _import(args) -> int:
                                  "reference scores")
             for r, v in zip(rows.tolist(), scores.tolist()):
                 golds[r] = study.scale.check(v) if study.scale.kind == "points" else float(v)
-        n = storage.add_trajectories(ids, [list(t) for t in trajs], golds)
+        n = storage.add_trajectories(ids, [list(t) for t in trajs], golds, origin="imported")
         print(f"added {n} trajectories ({sum(g is not None for g in golds)} gold) to "
               f"{mask_url(_db(args))}")
     finally:
@@ -521,7 +424,8 @@ def _export(args) -> int:
     from ..judge.study import Study
 
     # every output path is checked before the study is opened or calibrated
-    export_targets(args.out, trajectories=args.trajectories, features=args.features)
+    export_targets(args.out, trajectories=args.trajectories, features=args.features,
+                   psi=args.psi)
     storage = Storage(_db(args))
     try:
         values = None
@@ -530,12 +434,12 @@ def _export(args) -> int:
             values, note = calibrated_values(snapshot(storage), args.calibration, study.scale)
             print(f"calibration: {note}")
         info = export_study(storage, args.out, values=values, trajectories=args.trajectories,
-                            features=args.features)
+                            features=args.features, psi=args.psi)
     finally:
         storage.close()
     print(f"wrote {info['n_scores']} scores to {info['scores']} and {info['n_cant_judge']} "
           f"can't-judge records to {info['cant_judge']}")
-    for key in ("trajectories", "features"):
+    for key in ("trajectories", "features", "psi"):
         if key in info:
             print(f"wrote {key} to {info[key]}")
     return 0

@@ -17,13 +17,23 @@ import numpy as np
 
 from .._validation import check_gamma, describe_indices
 
-__all__ = ["EpisodeSet", "features_of"]
+__all__ = ["EpisodeSet", "features_of", "raw_features"]
 
 
 def _ro(a, dtype=None):
     a = np.array(a, dtype=dtype, copy=True)
     a.setflags(write=False)
     return a
+
+
+def raw_features(obs) -> np.ndarray:
+    """The observation itself as features, flattened: ``phi(o) = o`` (k = its size).
+
+    The plainest ``feature_fn`` for Box observations (CartPole's position, velocity,
+    angle and angular velocity), as ``module:attr``:
+    ``dmirl.integrations.episodes:raw_features``.
+    """
+    return np.asarray(obs, dtype=np.float64).ravel()
 
 
 def features_of(feature_fn, observations, where: str = "") -> np.ndarray:

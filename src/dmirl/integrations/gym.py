@@ -10,6 +10,8 @@ this module.
   continuous observations) with a policy and return an
   :class:`~dmirl.integrations.episodes.EpisodeSet` with per-step observations
   and ``psi``: score them, fit ``dmirl.DMIRL`` on ``psi``.
+* :func:`record` -- :func:`collect` that also keeps every observation's
+  rendered frame (``render_mode="rgb_array"``), to show the episodes to people.
 * :class:`LearnedRewardWrapper` -- replace the environment's reward by the
   learned ``feature_fn(obs) @ coef_`` and train any agent (e.g. SB3) on it.
 
@@ -58,6 +60,7 @@ __all__ = [
     "entering_rewards",
     "mdp_from_gymnasium",
     "one_hot_features",
+    "record",
     "terminal_states",
 ]
 
@@ -417,6 +420,62 @@ def collect(env, policy="random", n: int = 10, feature_fn=None, gamma: float = 0
     return EpisodeSet(obs_arr, offsets, F, g, acts,
                       np.asarray(all_rews, dtype=np.float64) if all_acts else None,
                       np.asarray(terms), np.asarray(truncs))
+
+
+class _FrameRecorder(gymnasium.Wrapper):
+    """Keeps ``env.render()`` after every reset and step (one frame per observation)."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.frames = []
+
+    def _grab(self):
+        frame = self.env.render()
+        if frame is None:
+            raise ValueError(f"env: {_env_name(self.env)} rendered nothing; make it with "
+                             "render_mode='rgb_array'")
+        frame = np.asarray(frame)
+        if frame.ndim != 3 or frame.shape[2] not in (3, 4):
+            raise ValueError(f"env: render() returned shape {frame.shape}, expected an "
+                             "(H, W, 3) RGB frame (render_mode='rgb_array')")
+        self.frames.append(np.ascontiguousarray(frame[..., :3], dtype=np.uint8))
+
+    def reset(self, **kwargs):
+        out = self.env.reset(**kwargs)
+        self._grab()
+        return out
+
+    def step(self, action):
+        out = self.env.step(action)
+        self._grab()
+        return out
+
+
+def record(env, policy="random", n: int = 10, feature_fn=None, gamma: float = 0.99,
+           rng=None, max_steps: int | None = None, deterministic: bool = True):
+    """:func:`collect` n episodes and keep the frame of every observation.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        Made with ``render_mode="rgb_array"``.
+    policy, n, feature_fn, gamma, rng, max_steps, deterministic
+        As for :func:`collect` (the same seeds give the same episodes).
+
+    Returns
+    -------
+    episodes : EpisodeSet
+    frames : list of r (T_i + 1, H, W, 3) uint8 arrays
+        Episode i's frames, one per observation (the reset one first).
+    """
+    rec = _FrameRecorder(env)
+    episodes = collect(rec, policy, n, feature_fn, gamma, rng, max_steps, deterministic)
+    frames = np.stack(rec.frames) if rec.frames else np.zeros((0, 1, 1, 3), np.uint8)
+    if len(frames) != len(episodes.observations):
+        raise ValueError(f"env: {len(frames)} frames for {len(episodes.observations)} "
+                         "observations")
+    off = episodes.offsets
+    return episodes, [frames[off[i]:off[i + 1]] for i in range(len(episodes))]
 
 
 # ---------------------------------------------------------------------------

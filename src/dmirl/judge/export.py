@@ -5,12 +5,15 @@
 and then ``judge, judge_name, submitted_at, client_submission_id,
 gold_reference``, then the judge's protocol columns (``flagged`` (1 when the
 judge missed too many gold items), ``PROLIFIC_PID, STUDY_ID, SESSION_ID,
-qualification, exit_answer``; :mod:`dmirl.judge.participants`). "Can't judge"
+qualification, exit_answer``; :mod:`dmirl.judge.participants`), then the item's
+``origin`` (random, learned, proposed or imported) and the ``fit_id`` of the fit that
+made it (empty for random and imported items). "Can't judge"
 records go to a separate file
 (``scores.cant_judge.csv`` beside it) and never into the scores. The
 trajectories (``trajectory_id,t,state``) and the features (``.npy``) can be
 written too, so that ``dmirl learn --trajectories T --scores S --features F``
-runs on the export alone.
+runs on the export alone, and ``psi`` (``.npy``, one row per score, in the scores'
+order: ``psi(tau)`` of the scored item) so that ``DMIRL().fit(psi, scores)`` does.
 
 The files are written all or nothing, like every output of the doors
 (:class:`dmirl._outdir.OutputFile`): the paths are checked before any work
@@ -33,13 +36,15 @@ from pathlib import Path
 import numpy as np
 
 from .._outdir import OutputError, OutputFile
+from .episode_store import EpisodeRecords, npy_bytes
 from .participants import PARTICIPANT_COLUMNS, participant_rows
 
 __all__ = ["safe_cell", "write_scores_csv", "write_cant_judge_csv", "write_trajectories_csv",
            "export_study", "export_targets", "SCORE_COLUMNS", "CANT_COLUMNS"]
 
 SCORE_COLUMNS = ("trajectory_id", "score", "judge", "judge_name", "submitted_at",
-                 "client_submission_id", "gold_reference", *PARTICIPANT_COLUMNS)
+                 "client_submission_id", "gold_reference", *PARTICIPANT_COLUMNS,
+                 "origin", "fit_id")
 CANT_COLUMNS = ("trajectory_id", "judge", "judge_name", "submitted_at", "client_submission_id")
 # Every text cell goes through safe_cell (the same way in every file, so the
 # trajectory ids of scores.csv and the trajectories CSV still match).
@@ -75,6 +80,7 @@ def write_scores_csv(fh, storage, values=None) -> int:
     who = {p["judge"]: [int(p["flagged"]) if k == "flagged" else p[k]
                         for k in PARTICIPANT_COLUMNS] for p in participant_rows(storage)}
     rows = storage.effective_scores()
+    origins = EpisodeRecords(storage).origins()
     w = csv.writer(fh)
     w.writerow(SCORE_COLUMNS)
     for i, r in enumerate(rows):
@@ -84,8 +90,14 @@ def write_scores_csv(fh, storage, values=None) -> int:
                     safe_cell(r.client_submission_id),
                     "" if r.gold_score is None else repr(float(r.gold_score)),
                     *(safe_cell(c) if isinstance(c, str) else c
-                      for c in who.get(r.judge_id, [""] * len(PARTICIPANT_COLUMNS)))])
+                      for c in who.get(r.judge_id, [""] * len(PARTICIPANT_COLUMNS))),
+                    *_origin(origins.get(r.trajectory_id))])
     return len(rows)
+
+
+def _origin(pair) -> list:
+    origin, fit_id = pair or ("random", None)
+    return [origin, "" if fit_id is None else int(fit_id)]
 
 
 def write_cant_judge_csv(fh, storage) -> int:
@@ -121,7 +133,7 @@ def cant_judge_path(out) -> Path:
     return out.with_name(out.stem + ".cant_judge" + (out.suffix or ".csv"))
 
 
-def export_targets(out, *, trajectories=None, features=None) -> dict:
+def export_targets(out, *, trajectories=None, features=None, psi=None) -> dict:
     """The files an export writes, checked before any work.
 
     Parameters
@@ -150,6 +162,8 @@ def export_targets(out, *, trajectories=None, features=None) -> dict:
         paths["trajectories"] = (trajectories, "--trajectories")
     if features is not None:
         paths["features"] = (features, "--features")
+    if psi is not None:
+        paths["psi"] = (psi, "--psi")
     targets, seen = {}, {}
     for key, (path, option) in paths.items():
         targets[key] = OutputFile(path, option=option)
@@ -180,7 +194,8 @@ def _write_all(items: list) -> None:
         _write_all(rest)
 
 
-def export_study(storage, out, *, values=None, trajectories=None, features=None) -> dict:
+def export_study(storage, out, *, values=None, trajectories=None, features=None,
+                 psi=None) -> dict:
     """Write ``out`` (scores), its ``.cant_judge.csv`` sibling, and optionally the
     trajectories CSV and the features ``.npy``; all of them or none
     (see the module docstring).
@@ -196,6 +211,9 @@ def export_study(storage, out, *, values=None, trajectories=None, features=None)
         (a calibrated export).
     trajectories, features : path, optional
         Also write the trajectories CSV and the features ``.npy`` there.
+    psi : path, optional
+        Also write ``psi`` (n_scores, k) ``.npy`` there: row i is ``psi(tau)`` of the
+        item of score i (docs/design.md, "Conventions").
 
     Returns
     -------
@@ -207,7 +225,7 @@ def export_study(storage, out, *, values=None, trajectories=None, features=None)
         A path cannot be written (checked before anything is read), or writing
         failed; no file was changed.
     """
-    targets = export_targets(out, trajectories=trajectories, features=features)
+    targets = export_targets(out, trajectories=trajectories, features=features, psi=psi)
     contents = {}
     contents["scores"], n_scores = _csv_bytes(write_scores_csv, storage, values)
     contents["cant_judge"], n_cant = _csv_bytes(write_cant_judge_csv, storage)
@@ -226,5 +244,12 @@ def export_study(storage, out, *, values=None, trajectories=None, features=None)
                              f"readable .npy array ({exc}); nothing was written") from None
         contents["features"] = raw
         info["features"] = str(features)
+    if psi is not None:
+        from .study import Study
+
+        tids = [r.trajectory_id for r in storage.effective_scores()]
+        P = Study(storage).psi
+        contents["psi"] = npy_bytes(P[tids] if tids else np.zeros((0, P.shape[1])))
+        info["psi"] = str(psi)
     _write_all([(targets[key], data) for key, data in contents.items()])
     return info

@@ -503,17 +503,24 @@ def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float
             from PIL import Image
             img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
         cache["image"] = img
+    mdp = study.mdp  # first: an episode study's MDP may extend its true reward
     true_reward = getattr(study, "true_reward", None)
-    mdp = study.mdp
     if true_reward is not None and "reference" not in cache:
         cache["reference"] = study_reference(mdp, true_reward)
+    grid = getattr(study, "grid_shape", (study.height, study.width))
+    cells = None if grid is None else int(grid[0]) * int(grid[1])
     res = fit_live(mdp, None, v, psi=psi[t] if t.size else np.zeros((0, psi.shape[1])),
-                   grid_shape=(study.height, study.width), image=cache["image"],
+                   grid_shape=grid if cells == mdp.n_states else None, image=cache["image"],
                    true_reward=true_reward, method=method, alpha=alpha,
                    fit_number=fit_number, time_budget=time_budget, delta=delta,
                    reference=cache.get("reference"))
     d = res.to_dict()
     fitted = res.status == "ok"
+    png = res.png
+    if png is None and cells is not None and cells < mdp.n_states and res.reward is not None:
+        # a toy-text grid whose model has an end state beyond the cells: draw the cells
+        png = render_reward_png(res.reward[:cells], grid, image=cache["image"],
+                                title=res.message)
     est = res.estimator
     summary = {
         "fitted": fitted, "status": res.status, "message": res.message,
@@ -528,4 +535,7 @@ def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float
         "bounds": d["bounds"], "bounds_text": d["bounds_text"],
         "warnings": d["warnings"], "skipped": d["skipped"], "timings": d["timings"],
     }
-    return {"summary": summary, "png": res.png, "model": est}
+    if fitted and t.size:  # predicted against given scores, for any study
+        summary["predicted"] = [float(x) for x in est.predict(psi[t])]
+        summary["given"] = [float(x) for x in v]
+    return {"summary": summary, "png": png, "model": est}

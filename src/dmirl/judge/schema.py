@@ -31,6 +31,8 @@ __all__ = [
     "judge_protocol_table",
     "open_seats_table",
     "state_table",
+    "episodes_table",
+    "ITEM_ORIGINS",
 ]
 
 metadata = sa.MetaData()
@@ -59,6 +61,10 @@ trajectories_table = sa.Table(
     sa.Column("n_steps", sa.Integer, nullable=False),
     sa.Column("gold_score", sa.Double, nullable=True),  # reference score of a gold item
     sa.Column("created_at", sa.Double, nullable=False),
+    # migration 4: where the item came from (ITEM_ORIGINS; None on older rows: "random")
+    # and the number of the fit whose reward made it (learned / proposed items)
+    sa.Column("origin", sa.String(20), nullable=True),
+    sa.Column("fit_id", sa.Integer, nullable=True),
 )
 judges_table = sa.Table(
     "dmirl_judges", metadata,
@@ -205,6 +211,29 @@ state_table = sa.Table(
     sa.Column("updated_at", sa.Double, nullable=False),
 )
 
+# ------------------------------------------------- version 4: episodes of any environment
+#: What a study item can come from: a random walk or episode, the policy optimal for a
+#: learned reward, a policy proposed to separate rewards, or a file (``judge import``).
+ITEM_ORIGINS = ("random", "learned", "proposed", "imported")
+
+episodes_table = sa.Table(
+    "dmirl_episodes", metadata,  # an environment episode shown as video: what a judge sees
+    sa.Column("id", sa.Integer, primary_key=True, autoincrement=True),
+    # the item it belongs to: a trajectory, or an example / practice item (one of the two)
+    sa.Column("trajectory_id", sa.Integer, sa.ForeignKey("dmirl_trajectories.id"),
+              nullable=True, unique=True),
+    sa.Column("protocol_item_id", sa.Integer, sa.ForeignKey("dmirl_protocol_items.id"),
+              nullable=True, unique=True),
+    sa.Column("n_frames", sa.Integer, nullable=False),
+    sa.Column("frame_format", sa.String(20), nullable=False),  # 'webp' (docs/judge.md)
+    sa.Column("frames", sa.LargeBinary, nullable=False),  # packed frames (dmirl.judge.frames)
+    sa.Column("observations", sa.LargeBinary, nullable=False),  # .npy (T + 1, *obs_shape)
+    sa.Column("actions", sa.LargeBinary, nullable=True),  # .npy (T, *act_shape)
+    sa.Column("rewards", sa.LargeBinary, nullable=True),  # .npy (T,)
+    sa.Column("env_return", sa.Double, nullable=True),  # discounted environment return
+    sa.Column("terminated", sa.Boolean, nullable=True),
+)
+
 _V1_TABLES = [config_table, blobs_table, trajectories_table, judges_table, admins_table,
               sessions_table, slots_table, claims_log_table, scores_table, cant_judge_table,
               audit_table, submissions_table]
@@ -251,11 +280,27 @@ def _migration_3(conn):
     conn.execute(sa.text("CREATE INDEX ix_sessions_judge ON dmirl_sessions (judge_id)"))
 
 
+_V4_COLUMNS = {"dmirl_trajectories": [("origin", "VARCHAR(20)"), ("fit_id", "INTEGER")]}
+
+
+def _migration_4(conn):
+    """Episodes of any environment (frames and what the environment recorded) and the
+    origin of every item (what made it, and from which fit)."""
+    inspector = sa.inspect(conn)
+    for table, columns in _V4_COLUMNS.items():
+        have = {c["name"] for c in inspector.get_columns(table)}
+        for name, sql_type in columns:
+            if name not in have:
+                conn.execute(sa.text(f"ALTER TABLE {table} ADD COLUMN {name} {sql_type}"))
+    metadata.create_all(conn, tables=[episodes_table])
+
+
 #: Numbered migrations ``(version, name, function(connection))``, applied in order.
 #: A new schema change appends an entry; an applied entry is never edited.
 MIGRATIONS = [
     (1, "initial schema", _migration_1),
     (2, "study protocol", _migration_2),
     (3, "operations", _migration_3),
+    (4, "episodes and item origins", _migration_4),
 ]
 SCHEMA_VERSION = MIGRATIONS[-1][0]

@@ -61,6 +61,7 @@ from sqlalchemy.exc import IntegrityError
 
 from ._lifecycle import STUDY_STATES, LifecycleStore
 from .schema import (
+    ITEM_ORIGINS,
     MIGRATIONS,
     SCHEMA_VERSION,
     admins_table,
@@ -312,7 +313,8 @@ class Storage(LifecycleStore):
             return conn.execute(sa.select(blobs_table.c.data).where(
                 blobs_table.c.name == name)).scalar()
 
-    def add_trajectories(self, ext_ids, sequences, gold_scores=None, now=None) -> int:
+    def add_trajectories(self, ext_ids, sequences, gold_scores=None, now=None,
+                         origin: str = "random", fit_id: int | None = None) -> int:
         """Append trajectories (and the ``k`` slots of each ordinary one).
 
         Parameters
@@ -323,6 +325,8 @@ class Storage(LifecycleStore):
             The visited states.
         gold_scores : sequence of float or None, optional
             A reference score per trajectory for gold items, None for ordinary ones.
+        origin, fit_id : str and int, optional
+            What made them (:data:`~dmirl.judge.schema.ITEM_ORIGINS`) and from which fit.
 
         Returns
         -------
@@ -331,6 +335,8 @@ class Storage(LifecycleStore):
         now = time.time() if now is None else now
         k = int(self.config()["k"])
         gold_scores = [None] * len(ext_ids) if gold_scores is None else list(gold_scores)
+        if origin not in ITEM_ORIGINS:
+            raise ValueError(f"origin: must be one of {', '.join(ITEM_ORIGINS)}, got {origin!r}")
         with self.engine.begin() as conn:
             start = conn.execute(sa.select(sa.func.coalesce(
                 sa.func.max(trajectories_table.c.id), -1))).scalar() + 1
@@ -345,7 +351,8 @@ class Storage(LifecycleStore):
                 states = [int(x) for x in seq]
                 rows.append({"id": tid, "ext_id": str(e), "states": json.dumps(states),
                              "n_steps": len(states),
-                             "gold_score": None if g is None else float(g), "created_at": now})
+                             "gold_score": None if g is None else float(g), "created_at": now,
+                             "origin": origin, "fit_id": fit_id})
                 if g is None:
                     slots += [{"trajectory_id": tid, "slot_no": j} for j in range(k)]
             if rows:

@@ -73,13 +73,16 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
               gold_rate: float = 0.1, consent_text: str | None = None,
               param_names=DEFAULT_PARAM_NAMES, completion_code: str | None = None,
               tasks_per_judge: int | None = None, method: str = "l2", min_view: float = 2.0,
-              protocol: dict | None = None) -> None:
+              protocol: dict | None = None, extra: dict | None = None) -> None:
     """Write a new study's configuration and assets into ``storage`` (no trajectories yet).
 
     ``min_view`` is the seconds a walk must be on screen before its score is
     accepted (0: off); ``protocol`` holds the other protocol settings, keys of
-    :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see :class:`~dmirl.judge.protocol.Protocol`).
+    :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see :class:`~dmirl.judge.protocol.Protocol`);
+    ``extra`` more configuration (an episode study's ``kind`` and environment,
+    :mod:`dmirl.judge.episode_study`; its image is a poster frame of any size).
     """
+    extra = dict(extra or {})
     protocol = dict(protocol or {})
     unknown = sorted(set(protocol) - set(PROTOCOL_KEYS))
     if unknown:
@@ -93,7 +96,8 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
         raise ValueError(f"features: expected ({S}, k) for a {height} x {width} grid, got "
                          f"shape {features.shape}")
     image = np.asarray(image)
-    if image.shape[:2] != (height * cell, width * cell):
+    if extra.get("kind", "terrain") == "terrain" and image.shape[:2] != (height * cell,
+                                                                         width * cell):
         raise ValueError(f"image: {image.shape[1]} x {image.shape[0]} px does not match "
                          f"{width} x {height} cells of {cell} px")
     if k < 1:
@@ -123,6 +127,7 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
         "method": method,
         "created_at": time.time(),
         **protocol,
+        **extra,
     }
     blobs = {"image.png": _png_bytes(image), "features.npy": _npy_bytes(features)}
     if true_reward is not None:
@@ -229,6 +234,7 @@ class Study:
         self.cell = int(self.config["cell"])
         self.gamma = float(self.config["gamma"])
         self._mdp = None
+        self.kind = self.config.get("kind", "terrain")
         self.protocol = Protocol.from_config(self.config, self.scale)
         self.reload_trajectories()
 
@@ -254,9 +260,27 @@ class Study:
 
     @property
     def mdp(self):
+        """The learner's MDP: the terrain's grid, or an episode study's
+        (:func:`~dmirl.judge.episode_study.episode_mdp`; its true reward, when the
+        model has an end state, gets a 0 there)."""
         if self._mdp is None:
-            self._mdp = grid_mdp(self.height, self.width, self.Phi, self.gamma)
+            if self.kind == "episodes":
+                from .episode_study import episode_mdp
+
+                self._mdp, sink = episode_mdp(self.config, self.Phi, self.gamma)
+                if sink and self.true_reward is not None:
+                    self.true_reward = np.append(self.true_reward, 0.0)
+            else:
+                self._mdp = grid_mdp(self.height, self.width, self.Phi, self.gamma)
         return self._mdp
+
+    @property
+    def grid_shape(self):
+        """``(height, width)`` when the states are the cells of a grid, else None."""
+        if self.kind == "episodes":
+            g = self.config.get("grid")
+            return None if g is None else (int(g[0]), int(g[1]))
+        return self.height, self.width
 
     @property
     def n_judges(self) -> int:
@@ -285,9 +309,14 @@ class Study:
 
     def public_config(self) -> dict:
         c = self.config
-        return {"title": c["title"], "scale": self.scale.to_dict(), "height": self.height,
-                "width": self.width, "cell": self.cell,
-                "undo_window": float(c["undo_window"])}
+        out = {"title": c["title"], "scale": self.scale.to_dict(), "height": self.height,
+               "width": self.width, "cell": self.cell,
+               "undo_window": float(c["undo_window"]), "kind": self.kind}
+        if self.kind == "episodes":
+            from .episode_study import public_episode_config
+
+            out.update(public_episode_config(c))
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.public_config())

@@ -68,8 +68,8 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
         total = len(rec.protocol_items("practice"))
         out.update(state="practice", message=f"Practice walk {answered + 1} of {total}",
                    practice={"done": answered, "total": total})
-        out["task"] = {"task_id": practice.task_id,
-                       "cells": ctx.study.cells_of(rec.practice_by_task(practice.task_id).states),
+        item = rec.practice_by_task(practice.task_id)
+        out["task"] = {"task_id": practice.task_id, **_shown(ctx, item.states, practice=item),
                        "lease_expires_in": None}
         return out
     if proto.qualifying and (jp is None or jp.qualified is None):
@@ -95,9 +95,23 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
         return out
     out["state"] = "task"
     out["task"] = {"task_id": claim.claim_id,
-                   "cells": ctx.study.cells(claim.trajectory_id),
+                   **_shown(ctx, ctx.study.sequences[claim.trajectory_id],
+                            trajectory_id=claim.trajectory_id),
                    "lease_expires_in": round(claim.lease_expires_at - now, 1)}
     return out
+
+
+def _shown(ctx: AppContext, states, trajectory_id=None, practice=None) -> dict:
+    """What the page draws: a terrain walk's cells, or an episode's frame count (the
+    frames come from ``GET /frames/{task_id}``)."""
+    if ctx.study.kind != "episodes":
+        return {"cells": ctx.study.cells_of(states)}
+    from ..episode_store import EpisodeRecords
+
+    rec = EpisodeRecords(ctx.storage)
+    n = rec.frame_count(trajectory_id) if practice is None else \
+        rec.frame_count(protocol_item_id=practice.item_id)
+    return {"episode": {"n_frames": n}}
 
 
 def _public(ack: dict, task_id) -> dict:

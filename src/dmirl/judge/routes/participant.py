@@ -141,7 +141,9 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
     study, cfg = ctx.study, ctx.cfg
     j = ctx.storage.judge(s.judge_id)
     rec = ProtocolRecords(ctx.storage)
-    anchors = [{"cells": study.cells_of(a.states), "reference": a.reference}
+    episodes = study.kind == "episodes"
+    anchors = [{"position": a.position, "reference": a.reference} if episodes else
+               {"cells": study.cells_of(a.states), "reference": a.reference}
                for a in rec.protocol_items("anchor")]
     started = any(rec.n_effective(s.judge_id)) or bool(rec.practice_answers(s.judge_id))
     boot = {"csrf": s.csrf, "scale": study.scale.to_dict(), "cell": study.cell,
@@ -149,7 +151,11 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
             "undo_window": float(cfg["undo_window"]),
             "consent_required": bool(cfg.get("consent_text")) and j.consent_at is None,
             "instructions_first": not started,
-            "anchors": anchors, "min_view": study.protocol.min_view}
+            "anchors": anchors, "min_view": study.protocol.min_view, "kind": study.kind}
+    if episodes:
+        from ..episode_study import public_episode_config
+
+        boot["episode"] = public_episode_config(cfg)
     return ctx.page("judge.html", boot=boot, consent_text=cfg.get("consent_text"),
                     judge_name=j.name, scale=study.scale,
                     instructions_html=render_markdown(study.protocol.instructions_md),
@@ -160,6 +166,42 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
 def image(_s: AnySession, ctx: Context):
     return Response(ctx.study.image_png, media_type="image/png",
                     headers={"Cache-Control": "private, max-age=3600"})
+
+
+def _frames_response(blob):
+    if blob is None:
+        raise JudgeAppError(404, "no such episode")
+    return Response(blob, media_type="application/octet-stream",
+                    headers={"Cache-Control": "private, max-age=3600"})
+
+
+@router.get("/frames/{task_id}")
+def task_frames(task_id: str, s: JudgeSession, ctx: Context):
+    """The packed frames (:mod:`dmirl.judge.frames`) of one of the judge's tasks, by the
+    task's opaque id: a claim the judge holds or held, or a practice episode of theirs."""
+    from ..episode_store import EpisodeRecords
+
+    if len(task_id) > 100:
+        raise JudgeAppError(404, "no such task")
+    rec, eps = ProtocolRecords(ctx.storage), EpisodeRecords(ctx.storage)
+    practice = rec.practice_by_task(task_id)
+    if practice is not None and practice.judge_id == s.judge_id:
+        return _frames_response(eps.frames_of_protocol_item(practice.item_id))
+    held = rec.claim_for_task(s.judge_id, task_id)
+    if held is None:
+        raise JudgeAppError(404, "no such task of yours")
+    return _frames_response(eps.frames_of_trajectory(held[0]))
+
+
+@router.get("/anchor-frames/{position}")
+def anchor_frames(position: int, _s: JudgeSession, ctx: Context):
+    """The packed frames of the example episode at ``position`` (shown to every judge)."""
+    from ..episode_store import EpisodeRecords
+
+    items = {a.position: a.id for a in ProtocolRecords(ctx.storage).protocol_items("anchor")}
+    if position not in items:
+        raise JudgeAppError(404, "no such example")
+    return _frames_response(EpisodeRecords(ctx.storage).frames_of_protocol_item(items[position]))
 
 
 @router.get("/static/{name}")

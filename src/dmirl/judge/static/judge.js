@@ -39,6 +39,28 @@
 
   svg.style.setProperty("--ar", String(W / H));
 
+  // an episode study: the task is an episode played on a canvas (player.js), not a walk
+  const episodes = boot.kind === "episodes";
+  const player = episodes ? window.DmirlPlayer({
+    canvas: $("player"), fps: boot.episode.fps, scrubber: $("scrub"), onState: playerState,
+  }) : null;
+  if (episodes) {
+    $("player").style.setProperty("--ar", String(boot.episode.frame_width / boot.episode.frame_height));
+  }
+  function playerState(p) {
+    const n = p.frames.length;
+    $("frame-no").textContent = p.loading ? "loading..." : `step ${p.index} of ${Math.max(n - 1, 0)}`;
+    $("play").textContent = p.playing ? "Pause" : "Play";
+    $("player").dataset.playing = String(p.playing);
+  }
+  async function loadEpisode(t) {
+    try {
+      if (await player.load(`${root}/frames/${encodeURIComponent(t.task_id)}`) && task === t) player.play();
+    } catch (e) {
+      status("The episode could not be loaded. Reload the page to try again.", "error");
+    }
+  }
+
   // ----------------------------------------------------------------- messages
   function status(msg, kind) {
     const s = $("task").hidden ? $("page-status") : $("status");
@@ -247,6 +269,7 @@
   }
   function replay() {
     if (!task) return;
+    if (episodes) { player.replay(); return; }
     Object.assign(clock, {t0: performance.now(), base: 0, playing: true});
     place(clock.t0);
     showPlaying();
@@ -254,6 +277,7 @@
   }
   function togglePlay() {
     if (!task) return;
+    if (episodes) { player.toggle(); return; }
     const now = performance.now();
     if (clock.playing) {
       Object.assign(clock, {base: virtual(now), playing: false});
@@ -267,10 +291,12 @@
     showPlaying();
   }
   function setSpeed(x) {
+    if (episodes) { player.setSpeed(x); return; }
     const now = performance.now();
     Object.assign(clock, {base: virtual(now), t0: now, speed: x});
   }
   function stop() {
+    if (episodes) player.pause();
     if (anim !== null) cancelAnimationFrame(anim);
     anim = null;
     clock.playing = false;
@@ -404,10 +430,12 @@
     $("instructions-close").firstChild.textContent = before ? "Back " : "Start ";
     show("instructions");
     drawAnchors();
+    anchorPlayers.forEach((p) => p.play());
     window.scrollTo(0, 0);
   }
   function closeInstructions() {
     if ($("instructions").hidden) return;
+    anchorPlayers.forEach((p) => p.pause());
     const back = before;
     before = null;
     if (back === "task" && task) { show("task"); applyZoom(); replay(); }
@@ -420,6 +448,7 @@
     const box = $("anchors");
     if (!box || anchorsDrawn) return;
     anchorsDrawn = true;
+    if (episodes) { drawEpisodeAnchors(box); return; }
     for (const a of boot.anchors) {
       const p = a.cells.map(centre);
       const xs = p.map((q) => q[0]), ys = p.map((q) => q[1]);
@@ -451,6 +480,29 @@
       fig.appendChild(s);
       fig.appendChild(cap);
       box.appendChild(fig);
+    }
+  }
+
+  const anchorPlayers = [];  // paused while the instructions are closed
+  // each example episode plays in a loop on its own small canvas; a click pauses it
+  function drawEpisodeAnchors(box) {
+    for (const a of boot.anchors) {
+      const fig = document.createElement("figure");
+      fig.className = "anchor";
+      const c = document.createElement("canvas");
+      c.width = boot.episode.frame_width; c.height = boot.episode.frame_height;
+      c.setAttribute("role", "img");
+      c.setAttribute("aria-label", `an example episode scored ${fmt(a.reference)}`);
+      const cap = document.createElement("figcaption");
+      cap.textContent = `Score ${fmt(a.reference)}`;
+      fig.appendChild(c);
+      fig.appendChild(cap);
+      box.appendChild(fig);
+      const p = window.DmirlPlayer({canvas: c, fps: boot.episode.fps, loop: true});
+      anchorPlayers.push(p);
+      c.addEventListener("click", () => p.toggle());
+      p.load(`${root}/anchor-frames/${a.position}`).then((ok) => { if (ok) p.play(); })
+        .catch(() => { cap.textContent += " (could not be loaded)"; });
     }
   }
 
@@ -511,7 +563,7 @@
       $("practice-note").textContent = `${d.message} (does not count): after your answer ` +
         "you see the score we expected.";
     }
-    pts = task.cells.map(centre);
+    pts = episodes ? [] : task.cells.map(centre);
     leaseDeadline = typeof task.lease_expires_in === "number"
       ? performance.now() + task.lease_expires_in * 1000 : null;
     setValue(null);
@@ -521,7 +573,7 @@
     $("cant").disabled = practice || cantLeft === 0;
     $("cant-left").hidden = practice;
     applyZoom();
-    replay();
+    if (episodes) loadEpisode(task); else replay();
     tick();
     return true;
   }
@@ -662,6 +714,11 @@
   $("play").addEventListener("click", togglePlay);
   $("zoom").addEventListener("click", toggleZoom);
   $("speed").addEventListener("change", (e) => setSpeed(parseFloat(e.target.value)));
+  if (episodes) {
+    $("step-back").addEventListener("click", () => { if (task) player.step(-1); });
+    $("step-fwd").addEventListener("click", () => { if (task) player.step(1); });
+    $("scrub").addEventListener("input", (e) => { if (task) player.seek(parseInt(e.target.value, 10)); });
+  }
   $("scale-form").addEventListener("submit", (e) => e.preventDefault());
   if (scale.kind === "points") {
     document.querySelectorAll('input[name="score"]').forEach((r) =>
@@ -704,6 +761,8 @@
     else if (k === "u" || k === "U") undo();
     else if (k === "z" || k === "Z") toggleZoom();
     else if (k === " ") togglePlay();
+    else if (episodes && k === ",") { if (task) player.step(-1); }
+    else if (episodes && k === ".") { if (task) player.step(1); }
     else done = false;
     if (done) e.preventDefault();
   });
