@@ -19,7 +19,7 @@ import numpy as np
 import sqlalchemy as sa
 
 from .frames import FRAME_FORMAT
-from .schema import episodes_table, trajectories_table
+from .schema import blobs_table, episodes_table, trajectories_table
 
 __all__ = ["EpisodeRecords", "EpisodeRow", "npy_bytes", "npy_array"]
 
@@ -137,6 +137,21 @@ class EpisodeRecords:
             return {int(r.trajectory_id): r.env_return for r in conn.execute(
                 sa.select(e.c.trajectory_id, e.c.env_return)
                 .where(e.c.trajectory_id.is_not(None))).all()}
+
+    def append_features(self, rows: np.ndarray) -> int:
+        """Append rows to the study's stacked ``Phi`` (a Box-observation study's new
+        episodes); returns the index of the first new row. One transaction."""
+        b = blobs_table
+        with self.engine.begin() as conn:
+            raw = conn.execute(sa.select(b.c.data).where(b.c.name == "features.npy")).scalar()
+            Phi = npy_array(raw)
+            rows = np.asarray(rows, dtype=np.float64)
+            if rows.ndim != 2 or rows.shape[1] != Phi.shape[1]:
+                raise ValueError(f"features: the new episodes have {rows.shape[-1]} features, "
+                                 f"the study {Phi.shape[1]}")
+            conn.execute(b.update().where(b.c.name == "features.npy").values(
+                data=npy_bytes(np.vstack([Phi, rows]))))
+        return int(Phi.shape[0])
 
     def origins(self) -> dict:
         """``trajectory_id -> (origin, fit_id)`` of every item (older rows: "random")."""
