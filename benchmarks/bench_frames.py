@@ -20,7 +20,6 @@ import statistics
 import tempfile
 import time
 
-import numpy as np
 from PIL import Image
 
 

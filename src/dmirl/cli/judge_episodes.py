@@ -9,8 +9,15 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ._judge_common import _db, _db_option, _names, _need_extra, _open_new, _print_links, \
-    _protocol
+from ._judge_common import (
+    _db,
+    _db_option,
+    _names,
+    _need_extra,
+    _open_new,
+    _print_links,
+    _protocol,
+)
 
 __all__ = ["add_init_options", "init_episodes", "register"]
 

@@ -1,0 +1,105 @@
+"""``dmirl judge simulate`` completes a study through a real server, and the export fits.
+
+A terrain study and a FrozenLake episode study, each served by ``dmirl judge serve``;
+synthetic judges join, consent, answer the practice and score over HTTP; then
+``dmirl judge export`` writes files that ``dmirl learn`` and ``DMIRL().fit(psi, v)``
+take unchanged, and the two fits agree.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from dmirl import DMIRL
+from dmirl.cli import main
+from dmirl.judge.storage import Storage
+
+from .conftest import Server
+
+pytestmark = pytest.mark.slow
+
+
+def _study_gamma(db) -> float:
+    from dmirl.judge.study import Study
+
+    st = Storage(db)
+    try:
+        return Study(st).gamma
+    finally:
+        st.close()
+
+
+def _scores(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def _simulate_export_learn(tmp_path, capsys, db, server, k, judges, gamma):
+    assert main(["judge", "simulate", "--db", str(db), "--url", server.base, "--judges",
+                 str(judges), "--noise", "0.2", "--bias", "0.05", "--seed", "1",
+                 "--cant-judge-rate", "0.1"]) == 0
+    out = capsys.readouterr().out
+    assert "study complete" in out, out
+    assert len(re.findall(r"^judge \d+ \(synthetic-\d+", out, re.M)) == judges
+    scores, trajs = tmp_path / "scores.csv", tmp_path / "trajs.csv"
+    phi, psi = tmp_path / "phi.npy", tmp_path / "psi.npy"
+    assert main(["judge", "export", "--db", str(db), "--out", str(scores), "--trajectories",
+                 str(trajs), "--features", str(phi), "--psi", str(psi)]) == 0
+    rows = _scores(scores)
+    st = Storage(db)
+    n_ordinary = sum(g is None for g in st.trajectories()[2])
+    st.close()
+    assert sum(r["gold_reference"] == "" for r in rows) == k * n_ordinary
+    assert {r["origin"] for r in rows} == {"random"}
+    v = np.array([float(r["score"]) for r in rows])
+    P = np.load(psi)
+    assert P.shape[0] == v.size
+    with warnings.catch_warnings():  # a few random toy-text episodes: rank-deficient M
+        warnings.simplefilter("ignore")
+        est = DMIRL().fit(P, v)  # psi and the scores, unchanged
+    out_dir = tmp_path / "learned"
+    assert main(["learn", "--trajectories", str(trajs), "--scores", str(scores), "--features",
+                 str(phi), "--gamma", gamma,
+                 "--out", str(out_dir)]) == 0
+    return est, out_dir, capsys.readouterr().out
+
+
+def test_simulate_completes_a_frozenlake_study_and_the_export_fits(tmp_path, capsys,
+                                                                  tmp_log):
+    db = tmp_path / "FrozenLake.sqlite"
+    assert main(["judge", "init", "--env", "FrozenLake-v1", "--env-kwargs",
+                 '{"is_slippery": false}', "--episodes", "10", "--gold", "1", "-k", "2",
+                 "--practice", "1", "--judges", "0", "--min-view", "0", "--seed", "2",
+                 "--db", str(db)]) == 0
+    capsys.readouterr()
+    server = Server(db, log=tmp_log).start()
+    try:
+        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=3,
+                                                    gamma="0.99")
+    finally:
+        server.stop()
+    # dmirl learn's weights (from the trajectories and Phi) are the fit on the exported psi
+    w = np.loadtxt(out_dir / "weights.csv", delimiter=",", skiprows=1, usecols=1)
+    np.testing.assert_allclose(w, est.coef_, atol=1e-8)
+
+
+def test_simulate_completes_a_terrain_study_and_the_export_fits(tmp_path, capsys, tmp_log):
+    db = tmp_path / "terrain.sqlite"
+    assert main(["judge", "init", "--terrain", "yell-road", "--trajectories", "8", "-k", "2",
+                 "--length", "15", "--judges", "0", "--min-view", "0", "--practice", "1",
+                 "--db", str(db)]) == 0
+    capsys.readouterr()
+    server = Server(db, log=tmp_log).start()
+    try:
+        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=4,
+                                                    gamma=str(_study_gamma(db)))
+    finally:
+        server.stop()
+    assert np.all(np.isfinite(est.coef_)) and est.coef_.shape == (5,)
+    w = np.loadtxt(out_dir / "weights.csv", delimiter=",", skiprows=1, usecols=1)
+    np.testing.assert_allclose(w, est.coef_, atol=1e-8)
