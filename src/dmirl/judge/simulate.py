@@ -138,10 +138,11 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
     wait = study.protocol.min_view if pause is None else float(pause)
     rec = ProtocolRecords(storage)
     report = {"n_scores": 0, "n_cant_judge": 0, "n_practice": 0, "judges": [], "errors": []}
-    for j in range(int(n_judges)):
+    # every judge exists before the first asks for a task: a share is counted over them
+    made = [storage.add_judge(f"synthetic-{j + 1}") for j in range(int(n_judges))]
+    for j, (jid, token) in enumerate(made):
         slope = float(np.exp(gen.normal(0.0, bias))) if bias > 0 else 1.0
         offset = float(gen.normal(0.0, bias) * (scale.hi - scale.lo)) if bias > 0 else 0.0
-        jid, token = storage.add_judge(f"synthetic-{j + 1}")
         me = {"judge": jid, "scores": 0, "cant_judge": 0, "practice": 0, "end": None,
               "slope": slope, "offset": offset}
         c = JudgeClient(base_url, token, timeout=timeout).login()

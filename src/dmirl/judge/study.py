@@ -315,7 +315,7 @@ class Study:
         if self.kind == "episodes":
             from .episode_study import public_episode_config
 
-            out.update(public_episode_config(c))
+            out.update(public_episode_config(c), grid=c.get("grid"))
         return out
 
     def to_json(self) -> str:

@@ -6,6 +6,35 @@
   const root = boot.root || "";
   let shownFit = -1;
 
+  // predicted against given scores: one dot per score, the diagonal for an exact fit
+  function plotPredicted(given, predicted) {
+    const svg = $("pred-plot");
+    if (!svg) return;
+    const NS = "http://www.w3.org/2000/svg";
+    while (svg.firstChild) svg.removeChild(svg.firstChild);
+    const W = 320, H = 240, m = 28;
+    const all = given.concat(predicted);
+    if (!all.length) return;
+    let lo = Math.min(...all), hi = Math.max(...all);
+    if (hi - lo < 1e-9) { lo -= 1; hi += 1; }
+    const x = (v) => m + (W - 2 * m) * (v - lo) / (hi - lo);
+    const y = (v) => H - m - (H - 2 * m) * (v - lo) / (hi - lo);
+    const add = (name, attrs, text) => {
+      const e = document.createElementNS(NS, name);
+      for (const k in attrs) e.setAttribute(k, attrs[k]);
+      if (text !== undefined) e.textContent = text;
+      svg.appendChild(e);
+      return e;
+    };
+    add("rect", {x: m, y: m, width: W - 2 * m, height: H - 2 * m, fill: "#fff", stroke: "#999"});
+    add("line", {x1: x(lo), y1: y(lo), x2: x(hi), y2: y(hi), stroke: "#bbb"});
+    given.forEach((g, i) => add("circle", {cx: x(g), cy: y(predicted[i]), r: 3, fill: "#1f4fd6",
+                                             "fill-opacity": 0.6, class: "pred-dot"}));
+    add("text", {x: m, y: H - 8, "font-size": 11}, fmt(lo));
+    add("text", {x: W - m, y: H - 8, "font-size": 11, "text-anchor": "end"}, fmt(hi) + " given");
+    add("text", {x: 4, y: m - 8, "font-size": 11}, "predicted " + fmt(hi));
+  }
+
   function fmt(x, d) {
     if (x === null || x === undefined) return "–";
     if (typeof x === "number") return Number.isInteger(x) ? String(x) : Number(x).toPrecision(d || 3);
@@ -42,6 +71,7 @@
     if (res.residual_inf !== undefined && res.residual_inf !== null) pairs.push(["fit residual ||Mw - v||_inf", fmt(res.residual_inf)]);
     if (res.rank !== undefined && res.rank !== null) pairs.push(["rank of M", fmt(res.rank)]);
     dl($("fit-numbers"), pairs);
+    plotPredicted(res.given || [], res.predicted || []);
     $("bound-report").textContent = res.bounds_text || "";
     $("fit-note").textContent = [res.message, res.calibration_note, ...(res.warnings || []),
       (res.skipped && res.skipped.length ? "skipped for time: " + res.skipped.join(", ") : ""),
