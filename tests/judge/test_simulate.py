@@ -71,6 +71,8 @@ def _simulate_export_learn(tmp_path, capsys, db, server, k, judges, gamma):
 
 def test_simulate_completes_a_frozenlake_study_and_the_export_fits(tmp_path, capsys,
                                                                   tmp_log):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("pygame")
     db = tmp_path / "FrozenLake.sqlite"
     assert main(["judge", "init", "--env", "FrozenLake-v1", "--env-kwargs",
                  '{"is_slippery": false}', "--episodes", "10", "--gold", "1", "-k", "2",
@@ -103,3 +105,37 @@ def test_simulate_completes_a_terrain_study_and_the_export_fits(tmp_path, capsys
     assert np.all(np.isfinite(est.coef_)) and est.coef_.shape == (5,)
     w = np.loadtxt(out_dir / "weights.csv", delimiter=",", skiprows=1, usecols=1)
     np.testing.assert_allclose(w, est.coef_, atol=1e-8)
+
+
+def test_simulate_completes_a_cartpole_study_and_psi_fits(tmp_path, capsys, tmp_log):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("pygame")
+    db = tmp_path / "cartpole.sqlite"
+    assert main(["judge", "init", "--env", "CartPole-v1", "--episodes", "8", "--max-steps",
+                 "40", "--features", "dmirl.integrations.episodes:raw_features", "-k", "1",
+                 "--judges", "0", "--min-view", "0", "--db", str(db)]) == 0
+    capsys.readouterr()
+    server = Server(db, log=tmp_log).start()
+    try:
+        assert main(["judge", "simulate", "--db", str(db), "--url", server.base, "--judges",
+                     "2", "--noise", "0", "--seed", "0"]) == 0
+    finally:
+        server.stop()
+    assert "study complete" in capsys.readouterr().out
+    scores, psi = tmp_path / "scores.csv", tmp_path / "psi.npy"
+    assert main(["judge", "export", "--db", str(db), "--out", str(scores), "--psi",
+                 str(psi)]) == 0
+    rows = _scores(scores)
+    v, P = np.array([float(r["score"]) for r in rows]), np.load(psi)
+    assert P.shape == (8, 4) and v.shape == (8,)
+    # psi is the episodes' own discounted sum of observations, recomputed here
+    import gymnasium as gym
+
+    from dmirl.integrations.episodes import raw_features
+    from dmirl.integrations.gym import collect
+
+    eps = collect(gym.make("CartPole-v1"), "random", 8, raw_features, 0.99, rng=0,
+                  max_steps=40)
+    by_id = {f"e{i:04d}": eps.psi[i] for i in range(8)}
+    np.testing.assert_allclose(P, np.stack([by_id[r["trajectory_id"]] for r in rows]))
+    assert np.all(np.isfinite(DMIRL().fit(P, v).coef_))

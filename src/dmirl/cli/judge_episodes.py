@@ -102,7 +102,6 @@ def _env_facts(env, state_features):
 
 def init_episodes(args) -> int:
     """``dmirl judge init --env ENV_ID ...``: an episode study."""
-    from ..integrations.gym import record
     from ..judge.episode_study import (
         episode_instructions,
         load_callable,
@@ -125,7 +124,9 @@ def init_episodes(args) -> int:
     protocol, open_token = _protocol(args, scale)
     protocol.setdefault("instructions_md", episode_instructions(scale, args.env))
     kwargs = _env_kwargs(args.env_kwargs)
-    env = make_env(args.env, kwargs)
+    env = make_env(args.env, kwargs)  # first: a clear error without the gym extra
+    from ..integrations.gym import record
+
     fn, state_features, s0 = _features(env, args.env_features)
     policy = "random" if args.policy == "random" else load_callable(args.policy, "--policy")
     need = args.anchors + args.practice
