@@ -298,3 +298,28 @@ def test_cartpole_example_runs(capsys):
     mod.main(["--episodes", "30", "--model-episodes", "60", "--eval-episodes", "3"])
     out = capsys.readouterr().out
     assert "planned on the learned reward" in out and "cos(w_hat, w_true)" in out
+
+
+def test_record_keeps_one_frame_per_observation_and_the_same_episodes_as_collect():
+    pytest.importorskip("pygame")
+    from dmirl.integrations.gym import record
+
+    env = gym.make("FrozenLake-v1", render_mode="rgb_array")
+    eps, frames = record(env, "random", 3, rng=4)
+    plain = collect(gym.make("FrozenLake-v1"), "random", 3, rng=4)
+    np.testing.assert_array_equal(eps.observations, plain.observations)
+    np.testing.assert_allclose(eps.psi, plain.psi)
+    assert [len(f) for f in frames] == list(eps.lengths)
+    for f in frames:
+        assert f.dtype == np.uint8 and f.shape[1:] == (256, 256, 3)
+    # the first frame is the env's own drawing after the seeded reset
+    np.testing.assert_array_equal(frames[0][0], _first_frame(4))
+    with pytest.raises(ValueError, match="rendered nothing"):
+        record(gym.make("FrozenLake-v1"), "random", 1, rng=0)
+
+
+def _first_frame(seed):
+    env = gym.make("FrozenLake-v1", render_mode="rgb_array")
+    rng = np.random.default_rng(seed)
+    env.reset(seed=int(rng.integers(0, 2**31 - 1, size=4)[0]))
+    return env.render()
