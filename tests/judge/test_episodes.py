@@ -155,3 +155,20 @@ def test_migration_4_adds_origin_to_an_older_database(tmp_path):
             assert sa.inspect(conn).has_table("dmirl_episodes")
     finally:
         st.close()
+
+
+def test_items_record_their_origin_and_fit(tmp_path):
+    from .conftest import make_study
+
+    st = make_study(str(tmp_path / "t.sqlite"), n=2)
+    try:
+        st.add_trajectories(["L1"], [[0, 1]], origin="learned", fit_id=3)
+        st.add_trajectories(["P1"], [[1, 2]], origin="proposed", fit_id=4)
+        with pytest.raises(ValueError, match="origin: must be one of"):
+            st.add_trajectories(["X"], [[0]], origin="guessed")
+        got = EpisodeRecords(st).origins()
+        assert got[0] == ("random", None)
+        assert got[2] == ("learned", 3) and got[3] == ("proposed", 4)
+        assert "X" not in st.trajectories()[0]
+    finally:
+        st.close()
