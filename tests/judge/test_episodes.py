@@ -172,3 +172,35 @@ def test_items_record_their_origin_and_fit(tmp_path):
         assert "X" not in st.trajectories()[0]
     finally:
         st.close()
+
+
+def test_import_episodes_into_a_box_study_grows_its_stacked_features(tmp_path, capsys):
+    from dmirl.integrations.episodes import raw_features
+
+    db = tmp_path / "cp.sqlite"
+    assert main(["judge", "init", "--env", "CartPole-v1", "--episodes", "2", "--max-steps",
+                 "10", "--features", "dmirl.integrations.episodes:raw_features", "--judges",
+                 "1", "--db", str(db)]) == 0
+    eps, frames = _record("CartPole-v1", 2, 9, raw_features)
+    idx = (eps.offsets[1:-1] - np.arange(1, len(eps))).astype(np.int64)
+    plain = tmp_path / "plain.npz"
+    np.savez(plain, obs=eps.observations, acts=eps.actions, rews=eps.rewards,
+             terminal=eps.terminated, indices=idx)
+    assert main(["judge", "import-episodes", str(plain), "--db", str(db)]) == 2
+    assert "has no frames" in capsys.readouterr().err  # CartPole is not drawn from obs
+    np.savez(tmp_path / "framed.npz", frames=np.concatenate(frames), obs=eps.observations,
+             acts=eps.actions, rews=eps.rewards, terminal=eps.terminated, indices=idx)
+    st = Storage(db)
+    before = Study(st).Phi.shape[0]
+    st.close()
+    assert main(["judge", "import-episodes", str(tmp_path / "framed.npz"), "--db",
+                 str(db)]) == 0
+    st = Storage(db)
+    try:
+        s = Study(st)
+        assert s.Phi.shape[0] == before + len(eps.observations)
+        np.testing.assert_allclose(s.psi[2:], eps.psi)
+        np.testing.assert_array_equal(unpack_frames(EpisodeRecords(st).of_trajectory(3).frames),
+                                      frames[1])
+    finally:
+        st.close()

@@ -535,7 +535,8 @@ def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float
         "bounds": d["bounds"], "bounds_text": d["bounds_text"],
         "warnings": d["warnings"], "skipped": d["skipped"], "timings": d["timings"],
     }
-    if fitted and t.size:  # predicted against given scores, for any study
-        summary["predicted"] = [float(x) for x in est.predict(psi[t])]
-        summary["given"] = [float(x) for x in v]
+    if fitted and t.size:  # predicted against given scores (the latest 2000), any study
+        last = slice(max(0, t.size - 2000), None)
+        summary["predicted"] = [float(x) for x in est.predict(psi[t[last]])]
+        summary["given"] = [float(x) for x in v[last]]
     return {"summary": summary, "png": png, "model": est}

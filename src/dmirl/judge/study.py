@@ -239,6 +239,10 @@ class Study:
         self.reload_trajectories()
 
     def reload_trajectories(self):
+        if self.kind == "episodes" and self.config.get("observations") == "box":
+            # imported episodes add rows to a Box study's stacked Phi (and states of the MDP)
+            self.Phi = np.load(io.BytesIO(self.storage.blob("features.npy")), allow_pickle=False)
+            self._mdp = None
         self.ext_ids, self.sequences, self.gold_scores = self.storage.trajectories()
         if self.sequences:
             lengths = [len(s) for s in self.sequences]
