@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from dmirl.ratings.agreement import (
+    FewItemsWarning,
     Ratings,
     agreement_summary,
     icc,
@@ -79,7 +80,8 @@ def test_alpha_undefined_cases_are_nan():
 
 
 def test_icc_matches_shrout_fleiss_table():
-    res = icc(SHROUT_FLEISS.T)
+    with pytest.warns(FewItemsWarning, match="6 items"):  # a block of 6 items is a rough guess
+        res = icc(SHROUT_FLEISS.T)
     assert round(res.icc2_1, 2) == 0.29
     assert round(res.icc3_1, 2) == 0.71
     assert round(res.icc2_k, 2) == 0.62
@@ -87,7 +89,8 @@ def test_icc_matches_shrout_fleiss_table():
     assert (res.n_judges, res.n_items) == (4, 6)
 
 
-@pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::FutureWarning")
+@pytest.mark.filterwarnings("ignore::DeprecationWarning", "ignore::FutureWarning",
+                            "ignore::dmirl.ratings.agreement.FewItemsWarning")
 @pytest.mark.parametrize("seed", range(4))
 def test_icc_matches_pingouin(seed):
     pg = pytest.importorskip("pingouin")

@@ -6,17 +6,25 @@ Pure numpy, one floor below the doors (the judge app, the experiments, the CLI):
   multiplicative and Gaussian noise, quantisation, :class:`SyntheticJudge`
   (docs/design.md, "Scores and noise");
 * :mod:`~dmirl.ratings.agreement` -- agreement between raters: Krippendorff's
-  alpha, ICC, per-rater bias and scale;
+  alpha (:mod:`~dmirl.ratings.alpha`), ICC from every score by REML
+  (:mod:`~dmirl.ratings.crossed`) and on a crossed block, per-rater bias and scale;
 * :mod:`~dmirl.ratings.calibration` -- from many raters' scores to one
   consensus score per trajectory (raw, z-scored or gold-calibrated).
 """
 
 from .agreement import (
+    AlphaInterval,
+    FewItemsWarning,
     ICCResult,
     JudgeBias,
+    MixedICC,
     Ratings,
+    agreement_lines,
     agreement_summary,
+    alpha_interval,
+    format_stat,
     icc,
+    icc_reml,
     judge_bias,
     krippendorff_alpha,
     largest_crossed_subset,
@@ -32,16 +40,23 @@ from .synthetic import (
 )
 
 __all__ = [
+    "AlphaInterval",
     "Calibration",
+    "FewItemsWarning",
     "ICCResult",
     "JudgeBias",
+    "MixedICC",
     "Ratings",
     "SyntheticJudge",
+    "agreement_lines",
     "agreement_summary",
+    "alpha_interval",
     "calibrate",
     "calibrate_scores",
+    "format_stat",
     "gaussian_noise",
     "icc",
+    "icc_reml",
     "judge_bias",
     "krippendorff_alpha",
     "largest_crossed_subset",

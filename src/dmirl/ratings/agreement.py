@@ -1,213 +1,80 @@
 """Agreement between judges: Krippendorff's alpha, ICC, per-judge bias and scale.
 
-How far raters agree (the judge app's results page shows these numbers).
-Everything works on one layout: a ratings matrix ``X`` of shape
-``(n_judges, n_items)`` with NaN where a judge did not score an item (items
-are trajectories).
+How far raters agree (the judge app's results page, ``dmirl judge status`` and
+``dmirl judge export`` show these numbers). Everything works on one layout: a
+ratings matrix ``X`` of shape ``(n_judges, n_items)`` with NaN where a judge did
+not score an item (items are trajectories).
 
 API
 ---
 :func:`ratings_from_rows`
     Long-form rows ``(judge, item, value)`` -> :class:`Ratings` (the matrix and
     the judge and item labels of its rows and columns).
-:func:`krippendorff_alpha`
-    Krippendorff's alpha at the interval level over every item scored by at
-    least two judges (all overlapping scores), any missing pattern.
+:func:`krippendorff_alpha`, :func:`alpha_interval`
+    Krippendorff's alpha (interval or ordinal level) over every item scored by
+    at least two judges, any missing pattern; with a bootstrap interval over
+    items (:mod:`dmirl.ratings.alpha`).
+:func:`icc_reml`
+    ICC(A,1) and ICC(C,1) (and their k-judge averages) from *every* score, by
+    REML on the crossed random-effects model, with profile-likelihood
+    intervals, as a :class:`MixedICC` (:mod:`dmirl.ratings.crossed`). The ICC
+    to read on an incomplete design.
 :func:`largest_crossed_subset`
     The largest fully crossed block (judges x items, every cell scored).
 :func:`icc`
     Shrout & Fleiss ICC(2,1), ICC(3,1) (and the k-judge averages ICC(2,k),
-    ICC(3,k)) on that block, as an :class:`ICCResult`.
+    ICC(3,k)) on that block, as an :class:`ICCResult` (kept for complete
+    designs; on a sparse one the block is small and these are noise).
 :func:`judge_bias`
     Per judge: counts, bias and spread of its scores against the consensus
     (mean of the *other* judges on the same item), and its scale (slope of
     its scores on the consensus), as :class:`JudgeBias` rows.
 :func:`agreement_summary`
-    All of the above in one plain dict, strict-JSON (NaN -> None), for a page.
+    All of the above in one plain dict, strict-JSON (NaN -> None), for a page;
+    :func:`agreement_lines` is its text for a terminal, :func:`format_stat` one
+    number of it.
 
 Conventions
 -----------
 "Can't judge" records are not ratings: leave them out of the rows. A
 statistic that is not defined on the data (fewer than two overlapping items,
 no spread at all) is NaN, never an exception; :func:`agreement_summary` says
-why in words.
+why in words. An estimate resting on fewer than :data:`MIN_ITEMS` (10) items
+with 2+ scores warns (:class:`FewItemsWarning`); the summary lists those
+warnings instead of raising them.
 """
 
 from __future__ import annotations
 
 import math
-import numbers
-from collections.abc import Iterable
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._rows import row_triplet, sorted_labels
+from ._matrix import MIN_ITEMS, FewItemsWarning, Ratings, as_ratings, ratings_from_rows
+from .alpha import AlphaInterval, alpha_interval, krippendorff_alpha
+from .crossed import MixedICC, icc_reml
 
 __all__ = [
+    "MIN_ITEMS",
+    "AlphaInterval",
+    "FewItemsWarning",
     "ICCResult",
     "JudgeBias",
+    "MixedICC",
     "Ratings",
+    "agreement_lines",
     "agreement_summary",
+    "alpha_interval",
+    "format_stat",
     "icc",
+    "icc_reml",
     "judge_bias",
     "krippendorff_alpha",
     "largest_crossed_subset",
     "ratings_from_rows",
 ]
-
-_DUPLICATES = ("error", "last", "mean")
-
-
-# ---------------------------------------------------------------------------
-# data
-
-
-@dataclass(frozen=True, eq=False)
-class Ratings:
-    """A ratings matrix with its labels.
-
-    Attributes
-    ----------
-    values : (n_judges, n_items) float64 ndarray, read-only
-        ``values[j, i]`` is judge ``judges[j]``'s score of item ``items[i]``,
-        NaN where there is none.
-    judges : tuple
-        Judge labels, sorted.
-    items : tuple
-        Item (trajectory) labels, sorted.
-    """
-
-    values: np.ndarray
-    judges: tuple
-    items: tuple
-
-    @property
-    def n_scores(self) -> int:
-        return int(np.isfinite(self.values).sum())
-
-
-def ratings_from_rows(rows: Iterable, duplicates: str = "error") -> Ratings:
-    """Build the ratings matrix from long-form rows.
-
-    Parameters
-    ----------
-    rows : iterable of (judge, item, value) or mappings
-        One row per score; a mapping row has keys ``judge``, ``item`` (or
-        ``trajectory``) and ``value``. Labels are any hashable values.
-    duplicates : {"error", "last", "mean"}
-        What to do when a judge scored an item twice: raise (default: no
-        silent data loss), keep the last row, or average.
-
-    Returns
-    -------
-    Ratings
-    """
-    if duplicates not in _DUPLICATES:
-        raise ValueError(f"duplicates: must be one of {_DUPLICATES}, got {duplicates!r}")
-    judges, items, values = [], [], []
-    for i, row in enumerate(rows):
-        judge, item, value = row_triplet(row, i)
-        if isinstance(value, bool) or not isinstance(value, numbers.Real):
-            raise ValueError(f"rows[{i}]: value must be a real number, got {value!r} "
-                             "(leave \"can't judge\" records out of the ratings)")
-        if not math.isfinite(float(value)):
-            raise ValueError(f"rows[{i}]: value is not finite ({value!r})")
-        judges.append(judge)
-        items.append(item)
-        values.append(float(value))
-    J, I = sorted_labels(judges), sorted_labels(items)
-    jpos = {j: n for n, j in enumerate(J)}
-    ipos = {it: n for n, it in enumerate(I)}
-    rj = np.array([jpos[j] for j in judges], dtype=np.int64)
-    ri = np.array([ipos[it] for it in items], dtype=np.int64)
-    v = np.array(values, dtype=np.float64)
-    X = np.full((len(J), len(I)), np.nan)
-    if v.size:
-        flat = rj * len(I) + ri
-        counts = np.bincount(flat, minlength=X.size)
-        if duplicates == "error" and np.any(counts > 1):
-            c = int(np.argmax(counts > 1))
-            raise ValueError(f"rows: judge {J[c // len(I)]!r} scored item {I[c % len(I)]!r} "
-                             f"{counts[c]} times ({int((counts > 1).sum())} such pairs); "
-                             "pass duplicates='last' or 'mean'")
-        if duplicates == "mean":
-            sums = np.bincount(flat, weights=v, minlength=X.size)
-            have = counts > 0
-            X.ravel()[have] = sums[have] / counts[have]
-        else:  # fancy assignment keeps the last of repeated indices
-            X.ravel()[flat] = v
-    X.setflags(write=False)
-    return Ratings(X, J, I)
-
-
-def _as_ratings(ratings, name="ratings") -> np.ndarray:
-    if isinstance(ratings, Ratings):
-        return np.asarray(ratings.values, dtype=np.float64)
-    try:
-        X = np.asarray(ratings, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name}: expected an (n_judges, n_items) numeric array with NaN "
-                        "for missing scores, or a Ratings") from None
-    if X.ndim != 2:
-        raise ValueError(f"{name}: expected an (n_judges, n_items) array, got shape "
-                         f"{X.shape}")
-    if np.isinf(X).any():
-        raise ValueError(f"{name}: contains infinite values (use NaN for missing)")
-    return X
-
-
-# ---------------------------------------------------------------------------
-# Krippendorff's alpha
-
-
-def krippendorff_alpha(ratings) -> float:
-    """Krippendorff's alpha, interval level, over all overlapping scores.
-
-    ``alpha = 1 - D_o / D_e`` with the squared-difference metric
-    ``delta(a, b) = (a - b)^2`` (Krippendorff, *Content Analysis*, ch. 12;
-    "Computing Krippendorff's alpha-reliability", 2011). Only items scored
-    by at least two judges are pairable; with ``m_u`` scores in item u and
-    ``n = sum_u m_u`` pairable scores,
-
-    ``D_o = (1/n) sum_u sum_{a != b in u} (v_a - v_b)^2 / (m_u - 1)``,
-    ``D_e = sum_{a != b over all pairable} (v_a - v_b)^2 / (n (n - 1))``,
-
-    and ``sum_{a != b} (v_a - v_b)^2 = 2 (m sum v^2 - (sum v)^2)``, so it is
-    computed from per-item sums without forming pairs or the coincidence
-    matrix.
-
-    Parameters
-    ----------
-    ratings : (n_judges, n_items) array or Ratings
-        NaN for missing scores.
-
-    Returns
-    -------
-    alpha : float
-        1 is perfect agreement, 0 chance level, negative systematic
-        disagreement. NaN when fewer than two items are pairable or when all
-        pairable scores are equal (``D_e = 0``).
-    """
-    X = _as_ratings(ratings)
-    have = np.isfinite(X)
-    m = have.sum(axis=0)
-    keep = m >= 2
-    if keep.sum() < 1:
-        return float("nan")
-    V = np.where(have, X, 0.0)[:, keep]
-    m = m[keep].astype(np.float64)
-    s1 = V.sum(axis=0)
-    s2 = (V * V).sum(axis=0)
-    n = m.sum()
-    within = 2.0 * (m * s2 - s1 * s1) / (m - 1.0)  # per item, already / (m_u - 1)
-    D_o = within.sum() / n
-    S1, S2 = s1.sum(), s2.sum()
-    D_e = 2.0 * (n * S2 - S1 * S1) / (n * (n - 1.0))
-    if D_e <= 1e-12 * max(1.0, S2 / n):
-        return float("nan")
-    return float(1.0 - D_o / D_e)
-
 
 # ---------------------------------------------------------------------------
 # the fully crossed block and the ICC
@@ -243,7 +110,7 @@ def largest_crossed_subset(ratings, min_judges: int = 2, min_items: int = 2,
         Column indices.
     exact : bool
     """
-    X = _as_ratings(ratings)
+    X = as_ratings(ratings)
     have = np.isfinite(X)
     nj, ni = have.shape
     empty = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), True)
@@ -369,8 +236,13 @@ def icc(ratings, block=None) -> ICCResult | None:
     ICCResult or None
         None when no crossed block of at least 2 judges x 2 items exists. A
         coefficient whose denominator vanishes (no variance at all) is NaN.
+
+    Warns
+    -----
+    FewItemsWarning
+        When the block has fewer than 10 items.
     """
-    X = _as_ratings(ratings)
+    X = as_ratings(ratings)
     if block is None:
         jj, ii, exact = largest_crossed_subset(X)
     else:
@@ -384,6 +256,10 @@ def icc(ratings, block=None) -> ICCResult | None:
                              "some item of it)")
     if jj.size < 2:
         return None
+    if ii.size < MIN_ITEMS:
+        warnings.warn(f"ICC of the crossed block: rests on {ii.size} items (fewer than "
+                      f"{MIN_ITEMS}); treat it as a rough guess (icc_reml uses every score)",
+                      FewItemsWarning, stacklevel=2)
     Y = X[np.ix_(jj, ii)].T  # (n_items, k)
     icc21, icc31, icc2k, icc3k, msr, msc, mse = _icc_of_block(Y)
     return ICCResult(icc21, icc31, icc2k, icc3k, int(jj.size), int(ii.size),
@@ -449,7 +325,7 @@ def judge_bias(ratings, judges=None) -> list[JudgeBias]:
     -------
     list of JudgeBias, one per row of ``ratings``.
     """
-    X = _as_ratings(ratings)
+    X = as_ratings(ratings)
     if judges is None:
         judges = ratings.judges if isinstance(ratings, Ratings) else tuple(range(X.shape[0]))
     if len(judges) != X.shape[0]:
@@ -490,10 +366,17 @@ def judge_bias(ratings, judges=None) -> list[JudgeBias]:
 def _clean(x):
     if isinstance(x, float) and not math.isfinite(x):
         return None
+    if isinstance(x, tuple):
+        return [_clean(v) for v in x]
     return x
 
 
-def agreement_summary(ratings, duplicates: str = "last") -> dict:
+#: Most distinct pairable values for which the summary also gives ordinal alpha.
+MAX_ORDINAL_VALUES = 50
+
+
+def agreement_summary(ratings, duplicates: str = "last", *, confidence: float = 0.95,
+                      n_boot: int = 1000, rng=0, ordinal: bool | None = None) -> dict:
     """Everything the results page shows about agreement, as strict-JSON values.
 
     Parameters
@@ -503,31 +386,61 @@ def agreement_summary(ratings, duplicates: str = "last") -> dict:
         read as rows ``(judge, item, value)`` by :func:`ratings_from_rows`.
     duplicates : {"error", "last", "mean"}
         For rows: a judge's repeated score of an item (default: the last one).
+    confidence : float in (0, 1)
+        Level of every interval.
+    n_boot : int
+        Bootstrap resamples for alpha's intervals.
+    rng : numpy.random.Generator, int or None
+        Seed of the bootstrap (default 0: the same scores give the same page).
+    ordinal : bool, optional
+        Also give ordinal alpha; by default when the pairable scores take at
+        most :data:`MAX_ORDINAL_VALUES` distinct values (a discrete scale).
 
     Returns
     -------
     dict with keys
         ``n_judges``, ``n_items``, ``n_scores``, ``n_pairable_items`` (items
-        with >= 2 scores), ``alpha`` (float or None), ``alpha_note`` (why it
-        is None, else ""), ``icc`` (dict of :class:`ICCResult` fields with
-        judge and item *labels*, or None), ``icc_note``, and ``judges`` (a list
-        of :class:`JudgeBias` dicts). NaN becomes None.
+        with >= 2 scores), ``confidence``;
+        ``alpha`` (interval level, float or None), ``alpha_ci`` ([lo, hi] or
+        None), ``alpha_ordinal``, ``alpha_ordinal_ci`` (None when not
+        discrete), ``alpha_n_boot``, ``alpha_note`` (why alpha is None, else "");
+        ``icc_reml`` (dict of :class:`MixedICC` fields, intervals as lists),
+        ``icc_reml_note``;
+        ``icc`` (dict of :class:`ICCResult` fields of the largest crossed block
+        with judge and item *labels*, or None), ``icc_note``;
+        ``warnings`` (the :class:`FewItemsWarning` messages, as text) and
+        ``judges`` (a list of :class:`JudgeBias` dicts). NaN becomes None.
     """
     if not isinstance(ratings, (Ratings, np.ndarray)):
         ratings = ratings_from_rows(ratings, duplicates=duplicates)
-    X = _as_ratings(ratings)
+    X = as_ratings(ratings)
     J = ratings.judges if isinstance(ratings, Ratings) else tuple(range(X.shape[0]))
     I = ratings.items if isinstance(ratings, Ratings) else tuple(range(X.shape[1]))
     have = np.isfinite(X)
-    pairable = int((have.sum(axis=0) >= 2).sum())
-    a = krippendorff_alpha(X)
+    pair = have.sum(axis=0) >= 2
+    pairable = int(pair.sum())
+    if ordinal is None:
+        ordinal = np.unique(X[:, pair][have[:, pair]]).size <= MAX_ORDINAL_VALUES
+    rng = np.random.default_rng(rng)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", FewItemsWarning)
+        ai = alpha_interval(X, "interval", confidence, n_boot, rng)
+        ao = alpha_interval(X, "ordinal", confidence, n_boot, rng) if ordinal else None
+        mixed = icc_reml(X, confidence)
+        res = icc(X)
+    notes = []
+    for w in caught:
+        if issubclass(w.category, FewItemsWarning):
+            if str(w.message) not in notes:
+                notes.append(str(w.message))
+        else:  # anything else goes on as it came
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if pairable == 0:
         a_note = "no item has been scored by two judges yet"
-    elif not math.isfinite(a):
+    elif not math.isfinite(ai.alpha):
         a_note = "all overlapping scores are equal: alpha is undefined"
     else:
         a_note = ""
-    res = icc(X)
     if res is None:
         icc_d, icc_note = None, "no fully crossed block of 2 judges x 2 items yet"
     else:
@@ -539,6 +452,84 @@ def agreement_summary(ratings, duplicates: str = "last") -> dict:
     return {
         "n_judges": int(X.shape[0]), "n_items": int(X.shape[1]),
         "n_scores": int(have.sum()), "n_pairable_items": pairable,
-        "alpha": _clean(a), "alpha_note": a_note,
-        "icc": icc_d, "icc_note": icc_note, "judges": rows,
+        "confidence": float(confidence),
+        "alpha": _clean(ai.alpha), "alpha_ci": _ci(ai.ci), "alpha_note": a_note,
+        "alpha_ordinal": None if ao is None else _clean(ao.alpha),
+        "alpha_ordinal_ci": None if ao is None else _ci(ao.ci),
+        "alpha_n_boot": int(n_boot),
+        "icc_reml": {k: _clean(v) for k, v in mixed.__dict__.items()},
+        "icc_reml_note": mixed.note,
+        "icc": icc_d, "icc_note": icc_note, "warnings": notes, "judges": rows,
     }
+
+
+def _ci(ci):
+    lo, hi = ci
+    return None if not (math.isfinite(lo) and math.isfinite(hi)) else [float(lo), float(hi)]
+
+
+def format_stat(x, digits: int = 3) -> str:
+    """One statistic as text: ``digits`` significant digits, ``"0"`` within 1e-12 of
+    0 (floating-point dust such as 1.84e-16 is not a finding), ``"–"`` for None/NaN."""
+    if x is None or isinstance(x, bool):
+        return "–" if x is None else str(x)
+    if isinstance(x, int | np.integer):
+        return str(int(x))
+    x = float(x)
+    if not math.isfinite(x):
+        return "–"
+    if abs(x) < 1e-12:
+        return "0"
+    return f"{x:.{digits}g}"
+
+
+def _with_ci(x, ci):
+    if x is None:
+        return "–"
+    if not ci or ci[0] is None or ci[1] is None:
+        return format_stat(x)
+    return f"{format_stat(x)} [{format_stat(ci[0])}, {format_stat(ci[1])}]"
+
+
+def agreement_lines(summary: dict) -> list[str]:
+    """The text of an :func:`agreement_summary` dict (``dmirl judge status``, export).
+
+    Returns
+    -------
+    lines : list of str
+        ICC(A,1) and ICC(C,1) with their intervals (and the k-judge
+        reliabilities), alpha with its interval(s), the crossed block, and the
+        warnings and notes, each line without a trailing newline.
+    """
+    if not summary:
+        return ["agreement: none yet"]
+    pct = f"{100 * float(summary.get('confidence', 0.95)):g}%"
+    out = []
+    m = summary.get("icc_reml") or {}
+    if m.get("icc_a1") is not None:
+        out.append(f"ICC(A,1) {_with_ci(m['icc_a1'], m.get('icc_a1_ci'))}, ICC(C,1) "
+                   f"{_with_ci(m.get('icc_c1'), m.get('icc_c1_ci'))} (one judge; REML on all "
+                   f"{m['n_scores']} scores of {m['n_items']} items by {m['n_judges']} judges, "
+                   f"{pct} profile-likelihood intervals)")
+        out.append(f"ICC(A,k) {_with_ci(m.get('icc_ak'), m.get('icc_ak_ci'))}, ICC(C,k) "
+                   f"{_with_ci(m.get('icc_ck'), m.get('icc_ck_ci'))} (the mean of "
+                   f"k = {format_stat(m.get('k'))} judges per item)")
+    else:
+        out.append("ICC: " + (summary.get("icc_reml_note") or "not available"))
+    if summary.get("alpha") is not None:
+        text = (f"Krippendorff's alpha: interval "
+                f"{_with_ci(summary['alpha'], summary.get('alpha_ci'))}")
+        if summary.get("alpha_ordinal") is not None:
+            text += (f", ordinal "
+                     f"{_with_ci(summary['alpha_ordinal'], summary.get('alpha_ordinal_ci'))}")
+        out.append(text + f" ({pct} bootstrap over the {summary.get('n_pairable_items')} "
+                   f"items with 2+ scores, {summary.get('alpha_n_boot')} resamples)")
+    else:
+        out.append("Krippendorff's alpha: " + (summary.get("alpha_note") or "not available"))
+    b = summary.get("icc")
+    if b:
+        out.append(f"largest fully crossed block ({len(b.get('judges') or [])} judges x "
+                   f"{len(b.get('items') or [])} items): ICC(2,1) {format_stat(b.get('icc2_1'))}, "
+                   f"ICC(3,1) {format_stat(b.get('icc3_1'))}")
+    out.extend(f"warning: {w}" for w in summary.get("warnings") or [])
+    return out
