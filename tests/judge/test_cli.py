@@ -136,6 +136,10 @@ def test_export_writes_atomically_and_separates_cant_judge(tmp_path, capsys):
     cant = (tmp_path / "out" / "scores.cant_judge.csv").read_text().splitlines()
     assert len(cant) == 2 and cant[1].startswith("t001,1,a,")
     assert [p.name for p in (tmp_path / "out").iterdir() if p.name.startswith(".")] == []
+    printed = capsys.readouterr().out
+    # one score: the summary says why there is no agreement yet instead of printing numbers
+    assert "agreement of the raw scores:" in printed
+    assert "ICC: one judge only" in printed and "warning" not in printed
     assert main(["judge", "export", "--db", db, "--out", str(out), "--calibration",
                  "zscore"]) == 0
     assert "calibration" in capsys.readouterr().out

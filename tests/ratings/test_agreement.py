@@ -2,6 +2,7 @@
 
 import itertools
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -9,7 +10,9 @@ import pytest
 from dmirl.ratings.agreement import (
     FewItemsWarning,
     Ratings,
+    agreement_lines,
     agreement_summary,
+    format_stat,
     icc,
     judge_bias,
     krippendorff_alpha,
@@ -231,3 +234,63 @@ def test_summary_accepts_long_form_rows():
     assert agreement_summary(rows + [(0, 0, 1.0)])["n_scores"] == 24  # the last score counts
     with pytest.raises(ValueError, match="scored item 0 2 times"):
         agreement_summary(rows + [(0, 0, 1.0)], duplicates="error")
+
+
+def _sparse_study(seed=0, nj=21, ni=60, k=3):
+    rng = np.random.default_rng(seed)
+    a, b = rng.normal(0, 1.5, ni), rng.normal(0, 0.7, nj)
+    return [(int(j), int(i), float(np.clip(np.round(a[i] + b[j] + rng.normal() + 5), 0, 10)))
+            for i in range(ni) for j in rng.choice(nj, k, replace=False)]
+
+
+def test_summary_gives_icc_from_every_score_and_alpha_with_intervals():
+    import json
+
+    from dmirl.ratings.agreement import alpha_interval, icc_reml
+
+    R = ratings_from_rows(_sparse_study())
+    s = agreement_summary(R, n_boot=300, rng=5)
+    json.dumps(s, allow_nan=False)
+    m = icc_reml(R)
+    assert s["icc_reml"]["icc_a1"] == m.icc_a1 and s["icc_reml"]["icc_a1_ci"] == list(m.icc_a1_ci)
+    assert s["icc_reml"]["n_scores"] == 180 and s["icc_reml_note"] == ""
+    rng = np.random.default_rng(5)  # the summary draws interval, then ordinal, from one seed
+    ai = alpha_interval(R, "interval", n_boot=300, rng=rng)
+    ao = alpha_interval(R, "ordinal", n_boot=300, rng=rng)
+    assert s["alpha_ci"] == list(ai.ci) and s["alpha_ordinal_ci"] == list(ao.ci)
+    assert s["alpha_ordinal"] == krippendorff_alpha(R, "ordinal")  # 11 values: discrete
+    # 60 items with 3 scores each: the model's estimates are fine, the crossed block is not
+    assert s["warnings"] == [f"ICC of the crossed block: rests on {s['icc']['n_items']} items "
+                             "(fewer than 10); treat it as a rough guess (icc_reml uses every "
+                             "score)"]
+    assert agreement_summary(R, n_boot=300, rng=5) == s  # seeded: the same page twice
+    cont = agreement_summary(R.values + np.random.default_rng(1).normal(0, 1e-3, R.values.shape),
+                             n_boot=50)
+    assert cont["alpha_ordinal"] is None  # continuous scores: no ordinal level
+
+
+def test_summary_lists_few_item_warnings_instead_of_raising():
+    rows = [("a", "x", 1.0), ("b", "x", 2.0), ("a", "y", 4.0), ("b", "y", 4.5),
+            ("a", "z", 2.0), ("c", "z", 2.5), ("c", "w", 7.0)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = agreement_summary(rows, n_boot=50)
+    assert any("3 items with 2+ scores" in w for w in s["warnings"])
+    assert "warning: " in "\n".join(agreement_lines(s))
+
+
+def test_format_stat_prints_dust_as_zero():
+    assert format_stat(1.84e-16) == "0" and format_stat(-9e-13) == "0"
+    assert format_stat(2e-12) == "2e-12" and format_stat(0.12345) == "0.123"
+    assert format_stat(None) == "–" and format_stat(float("nan")) == "–" and format_stat(7) == "7"
+
+
+def test_agreement_lines_show_intervals_and_zero_for_dust():
+    s = agreement_summary(ratings_from_rows(_sparse_study(1)), n_boot=100)
+    s["icc_reml"]["icc_a1_ci"][0] = 1.84e-16  # dust in a stored summary
+    text = "\n".join(agreement_lines(s))
+    lo, hi = s["icc_reml"]["icc_a1_ci"]
+    assert f"ICC(A,1) {format_stat(s['icc_reml']['icc_a1'])} [0, {format_stat(hi)}]" in text
+    assert f"interval {format_stat(s['alpha'])} [{format_stat(s['alpha_ci'][0])}," in text
+    assert "e-16" not in text and "REML on all 180 scores" in text
+    assert agreement_lines({}) == ["agreement: none yet"]

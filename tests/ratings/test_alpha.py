@@ -91,7 +91,8 @@ def test_few_items_warn():
 
 
 def test_undefined_alpha_has_no_interval():
-    with pytest.warns(FewItemsWarning):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", FewItemsWarning)  # undefined: a note, not a warning
         res = alpha_interval(np.array([[1.0, nan], [nan, 2.0]]))
     assert math.isnan(res.alpha) and all(math.isnan(x) for x in res.ci)
 

@@ -516,9 +516,10 @@ def _serve(args) -> int:
 def _export(args) -> int:
     _need_extra()
     from ..judge.export import export_study, export_targets
-    from ..judge.snapshot import calibrated_values, snapshot
+    from ..judge.snapshot import agreement_of, calibrated_values, snapshot
     from ..judge.storage import Storage
     from ..judge.study import Study
+    from ..ratings.agreement import agreement_lines
 
     # every output path is checked before the study is opened or calibrated
     export_targets(args.out, trajectories=args.trajectories, features=args.features)
@@ -531,6 +532,7 @@ def _export(args) -> int:
             print(f"calibration: {note}")
         info = export_study(storage, args.out, values=values, trajectories=args.trajectories,
                             features=args.features)
+        agreement = agreement_of(snapshot(storage))
     finally:
         storage.close()
     print(f"wrote {info['n_scores']} scores to {info['scores']} and {info['n_cant_judge']} "
@@ -538,6 +540,9 @@ def _export(args) -> int:
     for key in ("trajectories", "features"):
         if key in info:
             print(f"wrote {key} to {info[key]}")
+    print("agreement of the raw scores:")
+    for line in agreement_lines(agreement):
+        print("  " + line)
     return 0
 
 
@@ -570,16 +575,16 @@ def _status(args) -> int:
     else:
         print(f"last fit: #{fit['fit_no']} on {fit['n_scores']} scores ({fit['calibration']})"
               + (f", error: {fit['error']}" if fit.get("error") else ""))
-    agreement = info["agreement"] or {}
-    shown = {k: v for k, v in agreement.items() if isinstance(v, (int, float, str))}
-    print("agreement: " + (", ".join(f"{k} {_num(v)}" for k, v in shown.items()) or "none yet"))
+    from ..ratings.agreement import agreement_lines
+
+    agreement = info["agreement"]
+    if not agreement:
+        print("agreement: none yet")
+    else:
+        print(f"agreement (fit #{fit['fit_no']}):")
+        for line in agreement_lines(agreement):
+            print("  " + line)
     return 0
-
-
-def _num(v):
-    if isinstance(v, float):
-        return "0" if abs(v) < 1e-12 else f"{v:.3g}"
-    return str(v)
 
 
 def _set_state(args) -> int:

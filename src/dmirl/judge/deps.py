@@ -30,6 +30,7 @@ from fastapi import Depends, Request
 from fastapi.responses import HTMLResponse, JSONResponse
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 
+from ..ratings.agreement import format_stat
 from .links import absolute
 
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
@@ -105,6 +106,7 @@ class AppContext:
         package = resources.files("dmirl.judge")
         self.templates = Environment(loader=FileSystemLoader(str(package.joinpath("templates"))),
                                      autoescape=select_autoescape(["html"], default=True))
+        self.templates.filters["stat"] = format_stat  # 1.84e-16 shows as 0
         self.static = {name: package.joinpath("static", name).read_bytes()
                        for name in STATIC_FILES}
         self._assign_lock = threading.Lock()

@@ -75,11 +75,13 @@ def calibrated_values(snap: Snapshot, mode: str, scale=None):
 
 
 def agreement_of(snap: Snapshot) -> dict:
-    """:func:`dmirl.ratings.agreement_summary` of the snapshot (a judge's repeats averaged)."""
+    """:func:`dmirl.ratings.agreement_summary` of the snapshot (a judge's repeats averaged;
+    the bootstrap seeded, so the same scores give the same intervals)."""
     from ..ratings import agreement_summary, ratings_from_rows
 
     if snap.value.size == 0:
-        return {"judges": [], "alpha": None, "alpha_note": "no scores yet", "icc": None,
-                "icc_note": ""}
+        return {"judges": [], "alpha": None, "alpha_ci": None, "alpha_note": "no scores yet",
+                "icc_reml": None, "icc_reml_note": "no scores yet", "icc": None,
+                "icc_note": "", "warnings": []}
     rows = zip(snap.judge.tolist(), snap.trajectory.tolist(), snap.value.tolist())
     return agreement_summary(ratings_from_rows(rows, duplicates="mean"))

@@ -180,7 +180,7 @@ def alpha_interval(ratings, level: str = "interval", confidence: float = 0.95,
     Warns
     -----
     FewItemsWarning
-        When fewer than 10 items have 2+ scores.
+        When alpha is defined but rests on fewer than 10 items with 2+ scores.
     """
     _check_level(level)
     if not (isinstance(confidence, float | int) and 0.0 < float(confidence) < 1.0):
@@ -191,14 +191,14 @@ def alpha_interval(ratings, level: str = "interval", confidence: float = 0.95,
     X = as_ratings(ratings)
     m, V, H = _pairable(X)
     u = m.size
-    if u < MIN_ITEMS:
-        warnings.warn(f"alpha: rests on {u} item{'s' * (u != 1)} with 2+ scores (fewer than "
-                      f"{MIN_ITEMS}); treat it as a rough guess", FewItemsWarning,
-                      stacklevel=2)
     a = krippendorff_alpha(X, level)
     nan2 = (float("nan"), float("nan"))
     if not math.isfinite(a):
         return AlphaInterval(a, nan2, level, float(confidence), int(n_boot), 0, u)
+    if u < MIN_ITEMS:
+        warnings.warn(f"alpha: rests on {u} item{'s' * (u != 1)} with 2+ scores (fewer than "
+                      f"{MIN_ITEMS}); treat it as a rough guess", FewItemsWarning,
+                      stacklevel=2)
     if level == "ordinal":
         values, codes = _codes(V, H)
     else:

@@ -344,8 +344,8 @@ def icc_reml(ratings, confidence: float = 0.95, interval: bool = True) -> MixedI
     Warns
     -----
     FewItemsWarning
-        When fewer than 10 items have 2+ scores (the estimate is then mostly
-        noise, whatever its interval says).
+        When the ICCs are estimated from fewer than 10 items with 2+ scores
+        (the estimate is then mostly noise, whatever its interval says).
     """
     if not (isinstance(confidence, float | int) and 0.0 < float(confidence) < 1.0):
         raise ValueError(f"confidence: must be a number in (0, 1), got {confidence!r}")
@@ -359,10 +359,6 @@ def icc_reml(ratings, confidence: float = 0.95, interval: bool = True) -> MixedI
     npair = int((per_item >= 2).sum())
     n = int(have.sum())
     k = float(per_item.mean()) if ni else float("nan")
-    if npair < MIN_ITEMS:
-        warnings.warn(f"ICC: rests on {npair} item{'s' * (npair != 1)} with 2+ scores "
-                      f"(fewer than {MIN_ITEMS}); treat it as a rough guess",
-                      FewItemsWarning, stacklevel=2)
     if nj < 2:
         return _undefined("one judge only: judge and item effects cannot be told apart",
                           nj, ni, n, npair, k, confidence)
@@ -378,6 +374,10 @@ def icc_reml(ratings, confidence: float = 0.95, interval: bool = True) -> MixedI
     if scale <= 1e-12 * max(1.0, abs(loc)):
         return _undefined("all scores are equal: no variance to share out",
                           nj, ni, n, npair, k, confidence, mean=loc)
+    if npair < MIN_ITEMS:
+        warnings.warn(f"ICC: rests on {npair} item{'s' * (npair != 1)} with 2+ scores "
+                      f"(fewer than {MIN_ITEMS}); treat it as a rough guess",
+                      FewItemsWarning, stacklevel=2)
     design = _Design(jj, ii, (y - loc) / scale, nj, ni)
     r, c, d_min = _fit(design)
     t_a2, t_b2 = _theta2("A", r, c)

@@ -8,8 +8,13 @@
 
   function fmt(x, d) {
     if (x === null || x === undefined) return "–";
-    if (typeof x === "number") return Number.isInteger(x) ? String(x) : Number(x).toPrecision(d || 3);
+    // floating-point dust (1.84e-16) is 0, as in dmirl.ratings.agreement.format_stat
+    if (typeof x === "number") return Number.isInteger(x) ? String(x) : (Math.abs(x) < 1e-12 ? "0" : Number(x).toPrecision(d || 3));
     return String(x);
+  }
+  function withCi(x, ci) {
+    if (x === null || x === undefined) return "–";
+    return ci && ci[0] !== null && ci[1] !== null ? `${fmt(x)} [${fmt(ci[0])}, ${fmt(ci[1])}]` : fmt(x);
   }
   function dl(node, pairs) {
     while (node.firstChild) node.removeChild(node.firstChild);
@@ -48,12 +53,20 @@
       res.note, res.error].filter(Boolean).join(" · ");
     const ag = res.agreement || {};
     const a = [];
-    if ("alpha" in ag) a.push(["Krippendorff's alpha (interval)", fmt(ag.alpha)]);
+    const pct = `${Math.round(100 * (ag.confidence || 0.95))}%`;
+    const m = ag.icc_reml || {};
+    if (typeof m.icc_a1 === "number") {
+      a.push([`ICC(A,1): one judge, absolute agreement (${pct} interval)`, withCi(m.icc_a1, m.icc_a1_ci)],
+             ["ICC(C,1): one judge, consistency", withCi(m.icc_c1, m.icc_c1_ci)],
+             [`ICC(A,k): the mean of k = ${fmt(m.k)} judges`, withCi(m.icc_ak, m.icc_ak_ci)],
+             ["ICC model", `REML on all ${m.n_scores} scores (${m.n_items} items, ${m.n_judges} judges); variances item ${fmt(m.s2_item)}, judge ${fmt(m.s2_judge)}, residual ${fmt(m.s2_resid)}`]);
+    }
+    if ("alpha" in ag) a.push([`Krippendorff's alpha, interval (${pct} bootstrap)`, withCi(ag.alpha, ag.alpha_ci)]);
+    if (ag.alpha_ordinal !== undefined && ag.alpha_ordinal !== null) a.push(["Krippendorff's alpha, ordinal", withCi(ag.alpha_ordinal, ag.alpha_ordinal_ci)]);
     if (ag.n_pairable_items !== undefined) a.push(["items with 2+ scores", fmt(ag.n_pairable_items)]);
-    if (ag.icc) for (const k of ["icc2_1", "icc3_1", "icc2_k", "icc3_k"]) if (typeof ag.icc[k] === "number") a.push([k.toUpperCase().replace("_", "(") + ")", fmt(ag.icc[k])]);
-    if (ag.icc && ag.icc.judges) a.push(["ICC block", `${ag.icc.judges.length} judges x ${ag.icc.items.length} items`]);
+    if (ag.icc && ag.icc.judges) a.push(["largest fully crossed block", `${ag.icc.judges.length} judges x ${ag.icc.items.length} items: ICC(2,1) ${fmt(ag.icc.icc2_1)}, ICC(3,1) ${fmt(ag.icc.icc3_1)}`]);
     dl($("agreement"), a);
-    $("agreement-note").textContent = [ag.alpha_note, ag.icc_note, ag.note].filter(Boolean).join(" · ");
+    $("agreement-note").textContent = [ag.icc_reml_note, ag.alpha_note, ag.icc_note, ...(ag.warnings || []), ag.note].filter(Boolean).join(" · ");
     const tb = $("judges").tBodies[0];
     while (tb.firstChild) tb.removeChild(tb.firstChild);
     for (const j of judges) {
