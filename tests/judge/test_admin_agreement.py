@@ -1,0 +1,93 @@
+"""The admin page's agreement numbers: the REML ICC and alpha with their intervals, from
+the shared refit result, with floating-point dust shown as 0 (in the page and its script)."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from dmirl.judge.app import create_app
+from dmirl.judge.results import FIT_KEY, SUMMARY_KEY
+from dmirl.judge.snapshot import agreement_of, snapshot
+from dmirl.ratings.agreement import format_stat
+
+from .conftest import Server, make_study
+
+
+def _scored(db, n=14, judges=4, k=3, seed=1):
+    st = make_study(db, n=n, k=k, tasks_per_judge=n)
+    rng = np.random.default_rng(seed)
+    truth = rng.uniform(1, 9, n)
+    ids = [st.add_judge(f"j{i}")[0] for i in range(judges)]
+    t = 2e9
+    for tr in range(n):
+        for jid in rng.choice(ids, k, replace=False):
+            assert st.try_claim(int(jid), tr, t, 600) is not None
+            v = float(np.clip(np.round(2 * (truth[tr] + rng.normal(0, 1))) / 2, 0, 10))
+            st.submit_score(int(jid), tr, v, f"s{tr}-{jid}", t)
+            t += 1
+    return st
+
+
+def _with_dust(st):
+    """Store a fit whose agreement has dust (1.84e-16) in an interval and a bias, keyed
+    to the scores now, so that a running app serves it without refitting."""
+    agreement = agreement_of(snapshot(st))
+    agreement["icc_reml"]["icc_a1_ci"][0] = 1.84e-16
+    agreement["judges"][0]["bias"] = -3e-17
+    st.set_state(SUMMARY_KEY, json.dumps({"fit_no": 2, "n_scores": 42, "calibration": "raw",
+                                          "agreement": agreement}))
+    st.set_state(FIT_KEY, json.dumps([st.change_counter(), "raw"]))
+    return agreement
+
+
+def test_admin_results_carry_the_intervals_and_the_table_prints_dust_as_zero(tmp_path):
+    st = _scored(str(tmp_path / "s.sqlite"))
+    admin = st.add_admin()
+    agreement = _with_dust(st)
+    app = create_app(st, refit=False, rng=0)
+    app.state.refitter.load_shared()
+    a = TestClient(app)
+    a.get(f"/join/{admin}")
+    res = a.get("/admin/api/results").json()["results"]["agreement"]
+    assert res["icc_reml"]["icc_a1_ci"] == agreement["icc_reml"]["icc_a1_ci"]
+    assert res["alpha_ci"] == agreement["alpha_ci"] and len(res["alpha_ci"]) == 2
+    html = a.get("/admin").text
+    row = re.search(r"<tr><td>1</td>.*?</tr>", html, re.S).group(0)
+    cells = re.findall(r"<td[^>]*>(.*?)</td>", row, re.S)
+    assert cells[5] == "0" and "e-17" not in html  # the bias column
+    st.close()
+
+
+@pytest.mark.slow
+def test_admin_page_shows_icc_and_alpha_with_intervals_in_a_browser(tmp_path, tmp_log):
+    sync_api = pytest.importorskip("playwright.sync_api")
+    from .test_browser import _browser
+
+    db = str(tmp_path / "s.sqlite")
+    st = _scored(db)
+    admin = st.add_admin()
+    agreement = _with_dust(st)
+    st.close()
+    server = Server(db, log=tmp_log).start()
+    try:
+        with sync_api.sync_playwright() as p:
+            browser = _browser(p)
+            page = browser.new_context(bypass_csp=True).new_page()
+            page.goto(f"{server.base}/join/{admin}")
+            page.wait_for_url(re.compile(r".*/admin$"))
+            page.wait_for_function("document.getElementById('agreement').textContent"
+                                   ".includes('ICC(A,1)')", timeout=30000)
+            text = page.inner_text("#agreement")
+            browser.close()
+    finally:
+        server.stop()
+    m = agreement["icc_reml"]
+    assert f"{format_stat(m['icc_a1'])} [0, {format_stat(m['icc_a1_ci'][1])}]" in text
+    lo, hi = agreement["alpha_ci"]
+    assert f"{format_stat(agreement['alpha'])} [{format_stat(lo)}, {format_stat(hi)}]" in text
+    assert "Krippendorff's alpha, ordinal" in text and "e-16" not in text
