@@ -196,6 +196,7 @@ def test_ratings_from_rows_layout_and_duplicates():
 @pytest.mark.parametrize("row, match", [
     (("a", "t", None), "real number"),
     (("a", "t", float("inf")), "not finite"),
+    (("a", "t", float("nan")), "not finite"),
     (("a", "t"), r"expected \(judge, item, value\)"),
     ({"judge": "a", "value": 1.0}, "'item'"),
 ])
@@ -294,3 +295,11 @@ def test_agreement_lines_show_intervals_and_zero_for_dust():
     assert f"interval {format_stat(s['alpha'])} [{format_stat(s['alpha_ci'][0])}," in text
     assert "e-16" not in text and "REML on all 180 scores" in text
     assert agreement_lines({}) == ["agreement: none yet"]
+
+
+def test_summary_of_one_judge_says_why_and_shows_no_numbers():
+    s = agreement_summary([("a", "x", 1.0), ("a", "y", 2.0), ("a", "z", 4.0)], n_boot=20)
+    assert s["icc_reml"]["icc_a1"] is None and "one judge" in s["icc_reml_note"]
+    assert s["alpha"] is None and s["warnings"] == []
+    text = "\n".join(agreement_lines(s))
+    assert "ICC: one judge only" in text and "alpha: no item has been scored by two" in text

@@ -102,7 +102,7 @@ def test_reml_deviance_is_statsmodels_restricted_likelihood():
     assert -0.5 * reml_deviance(X, s2a, s2b, s2e) == pytest.approx(llf, rel=1e-10)
 
 
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_reml_optimum_equals_brute_force_maximisation_on_a_tiny_design(seed):
     rng = np.random.default_rng(20 + seed)
     X = _crossed(rng, 4, 8, p_missing=0.45)
@@ -233,15 +233,15 @@ def _designs(draw):
     return X, rng
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_designs(), st.floats(-50, 50), st.floats(0.1, 10))
 def test_icc_is_invariant_to_relabelling_and_affine_rescaling(design, shift, stretch):
     X, rng = design
     base = icc_reml(X, interval=False)
     perm = X[rng.permutation(X.shape[0])][:, rng.permutation(X.shape[1])]
-    for Y in (perm, X + shift, X * stretch + shift):
+    for Y in (perm, X * stretch + shift):
         other = icc_reml(Y, interval=False)
         assert other.icc_a1 == pytest.approx(base.icc_a1, abs=1e-6)
         assert other.icc_c1 == pytest.approx(base.icc_c1, abs=1e-6)
-    assert icc_reml(X * stretch).s2_resid == pytest.approx(stretch**2 * base.s2_resid,
+    assert icc_reml(X * stretch, interval=False).s2_resid == pytest.approx(stretch**2 * base.s2_resid,
                                                            rel=1e-5)

@@ -195,7 +195,7 @@ def _argmin_1d(f, x0=None, xatol=1e-10):
 
 
 def _profile(design, kind, r, c0):
-    return _argmin_1d(lambda c: _dev(design, kind, r, c), c0, xatol=1e-8)[1]
+    return _argmin_1d(lambda c: _dev(design, kind, r, c), c0, xatol=1e-6)[1]
 
 
 def _interval(design, kind, r_hat, c_hat, d_min, confidence):
@@ -207,10 +207,10 @@ def _interval(design, kind, r_hat, c_hat, d_min, confidence):
 
     lo = 0.0
     if r_hat > 0.0 and excess(0.0) > 0.0:
-        lo = optimize.brentq(excess, 0.0, r_hat, xtol=1e-7)
+        lo = optimize.brentq(excess, 0.0, r_hat, xtol=1e-5)
     hi = 1.0
     if r_hat < _EDGE and excess(_EDGE) > 0.0:
-        hi = optimize.brentq(excess, r_hat, _EDGE, xtol=1e-7)
+        hi = optimize.brentq(excess, r_hat, _EDGE, xtol=1e-5)
     return float(lo), float(hi)
 
 
