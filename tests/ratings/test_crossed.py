@@ -245,3 +245,53 @@ def test_icc_is_invariant_to_relabelling_and_affine_rescaling(design, shift, str
         assert other.icc_c1 == pytest.approx(base.icc_c1, abs=1e-6)
     assert icc_reml(X * stretch, interval=False).s2_resid == pytest.approx(stretch**2 * base.s2_resid,
                                                            rel=1e-5)
+
+
+@pytest.mark.parametrize("nj, ni", [(5, 20), (25, 6)])  # items eliminated, then judges
+def test_profiled_deviance_equals_the_dense_restricted_likelihood(nj, ni):
+    from dmirl.ratings.crossed import _Design
+
+    rng = np.random.default_rng(nj)
+    X = _crossed(rng, nj, ni, p_missing=0.5)
+    jj, ii = np.nonzero(np.isfinite(X))
+    design = _Design(jj, ii, X[jj, ii], nj, ni)
+    assert design.items_big == (ni >= nj)
+    for t_item2, t_judge2 in [(0.3, 2.0), (4.0, 0.01), (1.0, 0.0), (0.0, 0.5)]:
+        dev, s2e, _ = design.deviance(t_item2, t_judge2, parts=True)
+        ref = reml_deviance(X, t_item2 * s2e, t_judge2 * s2e, s2e)
+        assert dev == pytest.approx(ref, rel=1e-10)
+
+
+def test_sparse_and_dense_designs_give_the_same_deviance():
+    from dmirl.ratings.crossed import _Design
+
+    rng = np.random.default_rng(0)
+    nj, ni = 40, 1200  # 48000 cells: the sparse path
+    X = np.full((nj, ni), nan)
+    for i in range(ni):
+        X[rng.choice(nj, 2, replace=False), i] = rng.normal(size=2)
+    jj, ii = np.nonzero(np.isfinite(X))
+    sparse_design = _Design(jj, ii, X[jj, ii], nj, ni)
+    dense_design = _Design(jj, ii, X[jj, ii], nj, ni)
+    dense_design.dense, dense_design.cross = True, dense_design.cross.toarray()
+    assert not sparse_design.dense
+    for theta in [(0.5, 0.2), (3.0, 1.0)]:
+        assert sparse_design.deviance(*theta) == pytest.approx(dense_design.deviance(*theta),
+                                                               rel=1e-12)
+
+
+def test_a_sparse_study_recovers_the_true_icc():
+    # 21 judges, 349 trajectories, 3 random judges each: the design whose largest crossed
+    # block was 2 judges x a handful of items
+    rng = np.random.default_rng(21)
+    nj, ni = 21, 349
+    s2a, s2b, s2e = 2.0, 0.5, 1.0
+    X = np.full((nj, ni), nan)
+    a, b = rng.normal(0, np.sqrt(s2a), ni), rng.normal(0, np.sqrt(s2b), nj)
+    for i in range(ni):
+        js = rng.choice(nj, 3, replace=False)
+        X[js, i] = 5 + a[i] + b[js] + rng.normal(0, np.sqrt(s2e), 3)
+    m = icc_reml(X)
+    truth = s2a / (s2a + s2b + s2e)
+    assert m.icc_a1_ci[0] <= truth <= m.icc_a1_ci[1] and abs(m.icc_a1 - truth) < 0.08
+    assert m.icc_c1_ci[0] <= s2a / (s2a + s2e) <= m.icc_c1_ci[1]
