@@ -295,3 +295,27 @@ def test_a_sparse_study_recovers_the_true_icc():
     truth = s2a / (s2a + s2b + s2e)
     assert m.icc_a1_ci[0] <= truth <= m.icc_a1_ci[1] and abs(m.icc_a1 - truth) < 0.08
     assert m.icc_c1_ci[0] <= s2a / (s2a + s2e) <= m.icc_c1_ci[1]
+
+
+@pytest.mark.parametrize("case", ["perfect", "judges only", "noise"])
+def test_extreme_designs_give_valid_estimates_and_intervals(case):
+    rng = np.random.default_rng(0)
+    a = rng.normal(0, 1, 20)
+    if case == "perfect":  # residual 1e-7 of the item spread: ICC 1 to working precision
+        X = np.tile(a, (4, 1)) + rng.normal(0, 1e-7, (4, 20))
+        X[rng.random(X.shape) < 0.3] = nan
+    elif case == "judges only":  # no item effect, huge judge shifts
+        X = rng.normal(size=(5, 30)) + 100 * np.arange(5)[:, None]
+    else:
+        X = rng.normal(size=(5, 30))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        m = icc_reml(X)
+    for est, (lo, hi) in ((m.icc_a1, m.icc_a1_ci), (m.icc_c1, m.icc_c1_ci)):
+        assert 0.0 <= lo <= est <= hi <= 1.0
+    if case == "perfect":
+        assert m.icc_a1 > 1 - 1e-6 and m.icc_a1_ci[1] == 1.0
+    elif case == "judges only":
+        assert m.icc_a1 < 1e-3 and m.s2_judge > 1e4
+    else:
+        assert m.icc_a1_ci[0] == 0.0 and m.icc_a1_ci[1] < 0.5

@@ -164,8 +164,12 @@ def _coords(kind: str, t_item2: float, t_judge2: float):
     return t_item2 / (t_item2 + 1.0), c
 
 
+_HUGE = 1e15  # stands for an infinite deviance (a singular system) in the 1-d searches
+
+
 def _dev(design, kind, r, c):
-    return design.deviance(*_theta2(kind, min(max(r, 0.0), _EDGE), min(max(c, 0.0), _EDGE)))
+    d = design.deviance(*_theta2(kind, min(max(r, 0.0), _EDGE), min(max(c, 0.0), _EDGE)))
+    return d if -_HUGE < d < _HUGE else _HUGE
 
 
 def _fit(design):
@@ -184,10 +188,10 @@ def _fit(design):
 
 
 def _argmin_1d(f, x0=None, xatol=1e-10):
-    """Minimum of ``f`` on ``[0, _EDGE]`` (bounded Brent, and the end point 0)."""
+    """Minimum of ``f`` on ``[0, _EDGE]`` (bounded Brent, and the end points)."""
     res = optimize.minimize_scalar(f, bounds=(0.0, _EDGE), method="bounded",
                                    options={"xatol": xatol, "maxiter": 500})
-    cands = [(float(res.fun), float(res.x)), (f(0.0), 0.0)]
+    cands = [(float(res.fun), float(res.x)), (f(0.0), 0.0), (f(_EDGE), _EDGE)]
     if x0 is not None:
         cands.append((f(x0), float(x0)))
     fx, x = min(cands)
@@ -201,9 +205,13 @@ def _profile(design, kind, r, c0):
 def _interval(design, kind, r_hat, c_hat, d_min, confidence):
     """Profile-likelihood interval of the ICC of ``kind`` (module docstring)."""
     q = float(stats.chi2.ppf(confidence, 1))
+    # measured from the profile at the optimum in these coordinates: d_min to rounding,
+    # or above it when the optimum is beyond their reach (s2_resid 0 to working precision)
+    base = _profile(design, kind, r_hat, c_hat)
+    del d_min
 
     def excess(r):
-        return _profile(design, kind, r, c_hat) - d_min - q
+        return _profile(design, kind, r, c_hat) - base - q
 
     lo = 0.0
     if r_hat > 0.0 and excess(0.0) > 0.0:
