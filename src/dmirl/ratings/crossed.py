@@ -332,6 +332,18 @@ def _undefined(note, nj, ni, n, npair, k, confidence, mean=float("nan")):
 def icc_reml(ratings, confidence: float = 0.95, interval: bool = True) -> MixedICC:
     """ICC(A,1) and ICC(C,1) from every score, by REML on the crossed model.
 
+    The model ``y_ji = mu + a_i + b_j + e_ji`` (item, judge and residual
+    effects, all random) is fitted to every score with missing cells by REML
+    (Searle, Casella & McCulloch 1992, ch. 6; the profiled deviance of Bates et
+    al. 2015, eq. 42; see :mod:`dmirl.ratings.crossed`). ``icc_a1 = s2_item /
+    (s2_item + s2_judge + s2_resid)`` is the correlation of two random judges'
+    scores of one item (absolute agreement: a judge's shift counts against
+    it); ``icc_c1 = s2_item / (s2_item + s2_resid)`` removes the shifts
+    (consistency); ``icc_ak``, ``icc_ck`` are the same for the mean of ``k``
+    judges. On a complete design they equal Shrout & Fleiss's ICC(2,1),
+    ICC(3,1), ICC(2,k), ICC(3,k) (when no ANOVA variance estimate is
+    negative). The intervals are profile-likelihood intervals (deterministic).
+
     Parameters
     ----------
     ratings : (n_judges, n_items) array or Ratings
