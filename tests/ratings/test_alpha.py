@@ -52,8 +52,8 @@ def test_bootstrap_equals_resampling_items_explicitly(level):
     # the same draws, applied by copying columns, alpha computed from scratch
     pair = X[:, np.isfinite(X).sum(axis=0) >= 2]
     u = pair.shape[1]
-    draws = np.random.default_rng(7).multinomial(u, np.full(u, 1 / u), size=200)
-    boots = [krippendorff_alpha(pair[:, np.repeat(np.arange(u), w)], level) for w in draws]
+    picks = np.random.default_rng(7).integers(0, u, size=(200, u))
+    boots = [krippendorff_alpha(pair[:, idx], level) for idx in picks]
     lo, hi = np.quantile(boots, [0.05, 0.95])
     assert res.ci == pytest.approx((lo, hi), rel=1e-10)
     assert res.alpha == krippendorff_alpha(X, level) and res.n_pairable == u

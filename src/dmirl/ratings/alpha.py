@@ -207,8 +207,10 @@ def alpha_interval(ratings, level: str = "interval", confidence: float = 0.95,
     chunk = max(1, min(int(n_boot), 2_000_000 // max(u, 1)))
     for start in range(0, int(n_boot), chunk):
         b = min(chunk, int(n_boot) - start)
-        # multinomial counts of each item in a resample of u items
-        w = rng.multinomial(u, np.full(u, 1.0 / u), size=b).astype(np.float64)
+        # resample b x u item indices; w[r, i] = how often item i is in resample r
+        picks = rng.integers(0, u, size=(b, u))
+        flat = (np.arange(b)[:, None] * u + picks).ravel()
+        w = np.bincount(flat, minlength=b * u).reshape(b, u).astype(np.float64)
         if level == "ordinal":
             boots.append(_ordinal(m, codes, values.size, w))
         else:
