@@ -458,3 +458,29 @@ def test_rows_equal_under_the_projection_but_different_are_not_merged():
     first, inverse, counts = _repeated_rows(A, direction=g)
     assert first.tolist() == [0, 1] and inverse.tolist() == [0, 1, 0]
     assert _repeated_rows(A[:2], direction=g) is None
+
+
+def test_large_wide_min_norm_solve_by_the_gram_matrix_matches_the_qr(monkeypatch):
+    # the Gram path (large k r^2) against the QR path, on an ill-conditioned wide M with
+    # an inconsistent right-hand side in the directions kept
+    from dmirl.estimators import dmirl as D
+
+    rng = np.random.default_rng(8)
+    r, k = 40, 600
+    U, _ = np.linalg.qr(rng.normal(size=(r, r)))
+    V, _ = np.linalg.qr(rng.normal(size=(k, r)))
+    s = np.logspace(0, -5, r)
+    M = (U * s) @ V.T
+    v = rng.normal(size=r)
+    qr = D._min_norm_lstsq(M, v)
+    monkeypatch.setattr(D, "_QR_WORK", 0)
+    gram = D._min_norm_lstsq(M, v)
+    np.testing.assert_allclose(gram, qr, rtol=1e-8, atol=1e-8 * np.abs(qr).max())
+    np.testing.assert_allclose(gram, np.linalg.pinv(M) @ v, rtol=1e-7,
+                               atol=1e-8 * np.abs(qr).max())
+    # a direction below the rank tolerance carries no weight
+    s2 = s.copy()
+    s2[-1] = 1e-9
+    M2 = (U * s2) @ V.T
+    w = D._min_norm_lstsq(M2, v)
+    assert abs(V[:, -1] @ w) < 1e-6 * np.abs(w).max()

@@ -21,7 +21,7 @@ from scipy.optimize import linprog
 from sklearn.base import BaseEstimator
 
 from .._validation import Hidden, InstanceOf, Interval, Options
-from ..linalg import numerical_rank, repeated_rows, single_threaded_blas
+from ..linalg import numerical_rank, rank_tolerance, repeated_rows, single_threaded_blas
 from ..scaling import FeatureScaler
 from .base import (
     DEPRECATED,
@@ -509,8 +509,39 @@ def _min_norm_lstsq(M, v) -> np.ndarray:
     rcond = np.finfo(float).eps * max(r, k)
     if k <= r:
         return np.linalg.lstsq(M, v, rcond=rcond)[0]
+    if k * r * r > _QR_WORK:
+        return _min_norm_by_gram(M, v)
     Q, R = scipy.linalg.qr(M.T, mode="economic", check_finite=False)
     return Q @ np.linalg.lstsq(R.T, v, rcond=rcond)[0]
+
+
+#: Above this ``k r^2``, the wide minimum-norm solve uses the Gram matrix (one BLAS-3
+#: product) instead of the Householder QR, whose panels run at BLAS-2 speed: about
+#: 10x faster at 63,056 x 200 (the judge's refit on the expanded pool).
+_QR_WORK = 2e9
+
+
+def _min_norm_by_gram(M, v) -> np.ndarray:
+    """``pinv(M) @ v = M^T G^+ v`` for a large wide ``M (r, k)``, ``G = M M^T (r, r)``.
+
+    ``G^+`` keeps the directions :func:`~dmirl.linalg.numerical_rank` counts (singular
+    values above ``sqrt(max(r, k) eps)`` times the largest), so weaker directions,
+    which the rank already calls missing, carry no weight (the QR path's cut-off is
+    ``max(r, k) eps``). One step of iterative refinement (semi-normal equations)
+    brings the residual to the QR's accuracy in the directions kept.
+    """
+    d, U = np.linalg.eigh(M @ M.T)
+    keep = d > max(float(d[-1]), 0.0) * rank_tolerance(M.shape) ** 2
+    if not keep.any():
+        return np.zeros(M.shape[1])
+    Uk = U[:, keep]
+    Ud = Uk / d[keep]
+
+    def solve(rhs):
+        return M.T @ (Ud @ (Uk.T @ rhs))
+
+    w = solve(v)
+    return w + solve(v - M @ w)
 
 
 def _alpha_max(M, v) -> float:
