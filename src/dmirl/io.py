@@ -28,6 +28,7 @@ __all__ = [
     "is_float",
     "read_features",
     "read_scores",
+    "read_states",
     "read_trajectories",
     "read_text",
     "read_transitions",
@@ -439,6 +440,50 @@ def _read_features_csv(path: Path) -> np.ndarray:
                               "exactly once")
         data = data[np.argsort(idx), 1:]
     return data
+
+
+def read_states(path, n_states: int) -> np.ndarray:
+    """Read a set of states (``dmirl learn --scale-states``) from .npy or .csv.
+
+    * ``.npy``: a 1-D integer array of states, or a boolean mask of length ``S``.
+    * ``.csv``: a column ``state`` (one state a row, header required).
+
+    Returns
+    -------
+    states : (m,) int ndarray
+        Sorted, without repeats, every one in ``[0, n_states)``.
+    """
+    path = check_input_file(path)
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        arr = _load_npy(path)
+        if arr.ndim != 1:
+            raise FormatError(f"{path}: expected a 1-D array of states, got shape {arr.shape}")
+        if arr.dtype == bool:
+            if arr.size != n_states:
+                raise FormatError(f"{path}: a boolean mask must have one entry per state "
+                                  f"({n_states}), got {arr.size}")
+            states = np.flatnonzero(arr)
+        elif np.issubdtype(arr.dtype, np.integer):
+            states = arr.astype(np.int64)
+        else:
+            raise FormatError(f"{path}: expected integer states or a boolean mask, got "
+                              f"dtype {arr.dtype}")
+        lines = None
+    elif suffix == ".csv":
+        cols, lines = _read_csv_table(path, ("state",))
+        states = _numeric_column(path, "state", cols["state"], lines, integer=True)
+    else:
+        raise FormatError(f"{path}: unknown state file type {suffix!r}; use .npy or .csv")
+    bad = (states < 0) | (states >= n_states)
+    if bad.any():
+        where = describe_lines(lines[bad]) if lines is not None else \
+            describe_indices(bad)
+        raise FormatError(f"{path}: {int(bad.sum())} states outside [0, {n_states}) "
+                          f"({where})")
+    if states.size == 0:
+        raise FormatError(f"{path}: no states")
+    return np.unique(states)
 
 
 def read_transitions(path):

@@ -319,7 +319,7 @@ def test_binary_csv_is_named(learn_inputs, prior_out, fails):
     (["--gamma", "-0.5"], "--gamma: must lie in [0, 1), got -0.5"),
     (["--method", "lasso", "--alpha", "0"], "--alpha: must be a finite number > 0, got 0.0"),
     (["--method", "lasso", "--alpha", "-1"], "--alpha: must be a finite number > 0"),
-    (["--alpha", "0.1"], "--alpha: only used with --method lasso"),
+    (["--alpha", "0.1"], "--alpha: only used with --method ridge, lasso or enet"),
     (["--delta", "0.1"], "--delta: only used with --bounds"),
     (["--bounds"], "--bounds: needs the learner's MDP"),
     (["--grid", "4by5"], "--grid: expected HEIGHTxWIDTH"),

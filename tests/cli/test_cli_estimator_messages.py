@@ -20,7 +20,7 @@ def _files(tmp_path):
         "trajectory_id,score\n" + "\n".join(f"T{i},{float(x)!r}" for i, x in enumerate(v))
         + "\n")
     M = dmirl.discounted_feature_sums(ts, Phi, 0.9)
-    scale = np.abs(M).max(axis=0)
+    scale = np.abs(Phi).max(axis=0)  # --method lasso's default scaling: Phi-max
     return tmp_path, float(np.abs((M / scale).T @ v).max() / len(v))
 
 

@@ -219,3 +219,18 @@ def test_refit_summary_fits_one_row_per_score():
     assert empty["png"].startswith(b"\x89PNG") and empty["model"] is None
     with pytest.raises(ValueError, match=r"trajectory: ids must lie in \[0, 12\)"):
         refit_summary(study, np.array([12]), np.array([1.0]))
+
+
+def test_default_refit_is_the_door_default_ridge_loo_on_a_wide_pool():
+    # more features than scores: the same choice as dmirl learn (ridge, alpha by LOO, Phi-std)
+    rng = np.random.default_rng(3)
+    Phi = rng.random((H * W, 20))
+    mdp = dmirl.grid_mdp(H, W, Phi, GAMMA)
+    traj = dmirl.rollout(mdp, "random", 6, 10, rng=rng)
+    v = dmirl.true_scores(traj, Phi @ rng.normal(size=20), GAMMA)
+    res = fit_live(mdp, traj, v, render=False)
+    assert res.method == "ridge" and "by leave-one-out" in res.message
+    ref = dmirl.DMIRLCV("ridge", feature_scale=Phi.std(axis=0)).fit(
+        dmirl.discounted_feature_sums(traj, Phi, GAMMA), v)
+    np.testing.assert_allclose(res.coef, ref.coef_, rtol=1e-10)
+    assert fit_live(mdp, traj, v, render=False, method="l2").method == "l2"

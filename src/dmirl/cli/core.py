@@ -44,6 +44,12 @@ class _FormatsAction(argparse.Action):
 
 _METHOD_HELP = ("how to fit the weights to the scores: l2 least squares (default), linf "
                 "minimax residual (an LP), or lasso (L1-penalised, sparse weights)")
+_LEARN_METHOD_HELP = (
+    "how to fit the weights to the scores: l2 least squares (minimum-norm), linf minimax "
+    "residual (an LP), lasso (L1 penalty, sparse weights), ridge (L2 penalty) or enet "
+    "(both); default auto: with more features than scores ridge with alpha by "
+    "leave-one-out on std-scaled features, otherwise l2 (docs/experiments.md, "
+    "'Defaults of dmirl learn')")
 
 
 def register(sub) -> None:
@@ -86,10 +92,31 @@ def register(sub) -> None:
                        help="Phi (S, k) as .npy, .npz or .csv")
     learn.add_argument("--gamma", type=float, default=0.95,
                        help="discount of the judge's scores, in [0, 1) (default 0.95)")
-    learn.add_argument("--method", choices=("l2", "linf", "lasso"), default="l2",
-                       help=_METHOD_HELP)
+    learn.add_argument("--method", choices=("auto", "l2", "linf", "lasso", "ridge", "enet"),
+                       default="auto", help=_LEARN_METHOD_HELP)
+    learn.add_argument("--feature-scale", choices=("auto", "none", "max", "std"),
+                       default="auto",
+                       help="divide every feature by its largest absolute value (max) or "
+                            "its standard deviation (std) over the states of --features "
+                            "(never centred), or not at all (none); default auto: max for "
+                            "lasso, std otherwise (the companion comparisons' ranking)")
+    learn.add_argument("--scale-states", type=Path, metavar="FILE",
+                       help="measure the feature scale over these states only: .npy "
+                            "(integer states or a boolean mask) or CSV with a column "
+                            "'state'")
     learn.add_argument("--alpha", type=float, default=None,
-                       help="L1 weight of --method lasso, > 0 (default 1e-3)")
+                       help="penalty of --method ridge, lasso or enet, > 0 (default 1e-3)")
+    learn.add_argument("--cv", action="store_true",
+                       help="choose the penalty by cross-validation on the scores: exact "
+                            "leave-one-out for ridge, K-fold (--folds) for lasso and enet")
+    learn.add_argument("--alphas", metavar="A1,A2,...",
+                       help="candidate penalties for --cv, comma-separated (default: 16 on "
+                            "a geometric grid from the largest useful penalty)")
+    learn.add_argument("--folds", type=int, default=None, metavar="K",
+                       help="folds of --cv (default 5 for lasso and enet; ridge uses exact "
+                            "leave-one-out unless given)")
+    learn.add_argument("--l1-ratio", type=float, default=None,
+                       help="L1 share of --method enet's penalty, in [0, 1) (default 0.5)")
     dyn = learn.add_mutually_exclusive_group()
     dyn.add_argument("--grid", metavar="HEIGHTxWIDTH",
                      help="the learner's MDP is a 4-connected grid (row-major states); "
@@ -194,20 +221,63 @@ def _parse_grid(text: str):
     return h, w
 
 
+_PENALISED = ("ridge", "lasso", "enet")
+
+
+def _parse_alphas(text: str):
+    from . import UsageError
+
+    try:
+        alphas = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        alphas = None
+    if not alphas or not all(np.isfinite(a) and a > 0 for a in alphas):
+        raise UsageError(f"--alphas: expected comma-separated numbers > 0 such as "
+                         f"1e-4,1e-2,1, got {text!r}")
+    return np.asarray(alphas)
+
+
 def _check_learn_options(args) -> None:
     """Every option of ``dmirl learn`` checked before any file is read."""
     from . import UsageError
     from ._common import check_open_unit, check_positive
 
     check_open_unit(args.gamma, "--gamma", closed_low=True)
-    if args.alpha is not None and args.method != "lasso":
-        raise UsageError(f"--alpha: only used with --method lasso (got --method "
-                         f"{args.method})")
-    if args.method == "lasso":
-        args.alpha = 1e-3 if args.alpha is None else args.alpha
+    method = args.method
+    if args.alpha is not None:
+        if method not in _PENALISED:
+            why = ("the default method, auto, chooses its own penalty" if method == "auto"
+                   else f"got --method {method}")
+            raise UsageError(f"--alpha: only used with --method ridge, lasso or enet ({why})")
+        if args.cv:
+            raise UsageError("--alpha: not used with --cv, which chooses alpha (give the "
+                             "candidates with --alphas)")
         if not (np.isfinite(args.alpha) and args.alpha > 0):
             raise UsageError(f"--alpha: must be a finite number > 0, got {args.alpha!r} "
                              "(alpha = 0 is plain least squares: use --method l2)")
+    if args.cv and method not in _PENALISED:
+        if method == "auto":
+            raise UsageError("--cv: needs --method ridge, lasso or enet (the default method "
+                             "already chooses ridge's alpha by leave-one-out when there are "
+                             "more features than scores)")
+        raise UsageError(f"--cv: chooses the penalty of --method ridge, lasso or enet; "
+                         f"--method {method} has none")
+    for opt, value in (("--alphas", args.alphas), ("--folds", args.folds)):
+        if value is not None and not args.cv:
+            raise UsageError(f"{opt}: only used with --cv")
+    args.alpha_grid = None if args.alphas is None else _parse_alphas(args.alphas)
+    if args.folds is not None and args.folds < 2:
+        raise UsageError(f"--folds: must be an integer >= 2, got {args.folds}")
+    if args.l1_ratio is not None:
+        if method != "enet":
+            raise UsageError(f"--l1-ratio: only used with --method enet (got --method "
+                             f"{method})")
+        if not (0 <= args.l1_ratio < 1):
+            raise UsageError(f"--l1-ratio: must lie in [0, 1), got {args.l1_ratio!r} (1 is "
+                             "the lasso: use --method lasso)")
+    if args.scale_states is not None and args.feature_scale == "none":
+        raise UsageError("--scale-states: not used with --feature-scale none (there is no "
+                         "scale to measure)")
     if args.delta is not None:
         if not args.bounds:
             raise UsageError("--delta: only used with --bounds")
@@ -216,6 +286,37 @@ def _check_learn_options(args) -> None:
         raise UsageError("--bounds: needs the learner's MDP (--grid or --transitions)")
     if args.grid:
         _parse_grid(args.grid)
+
+
+def _fit_description(rec, est, args, n_scale_states, S) -> tuple[dict, list]:
+    """The report's entries and text lines for the estimator, its scaling and its alpha."""
+    states = (f"{n_scale_states} states of {args.scale_states}" if args.scale_states
+              else f"all {S} states of the features")
+    scaling = {"none": "not scaled", "max": f"divided by their max |phi_j| over {states}",
+               "std": f"divided by their standard deviation over {states}"}[rec.feature_scale]
+    entries = {"method": rec.method, "method_rule": rec.reason,
+               "feature_scale": rec.feature_scale,
+               "scale_states": None if args.scale_states is None else str(args.scale_states),
+               "n_scale_states": None if rec.feature_scale == "none" else n_scale_states,
+               "alpha": None, "cv": None}
+    lines = []
+    if rec.cv:
+        scheme = "leave-one-out" if est.cv is None and rec.method == "ridge" else \
+            f"{5 if est.cv is None else est.cv}-fold"
+        entries["alpha"] = est.alpha_
+        entries["cv"] = {"scheme": scheme, "alphas": est.alphas_.tolist(),
+                         "mse": est.cv_mse_.tolist()}
+        lines.append(f"  alpha = {est.alpha_:.4g}, chosen by {scheme} cross-validation "
+                     f"from {est.alphas_.size} candidates ({est.alphas_.min():.3g} .. "
+                     f"{est.alphas_.max():.3g})")
+    elif rec.method in _PENALISED:
+        entries["alpha"] = float(est.alpha)
+        lines.append(f"  alpha = {est.alpha:.4g} (fixed)")
+    if rec.method == "enet":
+        entries["l1_ratio"] = float(est.l1_ratio)
+    lines.insert(0, f"  method {rec.method}: {rec.reason}")
+    lines.insert(1, f"  features {scaling} (--feature-scale {rec.feature_scale})")
+    return entries, lines
 
 
 def _steps(trajs):
@@ -266,7 +367,7 @@ def _dynamics_note(args, trajs, mdp, S) -> str | None:
             "have probability 0 under every action of the learner's MDP")
 
 
-def _rank_advice(est, Phi, n_scores: int) -> str:
+def _rank_advice(est, Phi, n_scores: int, method: str) -> str:
     """Why M is rank deficient, and whether more trajectories can help (rank(Phi) vs rank(M))."""
     import scipy.sparse as sp
 
@@ -298,7 +399,7 @@ def _rank_advice(est, Phi, n_scores: int) -> str:
                 f"to at most rank(Phi); use --method lasso or fewer features")
     text = (f"M has rank {rM} < {k} features, and no number of trajectories can help: "
             f"{why}. ")
-    if est.method == "l2":
+    if method == "l2":
         text += ("The learned reward Phi w is the same for every weight vector that fits "
                  "(rank(M) = rank(Phi)); only the weights are not unique. ")
     return text + "Drop or merge dependent features, or use --method lasso"
@@ -310,7 +411,7 @@ _LEARN_STAGES = ("read features", "read trajectories", "read scores", "feature s
 
 def _learn(args) -> int:
     from .._outdir import OutputDir
-    from ..estimators import RankDeficiencyWarning
+    from ..estimators import RankDeficiencyWarning, recommend, recommended_estimator
     from ._common import Stages
 
     _check_learn_options(args)
@@ -319,6 +420,8 @@ def _learn(args) -> int:
         stages.next("read features")
         Phi = dio.read_features(args.features)
         S, k = Phi.shape
+        scale_states = None if args.scale_states is None else \
+            dio.read_states(args.scale_states, S)
         stages.next("read trajectories")
         trajs, ids = dio.read_trajectories(args.trajectories, n_states=S)
         stages.next("read scores")
@@ -351,20 +454,27 @@ def _learn(args) -> int:
         M_traj = discounted_feature_sums(trajs, Phi, args.gamma)
         M = M_traj[rows]
         stages.next("fit")
-        alpha = args.alpha if args.method == "lasso" else 1e-3
+        rec = recommend(k, int(v.size), args.method, args.feature_scale,
+                        True if args.cv else None)
+        est = recommended_estimator(Phi, int(v.size), args.method,
+                                    feature_scale=args.feature_scale, states=scale_states,
+                                    cv=True if args.cv else None, alpha=args.alpha,
+                                    alphas=args.alpha_grid, folds=args.folds,
+                                    l1_ratio=0.5 if args.l1_ratio is None else args.l1_ratio)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            est = DMIRL(method=args.method, alpha=alpha).fit(M, v)
+            est.fit(M, v)
         for w_ in caught:
             if issubclass(w_.category, RankDeficiencyWarning):
-                notes.append(_rank_advice(est, Phi, int(v.size)))
+                notes.append(_rank_advice(est, Phi, int(v.size), rec.method))
             else:
                 notes.append(_one_line(w_.message))
         reward = est.reward(Phi)
+        fit_entries, fit_lines = _fit_description(
+            rec, est, args, S if scale_states is None else int(scale_states.size), S)
 
         report = {
-            "method": args.method,
-            "alpha": args.alpha if args.method == "lasso" else None,
+            **fit_entries,
             "gamma": args.gamma,
             "n_trajectories": len(ids),
             "n_scores": int(v.size),
@@ -377,8 +487,9 @@ def _learn(args) -> int:
             "warnings": notes,
         }
         lines = [
-            f"dmirl learn: {args.method} on {v.size} scores of {len(ids)} trajectories, "
+            f"dmirl learn: {rec.method} on {v.size} scores of {len(ids)} trajectories, "
             f"{S} states, {k} features, gamma {args.gamma}",
+            *fit_lines,
             f"  rank(M) = {est.rank_} of {k} features",
             f"  fit residual ||M w - v||_inf = {est.residual_:.6g} "
             f"(rms {report['fit_residual_rms']:.6g})",

@@ -13,6 +13,10 @@ sums ``M`` (docs/design.md, "The method") and expose the learned state reward
   columns, certified by its duality gap (:mod:`dmirl.estimators.lasso`);
   :func:`elastic_net`, :func:`ridge_dual` -- the same in the dual for the
   elastic net and ridge (:mod:`dmirl.estimators.enet`);
+* :func:`recommended_estimator`, :func:`recommend` -- the estimator and feature
+  scaling the measurements recommend for a data set's shape, which the doors
+  (``dmirl learn``, the judge's refit) use by default
+  (:mod:`dmirl.estimators.recommended`);
 * :class:`RewardMixin`, :func:`validate_scored` and the declared parameter
   constraints every estimator here and in :mod:`dmirl.baselines` shares
   (:mod:`dmirl.estimators.base`).
@@ -31,6 +35,7 @@ from .lasso import (
     lasso,
     lasso_path,
 )
+from .recommended import Recommendation, is_large_pool, recommend, recommended_estimator
 
 __all__ = [
     "BayesianDMIRL",
@@ -41,6 +46,7 @@ __all__ = [
     "LassoPathResult",
     "LassoResult",
     "RankDeficiencyWarning",
+    "Recommendation",
     "RewardMixin",
     "ScoreRegressorMixin",
     "ZeroWeightsWarning",
@@ -48,10 +54,13 @@ __all__ = [
     "duality_gap",
     "elastic_net",
     "enet_duality_gap",
+    "is_large_pool",
     "lasso",
     "lasso_path",
     "multiplicative_noise_var",
     "posterior_learning_scores",
+    "recommend",
+    "recommended_estimator",
     "ridge_dual",
     "validate_scored",
 ]

@@ -139,6 +139,17 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     converged_ : bool
         False when the lasso solver stopped at ``max_iter`` above ``tol`` (it
         then warns with :class:`dmirl.LassoConvergenceWarning`).
+
+    Notes
+    -----
+    The defaults are the paper's method, so that the figures reproduce it. What
+    the measurements recommend instead (docs/experiments.md, "Defaults of dmirl
+    learn and the judge's refit"): with more features than scores (``k > r``),
+    ridge with alpha by leave-one-out on Phi-std scaled features,
+    ``DMIRLCV("ridge", feature_scale=FeatureScaler("std").fit(Phi))``; for the
+    LASSO, Phi-max scaling (``FeatureScaler("max").fit(Phi)``) rather than
+    ``"auto"`` (M-max). :func:`dmirl.estimators.recommended_estimator` builds
+    these, and ``dmirl learn`` and the judge app's refit use it.
     """
 
     _parameter_constraints = {

@@ -49,13 +49,15 @@ import numpy as np
 
 from .._validation import as_float_array
 from ..bounds import BoundReport
-from ..estimators import DMIRL
+from ..estimators import DMIRL, DMIRLCV, recommend, recommended_estimator
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
 from ..mdp import GRID_ACTIONS, TabularMDP, grid_next_states, solve
 from ..trajectories import as_trajectory_set, discounted_feature_sums
 
 __all__ = ["LiveResult", "fit_live", "refit_summary", "render_reward_png",
            "study_reference", "terrain_inputs"]
+
+_METHODS = ("auto", "l2", "linf", "lasso", "ridge", "enet")
 
 #: Minimum number of scored trajectories before a fit is attempted.
 MIN_SCORES = 2
@@ -100,7 +102,7 @@ class LiveResult:
         Seconds per stage run, and ``"total"``.
     png : bytes or None
         The picture (see :func:`render_reward_png`).
-    estimator : DMIRL or None
+    estimator : DMIRL, DMIRLCV or None
         The fitted estimator.
     """
 
@@ -121,7 +123,7 @@ class LiveResult:
     skipped: tuple = ()
     timings: dict = field(default_factory=dict)
     png: bytes | None = field(default=None, repr=False)
-    estimator: DMIRL | None = field(default=None, repr=False)
+    estimator: DMIRL | DMIRLCV | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         """Strict-JSON fields for the page (arrays as lists; the PNG left out)."""
@@ -202,7 +204,7 @@ def terrain_inputs(terrain, features: str = "small", cache_dir=None) -> dict:
 
 
 def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=None,
-             true_reward=None, method: str = "l2", alpha: float = 1e-3,
+             true_reward=None, method: str = "auto", alpha: float = 1e-3,
              fit_number: int = 1, time_budget: float = 10.0, delta=None,
              reference=None, render: bool = True, psi=None) -> LiveResult:
     """Fit DM-IRL to the scores so far and report everything the admin page shows.
@@ -223,9 +225,14 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         Aerial image under the heatmap (cropped to whole cells).
     true_reward : (S,) array, optional
         Ground truth; enables f, floor and roof.
-    method : {"l2", "linf", "lasso"}
+    method : {"auto", "l2", "linf", "lasso", "ridge", "enet"}
+        ``"auto"``: the defaults of ``dmirl learn``
+        (:func:`dmirl.estimators.recommended_estimator`): with more features
+        than scores ridge with alpha by leave-one-out, otherwise least
+        squares, on features divided by their standard deviation over the
+        states (Phi-max for a named ``"lasso"``).
     alpha : float
-        Lasso weight (``method="lasso"``).
+        Penalty of a named ``"lasso"``, ``"ridge"`` or ``"enet"``.
     fit_number : int or None
         Echoed in the result.
     time_budget : float
@@ -269,8 +276,8 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
                          f"got {v_all.shape}")
     if np.isinf(v_all).any():
         raise ValueError("scores: contains infinite values (use NaN for unscored)")
-    if method not in ("l2", "linf", "lasso"):
-        raise ValueError(f"method: must be one of ('l2', 'linf', 'lasso'), got {method!r}")
+    if method not in _METHODS:
+        raise ValueError(f"method: must be one of {_METHODS}, got {method!r}")
     grid = _check_grid(grid_shape, S)
     if true_reward is not None:
         true_reward = np.asarray(true_reward, dtype=np.float64)
@@ -302,7 +309,13 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         M = M_all[scored]
     else:
         M = discounted_feature_sums(traj.subset(scored), mdp.features, mdp.gamma)
-    est = DMIRL(method=method, alpha=alpha)
+    # the same defaults as dmirl learn (dmirl.estimators.recommended): the feature scale
+    # from Phi's states; with more features than scores, ridge with alpha by leave-one-out
+    rec = recommend(mdp.n_features, n, method)
+    est = recommended_estimator(mdp.features, n, method,
+                                alpha=alpha if rec.method in ("lasso", "ridge", "enet")
+                                and not rec.cv else None)
+    method = rec.method
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         est.fit(M, v)
@@ -344,6 +357,8 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         skipped.append("bounds")
 
     msg = (f"fit #{fit_number}" if fit_number is not None else "fit") + f": {n} scores, {method}"
+    if rec.cv:
+        msg += f" (alpha {est.alpha_:.3g} by leave-one-out)"
     if f is not None:
         msg += f", f = {f:.3f} (floor {floor:.3f}, roof {roof:.3f})"
     png = None
@@ -457,7 +472,7 @@ def _study_cache(study) -> dict:
         return {}
 
 
-def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float = 1e-3,
+def refit_summary(study, trajectory, values, *, method: str = "auto", alpha: float = 1e-3,
                   fit_number=None, time_budget: float = 10.0, delta=None) -> dict:
     """One refit for the judge app, from one row per (calibrated) score.
 
@@ -518,7 +533,7 @@ def refit_summary(study, trajectory, values, *, method: str = "l2", alpha: float
     summary = {
         "fitted": fitted, "status": res.status, "message": res.message,
         "note": res.message if not fitted else "; ".join(res.warnings),
-        "method": method, "fit_number": fit_number, "n_scores": res.n_scores,
+        "method": res.method, "fit_number": fit_number, "n_scores": res.n_scores,
         "n_trajectories": int(np.unique(t).size),
         "weights": d["coef"], "residual_inf": None if est is None else float(est.residual_),
         "rank": None if est is None else int(est.rank_),

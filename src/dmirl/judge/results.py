@@ -61,7 +61,7 @@ def compute_results(study, snap: Snapshot, calibration: str = "raw", fit_number:
     # one row per score, so repeated scores of a trajectory let the bound report
     # estimate the judges' noise
     fit = refit_summary(study, np.asarray(snap.trajectory, dtype=np.int64), values,
-                        method=study.config.get("method", "l2"), fit_number=fit_number,
+                        method=study.config.get("method", "auto"), fit_number=fit_number,
                         time_budget=time_budget)
     summary = {**fit["summary"], "n_scores": int(snap.value.size),
                "n_trajectories_scored": int(np.unique(snap.trajectory).size),

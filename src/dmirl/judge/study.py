@@ -72,7 +72,7 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
               lease_seconds: float = 600.0, undo_window: float = 30.0,
               gold_rate: float = 0.1, consent_text: str | None = None,
               param_names=DEFAULT_PARAM_NAMES, completion_code: str | None = None,
-              tasks_per_judge: int | None = None, method: str = "l2", min_view: float = 2.0,
+              tasks_per_judge: int | None = None, method: str = "auto", min_view: float = 2.0,
               protocol: dict | None = None) -> None:
     """Write a new study's configuration and assets into ``storage`` (no trajectories yet).
 
