@@ -17,6 +17,9 @@ sums ``M`` (docs/design.md, "The method") and expose the learned state reward
   scaling the measurements recommend for a data set's shape, which the doors
   (``dmirl learn``, the judge's refit) use by default
   (:mod:`dmirl.estimators.recommended`);
+* :class:`RelaxedLasso`, :class:`AdaptiveLasso`, :class:`StabilitySelection`,
+  :class:`GroupLasso` -- LASSO variants that choose a support and refit on it
+  (:mod:`dmirl.estimators.support`);
 * :class:`RewardMixin`, :func:`validate_scored` and the declared parameter
   constraints every estimator here and in :mod:`dmirl.baselines` shares
   (:mod:`dmirl.estimators.base`).
@@ -36,19 +39,24 @@ from .lasso import (
     lasso_path,
 )
 from .recommended import Recommendation, is_large_pool, recommend, recommended_estimator
+from .support import AdaptiveLasso, GroupLasso, RelaxedLasso, StabilitySelection
 
 __all__ = [
+    "AdaptiveLasso",
     "BayesianDMIRL",
     "DMIRL",
     "DMIRLCV",
     "ElasticNetResult",
+    "GroupLasso",
     "LassoConvergenceWarning",
     "LassoPathResult",
     "LassoResult",
     "RankDeficiencyWarning",
     "Recommendation",
+    "RelaxedLasso",
     "RewardMixin",
     "ScoreRegressorMixin",
+    "StabilitySelection",
     "ZeroWeightsWarning",
     "alpha_max",
     "duality_gap",
