@@ -250,3 +250,16 @@ def test_bad_scale_states_file_is_named(learn_inputs, fails, tmp_path, body, pro
     (tmp_path / "s.csv").write_text(body)
     fails(argv + ["--scale-states", tmp_path / "s.csv", "--out", tmp_path / "o"], "s.csv",
           problem)
+
+
+@pytest.mark.parametrize("array, problem", [
+    (np.zeros(7, dtype=bool), "a boolean mask must have one entry per state (20), got 7"),
+    (np.array([0.5, 1.0]), "expected integer states or a boolean mask"),
+    (np.array([[1, 2]]), "expected a 1-D array of states"),
+    (np.array([1, -1]), "1 states outside [0, 20) (at 1)"),
+])
+def test_bad_scale_states_npy_is_named(learn_inputs, fails, tmp_path, array, problem):
+    d, argv = learn_inputs
+    np.save(tmp_path / "s.npy", array)
+    fails(argv + ["--scale-states", tmp_path / "s.npy", "--out", tmp_path / "o"], "s.npy",
+          problem)
