@@ -5,6 +5,8 @@ Build: ``python -m sphinx -W --keep-going -b html docs docs/_build/html``
 (myst-parser); the API reference is written at build time from the packages'
 ``__all__`` (``_write_api_pages`` below), and the CLI reference from
 ``dmirl.cli.build_parser`` (sphinx-argparse), so neither can drift from the code.
+The gallery (sphinx-gallery) runs every ``examples/gallery/plot_*.py`` at build
+time and shows what it prints and draws.
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ extensions = [
     "sphinx.ext.viewcode",
     "numpydoc",
     "sphinxarg.ext",
+    "sphinx_gallery.gen_gallery",
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
@@ -44,7 +47,8 @@ root_doc = "index"
 # docs/results*/ are data written by `dmirl reproduce`: their reports (FIG.md) are
 # pages of the site (linked from RESULTS.md and comparison.md); their CSV/JSON/PNG
 # files are downloads of those pages.
-exclude_patterns = ["_build", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "Thumbs.db", ".DS_Store", "auto_examples/*.ipynb",
+                    "auto_examples/*.py", "auto_examples/*.zip"]
 
 myst_enable_extensions = ["dollarmath", "amsmath", "colon_fence", "deflist"]
 myst_heading_anchors = 4
@@ -64,6 +68,24 @@ autosummary_generate = False
 
 html_theme = "furo"
 html_title = f"dmirl {release}"
+
+# --- the gallery: executed at every build, a failing example fails the build -------
+sphinx_gallery_conf = {
+    "examples_dirs": str(HERE.parent / "examples" / "gallery"),
+    "gallery_dirs": "auto_examples",
+    "filename_pattern": r"/plot_",
+    "within_subsection_order": "FileNameSortKey",
+    "abort_on_example_error": True,
+    "only_warn_on_example_error": False,
+    "download_all_examples": False,
+    "remove_config_comments": True,
+    "matplotlib_animations": False,
+    "image_scrapers": ("matplotlib",),
+    "reference_url": {"dmirl": None},
+    "backreferences_dir": None,
+    "show_memory": False,
+    "plot_gallery": "True",
+}
 html_static_path: list[str] = []
 
 # --- the API reference, written from the code ---------------------------------------

@@ -177,6 +177,16 @@ def representation_cost(M, p, nonnegative_features: bool | None = False) -> floa
     -------
     float
         ``inf`` when p is not reachable by the rows of M.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import representation_cost
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])         # two scored walks' psi
+    >>> round(representation_cost(M, [0.5, 0.5]), 9)   # halfway between them
+    1.0
+    >>> round(representation_cost(M, [2.0, 0.0]), 9)   # twice the first one
+    2.0
     """
     return representation_weights(M, p, nonnegative_features).cost
 
@@ -252,6 +262,14 @@ def evaluation_bound(M, p, delta: float, eps: float,
     -------
     float
         The bound (``inf`` when p is not representable).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import evaluation_bound
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> round(evaluation_bound(M, [2.0, 0.0], delta=0.5, eps=0.1), 9)  # alpha (delta + eps)
+    1.2
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
     return _times(representation_cost(M, p, nonnegative_features), d)
@@ -278,6 +296,14 @@ def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
     Returns
     -------
     float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import suboptimality_bound
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> round(suboptimality_bound(M, [2.0, 0.0], delta=0.5, eps=0.1), 9)  # (alpha_hat + 1) (delta + eps)
+    1.8
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
     a_hat = representation_cost(M, p_hat, nonnegative_features)
@@ -368,6 +394,27 @@ class BoundReport:
     true_evaluation_error, true_suboptimality : float or None
         Only with ``true_weights`` (synthetic studies): the quantities the
         bounds bound.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> from dmirl.bounds import BoundReport
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((20, 3))
+    >>> mdp = dmirl.grid_mdp(4, 5, Phi, gamma=0.9)
+    >>> trajs = dmirl.rollout(mdp, "random", n=8, length=10, rng=1)
+    >>> M = dmirl.discounted_feature_sums(trajs, Phi, gamma=0.9)
+    >>> v = dmirl.SyntheticJudge(Phi @ [1.0, 0.0, -1.0], gamma=0.9, eta=0.5).score(trajs, rng=2)
+    >>> est = dmirl.DMIRL().fit(M, v)
+    >>> rep = BoundReport.from_fit(est, M, v, mdp, delta=0.5)
+    >>> rep.n_trajectories, rep.rank, rep.delta_source
+    (8, 3, 'given')
+    >>> bool(rep.suboptimality_bound >= rep.evaluation_bound > 0)
+    True
+    >>> print(rep.to_text())                            # doctest: +ELLIPSIS
+    A-posteriori bounds (Theorems 1-2) for the l2 fit on 8 scores, 3 features (rank 3)
+    ...
     """
 
     method: str

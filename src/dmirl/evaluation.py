@@ -99,6 +99,20 @@ def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
         values are exact policy evaluations (occupancy measures). A ratio
         outside [0, 1] by more than ``SCORE_RTOL`` is returned unclipped
         with a :class:`ScoreRangeWarning`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((20, 3))
+    >>> mdp = dmirl.grid_mdp(4, 5, Phi, gamma=0.9)
+    >>> R_true = Phi @ np.array([1.0, 0.0, -1.0])
+    >>> dmirl.learning_score(mdp, R_true, R_true)      # the true reward's own policy
+    1.0
+    >>> f = dmirl.learning_score(mdp, R_true, -R_true)  # the worst reward there is
+    >>> bool(0.0 <= f < 0.5)
+    True
     """
     Rs = _shifted_true(mdp, true_reward)
     Rl, was_1d = as_reward(mdp, learned_reward, "learned_reward")

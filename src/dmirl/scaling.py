@@ -154,11 +154,21 @@ class FeatureScaler:
 
     Examples
     --------
-    >>> scaler = FeatureScaler("std").fit(Phi)                 # doctest: +SKIP
-    >>> est = DMIRL("lasso", feature_scale=scaler).fit(M, v)    # doctest: +SKIP
+    >>> import numpy as np
+    >>> from dmirl import DMIRL, FeatureScaler
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((50, 4)) * [1.0, 10.0, 100.0, 1000.0]   # (S, k), unequal ranges
+    >>> M = rng.random((20, 50)) @ Phi                            # (r, k) feature sums
+    >>> v = M @ [1.0, 0.1, 0.0, 0.0]
+    >>> scaler = FeatureScaler("std").fit(Phi)
+    >>> scaler.scale_.shape
+    (4,)
+    >>> est = DMIRL("lasso", alpha=1e-6, feature_scale=scaler).fit(M, v)
     >>> # or by hand: fit on scaled copies, map the weights back
-    >>> u = DMIRL("lasso", feature_scale="none").fit(scaler.transform(M), v).coef_  # doctest: +SKIP
-    >>> w = scaler.coef_to_original(u)                         # doctest: +SKIP
+    >>> u = DMIRL("lasso", alpha=1e-6, feature_scale="none").fit(scaler.transform(M), v).coef_
+    >>> w = scaler.coef_to_original(u)
+    >>> bool(np.allclose(w, est.coef_))
+    True
     """
 
     def __init__(self, method: str = "std"):

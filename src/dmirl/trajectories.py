@@ -278,6 +278,16 @@ def discounted_feature_sums(trajectories: TrajectoriesLike, features: FeaturesLi
         Row i is ``psi(tau_i) = sum_t gamma^t phi(s_t)``. Computed as one
         sparse discounted-visitation matrix times ``Phi``: no Python loop over
         time steps or trajectories.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> dmirl.discounted_feature_sums(trajs, Phi, gamma=0.5)   # psi = sum_t 0.5^t phi(s_t)
+    array([[1.25, 0.75],
+           [1.5 , 1.5 ]])
     """
     Phi = as_features(features, "features", keep_float32=True)
     Z = discounted_visitation(trajectories, Phi.shape[0], gamma)
@@ -342,6 +352,17 @@ def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
     TrajectorySet
         With actions (the action taken in every recorded state, the last one
         included) and ``n_states = mdp.n_states``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.grid_mdp(3, 4, np.eye(12), gamma=0.9)
+    >>> trajs = dmirl.rollout(mdp, "random", n=5, length=6, rng=0)
+    >>> trajs
+    TrajectorySet(n_trajectories=5, lengths=6, actions=yes)
+    >>> trajs.lengths
+    array([6, 6, 6, 6, 6])
     """
     rng = check_rng(rng)
     S, A = mdp.n_states, mdp.n_actions

@@ -127,6 +127,20 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
     X_fit_ : (r, k) ndarray
         The ``M`` fitted on (kept for the dual form).
     n_features_in_ : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> M = rng.random((30, 3))                        # discounted feature sums
+    >>> v = M @ np.array([1.0, -2.0, 0.5]) + 0.05 * rng.standard_normal(30)
+    >>> model = dmirl.BayesianDMIRL().fit(M, v)
+    >>> mean, sd = model.predict(M[:2], return_std=True)   # credible, true score
+    >>> mean.shape, bool(np.all(sd > 0))
+    ((2,), True)
+    >>> model.sample_coef(5, rng=0).shape               # posterior draws of w
+    (5, 3)
     """
 
     _parameter_constraints = {

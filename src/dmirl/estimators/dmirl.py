@@ -139,6 +139,23 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     converged_ : bool
         False when the lasso solver stopped at ``max_iter`` above ``tol`` (it
         then warns with :class:`dmirl.LassoConvergenceWarning`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((20, 3))                      # phi(s) of a 4 x 5 grid
+    >>> mdp = dmirl.grid_mdp(4, 5, Phi, gamma=0.9)
+    >>> R_true = Phi @ np.array([1.0, 0.0, -1.0])
+    >>> trajs = dmirl.rollout(mdp, "random", n=8, length=10, rng=1)
+    >>> M = dmirl.discounted_feature_sums(trajs, Phi, gamma=0.9)     # (8, 3)
+    >>> v = dmirl.SyntheticJudge(R_true, gamma=0.9, eta=0.5).score(trajs, rng=2)
+    >>> est = dmirl.DMIRL(method="l2").fit(M, v)
+    >>> est.coef_.round(1) + 0.0                       # (+ 0.0: no -0.)
+    array([ 0.9,  0. , -0.9])
+    >>> round(dmirl.learning_score(mdp, R_true, est.reward(Phi)), 3)
+    1.0
     """
 
     _parameter_constraints = {
@@ -308,6 +325,19 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         Refitted on all trajectories with ``alpha_``.
     coef_, scale_, residual_, rank_, duality_gap_, converged_
         Those of ``best_estimator_``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> M = rng.random((12, 4))                        # discounted feature sums
+    >>> v = M @ np.array([2.0, 0.0, -1.0, 0.5]) + 0.01 * rng.standard_normal(12)
+    >>> cv = dmirl.DMIRLCV(method="ridge", cv=4).fit(M, v)
+    >>> cv.coef_.shape, bool(cv.alpha_ > 0)
+    ((4,), True)
+    >>> bool(np.allclose(cv.coef_, [2.0, 0.0, -1.0, 0.5], atol=0.1))
+    True
     """
 
     _parameter_constraints = {

@@ -45,6 +45,15 @@ def grid_mdp(height: int, width: int, features, gamma: float, start=None) -> Tab
     gamma : float
     start : (S,) array, optional
         Start distribution (uniform by default).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.random.default_rng(0).random((3 * 4, 2))
+    >>> mdp = dmirl.grid_mdp(3, 4, Phi, gamma=0.95)    # state = row * 4 + col
+    >>> mdp
+    TabularMDP(n_states=12, n_actions=4, n_features=2, gamma=0.95, deterministic)
     """
     return TabularMDP(grid_next_states(height, width), features, gamma, start)
 

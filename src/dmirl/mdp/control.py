@@ -98,6 +98,23 @@ def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
         Optimal values V*.
     policy : (S,) or (S, n) int ndarray
         Greedy deterministic optimal policy (lowest index among ties).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> mdp = dmirl.grid_mdp(4, 5, rng.random((20, 3)), gamma=0.9)
+    >>> R = np.zeros(20)
+    >>> R[19] = 1.0                                    # reward in the bottom-right cell
+    >>> V, pi = dmirl.solve(mdp, R)
+    >>> V.shape, pi.shape
+    ((20,), (20,))
+    >>> round(float(V[19]), 9)                         # 1 + 0.9 + 0.81 + ...: it stays
+    10.0
+    >>> V2, pi2 = dmirl.solve(mdp, np.column_stack([R, -R]))   # a batch of rewards
+    >>> V2.shape, pi2.shape
+    ((20, 2), (20, 2))
     """
     R, was_1d = as_reward(mdp, reward)
     if not (np.isfinite(tol) and tol > 0):

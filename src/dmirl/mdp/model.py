@@ -175,6 +175,19 @@ class TabularMDP:
     the constructor creates and the MDP owns; :func:`cached_layout` is its
     only reader and writer. Since the transitions never change, a layout never
     goes stale, and an MDP made by ``with_*`` starts with an empty cache.
+
+    Examples
+    --------
+    Two states; action 0 stays, action 1 moves to the other state:
+
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> mdp
+    TabularMDP(n_states=2, n_actions=2, n_features=2, gamma=0.5, deterministic)
+    >>> values, policy = dmirl.solve(mdp, [1.0, 0.0])
+    >>> values, policy
+    (array([2., 1.]), array([0, 1]))
     """
 
     def __init__(self, transitions, features, gamma, start=None):

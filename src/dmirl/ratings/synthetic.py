@@ -172,6 +172,19 @@ class SyntheticJudge:
     Noise is applied before quantisation, as a judge who rounds its noisy
     impression. Judges compare by identity (``eq=False``, as
     :class:`~dmirl.TrajectorySet`): the reward is an array.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> R = np.array([1.0, 0.0, 2.0])
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> judge = dmirl.SyntheticJudge(R, gamma=0.5, eta=0.0)     # noiseless
+    >>> judge.score(trajs, rng=0)                       # 1 + 0.5 * 0 + 0.25 * 2, 2 + 0.5 * 2
+    array([1.5, 3. ])
+    >>> noisy = dmirl.SyntheticJudge(R, gamma=0.5, eta=0.5).score(trajs, rng=0)
+    >>> bool(np.all(np.abs(noisy - [1.5, 3.0]) <= 0.25 * np.array([1.5, 3.0])))
+    True
     """
 
     reward: np.ndarray
