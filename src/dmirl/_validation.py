@@ -15,9 +15,27 @@ closed="left")], ...}``) and check them in ``fit`` with
 from __future__ import annotations
 
 import numbers
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import scipy.sparse as sp
+from numpy.typing import ArrayLike
+
+
+class _HasSizes(Protocol):
+    """What the policy and reward checks read of an MDP."""
+
+    @property
+    def n_states(self) -> int: ...
+
+    @property
+    def n_actions(self) -> int: ...
+
+
+class Constraint(Protocol):
+    """A parameter constraint: :class:`Interval`, :class:`Options`, ... (below)."""
+
+    def is_satisfied_by(self, value: Any) -> bool: ...
 
 __all__ = [
     "Hidden",
@@ -39,7 +57,7 @@ __all__ = [
 ]
 
 
-def describe_indices(mask_or_indices, limit: int = 5) -> str:
+def describe_indices(mask_or_indices: ArrayLike, limit: int = 5) -> str:
     """Return ``"at 4, 7, 9"`` for the positions of a boolean mask or index list."""
     arr = np.asarray(mask_or_indices)
     if arr.dtype == bool:
@@ -54,14 +72,15 @@ def describe_indices(mask_or_indices, limit: int = 5) -> str:
     return "at " + ", ".join(items) + more
 
 
-def check_rng(rng) -> np.random.Generator:
+def check_rng(rng: object) -> np.random.Generator:
     """Turn ``rng`` (Generator, int seed, SeedSequence or None) into a Generator."""
     if isinstance(rng, np.random.Generator):
         return rng
     if rng is None or isinstance(rng, (numbers.Integral, np.random.SeedSequence)):
         if isinstance(rng, numbers.Integral) and int(rng) < 0:
             raise ValueError(f"rng: a seed must be non-negative, got {rng}")
-        return np.random.default_rng(rng)
+        return np.random.default_rng(None if rng is None else
+                                     rng if isinstance(rng, np.random.SeedSequence) else int(rng))
     if isinstance(rng, np.random.RandomState):
         raise TypeError(
             "rng: legacy numpy.random.RandomState is not supported; pass a "
@@ -73,7 +92,7 @@ def check_rng(rng) -> np.random.Generator:
     )
 
 
-def check_gamma(gamma, name: str = "gamma", allow_one: bool = False) -> float:
+def check_gamma(gamma: object, name: str = "gamma", allow_one: bool = False) -> float:
     """Validate a discount factor in [0, 1) (or [0, 1] with ``allow_one``)."""
     if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real):
         raise TypeError(f"{name}: expected a real number, got {type(gamma).__name__}")
@@ -85,7 +104,7 @@ def check_gamma(gamma, name: str = "gamma", allow_one: bool = False) -> float:
     return g
 
 
-def check_positive_int(value, name: str) -> int:
+def check_positive_int(value: object, name: str) -> int:
     """Return ``value`` as an int after checking that it is an integer >= 1.
 
     Booleans and integral floats are rejected (``n=True`` or ``n=3.0`` is
@@ -107,10 +126,10 @@ def check_finite(arr: np.ndarray, name: str) -> None:
 
 
 def as_float_array(
-    x,
+    x: object,
     name: str,
     ndim: int | tuple[int, ...] | None = None,
-    shape: tuple | None = None,
+    shape: tuple[int | None, ...] | None = None,
     finite: bool = True,
 ) -> np.ndarray:
     """Return ``x`` as a float64 ndarray after checking dtype, ndim, shape, finiteness.
@@ -137,7 +156,9 @@ def as_float_array(
     return arr
 
 
-def as_int_array(x, name: str, ndim=None, shape=None, low=None, high=None) -> np.ndarray:
+def as_int_array(x: object, name: str, ndim: int | tuple[int, ...] | None = None,
+                 shape: tuple[int | None, ...] | None = None, low: int | None = None,
+                 high: int | None = None) -> np.ndarray:
     """Return ``x`` as an int64 ndarray with values in ``[low, high)``.
 
     Floats that are integral (e.g. read from a CSV) are accepted; other
@@ -168,7 +189,8 @@ def as_int_array(x, name: str, ndim=None, shape=None, low=None, high=None) -> np
     return arr
 
 
-def _check_ndim_shape(arr, name, ndim, shape):
+def _check_ndim_shape(arr: np.ndarray, name: str, ndim: int | tuple[int, ...] | None,
+                      shape: tuple[int | None, ...] | None) -> None:
     if ndim is not None:
         allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
         if arr.ndim not in allowed:
@@ -182,8 +204,8 @@ def _check_ndim_shape(arr, name, ndim, shape):
             raise ValueError(f"{name}: expected shape {pretty}, got {arr.shape}")
 
 
-def as_features(features, name: str = "features", n_states: int | None = None,
-                keep_float32: bool = False):
+def as_features(features: object, name: str = "features", n_states: int | None = None,
+                keep_float32: bool = False) -> np.ndarray | sp.csr_matrix:
     """Validate a feature matrix ``Phi: (S, k)``, dense or scipy.sparse.
 
     Returns a float64 ndarray, or a float64 CSR matrix for sparse input; with
@@ -211,7 +233,8 @@ def as_features(features, name: str = "features", n_states: int | None = None,
     return mat
 
 
-def as_policy(mdp, policy, name: str = "policy"):
+def as_policy(mdp: _HasSizes, policy: object,
+              name: str = "policy") -> tuple[Literal["det", "stoch"], np.ndarray]:
     """Classify and validate a policy of ``mdp`` (anything with ``n_states``, ``n_actions``).
 
     Returns
@@ -238,7 +261,8 @@ def as_policy(mdp, policy, name: str = "policy"):
                      f"stochastic (S, A) = ({S}, {A}) array, got shape {arr.shape}")
 
 
-def as_reward(mdp, reward, name: str = "reward"):
+def as_reward(mdp: _HasSizes, reward: object,
+              name: str = "reward") -> tuple[np.ndarray, bool]:
     """Validate a reward ``(S,)`` or a batch ``(S, n)`` of ``mdp`` (anything with ``n_states``).
 
     Returns
@@ -282,7 +306,8 @@ class Interval:
         Which bounds belong to the interval.
     """
 
-    def __init__(self, kind, left, right, *, closed="both"):
+    def __init__(self, kind: type, left: float | None, right: float | None, *,
+                 closed: str = "both") -> None:
         if kind not in (numbers.Real, numbers.Integral):
             raise ValueError(f"kind: must be numbers.Real or numbers.Integral, got {kind!r}")
         if closed not in ("both", "left", "right", "neither"):
@@ -290,9 +315,11 @@ class Interval:
                              f"{closed!r}")
         self.kind, self.left, self.right, self.closed = kind, left, right, closed
 
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         if isinstance(value, bool) or not isinstance(value, self.kind):
             return False
+        # numbers.Real and numbers.Integral declare no comparisons: keep value as given
+        value = value if isinstance(value, (int, float, np.number)) else float(value)
         if self.kind is numbers.Real and not np.isfinite(value):
             return False
         left_in = self.closed in ("both", "left")
@@ -301,7 +328,7 @@ class Interval:
             return False
         return self.right is None or (value <= self.right if right_in else value < self.right)
 
-    def __str__(self):
+    def __str__(self) -> str:
         noun = "an integer" if self.kind is numbers.Integral else "a finite number"
         left_in = self.closed in ("both", "left")
         right_in = self.closed in ("both", "right")
@@ -323,13 +350,13 @@ class Options:
     and ``1.0`` does not pass for ``True``.
     """
 
-    def __init__(self, *values):
+    def __init__(self, *values: object) -> None:
         self.values = values
 
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         return any(type(value) is type(v) and value == v for v in self.values)
 
-    def __str__(self):
+    def __str__(self) -> str:
         if len(self.values) == 1:
             return repr(self.values[0])
         return f"one of {self.values}"
@@ -338,14 +365,14 @@ class Options:
 class InstanceOf:
     """Instances of a type (or tuple of types), described as ``description``."""
 
-    def __init__(self, kind, description: str | None = None):
+    def __init__(self, kind: type | tuple[type, ...], description: str | None = None) -> None:
         self.kind = kind
         self.description = description or f"an instance of {getattr(kind, '__name__', kind)}"
 
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         return isinstance(value, self.kind)
 
-    def __str__(self):
+    def __str__(self) -> str:
         return self.description
 
 
@@ -353,42 +380,42 @@ class Hidden:
     """A constraint left out of error messages (the ``"deprecated"`` sentinel of a
     renamed parameter, which nobody should pass on purpose)."""
 
-    def __init__(self, constraint):
+    def __init__(self, constraint: Constraint) -> None:
         self.constraint = constraint
 
-    def is_satisfied_by(self, value) -> bool:
-        return self.constraint.is_satisfied_by(value)
+    def is_satisfied_by(self, value: Any) -> bool:
+        return bool(self.constraint.is_satisfied_by(value))
 
 
 class _ArrayLike:
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         return (isinstance(value, (np.ndarray, list, tuple)) or sp.issparse(value)
                 or hasattr(value, "__array__"))
 
-    def __str__(self):
+    def __str__(self) -> str:
         return "an array"
 
 
 class _Boolean:
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         return isinstance(value, (bool, np.bool_))
 
-    def __str__(self):
+    def __str__(self) -> str:
         return "True or False"
 
 
 class _NoneConstraint:
-    def is_satisfied_by(self, value) -> bool:
+    def is_satisfied_by(self, value: Any) -> bool:
         return value is None
 
-    def __str__(self):
+    def __str__(self) -> str:
         return "None"
 
 
-_NAMED = {"array-like": _ArrayLike(), "boolean": _Boolean()}
+_NAMED: dict[str, Constraint] = {"array-like": _ArrayLike(), "boolean": _Boolean()}
 
 
-def _make_constraint(c):
+def _make_constraint(c: Constraint | str | None) -> Constraint:
     if c is None:
         return _NoneConstraint()
     if isinstance(c, str):
@@ -398,12 +425,12 @@ def _make_constraint(c):
     return c
 
 
-def _short_repr(value, limit: int = 60) -> str:
+def _short_repr(value: object, limit: int = 60) -> str:
     text = repr(value)
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
-def validate_parameters(params: dict, constraints: dict) -> None:
+def validate_parameters(params: dict[str, Any], constraints: dict[str, Any]) -> None:
     """Check every parameter against its declared constraints (any one may accept it).
 
     Parameters

@@ -50,12 +50,13 @@ from __future__ import annotations
 import numbers
 import warnings
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from ._typing import ArrayLike
 from ._validation import as_float_array
 from .linalg import numerical_rank
 from .mdp import TabularMDP, feature_expectations, solve
@@ -77,7 +78,7 @@ __all__ = [
 _REP_RTOL = 1e-7
 
 
-def _as_M(M, name="M"):
+def _as_M(M: Any, name: str = "M") -> np.ndarray:
     if sp.issparse(M):
         M = M.toarray()
     arr = as_float_array(M, name, ndim=2)
@@ -86,7 +87,7 @@ def _as_M(M, name="M"):
     return arr
 
 
-def _as_point(p, k, name="p"):
+def _as_point(p: ArrayLike, k: int, name: str = "p") -> np.ndarray:
     return as_float_array(p, name, shape=(k,))
 
 
@@ -107,7 +108,7 @@ class Representation(NamedTuple):
     weights: np.ndarray | None
 
 
-def representation_weights(M, p, nonnegative_features: bool | None = False) -> Representation:
+def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: bool | None = False) -> Representation:
     """The smallest total weight representing ``p`` by the rows of ``M``, and the weights.
 
     Solves the paper's LP (Eq. 8, with HiGHS)::
@@ -158,7 +159,7 @@ def representation_weights(M, p, nonnegative_features: bool | None = False) -> R
     return Representation(np.inf, None)
 
 
-def representation_cost(M, p, nonnegative_features: bool | None = False) -> float:
+def representation_cost(M: ArrayLike, p: ArrayLike, nonnegative_features: bool | None = False) -> float:
     """The paper's alpha of Theorem 1: the smallest total weight representing ``p``.
 
     ``min sum_i |alpha_i|`` over ``p = sum_i alpha_i m_i`` (signed, or
@@ -191,7 +192,9 @@ def representation_cost(M, p, nonnegative_features: bool | None = False) -> floa
     return representation_weights(M, p, nonnegative_features).cost
 
 
-def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None = False):
+def alpha(M: ArrayLike, p: ArrayLike, return_weights: bool = False,
+          nonnegative_features: bool | None = False
+          ) -> float | tuple[float, np.ndarray | None]:
     """Deprecated: :func:`representation_cost`, or :func:`representation_weights` for the weights.
 
     Returns ``cost`` or, with ``return_weights``, ``(cost, weights)``, as
@@ -201,10 +204,10 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None 
     warnings.warn(f"dmirl.bounds.alpha is deprecated: use dmirl.bounds.{new}",
                   FutureWarning, stacklevel=2)
     rep = representation_weights(M, p, nonnegative_features)
-    return tuple(rep) if return_weights else rep.cost
+    return (rep.cost, rep.weights) if return_weights else rep.cost
 
 
-def in_convex_hull(M, p) -> bool:
+def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     """Whether ``p`` lies in the convex hull of the rows of ``M`` (an LP feasibility test).
 
     Parameters
@@ -232,18 +235,19 @@ def in_convex_hull(M, p) -> bool:
     raise RuntimeError(f"in_convex_hull: the LP solver failed ({res.message})")
 
 
-def _nonneg_scalar(x, name):
-    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x) or x < 0:
+def _nonneg_scalar(x: object, name: str) -> float:
+    if (isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(float(x))
+            or float(x) < 0):
         raise ValueError(f"{name}: must be a finite number >= 0, got {x!r}")
     return float(x)
 
 
-def _times(a, d):
+def _times(a: float, d: float) -> float:
     """``a * d`` with ``inf * 0 = inf``: an unreachable point has no bound."""
-    return np.inf if not np.isfinite(a) else a * d
+    return float(np.inf) if not np.isfinite(a) else a * d
 
 
-def evaluation_bound(M, p, delta: float, eps: float,
+def evaluation_bound(M: ArrayLike, p: ArrayLike, delta: float, eps: float,
                      nonnegative_features: bool | None = False) -> float:
     """Theorem 1: ``|e_true(p) - e_hat(p)| <= alpha(p) (delta + eps)``.
 
@@ -275,7 +279,8 @@ def evaluation_bound(M, p, delta: float, eps: float,
     return _times(representation_cost(M, p, nonnegative_features), d)
 
 
-def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
+def suboptimality_bound(M: ArrayLike, p_hat: ArrayLike, delta: float, eps: float,
+                        p_star: ArrayLike | None = None,
                         nonnegative_features: bool | None = False) -> float:
     """Theorem 2: ``e_true(p*) - e_true(p_hat) <= (alpha* + alpha_hat) (delta + eps)``.
 
@@ -311,7 +316,7 @@ def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
     return _times(a_hat + a_star, d)
 
 
-def estimate_delta(scores, groups) -> float | None:
+def estimate_delta(scores: ArrayLike, groups: ArrayLike) -> float | None:
     """Judge-noise estimate from trajectories scored more than once.
 
     Two scores ``v_a, v_b`` of one trajectory satisfy ``|v_a - v_b| <= 2
@@ -346,10 +351,11 @@ def estimate_delta(scores, groups) -> float | None:
     return float(((hi - lo)[counts > 1]).max() / 2.0)
 
 
-def _repeat_groups(M):
+def _repeat_groups(M: np.ndarray) -> np.ndarray:
     """Labels grouping identical rows of M (the same trajectory scored again)."""
     _, inv = np.unique(M, axis=0, return_inverse=True)
-    return inv.ravel()
+    labels: np.ndarray = inv.ravel()
+    return labels
 
 
 @dataclass(frozen=True, eq=False)
@@ -435,9 +441,10 @@ class BoundReport:
     true_suboptimality: float | None = None
 
     @classmethod
-    def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
+    def from_fit(cls, estimator: Any, M: ArrayLike, v: ArrayLike, mdp: TabularMDP,
+                 delta: float | None = None, groups: ArrayLike | None = None,
                  nonnegative_features: bool | None = False,
-                 true_weights=None) -> BoundReport:
+                 true_weights: ArrayLike | None = None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters
@@ -514,10 +521,10 @@ class BoundReport:
                    mu_hat, float(a_hat), bool(hull), bool(nonnegative_features), ev, sub,
                    None if a_star is None else float(a_star), t_eval, t_sub)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain-Python, strict-JSON fields: ``mu_hat`` as a list, and infinite
         values (a point that is not representable) as None, like unknown ones."""
-        out = {}
+        out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
             val = getattr(self, name)
             if isinstance(val, (float, np.floating)):

@@ -17,6 +17,7 @@ optimum) the ratio is clipped to [0, 1].
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -48,9 +49,10 @@ class ScoreRangeWarning(RuntimeWarning):
     """f left [0, 1] by more than rounding: the optimum it divides by is not optimal."""
 
 
-def _shifted_true(mdp: TabularMDP, true_reward) -> np.ndarray:
+def _shifted_true(mdp: TabularMDP, true_reward: ArrayLike) -> np.ndarray:
     R = as_float_array(true_reward, "true_reward", shape=(mdp.n_states,))
-    return R - R.min()
+    shifted: np.ndarray = R - R.min()
+    return shifted
 
 
 def _optimal_value(mdp: TabularMDP, Rs: np.ndarray) -> float:
@@ -59,7 +61,7 @@ def _optimal_value(mdp: TabularMDP, Rs: np.ndarray) -> float:
     return float(discounted_occupancy(mdp, pol) @ Rs)
 
 
-def _ratio(num, den, what: str) -> np.ndarray:
+def _ratio(num: ArrayLike, den: float, what: str) -> np.ndarray:
     num = np.asarray(num, dtype=float)
     # A constant true reward makes every policy optimal: f = 1 by convention.
     if den <= 0:
@@ -72,7 +74,8 @@ def _ratio(num, den, what: str) -> np.ndarray:
             f"rounding ({int(out.sum())} of {f.size}): the policy taken as optimal for "
             "the true reward is not optimal (did the solver stop at its cap?); the "
             "unclipped ratio is returned", ScoreRangeWarning, stacklevel=3)
-    return np.where(out, f, np.clip(f, 0.0, 1.0))
+    ratio: np.ndarray = np.where(out, f, np.clip(f, 0.0, 1.0))
+    return ratio
 
 
 def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
@@ -166,7 +169,7 @@ def policy_score(mdp: TabularMDP, policy: ArrayLike, true_reward: ArrayLike) -> 
     return float(_ratio(value, _optimal_value(mdp, Rs), "policy_score"))
 
 
-def _is_policy(mdp: TabularMDP, x) -> bool:
+def _is_policy(mdp: TabularMDP, x: object) -> bool:
     try:
         as_policy(mdp, x)
     except (TypeError, ValueError):
@@ -213,7 +216,7 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
             raise ValueError(f"apply_features: has {apply.shape[1]} columns, but "
                              f"fit_features has {Phi.shape[1]}")
     S, k = Phi.shape
-    if sp.issparse(Phi):
+    if not isinstance(Phi, np.ndarray):  # sparse
         Phi = Phi.toarray()
     if k <= S:
         w = np.linalg.lstsq(np.asarray(Phi, dtype=np.float64), R, rcond=None)[0]
@@ -223,15 +226,17 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
         # columns shows it without forming the whole (S, S) Gram matrix.
         idx = np.unique(np.linspace(0, k - 1, min(k, 2 * S)).astype(np.int64))
         if cholesky_if_well_conditioned(gram(Phi[:, idx])) is not None:
-            return R.copy()
+            interpolated: np.ndarray = R.copy()
+            return interpolated
         G = gram(Phi)
-        return G @ psd_solve(G, R)
+        fitted: np.ndarray = G @ psd_solve(G, R)
+        return fitted
     a = psd_solve(gram(Phi), R)
     # w = Phi^T a, then apply @ w, both without a float64 copy of Phi.
     return _apply(apply, blocked_left_matmul(a[None, :], Phi)[0])
 
 
-def _apply(apply, w: np.ndarray) -> np.ndarray:
+def _apply(apply: Any, w: np.ndarray) -> np.ndarray:
     """``apply @ w`` as a float64 (S',) array for a dense (any float) or sparse ``apply``."""
     if sp.issparse(apply):
         return np.asarray(apply @ w, dtype=np.float64).ravel()

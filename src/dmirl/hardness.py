@@ -207,7 +207,8 @@ def read_dimacs(path):
     # utf-8-sig: editors on Windows prefix a BOM, which would hide the first "c" or "p"
     text = path.read_text(encoding="utf-8-sig")
     n_vars = n_clauses = None
-    clauses, current = [], []
+    clauses: list[list[int]] = []
+    current: list[int] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         s = line.strip()
         if not s or s.startswith("c"):
@@ -430,7 +431,7 @@ def _are_clauses(x, n_vars) -> bool:
 
 def _dpll(clauses, n_vars):
     """A small DPLL (unit propagation + branching); for the fallback oracle only."""
-    assign = {}
+    assign: dict[int, bool] = {}
 
     def simplify(cls, lit):
         out = []

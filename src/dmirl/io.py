@@ -11,14 +11,22 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import tokenize
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
 
+from ._typing import ArrayLike
 from ._validation import as_features, describe_indices
 from .trajectories import TrajectorySet
+
+#: A file name: a str or an ``os.PathLike``.
+PathLike = str | os.PathLike[str]
 
 __all__ = [
     "FormatError",
@@ -40,7 +48,7 @@ class FormatError(ValueError):
     """A file does not follow the documented format (docs/formats.md)."""
 
 
-def check_input_file(path) -> Path:
+def check_input_file(path: PathLike) -> Path:
     """``path`` as a Path, after checking it names an existing, non-empty regular file.
 
     Raises
@@ -60,14 +68,15 @@ def check_input_file(path) -> Path:
     return path
 
 
-def _decode_error(path, exc: UnicodeDecodeError, save_as="UTF-8 text") -> FormatError:
+def _decode_error(path: PathLike, exc: UnicodeDecodeError,
+                  save_as: str = "UTF-8 text") -> FormatError:
     bad = exc.object[exc.start:exc.start + 1]
     byte = f"0x{bad[0]:02x}" if bad else "?"
     return FormatError(f"{path}: not a UTF-8 text file (byte {byte} at offset {exc.start}); "
                        f"save it as {save_as}")
 
 
-def read_text(path) -> str:
+def read_text(path: PathLike) -> str:
     """The text of a UTF-8 file (a byte-order mark is dropped), with one-line errors."""
     path = check_input_file(path)
     try:
@@ -76,7 +85,7 @@ def read_text(path) -> str:
         raise _decode_error(path, exc) from None
 
 
-def csv_rows(path, strip: bool = True):
+def csv_rows(path: PathLike, strip: bool = True) -> tuple[list[list[str]], np.ndarray]:
     """The non-blank rows of a UTF-8 CSV file, and the file line each one ends on.
 
     Parameters
@@ -100,7 +109,8 @@ def csv_rows(path, strip: bool = True):
         When the file is not UTF-8 text or not readable as CSV.
     """
     path = check_input_file(path)
-    rows, lines = [], []
+    rows: list[list[str]] = []
+    lines: list[int] = []
     try:
         with path.open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
@@ -118,13 +128,14 @@ def csv_rows(path, strip: bool = True):
     return rows, np.array(lines, dtype=np.int64)
 
 
-def describe_lines(lines) -> str:
+def describe_lines(lines: ArrayLike) -> str:
     """``"line 3"`` or ``"lines 3, 7, 9 and 4 more"`` (file line numbers, 1-based)."""
     lines = np.asarray(lines).ravel()
     return ("line " if lines.size == 1 else "lines ") + describe_indices(lines)[3:]
 
 
-def _read_csv_table(path: Path, required: tuple[str, ...]):
+def _read_csv_table(path: Path, required: tuple[str, ...]
+                    ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """``(columns, lines)``: column name -> (n,) str array of stripped cells, and each data
     row's file line."""
     rows, lines = csv_rows(path, strip=False)
@@ -148,7 +159,8 @@ def _read_csv_table(path: Path, required: tuple[str, ...]):
     return cols, lines
 
 
-def _numeric_column(path, name, values, lines, integer=False):
+def _numeric_column(path: PathLike, name: str, values: np.ndarray, lines: np.ndarray,
+                    integer: bool = False) -> np.ndarray:
     try:
         arr = np.asarray(values, dtype=str).astype(np.float64)
     except (ValueError, OverflowError):
@@ -166,7 +178,7 @@ def _numeric_column(path, name, values, lines, integer=False):
     return arr
 
 
-def is_float(x) -> bool:
+def is_float(x: object) -> bool:
     """Whether numpy parses the string ``x`` as a float (the parser every numeric column uses)."""
     try:
         np.asarray([x], dtype=str).astype(np.float64)
@@ -188,7 +200,8 @@ def _load_npy(path: Path) -> np.ndarray:
         raise FormatError(f"{path}: not a .npy file (it does not start with numpy's .npy "
                           "header); save the array with numpy.save")
     try:
-        return np.load(path, allow_pickle=False)
+        arr: np.ndarray = np.load(path, allow_pickle=False)
+        return arr
     except ValueError as exc:
         if "pickle" in str(exc):
             raise FormatError(f"{path}: holds an object array, which dmirl does not load "
@@ -202,7 +215,7 @@ def _load_npy(path: Path) -> np.ndarray:
 class _Npz:
     """An NPZ archive opened without pickles; member errors name the file."""
 
-    def __init__(self, path):
+    def __init__(self, path: PathLike) -> None:
         self.path = check_input_file(path)
         with self.path.open("rb") as fh:
             head = fh.read(4)
@@ -215,12 +228,13 @@ class _Npz:
             raise FormatError(f"{self.path}: a corrupt .npz file ({exc})") from None
         self.files = list(self._z.files)
 
-    def __contains__(self, name):
+    def __contains__(self, name: str) -> bool:
         return name in self.files
 
-    def __getitem__(self, name):
+    def __getitem__(self, name: str) -> np.ndarray:
         try:
-            return self._z[name]
+            member: np.ndarray = self._z[name]
+            return member
         except ValueError as exc:
             if "pickle" in str(exc):
                 raise FormatError(f"{self.path}: array {name!r} is an object array, which "
@@ -230,15 +244,17 @@ class _Npz:
         except Exception as exc:  # zlib.error, BadZipFile, EOFError, OSError
             raise FormatError(f"{self.path}: array {name!r} is corrupt ({exc})") from None
 
-    def __enter__(self):
+    def __enter__(self) -> _Npz:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> Literal[False]:
         self._z.close()
         return False
 
 
-def read_trajectories(path, n_states: int | None = None):
+def read_trajectories(path: PathLike, n_states: int | None = None
+                      ) -> tuple[TrajectorySet, list[str]]:
     """Read trajectories from CSV (``trajectory_id,t,state[,action]``) or NPZ.
 
     CSV rows may come in any order; within each trajectory the time steps
@@ -304,7 +320,8 @@ def read_trajectories(path, n_states: int | None = None):
     return ts, [str(x) for x in order_ids]
 
 
-def _read_trajectories_npz(path: Path, n_states):
+def _read_trajectories_npz(path: Path, n_states: int | None
+                           ) -> tuple[TrajectorySet, list[str]]:
     with _Npz(path) as z:
         if "states" not in z:
             raise FormatError(f"{path}: an NPZ of trajectories needs an array 'states' "
@@ -312,7 +329,7 @@ def _read_trajectories_npz(path: Path, n_states):
         states = z["states"]
         actions = z["actions"] if "actions" in z else None
         offsets = z["offsets"] if "offsets" in z else None
-        ids = z["ids"] if "ids" in z else None
+        stored_ids = z["ids"] if "ids" in z else None
     try:
         if states.ndim == 2:
             ts = TrajectorySet.from_array(states, actions=actions, n_states=n_states)
@@ -328,14 +345,15 @@ def _read_trajectories_npz(path: Path, n_states):
         raise
     except (TypeError, ValueError) as exc:
         raise FormatError(f"{path}: {exc}") from None
-    ids = [str(x) for x in np.ravel(ids)] if ids is not None else \
+    ids = [str(x) for x in np.ravel(stored_ids)] if stored_ids is not None else \
         [str(i) for i in range(len(ts))]
     if len(ids) != len(ts):
         raise FormatError(f"{path}: 'ids' has {len(ids)} entries for {len(ts)} trajectories")
     return ts, ids
 
 
-def read_scores(path, trajectory_ids):
+def read_scores(path: PathLike, trajectory_ids: Sequence[str]
+                ) -> tuple[np.ndarray, np.ndarray, list[str]]:
     """Read scores from CSV ``trajectory_id,score`` and align them with trajectories.
 
     A trajectory may be scored several times (one row each); every score
@@ -366,7 +384,7 @@ def read_scores(path, trajectory_ids):
     return rows, scores, unscored
 
 
-def read_features(path):
+def read_features(path: PathLike) -> np.ndarray | sp.csr_matrix:
     """Read a feature matrix ``Phi (S, k)`` from .npy, .npz or .csv.
 
     * ``.npy``: a 2-D array.
@@ -441,7 +459,7 @@ def _read_features_csv(path: Path) -> np.ndarray:
     return data
 
 
-def read_transitions(path):
+def read_transitions(path: PathLike) -> np.ndarray | list[np.ndarray]:
     """Read the learner's dynamics from NPZ: ``next_state (A, S)`` or ``P (A, S, S)``.
 
     Returns the ``transitions`` argument of :class:`dmirl.TabularMDP`.
@@ -460,7 +478,7 @@ def read_transitions(path):
                           f"(found {', '.join(z.files) or 'no arrays'})")
 
 
-def write_csv_columns(path, columns: dict) -> None:
+def write_csv_columns(path: PathLike, columns: Mapping[str, ArrayLike]) -> None:
     """Write equal-length columns (name -> 1-D sequence) as a CSV with a header."""
     path = Path(path)
     names = list(columns)
@@ -473,11 +491,11 @@ def write_csv_columns(path, columns: dict) -> None:
                         for x in row])
 
 
-def write_json(path, obj) -> None:
+def write_json(path: PathLike, obj: Any) -> None:
     Path(path).write_text(json.dumps(obj, indent=2, default=_json_default) + "\n")
 
 
-def _json_default(o):
+def _json_default(o: object) -> Any:
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, (np.integer,)):

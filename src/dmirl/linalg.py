@@ -11,6 +11,7 @@ single-threaded BLAS context and ``X^T v`` product of the wide solvers
 from __future__ import annotations
 
 import contextlib
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -166,7 +167,7 @@ def psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
     return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])
 
 
-_CONTROLLER = []
+_CONTROLLER: list[Any] = []  # the one ThreadpoolController, made on first use
 
 
 def single_threaded_blas():

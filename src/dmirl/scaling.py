@@ -36,9 +36,13 @@ irrelevant to every reward on those states).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
+from ._typing import ArrayLike, FeaturesLike
 from ._validation import as_features, as_float_array, as_int_array
 
 __all__ = ["SCALING_METHODS", "FeatureScaler", "feature_scale"]
@@ -49,7 +53,7 @@ SCALING_METHODS = ("none", "max", "std")
 _BLOCK_BYTES = 1 << 24
 
 
-def _selected(Phi, states, name):
+def _selected(Phi: Any, states: ArrayLike | None, name: str) -> Any:
     if states is None:
         return Phi
     idx = np.asarray(states)
@@ -65,7 +69,7 @@ def _selected(Phi, states, name):
     return Phi[idx]
 
 
-def _moments(Phi):
+def _moments(Phi: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """``(count, sum, sum of squares, max |.|)`` per column of one matrix, in float64."""
     S, k = Phi.shape
     if sp.issparse(Phi):
@@ -84,7 +88,8 @@ def _moments(Phi):
     return S, s1, s2, mx
 
 
-def feature_scale(features, method: str = "std", states=None) -> np.ndarray:
+def feature_scale(features: FeaturesLike | Sequence[FeaturesLike], method: str = "std",
+                  states: ArrayLike | None = None) -> np.ndarray:
     """The per-feature divisor ``s`` of a scaling method, measured over states.
 
     Parameters
@@ -109,7 +114,7 @@ def feature_scale(features, method: str = "std", states=None) -> np.ndarray:
         raise ValueError("features: an empty sequence of feature matrices")
     if states is not None and len(mats) > 1:
         raise ValueError("states: only with a single feature matrix")
-    checked = []
+    checked: list[Any] = []  # dense arrays or sparse matrices
     for i, Phi in enumerate(mats):
         name = "features" if len(mats) == 1 else f"features[{i}]"
         Phi = as_features(Phi, name, keep_float32=True)
@@ -171,10 +176,11 @@ class FeatureScaler:
     True
     """
 
-    def __init__(self, method: str = "std"):
+    def __init__(self, method: str = "std") -> None:
         self.method = method
 
-    def fit(self, features, states=None) -> FeatureScaler:
+    def fit(self, features: FeaturesLike | Sequence[FeaturesLike],
+            states: ArrayLike | None = None) -> FeatureScaler:
         """Measure the scale over the states of ``features``.
 
         Parameters
@@ -194,14 +200,14 @@ class FeatureScaler:
         self.n_features_in_ = int(self.scale_.size)
         return self
 
-    def _check(self, k, name):
+    def _check(self, k: int, name: str) -> None:
         if not hasattr(self, "scale_"):
             raise RuntimeError("FeatureScaler: call fit(Phi) first")
         if k != self.n_features_in_:
             raise ValueError(f"{name}: has {k} features (columns), the scaler was "
                              f"fitted on {self.n_features_in_}")
 
-    def transform(self, X):
+    def transform(self, X: FeaturesLike) -> np.ndarray | sp.csr_matrix:
         """Scaled copy ``X / s`` of ``M (r, k)`` or ``Phi (S, k)`` (columns divided).
 
         Sparse input gives a CSR matrix; the input is never modified.
@@ -213,21 +219,23 @@ class FeatureScaler:
         self._check(arr.shape[1], "X")
         return arr / self.scale_
 
-    def fit_transform(self, features, states=None):
+    def fit_transform(self, features: FeaturesLike, states: ArrayLike | None = None) -> np.ndarray | sp.csr_matrix:
         """``fit(features, states).transform(features)`` for a single matrix."""
         return self.fit(features, states).transform(features)
 
-    def coef_to_original(self, coef) -> np.ndarray:
+    def coef_to_original(self, coef: ArrayLike) -> np.ndarray:
         """Weights ``u`` fitted on scaled features as ``w = u / s`` (original units)."""
         u = as_float_array(coef, "coef", ndim=(1, 2))
         self._check(u.shape[0], "coef")
-        return u / (self.scale_ if u.ndim == 1 else self.scale_[:, None])
+        w: np.ndarray = u / (self.scale_ if u.ndim == 1 else self.scale_[:, None])
+        return w
 
-    def coef_to_scaled(self, coef) -> np.ndarray:
+    def coef_to_scaled(self, coef: ArrayLike) -> np.ndarray:
         """The inverse of :meth:`coef_to_original`: ``u = w * s``."""
         w = as_float_array(coef, "coef", ndim=(1, 2))
         self._check(w.shape[0], "coef")
-        return w * (self.scale_ if w.ndim == 1 else self.scale_[:, None])
+        u: np.ndarray = w * (self.scale_ if w.ndim == 1 else self.scale_[:, None])
+        return u
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"FeatureScaler(method={self.method!r})"

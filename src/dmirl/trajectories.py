@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any, overload
 
 import numpy as np
 import scipy.sparse as sp
@@ -71,7 +72,7 @@ class TrajectorySet:
     n_states: int | None = None
     _lengths: np.ndarray = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         states = as_int_array(self.states, "states", ndim=1, low=0)
         offsets = as_int_array(self.offsets, "offsets", ndim=1, low=0)
         if offsets.size < 2:
@@ -105,7 +106,8 @@ class TrajectorySet:
 
     # -- constructors ------------------------------------------------------
     @classmethod
-    def from_sequences(cls, sequences: Sequence, actions: Sequence | None = None,
+    def from_sequences(cls, sequences: Sequence[ArrayLike],
+                       actions: Sequence[ArrayLike] | None = None,
                        n_states: int | None = None) -> TrajectorySet:
         """From a list of 1-D state sequences (and optional action sequences)."""
         if isinstance(sequences, np.ndarray) and sequences.ndim == 2:
@@ -132,7 +134,8 @@ class TrajectorySet:
         return cls(np.concatenate(parts), offsets, acts, n_states)
 
     @classmethod
-    def from_array(cls, states, actions=None, n_states: int | None = None) -> TrajectorySet:
+    def from_array(cls, states: ArrayLike, actions: ArrayLike | None = None,
+                   n_states: int | None = None) -> TrajectorySet:
         """From an ``(r, T)`` int array of r equal-length trajectories."""
         arr = as_int_array(states, "trajectories", ndim=2)
         r, T = arr.shape
@@ -158,7 +161,14 @@ class TrajectorySet:
     def __len__(self) -> int:
         return self.n_trajectories
 
-    def __getitem__(self, i):
+    @overload
+    def __getitem__(self, i: int | np.integer) -> np.ndarray: ...
+
+    @overload
+    def __getitem__(self, i: slice | np.ndarray | Sequence[int]) -> TrajectorySet: ...
+
+    def __getitem__(self, i: int | np.integer | slice | np.ndarray | Sequence[int]
+                    ) -> np.ndarray | TrajectorySet:
         """States of trajectory ``i`` (a read-only view), or a subset for a slice/array."""
         if isinstance(i, (int, np.integer)):
             r = len(self)
@@ -174,7 +184,8 @@ class TrajectorySet:
 
     def time_index(self) -> np.ndarray:
         """(N,) time step t of every stored state within its trajectory."""
-        return np.arange(self.states.size) - np.repeat(self.offsets[:-1], self._lengths)
+        t: np.ndarray = np.arange(self.states.size) - np.repeat(self.offsets[:-1], self._lengths)
+        return t
 
     def trajectory_index(self) -> np.ndarray:
         """(N,) index of the trajectory each stored state belongs to."""
@@ -212,7 +223,7 @@ class TrajectorySet:
 TrajectoriesLike = TrajectorySet | ArrayLike | Sequence[ArrayLike]
 
 
-def as_trajectory_set(trajectories, n_states: int | None = None,
+def as_trajectory_set(trajectories: TrajectoriesLike, n_states: int | None = None,
                       name: str = "trajectories") -> TrajectorySet:
     """Accept a TrajectorySet, an ``(r, T)`` int array or a list of 1-D int arrays."""
     if isinstance(trajectories, TrajectorySet):
@@ -294,7 +305,7 @@ def discounted_feature_sums(trajectories: TrajectoriesLike, features: FeaturesLi
     return visitation_feature_sums(Z, Phi)
 
 
-def visitation_feature_sums(visitation, features: FeaturesLike) -> np.ndarray:
+def visitation_feature_sums(visitation: Any, features: FeaturesLike) -> np.ndarray:
     """``M = Z @ Phi`` for a discounted-visitation matrix Z, in float64.
 
     Parameters
@@ -325,7 +336,8 @@ def visitation_feature_sums(visitation, features: FeaturesLike) -> np.ndarray:
 def _sample_categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Row-wise inverse-CDF sampling: ``cum (n, A)`` cumulative rows, ``u (n,)``."""
     idx = (u[:, None] >= cum).sum(axis=1)
-    return np.minimum(idx, cum.shape[1] - 1)
+    out: np.ndarray = np.minimum(idx, cum.shape[1] - 1)
+    return out
 
 
 def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
@@ -370,7 +382,7 @@ def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
     if isinstance(policy, str):
         if policy != "random":
             raise ValueError(f"policy: the only named policy is 'random', got {policy!r}")
-        kind, pol = "random", None
+        kind, pol = "random", np.zeros(0, dtype=np.int64)  # pol unused
     else:
         kind, pol = as_policy(mdp, policy)
         if kind == "stoch":

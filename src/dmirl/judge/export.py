@@ -150,7 +150,8 @@ def export_targets(out, *, trajectories=None, features=None) -> dict:
         paths["trajectories"] = (trajectories, "--trajectories")
     if features is not None:
         paths["features"] = (features, "--features")
-    targets, seen = {}, {}
+    targets: dict[str, OutputFile] = {}
+    seen: dict[str, tuple[str, str]] = {}
     for key, (path, option) in paths.items():
         targets[key] = OutputFile(path, option=option)
         real = os.path.realpath(path)

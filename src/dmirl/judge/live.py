@@ -44,6 +44,7 @@ import time
 import warnings
 import weakref
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -447,7 +448,7 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
     return buf.getvalue()
 
 
-_STUDY_CACHE = weakref.WeakKeyDictionary()  # study -> {"image": array, "reference": (f, f)}
+_STUDY_CACHE: weakref.WeakKeyDictionary[Any, dict[str, Any]] = weakref.WeakKeyDictionary()  # study -> {"image": array, "reference": (f, f)}
 
 
 def _study_cache(study) -> dict:

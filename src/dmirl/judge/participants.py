@@ -42,7 +42,7 @@ def participant_rows(storage) -> list[dict]:
     for r in storage.effective_scores():
         if r.gold_score is not None:
             gold[r.judge_id].append((r.value, r.gold_score))
-    cant = defaultdict(int)
+    cant: defaultdict[int, int] = defaultdict(int)
     for r in storage.effective_cant_judge():
         cant[r.judge_id] += 1
     out = []

@@ -11,7 +11,7 @@ def sorted_labels(labels) -> tuple:
     try:
         return tuple(sorted(uniq))
     except TypeError:  # mixed, unorderable labels
-        seen = {}
+        seen: dict[object, None] = {}
         for x in labels:
             seen.setdefault(x, None)
         return tuple(seen)

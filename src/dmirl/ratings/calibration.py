@@ -268,7 +268,7 @@ def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, s
         if not gold:
             return v.copy(), "gold: no gold items scored yet, raw scores used"
     cal = calibrate(zip(j, range(v.size), v), method=method, gold=gold)
-    counts = {}
+    counts: dict[str, int] = {}
     for r in cal.rule:
         counts[r] = counts.get(r, 0) + 1
     note = f"{method}: " + ", ".join(f"{n} judge{'s' if n != 1 else ''} {r}"

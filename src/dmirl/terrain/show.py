@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .labels import CLASS_NAMES, PALETTE
@@ -59,7 +61,7 @@ def show(terrain, path, *, expanded: bool = True, cache_dir=None, dpi: int = 110
     import matplotlib.pyplot as plt
 
     h, w = terrain.height, terrain.width
-    panels = [("image", terrain.image, {})]
+    panels: list[tuple[str, np.ndarray | None, dict[str, Any]]] = [("image", terrain.image, {})]
     if terrain.labels is not None:
         panels.append(("labels", PALETTE[terrain.labels], {}))
     panels.append(("true cell reward", terrain.cell_reward.reshape(h, w), dict(cmap="RdYlGn", vmin=-10, vmax=10)))
