@@ -44,26 +44,29 @@ print("weights:", est.coef_.round(2))
 print(f"learning score f = {f:.3f}")
 
 # %%
-# The learned reward and where its policy walks
-# ---------------------------------------------
-# Walks of the learned policy from six starts head for the road and stay on it.
+# Where the two policies walk
+# ---------------------------
+# Walks of the learned reward's optimal policy (right) and of the true reward's
+# (middle) from the same five starts (dots). Near the road both join it; far from it
+# (the discount is 0.95, so a reward 30 cells away counts a fifth) both settle on
+# the nearest good cells instead.
 
-starts = np.array([0, 44, 600, 640, 1305, 1349])
-walks = dmirl.rollout(mdp, policy, n=len(starts), length=60, rng=0, start_states=starts)
-
-h, w, c = terrain.height, terrain.width, terrain.cell
+_, policy_true = dmirl.solve(mdp, terrain.cell_reward)
+starts = np.array([44, 400, 640, 1030, 1349])
+h, w = terrain.height, terrain.width
 fig, axes = plt.subplots(1, 3, figsize=(12, 3.2), layout="constrained")
 axes[0].imshow(terrain.image)
 axes[0].set_title("yell-road")
-for ax, R, title in [(axes[1], terrain.cell_reward, "true reward"),
-                     (axes[2], R_hat, f"learned reward and policy (f = {f:.2f})")]:
+for ax, R, pol, title in [(axes[1], terrain.cell_reward, policy_true, "true reward and policy"),
+                          (axes[2], R_hat, policy, f"learned reward and policy (f = {f:.2f})")]:
     im = ax.imshow(R.reshape(h, w), cmap="viridis")
     ax.set_title(title)
     fig.colorbar(im, ax=ax, shrink=0.8)
-for i in range(walks.n_trajectories):
-    s = walks.states[walks.offsets[i]:walks.offsets[i + 1]]
-    axes[2].plot(s % w, s // w, "w-", lw=1.5)
-    axes[2].plot(s[0] % w, s[0] // w, "wo", ms=4)
+    walks = dmirl.rollout(mdp, pol, n=len(starts), length=90, rng=0, start_states=starts)
+    for i in range(walks.n_trajectories):
+        s = walks.states[walks.offsets[i]:walks.offsets[i + 1]]
+        ax.plot(s % w, s // w, "w-", lw=1.5)
+        ax.plot(s[0] % w, s[0] // w, "o", color="w", mec="k", ms=6)
 for ax in axes:
     ax.set_axis_off()
 plt.show()
