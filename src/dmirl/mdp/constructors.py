@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .._typing import ArrayLike, FeaturesLike, RNGLike
 from .._validation import check_rng
 from .model import TabularMDP
 
@@ -33,7 +34,8 @@ def grid_next_states(height: int, width: int) -> np.ndarray:
     return np.stack([up, right, down, left]).astype(np.int64)
 
 
-def grid_mdp(height: int, width: int, features, gamma: float, start=None) -> TabularMDP:
+def grid_mdp(height: int, width: int, features: FeaturesLike, gamma: float,
+             start: ArrayLike | None = None) -> TabularMDP:
     """A deterministic 4-connected grid MDP (the learner's terrain dynamics).
 
     Parameters
@@ -60,7 +62,7 @@ def grid_mdp(height: int, width: int, features, gamma: float, start=None) -> Tab
 
 def random_mdp(n_states: int, n_actions: int, n_features: int, gamma: float = 0.9,
                deterministic: bool = False, branching: int = 3,
-               rng=None) -> TabularMDP:
+               rng: RNGLike = None) -> TabularMDP:
     """A random MDP with non-negative features, for tests, demos and benchmarks.
 
     Stochastic MDPs have ``branching`` successors per (s, a) with Dirichlet

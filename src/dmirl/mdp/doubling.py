@@ -41,7 +41,7 @@ def flat_values_by_doubling(r: np.ndarray, succ: np.ndarray, gamma: float) -> np
     ``r, succ: (N,)``; several chains laid side by side (successor indices
     offset per chain) are one graph.
     """
-    acc = r.copy()
+    acc: np.ndarray = r.copy()
     nxt = succ
     g = gamma
     for _ in range(doubling_horizon(gamma)):

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from .._typing import ArrayLike, FeaturesLike
 from .._validation import (
     as_features,
     as_float_array,
@@ -190,7 +192,8 @@ class TabularMDP:
     (array([2., 1.]), array([0, 1]))
     """
 
-    def __init__(self, transitions, features, gamma, start=None):
+    def __init__(self, transitions: Any, features: FeaturesLike,  # validated below
+                 gamma: float, start: ArrayLike | None = None) -> None:
         self._next_state = None
         self._P = None
         self._layouts = _Layouts()
@@ -211,7 +214,7 @@ class TabularMDP:
         else:
             if len(transitions) == 0:
                 raise ValueError("transitions: at least one action is required")
-            mats = []
+            mats: list[Any] = []  # csr matrices
             for a, Pa in enumerate(transitions):
                 name = f"transitions[{a}]"
                 if sp.issparse(Pa):
@@ -297,7 +300,7 @@ class TabularMDP:
         kind, pol = as_policy(self, policy)
         S = self.n_states
         if kind == "det":
-            if self.is_deterministic:
+            if self._next_state is not None:  # deterministic
                 cols = self._next_state[pol, np.arange(S)]
                 return sp.csr_matrix((np.ones(S), (np.arange(S), cols)), shape=(S, S))
             return stacked_transitions(self)[pol * S + np.arange(S)]

@@ -25,7 +25,8 @@ def _within_row_cumsums(mdp: TabularMDP) -> np.ndarray:
         rows = rows[lengths[rows] > k]
         pos = P.indptr[rows] + k
         cum[pos] += cum[pos - 1]
-    return cum
+    out: np.ndarray = cum
+    return out
 
 
 def sample_next_states(mdp: TabularMDP, states: np.ndarray, actions: np.ndarray,
@@ -52,7 +53,8 @@ def sample_next_states(mdp: TabularMDP, states: np.ndarray, actions: np.ndarray,
         of 1e-9 is kept in an MDP of 10^6 rows.
     """
     if mdp.is_deterministic:
-        return mdp.next_state[actions, states]
+        nxt: np.ndarray = mdp.next_state[actions, states]
+        return nxt
     P = stacked_transitions(mdp)
     cum = cached_layout(mdp, "cumsums", _within_row_cumsums)
     rows = actions * mdp.n_states + states
@@ -68,4 +70,5 @@ def sample_next_states(mdp: TabularMDP, states: np.ndarray, actions: np.ndarray,
         left = open_ & ~right
         lo = np.where(right, mid + 1, lo)
         hi = np.where(left, mid, hi)
-    return P.indices[lo].astype(np.int64)
+    found: np.ndarray = P.indices[lo].astype(np.int64)
+    return found

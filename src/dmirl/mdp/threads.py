@@ -10,8 +10,12 @@ sets the number; worker processes of a pool take their share of the cores
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numpy as np
+
+_T = TypeVar("_T")
 
 __all__ = ["THREAD_MIN_WORK", "call_with_solver_threads", "over_columns", "solver_threads",
            "worker_solver_threads"]
@@ -62,7 +66,8 @@ def worker_solver_threads(jobs: int) -> int:
     return max(1, total // max(1, jobs))
 
 
-def call_with_solver_threads(threads: int, fn, *args, **kwargs):
+def call_with_solver_threads(threads: int, fn: Callable[..., _T], *args: Any,
+                             **kwargs: Any) -> _T:
     """Call ``fn(*args, **kwargs)`` with ``DMIRL_SOLVER_THREADS=threads`` (for workers).
 
     Meant for a worker process of a pool (joblib's loky workers run one task at
@@ -73,7 +78,7 @@ def call_with_solver_threads(threads: int, fn, *args, **kwargs):
     return fn(*args, **kwargs)
 
 
-def over_columns(run, n: int, S: int) -> None:
+def over_columns(run: Callable[[int, int], object], n: int, S: int) -> None:
     """``run(lo, hi)`` on contiguous column ranges of a batch of n columns, in threads when it pays.
 
     Up to :func:`solver_threads` threads, none below :data:`THREAD_MIN_WORK`
