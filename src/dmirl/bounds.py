@@ -137,6 +137,14 @@ def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: boo
         not reachable: outside the cone of the rows, or outside the row
         space of M) and the ``(r,)`` weights (None when the cost is
         infinite).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import representation_weights
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> representation_weights(M, [2.0, -1.0])    # a negative weight: the negated row
+    Representation(cost=3.0, weights=array([ 2., -1.]))
     """
     A = _as_M(M)
     r, k = A.shape
@@ -220,6 +228,14 @@ def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     bool
         True iff ``p = sum_i beta_i m_i`` with ``beta >= 0``, ``sum beta = 1``
         (to HiGHS's feasibility tolerance, about 1e-7 relative).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import in_convex_hull
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> in_convex_hull(M, [0.5, 0.5]), in_convex_hull(M, [1.0, 1.0])
+    (True, False)
     """
     A = _as_M(M)
     r, k = A.shape
@@ -335,6 +351,12 @@ def estimate_delta(scores: ArrayLike, groups: ArrayLike) -> float | None:
         The estimate; None when no trajectory was scored twice, so the data
         say nothing about delta (:meth:`BoundReport.from_fit` then reports
         the bounds as functions of an unknown delta).
+
+    Examples
+    --------
+    >>> from dmirl.bounds import estimate_delta
+    >>> estimate_delta([1.0, 1.4, 3.0, 2.0], groups=[0, 0, 1, 1])   # half the widest spread
+    0.5
     """
     v = as_float_array(scores, "scores", ndim=1)
     g = np.asarray(groups)

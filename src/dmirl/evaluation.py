@@ -154,6 +154,16 @@ def policy_score(mdp: TabularMDP, policy: ArrayLike, true_reward: ArrayLike) -> 
     ``policy`` is not a policy of ``mdp`` but ``true_reward`` is. A reward
     whose values are all valid action indices cannot be told from a
     deterministic policy and is read in the new order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.policy_score(mdp, np.array([0, 1]), [1.0, 0.0])   # optimal: go to state 0, stay
+    1.0
+    >>> round(dmirl.policy_score(mdp, np.array([1, 1]), [1.0, 0.0]), 4)
+    0.6667
     """
     try:
         as_policy(mdp, policy)
@@ -178,7 +188,17 @@ def _is_policy(mdp: TabularMDP, x: object) -> bool:
 
 
 def random_policy(mdp: TabularMDP) -> np.ndarray:
-    """The uniform-random stochastic policy, (S, A); its f is the floor of a figure."""
+    """The uniform-random stochastic policy, (S, A); its f is the floor of a figure.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.random_policy(mdp)
+    array([[0.5, 0.5],
+           [0.5, 0.5]])
+    """
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
@@ -205,6 +225,14 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
         ``Phi_fit w = R_true``. For ``k > S`` (the expanded pool) it is
         computed in the dual, ``w = Phi_fit^T (Phi_fit Phi_fit^T)^+ R_true``,
         which costs one (S, S) Gram matrix instead of an (S, k) SVD.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.ones((3, 1))                            # one constant feature
+    >>> dmirl.linear_ceiling_reward([1.0, 2.0, 3.0], Phi)  # the best it can do: the mean
+    array([2., 2., 2.])
     """
     Phi = as_features(fit_features, "fit_features", keep_float32=True)
     R = as_float_array(true_reward, "true_reward", shape=(Phi.shape[0],))

@@ -106,6 +106,14 @@ def feature_scale(features: FeaturesLike | Sequence[FeaturesLike], method: str =
     -------
     s : (k,) ndarray
         Positive, finite; divide the columns of ``Phi`` and ``M`` by it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.array([[1.0, -4.0], [3.0, 2.0]])
+    >>> dmirl.feature_scale(Phi, "max")            # max |phi_j| over the states
+    array([3., 4.])
     """
     if method not in SCALING_METHODS:
         raise ValueError(f"method: must be one of {SCALING_METHODS}, got {method!r}")

@@ -64,6 +64,18 @@ class TrajectorySet:
     n_states : int or None
         Size of the state space the states index into, when known; states
         are then checked to lie in ``[0, n_states)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> trajs
+    TrajectorySet(n_trajectories=2, lengths=2..3, actions=no)
+    >>> trajs.states, trajs.offsets
+    (array([0, 1, 2, 2, 2]), array([0, 3, 5]))
+    >>> trajs[1]
+    array([2, 2])
     """
 
     states: np.ndarray
@@ -261,6 +273,15 @@ def discounted_visitation(trajectories: TrajectoriesLike, n_states: int,
     Z : (r, S) csr_matrix
         ``Z[i, s] = sum_t gamma^t [s_t(tau_i) = s]``, so that ``M = Z @ Phi``
         and the true scores are ``Z @ R``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> dmirl.discounted_visitation(trajs, n_states=3, gamma=0.5).toarray()
+    array([[1.  , 0.5 , 0.25],
+           [0.  , 0.  , 1.5 ]])
     """
     g = check_gamma(gamma, allow_one=True)
     traj = as_trajectory_set(trajectories, n_states=int(n_states))

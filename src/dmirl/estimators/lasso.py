@@ -573,6 +573,14 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
     The solution is unique when the columns are in general position (for
     instance, drawn from a continuous distribution); it then has at most ``n``
     non-zeros.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> res = dmirl.lasso(np.eye(3), np.array([1.0, 0.0, -2.0]), alpha=0.1)
+    >>> res.coef, res.converged                    # soft-thresholded by r * alpha = 0.3
+    (array([ 0.7,  0. , -1.7]), True)
     """
     X, y = _check_X_y(X, y)
     alpha = _check_alpha(alpha)

@@ -22,6 +22,16 @@ def grid_next_states(height: int, width: int) -> np.ndarray:
     States are numbered row-major, ``s = row * width + col``; actions are
     :data:`GRID_ACTIONS` (0 up, 1 right, 2 down, 3 left); a move into the
     border leaves the state unchanged.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> dmirl.grid_next_states(2, 3)     # actions up, right, down, left; walls stop a move
+    array([[0, 1, 2, 0, 1, 2],
+           [1, 2, 2, 4, 5, 5],
+           [3, 4, 5, 3, 4, 5],
+           [0, 0, 1, 3, 3, 4]])
     """
     for name, v in (("height", height), ("width", width)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -67,6 +77,13 @@ def random_mdp(n_states: int, n_actions: int, n_features: int, gamma: float = 0.
 
     Stochastic MDPs have ``branching`` successors per (s, a) with Dirichlet
     probabilities; features are uniform on [0, 1).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> dmirl.random_mdp(5, 2, 3, rng=0)
+    TabularMDP(n_states=5, n_actions=2, n_features=3, gamma=0.9, stochastic)
     """
     rng = check_rng(rng)
     S, A = int(n_states), int(n_actions)

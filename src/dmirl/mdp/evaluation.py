@@ -93,6 +93,14 @@ def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
         others by BiCGSTAB with a certified residual (``|V - V_exact| <=
         1e-13 max|R| / (1 - gamma)`` for gamma up to about 0.98), sparse LU
         as the fallback.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.policy_values(mdp, np.array([1, 1]), [1.0, 0.0])  # 1 + 0.25 + 0.0625 + ...
+    array([1.33333333, 0.66666667])
     """
     kind, pol = as_policy(mdp, policy)
     R, was_1d = as_reward(mdp, reward)
@@ -127,6 +135,14 @@ def feature_expectations(mdp: TabularMDP, policy, per_state: bool = False,
     Returns
     -------
     mu : (k,) or (S, k) ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.feature_expectations(mdp, np.array([0, 0]))  # stay put (one-hot features)
+    array([1., 1.])
     """
     kind, pol = as_policy(mdp, policy)
     Phi = mdp.features if features is None else as_features(features, "features",
@@ -158,6 +174,14 @@ def discounted_occupancy(mdp: TabularMDP, policy) -> np.ndarray:
         certified to ``||x - x_exact||_1 <= 1e-13 / (1 - gamma)`` (a relative
         1e-13; see :func:`dmirl.mdp.bicgstab.occupancy_tolerance` for gamma
         near 1).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.discounted_occupancy(mdp, np.array([1, 1]))  # always switch: half the time in each
+    array([1., 1.])
     """
     kind, pol = as_policy(mdp, policy)
     if kind == "det" and mdp.is_deterministic:

@@ -46,6 +46,14 @@ def true_scores(trajectories: TrajectoriesLike, reward: ArrayLike, gamma: float)
     Returns
     -------
     v : (r,) ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> dmirl.true_scores(trajs, [1.0, 0.0, 2.0], gamma=0.5)   # sum_t gamma^t R(s_t)
+    array([1.5, 3. ])
     """
     R = as_float_array(reward, "reward", ndim=1)
     traj = _covered_by_reward(trajectories, R.shape[0])
@@ -85,6 +93,14 @@ def multiplicative_noise(scores: ArrayLike, eta: float, rng: RNGLike = None) -> 
     Returns
     -------
     (r,) ndarray (a new array)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> v = dmirl.multiplicative_noise(np.array([10.0, -4.0]), eta=0.5, rng=0)
+    >>> bool(np.all(np.abs(v - [10.0, -4.0]) <= 0.25 * np.abs([10.0, -4.0])))
+    True
     """
     v = as_float_array(scores, "scores", ndim=1)
     eta = _nonneg(eta, "eta")
@@ -125,6 +141,13 @@ def quantise(scores: ArrayLike, bins: int, low: float | None = None,
     Returns
     -------
     (r,) ndarray of bin centres
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> dmirl.quantise([0.1, 2.4, 5.0, 9.9], bins=5, low=0, high=10)   # bin centres
+    array([1., 3., 5., 9.])
     """
     v = as_float_array(scores, "scores", ndim=1)
     bins = check_positive_int(bins, "bins")
