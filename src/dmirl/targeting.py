@@ -204,7 +204,7 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
     upper = np.concatenate([np.full(n, np.inf), np.ones(nb),
                             np.full(2 * k, np.inf if closest else band / 2)])
     integrality = np.concatenate([np.zeros(n), np.ones(nb), np.zeros(2 * k)])
-    options = {"disp": False}
+    options: dict[str, bool | float] = {"disp": False}
     if time_limit is not None:
         options["time_limit"] = float(time_limit)
     res = milp(cost, integrality=integrality,

@@ -69,7 +69,7 @@ def _option_names(parser: argparse.ArgumentParser) -> dict[str, str]:
     return names
 
 
-def _one_line(text: str) -> str:
+def _one_line(text: object) -> str:
     return " ".join(str(text).split())
 
 

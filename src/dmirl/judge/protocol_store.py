@@ -214,9 +214,10 @@ class ProtocolRecords:
     def n_effective(self, judge_id: int) -> tuple[int, int]:
         """The judge's effective ``(scores, "can't judge" records)``."""
         with self._reader.connect() as conn:
-            return tuple(int(conn.execute(sa.select(sa.func.count()).select_from(t).where(
+            n_scores, n_cant = (int(conn.execute(sa.select(sa.func.count()).select_from(t).where(
                 (t.c.judge_id == judge_id) & effective(t))).scalar())
                 for t in (scores_table, cant_judge_table))
+            return n_scores, n_cant
 
     def gold_answers(self, judge_id: int) -> list:
         """The judge's effective scores on gold items: ``(value, gold_score)`` pairs."""
