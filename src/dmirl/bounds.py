@@ -57,12 +57,13 @@ from __future__ import annotations
 import numbers
 import warnings
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from ._typing import ArrayLike
 from ._validation import as_float_array
 from .credible import CredibleBound, PosteriorDraws, credible_bound, posterior_draws
 from .linalg import numerical_rank, rank_tolerance, repeated_rows, single_threaded_blas
@@ -89,7 +90,7 @@ _REP_RTOL = 1e-7
 _SPAN_RTOL = 1e-6
 
 
-def _as_M(M, name="M"):
+def _as_M(M: Any, name: str = "M") -> np.ndarray:
     if sp.issparse(M):
         M = M.toarray()
     arr = as_float_array(M, name, ndim=2)
@@ -98,7 +99,7 @@ def _as_M(M, name="M"):
     return arr
 
 
-def _as_point(p, k, name="p"):
+def _as_point(p: ArrayLike, k: int, name: str = "p") -> np.ndarray:
     return as_float_array(p, name, shape=(k,))
 
 
@@ -119,7 +120,7 @@ class Representation(NamedTuple):
     weights: np.ndarray | None
 
 
-def representation_weights(M, p, nonnegative_features: bool | None = False) -> Representation:
+def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: bool | None = False) -> Representation:
     """The smallest total weight representing ``p`` by the rows of ``M``, and the weights.
 
     Solves the paper's LP (Eq. 8, with HiGHS)::
@@ -148,6 +149,14 @@ def representation_weights(M, p, nonnegative_features: bool | None = False) -> R
         not reachable: outside the cone of the rows, or outside the row
         space of M) and the ``(r,)`` weights (None when the cost is
         infinite).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import representation_weights
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> representation_weights(M, [2.0, -1.0])    # a negative weight: the negated row
+    Representation(cost=3.0, weights=array([ 2., -1.]))
     """
     A = _as_M(M)
     r, k = A.shape
@@ -183,7 +192,7 @@ def representation_weights(M, p, nonnegative_features: bool | None = False) -> R
     return Representation(np.inf, None)
 
 
-def representation_cost(M, p, nonnegative_features: bool | None = False) -> float:
+def representation_cost(M: ArrayLike, p: ArrayLike, nonnegative_features: bool | None = False) -> float:
     """The paper's alpha of Theorem 1: the smallest total weight representing ``p``.
 
     ``min sum_i |alpha_i|`` over ``p = sum_i alpha_i m_i`` (signed, or
@@ -202,11 +211,23 @@ def representation_cost(M, p, nonnegative_features: bool | None = False) -> floa
     -------
     float
         ``inf`` when p is not reachable by the rows of M.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import representation_cost
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])         # two scored walks' psi
+    >>> round(representation_cost(M, [0.5, 0.5]), 9)   # halfway between them
+    1.0
+    >>> round(representation_cost(M, [2.0, 0.0]), 9)   # twice the first one
+    2.0
     """
     return representation_weights(M, p, nonnegative_features).cost
 
 
-def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None = False):
+def alpha(M: ArrayLike, p: ArrayLike, return_weights: bool = False,
+          nonnegative_features: bool | None = False
+          ) -> float | tuple[float, np.ndarray | None]:
     """Deprecated: :func:`representation_cost`, or :func:`representation_weights` for the weights.
 
     Returns ``cost`` or, with ``return_weights``, ``(cost, weights)``, as
@@ -216,10 +237,10 @@ def alpha(M, p, return_weights: bool = False, nonnegative_features: bool | None 
     warnings.warn(f"dmirl.bounds.alpha is deprecated: use dmirl.bounds.{new}",
                   FutureWarning, stacklevel=2)
     rep = representation_weights(M, p, nonnegative_features)
-    return tuple(rep) if return_weights else rep.cost
+    return (rep.cost, rep.weights) if return_weights else rep.cost
 
 
-def in_convex_hull(M, p) -> bool:
+def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     """Whether ``p`` lies in the convex hull of the rows of ``M`` (an LP feasibility test).
 
     Parameters
@@ -232,6 +253,14 @@ def in_convex_hull(M, p) -> bool:
     bool
         True iff ``p = sum_i beta_i m_i`` with ``beta >= 0``, ``sum beta = 1``
         (to HiGHS's feasibility tolerance, about 1e-7 relative).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import in_convex_hull
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> in_convex_hull(M, [0.5, 0.5]), in_convex_hull(M, [1.0, 1.0])
+    (True, False)
     """
     A = _as_M(M)
     q = _as_point(p, A.shape[1])
@@ -252,7 +281,7 @@ def in_convex_hull(M, p) -> bool:
     raise RuntimeError(f"in_convex_hull: the LP solver failed ({res.message})")
 
 
-def _outside_row_space(A, q, scale) -> bool:
+def _outside_row_space(A: np.ndarray, q: np.ndarray, scale: float) -> bool:
     """Whether ``q (k,)`` is clearly outside the row space of a wide ``A (r, k)``.
 
     With more features than rows the LPs' ``k`` equalities in ``r`` unknowns are
@@ -280,18 +309,19 @@ def _outside_row_space(A, q, scale) -> bool:
     return bool(np.linalg.norm(off) > _SPAN_RTOL * scale * np.sqrt(k))
 
 
-def _nonneg_scalar(x, name):
-    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x) or x < 0:
+def _nonneg_scalar(x: object, name: str) -> float:
+    if (isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(float(x))
+            or float(x) < 0):
         raise ValueError(f"{name}: must be a finite number >= 0, got {x!r}")
     return float(x)
 
 
-def _times(a, d):
+def _times(a: float, d: float) -> float:
     """``a * d`` with ``inf * 0 = inf``: an unreachable point has no bound."""
-    return np.inf if not np.isfinite(a) else a * d
+    return float(np.inf) if not np.isfinite(a) else a * d
 
 
-def evaluation_bound(M, p, delta: float, eps: float,
+def evaluation_bound(M: ArrayLike, p: ArrayLike, delta: float, eps: float,
                      nonnegative_features: bool | None = False) -> float:
     """Theorem 1: ``|e_true(p) - e_hat(p)| <= alpha(p) (delta + eps)``.
 
@@ -310,12 +340,21 @@ def evaluation_bound(M, p, delta: float, eps: float,
     -------
     float
         The bound (``inf`` when p is not representable).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import evaluation_bound
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> round(evaluation_bound(M, [2.0, 0.0], delta=0.5, eps=0.1), 9)  # alpha (delta + eps)
+    1.2
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
     return _times(representation_cost(M, p, nonnegative_features), d)
 
 
-def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
+def suboptimality_bound(M: ArrayLike, p_hat: ArrayLike, delta: float, eps: float,
+                        p_star: ArrayLike | None = None,
                         nonnegative_features: bool | None = False) -> float:
     """Theorem 2: ``e_true(p*) - e_true(p_hat) <= (alpha* + alpha_hat) (delta + eps)``.
 
@@ -336,6 +375,14 @@ def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
     Returns
     -------
     float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dmirl.bounds import suboptimality_bound
+    >>> M = np.array([[1.0, 0.0], [0.0, 1.0]])
+    >>> round(suboptimality_bound(M, [2.0, 0.0], delta=0.5, eps=0.1), 9)  # (alpha_hat + 1) (delta + eps)
+    1.8
     """
     d = _nonneg_scalar(delta, "delta") + _nonneg_scalar(eps, "eps")
     a_hat = representation_cost(M, p_hat, nonnegative_features)
@@ -343,7 +390,7 @@ def suboptimality_bound(M, p_hat, delta: float, eps: float, p_star=None,
     return _times(a_hat + a_star, d)
 
 
-def estimate_delta(scores, groups) -> float | None:
+def estimate_delta(scores: ArrayLike, groups: ArrayLike) -> float | None:
     """Judge-noise estimate from trajectories scored more than once.
 
     Two scores ``v_a, v_b`` of one trajectory satisfy ``|v_a - v_b| <= 2
@@ -362,6 +409,12 @@ def estimate_delta(scores, groups) -> float | None:
         The estimate; None when no trajectory was scored twice, so the data
         say nothing about delta (:meth:`BoundReport.from_fit` then reports
         the bounds as functions of an unknown delta).
+
+    Examples
+    --------
+    >>> from dmirl.bounds import estimate_delta
+    >>> estimate_delta([1.0, 1.4, 3.0, 2.0], groups=[0, 0, 1, 1])   # half the widest spread
+    0.5
     """
     v = as_float_array(scores, "scores", ndim=1)
     g = np.asarray(groups)
@@ -422,6 +475,27 @@ class BoundReport:
         bounds bound.
     posterior_draws : PosteriorDraws or None
         Only with ``posterior``: what :meth:`credible` computes from.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> from dmirl.bounds import BoundReport
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((20, 3))
+    >>> mdp = dmirl.grid_mdp(4, 5, Phi, gamma=0.9)
+    >>> trajs = dmirl.rollout(mdp, "random", n=8, length=10, rng=1)
+    >>> M = dmirl.discounted_feature_sums(trajs, Phi, gamma=0.9)
+    >>> v = dmirl.SyntheticJudge(Phi @ [1.0, 0.0, -1.0], gamma=0.9, eta=0.5).score(trajs, rng=2)
+    >>> est = dmirl.DMIRL().fit(M, v)
+    >>> rep = BoundReport.from_fit(est, M, v, mdp, delta=0.5)
+    >>> rep.n_trajectories, rep.rank, rep.delta_source
+    (8, 3, 'given')
+    >>> bool(rep.suboptimality_bound >= rep.evaluation_bound > 0)
+    True
+    >>> print(rep.to_text())                            # doctest: +ELLIPSIS
+    A-posteriori bounds (Theorems 1-2) for the l2 fit on 8 scores, 3 features (rank 3)
+    ...
     """
 
     method: str
@@ -443,10 +517,11 @@ class BoundReport:
     posterior_draws: PosteriorDraws | None = field(default=None, repr=False)
 
     @classmethod
-    def from_fit(cls, estimator, M, v, mdp: TabularMDP, delta=None, groups=None,
+    def from_fit(cls, estimator: Any, M: ArrayLike, v: ArrayLike, mdp: TabularMDP,
+                 delta: float | None = None, groups: ArrayLike | None = None,
                  nonnegative_features: bool | None = False,
-                 true_weights=None, posterior=None, n_samples: int = 1000,
-                 rng=None) -> BoundReport:
+                 true_weights: ArrayLike | None = None, posterior: Any = None,
+                 n_samples: int = 1000, rng: Any = None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters
@@ -572,10 +647,10 @@ class BoundReport:
                              "BoundReport.from_fit(..., posterior=BayesianDMIRL().fit(M, v))")
         return credible_bound(self.posterior_draws, level)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """Plain-Python, strict-JSON fields: ``mu_hat`` as a list, and infinite
         values (a point that is not representable) as None, like unknown ones."""
-        out = {}
+        out: dict[str, Any] = {}
         for name in self.__dataclass_fields__:
             if name == "posterior_draws":
                 continue

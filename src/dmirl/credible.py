@@ -53,7 +53,7 @@ __all__ = ["CredibleBound", "PosteriorDraws", "check_level", "credible_bound",
 def check_level(level) -> float:
     """``level`` as a float in the open interval (0, 1), or a ValueError naming it."""
     if isinstance(level, bool) or not isinstance(level, numbers.Real) or \
-            not np.isfinite(level) or not 0 < level < 1:
+            not np.isfinite(float(level)) or not 0 < float(level) < 1:
         raise ValueError(f"level: must be a number strictly between 0 and 1 (e.g. 0.95), "
                          f"got {level!r}")
     return float(level)

@@ -17,6 +17,7 @@ optimum) the ratio is clipped to [0, 1].
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -48,9 +49,10 @@ class ScoreRangeWarning(RuntimeWarning):
     """f left [0, 1] by more than rounding: the optimum it divides by is not optimal."""
 
 
-def _shifted_true(mdp: TabularMDP, true_reward) -> np.ndarray:
+def _shifted_true(mdp: TabularMDP, true_reward: ArrayLike) -> np.ndarray:
     R = as_float_array(true_reward, "true_reward", shape=(mdp.n_states,))
-    return R - R.min()
+    shifted: np.ndarray = R - R.min()
+    return shifted
 
 
 def _optimal_value(mdp: TabularMDP, Rs: np.ndarray) -> float:
@@ -59,7 +61,7 @@ def _optimal_value(mdp: TabularMDP, Rs: np.ndarray) -> float:
     return float(discounted_occupancy(mdp, pol) @ Rs)
 
 
-def _ratio(num, den, what: str) -> np.ndarray:
+def _ratio(num: ArrayLike, den: float, what: str) -> np.ndarray:
     num = np.asarray(num, dtype=float)
     # A constant true reward makes every policy optimal: f = 1 by convention.
     if den <= 0:
@@ -72,7 +74,8 @@ def _ratio(num, den, what: str) -> np.ndarray:
             f"rounding ({int(out.sum())} of {f.size}): the policy taken as optimal for "
             "the true reward is not optimal (did the solver stop at its cap?); the "
             "unclipped ratio is returned", ScoreRangeWarning, stacklevel=3)
-    return np.where(out, f, np.clip(f, 0.0, 1.0))
+    ratio: np.ndarray = np.where(out, f, np.clip(f, 0.0, 1.0))
+    return ratio
 
 
 def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
@@ -99,6 +102,20 @@ def learning_score(mdp: TabularMDP, true_reward: ArrayLike,
         values are exact policy evaluations (occupancy measures). A ratio
         outside [0, 1] by more than ``SCORE_RTOL`` is returned unclipped
         with a :class:`ScoreRangeWarning`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((20, 3))
+    >>> mdp = dmirl.grid_mdp(4, 5, Phi, gamma=0.9)
+    >>> R_true = Phi @ np.array([1.0, 0.0, -1.0])
+    >>> dmirl.learning_score(mdp, R_true, R_true)      # the true reward's own policy
+    1.0
+    >>> f = dmirl.learning_score(mdp, R_true, -R_true)  # the worst reward there is
+    >>> bool(0.0 <= f < 0.5)
+    True
     """
     Rs = _shifted_true(mdp, true_reward)
     Rl, was_1d = as_reward(mdp, learned_reward, "learned_reward")
@@ -137,6 +154,16 @@ def policy_score(mdp: TabularMDP, policy: ArrayLike, true_reward: ArrayLike) -> 
     ``policy`` is not a policy of ``mdp`` but ``true_reward`` is. A reward
     whose values are all valid action indices cannot be told from a
     deterministic policy and is read in the new order.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.policy_score(mdp, np.array([0, 1]), [1.0, 0.0])   # optimal: go to state 0, stay
+    1.0
+    >>> round(dmirl.policy_score(mdp, np.array([1, 1]), [1.0, 0.0]), 4)
+    0.6667
     """
     try:
         as_policy(mdp, policy)
@@ -152,7 +179,7 @@ def policy_score(mdp: TabularMDP, policy: ArrayLike, true_reward: ArrayLike) -> 
     return float(_ratio(value, _optimal_value(mdp, Rs), "policy_score"))
 
 
-def _is_policy(mdp: TabularMDP, x) -> bool:
+def _is_policy(mdp: TabularMDP, x: object) -> bool:
     try:
         as_policy(mdp, x)
     except (TypeError, ValueError):
@@ -161,7 +188,17 @@ def _is_policy(mdp: TabularMDP, x) -> bool:
 
 
 def random_policy(mdp: TabularMDP) -> np.ndarray:
-    """The uniform-random stochastic policy, (S, A); its f is the floor of a figure."""
+    """The uniform-random stochastic policy, (S, A); its f is the floor of a figure.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.TabularMDP(np.array([[0, 1], [1, 0]]), np.eye(2), gamma=0.5)
+    >>> dmirl.random_policy(mdp)
+    array([[0.5, 0.5],
+           [0.5, 0.5]])
+    """
     return np.full((mdp.n_states, mdp.n_actions), 1.0 / mdp.n_actions)
 
 
@@ -188,6 +225,14 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
         ``Phi_fit w = R_true``. For ``k > S`` (the expanded pool) it is
         computed in the dual, ``w = Phi_fit^T (Phi_fit Phi_fit^T)^+ R_true``,
         which costs one (S, S) Gram matrix instead of an (S, k) SVD.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.ones((3, 1))                            # one constant feature
+    >>> dmirl.linear_ceiling_reward([1.0, 2.0, 3.0], Phi)  # the best it can do: the mean
+    array([2., 2., 2.])
     """
     Phi = as_features(fit_features, "fit_features", keep_float32=True)
     R = as_float_array(true_reward, "true_reward", shape=(Phi.shape[0],))
@@ -199,7 +244,7 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
             raise ValueError(f"apply_features: has {apply.shape[1]} columns, but "
                              f"fit_features has {Phi.shape[1]}")
     S, k = Phi.shape
-    if sp.issparse(Phi):
+    if not isinstance(Phi, np.ndarray):  # sparse
         Phi = Phi.toarray()
     if k <= S:
         w = np.linalg.lstsq(np.asarray(Phi, dtype=np.float64), R, rcond=None)[0]
@@ -209,15 +254,17 @@ def linear_ceiling_reward(true_reward: ArrayLike, fit_features: FeaturesLike,
         # columns shows it without forming the whole (S, S) Gram matrix.
         idx = np.unique(np.linspace(0, k - 1, min(k, 2 * S)).astype(np.int64))
         if cholesky_if_well_conditioned(gram(Phi[:, idx])) is not None:
-            return R.copy()
+            interpolated: np.ndarray = R.copy()
+            return interpolated
         G = gram(Phi)
-        return G @ psd_solve(G, R)
+        fitted: np.ndarray = G @ psd_solve(G, R)
+        return fitted
     a = psd_solve(gram(Phi), R)
     # w = Phi^T a, then apply @ w, both without a float64 copy of Phi.
     return _apply(apply, blocked_left_matmul(a[None, :], Phi)[0])
 
 
-def _apply(apply, w: np.ndarray) -> np.ndarray:
+def _apply(apply: Any, w: np.ndarray) -> np.ndarray:
     """``apply @ w`` as a float64 (S',) array for a dense (any float) or sparse ``apply``."""
     if sp.issparse(apply):
         return np.asarray(apply @ w, dtype=np.float64).ravel()

@@ -11,6 +11,7 @@ single-threaded BLAS context and ``X^T v`` product of the wide solvers
 from __future__ import annotations
 
 import contextlib
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -167,10 +168,10 @@ def psd_solve(G: np.ndarray, R: np.ndarray) -> np.ndarray:
     return evecs[:, keep] @ ((evecs[:, keep].T @ R) / evals[keep])
 
 
-_CONTROLLER = []
+_CONTROLLER: list[Any] = []  # the one ThreadpoolController, made on first use
 
 
-def single_threaded_blas():
+def single_threaded_blas() -> contextlib.AbstractContextManager[object]:
     """Context limiting BLAS to one thread while it lasts (process-wide).
 
     The wide solvers' BLAS work is on tiny matrices (``r x |W|``, ``|A| x |A|``), where
@@ -209,7 +210,8 @@ def transposed_product(X, v):
     return np.einsum("ij,i->j", X, v)
 
 
-def repeated_rows(M, direction=None):
+def repeated_rows(M: np.ndarray, direction: np.ndarray | None = None
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """Groups of identical rows of ``M (r, k)``, or None when every row is distinct.
 
     A trajectory scored by several judges is a row repeated in ``M``; the closed-form
@@ -225,7 +227,7 @@ def repeated_rows(M, direction=None):
     if r < 2:
         return None
     if direction is None:
-        direction = np.random.default_rng(0).standard_normal(M.shape[1])
+        direction = np.random.default_rng(0).standard_normal(size=int(M.shape[1]))
     _, first, inverse = np.unique(M @ direction, return_index=True, return_inverse=True)
     inverse = inverse.ravel()
     if first.size == r:

@@ -36,9 +36,13 @@ irrelevant to every reward on those states).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 import scipy.sparse as sp
 
+from ._typing import ArrayLike, FeaturesLike
 from ._validation import as_features, as_float_array, as_int_array
 
 __all__ = ["SCALING_METHODS", "FeatureScaler", "feature_scale"]
@@ -49,7 +53,7 @@ SCALING_METHODS = ("none", "max", "std")
 _BLOCK_BYTES = 1 << 24
 
 
-def _selected(Phi, states, name):
+def _selected(Phi: Any, states: ArrayLike | None, name: str) -> Any:
     if states is None:
         return Phi
     idx = np.asarray(states)
@@ -65,7 +69,7 @@ def _selected(Phi, states, name):
     return Phi[idx]
 
 
-def _moments(Phi):
+def _moments(Phi: Any) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
     """``(count, sum, sum of squares, max |.|)`` per column of one matrix, in float64."""
     S, k = Phi.shape
     if sp.issparse(Phi):
@@ -84,7 +88,8 @@ def _moments(Phi):
     return S, s1, s2, mx
 
 
-def feature_scale(features, method: str = "std", states=None) -> np.ndarray:
+def feature_scale(features: FeaturesLike | Sequence[FeaturesLike], method: str = "std",
+                  states: ArrayLike | None = None) -> np.ndarray:
     """The per-feature divisor ``s`` of a scaling method, measured over states.
 
     Parameters
@@ -101,6 +106,14 @@ def feature_scale(features, method: str = "std", states=None) -> np.ndarray:
     -------
     s : (k,) ndarray
         Positive, finite; divide the columns of ``Phi`` and ``M`` by it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.array([[1.0, -4.0], [3.0, 2.0]])
+    >>> dmirl.feature_scale(Phi, "max")            # max |phi_j| over the states
+    array([3., 4.])
     """
     if method not in SCALING_METHODS:
         raise ValueError(f"method: must be one of {SCALING_METHODS}, got {method!r}")
@@ -109,7 +122,7 @@ def feature_scale(features, method: str = "std", states=None) -> np.ndarray:
         raise ValueError("features: an empty sequence of feature matrices")
     if states is not None and len(mats) > 1:
         raise ValueError("states: only with a single feature matrix")
-    checked = []
+    checked: list[Any] = []  # dense arrays or sparse matrices
     for i, Phi in enumerate(mats):
         name = "features" if len(mats) == 1 else f"features[{i}]"
         Phi = as_features(Phi, name, keep_float32=True)
@@ -154,17 +167,28 @@ class FeatureScaler:
 
     Examples
     --------
-    >>> scaler = FeatureScaler("std").fit(Phi)                 # doctest: +SKIP
-    >>> est = DMIRL("lasso", feature_scale=scaler).fit(M, v)    # doctest: +SKIP
+    >>> import numpy as np
+    >>> from dmirl import DMIRL, FeatureScaler
+    >>> rng = np.random.default_rng(0)
+    >>> Phi = rng.random((50, 4)) * [1.0, 10.0, 100.0, 1000.0]   # (S, k), unequal ranges
+    >>> M = rng.random((20, 50)) @ Phi                            # (r, k) feature sums
+    >>> v = M @ [1.0, 0.1, 0.0, 0.0]
+    >>> scaler = FeatureScaler("std").fit(Phi)
+    >>> scaler.scale_.shape
+    (4,)
+    >>> est = DMIRL("lasso", alpha=1e-6, feature_scale=scaler).fit(M, v)
     >>> # or by hand: fit on scaled copies, map the weights back
-    >>> u = DMIRL("lasso", feature_scale="none").fit(scaler.transform(M), v).coef_  # doctest: +SKIP
-    >>> w = scaler.coef_to_original(u)                         # doctest: +SKIP
+    >>> u = DMIRL("lasso", alpha=1e-6, feature_scale="none").fit(scaler.transform(M), v).coef_
+    >>> w = scaler.coef_to_original(u)
+    >>> bool(np.allclose(w, est.coef_))
+    True
     """
 
-    def __init__(self, method: str = "std"):
+    def __init__(self, method: str = "std") -> None:
         self.method = method
 
-    def fit(self, features, states=None) -> FeatureScaler:
+    def fit(self, features: FeaturesLike | Sequence[FeaturesLike],
+            states: ArrayLike | None = None) -> FeatureScaler:
         """Measure the scale over the states of ``features``.
 
         Parameters
@@ -184,14 +208,14 @@ class FeatureScaler:
         self.n_features_in_ = int(self.scale_.size)
         return self
 
-    def _check(self, k, name):
+    def _check(self, k: int, name: str) -> None:
         if not hasattr(self, "scale_"):
             raise RuntimeError("FeatureScaler: call fit(Phi) first")
         if k != self.n_features_in_:
             raise ValueError(f"{name}: has {k} features (columns), the scaler was "
                              f"fitted on {self.n_features_in_}")
 
-    def transform(self, X):
+    def transform(self, X: FeaturesLike) -> np.ndarray | sp.csr_matrix:
         """Scaled copy ``X / s`` of ``M (r, k)`` or ``Phi (S, k)`` (columns divided).
 
         Sparse input gives a CSR matrix; the input is never modified.
@@ -203,21 +227,23 @@ class FeatureScaler:
         self._check(arr.shape[1], "X")
         return arr / self.scale_
 
-    def fit_transform(self, features, states=None):
+    def fit_transform(self, features: FeaturesLike, states: ArrayLike | None = None) -> np.ndarray | sp.csr_matrix:
         """``fit(features, states).transform(features)`` for a single matrix."""
         return self.fit(features, states).transform(features)
 
-    def coef_to_original(self, coef) -> np.ndarray:
+    def coef_to_original(self, coef: ArrayLike) -> np.ndarray:
         """Weights ``u`` fitted on scaled features as ``w = u / s`` (original units)."""
         u = as_float_array(coef, "coef", ndim=(1, 2))
         self._check(u.shape[0], "coef")
-        return u / (self.scale_ if u.ndim == 1 else self.scale_[:, None])
+        w: np.ndarray = u / (self.scale_ if u.ndim == 1 else self.scale_[:, None])
+        return w
 
-    def coef_to_scaled(self, coef) -> np.ndarray:
+    def coef_to_scaled(self, coef: ArrayLike) -> np.ndarray:
         """The inverse of :meth:`coef_to_original`: ``u = w * s``."""
         w = as_float_array(coef, "coef", ndim=(1, 2))
         self._check(w.shape[0], "coef")
-        return w * (self.scale_ if w.ndim == 1 else self.scale_[:, None])
+        u: np.ndarray = w * (self.scale_ if w.ndim == 1 else self.scale_[:, None])
+        return u
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return f"FeatureScaler(method={self.method!r})"

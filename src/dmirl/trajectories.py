@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any, overload
 
 import numpy as np
 import scipy.sparse as sp
@@ -63,6 +64,18 @@ class TrajectorySet:
     n_states : int or None
         Size of the state space the states index into, when known; states
         are then checked to lie in ``[0, n_states)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> trajs
+    TrajectorySet(n_trajectories=2, lengths=2..3, actions=no)
+    >>> trajs.states, trajs.offsets
+    (array([0, 1, 2, 2, 2]), array([0, 3, 5]))
+    >>> trajs[1]
+    array([2, 2])
     """
 
     states: np.ndarray
@@ -71,7 +84,7 @@ class TrajectorySet:
     n_states: int | None = None
     _lengths: np.ndarray = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         states = as_int_array(self.states, "states", ndim=1, low=0)
         offsets = as_int_array(self.offsets, "offsets", ndim=1, low=0)
         if offsets.size < 2:
@@ -105,7 +118,8 @@ class TrajectorySet:
 
     # -- constructors ------------------------------------------------------
     @classmethod
-    def from_sequences(cls, sequences: Sequence, actions: Sequence | None = None,
+    def from_sequences(cls, sequences: Sequence[ArrayLike],
+                       actions: Sequence[ArrayLike] | None = None,
                        n_states: int | None = None) -> TrajectorySet:
         """From a list of 1-D state sequences (and optional action sequences)."""
         if isinstance(sequences, np.ndarray) and sequences.ndim == 2:
@@ -132,7 +146,8 @@ class TrajectorySet:
         return cls(np.concatenate(parts), offsets, acts, n_states)
 
     @classmethod
-    def from_array(cls, states, actions=None, n_states: int | None = None) -> TrajectorySet:
+    def from_array(cls, states: ArrayLike, actions: ArrayLike | None = None,
+                   n_states: int | None = None) -> TrajectorySet:
         """From an ``(r, T)`` int array of r equal-length trajectories."""
         arr = as_int_array(states, "trajectories", ndim=2)
         r, T = arr.shape
@@ -158,7 +173,14 @@ class TrajectorySet:
     def __len__(self) -> int:
         return self.n_trajectories
 
-    def __getitem__(self, i):
+    @overload
+    def __getitem__(self, i: int | np.integer) -> np.ndarray: ...
+
+    @overload
+    def __getitem__(self, i: slice | np.ndarray | Sequence[int]) -> TrajectorySet: ...
+
+    def __getitem__(self, i: int | np.integer | slice | np.ndarray | Sequence[int]
+                    ) -> np.ndarray | TrajectorySet:
         """States of trajectory ``i`` (a read-only view), or a subset for a slice/array."""
         if isinstance(i, (int, np.integer)):
             r = len(self)
@@ -174,7 +196,8 @@ class TrajectorySet:
 
     def time_index(self) -> np.ndarray:
         """(N,) time step t of every stored state within its trajectory."""
-        return np.arange(self.states.size) - np.repeat(self.offsets[:-1], self._lengths)
+        t: np.ndarray = np.arange(self.states.size) - np.repeat(self.offsets[:-1], self._lengths)
+        return t
 
     def trajectory_index(self) -> np.ndarray:
         """(N,) index of the trajectory each stored state belongs to."""
@@ -212,7 +235,7 @@ class TrajectorySet:
 TrajectoriesLike = TrajectorySet | ArrayLike | Sequence[ArrayLike]
 
 
-def as_trajectory_set(trajectories, n_states: int | None = None,
+def as_trajectory_set(trajectories: TrajectoriesLike, n_states: int | None = None,
                       name: str = "trajectories") -> TrajectorySet:
     """Accept a TrajectorySet, an ``(r, T)`` int array or a list of 1-D int arrays."""
     if isinstance(trajectories, TrajectorySet):
@@ -250,6 +273,15 @@ def discounted_visitation(trajectories: TrajectoriesLike, n_states: int,
     Z : (r, S) csr_matrix
         ``Z[i, s] = sum_t gamma^t [s_t(tau_i) = s]``, so that ``M = Z @ Phi``
         and the true scores are ``Z @ R``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> dmirl.discounted_visitation(trajs, n_states=3, gamma=0.5).toarray()
+    array([[1.  , 0.5 , 0.25],
+           [0.  , 0.  , 1.5 ]])
     """
     g = check_gamma(gamma, allow_one=True)
     traj = as_trajectory_set(trajectories, n_states=int(n_states))
@@ -278,13 +310,23 @@ def discounted_feature_sums(trajectories: TrajectoriesLike, features: FeaturesLi
         Row i is ``psi(tau_i) = sum_t gamma^t phi(s_t)``. Computed as one
         sparse discounted-visitation matrix times ``Phi``: no Python loop over
         time steps or trajectories.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+    >>> trajs = dmirl.TrajectorySet.from_sequences([[0, 1, 2], [2, 2]])
+    >>> dmirl.discounted_feature_sums(trajs, Phi, gamma=0.5)   # psi = sum_t 0.5^t phi(s_t)
+    array([[1.25, 0.75],
+           [1.5 , 1.5 ]])
     """
     Phi = as_features(features, "features", keep_float32=True)
     Z = discounted_visitation(trajectories, Phi.shape[0], gamma)
     return visitation_feature_sums(Z, Phi)
 
 
-def visitation_feature_sums(visitation, features: FeaturesLike) -> np.ndarray:
+def visitation_feature_sums(visitation: Any, features: FeaturesLike) -> np.ndarray:
     """``M = Z @ Phi`` for a discounted-visitation matrix Z, in float64.
 
     Parameters
@@ -315,7 +357,8 @@ def visitation_feature_sums(visitation, features: FeaturesLike) -> np.ndarray:
 def _sample_categorical(cum: np.ndarray, u: np.ndarray) -> np.ndarray:
     """Row-wise inverse-CDF sampling: ``cum (n, A)`` cumulative rows, ``u (n,)``."""
     idx = (u[:, None] >= cum).sum(axis=1)
-    return np.minimum(idx, cum.shape[1] - 1)
+    out: np.ndarray = np.minimum(idx, cum.shape[1] - 1)
+    return out
 
 
 def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
@@ -342,6 +385,17 @@ def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
     TrajectorySet
         With actions (the action taken in every recorded state, the last one
         included) and ``n_states = mdp.n_states``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> mdp = dmirl.grid_mdp(3, 4, np.eye(12), gamma=0.9)
+    >>> trajs = dmirl.rollout(mdp, "random", n=5, length=6, rng=0)
+    >>> trajs
+    TrajectorySet(n_trajectories=5, lengths=6, actions=yes)
+    >>> trajs.lengths
+    array([6, 6, 6, 6, 6])
     """
     rng = check_rng(rng)
     S, A = mdp.n_states, mdp.n_actions
@@ -349,7 +403,7 @@ def rollout(mdp: TabularMDP, policy: str | np.ndarray, n: int, length: int,
     if isinstance(policy, str):
         if policy != "random":
             raise ValueError(f"policy: the only named policy is 'random', got {policy!r}")
-        kind, pol = "random", None
+        kind, pol = "random", np.zeros(0, dtype=np.int64)  # pol unused
     else:
         kind, pol = as_policy(mdp, policy)
         if kind == "stoch":

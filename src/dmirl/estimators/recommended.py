@@ -170,7 +170,7 @@ def recommended_estimator(features, n_scores: int, method: str = "auto", *,
                          f"(here method={rec.method!r}, cv={rec.cv})")
     if (alphas is not None or folds is not None) and not rec.cv:
         raise ValueError("alphas, folds: only with cross-validation (cv=True)")
-    if folds is not None and not (isinstance(folds, numbers.Integral) and folds >= 2):
+    if folds is not None and not (isinstance(folds, numbers.Integral) and int(folds) >= 2):
         raise ValueError(f"folds: must be an integer >= 2, got {folds!r}")
     scale = "none" if rec.feature_scale == "none" else \
         _feature_scale(features, rec.feature_scale, states)

@@ -164,7 +164,8 @@ def export_targets(out, *, trajectories=None, features=None, psi=None) -> dict:
         paths["features"] = (features, "--features")
     if psi is not None:
         paths["psi"] = (psi, "--psi")
-    targets, seen = {}, {}
+    targets: dict[str, OutputFile] = {}
+    seen: dict[str, tuple[str, str]] = {}
     for key, (path, option) in paths.items():
         targets[key] = OutputFile(path, option=option)
         real = os.path.realpath(path)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
+from .._typing import ArrayLike, FeaturesLike, RNGLike
 from .._validation import check_rng
 from .model import TabularMDP
 
@@ -21,6 +22,16 @@ def grid_next_states(height: int, width: int) -> np.ndarray:
     States are numbered row-major, ``s = row * width + col``; actions are
     :data:`GRID_ACTIONS` (0 up, 1 right, 2 down, 3 left); a move into the
     border leaves the state unchanged.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> dmirl.grid_next_states(2, 3)     # actions up, right, down, left; walls stop a move
+    array([[0, 1, 2, 0, 1, 2],
+           [1, 2, 2, 4, 5, 5],
+           [3, 4, 5, 3, 4, 5],
+           [0, 0, 1, 3, 3, 4]])
     """
     for name, v in (("height", height), ("width", width)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -33,7 +44,8 @@ def grid_next_states(height: int, width: int) -> np.ndarray:
     return np.stack([up, right, down, left]).astype(np.int64)
 
 
-def grid_mdp(height: int, width: int, features, gamma: float, start=None) -> TabularMDP:
+def grid_mdp(height: int, width: int, features: FeaturesLike, gamma: float,
+             start: ArrayLike | None = None) -> TabularMDP:
     """A deterministic 4-connected grid MDP (the learner's terrain dynamics).
 
     Parameters
@@ -45,17 +57,33 @@ def grid_mdp(height: int, width: int, features, gamma: float, start=None) -> Tab
     gamma : float
     start : (S,) array, optional
         Start distribution (uniform by default).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> Phi = np.random.default_rng(0).random((3 * 4, 2))
+    >>> mdp = dmirl.grid_mdp(3, 4, Phi, gamma=0.95)    # state = row * 4 + col
+    >>> mdp
+    TabularMDP(n_states=12, n_actions=4, n_features=2, gamma=0.95, deterministic)
     """
     return TabularMDP(grid_next_states(height, width), features, gamma, start)
 
 
 def random_mdp(n_states: int, n_actions: int, n_features: int, gamma: float = 0.9,
                deterministic: bool = False, branching: int = 3,
-               rng=None) -> TabularMDP:
+               rng: RNGLike = None) -> TabularMDP:
     """A random MDP with non-negative features, for tests, demos and benchmarks.
 
     Stochastic MDPs have ``branching`` successors per (s, a) with Dirichlet
     probabilities; features are uniform on [0, 1).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import dmirl
+    >>> dmirl.random_mdp(5, 2, 3, rng=0)
+    TabularMDP(n_states=5, n_actions=2, n_features=3, gamma=0.9, stochastic)
     """
     rng = check_rng(rng)
     S, A = int(n_states), int(n_actions)

@@ -215,9 +215,9 @@ def alpha_interval(ratings, level: str = "interval", confidence: float = 0.95,
             boots.append(_ordinal(m, codes, values.size, w))
         else:
             boots.append(_alpha_from_sums(m, s1, s2, w))
-    boots = np.concatenate(boots)
-    ok = boots[np.isfinite(boots)]
+    draws = np.concatenate(boots)
+    ok = draws[np.isfinite(draws)]
     tail = (1.0 - float(confidence)) / 2.0
     ci = nan2 if ok.size == 0 else tuple(float(x) for x in np.quantile(ok, [tail, 1.0 - tail]))
     return AlphaInterval(a, ci, level, float(confidence), int(n_boot),
-                         int(boots.size - ok.size), u)
+                         int(draws.size - ok.size), u)

@@ -26,6 +26,7 @@ all cells, so the tables are reproducible and do not depend on their order.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -157,7 +158,7 @@ def paired_rows(res, n_boot: int = N_BOOT) -> list:
     return out
 
 
-def _csv(rows) -> callable:
+def _csv(rows) -> Callable[..., None]:
     def fmt(v):
         if v is None:
             return ""
