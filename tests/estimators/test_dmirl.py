@@ -484,3 +484,43 @@ def test_large_wide_min_norm_solve_by_the_gram_matrix_matches_the_qr(monkeypatch
     M2 = (U * s2) @ V.T
     w = D._min_norm_lstsq(M2, v)
     assert abs(V[:, -1] @ w) < 1e-6 * np.abs(w).max()
+
+
+def test_cv_leaves_a_trajectory_scored_several_times_out_whole():
+    # leave-one-trajectory-out by brute force: refit without every score of trajectory i
+    from sklearn.model_selection import GroupKFold
+
+    from dmirl.estimators.enet import ridge_dual
+
+    rng = np.random.default_rng(9)
+    q, k = 9, 30
+    Mq = rng.normal(size=(q, k))
+    reps = np.array([1, 3, 2, 1, 4, 2, 1, 3, 2])
+    groups = np.repeat(np.arange(q), reps)
+    M, v = Mq[groups], rng.normal(size=groups.size)
+    alphas = np.array([3.0, 0.3, 0.03])
+    cv = DMIRLCV("ridge", alphas=alphas, feature_scale="none").fit(M, v)
+    # as for leave-one-out: the same penalty r * alpha on the unnormalised loss
+    from sklearn.linear_model import Ridge
+
+    r = v.size
+    brute = []
+    for a in np.sort(alphas)[::-1]:
+        err = 0.0
+        for i in range(q):
+            out = groups == i
+            w = Ridge(alpha=r * a, fit_intercept=False, solver="svd").fit(
+                M[~out], v[~out]).coef_
+            err += ((M[out] @ w - v[out]) ** 2).sum()
+        brute.append(err / r)
+    np.testing.assert_allclose(cv.cv_mse_, brute, rtol=1e-8)
+    # k folds keep a trajectory's scores together
+    cv5 = DMIRLCV("ridge", alphas=alphas, cv=3, feature_scale="none").fit(M, v)
+    brute = []
+    for a in np.sort(alphas)[::-1]:
+        err = 0.0
+        for train, test in GroupKFold(3).split(M, groups=groups):
+            w = ridge_dual(M[train], v[train], a)
+            err += ((M[test] @ w - v[test]) ** 2).sum()
+        brute.append(err / v.size)
+    np.testing.assert_allclose(cv5.cv_mse_, brute, rtol=1e-8)

@@ -342,6 +342,10 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         leave-one-out for ridge (closed form: residual ``e_i / (1 - H_ii)``
         of the hat matrix ``H = K (K + r alpha I)^{-1}``, ``K = M M^T``, for
         every alpha from one eigendecomposition) and 5 folds otherwise.
+        Identical rows of ``M`` (a trajectory scored by several judges) are left
+        out together: leave-one-trajectory-out, and folds of
+        :class:`sklearn.model_selection.GroupKFold`; ``cv_mse_`` is still the
+        mean squared error per score.
     l1_ratio, feature_scale, tol, max_iter
         As in :class:`DMIRL`.
     column_scaling : {"auto", "max", "none"}
@@ -436,13 +440,30 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         M, v = validate_scored(self, X, y)
         scale = column_divisor(scaling, M)
         Ms = M / scale
+        # A trajectory scored several times is left out whole: otherwise its other
+        # scores stay in the training rows and the error left out looks too small.
+        rows = repeated_rows(Ms)
         with single_threaded_blas():  # tiny BLAS calls: threads only contend
-            K = Ms @ Ms.T
-            alphas = self._grid(Ms, v, K)
-            if self.cv is None and self.method == "ridge":
-                mse = _ridge_loo_mse(K, v, alphas)
+            if rows is not None and self.cv is None and self.method == "ridge":
+                # leave-one-trajectory-out = leave-one-out on the collapsed rows (the
+                # count-weighted means, scaled by sqrt(q / r) to keep the 1 / (2 r)
+                # normalisation), plus the scores' spread within trajectories
+                Mc, vc = _collapse_squares(Ms, v, rows)
+                f = np.sqrt(Mc.shape[0] / Ms.shape[0])
+                Mc, vc = Mc * f, vc * f
+                K = Mc @ Mc.T
+                alphas = self._grid(Mc, vc, K)
+                within = v - (vc / f / np.sqrt(rows[2]))[rows[1]]
+                mse = _ridge_loo_mse(K, vc, alphas) + float(within @ within) / Ms.shape[0]
             else:
-                mse = self._kfold_mse(Ms, v, alphas, 5 if self.cv is None else self.cv)
+                K = Ms @ Ms.T
+                alphas = self._grid(Ms, v, K)
+                if self.cv is None and self.method == "ridge":
+                    mse = _ridge_loo_mse(K, v, alphas)
+                else:
+                    groups = None if rows is None else rows[1]
+                    mse = self._kfold_mse(Ms, v, alphas, 5 if self.cv is None else self.cv,
+                                          groups)
         best = int(np.flatnonzero(mse <= mse.min() * (1 + 1e-12))[0])
         self.alphas_, self.cv_mse_, self.alpha_ = alphas, mse, float(alphas[best])
         est = self._base(self.alpha_, scaling)
@@ -455,13 +476,20 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             setattr(self, name, getattr(est, name))
         return self
 
-    def _kfold_mse(self, Ms, v, alphas, cv):
-        from sklearn.model_selection import KFold
+    def _kfold_mse(self, Ms, v, alphas, cv, groups=None):
+        from sklearn.model_selection import GroupKFold, KFold
         r = Ms.shape[0]
         if r < 2:
             raise ValueError("M: cross-validation needs at least 2 trajectories (rows), got "
                              "1 sample")
-        folds = KFold(min(int(cv), r)).split(Ms)
+        if groups is None:
+            folds = KFold(min(int(cv), r)).split(Ms)
+        else:  # the scores of one trajectory stay in one fold
+            n_groups = int(groups.max()) + 1
+            if n_groups < 2:
+                raise ValueError("M: cross-validation needs at least 2 distinct "
+                                 "trajectories (rows); every row is the same")
+            folds = GroupKFold(min(int(cv), n_groups)).split(Ms, groups=groups)
         err = np.zeros(alphas.size)
         for train, test in folds:
             with warnings.catch_warnings():
