@@ -6,7 +6,8 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   :func:`feature_expectations` — the tabular MDP engine (``dmirl.mdp``);
 * :class:`TrajectorySet`, :func:`rollout`, :func:`discounted_feature_sums` —
   trajectories and their discounted accrued features (``dmirl.trajectories``);
-* :class:`DMIRL`, :class:`DMIRLCV`, :class:`BayesianDMIRL` — the estimators, and
+* :class:`DMIRL`, :class:`DMIRLCV`, :class:`BayesianDMIRL`, :class:`RaterDMIRL` — the
+  estimators, and
   :func:`lasso`, :func:`lasso_path`, :func:`elastic_net` — their exact solvers
   for wide ``M`` (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
@@ -33,6 +34,7 @@ from .estimators import (
     BayesianDMIRL,
     LassoConvergenceWarning,
     RankDeficiencyWarning,
+    RaterDMIRL,
     ZeroWeightsWarning,
     elastic_net,
     lasso,
@@ -75,6 +77,7 @@ __all__ = [
     "FeatureScaler",
     "LassoConvergenceWarning",
     "RankDeficiencyWarning",
+    "RaterDMIRL",
     "ScoreRangeWarning",
     "SolverConvergenceWarning",
     "SyntheticJudge",

@@ -9,6 +9,8 @@ sums ``M`` (docs/design.md, "The method") and expose the learned state reward
   cross-validation (:mod:`dmirl.estimators.dmirl`);
 * :class:`BayesianDMIRL` -- a Gaussian posterior over the weights
   (:mod:`dmirl.estimators.bayes`);
+* :class:`RaterDMIRL` -- the same with every judge's offset, scale and noise
+  in the model (variational Bayes; :mod:`dmirl.estimators.raters`);
 * :func:`lasso`, :func:`lasso_path` -- the exact LASSO for few rows and many
   columns, certified by its duality gap (:mod:`dmirl.estimators.lasso`);
   :func:`elastic_net`, :func:`ridge_dual` -- the same in the dual for the
@@ -31,6 +33,7 @@ from .lasso import (
     lasso,
     lasso_path,
 )
+from .raters import RaterConvergenceWarning, RaterDMIRL, UnderdeterminedJudgeWarning
 
 __all__ = [
     "BayesianDMIRL",
@@ -41,8 +44,11 @@ __all__ = [
     "LassoPathResult",
     "LassoResult",
     "RankDeficiencyWarning",
+    "RaterConvergenceWarning",
+    "RaterDMIRL",
     "RewardMixin",
     "ScoreRegressorMixin",
+    "UnderdeterminedJudgeWarning",
     "ZeroWeightsWarning",
     "alpha_max",
     "duality_gap",
