@@ -12,7 +12,8 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   for wide ``M`` (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
   (``dmirl.scaling``);
-* :class:`SyntheticJudge` and friends — scores (``dmirl.ratings``);
+* :class:`SyntheticJudge`, :class:`SimulatedRater` and friends — scores
+  (``dmirl.ratings``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
 * ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
@@ -59,7 +60,13 @@ from .mdp import (
     random_mdp,
     solve,
 )
-from .ratings import SyntheticJudge, multiplicative_noise, quantise, true_scores
+from .ratings import (
+    SimulatedRater,
+    SyntheticJudge,
+    multiplicative_noise,
+    quantise,
+    true_scores,
+)
 from .scaling import FeatureScaler, feature_scale
 from .trajectories import (
     TrajectorySet,
@@ -79,6 +86,7 @@ __all__ = [
     "RankDeficiencyWarning",
     "RaterDMIRL",
     "ScoreRangeWarning",
+    "SimulatedRater",
     "SolverConvergenceWarning",
     "SyntheticJudge",
     "TabularMDP",

@@ -5,6 +5,9 @@ Pure numpy, one floor below the doors (the judge app, the experiments, the CLI):
 * :mod:`~dmirl.ratings.synthetic` -- synthetic raters: true discounted scores,
   multiplicative and Gaussian noise, quantisation, :class:`SyntheticJudge`
   (docs/design.md, "Scores and noise");
+* :mod:`~dmirl.ratings.simulated` -- simulated raters with human failure modes
+  ("B-Pref for scores"): affine bias, myopia, noise, mistakes, skips, ECDF
+  ratings (:class:`SimulatedRater`), and panels of k raters per item;
 * :mod:`~dmirl.ratings.agreement` -- agreement between raters: Krippendorff's
   alpha, ICC, per-rater bias and scale;
 * :mod:`~dmirl.ratings.calibration` -- from many raters' scores to one
@@ -23,6 +26,7 @@ from .agreement import (
     ratings_from_rows,
 )
 from .calibration import Calibration, calibrate, calibrate_scores
+from .simulated import SimulatedRater, affine_panel, ecdf_rating, rate_panel
 from .synthetic import (
     SyntheticJudge,
     gaussian_noise,
@@ -36,10 +40,13 @@ __all__ = [
     "ICCResult",
     "JudgeBias",
     "Ratings",
+    "SimulatedRater",
     "SyntheticJudge",
+    "affine_panel",
     "agreement_summary",
     "calibrate",
     "calibrate_scores",
+    "ecdf_rating",
     "gaussian_noise",
     "icc",
     "judge_bias",
@@ -47,6 +54,7 @@ __all__ = [
     "largest_crossed_subset",
     "multiplicative_noise",
     "quantise",
+    "rate_panel",
     "ratings_from_rows",
     "true_scores",
 ]
