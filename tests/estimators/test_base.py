@@ -14,14 +14,17 @@ from dmirl.baselines import (
     BradleyTerry,
     MaxEntIRL,
     OrdinalRegression,
+    RankingLoss,
+    RatingRL,
     ScoreFilteredMaxEnt,
     pairwise_comparisons,
 )
-from dmirl.estimators import DMIRL, DMIRLCV, BayesianDMIRL, RewardMixin
+from dmirl.estimators import DMIRL, DMIRLCV, BayesianDMIRL, RaterDMIRL, RewardMixin
 
 # every estimator regressing scores on M, with parameters quick to fit
 SCORED = [DMIRL(), DMIRL(method="lasso", alpha=1e-2), DMIRLCV(alphas=4), BayesianDMIRL(),
-          BradleyTerry(), OrdinalRegression(n_classes=3)]
+          BradleyTerry(), OrdinalRegression(n_classes=3), RaterDMIRL(max_iter=50),
+          RatingRL(n_classes=3), RankingLoss(n_classes=3)]
 
 
 def _ids(ests):
@@ -98,7 +101,7 @@ def test_predict_checks_the_fitted_features(est):
 
 
 REWARDED = [DMIRL, DMIRLCV, BayesianDMIRL, BradleyTerry, OrdinalRegression, MaxEntIRL,
-            ScoreFilteredMaxEnt]
+            ScoreFilteredMaxEnt, RaterDMIRL, RatingRL, RankingLoss]
 
 
 @pytest.mark.parametrize("cls", REWARDED, ids=lambda c: c.__name__)
@@ -201,6 +204,8 @@ def test_clone_get_params_and_grid_search_work(est):
     assert clone(est).get_params() == params
     name = "alpha" if "alpha" in params else "prior_var"
     grid = {"alpha": [1e-3, 1e-2]} if "alpha" in params else {"prior_var": [0.1, 10.0]}
+    if isinstance(est, (RatingRL, RankingLoss)):
+        name, grid = "n_classes", {"n_classes": [2, 3]}
     if isinstance(est, DMIRLCV):
         name, grid = "alpha_ratio", {"alpha_ratio": [1e-4, 1e-2]}
     with warnings.catch_warnings():
@@ -211,8 +216,11 @@ def test_clone_get_params_and_grid_search_work(est):
     np.testing.assert_array_equal(gs.best_estimator_.coef_, ref.coef_)
 
 
-@pytest.mark.parametrize("est", [BayesianDMIRL(), BradleyTerry(), OrdinalRegression(n_classes=3)],
-                         ids=["BayesianDMIRL", "BradleyTerry", "OrdinalRegression"])
+@pytest.mark.parametrize("est", [BayesianDMIRL(), BradleyTerry(), OrdinalRegression(n_classes=3),
+                                 RaterDMIRL(max_iter=30), RatingRL(n_classes=3),
+                                 RankingLoss(n_classes=3)],
+                         ids=["BayesianDMIRL", "BradleyTerry", "OrdinalRegression", "RaterDMIRL",
+                              "RatingRL", "RankingLoss"])
 def test_passes_scikit_learn_estimator_checks(est):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

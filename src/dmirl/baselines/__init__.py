@@ -14,13 +14,21 @@ and declared parameters as the estimators do (:mod:`dmirl.estimators.base`):
   comparison, logistic regression on differences of discounted feature sums
   (:mod:`dmirl.baselines.preferences`);
 * :class:`OrdinalRegression` — scores as ordered ratings, a cumulative-link
-  logistic model (:mod:`dmirl.baselines.ordinal`).
+  logistic model (:mod:`dmirl.baselines.ordinal`);
+* :class:`RatingRL` — Rating-based RL's n-class loss on normalised returns
+  (White et al. 2024; :mod:`dmirl.baselines.rating_rl`);
+* :class:`RankingLoss` — an R4-style ranking loss through a soft sort
+  (:mod:`dmirl.baselines.ranking`);
+* :class:`GPReward` — a GP reward over states from return queries, IDRL's
+  model (Lindner et al. 2021; :mod:`dmirl.baselines.gp`).
 
 The score-based ones take ``fit(M, scores)`` like :class:`dmirl.DMIRL`; the
-MaxEnt ones take ``fit(trajectories, scores=None)`` because they need the
+MaxEnt ones take ``fit(trajectories, scores=None)`` and :class:`GPReward`
+``fit(trajectories, scores)`` because they need the
 trajectories' states and actions, not only ``M``.
 """
 
+from .gp import GPReward, state_kernel
 from .maxent import (
     MaxEntConvergenceWarning,
     MaxEntIRL,
@@ -31,17 +39,28 @@ from .maxent import (
 )
 from .ordinal import OrdinalConvergenceWarning, OrdinalRegression, rating_classes
 from .preferences import BradleyTerry, pairwise_comparisons
+from .ranking import RankingLoss, rank_intervals, ranking_loss, soft_rank
+from .rating_rl import RatingRL, class_boundaries, rating_rl_loss
 
 __all__ = [
     "BradleyTerry",
+    "GPReward",
     "MaxEntConvergenceWarning",
     "MaxEntIRL",
     "OrdinalConvergenceWarning",
     "OrdinalRegression",
+    "RankingLoss",
+    "RatingRL",
     "ScoreFilteredMaxEnt",
+    "class_boundaries",
     "demonstration_statistics",
     "pairwise_comparisons",
+    "rank_intervals",
+    "ranking_loss",
     "rating_classes",
+    "rating_rl_loss",
+    "soft_rank",
     "soft_values",
+    "state_kernel",
     "top_fraction_indices",
 ]

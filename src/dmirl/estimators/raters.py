@@ -249,6 +249,11 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
         self.max_iter = max_iter
         self.tol = tol
 
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.sparse = True  # M is densified: one row per score, few rows
+        return tags
+
     # -- fitting --------------------------------------------------------------
     @fit_context
     def fit(self, X, y, judges=None):
