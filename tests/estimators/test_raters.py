@@ -219,3 +219,13 @@ def test_clone_keeps_parameters():
     est = RaterDMIRL(reference="a", scale_prior_std=0.3)
     c = clone(est)
     assert c.get_params() == est.get_params()
+
+
+def test_origin_ridge_is_crossed_with_a_constant_feature():
+    """With a constant feature the judges' offsets and the reward's origin trade off;
+    the expanded step along it keeps the bound monotone and the sweeps few."""
+    X, y, judges, _ = _panel(n_items=20, k=3, seed=4)
+    X = np.column_stack([X, np.ones(len(X))])
+    est = RaterDMIRL(max_iter=300).fit(X, y, judges=judges)
+    assert est.converged_ and est.n_iter_ < 100
+    assert np.diff(est.elbo_history_).min() >= -1e-9 * abs(est.elbo_)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dmirl.ratings.calibration import calibrate
+from dmirl.ratings.calibration import calibrate, calibrate_scores
 
 
 def _affine_judges(rng, n_items=12, slopes=(1.0, 0.5, 2.0), shifts=(0.0, 3.0, -1.0)):
@@ -123,3 +123,49 @@ def test_calibrate_scores_on_parallel_arrays():
         calibrate_scores(judges, values, "gold")
     with pytest.raises(ValueError, match="values: expected one value per judge label"):
         calibrate_scores(judges[:3], values, "raw")
+
+
+# -- the rater model --------------------------------------------------------------------
+
+
+def _biased_panel(seed=0):
+    """Three judges with their own offset and stretch; judge 2 sees only the better half."""
+    rng = np.random.default_rng(seed)
+    truth = rng.normal(size=40)
+    order = np.argsort(truth)
+    seen = {0: np.arange(40), 1: np.arange(40), 2: order[20:]}
+    bias = {0: (0.0, 1.0), 1: (3.0, 2.0), 2: (-2.0, 0.5)}
+    rows = []
+    for j, items in seen.items():
+        a, b = bias[j]
+        for i in items:
+            rows.append((f"j{j}", int(i), a + b * truth[i] + rng.normal(0, 0.02)))
+    return rows, truth, bias
+
+
+def test_model_calibration_undoes_offsets_and_stretches_zscore_cannot():
+    from scipy.stats import pearsonr
+
+    rows, truth, bias = _biased_panel()
+    model = calibrate(rows, method="model")
+    z = calibrate(rows, method="zscore")
+    # every judge's calibrated values lie on one line against the truth
+    cal = np.array(model.values)
+    t = np.array([truth[r[1]] for r in rows])
+    assert pearsonr(cal, t).statistic > 0.999
+    assert pearsonr(np.array(z.values), t).statistic < 0.99  # judge 2 saw only good items
+    # slopes undo the stretches (up to the common map)
+    np.testing.assert_allclose(model.slope / model.slope[0],
+                               [1.0, 1 / 2.0, 1 / 0.5], rtol=0.05)
+    assert set(model.rule) == {"rater model"}
+
+
+def test_calibrate_scores_model_needs_the_items():
+    rows, _, _ = _biased_panel()
+    judges = [r[0] for r in rows]
+    values = [r[2] for r in rows]
+    with pytest.raises(ValueError, match="items: method='model' needs the item"):
+        calibrate_scores(judges, values, "model")
+    out, note = calibrate_scores(judges, values, "model", items=[r[1] for r in rows])
+    np.testing.assert_allclose(out, calibrate(rows, method="model").values)
+    assert note.startswith("model: 3 judges rater model")

@@ -32,7 +32,13 @@ Fit: variational Bayes, certified by a monotone bound
 The posterior is approximated by ``q(w) prod_j q(a_j, b_j) q(s2_j)`` and each
 factor is set in turn to its optimum given the others (coordinate ascent),
 so the evidence lower bound ``elbo_`` (``<= log p(v)``) never decreases;
-``elbo_history_`` records it after every sweep (a test checks it). The factors
+``elbo_history_`` records it after every sweep (a test checks it). After
+each sweep, parameter-expanded steps (Qi and Jaakkola 2007) move the whole
+posterior along the ridges of the likelihood -- the scale (``w -> c w``,
+``b_j -> b_j / c``) and, when some ``u`` has ``M u = 1``, the origin
+(``w -> w + d u``, ``a_j -> a_j - b_j d``) -- to the best point of the bound
+on them, in closed form; without them coordinate ascent crawls along those
+ridges for hundreds of sweeps. The factors
 are exact in closed form:
 
 * ``q(w)`` is Gaussian: :class:`~dmirl.BayesianDMIRL`'s posterior (in its
@@ -300,6 +306,13 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
 
         G = M @ M.T
         dG = np.diag(G).copy()
+        # a direction u with M u = 1 (a constant feature, or one-hot items) makes the
+        # origin a ridge of the bound too: u = M^T z with G z = 1
+        z_const, uu = None, 0.0
+        if ref is None:
+            z = np.linalg.lstsq(G, np.ones(n), rcond=None)[0]
+            if np.abs(G @ z - 1.0).max() < 1e-8:
+                z_const, uu = z, float(z.sum())  # ||u||^2 = z^T G z = z . 1
         stats = dict(
             n=counts.astype(float),
             Sv=np.bincount(jid, v, J), Sv2=np.bincount(jid, v * v, J))
@@ -370,10 +383,21 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
             elbo = float(-0.5 * n * _LOG2PI - 0.5 * (stats["n"] * Elog).sum()
                          - 0.5 * (lam * sse).sum() - kl_w - kl_ab.sum() - kl_s.sum())
             if ref is None:
-                # parameter expansion: the bound's best move along w -> c w, b -> b / c
-                # (the likelihood is invariant; only the priors and entropies change)
                 A = (M.shape[1] * tau2 - tau2 ** 2 * KinvG_tr
                      + tau2 ** 2 * float(dual @ G @ dual))
+                if z_const is not None:
+                    # parameter expansion along the origin: w -> w + d u, a_j -> a_j - b_j d
+                    mu = tau2 * float(dual.sum())  # E[w] . u, as M u = 1
+                    num = float(Eab.sum()) / sa2 - mu / tau2
+                    den = uu / tau2 + float(Eb2.sum()) / sa2
+                    d = num / den
+                    if 0.5 * num * num / den > 0:
+                        Ea2 = Ea2 - 2 * d * Eab + d * d * Eb2
+                        Ea, Eab = Ea - d * Eb, Eab - d * Eb2
+                        A += 2 * d * mu + d * d * uu
+                        elbo += 0.5 * num * num / den
+                # parameter expansion along the scale: w -> c w, b -> b / c
+                # (the likelihood is invariant; only the priors and entropies change)
                 c, gain = _expansion(Eb, Eb2, sb2, None if tau2_fixed is None else A / tau2,
                                      M.shape[1])
                 if gain > 0:

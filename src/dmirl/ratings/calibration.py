@@ -26,6 +26,18 @@ averaged per trajectory. Every mapping is a per-judge affine map
     it is negative (the judge then reads the scale backwards on the gold
     items); the per-judge ``rule`` says which case applied.
 
+``"model"``
+    Fit the rater model of :class:`dmirl.RaterDMIRL` -- score = ``a_j + b_j
+    f_i + noise_j`` with ``f_i`` the item's latent score (one-hot item
+    features) -- and map every judge's scores by ``(score - a_j) / b_j``; then
+    one affine map for everybody puts the result back on the study's scale
+    (the pooled mean and standard deviation of the raw scores; the model fixes
+    the latent scale only up to such a map). Unlike ``"zscore"`` it separates a
+    judge's bias from the items the judge happened to see (a judge who saw only
+    good trajectories is not shifted down). The rule names judges with fewer
+    than 3 scores (their map is mostly the prior's). Cost: the fit's dual form is
+    cubic in the number of scores (a few thousand at most).
+
 The consensus of a trajectory is the mean of its judges' calibrated scores
 (gold trajectories included; drop them before fitting if their reference
 scores should not leak into the learning). API: :func:`calibrate` ->
@@ -47,7 +59,7 @@ from ._rows import row_triplet, sorted_labels
 
 __all__ = ["METHODS", "Calibration", "calibrate", "calibrate_scores"]
 
-METHODS = ("raw", "zscore", "gold")
+METHODS = ("raw", "zscore", "gold", "model")
 
 
 @dataclass(frozen=True, eq=False)
@@ -137,7 +149,7 @@ def calibrate(rows: Iterable, method: str = "raw", gold: Mapping | None = None) 
         One row per score, as for :func:`dmirl.ratings.agreement.ratings_from_rows`
         (mapping rows have keys ``judge``, ``item`` or ``trajectory``,
         ``value``). A judge may score an item more than once; every row counts.
-    method : {"raw", "zscore", "gold"}
+    method : {"raw", "zscore", "gold", "model"}
         See the module docstring.
     gold : mapping item -> reference score, optional
         Required for ``method="gold"``: the reference scores of the gold
@@ -214,6 +226,9 @@ def calibrate(rows: Iterable, method: str = "raw", gold: Mapping | None = None) 
                     "gold scores all equal"
                 rule[j] = f"shift: {why}"
 
+    elif method == "model":
+        slope, intercept, rule = _rater_model(v, rj, ri, nj, len(I))
+
     cal = slope[rj] * v + intercept[rj]
     counts = np.bincount(ri, minlength=len(I))
     consensus = np.bincount(ri, weights=cal, minlength=len(I)) / counts
@@ -221,7 +236,40 @@ def calibrate(rows: Iterable, method: str = "raw", gold: Mapping | None = None) 
                        _ro(intercept), tuple(rule), _ro(n_gold, np.int64), _ro(cal))
 
 
-def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, scale=None):
+def _rater_model(v, rj, ri, n_judges, n_items):
+    """Per-judge ``slope, intercept, rule`` of the ``"model"`` calibration."""
+    import warnings
+
+    from ..estimators.raters import (
+        RaterConvergenceWarning,
+        RaterDMIRL,
+        UnderdeterminedJudgeWarning,
+    )
+
+    X = np.zeros((v.size, n_items))
+    X[np.arange(v.size), ri] = 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnderdeterminedJudgeWarning)
+        warnings.simplefilter("ignore", RaterConvergenceWarning)
+        model = RaterDMIRL().fit(X, v, judges=rj)
+    slope = 1.0 / model.scale_
+    intercept = -model.offset_ / model.scale_
+    # one map for everybody: back to the pooled mean and spread of the raw scores
+    c = slope[rj] * v + intercept[rj]
+    sd_c, sd_v = float(c.std()), float(v.std())
+    g = sd_v / sd_c if sd_c > 0 and sd_v > 0 else 1.0
+    intercept = g * intercept + float(v.mean()) - g * float(c.mean())
+    slope = g * slope
+    cnt = np.bincount(rj, minlength=n_judges)
+    rule = ["rater model: fewer than 3 scores (the prior's map)" if n < 3 else "rater model"
+            for n in cnt]
+    if not model.converged_:
+        rule = [r + " (not converged)" for r in rule]
+    return slope, intercept, rule
+
+
+def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, scale=None,
+                     items=None):
     """Per-score calibrated values from parallel arrays (no consensus step).
 
     For callers that keep one row per score (DM-IRL fitted on every score,
@@ -234,10 +282,13 @@ def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, s
         Judge label of each score.
     values : (m,) array
         The scores.
-    method : {"raw", "zscore", "gold"}
+    method : {"raw", "zscore", "gold", "model"}
     gold_reference : (m,) array, optional
         The reference score of the scored item when it is a gold item, NaN
         otherwise (needed for ``"gold"``).
+    items : (m,) array, optional
+        The item (trajectory) of each score: needed for ``"model"``, which
+        tells a judge's bias from the items' own scores.
     scale : (lo, hi), optional
         The study's scale; calibrated values are *not* clipped to it (clipping
         would bias the fit), the note says how many fall outside.
@@ -267,7 +318,15 @@ def calibrate_scores(judges, values, method: str = "raw", gold_reference=None, s
         gold = {i: float(r) for i, r in enumerate(ref) if np.isfinite(r)}
         if not gold:
             return v.copy(), "gold: no gold items scored yet, raw scores used"
-    cal = calibrate(zip(j, range(v.size), v), method=method, gold=gold)
+    if method == "model":
+        if items is None:
+            raise ValueError("items: method='model' needs the item of each score")
+        it = list(np.asarray(items).tolist())
+        if len(it) != v.size:
+            raise ValueError(f"items: expected {v.size} labels, got {len(it)}")
+        cal = calibrate(zip(j, it, v), method=method)
+    else:
+        cal = calibrate(zip(j, range(v.size), v), method=method, gold=gold)
     counts = {}
     for r in cal.rule:
         counts[r] = counts.get(r, 0) + 1
