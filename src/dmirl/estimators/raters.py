@@ -337,6 +337,10 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
             h = 1.0 / D
             if tau2_fixed is None:
                 tau2 = self._best_tau2(G, yeff, h, tau2)
+            # a relative floor of 1e-12 of tau^2 G's diagonal keeps K numerically
+            # positive definite (as BayesianDMIRL's); it binds only for near-exact scores
+            h = np.maximum(h, 1e-12 * tau2 * float(dG.max(initial=0.0)))
+            D = 1.0 / h
             K = tau2 * G + np.diag(h)
             L = sla.cho_factor(K, lower=True)
             dual = sla.cho_solve(L, yeff)
