@@ -15,6 +15,7 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
 * :class:`SyntheticJudge`, :class:`SimulatedRater` and friends — scores
   (``dmirl.ratings``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
+  :func:`epic_distance` — EPIC between two rewards (``dmirl.distances``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
 * ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
 * ``dmirl.hardness`` — the 3-SAT reduction;
@@ -28,7 +29,8 @@ optimal), :class:`SolverConvergenceWarning` (``solve`` stopped at ``max_iter``).
 The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
 
-from . import bounds, hardness, linalg, targeting  # noqa: F401  (submodules as dmirl.bounds, ...)
+from . import bounds, distances, hardness, linalg, targeting  # noqa: F401  (dmirl.bounds, ...)
+from .distances import epic_distance
 from .estimators import (
     DMIRL,
     DMIRLCV,
@@ -95,6 +97,7 @@ __all__ = [
     "discounted_occupancy",
     "discounted_visitation",
     "elastic_net",
+    "epic_distance",
     "feature_expectations",
     "feature_scale",
     "grid_mdp",
