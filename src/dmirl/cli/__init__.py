@@ -20,7 +20,7 @@ import warnings
 __all__ = ["UsageError", "main", "build_parser"]
 
 # Modules whose ``register`` adds command groups, in help order.
-_COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness", "judge", "compare")
+_COMMAND_MODULES = ("core", "terrain", "reproduce", "hardness", "judge", "compare", "bench")
 
 
 class UsageError(Exception):

@@ -220,7 +220,7 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
     prior_var_ : float
     elbo_ : float
         The evidence lower bound at the end.
-    elbo_history_ : (n_iter_,) ndarray
+    elbo_history_ : ndarray, one value per sweep
         The bound after every sweep (non-decreasing).
     n_iter_ : int
     converged_ : bool
