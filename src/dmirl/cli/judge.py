@@ -188,8 +188,9 @@ def register(sub) -> None:
                    help="scores CSV to write (written whole or not at all)")
     e.add_argument("--trajectories", type=Path, help="also write the trajectories CSV")
     e.add_argument("--features", type=Path, help="also write the features (.npy)")
-    e.add_argument("--calibration", choices=("raw", "zscore", "gold"), default="raw",
-                   help="scores as given (default), per-judge z-scored, or gold-calibrated")
+    e.add_argument("--calibration", choices=("raw", "zscore", "gold", "model"), default="raw",
+                   help="scores as given (default), per-judge z-scored, gold-calibrated, or "
+                        "mapped by the fitted rater model (docs/raters.md)")
     e.set_defaults(func=_export)
     st = jsub.add_parser("status", help="judges, trajectories, leases, the last fit",
                          description="How the study stands: judges done / in progress / "

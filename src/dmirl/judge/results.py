@@ -42,6 +42,8 @@ CALIBRATIONS = {
     "raw": "raw scores",
     "zscore": "per-judge z-scores (mean 0, spread 1 per judge, mapped back to the scale)",
     "gold": "gold-calibrated (a linear map per judge fitted on its gold items)",
+    "model": "rater model (each judge's offset, stretch and noise fitted with the items' "
+             "scores, RaterDMIRL)",
 }
 
 

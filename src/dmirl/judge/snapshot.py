@@ -55,7 +55,7 @@ def calibrated_values(snap: Snapshot, mode: str, scale=None):
     Parameters
     ----------
     snap : Snapshot
-    mode : {"raw", "zscore", "gold"}
+    mode : {"raw", "zscore", "gold", "model"}
         (:func:`dmirl.ratings.calibrate_scores`).
     scale : Scale, optional
         The study's scale; its range bounds the note's out-of-range count.
@@ -71,7 +71,8 @@ def calibrated_values(snap: Snapshot, mode: str, scale=None):
     if mode == "gold" and snap.value.size and not np.isfinite(snap.gold_reference).any():
         return snap.value.copy(), "gold: no gold items scored yet, raw scores used"
     return calibrate_scores(snap.judge, snap.value, mode, gold_reference=snap.gold_reference,
-                            scale=None if scale is None else (scale.lo, scale.hi))
+                            scale=None if scale is None else (scale.lo, scale.hi),
+                            items=snap.trajectory)
 
 
 def agreement_of(snap: Snapshot) -> dict:
