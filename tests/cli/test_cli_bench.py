@@ -22,6 +22,11 @@ def test_quick_bench_writes_csv_json_and_markdown(tmp_path, capsys):
         assert -1.0 <= float(r["tau"]) <= 1.0
     meta = json.loads((out / "bench.json").read_text())
     assert meta["n_fits"] == len(rows)
+    assert set(meta["fit_seconds_by_method"]) == set(METHODS)
+    # the CSV depends on the seed only: a second run writes the same bytes
+    again = tmp_path / "again"
+    assert main(["bench", "--quick", "--seeds", "1", "--out", str(again)]) == 0
+    assert (again / "bench.csv").read_bytes() == (out / "bench.csv").read_bytes()
     md = (out / "bench.md").read_text()
     assert "## Regret 1 - f" in md and "| grid | affine | 30 |" in md
     assert "wrote" in capsys.readouterr().out

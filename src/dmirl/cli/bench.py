@@ -1,7 +1,8 @@
 """``dmirl bench``: every rating method on the same tasks, raters and budgets (a door).
 
 Calls :func:`dmirl.experiments.protocols.rating_bench.run_bench` and writes
-``bench.csv`` (one row per fit), ``bench.json`` (the config and timing) and
+``bench.csv`` (one row per fit, the same for the same seeds), ``bench.json``
+(the config and timing) and
 ``bench.md`` (median regret, EPIC and Kendall's tau with bootstrap intervals)
 into ``--out``. No algorithm lives here.
 """
@@ -48,12 +49,18 @@ def _bench(args) -> int:
     wall = time.perf_counter() - t0
     os.makedirs(args.out, exist_ok=True)
     with open(os.path.join(args.out, "bench.csv"), "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        # timings go to bench.json: the CSV depends on the seeds only
+        fields = [k for k in rows[0] if k != "seconds"]
+        writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
+    seconds = {}
+    for r in rows:
+        seconds[r["method"]] = round(seconds.get(r["method"], 0.0) + r["seconds"], 3)
     meta = {"config": {k: list(v) if isinstance(v, tuple) else v
                        for k, v in vars(config).items()},
-            "seed": args.seed, "wall_seconds": round(wall, 2), "n_fits": len(rows)}
+            "seed": args.seed, "wall_seconds": round(wall, 2), "n_fits": len(rows),
+            "fit_seconds_by_method": seconds}
     with open(os.path.join(args.out, "bench.json"), "w", encoding="utf-8") as fh:
         json.dump(meta, fh, indent=2)
     md = [f"# dmirl bench{' --quick' if args.quick else ''}", "",
