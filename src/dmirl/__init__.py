@@ -6,13 +6,16 @@ The core (this package's top level) is pure numpy/scipy/scikit-learn:
   :func:`feature_expectations` — the tabular MDP engine (``dmirl.mdp``);
 * :class:`TrajectorySet`, :func:`rollout`, :func:`discounted_feature_sums` —
   trajectories and their discounted accrued features (``dmirl.trajectories``);
-* :class:`DMIRL`, :class:`DMIRLCV`, :class:`BayesianDMIRL` — the estimators, and
+* :class:`DMIRL`, :class:`DMIRLCV`, :class:`BayesianDMIRL`, :class:`RaterDMIRL` — the
+  estimators, and
   :func:`lasso`, :func:`lasso_path`, :func:`elastic_net` — their exact solvers
   for wide ``M`` (``dmirl.estimators``);
 * :class:`FeatureScaler`, :func:`feature_scale` — feature scaling from Phi
   (``dmirl.scaling``);
-* :class:`SyntheticJudge` and friends — scores (``dmirl.ratings``);
+* :class:`SyntheticJudge`, :class:`SimulatedRater` and friends — scores
+  (``dmirl.ratings``);
 * :func:`learning_score` — the paper's f (``dmirl.evaluation``);
+  :func:`epic_distance` — EPIC between two rewards (``dmirl.distances``);
 * ``dmirl.bounds`` — the a-posteriori bounds of Theorems 1 and 2;
 * ``dmirl.targeting`` — a policy aimed at a feature expectation (occupancy LP / MILP);
 * ``dmirl.hardness`` — the 3-SAT reduction;
@@ -26,13 +29,15 @@ optimal), :class:`SolverConvergenceWarning` (``solve`` stopped at ``max_iter``).
 The terrain domain is ``dmirl.terrain`` (images and features, built on the core).
 """
 
-from . import bounds, hardness, linalg, targeting  # noqa: F401  (submodules as dmirl.bounds, ...)
+from . import bounds, distances, hardness, linalg, targeting  # noqa: F401  (dmirl.bounds, ...)
+from .distances import epic_distance
 from .estimators import (
     DMIRL,
     DMIRLCV,
     BayesianDMIRL,
     LassoConvergenceWarning,
     RankDeficiencyWarning,
+    RaterDMIRL,
     ZeroWeightsWarning,
     elastic_net,
     lasso,
@@ -57,7 +62,13 @@ from .mdp import (
     random_mdp,
     solve,
 )
-from .ratings import SyntheticJudge, multiplicative_noise, quantise, true_scores
+from .ratings import (
+    SimulatedRater,
+    SyntheticJudge,
+    multiplicative_noise,
+    quantise,
+    true_scores,
+)
 from .scaling import FeatureScaler, feature_scale
 from .trajectories import (
     TrajectorySet,
@@ -75,7 +86,9 @@ __all__ = [
     "FeatureScaler",
     "LassoConvergenceWarning",
     "RankDeficiencyWarning",
+    "RaterDMIRL",
     "ScoreRangeWarning",
+    "SimulatedRater",
     "SolverConvergenceWarning",
     "SyntheticJudge",
     "TabularMDP",
@@ -84,6 +97,7 @@ __all__ = [
     "discounted_occupancy",
     "discounted_visitation",
     "elastic_net",
+    "epic_distance",
     "feature_expectations",
     "feature_scale",
     "grid_mdp",
