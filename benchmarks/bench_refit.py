@@ -7,7 +7,7 @@ of ``--trajectories`` random walks scored about ``scores / trajectories`` times,
 noisy judge), after one warm-up refit that fills the per-study caches (the image, f's
 floor and roof), as the server's refit thread does. Prints the median wall time and
 the median of every stage, and the ratio of the total to the plain ``DMIRL.fit`` on
-the same inputs (the peer measured in the same run).
+the same inputs (the refit's own estimator, cloned: the peer measured in the same run).
 
     python benchmarks/bench_refit.py [--scores 1000] [--trajectories 200] [--repeats 5]
                                      [--method l2] [--features expanded]
@@ -53,12 +53,14 @@ def main(argv=None):
     p.add_argument("--trajectories", type=int, default=200)
     p.add_argument("--length", type=int, default=30)
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--method", default="l2")
+    p.add_argument("--method", default="auto", help="the refit's method (default: the "
+                   "judge app's, 'auto': dmirl learn's defaults)")
     p.add_argument("--features", default="expanded")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
 
-    from dmirl import DMIRL
+    from sklearn.base import clone
+
     from dmirl.judge.live import refit_summary
 
     study, true_v = _study(args.features, args.trajectories, args.length, args.seed)
@@ -74,8 +76,9 @@ def main(argv=None):
         totals.append(time.perf_counter() - t0)
         for k, v in out["summary"]["timings"].items():
             stages.setdefault(k, []).append(v)
+        peer = clone(out["model"])  # the refit's own estimator, fitted alone
         t0 = time.perf_counter()
-        DMIRL(method=args.method).fit(study.psi[ids], values)
+        peer.fit(study.psi[ids], values)
         fits.append(time.perf_counter() - t0)
     S, k = study.mdp.features.shape
     mt, mf = statistics.median(totals), statistics.median(fits)
@@ -86,7 +89,7 @@ def main(argv=None):
     for k_, v in stages.items():
         if k_ != "total":
             print(f"  {k_:<7} median {statistics.median(v) * 1e3:8.1f} ms")
-    print(f"  DMIRL.fit alone, same inputs: median {mf * 1e3:.1f} ms "
+    print(f"  {type(out['model']).__name__}.fit alone, same inputs: median {mf * 1e3:.1f} ms "
           f"(refit / fit = {mt / mf:.1f}x)")
 
 
