@@ -32,6 +32,11 @@ __all__ = ["LifecycleStore", "STUDY_STATES"]
 STUDY_STATES = ("open", "paused", "closed")
 
 
+_LIVE_SESSION = (sa.select(sessions_table, judges_table.c.revoked_at.label("judge_revoked"))
+                 .outerjoin(judges_table, judges_table.c.id == sessions_table.c.judge_id)
+                 .where(sessions_table.c.id_hash == sa.bindparam("h")))
+
+
 def _hash(token: str) -> str:
     return hashlib.sha256(token.encode("utf-8")).hexdigest()  # as storage.hash_token
 
@@ -42,7 +47,7 @@ class LifecycleStore:
     # ---------------------------------------------------------------- state rows
     def state(self, key: str, default=None):
         """The value (text) of a state key, or ``default``."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             v = conn.execute(sa.select(state_table.c.value).where(
                 state_table.c.key == key)).scalar()
         return default if v is None else v
@@ -94,25 +99,31 @@ class LifecycleStore:
         self.set_state("study_state", value, now)
 
     # ------------------------------------------------------------------ sessions
-    def live_session(self, session_id: str, now: float, ttl: float):
+    def live_session(self, session_id: str, now: float, ttl: float, touch: bool = True):
         """The session if it has not ended, was used within ``ttl`` seconds and its
-        principal is not revoked; its last use slides forward (at most one write a
-        minute per session). None otherwise."""
-        s, j = sessions_table, judges_table
-        h = _hash(session_id)
-        with self._reader.connect() as conn:
-            row = conn.execute(sa.select(s, j.c.revoked_at.label("judge_revoked"))
-                               .outerjoin(j, j.c.id == s.c.judge_id)
-                               .where(s.c.id_hash == h)).first()
+        principal is not revoked; None otherwise. With ``touch``, its last use slides
+        forward (at most one write a minute per session, :meth:`touch_due`); without,
+        the caller records it in its own transaction (``submit_score(touch=)``)."""
+        s = sessions_table
+        with self.read() as conn:
+            row = conn.execute(_LIVE_SESSION, {"h": _hash(session_id)}).first()
         if row is None or row.ended_at is not None or row.judge_revoked is not None:
             return None
         seen = row.created_at if row.last_seen_at is None else row.last_seen_at
         if now - seen > ttl:
             return None
-        if now - seen > min(60.0, ttl / 10.0):
+        if touch and self.touch_due(row, now, ttl):
             with self.engine.begin() as conn:
-                conn.execute(s.update().where(s.c.id_hash == h).values(last_seen_at=now))
+                conn.execute(s.update().where(s.c.id_hash == row.id_hash).values(
+                    last_seen_at=now))
         return row
+
+    @staticmethod
+    def touch_due(row, now: float, ttl: float) -> bool:
+        """Whether a live session's last use should be moved to ``now`` (a minute, or a
+        tenth of the TTL, since the last write)."""
+        seen = row.created_at if row.last_seen_at is None else row.last_seen_at
+        return now - seen > min(60.0, ttl / 10.0)
 
     def end_session(self, session_id: str, now=None) -> None:
         """Log out: the session is over (its row stays)."""
@@ -161,7 +172,7 @@ class LifecycleStore:
         effective = self.effective_rows
         now = time.time() if now is None else now
         sc, c, s, j = scores_table, cant_judge_table, slots_table, judges_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             done = {}
             for table in (sc, c):
                 for jid, n in conn.execute(sa.select(table.c.judge_id, sa.func.count())

@@ -150,16 +150,19 @@ class Assigner:
         self.rng.shuffle(rest)
         return ordered + rest
 
-    def next_claim(self, judge_id: int, now: float, *, with_done=None) -> NextClaim:
+    def next_claim(self, judge_id: int, now: float, *, with_done=None,
+                   done: int | None = None) -> NextClaim:
         """The judge's current claim, or a new one, with why and the judge's progress.
 
+        ``done``: the judge's finished tasks when the caller has just counted them
+        (:meth:`~dmirl.judge.storage.Storage.n_done`), else they are counted here.
         ``with_done`` is deprecated and ignored: the result always carries ``done``.
         """
         if with_done is not None:
             warnings.warn("Assigner.next_claim(with_done=) is deprecated and ignored; "
                           "next_claim returns a NextClaim with claim, reason and done",
                           DeprecationWarning, stacklevel=2)
-        done = self.storage.n_done(judge_id)
+        done = self.storage.n_done(judge_id) if done is None else int(done)
         current = self.storage.current_claims(judge_id, now)
         if current:
             return NextClaim(current[0], "current", done)

@@ -34,9 +34,10 @@ from .links import absolute
 
 __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin_post",
            "admin_session", "any_session", "context", "json_body", "json_ok", "judge_post",
-           "judge_session", "submission_id", "json_depth", "parse_json_object",
-           "MAX_DEPTH", "MAX_NUMBER_CHARS", "POLL_AFTER", "session_of", "AdminPost", "AdminSession", "AnySession",
-           "Body", "Context", "JudgePost", "JudgeSession", "SubmissionId"]
+           "judge_session", "judge_score_post", "submission_id", "json_depth",
+           "parse_json_object", "MAX_DEPTH", "MAX_NUMBER_CHARS", "POLL_AFTER", "session_of",
+           "AdminPost", "AdminSession", "AnySession",
+           "Body", "Context", "JudgePost", "JudgeScorePost", "JudgeSession", "SubmissionId"]
 
 JUDGE_COOKIE = "dmirl_judge"
 ADMIN_COOKIE = "dmirl_admin"
@@ -185,12 +186,12 @@ async def context(request: Request) -> AppContext:
 Context = Annotated[AppContext, Depends(context)]
 
 
-def _session(request, ctx, cookie):
+def _session(request, ctx, cookie, touch=True):
     """The live session of the cookie (not ended, used within the TTL, not revoked)."""
     sid = request.cookies.get(cookie)
     if not sid or len(sid) > 200:
         return None
-    return ctx.storage.live_session(sid, ctx.clock(), ctx.session_ttl)
+    return ctx.storage.live_session(sid, ctx.clock(), ctx.session_ttl, touch=touch)
 
 
 def session_of(request: Request, ctx: AppContext, cookie: str):
@@ -200,7 +201,11 @@ def session_of(request: Request, ctx: AppContext, cookie: str):
 
 def judge_session(request: Request, ctx: Context):
     """The judge's session (401 without one, 403 for an admin session)."""
-    s = _session(request, ctx, JUDGE_COOKIE)
+    return _judge_session(request, ctx, True)
+
+
+def _judge_session(request, ctx, touch):
+    s = _session(request, ctx, JUDGE_COOKIE, touch)
     if s is None or s.judge_id is None:
         if _session(request, ctx, ADMIN_COOKIE) is not None:
             raise JudgeAppError(403, "this is an admin session; judges' pages need a "
@@ -254,7 +259,19 @@ def admin_post(request: Request, s: AdminSession):
     return s
 
 
+def judge_score_post(request: Request, ctx: Context):
+    """:func:`judge_post` for a request that writes one transaction: the session's last
+    use is left to that transaction (``request.state.session_touch``: the session's
+    hash when its last use is due to move, else None), so the request makes one commit."""
+    s = _judge_session(request, ctx, False)
+    _check_csrf(request, s)
+    due = ctx.storage.touch_due(s, ctx.clock(), ctx.session_ttl)
+    request.state.session_touch = s.id_hash if due else None
+    return s
+
+
 JudgePost = Annotated[Any, Depends(judge_post)]
+JudgeScorePost = Annotated[Any, Depends(judge_score_post)]
 AdminPost = Annotated[Any, Depends(admin_post)]
 
 

@@ -43,6 +43,23 @@ from .storage import Conflict, NotClaimed, effective, hash_token
 __all__ = ["ProtocolRecords", "ProtocolItem", "task_token"]
 
 
+def _n_effective(t):
+    return (sa.select(sa.func.count()).select_from(t)
+            .where((t.c.judge_id == sa.bindparam("judge_id")) & effective(t)).scalar_subquery())
+
+
+# Statements of every request, built once.
+_N_EFFECTIVE = sa.select(_n_effective(scores_table), _n_effective(cant_judge_table))
+_FIRST = claims_log_table.alias("first")
+_CLAIM_FOR_TASK = sa.select(
+    claims_log_table.c.trajectory_id,
+    sa.select(sa.func.min(_FIRST.c.claimed_at)).where(
+        (_FIRST.c.judge_id == claims_log_table.c.judge_id)
+        & (_FIRST.c.trajectory_id == claims_log_table.c.trajectory_id)).scalar_subquery()
+).where((claims_log_table.c.claim_id == sa.bindparam("task_id"))
+        & (claims_log_table.c.judge_id == sa.bindparam("judge_id")))
+
+
 def task_token() -> str:
     """A fresh opaque task id, the shape of every claim id (24 URL-safe characters)."""
     return secrets.token_urlsafe(18)
@@ -68,7 +85,7 @@ class ProtocolRecords:
 
     def __init__(self, storage):
         self.storage = storage
-        self.engine, self._reader = storage.engine, storage.reader
+        self.engine, self.read = storage.engine, storage.read
 
     # ------------------------------------------------------------- the items
     def add_protocol_items(self, kind: str, sequences, references) -> int:
@@ -90,7 +107,7 @@ class ProtocolRecords:
     def protocol_items(self, kind: str) -> list:
         """The items of ``kind`` in order: rows ``id, position, states (list), reference``."""
         p = protocol_items_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             rows = conn.execute(sa.select(p).where(p.c.kind == kind)
                                 .order_by(p.c.position)).all()
         return [ProtocolItem(r.id, r.position, json.loads(r.states), r.reference) for r in rows]
@@ -101,7 +118,7 @@ class ProtocolRecords:
         practice walk is answered. A row of ``dmirl_practice``."""
         pr, p = practice_table, protocol_items_table
         for _ in range(3):
-            with self._reader.connect() as conn:
+            with self.read() as conn:
                 row = conn.execute(sa.select(pr).where(
                     (pr.c.judge_id == judge_id) & pr.c.answered_at.is_(None))
                     .order_by(pr.c.id).limit(1)).first()
@@ -125,7 +142,7 @@ class ProtocolRecords:
         """The practice row of an opaque task id, with the item's ``reference`` and
         ``states``; None for an unknown id."""
         pr, p = practice_table, protocol_items_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(pr, p.c.reference, p.c.states)
                                 .join(p, p.c.id == pr.c.item_id)
                                 .where(pr.c.task_id == str(task_id))).first()
@@ -165,19 +182,19 @@ class ProtocolRecords:
              .join(p, p.c.id == pr.c.item_id).where(pr.c.answered_at.is_not(None)))
         if judge_id is not None:
             q = q.where(pr.c.judge_id == judge_id)
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(q.order_by(pr.c.id)).all()
 
     # ------------------------------------------------- qualification and exit
     def judge_protocol(self, judge_id: int):
         """The judge's ``qualified, decided_at, exit_answer, exit_at`` row, or None."""
         jp = judge_protocol_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(jp).where(jp.c.judge_id == judge_id)).first()
 
     def judge_protocols(self) -> dict:
         """Every judge's protocol row, by judge id."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return {r.judge_id: r for r in conn.execute(sa.select(judge_protocol_table)).all()}
 
     def _protocol_write(self, judge_id, column, values):
@@ -213,15 +230,13 @@ class ProtocolRecords:
     # ------------------------------------------------------------- counting
     def n_effective(self, judge_id: int) -> tuple[int, int]:
         """The judge's effective ``(scores, "can't judge" records)``."""
-        with self._reader.connect() as conn:
-            return tuple(int(conn.execute(sa.select(sa.func.count()).select_from(t).where(
-                (t.c.judge_id == judge_id) & effective(t))).scalar())
-                for t in (scores_table, cant_judge_table))
+        with self.read() as conn:
+            return tuple(int(n) for n in conn.execute(_N_EFFECTIVE, {"judge_id": judge_id}).one())
 
     def gold_answers(self, judge_id: int) -> list:
         """The judge's effective scores on gold items: ``(value, gold_score)`` pairs."""
         sc, t = scores_table, trajectories_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return [tuple(r) for r in conn.execute(
                 sa.select(sc.c.value, t.c.gold_score).join(t, t.c.id == sc.c.trajectory_id)
                 .where((sc.c.judge_id == judge_id) & t.c.gold_score.is_not(None)
@@ -231,14 +246,10 @@ class ProtocolRecords:
         """``(trajectory_id, first_seen)`` of the judge's claim ``task_id``: the
         trajectory, and when the judge was first handed it (any claim); None if the
         judge never held that claim."""
-        with self._reader.connect() as conn:
-            tid = conn.execute(sa.select(claims_log_table.c.trajectory_id).where(
-                (claims_log_table.c.claim_id == str(task_id)) & (claims_log_table.c.judge_id == judge_id))).scalar()
-            if tid is None:
-                return None
-            first = conn.execute(sa.select(sa.func.min(claims_log_table.c.claimed_at)).where(
-                (claims_log_table.c.judge_id == judge_id) & (claims_log_table.c.trajectory_id == tid))).scalar()
-        return int(tid), float(first)
+        with self.read() as conn:
+            row = conn.execute(_CLAIM_FOR_TASK, {"task_id": str(task_id),
+                                                 "judge_id": judge_id}).first()
+        return None if row is None else (int(row[0]), float(row[1]))
 
     # ------------------------------------------------------------ open link
     def open_seat(self, participant: str, name: str, params: dict, max_judges, now: float):
@@ -249,7 +260,7 @@ class ProtocolRecords:
         """
         o = open_seats_table
         for _ in range(20):
-            with self._reader.connect() as conn:
+            with self.read() as conn:
                 jid = conn.execute(sa.select(o.c.judge_id).where(
                     o.c.participant == participant)).scalar()
                 if jid is not None:
@@ -273,7 +284,7 @@ class ProtocolRecords:
     def open_seats(self) -> dict:
         """``judge_id -> (seat, participant)`` of every open-link participant."""
         o = open_seats_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return {r.judge_id: (r.seat, r.participant)
                     for r in conn.execute(sa.select(o).order_by(o.c.seat)).all()}
 

@@ -56,10 +56,10 @@ import time
 from dataclasses import dataclass
 
 import sqlalchemy as sa
-from sqlalchemy import event
 from sqlalchemy.exc import IntegrityError
 
 from ._lifecycle import STUDY_STATES, LifecycleStore
+from .engines import ReadPin, make_engines
 from .schema import (
     MIGRATIONS,
     SCHEMA_VERSION,
@@ -196,6 +196,27 @@ def effective(table):
                               & (a.c.target_id == table.c.id))
 
 
+# The statements of the score's transaction, built once (SQLAlchemy caches their
+# compiled form; psycopg prepares them on the server after a few uses).
+_P = sa.bindparam
+_SUBMISSION = sa.select(submissions_table).where(
+    (submissions_table.c.judge_id == _P("judge_id"))
+    & (submissions_table.c.client_submission_id == _P("csid")))
+_INSERT_SUBMISSION = submissions_table.insert()
+_ACK_SUBMISSION = submissions_table.update().where(submissions_table.c.id == _P("sub")).values(
+    target_id=_P("b_target"), ack=_P("b_ack"))
+_TOUCH_SESSION = sessions_table.update().where(sessions_table.c.id_hash == _P("h")).values(
+    last_seen_at=_P("b_now"))
+_HELD_SLOT = (sa.select(slots_table, trajectories_table.c.ext_id)
+              .join(trajectories_table, trajectories_table.c.id == slots_table.c.trajectory_id)
+              .where((slots_table.c.trajectory_id == _P("trajectory_id"))
+                     & held_by(_P("judge_id"), _P("now"))))
+_INSERT_SCORE = scores_table.insert()
+_FINISH_SCORE = slots_table.update().where(
+    (slots_table.c.id == _P("slot")) & (slots_table.c.claim_id == _P("claim"))
+    & held_by(_P("b_judge"), _P("now"))).values(done_kind="score", done_id=_P("b_done"))
+
+
 # ---------------------------------------------------------------------------- storage
 class Storage(LifecycleStore):
     """A study's database.
@@ -220,42 +241,37 @@ class Storage(LifecycleStore):
                 if not Path(path).exists():
                     raise FileNotFoundError(f"--db: {path}: no such study database "
                                             "(make one with dmirl judge init)")
-            self.engine = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
-                                           pool_timeout=60)
-            self._reader = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
-                                            pool_timeout=60)
-            _sqlite_pragmas(self.engine, immediate=True)
-            _sqlite_pragmas(self._reader, immediate=False)
-        else:
-            self.engine = sa.create_engine(self.url, pool_size=pool_size, max_overflow=20,
-                                           pool_pre_ping=True)
-            self._reader = self.engine
+        self.engine, self._reader = make_engines(self.url, pool_size)
+        self._pin = ReadPin(self._reader)
+        #: A connection for reads, and the block that keeps one for a request's reads
+        #: (:class:`dmirl.judge.engines.ReadPin`).
+        self.read, self.pinned = self._pin.read, self._pin.pinned
         self.migrate(create=create)
         self._config = None
 
     @property
     def reader(self):
         """The engine for reads (on SQLite a second pool whose transactions take no write
-        lock; elsewhere the one engine)."""
+        lock; on PostgreSQL the engine's pool in autocommit mode)."""
         return self._reader
     #: The rows of a table that count (rule 3), for the mixin's queries.
     effective_rows = staticmethod(effective)
 
     def close(self):
         self.engine.dispose()
-        if self._reader is not self.engine:
+        if self.is_sqlite:
             self._reader.dispose()
 
     # ------------------------------------------------------------------- schema
     def schema_version(self) -> int:
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             if not sa.inspect(conn).has_table("dmirl_schema_migrations"):
                 return 0
             v = conn.execute(sa.select(sa.func.max(migrations_table.c.version))).scalar()
             return int(v or 0)
 
     def _applied_versions(self) -> set:
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return set(conn.execute(sa.select(migrations_table.c.version)).scalars())
 
     def migrate(self, create: bool = False) -> int:
@@ -293,7 +309,7 @@ class Storage(LifecycleStore):
 
     def config(self) -> dict:
         if self._config is None:
-            with self._reader.connect() as conn:
+            with self.read() as conn:
                 rows = conn.execute(sa.select(config_table)).all()
             self._config = {r.key: json.loads(r.value) for r in rows}
         return self._config
@@ -308,7 +324,7 @@ class Storage(LifecycleStore):
         self._config = None
 
     def blob(self, name: str) -> bytes | None:
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(blobs_table.c.data).where(
                 blobs_table.c.name == name)).scalar()
 
@@ -356,19 +372,19 @@ class Storage(LifecycleStore):
 
     def trajectories(self):
         """All trajectories: ``(ext_ids, state lists, gold scores (None for ordinary))``."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             rows = conn.execute(sa.select(trajectories_table).order_by(
                 trajectories_table.c.id)).all()
         return ([r.ext_id for r in rows], [json.loads(r.states) for r in rows],
                 [r.gold_score for r in rows])
 
     def trajectory(self, tid: int):
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(trajectories_table).where(
                 trajectories_table.c.id == tid)).first()
 
     def trajectory_by_ext(self, ext_id: str):
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(trajectories_table).where(
                 trajectories_table.c.ext_id == str(ext_id))).first()
 
@@ -393,7 +409,7 @@ class Storage(LifecycleStore):
     def principal_for_token(self, token: str):
         """``("judge", judge_id)``, ``("admin", None)`` or None for an unknown token."""
         h = hash_token(token)
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             jid = conn.execute(sa.select(judges_table.c.id).where(
                 (judges_table.c.token_hash == h) & judges_table.c.revoked_at.is_(None))).scalar()
             if jid is not None:
@@ -415,17 +431,17 @@ class Storage(LifecycleStore):
         return sid, csrf
 
     def session(self, session_id: str):
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(sessions_table).where(
                 sessions_table.c.id_hash == hash_token(session_id))).first()
 
     def judge(self, judge_id: int):
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(judges_table).where(
                 judges_table.c.id == judge_id)).first()
 
     def judges(self):
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(judges_table).order_by(judges_table.c.id)).all()
 
     def set_judge_params(self, judge_id: int, params: dict) -> None:
@@ -447,7 +463,7 @@ class Storage(LifecycleStore):
     def current_claims(self, judge_id: int, now: float) -> list[Claim]:
         """The judge's unexpired, unfinished claims, newest first."""
         s, t = slots_table, trajectories_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             rows = conn.execute(
                 sa.select(s.c.id, s.c.claim_id, s.c.trajectory_id, s.c.claimed_at,
                           s.c.lease_expires_at, t.c.ext_id, t.c.gold_score)
@@ -471,7 +487,7 @@ class Storage(LifecycleStore):
             (s.c.judge_id == judge_id)
             & (s.c.done_kind.is_not(None) | (s.c.lease_expires_at >= now)))
         cant = sa.select(c.c.trajectory_id).where((c.c.judge_id == judge_id) & effective(c))
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             ordinary = conn.execute(
                 sa.select(s.c.trajectory_id).distinct().where(
                     (s.c.slot_no >= 0) & open_slot(now) & s.c.trajectory_id.not_in(mine)
@@ -540,17 +556,15 @@ class Storage(LifecycleStore):
 
     def n_done(self, judge_id: int) -> int:
         """Effective scores plus effective "can't judge" records of the judge."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return sum(int(conn.execute(sa.select(sa.func.count()).select_from(table).where(
                 (table.c.judge_id == judge_id) & effective(table))).scalar())
                 for table in (scores_table, cant_judge_table))
 
     # -------------------------------------------------------------- submissions
     def _replay(self, judge_id, csid, fingerprint):
-        with self._reader.connect() as conn:
-            row = conn.execute(sa.select(submissions_table).where(
-                (submissions_table.c.judge_id == judge_id)
-                & (submissions_table.c.client_submission_id == csid))).first()
+        with self.read() as conn:
+            row = conn.execute(_SUBMISSION, {"judge_id": judge_id, "csid": csid}).first()
         if row is None:
             return None
         if row.fingerprint != fingerprint:
@@ -558,27 +572,29 @@ class Storage(LifecycleStore):
                            "submission")
         return json.loads(row.ack)
 
-    def _submit(self, judge_id, csid, kind, fingerprint, now, record):
+    def _submit(self, judge_id, csid, kind, fingerprint, now, record, touch=None):
         """Store a submission once per ``client_submission_id``; ``(ack, replayed)``.
 
         ``record(conn, submission_id) -> (target_id, ack)`` writes the record. The
-        submission row (taken first, so a racing copy waits on its unique index), the
-        record and the acknowledgement are one transaction (rules 4 and 5).
+        submission row (inserted first: a retry fails on its unique index, and a racing
+        copy waits on it until the first commits, then fails; either is answered from
+        the stored row), the record and the acknowledgement are one transaction and one
+        commit (rules 4 and 5). ``touch``: the hash of a session whose last use moves to
+        ``now`` in the same transaction.
         """
-        replay = self._replay(judge_id, csid, fingerprint)
-        if replay is not None:
-            return replay, True
-        st = submissions_table
         try:
             with self.engine.begin() as conn:
-                sub = conn.execute(st.insert().values(
-                    judge_id=judge_id, client_submission_id=csid, kind=kind,
-                    fingerprint=fingerprint, ack="", created_at=now)).inserted_primary_key[0]
+                sub = conn.execute(_INSERT_SUBMISSION, {
+                    "judge_id": judge_id, "client_submission_id": csid, "kind": kind,
+                    "fingerprint": fingerprint, "ack": "", "created_at": now}
+                ).inserted_primary_key[0]
                 target_id, ack = record(conn, sub)
-                conn.execute(st.update().where(st.c.id == sub).values(
-                    target_id=target_id, ack=json.dumps(ack)))
+                conn.execute(_ACK_SUBMISSION, {"sub": sub, "b_target": target_id,
+                                               "b_ack": json.dumps(ack)})
+                if touch is not None:
+                    conn.execute(_TOUCH_SESSION, {"h": touch, "b_now": now})
         except IntegrityError:
-            # a concurrent copy of the same submission committed first
+            # this submission was stored before (a retry), or a copy committed first
             replay = self._replay(judge_id, csid, fingerprint)
             if replay is None:
                 raise
@@ -586,10 +602,11 @@ class Storage(LifecycleStore):
         return ack, False
 
     def _held_slot(self, conn, judge_id, trajectory_id, now):
-        """The judge's live slot on the trajectory, or the right error."""
+        """The judge's live slot on the trajectory (with the trajectory's ``ext_id``), or
+        the right error."""
         s = slots_table
-        row = conn.execute(sa.select(s).where(
-            (s.c.trajectory_id == trajectory_id) & held_by(judge_id, now))).first()
+        row = conn.execute(_HELD_SLOT, {"trajectory_id": trajectory_id, "judge_id": judge_id,
+                                        "now": now}).first()
         if row is not None:
             return row
         ever = conn.execute(sa.select(sa.func.count()).select_from(claims_log_table).where(
@@ -621,28 +638,33 @@ class Storage(LifecycleStore):
             trajectories_table.c.id == trajectory_id)).scalar()
 
     def submit_score(self, judge_id: int, trajectory_id: int, value: float, csid: str,
-                     now: float):
-        """Store one score (one transaction); returns ``(ack, replayed)``.
+                     now: float, touch: str | None = None):
+        """Store one score (one transaction, one commit); returns ``(ack, replayed)``.
 
         Raises :class:`NotClaimed`, :class:`ClaimExpired` or :class:`Conflict`
-        (nothing is stored then).
+        (nothing is stored then). ``touch``: a session's hash whose last use is
+        recorded in the same transaction (:meth:`live_session` with ``touch=False``).
         """
         fp = json.dumps(["score", int(trajectory_id), float(value)])
 
         def record(conn, _sub):
             slot = self._held_slot(conn, judge_id, trajectory_id, now)
-            score_id = conn.execute(scores_table.insert().values(
-                judge_id=judge_id, trajectory_id=trajectory_id, value=float(value),
-                submitted_at=now, client_submission_id=csid, claim_id=slot.claim_id)
-            ).inserted_primary_key[0]
-            self._finish_slot(conn, slot, judge_id, now,
-                              {"done_kind": "score", "done_id": score_id})
+            score_id = conn.execute(_INSERT_SCORE, {
+                "judge_id": judge_id, "trajectory_id": trajectory_id, "value": float(value),
+                "submitted_at": now, "client_submission_id": csid,
+                "claim_id": slot.claim_id}).inserted_primary_key[0]
+            n = conn.execute(_FINISH_SCORE, {"slot": slot.id, "claim": slot.claim_id,
+                                             "b_judge": judge_id, "now": now,
+                                             "b_done": score_id}).rowcount
+            if n != 1:
+                raise ClaimExpired("trajectory_id: your claim on this trajectory expired "
+                                   "while you submitted; load the next one")
             return score_id, {"ok": True, "kind": "score", "score_id": int(score_id),
-                              "trajectory_id": self._ext_id(conn, trajectory_id),
+                              "trajectory_id": slot.ext_id,
                               "value": float(value), "submitted_at": now,
                               "client_submission_id": csid}
 
-        return self._submit(judge_id, csid, "score", fp, now, record)
+        return self._submit(judge_id, csid, "score", fp, now, record, touch)
 
     def submit_cant_judge(self, judge_id: int, trajectory_id: int, csid: str, now: float,
                           cap: int | None = None):
@@ -670,7 +692,7 @@ class Storage(LifecycleStore):
                 "judge_id": None, "claim_id": None, "claimed_at": None,
                 "lease_expires_at": None})
             return cid, {"ok": True, "kind": "cant_judge", "cant_judge_id": int(cid),
-                         "trajectory_id": self._ext_id(conn, trajectory_id),
+                         "trajectory_id": slot.ext_id,
                          "submitted_at": now, "client_submission_id": csid}
 
         return self._submit(judge_id, csid, "cant", fp, now, record)
@@ -736,7 +758,7 @@ class Storage(LifecycleStore):
             client_submission_id, gold_score``.
         """
         sc, t = scores_table, trajectories_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(
                 sa.select(sc.c.id, sc.c.judge_id, sc.c.trajectory_id, t.c.ext_id, sc.c.value,
                           sc.c.submitted_at, sc.c.client_submission_id, t.c.gold_score)
@@ -747,7 +769,7 @@ class Storage(LifecycleStore):
         """"Can't judge" records without an undo, in submission order (``id, judge_id,
         trajectory_id, ext_id, submitted_at, client_submission_id``)."""
         c, t = cant_judge_table, trajectories_table
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(
                 sa.select(c.c.id, c.c.judge_id, c.c.trajectory_id, t.c.ext_id,
                           c.c.submitted_at, c.c.client_submission_id)
@@ -756,12 +778,12 @@ class Storage(LifecycleStore):
 
     def all_score_rows(self):
         """Every score row ever stored (undone ones too), for audits and tests."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return conn.execute(sa.select(scores_table).order_by(scores_table.c.id)).all()
 
     def change_counter(self) -> int:
         """A number that grows with every stored submission (drives the refit)."""
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return int(conn.execute(sa.select(sa.func.coalesce(
                 sa.func.max(submissions_table.c.id), 0))).scalar())
 
@@ -769,23 +791,6 @@ class Storage(LifecycleStore):
         """``PRAGMA integrity_check`` on SQLite ("ok" when sound); "ok" elsewhere."""
         if not self.is_sqlite:
             return "ok"
-        with self._reader.connect() as conn:
+        with self.read() as conn:
             return str(conn.exec_driver_sql("PRAGMA integrity_check").scalar())
 
-
-def _sqlite_pragmas(engine, immediate: bool):
-    @event.listens_for(engine, "connect")
-    def _connect(dbapi_conn, _record):
-        # the driver's own transaction handling off: SQLAlchemy's begin event below
-        # emits BEGIN (IMMEDIATE for writers, so concurrent writers queue on the lock)
-        dbapi_conn.isolation_level = None
-        cur = dbapi_conn.cursor()
-        cur.execute("PRAGMA journal_mode=WAL")
-        cur.execute("PRAGMA synchronous=FULL")
-        cur.execute("PRAGMA foreign_keys=ON")
-        cur.execute("PRAGMA busy_timeout=60000")
-        cur.close()
-
-    @event.listens_for(engine, "begin")
-    def _begin(conn):
-        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")

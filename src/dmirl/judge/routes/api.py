@@ -13,7 +13,7 @@ judge" cap, the minimum viewing time and the completion code.
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 from starlette.concurrency import run_in_threadpool
 
 from ..deps import (
@@ -23,6 +23,7 @@ from ..deps import (
     Context,
     JudgeAppError,
     JudgePost,
+    JudgeScorePost,
     SubmissionId,
     json_ok,
 )
@@ -80,7 +81,7 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
         return _finished(out, "failed", "Thank you for your time. There are no more walks "
                          "for you in this study.", proto.fail_code, proto.completion_url)
     with ctx.assigning():
-        nxt = ctx.assigner.next_claim(judge_id, now)
+        nxt = ctx.assigner.next_claim(judge_id, now, done=n_scores + n_cant)
     claim = nxt.claim
     if claim is None:
         if nxt.reason == "quota":
@@ -124,8 +125,12 @@ def _watched(ctx: AppContext, since: float, now: float) -> None:
 @router.post("/next")
 async def api_next(s: JudgePost, _data: Body,
                    ctx: Context):
-    await run_in_threadpool(ctx.check_consent, s.judge_id)
-    return json_ok(await run_in_threadpool(_task, ctx, s.judge_id))
+    def work():
+        with ctx.storage.pinned():  # one read connection for the request's reads
+            ctx.check_consent(s.judge_id)
+            return _task(ctx, s.judge_id)
+
+    return json_ok(await run_in_threadpool(work))
 
 
 @router.post("/consent")
@@ -138,7 +143,7 @@ async def api_consent(s: JudgePost, data: Body,
 
 
 @router.post("/score")
-async def api_score(s: JudgePost, data: Body,
+async def api_score(request: Request, s: JudgeScorePost, data: Body,
                     csid: SubmissionId, ctx: Context):
     try:
         value = ctx.study.scale.check(data.get("value"))
@@ -150,19 +155,25 @@ async def api_score(s: JudgePost, data: Body,
         ctx.check_not_closed()
         ctx.check_consent(s.judge_id)
         now, rec = ctx.clock(), ProtocolRecords(ctx.storage)
-        practice = rec.practice_by_task(task_id)
-        if practice is not None and practice.judge_id == s.judge_id:
+        held = rec.claim_for_task(s.judge_id, task_id)
+        if held is None:
+            practice = rec.practice_by_task(task_id)
+            if practice is None or practice.judge_id != s.judge_id:
+                raise JudgeAppError(404, "task_id: no such task of yours; load the next walk")
             if practice.answered_at is None:
                 _watched(ctx, practice.issued_at, now)
             return rec.answer_practice(s.judge_id, task_id, value, csid, now)
-        held = rec.claim_for_task(s.judge_id, task_id)
-        if held is None:
-            raise JudgeAppError(404, "task_id: no such task of yours; load the next walk")
         _watched(ctx, held[1], now)
-        ack, replayed = ctx.storage.submit_score(s.judge_id, held[0], value, csid, now)
+        # the score, its acknowledgement and the session's last use: one transaction
+        ack, replayed = ctx.storage.submit_score(s.judge_id, held[0], value, csid, now,
+                                                 touch=request.state.session_touch)
         return _public(ack, task_id), replayed
 
-    ack, replayed = await run_in_threadpool(work)
+    def pinned_work():
+        with ctx.storage.pinned():
+            return work()
+
+    ack, replayed = await run_in_threadpool(pinned_work)
     ctx.refitter.poke()
     return json_ok(ack, replayed=replayed)
 

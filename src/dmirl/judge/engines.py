@@ -1,0 +1,95 @@
+"""How the judge app reaches its database: a write engine, a read engine, and the read
+connection one request keeps (SQLAlchemy Core).
+
+A request of the app makes several small reads and at most one write
+(docs/design.md, "The judge app"). Each checkout of a pooled connection costs
+round trips to the server (the pre-ping; on PostgreSQL also ``BEGIN`` and
+``ROLLBACK`` around a read), so:
+
+* on PostgreSQL the read engine shares the write engine's pool in autocommit
+  mode: a read is its statement alone, no transaction around it;
+* on SQLite it is a second pool whose ``BEGIN`` takes no write lock, while the
+  write engine's ``BEGIN IMMEDIATE`` makes concurrent writers queue on the lock;
+* :meth:`ReadPin.pinned` keeps one read connection for the duration of a block
+  (one request's work, in one thread); every :meth:`ReadPin.read` inside it
+  reuses that connection and ends its own read transaction when it is done, so
+  each read still sees every commit made before it, as with a fresh connection.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+
+import sqlalchemy as sa
+from sqlalchemy import event
+
+__all__ = ["make_engines", "ReadPin"]
+
+
+def make_engines(url: str, pool_size: int = 10):
+    """``(engine, reader)`` for an SQLAlchemy URL: the engine takes the writes (each one
+    transaction), the reader the reads (see the module docstring)."""
+    if url.startswith("sqlite"):
+        engine = sa.create_engine(url, pool_size=pool_size, max_overflow=20, pool_timeout=60)
+        reader = sa.create_engine(url, pool_size=pool_size, max_overflow=20, pool_timeout=60)
+        _sqlite_pragmas(engine, immediate=True)
+        _sqlite_pragmas(reader, immediate=False)
+        return engine, reader
+    engine = sa.create_engine(url, pool_size=pool_size, max_overflow=20, pool_pre_ping=True)
+    return engine, engine.execution_options(isolation_level="AUTOCOMMIT")
+
+
+class ReadPin:
+    """Read connections of ``reader``, one per thread inside :meth:`pinned`."""
+
+    def __init__(self, reader):
+        self.reader = reader
+        self._local = threading.local()
+
+    @contextlib.contextmanager
+    def read(self):
+        """A connection for reads: the pinned one (its read transaction ended on exit), or
+        a fresh one from the pool."""
+        conn = getattr(self._local, "conn", None)
+        if conn is None:
+            with self.reader.connect() as conn:
+                yield conn
+            return
+        try:
+            yield conn
+        except BaseException:
+            conn.rollback()
+            raise
+        conn.commit()  # ends the read transaction: the next read sees newer commits
+
+    @contextlib.contextmanager
+    def pinned(self):
+        """Keep one read connection for the reads of this block (in this thread)."""
+        if getattr(self._local, "conn", None) is not None:
+            yield  # nested: the outer block's connection
+            return
+        with self.reader.connect() as conn:
+            self._local.conn = conn
+            try:
+                yield
+            finally:
+                self._local.conn = None
+
+
+def _sqlite_pragmas(engine, immediate: bool):
+    @event.listens_for(engine, "connect")
+    def _connect(dbapi_conn, _record):
+        # the driver's own transaction handling off: SQLAlchemy's begin event below
+        # emits BEGIN (IMMEDIATE for writers, so concurrent writers queue on the lock)
+        dbapi_conn.isolation_level = None
+        cur = dbapi_conn.cursor()
+        cur.execute("PRAGMA journal_mode=WAL")
+        cur.execute("PRAGMA synchronous=FULL")
+        cur.execute("PRAGMA foreign_keys=ON")
+        cur.execute("PRAGMA busy_timeout=60000")
+        cur.close()
+
+    @event.listens_for(engine, "begin")
+    def _begin(conn):
+        conn.exec_driver_sql("BEGIN IMMEDIATE" if immediate else "BEGIN")
