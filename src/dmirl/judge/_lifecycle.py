@@ -61,6 +61,23 @@ class LifecycleStore:
                     value=str(value), updated_at=now)).rowcount:
                 conn.execute(st.insert().values(key=key, value=str(value), updated_at=now))
 
+    def states(self, keys) -> dict:
+        """The values of several state keys in one read: ``{key: text}`` for those set."""
+        with self.read() as conn:
+            return dict(conn.execute(sa.select(state_table.c.key, state_table.c.value).where(
+                state_table.c.key.in_(list(keys)))).all())
+
+    def set_states(self, values: dict, now=None) -> None:
+        """Set several state keys (added or replaced) in one transaction, so a reader
+        sees all of them or none."""
+        st = state_table
+        now = time.time() if now is None else now
+        with self.engine.begin() as conn:
+            for key, value in values.items():
+                if not conn.execute(st.update().where(st.c.key == key).values(
+                        value=str(value), updated_at=now)).rowcount:
+                    conn.execute(st.insert().values(key=key, value=str(value), updated_at=now))
+
     def take_lease(self, key: str, owner: str, seconds: float, now=None) -> bool:
         """Hold the lease ``key`` for ``seconds`` if it is free, expired or ``owner``'s.
 

@@ -91,7 +91,7 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     refitter = Refitter(storage, study, poll=refit_poll)
     assigner = Assigner(storage, study.psi, cfg["lease_seconds"] if lease is None else lease,
                         study.quota(), cfg.get("gold_rate", 0.0), strategy,
-                        model=lambda: refitter.latest_model, rng=rng)
+                        model=refitter.model, rng=rng)
     ctx = AppContext(storage, study, refitter, assigner, clock=clock, max_body=max_body,
                      secure_cookies=secure_cookies, root=root, base_url=base_url,
                      session_ttl=session_ttl)

@@ -25,15 +25,18 @@ import time
 
 import numpy as np
 
+from .fitted import model_from_text, model_to_text
 from .snapshot import Snapshot, agreement_of, calibrated_values, snapshot
 
 __all__ = ["Refitter", "Snapshot", "CALIBRATIONS", "snapshot", "compute_results"]
 
 log = logging.getLogger("dmirl.judge")
 
-#: The ``dmirl_state`` keys every process shares.
+#: The ``dmirl_state`` keys every process shares: the calibration mode, and the latest
+#: fit's summary, picture, key ``(counter, calibration)``, estimator and number.
 CALIBRATION_KEY, SUMMARY_KEY, PNG_KEY, FIT_KEY = ("calibration", "refit_summary",
                                                    "refit_png", "refit_key")
+MODEL_KEY, FIT_NO_KEY = "refit_model", "refit_no"
 #: The lease row: at most one process refits at a time.
 LEASE_KEY = "refit_lease"
 
@@ -75,11 +78,13 @@ class Refitter:
 
     Several worker processes may serve one study: everything they share is in the
     database (``dmirl_state``): the calibration mode, and the latest fit (its summary,
-    its picture and the key ``(counter, calibration)`` it was made for). Exactly one
-    process fits at a time, the one holding the refit lease (:data:`LEASE_KEY`, a
-    conditional ``UPDATE``, not a file lock); every other one loads the stored fit, so
-    every process serves the latest. The fitted estimator itself (``latest_model``,
-    for active assignment strategies) stays in the process that fitted it.
+    its picture, the key ``(counter, calibration)`` it was made for and the fitted
+    estimator, :mod:`dmirl.judge.fitted`), written in one transaction with its number.
+    Exactly one process fits at a time, the one holding the refit lease
+    (:data:`LEASE_KEY`, a conditional ``UPDATE``, not a file lock). Every process
+    serves the latest fit: the readers (:meth:`summary`, :meth:`png`, :meth:`model`,
+    the last for model-based assignment) first compare the stored fit number with
+    their own (one small read) and load the stored fit when it is newer.
     """
 
     def __init__(self, storage, study, poll: float = 0.5, min_interval: float = 2.0):
@@ -126,28 +131,42 @@ class Refitter:
 
     def load_shared(self) -> bool:
         """Take the stored fit if it is newer than this process's; True if it was."""
-        text = self.storage.state(SUMMARY_KEY)
-        if not text:
+        number = self.storage.state(FIT_NO_KEY)
+        if number is None:
             return False
-        summary = json.loads(text)
         with self._lock:
-            if summary.get("fit_no", 0) <= self._fit_no:
+            if int(number) <= self._fit_no:
                 return False
-        png = self.storage.state(PNG_KEY)
-        key = json.loads(self.storage.state(FIT_KEY, "null") or "null")
+        shared = self.storage.states([SUMMARY_KEY, PNG_KEY, FIT_KEY, MODEL_KEY])
+        summary = json.loads(shared.get(SUMMARY_KEY) or "{}")
+        try:
+            model = model_from_text(shared.get(MODEL_KEY))
+        except ValueError:
+            log.exception("the stored fitted model cannot be read")
+            model = None
+        png, key = shared.get(PNG_KEY), json.loads(shared.get(FIT_KEY) or "null")
         with self._lock:
+            if int(summary.get("fit_no", 0)) <= self._fit_no:
+                return False  # this process loaded or made a newer one meanwhile
             self._fit_no = int(summary.get("fit_no", 0))
             self._latest = {"summary": summary,
-                            "png": base64.b64decode(png) if png else None, "model": None}
+                            "png": base64.b64decode(png) if png else None, "model": model}
             self._seen = None if key is None else tuple(key)
+            self.latest_model = model
         return True
+
+    def _fresh(self) -> None:
+        try:
+            self.load_shared()
+        except Exception:  # the storage may be busy for a moment: serve what is here
+            log.exception("loading the shared fit")
 
     def refit_now(self) -> bool:
         """Fit once if anything changed since the last fit and this process holds the
         refit lease; True if it fitted."""
         self.load_shared()
-        snap = snapshot(self.storage)
-        key = (snap.counter, self.calibration)
+        # the key first (two small reads): the snapshot reads every score
+        key = (self.storage.change_counter(), self.calibration)
         if key == self._seen:
             return False
         if not self.storage.take_lease(LEASE_KEY, self.owner, 3.0 * self.time_budget + 30.0):
@@ -156,7 +175,8 @@ class Refitter:
             self.load_shared()  # it may have finished just before the lease was taken
             if key == self._seen:
                 return False
-            return self._fit(snap, key)
+            snap = snapshot(self.storage)
+            return self._fit(snap, (snap.counter, key[1]))
         finally:
             self.storage.release_lease(LEASE_KEY, self.owner)
 
@@ -173,19 +193,23 @@ class Refitter:
         with self._lock:
             self._fit_no += 1
             if out is None:
-                prev = self._latest or {"summary": {}, "png": None}
-                self._latest = {**prev, "summary": {**prev["summary"], "error": error}}
+                prev = self._latest or {"summary": {}, "png": None, "model": None}
+                self._latest = {**prev, "summary": {**prev["summary"], "error": error,
+                                                    "fit_no": self._fit_no}}
             else:
                 out["summary"].update(fit_no=self._fit_no, fitted_at=time.time(),
                                       seconds=round(elapsed, 3), error=None)
                 self._latest = out
                 self.latest_model = out.get("model")
             self._seen = key
-            latest = self._latest
-        self.storage.set_state(SUMMARY_KEY, json.dumps(latest["summary"]))
+            latest, fit_no = self._latest, self._fit_no
+        shared = {SUMMARY_KEY: json.dumps(latest["summary"]), FIT_KEY: json.dumps(list(key)),
+                  FIT_NO_KEY: str(fit_no)}
         if latest.get("png") is not None:
-            self.storage.set_state(PNG_KEY, base64.b64encode(latest["png"]).decode("ascii"))
-        self.storage.set_state(FIT_KEY, json.dumps(list(key)))
+            shared[PNG_KEY] = base64.b64encode(latest["png"]).decode("ascii")
+        if out is not None:
+            shared[MODEL_KEY] = model_to_text(latest.get("model")) or ""
+        self.storage.set_states(shared)  # one transaction: readers see the whole fit
         return True
 
     def _run(self):
@@ -206,7 +230,15 @@ class Refitter:
             self._wake.clear()
 
     # ---------------------------------------------------------- readers
+    def model(self):
+        """The latest fit's estimator (None before a fit that made one), loaded from the
+        database when another process fitted it (for model-based assignment)."""
+        self._fresh()
+        with self._lock:
+            return self.latest_model
+
     def summary(self) -> dict:
+        self._fresh()
         with self._lock:
             if self._latest is None:
                 return {"fit_no": 0, "n_scores": 0, "calibration": self.calibration,
@@ -214,6 +246,7 @@ class Refitter:
             return dict(self._latest["summary"])
 
     def png(self) -> bytes:
+        self._fresh()
         with self._lock:
             png = None if self._latest is None else self._latest.get("png")
         if png is None:
