@@ -7,7 +7,10 @@ round trips to the server (the pre-ping; on PostgreSQL also ``BEGIN`` and
 ``ROLLBACK`` around a read), so:
 
 * on PostgreSQL the read engine shares the write engine's pool in autocommit
-  mode: a read is its statement alone, no transaction around it;
+  mode: a read is its statement alone, no transaction around it; and a pooled
+  connection is pinged before use only when it sat idle for :data:`PING_AFTER`
+  seconds (a connection in steady use is known to be alive; after a server
+  restart the pool is invalidated on the first error, as SQLAlchemy does);
 * on SQLite it is a second pool whose ``BEGIN`` takes no write lock, while the
   write engine's ``BEGIN IMMEDIATE`` makes concurrent writers queue on the lock;
 * :meth:`ReadPin.pinned` keeps one read connection for the duration of a block
@@ -20,11 +23,15 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 
 import sqlalchemy as sa
 from sqlalchemy import event
 
-__all__ = ["make_engines", "ReadPin"]
+__all__ = ["make_engines", "ReadPin", "PING_AFTER"]
+
+#: Seconds of idleness after which a pooled PostgreSQL connection is pinged before use.
+PING_AFTER = 10.0
 
 
 def make_engines(url: str, pool_size: int = 10):
@@ -36,8 +43,30 @@ def make_engines(url: str, pool_size: int = 10):
         _sqlite_pragmas(engine, immediate=True)
         _sqlite_pragmas(reader, immediate=False)
         return engine, reader
-    engine = sa.create_engine(url, pool_size=pool_size, max_overflow=20, pool_pre_ping=True)
+    engine = sa.create_engine(url, pool_size=pool_size, max_overflow=20)
+    _ping_when_idle(engine)
     return engine, engine.execution_options(isolation_level="AUTOCOMMIT")
+
+
+def _ping_when_idle(engine):
+    """SQLAlchemy's pessimistic disconnect handling (the ping on checkout), skipped for
+    a connection returned to the pool less than :data:`PING_AFTER` seconds ago."""
+
+    @event.listens_for(engine, "checkin")
+    def _checkin(_dbapi_conn, record):
+        record.info["dmirl_idle_since"] = time.monotonic()
+
+    @event.listens_for(engine, "checkout")
+    def _checkout(dbapi_conn, record, _proxy):
+        since = record.info.get("dmirl_idle_since")
+        if since is not None and time.monotonic() - since < PING_AFTER:
+            return
+        try:
+            alive = engine.dialect.do_ping(dbapi_conn)
+        except Exception:
+            alive = False
+        if not alive:
+            raise sa.exc.DisconnectionError()  # the pool replaces it and checks out again
 
 
 class ReadPin:
