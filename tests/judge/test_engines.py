@@ -9,6 +9,7 @@ import pytest
 import sqlalchemy as sa
 
 from dmirl.judge import engines
+from dmirl.judge.storage import Storage
 
 from .conftest import make_study
 
@@ -63,5 +64,33 @@ def test_a_busy_connection_is_not_pinged_and_an_idle_dead_one_is_replaced(db_url
         assert pings
         with st.read() as conn:
             assert conn.execute(sa.text("SELECT pg_backend_pid()")).scalar() != pid
+    finally:
+        st.close()
+
+
+def test_a_write_in_a_pinned_block_commits_on_the_pinned_connection(db_url):
+    st = make_study(db_url, n=2, k=1)
+    try:
+        with st.pinned():
+            with st.read() as r:
+                pass
+            with pytest.raises(sa.exc.IntegrityError), st.write() as w:
+                w.execute(sa.text("INSERT INTO dmirl_state (key, value, updated_at) "
+                                  "VALUES ('y', '1', 0)"))
+                w.execute(sa.text("INSERT INTO dmirl_state (key, value, updated_at) "
+                                  "VALUES ('y', '2', 0)"))
+            assert st.state("y") is None  # rolled back whole
+            with st.write() as w:
+                w.execute(sa.text("INSERT INTO dmirl_state (key, value, updated_at) "
+                                  "VALUES ('y', '3', 0)"))
+            # one pooled connection for the request on PostgreSQL; SQLite writes go
+            # through the write engine (BEGIN IMMEDIATE)
+            assert (w is r) == (not st.is_sqlite)
+            assert st.state("y") == "3"
+        other = Storage(db_url)  # another connection sees it
+        try:
+            assert other.state("y") == "3"
+        finally:
+            other.close()
     finally:
         st.close()

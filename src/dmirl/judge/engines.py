@@ -17,6 +17,9 @@ round trips to the server (the pre-ping; on PostgreSQL also ``BEGIN`` and
   (one request's work, in one thread); every :meth:`ReadPin.read` inside it
   reuses that connection and ends its own read transaction when it is done, so
   each read still sees every commit made before it, as with a fresh connection.
+  On PostgreSQL a :meth:`ReadPin.write` inside the block runs its transaction on
+  the same connection too (switched out of autocommit for it), so a request holds
+  one pooled connection, not two, and concurrent requests do not overflow the pool.
 """
 
 from __future__ import annotations
@@ -70,11 +73,30 @@ def _ping_when_idle(engine):
 
 
 class ReadPin:
-    """Read connections of ``reader``, one per thread inside :meth:`pinned`."""
+    """Read connections of ``reader``, one per thread inside :meth:`pinned`; write
+    transactions of ``engine`` (:meth:`write`)."""
 
-    def __init__(self, reader):
-        self.reader = reader
+    def __init__(self, engine, reader):
+        self.engine, self.reader = engine, reader
+        # the pinned connection takes the writes where reads and writes share a pool
+        self._shared = reader is not engine and reader.pool is engine.pool
         self._local = threading.local()
+
+    @contextlib.contextmanager
+    def write(self):
+        """A connection in a write transaction, committed on exit (rolled back on an
+        error): the pinned one where it can be, else one of the write engine."""
+        conn = getattr(self._local, "conn", None)
+        if conn is None or not self._shared:
+            with self.engine.begin() as conn:
+                yield conn
+            return
+        conn.execution_options(isolation_level=self.engine.dialect.default_isolation_level)
+        try:
+            with conn.begin():
+                yield conn
+        finally:
+            conn.execution_options(isolation_level="AUTOCOMMIT")
 
     @contextlib.contextmanager
     def read(self):

@@ -242,10 +242,10 @@ class Storage(LifecycleStore):
                     raise FileNotFoundError(f"--db: {path}: no such study database "
                                             "(make one with dmirl judge init)")
         self.engine, self._reader = make_engines(self.url, pool_size)
-        self._pin = ReadPin(self._reader)
-        #: A connection for reads, and the block that keeps one for a request's reads
-        #: (:class:`dmirl.judge.engines.ReadPin`).
-        self.read, self.pinned = self._pin.read, self._pin.pinned
+        self._pin = ReadPin(self.engine, self._reader)
+        #: A connection for reads, one in a write transaction, and the block that keeps
+        #: one connection for a request (:class:`dmirl.judge.engines.ReadPin`).
+        self.read, self.write, self.pinned = self._pin.read, self._pin.write, self._pin.pinned
         self.migrate(create=create)
         self._config = None
 
@@ -509,7 +509,7 @@ class Storage(LifecycleStore):
         claim_id = new_token(18)
         expires = now + float(lease)
         try:
-            with self.engine.begin() as conn:
+            with self.write() as conn:
                 tr = conn.execute(sa.select(t.c.ext_id, t.c.gold_score).where(
                     t.c.id == trajectory_id)).first()
                 if tr is None:
@@ -583,7 +583,7 @@ class Storage(LifecycleStore):
         ``now`` in the same transaction.
         """
         try:
-            with self.engine.begin() as conn:
+            with self.write() as conn:
                 sub = conn.execute(_INSERT_SUBMISSION, {
                     "judge_id": judge_id, "client_submission_id": csid, "kind": kind,
                     "fingerprint": fingerprint, "ack": "", "created_at": now}
