@@ -49,7 +49,7 @@ def model_to_text(est) -> str | None:
             arrays.update({f"{name}.{i}": x for i, x in enumerate(v)
                            if isinstance(x, np.ndarray)})
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: allow_pickle overload
     return json.dumps({"class": type(est).__name__, "params": est.get_params(deep=False),
                        "plain": plain, "tuples": tuples,
                        "arrays": base64.b64encode(buf.getvalue()).decode("ascii")})
