@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from dmirl.judge.app import create_app
-from dmirl.judge.results import FIT_KEY, SUMMARY_KEY
+from dmirl.judge.results import FIT_KEY, FIT_NO_KEY, SUMMARY_KEY
 from dmirl.judge.snapshot import agreement_of, snapshot
 from dmirl.ratings.agreement import format_stat
 
@@ -42,6 +42,7 @@ def _with_dust(st):
     st.set_state(SUMMARY_KEY, json.dumps({"fit_no": 2, "n_scores": 42, "calibration": "raw",
                                           "agreement": agreement}))
     st.set_state(FIT_KEY, json.dumps([st.change_counter(), "raw"]))
+    st.set_state(FIT_NO_KEY, "2")  # the number other processes compare before loading
     return agreement
 
 

@@ -83,3 +83,21 @@ def test_the_process_that_did_not_fit_serves_the_latest_fit(db_url):
         assert server.png() == fitter.png()
     finally:
         st.close()
+
+
+def test_the_default_refit_model_round_trips_through_the_database_text():
+    # the refit's default is DMIRLCV (ridge, alpha by leave-one-out) with a feature
+    # scale measured on Phi: an array parameter; what is shared is its chosen refit
+    from dmirl.estimators import recommended_estimator
+    from dmirl.judge.fitted import model_from_text, model_to_text
+
+    rng = np.random.default_rng(0)
+    Phi = rng.random((30, 50))
+    M, v = rng.random((12, 50)), rng.random(12)
+    est = recommended_estimator(Phi, 12).fit(M, v)
+    assert type(est).__name__ == "DMIRLCV"
+    back = model_from_text(model_to_text(est))
+    assert type(back).__name__ == "DMIRL"
+    np.testing.assert_array_equal(back.coef_, est.coef_)
+    np.testing.assert_allclose(back.predict(M), est.predict(M), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(back.feature_scale, est.best_estimator_.feature_scale)

@@ -30,9 +30,20 @@ def _estimators() -> dict:
 
 def model_to_text(est) -> str | None:
     """``est`` as strict-JSON text, or None for an estimator of another class (or None)."""
+    best = getattr(est, "best_estimator_", None)  # DMIRLCV: the refit it chose
+    if best is not None and type(est).__name__ == "DMIRLCV":
+        est = best
     if est is None or type(est).__name__ not in _estimators():
         return None
     arrays, plain, tuples = {}, {}, {}
+    params = {}
+    for name, v in est.get_params(deep=False).items():
+        if isinstance(v, np.ndarray) and v.dtype != object:  # e.g. a measured feature_scale
+            arrays[f"param:{name}"] = v
+        elif isinstance(v, _PLAIN):
+            params[name] = v
+        else:
+            return None  # a parameter this format cannot hold: not shared
     for name, v in vars(est).items():
         if not name.endswith("_") or name.startswith("_"):
             continue
@@ -50,7 +61,7 @@ def model_to_text(est) -> str | None:
                            if isinstance(x, np.ndarray)})
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy stubs: allow_pickle overload
-    return json.dumps({"class": type(est).__name__, "params": est.get_params(deep=False),
+    return json.dumps({"class": type(est).__name__, "params": params,
                        "plain": plain, "tuples": tuples,
                        "arrays": base64.b64encode(buf.getvalue()).decode("ascii")})
 
@@ -72,9 +83,12 @@ def model_from_text(text: str | None):
     except (ValueError, KeyError, TypeError):
         raise ValueError("fitted model: not a dmirl estimator written by model_to_text") \
             from None
-    est = cls(**d["params"])
     with np.load(io.BytesIO(base64.b64decode(d["arrays"])), allow_pickle=False) as z:
         arrays = {k: z[k] for k in z.files}
+    params = dict(d["params"])
+    for name in [k for k in arrays if k.startswith("param:")]:
+        params[name[len("param:"):]] = arrays.pop(name)
+    est = cls(**params)
     for name, v in d["plain"].items():
         setattr(est, name, v)
     for name, items in d["tuples"].items():
