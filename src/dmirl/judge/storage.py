@@ -11,9 +11,8 @@ each pinned by a test in ``tests/judge/test_storage*.py``:
    writers queue on the lock instead of failing.
 2. **Append-only records.** Rows of ``dmirl_scores`` and ``dmirl_cant_judge``
    are never updated or deleted; an undo is a new row in ``dmirl_audit``.
-3. **Effective records.** A score or "can't judge" counts while it has no undo
-   row (:func:`effective`); counts, the pool, the refit and exports read only
-   effective records.
+3. **Effective records.** A score or "can't judge" counts while it has no undo row
+   (:func:`effective`); counts, the pool, the refit and exports read only these.
 4. **Idempotent submissions.** Every state-changing submission carries a
    ``client_submission_id``; ``dmirl_submissions`` has a unique key on
    ``(judge_id, client_submission_id)``, so a retry is answered with the
@@ -37,10 +36,9 @@ each pinned by a test in ``tests/judge/test_storage*.py``:
    judge_id)`` keeps a judge from holding two slots of one trajectory, so an
    ordinary trajectory is scored by ``k`` different judges. Gold trajectories
    get one slot per judge, made on demand.
-9. **Versioned schema.** ``dmirl_schema_migrations`` records the applied
-   numbered migrations (:data:`~dmirl.judge.schema.MIGRATIONS`); opening a
-   database applies the missing ones in order and refuses a database newer than
-   the code.
+9. **Versioned schema.** ``dmirl_schema_migrations`` records the applied numbered
+   migrations (:data:`~dmirl.judge.schema.MIGRATIONS`); opening a database applies
+   the missing ones in order and refuses a database newer than the code.
 
 Rules 10-12 (practice answers are never scores, qualification and exit answers
 are decided once, one open-link seat per participant) are kept by the study
@@ -366,9 +364,8 @@ class Storage(LifecycleStore):
                 tid = start + i
                 states = [int(x) for x in seq]
                 rows.append({"id": tid, "ext_id": str(e), "states": json.dumps(states),
-                             "n_steps": len(states),
-                             "gold_score": None if g is None else float(g), "created_at": now,
-                             "origin": origin, "fit_id": fit_id})
+                             "n_steps": len(states), "created_at": now, "origin": origin,
+                             "gold_score": None if g is None else float(g), "fit_id": fit_id})
                 if g is None:
                     slots += [{"trajectory_id": tid, "slot_no": j} for j in range(k)]
             if rows:
