@@ -165,6 +165,10 @@ def register(sub) -> None:
     s.add_argument("--strategy", default="random",
                    help="assignment order: random, or module:attribute of an object (or "
                         "class) with select(pool, scored, model, b, rng)")
+    s.add_argument("--loop", default=None, metavar="every=M,add=K[,source=S]",
+                   help="the live loop: after every M scores refit and add K items to the "
+                        "pool, from the learned reward's policy (source=learned, default), "
+                        "propose_policies (proposed) or both (terrain studies)")
     s.add_argument("--secure-cookies", action="store_true",
                    help="mark cookies Secure (when served behind HTTPS)")
     s.add_argument("--seed", type=int, default=None,
@@ -402,8 +406,16 @@ def _serve(args) -> int:
                         insecure_http=args.insecure_http, base_url=args.base_url,
                         root_path=args.root_path,
                         access_log=None if args.access_log == "off" else args.access_log,
-                        session_ttl=args.session_ttl, workers=args.workers).checked()
-    Storage(db).close()  # a missing or foreign database fails here, in plain words
+                        session_ttl=args.session_ttl, workers=args.workers,
+                        loop=args.loop).checked()
+    st = Storage(db)  # a missing or foreign database fails here, in plain words
+    try:
+        if opts.loop:
+            from ..judge.loop import check_loop_study
+
+            check_loop_study(st.config())
+    finally:
+        st.close()
     if not _is_loopback(args.host) and not args.secure_cookies:
         print(f"warning: --host {args.host} with --insecure-http: session cookies travel "
               "in clear text", file=sys.stderr)

@@ -46,7 +46,7 @@ __all__ = ["create_app", "JudgeAppError", "JUDGE_COOKIE", "ADMIN_COOKIE"]
 def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 4096,
                refit: bool = True, refit_poll: float = 0.5, secure_cookies: bool = False,
                lease=None, base_url: str | None = None, root_path: str = "",
-               access_log=None, session_ttl: float = 86400.0) -> FastAPI:
+               access_log=None, session_ttl: float = 86400.0, loop=None) -> FastAPI:
     """Build the app for a study database.
 
     Parameters
@@ -81,6 +81,9 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
         a file path, or a logger; None: no access log.
     session_ttl : float
         Seconds a session lives after its last use (sliding; default 24 h).
+    loop : str or LoopSpec, optional
+        The live loop (``every=M,add=K,source=...``, :mod:`dmirl.judge.loop`): after
+        every M scores, K new items from the latest fit join the pool.
     """
     root = check_root_path(root_path)
     if base_url is not None:
@@ -92,6 +95,12 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     assigner = Assigner(storage, study.psi, cfg["lease_seconds"] if lease is None else lease,
                         study.quota(), cfg.get("gold_rate", 0.0), strategy,
                         model=lambda: refitter.latest_model, rng=rng)
+    if loop is not None:
+        from .loop import LiveLoop
+
+        live = LiveLoop(storage, study, loop, assigner,
+                        seed=rng if isinstance(rng, int) else None)
+        refitter.on_poll, refitter.on_fit = live.sync, live.after_fit
     ctx = AppContext(storage, study, refitter, assigner, clock=clock, max_body=max_body,
                      secure_cookies=secure_cookies, root=root, base_url=base_url,
                      session_ttl=session_ttl)

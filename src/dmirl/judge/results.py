@@ -97,6 +97,11 @@ class Refitter:
         self._latest = None  # dict from compute_results plus fit metadata
         self._seen = None  # (counter, calibration) of the latest fit
         self.latest_model = None
+        #: Hooks of the live loop (:mod:`dmirl.judge.loop`): ``on_poll()`` in every
+        #: process before each look for new scores, ``on_fit(snap, fit_no, model)``
+        #: after a fit, still under the refit lease.
+        self.on_poll = None
+        self.on_fit = None
 
     # ----------------------------------------------------------- control
     def start(self):
@@ -158,7 +163,13 @@ class Refitter:
             self.load_shared()  # it may have finished just before the lease was taken
             if key == self._seen:
                 return False
-            return self._fit(snap, key)
+            fitted = self._fit(snap, key)
+            if fitted and self.on_fit is not None:
+                try:
+                    self.on_fit(snap, self._fit_no, self.latest_model)
+                except Exception:  # the loop's failure must not stop the refits
+                    log.exception("live loop")
+            return fitted
         finally:
             self.storage.release_lease(LEASE_KEY, self.owner)
 
@@ -194,6 +205,8 @@ class Refitter:
         while not self._stop.is_set():
             t0 = time.monotonic()
             try:
+                if self.on_poll is not None:
+                    self.on_poll()
                 fitted = self.refit_now()
             except Exception:  # the storage may be busy or gone for a moment
                 log.exception("refit loop")

@@ -75,6 +75,7 @@ class ServeOptions:
     access_log: str | None = "-"
     session_ttl: float = 86400.0
     workers: int = 1
+    loop: str | None = None
 
     def checked(self) -> ServeOptions:
         """The options with the root path and base URL normalised; ValueError naming the
@@ -94,7 +95,13 @@ class ServeOptions:
                 "docs/judge.md, Deployment), or say --insecure-http to serve plain HTTP "
                 "on a network you trust")
         load_strategy(self.strategy)
-        return ServeOptions(**{**asdict(self), "root_path": root, "base_url": base})
+        loop = None
+        if self.loop:
+            from .loop import parse_loop
+
+            loop = parse_loop(self.loop).to_text()
+        return ServeOptions(**{**asdict(self), "root_path": root, "base_url": base,
+                               "loop": loop})
 
     def to_env(self) -> str:
         return json.dumps(asdict(self))
@@ -116,7 +123,7 @@ def build_app(opts: ServeOptions):
     return create_app(Storage(opts.db), strategy=load_strategy(opts.strategy), rng=opts.seed,
                       secure_cookies=opts.secure_cookies, base_url=opts.base_url,
                       root_path=opts.root_path, access_log=opts.access_log,
-                      session_ttl=opts.session_ttl)
+                      session_ttl=opts.session_ttl, loop=opts.loop)
 
 
 def app_from_env():

@@ -132,7 +132,6 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
     study = Study(storage)
     scale = study.scale
     v, v_practice = true_item_scores(study, storage)
-    ordinary = np.array([g is None for g in study.gold_scores], dtype=bool)
     v_range = (float(v.min()), float(v.max())) if v.size else (0.0, 1.0)
     gen = np.random.default_rng(rng)
     wait = study.protocol.min_view if pause is None else float(pause)
@@ -174,6 +173,9 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
                     x = v_practice.get(item.item_id, 0.0)
                 else:
                     held = rec.claim_for_task(jid, task_id)
+                    if held[0] >= v.size:  # an item the live loop added since
+                        study.reload_trajectories()
+                        v, _ = true_item_scores(study, storage)
                     x = v[held[0]]
                     if cant_judge_rate > 0 and gen.random() < cant_judge_rate:
                         r = c.post("/api/cant-judge", {"task_id": task_id,
@@ -197,6 +199,8 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
         log(f"judge {jid} (synthetic-{j + 1}, slope {slope:.2f}, offset {offset:+.2f}): "
             f"{me['scores']} scores, {me['cant_judge']} can't judge, {me['practice']} "
             f"practice; {me['end']}")
+    study.reload_trajectories()
+    ordinary = np.array([g is None for g in study.gold_scores], dtype=bool)
     counts = np.zeros(len(study.sequences), dtype=int)
     for row in storage.effective_scores():
         counts[row.trajectory_id] += 1

@@ -94,6 +94,8 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
                            "walks others did not finish come back.")
         return out
     out["state"] = "task"
+    if claim.trajectory_id >= len(ctx.study.sequences):  # added by the live loop just now
+        ctx.study.reload_trajectories()
     out["task"] = {"task_id": claim.claim_id,
                    **_shown(ctx, ctx.study.sequences[claim.trajectory_id],
                             trajectory_id=claim.trajectory_id),

@@ -1,0 +1,146 @@
+"""The live loop (``dmirl judge serve --loop``): the option's parser, a round in process,
+and a real server whose pool grows by K after M scores."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+
+from dmirl import DMIRL
+from dmirl.judge.loop import ROUNDS_KEY, LiveLoop, LoopSpec, check_loop_study, parse_loop
+from dmirl.judge.snapshot import Snapshot
+from dmirl.judge.storage import Storage
+from dmirl.judge.study import Study
+
+from .conftest import Server, make_study
+
+
+def test_parse_loop_reads_every_part():
+    assert parse_loop("every=5,add=3") == LoopSpec(5, 3, "learned", 0.1)
+    assert parse_loop(" every=10 , add=2, source=both,epsilon=0.3") == \
+        LoopSpec(10, 2, "both", 0.3)
+    spec = parse_loop("every=4,add=1,source=proposed")
+    assert parse_loop(spec.to_text()) == spec
+
+
+@pytest.mark.parametrize("text, part", [
+    ("", "expected every=M"),
+    ("every=5", "add missing"),
+    ("add=2", "every missing"),
+    ("every=0,add=2", "every=0"),
+    ("every=5,add=two", "add=two"),
+    ("every=2.5,add=2", "every=2.5"),
+    ("every=5,add=2,source=oracle", "source=oracle"),
+    ("every=5,add=2,epsilon=1.5", "epsilon=1.5"),
+    ("every=5,add=2,epsilon=x", "epsilon=x"),
+    ("every=5,add=2,speed=3", "unknown part 'speed=3'"),
+    ("every=5,add", "'add' is not key=value"),
+    ("every=5,every=6,add=1", "every is given twice"),
+])
+def test_parse_loop_names_the_bad_part(text, part):
+    with pytest.raises(ValueError, match="--loop") as err:
+        parse_loop(text)
+    assert part in str(err.value)
+
+
+def test_the_loop_refuses_episode_studies():
+    with pytest.raises(ValueError, match="episode studies are not supported"):
+        check_loop_study({"kind": "episodes"})
+    check_loop_study({"kind": "terrain"})
+
+
+def _snap(ids, values):
+    n = len(ids)
+    return Snapshot(np.zeros(n, dtype=np.int64), np.asarray(ids, dtype=np.int64),
+                    np.asarray(values, dtype=np.float64), np.full(n, np.nan), n)
+
+
+@pytest.mark.parametrize("source, origins", [("learned", {"learned": 3}),
+                                             ("proposed", {"proposed": 3}),
+                                             ("both", {"learned": 2, "proposed": 1})])
+def test_a_round_adds_k_items_with_origin_and_fit_id(sqlite_url, source, origins):
+    st = make_study(sqlite_url, n=8, k=2, length=10)
+    study = Study(st)
+    live = LiveLoop(st, study, f"every=5,add=3,source={source}", seed=1)
+    ids = [0, 1, 2, 3]
+    model = DMIRL().fit(study.psi[ids], [1.0, 4.0, 2.0, 8.0])
+    assert live.after_fit(_snap(ids, [1, 4, 2, 8]), 1, model) == 0  # 4 < M scores
+    ids5 = ids + [4]
+    assert live.after_fit(_snap(ids5, [1, 4, 2, 8, 5]), 2, model) == 3
+    assert st.state(ROUNDS_KEY) == "1"
+    assert len(study.sequences) == 11 and study.psi.shape[0] == 11  # reloaded
+    got = {}
+    for tid, (origin, fit_id) in _origins(st).items():
+        if tid >= 8:
+            got[origin] = got.get(origin, 0) + 1
+            assert fit_id == 2
+            assert len(study.sequences[tid]) == 10
+        else:
+            assert origin == "random" and fit_id is None
+    assert got == origins
+    # k slots each, as every ordinary item
+    assert len(st.claimable(99, 0.0)[0]) == 11
+    # the same scores again: the round is done
+    assert live.after_fit(_snap(ids5, [1, 4, 2, 8, 5]), 3, model) == 0
+    # 11 scores: past two more multiples of M at once -> K per multiple
+    ids11 = list(range(11))
+    assert live.after_fit(_snap(ids11, np.arange(11.0)), 4, model) == 3
+    assert st.state(ROUNDS_KEY) == "2"
+
+
+def test_the_learned_walks_follow_the_learned_reward(sqlite_url):
+    st = make_study(sqlite_url, n=8, k=1, length=10)
+    study = Study(st)
+    live = LiveLoop(st, study, "every=1,add=20,epsilon=0", seed=0)
+    ids = list(range(8))
+    model = DMIRL().fit(study.psi[ids], study.psi[ids] @ np.array([10.0, 1.0, -5.0, -10.0]))
+    live.after_fit(_snap(ids[:1], [1.0]), 1, model)
+    R = model.reward(study.mdp.features)
+    new = np.mean([R[s].mean() for s in study.sequences[8:]])
+    old = np.mean([R[s].mean() for s in study.sequences[:8]])
+    assert new > old  # greedy walks gather more of the learned reward than random ones
+
+
+def _origins(st):
+    from dmirl.judge.episode_store import EpisodeRecords
+
+    return EpisodeRecords(st).origins()
+
+
+@pytest.mark.slow
+def test_a_served_loop_grows_the_pool_by_k_after_m_scores(tmp_path, tmp_log):
+    """A real server with --loop every=5,add=3: one synthetic judge scores the 6 items;
+    after the 5th score the pool grows by 3 items from the learned reward, which the
+    judge then scores too, and the export names their origin and fit."""
+    from dmirl.cli import main
+    from dmirl.judge.simulate import simulate_judges
+
+    db = tmp_path / "study.sqlite"
+    # the judge's share is the 6 items and the 3 the loop adds after 5 scores
+    make_study(str(db), n=6, k=1, length=10, tasks_per_judge=9).close()
+    server = Server(db, log=tmp_log, args=["--loop", "every=5,add=3,source=both",
+                                           "--seed", "3"]).start()
+    try:
+        st = Storage(str(db))
+        rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
+                              max_waits=150)
+    finally:
+        server.stop()
+    assert rep["errors"] == [], rep
+    ext, seqs, _ = st.trajectories()
+    assert len(seqs) == 9, (rep, tmp_log.read_text()[-3000:])  # 6 + K; 9 < 2 M: one round
+    assert rep["n_scores"] == 9 and rep["complete"]
+    origins = _origins(st)
+    added = {t: origins[t] for t in range(6, 9)}
+    assert sorted(o for o, _ in added.values()) == ["learned", "learned", "proposed"]
+    assert all(f is not None and f >= 1 for _, f in added.values())
+    out = tmp_path / "scores.csv"
+    assert main(["judge", "export", "--db", str(db), "--out", str(out)]) == 0
+    rows = list(csv.DictReader(open(out)))
+    by_id = {r["trajectory_id"]: r for r in rows}
+    for t, (o, f) in added.items():
+        assert by_id[ext[t]]["origin"] == o and by_id[ext[t]]["fit_id"] == str(f)
+    assert by_id[ext[0]]["origin"] == "random" and by_id[ext[0]]["fit_id"] == ""
+    st.close()
