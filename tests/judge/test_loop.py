@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from dmirl import DMIRL
+from dmirl.judge.assignment import Assigner
 from dmirl.judge.loop import ROUNDS_KEY, LiveLoop, LoopSpec, check_loop_study, parse_loop
 from dmirl.judge.snapshot import Snapshot
 from dmirl.judge.storage import Storage
@@ -63,7 +64,9 @@ def _snap(ids, values):
 def test_a_round_adds_k_items_with_origin_and_fit_id(sqlite_url, source, origins):
     st = make_study(sqlite_url, n=8, k=2, length=10)
     study = Study(st)
-    live = LiveLoop(st, study, f"every=5,add=3,source={source}", seed=1)
+    assigner = Assigner(st, study.psi, 600.0, study.quota())
+    assert assigner.quota == 16  # 8 items x k = 2, no judges yet
+    live = LiveLoop(st, study, f"every=5,add=3,source={source}", assigner, seed=1)
     ids = [0, 1, 2, 3]
     model = DMIRL().fit(study.psi[ids], [1.0, 4.0, 2.0, 8.0])
     assert live.after_fit(_snap(ids, [1, 4, 2, 8]), 1, model) == 0  # 4 < M scores
@@ -71,6 +74,7 @@ def test_a_round_adds_k_items_with_origin_and_fit_id(sqlite_url, source, origins
     assert live.after_fit(_snap(ids5, [1, 4, 2, 8, 5]), 2, model) == 3
     assert st.state(ROUNDS_KEY) == "1"
     assert len(study.sequences) == 11 and study.psi.shape[0] == 11  # reloaded
+    assert assigner.psi.shape[0] == 11 and assigner.quota == 22  # the strategy sees them
     got = {}
     for tid, (origin, fit_id) in _origins(st).items():
         if tid >= 8:
@@ -99,8 +103,9 @@ def test_the_learned_walks_follow_the_learned_reward(sqlite_url):
     live.after_fit(_snap(ids[:1], [1.0]), 1, model)
     R = model.reward(study.mdp.features)
     new = np.mean([R[s].mean() for s in study.sequences[8:]])
-    old = np.mean([R[s].mean() for s in study.sequences[:8]])
-    assert new > old  # greedy walks gather more of the learned reward than random ones
+    # greedy walks gather much more of the learned reward than random ones (about the
+    # state average), at least half way from the average to the best state
+    assert new > R.mean() + 0.5 * (R.max() - R.mean())
 
 
 def _origins(st):
@@ -144,3 +149,15 @@ def test_a_served_loop_grows_the_pool_by_k_after_m_scores(tmp_path, tmp_log):
         assert by_id[ext[t]]["origin"] == o and by_id[ext[t]]["fit_id"] == str(f)
     assert by_id[ext[0]]["origin"] == "random" and by_id[ext[0]]["fit_id"] == ""
     st.close()
+
+
+def test_serve_refuses_a_bad_loop_and_an_episode_study(sqlite_url, tmp_path, capsys):
+    from dmirl.cli import main
+
+    make_study(sqlite_url).close()
+    assert main(["judge", "serve", "--db", sqlite_url, "--loop", "every=5,add=0"]) != 0
+    assert "--loop: add=0" in capsys.readouterr().err
+    db = str(tmp_path / "episodes.sqlite")
+    make_study(db, extra={"kind": "episodes"}).close()
+    assert main(["judge", "serve", "--db", db, "--loop", "every=5,add=2"]) != 0
+    assert "episode studies are not supported" in capsys.readouterr().err
