@@ -4,6 +4,7 @@ and a real server whose pool grows by K after M scores."""
 from __future__ import annotations
 
 import csv
+import warnings
 
 import numpy as np
 import pytest
@@ -46,10 +47,11 @@ def test_parse_loop_names_the_bad_part(text, part):
     assert part in str(err.value)
 
 
-def test_the_loop_refuses_episode_studies():
-    with pytest.raises(ValueError, match="episode studies are not supported"):
-        check_loop_study({"kind": "episodes"})
+def test_the_loop_refuses_box_episode_studies():
+    with pytest.raises(ValueError, match="CartPole-v1 has Box observations"):
+        check_loop_study({"kind": "episodes", "observations": "box", "env_id": "CartPole-v1"})
     check_loop_study({"kind": "terrain"})
+    check_loop_study({"kind": "episodes", "observations": "discrete"})
 
 
 def _snap(ids, values):
@@ -158,6 +160,67 @@ def test_serve_refuses_a_bad_loop_and_an_episode_study(sqlite_url, tmp_path, cap
     assert main(["judge", "serve", "--db", sqlite_url, "--loop", "every=5,add=0"]) != 0
     assert "--loop: add=0" in capsys.readouterr().err
     db = str(tmp_path / "episodes.sqlite")
-    make_study(db, extra={"kind": "episodes"}).close()
+    make_study(db, extra={"kind": "episodes", "observations": "box",
+                          "env_id": "CartPole-v1"}).close()
     assert main(["judge", "serve", "--db", db, "--loop", "every=5,add=2"]) != 0
-    assert "episode studies are not supported" in capsys.readouterr().err
+    assert "CartPole-v1 has Box observations" in capsys.readouterr().err
+
+
+def _frozenlake(tmp_path, capsys, n=6, k=1, extra=()):
+    pytest.importorskip("gymnasium")
+    pytest.importorskip("pygame")
+    from dmirl.cli import main
+
+    db = tmp_path / "lake.sqlite"
+    assert main(["judge", "init", "--env", "FrozenLake-v1", "--env-kwargs",
+                 '{"is_slippery": false}', "--episodes", str(n), "-k", str(k),
+                 "--judges", "0", "--min-view", "0", "--seed", "2", "--max-steps", "30",
+                 "--db", str(db), *extra]) == 0
+    capsys.readouterr()
+    return db
+
+
+def test_a_round_adds_recorded_episodes_to_a_frozenlake_study(tmp_path, capsys):
+    from dmirl.judge.episode_store import EpisodeRecords
+
+    db = _frozenlake(tmp_path, capsys)
+    st = Storage(str(db))
+    study = Study(st)
+    live = LiveLoop(st, study, "every=2,add=3,source=both", seed=0)
+    ids = [0, 1, 2]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # 3 scores for 16 features: rank-deficient, fine here
+        model = DMIRL().fit(study.psi[ids], [0.0, 1.0, 0.5])
+    assert live.after_fit(_snap(ids, [0.0, 1.0, 0.5]), 4, model) == 3
+    assert len(study.sequences) == 9
+    origins = _origins(st)
+    assert sorted(origins[t][0] for t in range(6, 9)) == ["learned", "learned", "proposed"]
+    assert {origins[t][1] for t in range(6, 9)} == {4}
+    eps = EpisodeRecords(st)
+    returns = eps.returns()
+    for t in range(6, 9):
+        assert returns[t] is not None  # the environment's return, for simulated judges
+        assert study.sequences[t][0] == 0  # FrozenLake starts in state 0
+    st.close()
+
+
+@pytest.mark.slow
+def test_a_served_loop_grows_a_frozenlake_study(tmp_path, capsys, tmp_log):
+    """The same on FrozenLake: the loop's items are recorded episodes that the synthetic
+    judge (who scores by the environment's return) scores through the server."""
+    from dmirl.judge.simulate import simulate_judges
+
+    db = _frozenlake(tmp_path, capsys, extra=("--tasks-per-judge", "9"))
+    server = Server(db, log=tmp_log, args=["--loop", "every=5,add=3"]).start()
+    try:
+        st = Storage(str(db))
+        rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
+                              max_waits=150)
+    finally:
+        server.stop()
+    assert rep["errors"] == [], rep
+    assert len(st.trajectories()[1]) == 9, (rep, tmp_log.read_text()[-3000:])
+    assert rep["n_scores"] == 9 and rep["complete"]
+    origins = _origins(st)
+    assert [origins[t][0] for t in range(6, 9)] == ["learned"] * 3
+    st.close()

@@ -30,14 +30,23 @@ multiples of ``M`` between two fits, the round adds ``K`` items per multiple
 passed. Every process reloads the pool when the number of items in the database
 changed (:meth:`LiveLoop.sync`, on every poll of its refit thread).
 
-Terrain studies only: an episode study's items are recorded episodes with
-frames, which the server cannot make without running and rendering the
-environment, so ``--loop`` refuses them (:func:`check_loop_study`).
+Episode studies of toy-text environments (Discrete observations, a model that
+:func:`~dmirl.integrations.gym.mdp_from_gymnasium` reads: FrozenLake, Taxi,
+CliffWalking) get episodes instead of walks: the same policies over the
+model's states (observation minus the space's start) are run in the
+environment itself, recorded with their frames and returns
+(:func:`dmirl.integrations.gym.record`), one episode per item, capped at the
+study's ``--max-steps`` (100 when it has none). Box observations (CartPole,
+MuJoCo) have no state set to put a policy on, so ``--loop`` refuses them
+(:func:`check_loop_study`), as it refuses a Discrete study whose model cannot
+be read.
 
 API
 ---
 :func:`parse_loop` (text) -> :class:`LoopSpec`
-:func:`loop_items` (study, model, M, spec, ...) -> list of (origin, states)
+:func:`loop_policies` (study, model, M, spec, n, rng) -> list of (origin, P)
+:func:`loop_items` (study, model, M, spec, n, rng) -> list of (origin, states)
+:func:`add_loop_episodes` (storage, study, policies, rng, fit_no, tag) -> int
 :class:`LiveLoop` (storage, study, spec, assigner=None, seed=None)
 """
 
@@ -54,8 +63,8 @@ from ..mdp import solve
 from ..trajectories import rollout
 from .schema import trajectories_table
 
-__all__ = ["EPSILON", "ROUNDS_KEY", "SOURCES", "LoopSpec", "LiveLoop", "check_loop_study",
-           "loop_items", "parse_loop"]
+__all__ = ["EPSILON", "ROUNDS_KEY", "SOURCES", "LoopSpec", "LiveLoop", "add_loop_episodes",
+           "check_loop_study", "loop_items", "loop_policies", "parse_loop"]
 
 log = logging.getLogger("dmirl.judge")
 
@@ -140,12 +149,13 @@ def parse_loop(text: str) -> LoopSpec:
 
 
 def check_loop_study(config: dict) -> None:
-    """ValueError when the study (its configuration) cannot grow by the loop."""
-    if config.get("kind", "terrain") == "episodes":
+    """ValueError when the study (its configuration) cannot grow by the loop: an episode
+    study whose observations are not Discrete (no state set for a policy)."""
+    if config.get("kind", "terrain") == "episodes" and config.get("observations") != "discrete":
         raise ValueError(
-            "--loop: episode studies are not supported: their items are recorded episodes "
-            "with frames, which the server would have to run and render the environment "
-            "to make; serve the study without --loop (the loop works for terrain studies)")
+            f"--loop: {config.get('env_id')} has Box observations, and the loop needs a "
+            "Discrete state space with a readable model (toy text: FrozenLake, Taxi, "
+            "CliffWalking) to run the learned reward's policy; serve without --loop")
 
 
 def _item_length(study) -> int:
@@ -153,28 +163,23 @@ def _item_length(study) -> int:
     return max(1, int(np.median(lengths))) if lengths else 12
 
 
-def loop_items(study, model, M, spec: LoopSpec, n: int, rng) -> list:
-    """``n`` new walks for the pool.
+def loop_policies(study, model, M, spec: LoopSpec, n: int, rng) -> list:
+    """The policies of ``n`` new items: a list of ``(origin, P)``, ``P (S, A)`` stochastic.
 
     Parameters
     ----------
     study : Study
-        Its ``mdp`` (the learner's, features ``Phi (S, k)``) makes the walks.
+        Its ``mdp`` (the learner's, features ``Phi (S, k)``) makes the policies.
     model : fitted DMIRL or None
-        The latest fit; the ``learned`` walks need it (None: no learned walks).
+        The latest fit; the ``learned`` items need it (None: no learned items).
     M : (m, k) array
         psi of the scored trajectories (rows of the design matrix), for
         :func:`~dmirl.active.propose_policies`.
     spec : LoopSpec
     n : int
     rng : Generator
-
-    Returns
-    -------
-    list of ``(origin, states)`` with ``states`` an ``(length,)`` int array.
     """
     mdp = study.mdp
-    length = _item_length(study)
     n_learned = {"learned": n, "proposed": 0, "both": (n + 1) // 2}[spec.source]
     out = []
     if n_learned and model is not None:
@@ -182,18 +187,73 @@ def loop_items(study, model, M, spec: LoopSpec, n: int, rng) -> list:
         A = mdp.n_actions
         P = np.full((mdp.n_states, A), spec.epsilon / A)
         P[np.arange(mdp.n_states), np.asarray(pol, dtype=np.int64)] += 1.0 - spec.epsilon
-        for t in rollout(mdp, P, n_learned, length, rng=rng):
-            out.append(("learned", np.asarray(t, dtype=np.int64)))
+        out += [("learned", P)] * n_learned
     n_proposed = n - n_learned
     if n_proposed:
         from ..active import propose_policies
 
         policies, _ = propose_policies(mdp, np.asarray(M, dtype=np.float64), n_proposed,
                                        rng=rng)
-        for p in policies:
-            t = rollout(mdp, p, 1, length, rng=rng)[0]
-            out.append(("proposed", np.asarray(t, dtype=np.int64)))
+        out += [("proposed", np.asarray(p, dtype=np.float64)) for p in policies]
     return out
+
+
+def loop_items(study, model, M, spec: LoopSpec, n: int, rng) -> list:
+    """``n`` new terrain walks (arguments as for :func:`loop_policies`).
+
+    Returns
+    -------
+    list of ``(origin, states)`` with ``states`` an ``(length,)`` int array.
+    """
+    length = _item_length(study)
+    return [(origin, np.asarray(rollout(study.mdp, P, 1, length, rng=rng)[0], dtype=np.int64))
+            for origin, P in loop_policies(study, model, M, spec, n, rng)]
+
+
+def add_loop_episodes(storage, study, policies, rng, fit_no: int, tag: str) -> int:
+    """Run and record one episode per ``(origin, P)`` of ``policies`` in a toy-text
+    episode study's environment (frames, returns) and add them; the number added.
+
+    The state of observation ``o`` is ``o - start`` (the Discrete space's start), the
+    row of ``P`` the action is drawn from.
+    """
+    from ..integrations.gym import record
+    from .episode_store import EpisodeRecords
+    from .episode_study import episode_rows, make_env
+
+    cfg = study.config
+    s0, Phi = int(cfg.get("start_state") or 0), study.Phi
+    env = make_env(cfg["env_id"], cfg.get("env_kwargs"))
+    records = EpisodeRecords(storage)
+    added = 0
+    try:
+        for j, (origin, P) in enumerate(policies):
+
+            def act(obs, P=P):
+                return int(rng.choice(P.shape[1], p=P[int(np.asarray(obs).ravel()[0]) - s0]))
+
+            def phi(obs):
+                return Phi[int(np.asarray(obs).ravel()[0]) - s0]
+
+            episodes, frames = record(env, act, 1, feature_fn=phi, gamma=study.gamma,
+                                      rng=int(rng.integers(2**31)),
+                                      max_steps=cfg.get("max_steps") or 100)
+            states, rows = episode_rows(episodes, frames, 0, 1, s0)
+            first = _n_items(storage)
+            storage.add_trajectories([f"{origin}-{tag}-{j:02d}"], states, origin=origin,
+                                     fit_id=int(fit_no))
+            rows[0]["trajectory_id"] = first
+            records.add(rows)
+            added += 1
+    finally:
+        env.close()
+    return added
+
+
+def _n_items(storage) -> int:
+    with storage.reader.connect() as conn:
+        return int(conn.execute(sa.select(sa.func.count()).select_from(
+            trajectories_table)).scalar())
 
 
 class LiveLoop:
@@ -215,12 +275,14 @@ class LiveLoop:
         self.spec = parse_loop(spec)
         self.seed = 0 if seed is None else int(seed)
         check_loop_study(study.config)
+        if study.kind == "episodes" and study.mdp.n_actions == 1:
+            raise ValueError(f"--loop: {study.config['env_id']}'s model cannot be read "
+                             "(dmirl.integrations.gym.mdp_from_gymnasium), so there is no "
+                             "policy to run for the learned reward; serve without --loop")
 
     def n_items(self) -> int:
         """Items in the database (ordinary and gold)."""
-        with self.storage.reader.connect() as conn:
-            return int(conn.execute(sa.select(sa.func.count()).select_from(
-                trajectories_table)).scalar())
+        return _n_items(self.storage)
 
     def sync(self) -> bool:
         """Reload the pool if the database has items this process has not loaded."""
@@ -248,6 +310,13 @@ class LiveLoop:
         ids = np.asarray(snap.trajectory, dtype=np.int64)
         M = self.study.psi[np.unique(ids)] if ids.size else np.zeros((0, self.study.Phi.shape[1]))
         rng = np.random.default_rng([self.seed, int(fit_no)])
+        if self.study.kind == "episodes":
+            pols = loop_policies(self.study, model, M, self.spec, n, rng)
+            n_added = add_loop_episodes(self.storage, self.study, pols, rng, fit_no,
+                                        f"r{due:03d}")
+            self.storage.set_state(ROUNDS_KEY, str(due))
+            self.sync()
+            return n_added
         items = loop_items(self.study, model, M, self.spec, n, rng)
         for origin in ("learned", "proposed"):
             seqs = [s for o, s in items if o == origin]
