@@ -224,3 +224,27 @@ def test_a_served_loop_grows_a_frozenlake_study(tmp_path, capsys, tmp_log):
     origins = _origins(st)
     assert [origins[t][0] for t in range(6, 9)] == ["learned"] * 3
     st.close()
+
+
+@pytest.mark.slow
+def test_with_two_workers_each_round_happens_once(db_url, tmp_log):
+    """--workers 2: the scores are counted in the database and the round runs under the
+    refit lease, so 10 scores with every=4 make two rounds of 2 items, not more."""
+    from dmirl.judge.simulate import simulate_judges
+
+    make_study(db_url, n=6, k=1, length=10, tasks_per_judge=10).close()
+    server = Server(db_url, log=tmp_log, args=["--workers", "2", "--loop",
+                                               "every=4,add=2"]).start()
+    try:
+        st = Storage(db_url)
+        rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
+                              max_waits=150)
+    finally:
+        server.stop()
+    assert rep["errors"] == [], rep
+    origins = _origins(st)
+    assert len(origins) == 10, (rep, tmp_log.read_text()[-3000:])
+    assert rep["n_scores"] == 10 and rep["complete"]
+    fits = [origins[t][1] for t in range(6, 10)]
+    assert fits[0] == fits[1] < fits[2] == fits[3]  # two rounds, each from its own fit
+    st.close()
