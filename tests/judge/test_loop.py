@@ -200,6 +200,7 @@ def test_a_round_adds_recorded_episodes_to_a_frozenlake_study(tmp_path, capsys):
     returns = eps.returns()
     for t in range(6, 9):
         assert returns[t] is not None  # the environment's return, for simulated judges
+        assert eps.frames_of_trajectory(t)  # what the player plays
         assert study.sequences[t][0] == 0  # FrozenLake starts in state 0
     st.close()
 

@@ -22,6 +22,7 @@ import os
 import secrets
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -100,8 +101,8 @@ class Refitter:
         #: Hooks of the live loop (:mod:`dmirl.judge.loop`): ``on_poll()`` in every
         #: process before each look for new scores, ``on_fit(snap, fit_no, model)``
         #: after a fit, still under the refit lease.
-        self.on_poll = None
-        self.on_fit = None
+        self.on_poll: Callable[[], object] | None = None
+        self.on_fit: Callable[[Snapshot, int, object], object] | None = None
 
     # ----------------------------------------------------------- control
     def start(self):
