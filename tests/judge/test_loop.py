@@ -249,3 +249,19 @@ def test_with_two_workers_each_round_happens_once(db_url, tmp_log):
     fits = [origins[t][1] for t in range(6, 10)]
     assert fits[0] == fits[1] < fits[2] == fits[3]  # two rounds, each from its own fit
     st.close()
+
+
+def test_a_failed_proposal_falls_back_to_learned_walks(sqlite_url, monkeypatch):
+    import dmirl.active
+
+    def fail(*a, **kw):
+        raise RuntimeError("target_policy: the occupancy LP failed")
+
+    monkeypatch.setattr(dmirl.active, "propose_policies", fail)
+    st = make_study(sqlite_url, n=8, k=1, length=10)
+    study = Study(st)
+    live = LiveLoop(st, study, "every=2,add=2,source=proposed")
+    ids = [0, 1, 2, 3, 4]
+    model = DMIRL().fit(study.psi[ids], [1.0, 3.0, 2.0, 5.0, 4.0])
+    assert live.after_fit(_snap(ids[:2], [1.0, 3.0]), 1, model) == 2
+    assert [_origins(st)[t][0] for t in (8, 9)] == ["learned", "learned"]

@@ -181,20 +181,26 @@ def loop_policies(study, model, M, spec: LoopSpec, n: int, rng) -> list:
     """
     mdp = study.mdp
     n_learned = {"learned": n, "proposed": 0, "both": (n + 1) // 2}[spec.source]
-    out = []
-    if n_learned and model is not None:
+    learned = None
+    if model is not None:
         _, pol = solve(mdp, model.reward(mdp.features))
         A = mdp.n_actions
-        P = np.full((mdp.n_states, A), spec.epsilon / A)
-        P[np.arange(mdp.n_states), np.asarray(pol, dtype=np.int64)] += 1.0 - spec.epsilon
-        out += [("learned", P)] * n_learned
+        learned = np.full((mdp.n_states, A), spec.epsilon / A)
+        learned[np.arange(mdp.n_states), np.asarray(pol, dtype=np.int64)] += 1.0 - spec.epsilon
+    out = [("learned", learned)] * n_learned if learned is not None else []
     n_proposed = n - n_learned
     if n_proposed:
         from ..active import propose_policies
 
-        policies, _ = propose_policies(mdp, np.asarray(M, dtype=np.float64), n_proposed,
-                                       rng=rng)
-        out += [("proposed", np.asarray(p, dtype=np.float64)) for p in policies]
+        try:
+            policies, _ = propose_policies(mdp, np.asarray(M, dtype=np.float64), n_proposed,
+                                           rng=rng)
+            out += [("proposed", np.asarray(p, dtype=np.float64)) for p in policies]
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+            # the occupancy LP can fail on a large MDP: the round still adds its items
+            log.warning("loop: propose_policies failed (%s); learned walks instead", exc)
+            if learned is not None:
+                out += [("learned", learned)] * n_proposed
     return out
 
 
@@ -240,7 +246,7 @@ def add_loop_episodes(storage, study, policies, rng, fit_no: int, tag: str) -> i
                                       max_steps=cfg.get("max_steps") or 100)
             states, rows = episode_rows(episodes, frames, 0, 1, s0)
             first = _n_items(storage)
-            storage.add_trajectories([f"{origin}-{tag}-{j:02d}"], states, origin=origin,
+            storage.add_trajectories([f"{origin}-{tag}-{j}"], states, origin=origin,
                                      fit_id=int(fit_no))
             rows[0]["trajectory_id"] = first
             records.add(rows)
@@ -313,7 +319,7 @@ class LiveLoop:
         if self.study.kind == "episodes":
             pols = loop_policies(self.study, model, M, self.spec, n, rng)
             n_added = add_loop_episodes(self.storage, self.study, pols, rng, fit_no,
-                                        f"r{due:03d}")
+                                        f"f{fit_no}-r{due}")
             self.storage.set_state(ROUNDS_KEY, str(due))
             self.sync()
             return n_added
@@ -322,7 +328,7 @@ class LiveLoop:
             seqs = [s for o, s in items if o == origin]
             if seqs:
                 self.storage.add_trajectories(
-                    [f"{origin}-r{due:03d}-{i:02d}" for i in range(len(seqs))], seqs,
+                    [f"{origin}-f{fit_no}-r{due}-{i}" for i in range(len(seqs))], seqs,
                     origin=origin, fit_id=int(fit_no))
         self.storage.set_state(ROUNDS_KEY, str(due))
         self.sync()
