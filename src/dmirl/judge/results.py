@@ -166,7 +166,9 @@ class Refitter:
                 return False
             fitted = self._fit(snap, key)
             if fitted and self.on_fit is not None:
-                try:
+                try:  # a fresh lease for the loop's round (its walks are made in it)
+                    self.storage.take_lease(LEASE_KEY, self.owner,
+                                            3.0 * self.time_budget + 30.0)
                     self.on_fit(snap, self._fit_no, self.latest_model)
                 except Exception:  # the loop's failure must not stop the refits
                     log.exception("live loop")
