@@ -22,6 +22,7 @@ import os
 import secrets
 import threading
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -102,6 +103,11 @@ class Refitter:
         self._latest = None  # dict from compute_results plus fit metadata
         self._seen = None  # (counter, calibration) of the latest fit
         self.latest_model = None
+        #: Hooks of the live loop (:mod:`dmirl.judge.loop`): ``on_poll()`` in every
+        #: process before each look for new scores, ``on_fit(snap, fit_no, model)``
+        #: after a fit, still under the refit lease.
+        self.on_poll: Callable[[], object] | None = None
+        self.on_fit: Callable[[Snapshot, int, object], object] | None = None
 
     # ----------------------------------------------------------- control
     def start(self):
@@ -178,7 +184,15 @@ class Refitter:
             if key == self._seen:
                 return False
             snap = snapshot(self.storage)
-            return self._fit(snap, (snap.counter, key[1]))
+            fitted = self._fit(snap, (snap.counter, key[1]))
+            if fitted and self.on_fit is not None:
+                try:  # a fresh lease for the loop's round (its walks are made in it)
+                    self.storage.take_lease(LEASE_KEY, self.owner,
+                                            3.0 * self.time_budget + 30.0)
+                    self.on_fit(snap, self._fit_no, self.latest_model)
+                except Exception:  # the loop's failure must not stop the refits
+                    log.exception("live loop")
+            return fitted
         finally:
             self.storage.release_lease(LEASE_KEY, self.owner)
 
@@ -218,6 +232,8 @@ class Refitter:
         while not self._stop.is_set():
             t0 = time.monotonic()
             try:
+                if self.on_poll is not None:
+                    self.on_poll()
                 fitted = self.refit_now()
             except Exception:  # the storage may be busy or gone for a moment
                 log.exception("refit loop")
