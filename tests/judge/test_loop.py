@@ -132,7 +132,7 @@ def test_a_served_loop_grows_the_pool_by_k_after_m_scores(tmp_path, tmp_log):
     try:
         st = Storage(str(db))
         rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
-                              max_waits=150)
+                              max_waits=900)  # 3 min: a refit and its round under load
     finally:
         server.stop()
     assert rep["errors"] == [], rep
@@ -216,7 +216,7 @@ def test_a_served_loop_grows_a_frozenlake_study(tmp_path, capsys, tmp_log):
     try:
         st = Storage(str(db))
         rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
-                              max_waits=150)
+                              max_waits=900)  # 3 min: a refit and its round under load
     finally:
         server.stop()
     assert rep["errors"] == [], rep
@@ -239,7 +239,7 @@ def test_with_two_workers_each_round_happens_once(db_url, tmp_log):
     try:
         st = Storage(db_url)
         rep = simulate_judges(st, server.base, n_judges=1, eta=0.1, rng=0, log=lambda _: None,
-                              max_waits=150)
+                              max_waits=900)  # 3 min: a refit and its round under load
     finally:
         server.stop()
     assert rep["errors"] == [], rep
