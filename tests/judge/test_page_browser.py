@@ -293,23 +293,26 @@ def test_keys_and_clicks_while_the_next_walk_loads_belong_to_no_walk(study_serve
     server, tokens = study_server
     j = Judge(browser, server, next(tokens), 1366, 768)
     try:
-        sent = []
+        held = []  # requests held until the inputs below are sent: the page is busy
 
-        def slow(route):
-            sent.append(route.request.url)
-            time.sleep(0.6)  # the answer and the next walk take a while to arrive
-            route.continue_()
-
-        j.page.route("**/api/score", slow)
-        j.page.route("**/api/next", slow)
+        j.page.route("**/api/score", lambda route: held.append(route))
         j.page.keyboard.press("7")
         j.page.keyboard.press("Enter")
+        t0 = time.monotonic()
+        while not held and time.monotonic() - t0 < TIMEOUT_MS / 1000:
+            j.page.wait_for_timeout(20)
+        assert len(held) == 1, "the score was not sent"
         j.page.keyboard.press("Enter")
         j.page.keyboard.press("3")
         j.page.keyboard.press("ArrowRight")
         box = j.box("score-range")
         j.page.mouse.click(box["x"] + box["width"] * 0.9, box["y"] + box["height"] / 2)
         assert j.text("score-value") == "7"  # the value on its way stays on screen
+        j.page.wait_for_timeout(200)
+        assert len(held) == 1, "a second answer was sent"
+        sent = [r.request.url for r in held]
+        held[0].continue_()
+        j.page.unroute("**/api/score")
         j.wait_text("progress", r"^2 of 14$")
         assert j.text("status") == "Saved: 7 for the last walk."
         assert j.text("score-value") == "not set"

@@ -37,8 +37,9 @@
 
   function fmt(x, d) {
     if (x === null || x === undefined) return "–";
-    // floating-point dust (1.84e-16) is 0, as in dmirl.ratings.agreement.format_stat
-    if (typeof x === "number") return Number.isInteger(x) ? String(x) : (Math.abs(x) < 1e-12 ? "0" : Number(x).toPrecision(d || 3));
+    // floating-point dust (1.84e-16) is 0 and trailing zeros go ("0.7", not "0.700"),
+    // as in dmirl.ratings.agreement.format_stat
+    if (typeof x === "number") return Number.isInteger(x) ? String(x) : (Math.abs(x) < 1e-12 ? "0" : String(Number(Number(x).toPrecision(d || 3))));
     return String(x);
   }
   function withCi(x, ci) {
