@@ -100,7 +100,7 @@ def synthetic_value(x, *, v_range, scale, eta, slope, offset, bins, rng) -> floa
 
 def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins=None,
                     bias: float = 0.0, cant_judge_rate: float = 0.0, rng=0, pause=None,
-                    log=print, max_waits: int = 20, timeout: float = 30.0) -> dict:
+                    log=print, max_waits: int = 100, timeout: float = 30.0) -> dict:
     """Run ``n_judges`` new synthetic judges, one after the other, through the server.
 
     Parameters
@@ -121,7 +121,9 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
     log : callable
         Gets one line per judge.
     max_waits : int
-        Times a judge asks again when the pool is empty before it stops.
+        Times a judge asks again (every 0.2 s) when the pool is empty before it
+        stops: 100, 20 s, covers other judges' claims on the last walks
+        being answered or released (or a live loop's round) on a loaded machine.
 
     Returns
     -------
