@@ -265,11 +265,11 @@ class Study:
     @property
     def mdp(self):
         """The learner's MDP: the terrain's grid, or an episode study's
-        (:func:`~dmirl.judge.episode_study.episode_mdp`; its true reward, when the
+        (:func:`~dmirl.judge.episode_config.episode_mdp`; its true reward, when the
         model has an end state, gets a 0 there)."""
         if self._mdp is None:
             if self.kind == "episodes":
-                from .episode_study import episode_mdp
+                from .episode_config import episode_mdp
 
                 self._mdp, sink = episode_mdp(self.config, self.Phi, self.gamma)
                 if sink and self.true_reward is not None:
@@ -317,7 +317,7 @@ class Study:
                "width": self.width, "cell": self.cell,
                "undo_window": float(c["undo_window"]), "kind": self.kind}
         if self.kind == "episodes":
-            from .episode_study import public_episode_config
+            from .episode_config import public_episode_config
 
             out.update(public_episode_config(c), grid=c.get("grid"))
         return out

@@ -153,7 +153,7 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
             "instructions_first": not started,
             "anchors": anchors, "min_view": study.protocol.min_view, "kind": study.kind}
     if episodes:
-        from ..episode_study import public_episode_config
+        from ..episode_config import public_episode_config
 
         boot["episode"] = public_episode_config(cfg)
     return ctx.page("judge.html", boot=boot, consent_text=cfg.get("consent_text"),
