@@ -11,7 +11,15 @@ import pytest
 
 from dmirl import DMIRL
 from dmirl.judge.assignment import Assigner
-from dmirl.judge.loop import ROUNDS_KEY, LiveLoop, LoopSpec, check_loop_study, parse_loop
+from dmirl.judge.loop import (
+    ROUNDS_KEY,
+    SPEC_KEY,
+    LiveLoop,
+    LoopSpec,
+    check_loop_study,
+    parse_loop,
+    round_due,
+)
 from dmirl.judge.snapshot import Snapshot
 from dmirl.judge.storage import Storage
 from dmirl.judge.study import Study
@@ -52,6 +60,19 @@ def test_the_loop_refuses_box_episode_studies():
         check_loop_study({"kind": "episodes", "observations": "box", "env_id": "CartPole-v1"})
     check_loop_study({"kind": "terrain"})
     check_loop_study({"kind": "episodes", "observations": "discrete"})
+
+
+def test_round_due_reads_the_served_spec_and_the_rounds_done(tmp_path):
+    st = make_study(tmp_path / "s.sqlite", n=4, k=1, length=5)
+    assert not round_due(st, 100)  # no spec recorded: the server runs no loop
+    st.set_state(SPEC_KEY, parse_loop("every=5,add=2").to_text())
+    assert not round_due(st, 4)
+    assert round_due(st, 5)
+    st.set_state(ROUNDS_KEY, "1")
+    assert not round_due(st, 9) and round_due(st, 10)
+    st.set_state(SPEC_KEY, "")  # served again without --loop
+    assert not round_due(st, 10)
+    st.close()
 
 
 def _snap(ids, values):

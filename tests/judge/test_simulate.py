@@ -139,3 +139,25 @@ def test_simulate_completes_a_cartpole_study_and_psi_fits(tmp_path, capsys, tmp_
     by_id = {f"e{i:04d}": eps.psi[i] for i in range(8)}
     np.testing.assert_allclose(P, np.stack([by_id[r["trajectory_id"]] for r in rows]))
     assert np.all(np.isfinite(DMIRL().fit(P, v).coef_))
+
+
+def test_a_synthetic_judge_waits_only_while_something_can_change(tmp_path):
+    """An empty pool ends a synthetic judge at once when no claim is held and no loop
+    round is owed; a claim held by anyone, or a round owed, keeps it asking."""
+    import time
+
+    from dmirl.judge.loop import SPEC_KEY
+    from dmirl.judge.simulate import _settled
+
+    from .conftest import make_study
+
+    st = make_study(tmp_path / "s.sqlite", n=3, k=1, length=5)
+    assert _settled(st)
+    jid, _ = st.add_judge("other")
+    claim = st.try_claim(jid, 0, time.time(), 60.0)
+    assert claim is not None and not _settled(st)  # its answer or release may free a task
+    assert st.submit_score(jid, 0, 5.0, "c1", time.time()) is not None
+    assert _settled(st)
+    st.set_state(SPEC_KEY, "every=1,add=1,source=learned,epsilon=0.1")
+    assert not _settled(st)  # one score, no round done: the loop is about to add items
+    st.close()

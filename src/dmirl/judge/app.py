@@ -95,12 +95,13 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     assigner = Assigner(storage, study.psi, cfg["lease_seconds"] if lease is None else lease,
                         study.quota(), cfg.get("gold_rate", 0.0), strategy,
                         model=refitter.model, rng=rng)
-    if loop is not None:
-        from .loop import LiveLoop
+    from .loop import SPEC_KEY, LiveLoop
 
+    if loop is not None:
         live = LiveLoop(storage, study, loop, assigner,
                         seed=rng if isinstance(rng, int) else None)
         refitter.on_poll, refitter.on_fit = live.sync, live.after_fit
+    storage.set_state(SPEC_KEY, "" if loop is None else live.spec.to_text())
     ctx = AppContext(storage, study, refitter, assigner, clock=clock, max_body=max_body,
                      secure_cookies=secure_cookies, root=root, base_url=base_url,
                      session_ttl=session_ttl)

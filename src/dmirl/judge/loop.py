@@ -63,7 +63,7 @@ from ..mdp import solve
 from ..trajectories import rollout
 from .schema import trajectories_table
 
-__all__ = ["EPSILON", "ROUNDS_KEY", "SOURCES", "LoopSpec", "LiveLoop", "add_loop_episodes",
+__all__ = ["EPSILON", "ROUNDS_KEY", "SPEC_KEY", "SOURCES", "LoopSpec", "LiveLoop", "add_loop_episodes",
            "check_loop_study", "loop_items", "loop_policies", "parse_loop"]
 
 log = logging.getLogger("dmirl.judge")
@@ -74,6 +74,10 @@ EPSILON = 0.1
 SOURCES = ("learned", "proposed", "both")
 #: The ``dmirl_state`` key holding the number of loop rounds done.
 ROUNDS_KEY = "loop_rounds"
+#: The ``dmirl_state`` key holding the loop's spec (:meth:`LoopSpec.to_text`) the
+#: server runs with, empty when it runs none: a client can tell a finished study
+#: from one waiting for its next round.
+SPEC_KEY = "loop_spec"
 
 _USAGE = "expected every=M,add=K[,source=learned|proposed|both][,epsilon=E]"
 
@@ -254,6 +258,16 @@ def add_loop_episodes(storage, study, policies, rng, fit_no: int, tag: str) -> i
     finally:
         env.close()
     return added
+
+
+def round_due(storage, n_scores: int) -> bool:
+    """Whether the served loop (:data:`SPEC_KEY`) owes a round at ``n_scores`` effective
+    scores; False when the server runs no loop."""
+    text = storage.state(SPEC_KEY, "") or ""
+    if not text:
+        return False
+    done = int(storage.state(ROUNDS_KEY, "0") or 0)
+    return int(n_scores) // parse_loop(text).every > done
 
 
 def _n_items(storage) -> int:

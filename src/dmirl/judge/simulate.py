@@ -25,11 +25,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import sqlalchemy as sa
 
 from ..ratings.synthetic import multiplicative_noise, quantise, true_scores
 from .client import JudgeClient
 from .episode_store import EpisodeRecords
+from .loop import round_due
 from .protocol_store import ProtocolRecords
+from .schema import slots_table
 from .study import Study
 
 __all__ = ["simulate_judges", "true_item_scores", "synthetic_value"]
@@ -124,6 +127,8 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
         Times a judge asks again (every 0.2 s) when the pool is empty before it
         stops: 100, 20 s, covers other judges' claims on the last walks
         being answered or released (or a live loop's round) on a loaded machine.
+        A judge stops at once when no claim is held by anyone and the server's
+        loop (if any) owes no round: then only new scores could free a task.
 
     Returns
     -------
@@ -161,6 +166,9 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
                     me["end"] = state
                     break
                 if state == "empty":
+                    if _settled(storage):  # nothing can free a task for this judge
+                        me["end"] = "complete" if _complete(storage, study)[0] else "empty"
+                        break
                     waits += 1
                     if waits > max_waits:
                         me["end"] = "empty"
@@ -201,11 +209,29 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
         log(f"judge {jid} (synthetic-{j + 1}, slope {slope:.2f}, offset {offset:+.2f}): "
             f"{me['scores']} scores, {me['cant_judge']} can't judge, {me['practice']} "
             f"practice; {me['end']}")
+    report["complete"] = _complete(storage, study)[0]
+    return report
+
+
+def _complete(storage, study) -> tuple[bool, int]:
+    """Whether every ordinary item has its k effective scores, and the number of
+    effective scores (the pool reloaded first: a live loop may have grown it)."""
     study.reload_trajectories()
     ordinary = np.array([g is None for g in study.gold_scores], dtype=bool)
     counts = np.zeros(len(study.sequences), dtype=int)
-    for row in storage.effective_scores():
+    rows = storage.effective_scores()
+    for row in rows:
         counts[row.trajectory_id] += 1
-    k = int(study.config["k"])
-    report["complete"] = bool(np.all(counts[ordinary] >= k))
-    return report
+    return bool(np.all(counts[ordinary] >= int(study.config["k"]))), len(rows)
+
+
+def _settled(storage) -> bool:
+    """No claim is held (so none can be answered or released) and the served loop
+    owes no round (so no item is about to join the pool)."""
+    s = slots_table
+    now = time.time()
+    with storage.read() as conn:
+        held = conn.execute(sa.select(sa.func.count()).select_from(s).where(
+            s.c.done_kind.is_(None) & s.c.judge_id.is_not(None)
+            & (s.c.lease_expires_at >= now))).scalar()
+    return not held and not round_due(storage, len(storage.effective_scores()))
