@@ -164,3 +164,17 @@ def join(client, base, token):
 @pytest.fixture
 def tmp_log(tmp_path) -> Path:
     return tmp_path / "server.log"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """One headless chromium per test module (:func:`browsing.launch_chromium`)."""
+    from .browsing import launch_chromium
+
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as p:
+        b = launch_chromium(p)
+        try:
+            yield b
+        finally:
+            b.close()

@@ -67,7 +67,7 @@ def test_admin_results_carry_the_intervals_and_the_table_prints_dust_as_zero(tmp
 @pytest.mark.slow
 def test_admin_page_shows_icc_and_alpha_with_intervals_in_a_browser(tmp_path, tmp_log):
     sync_api = pytest.importorskip("playwright.sync_api")
-    from .test_browser import _browser
+    from .browsing import launch_chromium
 
     db = str(tmp_path / "s.sqlite")
     st = _scored(db)
@@ -77,7 +77,7 @@ def test_admin_page_shows_icc_and_alpha_with_intervals_in_a_browser(tmp_path, tm
     server = Server(db, log=tmp_log).start()
     try:
         with sync_api.sync_playwright() as p:
-            browser = _browser(p)
+            browser = launch_chromium(p)
             page = browser.new_context(bypass_csp=True).new_page()
             page.goto(f"{server.base}/join/{admin}")
             page.wait_for_url(re.compile(r".*/admin$"))

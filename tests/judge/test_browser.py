@@ -14,22 +14,10 @@ import pytest
 
 from dmirl.judge.storage import Storage
 
+from .browsing import launch_chromium
 from .conftest import Server
 
 pytestmark = pytest.mark.slow
-
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync"]
-
-
-def _browser(p):
-    if not os.path.exists(CHROMIUM):
-        if os.environ.get("CI") == "true":
-            pytest.fail(f"{CHROMIUM} is missing: .ci/run installs Debian's chromium")
-        pytest.skip(f"{CHROMIUM} is missing (apt-get install -y chromium)")
-    return p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-
 
 def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
     sync_api = pytest.importorskip("playwright.sync_api")
@@ -49,7 +37,7 @@ def test_judge_scores_in_a_browser_and_admin_map_changes(tmp_path, tmp_log):
     shots = os.environ.get("DMIRL_SCREENSHOT_DIR")
     try:
         with sync_api.sync_playwright() as p:
-            browser = _browser(p)
+            browser = launch_chromium(p)
             # the page's CSP forbids eval, which wait_for_function("...") uses; the header
             # itself is checked by the API tests
             ctx = browser.new_context(viewport={"width": 1280, "height": 1100}, bypass_csp=True)

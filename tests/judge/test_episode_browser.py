@@ -20,7 +20,6 @@ from dmirl.cli import main
 from dmirl.judge.storage import Storage
 
 from .conftest import Server
-from .test_browser import _browser
 
 pytestmark = pytest.mark.slow
 
@@ -55,16 +54,6 @@ def servers(tmp_path_factory):
     finally:
         for server, _, _ in out.values():
             server.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as p:
-        b = _browser(p)
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 def _open(browser, server, token, width, height, phone=False):

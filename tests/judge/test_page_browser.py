@@ -22,8 +22,8 @@ import pytest
 
 from dmirl.judge.storage import Storage
 
+from .browsing import wait_text
 from .conftest import Server, make_study
-from .test_browser import _browser
 
 pytestmark = pytest.mark.slow
 
@@ -54,16 +54,6 @@ def study_server(tmp_path_factory):
         yield server, iter(tokens)
     finally:
         server.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as p:
-        b = _browser(p)
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 class Judge:
@@ -104,12 +94,7 @@ class Judge:
         return self.js(f"document.getElementById('{id_}').textContent")
 
     def wait_text(self, id_, pattern):
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < TIMEOUT_MS / 1000:
-            if re.search(pattern, self.text(id_)):
-                return self.text(id_)
-            self.page.wait_for_timeout(50)
-        raise AssertionError(f"#{id_} never matched {pattern!r}; it says {self.text(id_)!r}")
+        return wait_text(self.page, id_, pattern, TIMEOUT_MS)
 
     def box(self, id_):
         return self.page.locator(f"#{id_}").bounding_box()

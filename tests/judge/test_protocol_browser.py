@@ -20,8 +20,8 @@ import pytest
 from dmirl.judge.protocol_store import ProtocolRecords
 from dmirl.judge.storage import Storage, hash_token
 
+from .browsing import wait_text
 from .conftest import Server
-from .test_browser import _browser
 
 pytestmark = pytest.mark.slow
 
@@ -57,16 +57,6 @@ def study(tmp_path_factory):
         yield server, db
     finally:
         server.stop()
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with sync_api.sync_playwright() as p:
-        b = _browser(p)
-        try:
-            yield b
-        finally:
-            b.close()
 
 
 class Participant:
@@ -106,12 +96,7 @@ class Participant:
         self.page.wait_for_selector(f"#{id_}:not([hidden])")
 
     def wait_text(self, id_, pattern):
-        t0 = time.monotonic()
-        while time.monotonic() - t0 < TIMEOUT_MS / 1000:
-            if re.search(pattern, self.text(id_)):
-                return self.text(id_)
-            self.page.wait_for_timeout(50)
-        raise AssertionError(f"#{id_} never matched {pattern!r}: {self.text(id_)!r}")
+        return wait_text(self.page, id_, pattern, TIMEOUT_MS)
 
     def choose(self, v):
         """Set the score ``v`` (0-10 in halves) with the keyboard."""

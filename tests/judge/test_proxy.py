@@ -18,6 +18,7 @@ from dmirl.judge.app import create_app
 from dmirl.judge.links import absolute, check_base_url, check_root_path
 from dmirl.judge.middleware import redact_path
 
+from .browsing import CHROMIUM, launch_chromium
 from .conftest import Server, free_port, join, make_study
 
 
@@ -105,9 +106,6 @@ def test_access_log_has_one_redacted_line_per_request(study):
 
 
 NGINX = "/usr/sbin/nginx"
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync"]
 
 
 def _need(path, package):
@@ -210,7 +208,7 @@ def test_a_judge_scores_through_nginx_with_tls_under_a_prefix(tmp_path, tmp_log,
                        headers={"X-CSRF-Token": csrf, "Host": "evil.example"})
             assert r.json()["link"].startswith(f"{base}/study/join/"), r.text
         with sync_api.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+            browser = launch_chromium(p)
             ctx = browser.new_context(ignore_https_errors=True, bypass_csp=True,
                                       viewport={"width": 1280, "height": 1000})
             page = ctx.new_page()
