@@ -59,6 +59,23 @@ def make_study(db, *, n=12, k=2, scale="0:10:0.5", gold=0, length=12, seed=0, mi
     return st
 
 
+def scored_study(db, *, n=14, judges=4, k=3, seed=1):
+    """A study of ``n`` walks, each scored by ``k`` of ``judges`` judges (true scores
+    uniform on [1, 9], noise sd 1, rounded to halves), for the agreement tests."""
+    st = make_study(db, n=n, k=k, tasks_per_judge=n)
+    rng = np.random.default_rng(seed)
+    truth = rng.uniform(1, 9, n)
+    ids = [st.add_judge(f"j{i}")[0] for i in range(judges)]
+    t = 2e9
+    for tr in range(n):
+        for jid in rng.choice(ids, k, replace=False):
+            assert st.try_claim(int(jid), tr, t, 600) is not None
+            v = float(np.clip(np.round(2 * (truth[tr] + rng.normal(0, 1))) / 2, 0, 10))
+            st.submit_score(int(jid), tr, v, f"s{tr}-{jid}", t)
+            t += 1
+    return st
+
+
 def _pg_database():
     import psycopg
     import sqlalchemy as sa

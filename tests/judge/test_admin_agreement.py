@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import re
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
@@ -15,22 +14,7 @@ from dmirl.judge.results import FIT_KEY, FIT_NO_KEY, SUMMARY_KEY
 from dmirl.judge.snapshot import agreement_of, snapshot
 from dmirl.ratings.agreement import format_stat
 
-from .conftest import Server, make_study
-
-
-def _scored(db, n=14, judges=4, k=3, seed=1):
-    st = make_study(db, n=n, k=k, tasks_per_judge=n)
-    rng = np.random.default_rng(seed)
-    truth = rng.uniform(1, 9, n)
-    ids = [st.add_judge(f"j{i}")[0] for i in range(judges)]
-    t = 2e9
-    for tr in range(n):
-        for jid in rng.choice(ids, k, replace=False):
-            assert st.try_claim(int(jid), tr, t, 600) is not None
-            v = float(np.clip(np.round(2 * (truth[tr] + rng.normal(0, 1))) / 2, 0, 10))
-            st.submit_score(int(jid), tr, v, f"s{tr}-{jid}", t)
-            t += 1
-    return st
+from .conftest import Server, scored_study
 
 
 def _with_dust(st):
@@ -47,7 +31,7 @@ def _with_dust(st):
 
 
 def test_admin_results_carry_the_intervals_and_the_table_prints_dust_as_zero(tmp_path):
-    st = _scored(str(tmp_path / "s.sqlite"))
+    st = scored_study(str(tmp_path / "s.sqlite"))
     admin = st.add_admin()
     agreement = _with_dust(st)
     app = create_app(st, refit=False, rng=0)
@@ -70,7 +54,7 @@ def test_admin_page_shows_icc_and_alpha_with_intervals_in_a_browser(tmp_path, tm
     from .browsing import launch_chromium
 
     db = str(tmp_path / "s.sqlite")
-    st = _scored(db)
+    st = scored_study(db)
     admin = st.add_admin()
     agreement = _with_dust(st)
     st.close()

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from dmirl.cli import main
 from dmirl.judge.app import create_app
 
-from .conftest import make_study
+from .conftest import make_study, scored_study
 
 
 class Clock:
@@ -156,27 +155,12 @@ def test_status_command_reports_judges_trajectories_and_leases(sqlite_url, capsy
     assert "paused" in out and "0 scores: 2, 1 scores: 1" in out and "last fit: none" in out
 
 
-def _scored_study(db, n=14, judges=4, k=3, seed=1):
-    st = make_study(db, n=n, k=k, tasks_per_judge=n)
-    rng = np.random.default_rng(seed)
-    truth = rng.uniform(1, 9, n)
-    ids = [st.add_judge(f"j{i}")[0] for i in range(judges)]
-    t = 2e9
-    for tr in range(n):
-        for jid in rng.choice(ids, k, replace=False):
-            assert st.try_claim(int(jid), tr, t, 600) is not None
-            v = float(np.clip(np.round(2 * (truth[tr] + rng.normal(0, 1))) / 2, 0, 10))
-            st.submit_score(int(jid), tr, v, f"s{tr}-{jid}", t)
-            t += 1
-    return st
-
-
 def test_status_shows_icc_and_alpha_with_their_intervals(sqlite_url, capsys):
     from dmirl.judge.results import SUMMARY_KEY
     from dmirl.judge.snapshot import agreement_of, snapshot
     from dmirl.ratings.agreement import format_stat
 
-    st = _scored_study(sqlite_url)
+    st = scored_study(sqlite_url)
     agreement = agreement_of(snapshot(st))
     st.set_state(SUMMARY_KEY, json.dumps({"fit_no": 3, "n_scores": 42, "calibration": "raw",
                                           "agreement": agreement}))
