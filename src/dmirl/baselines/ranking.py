@@ -22,10 +22,8 @@ the scale is set from the scores' range afterwards
 from __future__ import annotations
 
 import numbers
-import warnings
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.special import expit
 from sklearn.base import BaseEstimator
 
@@ -33,12 +31,11 @@ from .._validation import InstanceOf, Interval, Options
 from ..estimators.base import (
     ParameterConstraintsMixin,
     ScoreRegressorMixin,
-    column_divisor,
     fit_context,
     validate_scored,
 )
 from ..scaling import FeatureScaler
-from ._common import range_scale
+from ._common import fit_class_direction
 from .ordinal import OrdinalConvergenceWarning, rating_classes
 
 __all__ = ["RankingLoss", "rank_intervals", "ranking_loss", "soft_rank"]
@@ -143,29 +140,7 @@ class RankingLoss(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator)
         M, v = validate_scored(self, X, y)
         labels, J = rating_classes(v, self.n_classes)
         self.classes_, self.n_classes_ = labels, J
-        scale = column_divisor(self.feature_scale, M)
-        Ms = M / scale
-        if J < 2:
-            w = np.zeros(M.shape[1])
-            self.loss_, self.converged_ = 0.0, True
-        else:
-            lo, hi = rank_intervals(labels, J)
-            x0 = np.linalg.lstsq(np.column_stack([Ms, np.ones(len(v))]), labels.astype(float),
-                                 rcond=None)[0][:-1]
-            if not np.any(x0):
-                x0 = np.ones(M.shape[1])
-            res = minimize(ranking_loss, x0, jac=True, method="L-BFGS-B",
-                           args=(Ms, lo, hi, float(self.temperature)),
-                           options=dict(gtol=float(self.tol), maxiter=int(self.max_iter)))
-            self.converged_ = bool(res.success)
-            if not res.success:
-                warnings.warn(f"RankingLoss: L-BFGS stopped ({res.message})",
-                              OrdinalConvergenceWarning, stacklevel=2)
-            self.loss_ = float(res.fun)
-            self.n_iter_ = int(res.nit)
-            w = res.x / scale
-        self.direction_ = w
-        a, b = range_scale(M, v, w)
-        self.coef_ = a * w
-        self.score_offset_ = b
+        lo, hi = rank_intervals(labels, J) if J >= 2 else (None, None)
+        fit_class_direction(self, M, v, labels, J, ranking_loss,
+                            (lo, hi, float(self.temperature)), OrdinalConvergenceWarning)
         return self

@@ -20,10 +20,8 @@ rating and comparison baselines. Classes: :func:`dmirl.baselines.rating_classes`
 from __future__ import annotations
 
 import numbers
-import warnings
 
 import numpy as np
-from scipy.optimize import minimize
 from scipy.special import log_softmax, softmax
 from sklearn.base import BaseEstimator
 
@@ -31,12 +29,11 @@ from .._validation import InstanceOf, Interval, Options
 from ..estimators.base import (
     ParameterConstraintsMixin,
     ScoreRegressorMixin,
-    column_divisor,
     fit_context,
     validate_scored,
 )
 from ..scaling import FeatureScaler
-from ._common import range_scale
+from ._common import fit_class_direction
 from .ordinal import OrdinalConvergenceWarning, rating_classes
 
 __all__ = ["RatingRL", "class_boundaries", "rating_rl_loss"]
@@ -144,29 +141,7 @@ class RatingRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         labels, J = rating_classes(v, self.n_classes)
         self.classes_, self.n_classes_ = labels, J
         self.boundaries_ = class_boundaries(labels, J)
-        scale = column_divisor(self.feature_scale, M)
-        Ms = M / scale
-        if J < 2:
-            w = np.zeros(M.shape[1])
-            self.loss_, self.converged_ = 0.0, True
-        else:
-            # start from least squares on the class index (a direction, any scale)
-            x0 = np.linalg.lstsq(np.column_stack([Ms, np.ones(len(v))]), labels.astype(float),
-                                 rcond=None)[0][:-1]
-            if not np.any(x0):
-                x0 = np.ones(M.shape[1])
-            res = minimize(rating_rl_loss, x0, jac=True, method="L-BFGS-B",
-                           args=(Ms, labels, self.boundaries_, float(self.k_sharp)),
-                           options=dict(gtol=float(self.tol), maxiter=int(self.max_iter)))
-            self.converged_ = bool(res.success)
-            if not res.success:
-                warnings.warn(f"RatingRL: L-BFGS stopped ({res.message})",
-                              OrdinalConvergenceWarning, stacklevel=2)
-            self.loss_ = float(res.fun)
-            self.n_iter_ = int(res.nit)
-            w = res.x / scale
-        self.direction_ = w
-        a, b = range_scale(M, v, w)
-        self.coef_ = a * w
-        self.score_offset_ = b
+        fit_class_direction(self, M, v, labels, J, rating_rl_loss,
+                            (labels, self.boundaries_, float(self.k_sharp)),
+                            OrdinalConvergenceWarning)
         return self
