@@ -163,3 +163,16 @@ def test_gp_bad_input_is_named():
         GPReward(Phi).fit(np.zeros((2, 3), int), [1.0, np.nan])
     with pytest.raises(ValueError, match="length_scale"):
         GPReward(Phi, length_scale=-1.0).fit(np.zeros((2, 3), int), [1.0, 2.0])
+
+
+@pytest.mark.parametrize("cls", [RatingRL, RankingLoss])
+def test_an_unfinished_optimisation_warns_with_the_estimators_name(cls, rated):
+    from dmirl.baselines.ordinal import OrdinalConvergenceWarning
+
+    M, _, v = rated
+    with pytest.warns(OrdinalConvergenceWarning, match=f"{cls.__name__}: L-BFGS stopped"):
+        est = cls(max_iter=1).fit(M, v)
+    assert not est.converged_ and est.n_iter_ == 1
+    # one rating class: nothing to order, a zero direction without optimising
+    flat = cls().fit(M, np.full(len(v), 3.0))
+    assert flat.converged_ and not np.any(flat.coef_) and not hasattr(flat, "n_iter_")
