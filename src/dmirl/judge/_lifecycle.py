@@ -9,7 +9,6 @@ the calibration mode, the latest refit and the refit lease (docs/design.md,
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 
@@ -24,6 +23,7 @@ from .schema import (
     slots_table,
     state_table,
 )
+from .tokens import hash_token
 
 __all__ = ["LifecycleStore", "STUDY_STATES"]
 
@@ -35,10 +35,6 @@ STUDY_STATES = ("open", "paused", "closed")
 _LIVE_SESSION = (sa.select(sessions_table, judges_table.c.revoked_at.label("judge_revoked"))
                  .outerjoin(judges_table, judges_table.c.id == sessions_table.c.judge_id)
                  .where(sessions_table.c.id_hash == sa.bindparam("h")))
-
-
-def _hash(token: str) -> str:
-    return hashlib.sha256(token.encode("utf-8")).hexdigest()  # as storage.hash_token
 
 
 class LifecycleStore:
@@ -123,7 +119,7 @@ class LifecycleStore:
         the caller records it in its own transaction (``submit_score(touch=)``)."""
         s = sessions_table
         with self.read() as conn:
-            row = conn.execute(_LIVE_SESSION, {"h": _hash(session_id)}).first()
+            row = conn.execute(_LIVE_SESSION, {"h": hash_token(session_id)}).first()
         if row is None or row.ended_at is not None or row.judge_revoked is not None:
             return None
         seen = row.created_at if row.last_seen_at is None else row.last_seen_at
@@ -146,7 +142,7 @@ class LifecycleStore:
         """Log out: the session is over (its row stays)."""
         s = sessions_table
         with self.engine.begin() as conn:
-            conn.execute(s.update().where((s.c.id_hash == _hash(session_id))
+            conn.execute(s.update().where((s.c.id_hash == hash_token(session_id))
                                           & s.c.ended_at.is_(None))
                          .values(ended_at=time.time() if now is None else now))
 

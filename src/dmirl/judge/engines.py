@@ -31,10 +31,29 @@ import time
 import sqlalchemy as sa
 from sqlalchemy import event
 
-__all__ = ["make_engines", "ReadPin", "PING_AFTER"]
+__all__ = ["database_url", "make_engines", "mask_url", "ReadPin", "PING_AFTER"]
 
 #: Seconds of idleness after which a pooled PostgreSQL connection is pinged before use.
 PING_AFTER = 10.0
+
+
+def database_url(db) -> str:
+    """An SQLAlchemy URL from ``--db``: a URL as given, or a path to an SQLite file."""
+    s = str(db)
+    if "://" in s:
+        return s
+    return f"sqlite:///{s}"
+
+
+def mask_url(db) -> str:
+    """``db`` fit to print: a URL's password replaced by ``***``, a path as given."""
+    s = str(db)
+    if "://" not in s:
+        return s
+    try:
+        return sa.engine.make_url(s).render_as_string(hide_password=True)
+    except Exception:  # not a URL SQLAlchemy can read: show only its scheme
+        return s.split("://", 1)[0] + "://***"
 
 
 def make_engines(url: str, pool_size: int = 10):

@@ -47,9 +47,7 @@ protocol's queries, :mod:`dmirl.judge.protocol_store`.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import secrets
 import time
 from dataclasses import dataclass
 
@@ -57,7 +55,8 @@ import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
 
 from ._lifecycle import STUDY_STATES, LifecycleStore
-from .engines import ReadPin, make_engines
+from .engines import ReadPin, database_url, make_engines, mask_url
+from .errors import CantJudgeCap, ClaimExpired, Conflict, NotClaimed, NotFound, StudyError
 from .schema import (
     ITEM_ORIGINS,
     MIGRATIONS,
@@ -76,6 +75,7 @@ from .schema import (
     submissions_table,
     trajectories_table,
 )
+from .tokens import hash_token, new_token
 
 __all__ = [
     "Storage",
@@ -96,63 +96,6 @@ __all__ = [
     "held_by",
     "open_slot",
 ]
-
-
-# ----------------------------------------------------------------------------- errors
-class StudyError(Exception):
-    """A request the study refuses; ``status`` is the HTTP status the app answers with."""
-
-    status = 400
-
-
-class NotFound(StudyError):
-    status = 404
-
-
-class NotClaimed(StudyError):
-    status = 409
-
-
-class ClaimExpired(StudyError):
-    status = 410
-
-
-class Conflict(StudyError):
-    status = 409
-
-
-class CantJudgeCap(StudyError):
-    """More "can't judge" answers than count toward a judge's share."""
-
-    status = 422
-
-
-def database_url(db) -> str:
-    """An SQLAlchemy URL from ``--db``: a URL as given, or a path to an SQLite file."""
-    s = str(db)
-    if "://" in s:
-        return s
-    return f"sqlite:///{s}"
-
-
-def mask_url(db) -> str:
-    """``db`` fit to print: a URL's password replaced by ``***``, a path as given."""
-    s = str(db)
-    if "://" not in s:
-        return s
-    try:
-        return sa.engine.make_url(s).render_as_string(hide_password=True)
-    except Exception:  # not a URL SQLAlchemy can read: show only its scheme
-        return s.split("://", 1)[0] + "://***"
-
-
-def hash_token(token: str) -> str:
-    """SHA-256 hex digest of a token (only digests are stored)."""
-    return hashlib.sha256(token.encode("utf-8")).hexdigest()
-
-
-def new_token(nbytes: int = 24) -> str:
-    return secrets.token_urlsafe(nbytes)
 
 
 @dataclass(frozen=True)
