@@ -216,3 +216,29 @@ def test_missing_or_empty_databases_are_errors(db_url, tmp_path):
     sqlite3.connect(tmp_path / "empty.sqlite").close()
     with pytest.raises(ValueError, match="holds no dmirl study"):
         Storage(str(tmp_path / "empty.sqlite"))
+
+
+def test_what_belongs_to_new_trajectories_commits_with_them_or_not_at_all(db_url):
+    """An episode's frames are written in the transaction that adds its item, so no
+    judge can claim an item whose frames are missing; a failure adds neither."""
+    import numpy as np
+
+    from dmirl.judge.episode_store import EpisodeRecords
+
+    st = make_study(db_url, n=2, k=1, length=4)
+    records = EpisodeRecords(st)
+
+    def fail(conn, ids):
+        raise RuntimeError("frames could not be written")
+
+    with pytest.raises(RuntimeError, match="frames"):
+        st.add_trajectories(["x0"], [[0, 1]], within=fail)
+    assert len(st.trajectories()[0]) == 2  # the item was not added either
+    row = {"frames": b"\x00" * 8, "n_frames": 2, "observations": np.array([0, 1]),
+           "actions": None, "rewards": None, "env_return": 1.0, "terminated": True}
+    assert records.add_items(st, ["x0", "x1"], [[0, 1], [1, 2]], [dict(row), dict(row)],
+                             origin="learned", fit_id=3) == 2
+    for tid in (2, 3):  # ids after the study's two
+        assert records.of_trajectory(tid) is not None
+        assert records.frames_of_trajectory(tid) == b"\x00" * 8
+    st.close()

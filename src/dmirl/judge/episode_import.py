@@ -109,8 +109,5 @@ def import_episodes(storage, path) -> tuple[int, str]:
         states = [s + first_row for s in states]
     first = len(storage.trajectories()[0])
     ids = [f"imp{first + i:04d}" for i in range(len(episodes))]
-    storage.add_trajectories(ids, states, origin="imported")
-    for j, row in enumerate(rows):
-        row["trajectory_id"] = first + j
-    records.add(rows)
+    records.add_items(storage, ids, states, rows, origin="imported")
     return len(episodes), how

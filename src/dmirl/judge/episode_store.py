@@ -70,6 +70,25 @@ class EpisodeRecords:
         """Store episodes: dicts with ``trajectory_id`` or ``protocol_item_id``, ``frames``
         (packed), ``n_frames``, ``observations``, ``actions``, ``rewards`` (arrays or
         None), ``env_return`` and ``terminated``; returns how many."""
+        if not rows:
+            return 0
+        with self.engine.begin() as conn:
+            return self.insert(conn, rows)
+
+    def add_items(self, storage, ext_ids, states, rows, **options) -> int:
+        """Add trajectories (:meth:`Storage.add_trajectories`, ``options`` passed on)
+        and their episodes ``rows`` (one each, in order) in one transaction: a judge
+        never gets an item whose frames are not there yet. Returns how many."""
+        def frames(conn, ids):
+            for row, tid in zip(rows, ids):
+                row["trajectory_id"] = tid
+            self.insert(conn, rows)
+
+        return storage.add_trajectories(ext_ids, states, within=frames, **options)
+
+    @staticmethod
+    def insert(conn, rows) -> int:
+        """:meth:`add`'s insert on an open transaction ``conn``."""
         out = []
         for r in rows:
             if (r.get("trajectory_id") is None) == (r.get("protocol_item_id") is None):
@@ -86,8 +105,7 @@ class EpisodeRecords:
                         "terminated": None if r.get("terminated") is None
                         else bool(r["terminated"])})
         if out:
-            with self.engine.begin() as conn:
-                conn.execute(episodes_table.insert(), out)
+            conn.execute(episodes_table.insert(), out)
         return len(out)
 
     def _one(self, where):

@@ -165,12 +165,8 @@ def study_from_episodes(storage, episodes, frames, *, scale: Scale, k: int, env:
     golds = [None] * n
     if gold:
         golds += [float(x) for x in gold_reference_scores(v[n:n + gold], v[:n + gold], scale)]
-    first = len(storage.trajectories()[0])
-    storage.add_trajectories(ids, states, golds, origin=origin)
-    for j, row in enumerate(rows):
-        row["trajectory_id"] = first + j
     records = EpisodeRecords(storage)
-    records.add(rows)
+    records.add_items(storage, ids, states, rows, gold_scores=golds, origin=origin)
     picked = {"anchor": [], "practice": []}
     if anchors or practice:
         if episodes.returns is None:

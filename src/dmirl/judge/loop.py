@@ -249,12 +249,8 @@ def add_loop_episodes(storage, study, policies, rng, fit_no: int, tag: str) -> i
                                       rng=int(rng.integers(2**31)),
                                       max_steps=cfg.get("max_steps") or 100)
             states, rows = episode_rows(episodes, frames, 0, 1, s0)
-            first = _n_items(storage)
-            storage.add_trajectories([f"{origin}-{tag}-{j}"], states, origin=origin,
-                                     fit_id=int(fit_no))
-            rows[0]["trajectory_id"] = first
-            records.add(rows)
-            added += 1
+            added += records.add_items(storage, [f"{origin}-{tag}-{j}"], states, rows,
+                                       origin=origin, fit_id=int(fit_no))
     finally:
         env.close()
     return added

@@ -271,7 +271,8 @@ class Storage(LifecycleStore):
                 blobs_table.c.name == name)).scalar()
 
     def add_trajectories(self, ext_ids, sequences, gold_scores=None, now=None,
-                         origin: str = "random", fit_id: int | None = None) -> int:
+                         origin: str = "random", fit_id: int | None = None,
+                         within=None) -> int:
         """Append trajectories (and the ``k`` slots of each ordinary one).
 
         Parameters
@@ -284,6 +285,10 @@ class Storage(LifecycleStore):
             A reference score per trajectory for gold items, None for ordinary ones.
         origin, fit_id : str and int, optional
             What made them (:data:`~dmirl.judge.schema.ITEM_ORIGINS`) and from which fit.
+        within : callable, optional
+            ``within(conn, ids)`` writes what belongs to the new trajectories (an
+            episode's frames) in the same transaction, so no judge can claim one
+            before it is complete; ``ids`` are their ids, in order.
 
         Returns
         -------
@@ -315,6 +320,8 @@ class Storage(LifecycleStore):
                 conn.execute(trajectories_table.insert(), rows)
             if slots:
                 conn.execute(slots_table.insert(), slots)
+            if within is not None:
+                within(conn, [r["id"] for r in rows])
         return len(rows)
 
     def trajectories(self):
