@@ -77,7 +77,9 @@ exactly, by the ``(S, d)`` factor of :func:`gram_features` (``d <= S``).
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -86,6 +88,14 @@ import scipy.sparse as sp
 from ._validation import as_features, as_float_array, check_positive_int, check_rng
 from .mdp import TabularMDP, discounted_occupancy, feature_expectations, solve
 from .trajectories import discounted_visitation, rollout, visitation_feature_sums
+
+if TYPE_CHECKING:
+    from ._typing import ArrayLike, FeaturesLike, RNGLike
+    from .estimators import BayesianDMIRL
+    from .trajectories import TrajectorySet
+
+#: Noise variance of a candidate's score as a function of its posterior variance.
+NoiseFn = Callable[[np.ndarray], np.ndarray]
 
 __all__ = [
     "DOptimal",
@@ -127,11 +137,11 @@ class CandidatePool:
 
     psi: np.ndarray
     mdp: TabularMDP | None = None
-    visitation: object = None
+    visitation: Any = None  # scipy.sparse
     source: np.ndarray | None = None
-    trajectories: object = None
+    trajectories: TrajectorySet | None = None
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         psi = as_float_array(self.psi, "pool.psi", ndim=2)
         object.__setattr__(self, "psi", psi)
         if self.mdp is not None and self.mdp.n_features != psi.shape[1]:
@@ -141,7 +151,7 @@ class CandidatePool:
     def __len__(self) -> int:
         return int(self.psi.shape[0])
 
-    def with_features(self, features) -> CandidatePool:
+    def with_features(self, features: FeaturesLike) -> CandidatePool:
         """The same trajectories described by other features ``(S, k')`` (needs visitation)."""
         if self.visitation is None:
             raise ValueError("pool: has no visitation matrix; cannot change its features")
@@ -152,7 +162,8 @@ class CandidatePool:
 
 
 def candidate_pool(mdp: TabularMDP, n_random: int, length: int, n_policies: int = 0,
-                   per_policy: int = 1, rng=None, reach: float = 0.9) -> CandidatePool:
+                   per_policy: int = 1, rng: RNGLike = None,
+                   reach: float = 0.9) -> CandidatePool:
     """Random rollouts of the learner's MDP plus rollouts of proposed policies.
 
     Parameters
@@ -209,7 +220,7 @@ def candidate_pool(mdp: TabularMDP, n_random: int, length: int, n_policies: int 
                          np.array(sources), trajs)
 
 
-def gram_features(features, tol: float = 1e-10) -> np.ndarray:
+def gram_features(features: FeaturesLike, tol: float = 1e-10) -> np.ndarray:
     """An ``(S, d)`` matrix ``L`` with ``L L^T = Phi Phi^T``, ``d <= S``.
 
     Under DM-IRL's Bayesian model with an isotropic prior (and for every rule
@@ -241,7 +252,8 @@ def gram_features(features, tol: float = 1e-10) -> np.ndarray:
             G += B @ B.T
     lam, U = np.linalg.eigh(G)
     keep = lam > tol * max(float(lam[-1]), np.finfo(float).tiny)
-    return U[:, keep] * np.sqrt(lam[keep])
+    L: np.ndarray = U[:, keep] * np.sqrt(lam[keep])
+    return L
 
 
 # ---------------------------------------------------------------------------
@@ -254,7 +266,10 @@ class _Gaussian:
     ``D`` (r, k) are the observed rows and ``K = tau2 D D^T + diag(noise)``.
     """
 
-    def __init__(self, D, tau2, noise_diag, mean=None):
+    L: np.ndarray | None
+
+    def __init__(self, D: ArrayLike, tau2: float, noise_diag: np.ndarray,
+                 mean: np.ndarray | None = None):
         self.D = np.asarray(D, dtype=np.float64)
         self.tau2 = float(tau2)
         self.k = self.D.shape[1]
@@ -266,7 +281,8 @@ class _Gaussian:
             self.L = None
 
     @classmethod
-    def from_model(cls, model, k, prior_var=1.0):
+    def from_model(cls, model: BayesianDMIRL | None, k: int,
+                   prior_var: float = 1.0) -> _Gaussian:
         if model is None or not hasattr(model, "coef_"):
             return cls(np.zeros((0, k)), prior_var, np.zeros(0))
         if model.n_features_in_ != k:
@@ -278,21 +294,25 @@ class _Gaussian:
         g.L = model.chol_[0]
         return g
 
-    def whiten(self, A):
+    def whiten(self, A: np.ndarray) -> np.ndarray:
         """``L^{-1} D A^T``: (r, n) -- so ``Cov(a, b) = tau2 a.b - tau2^2 wa.wb``."""
         if self.L is None:
             return np.zeros((0, A.shape[0]))
-        return sla.solve_triangular(self.L, self.D @ A.T, lower=True)
+        W: np.ndarray = sla.solve_triangular(self.L, self.D @ A.T, lower=True)
+        return W
 
-    def cov(self, A, B, WA=None, WB=None):
+    def cov(self, A: np.ndarray, B: np.ndarray, WA: np.ndarray | None = None,
+            WB: np.ndarray | None = None) -> np.ndarray:
         WA = self.whiten(A) if WA is None else WA
         WB = self.whiten(B) if WB is None else WB
-        return self.tau2 * (A @ B.T) - self.tau2 ** 2 * (WA.T @ WB)
+        C: np.ndarray = self.tau2 * (A @ B.T) - self.tau2 ** 2 * (WA.T @ WB)
+        return C
 
-    def var(self, A, WA=None):
+    def var(self, A: np.ndarray, WA: np.ndarray | None = None) -> np.ndarray:
         WA = self.whiten(A) if WA is None else WA
-        return np.maximum(self.tau2 * np.einsum("ij,ij->i", A, A)
-                          - self.tau2 ** 2 * (WA ** 2).sum(0), 0.0)
+        v: np.ndarray = np.maximum(self.tau2 * np.einsum("ij,ij->i", A, A)
+                                   - self.tau2 ** 2 * (WA ** 2).sum(0), 0.0)
+        return v
 
 
 class _Fantasy:
@@ -302,7 +322,8 @@ class _Fantasy:
     for each picked candidate x; only the columns of picked rows are formed.
     """
 
-    def __init__(self, gauss: _Gaussian, X, noise_fn, targets=None):
+    def __init__(self, gauss: _Gaussian, X: np.ndarray, noise_fn: NoiseFn,
+                 targets: np.ndarray | None = None):
         self.g, self.X = gauss, X
         self.WX = gauss.whiten(X)
         self.var = gauss.var(X, self.WX)
@@ -312,19 +333,20 @@ class _Fantasy:
             self.WT = gauss.whiten(targets)
             self.cov_TX = gauss.cov(targets, X, self.WT, self.WX)  # (P, N)
             self.cov_TT = gauss.cov(targets, targets, self.WT, self.WT)
-        self.picks = []  # (column over X, column over T, denominator)
+        # (column over X, column over T, denominator)
+        self.picks: list[tuple[np.ndarray, np.ndarray | None, float]] = []
 
-    def noise(self):
+    def noise(self) -> np.ndarray:
         return self.noise_fn(self.var)
 
-    def _column(self, j):
+    def _column(self, j: int) -> np.ndarray:
         x = self.X[j:j + 1]
         col = self.g.cov(self.X, x, self.WX, self.WX[:, j:j + 1])[:, 0]
         for cx, _, d in self.picks:
             col = col - cx * cx[j] / d
         return col
 
-    def pick(self, j):
+    def pick(self, j: int) -> None:
         cx = self._column(j)
         d = self.var[j] + self.noise()[j]
         ct = None
@@ -336,21 +358,34 @@ class _Fantasy:
         self.picks.append((cx, ct, d))
 
 
-def _noise_fn(model):
+class _MultiplicativeNoise:
+    """``max(s2 (mean^2 + var), floor)``: the noise of scores whose spread grows with
+    them; ``mean`` (the predicted scores) is set before the first call."""
+
+    def __init__(self, s2: float, floor: float):
+        self.s2, self.floor = s2, floor
+        self.mean: np.ndarray | None = None
+
+    def __call__(self, var: np.ndarray) -> np.ndarray:
+        assert self.mean is not None, "the predicted scores are set first (_fantasy_for)"
+        n: np.ndarray = np.maximum(self.s2 * (self.mean ** 2 + var), self.floor)
+        return n
+
+
+def _noise_fn(model: BayesianDMIRL | None) -> NoiseFn | _MultiplicativeNoise:
     """Noise variance of a candidate's score as a function of its posterior variance."""
     if model is None or not hasattr(model, "coef_"):
         return lambda var: np.ones_like(var)
     s2 = model.noise_var_
     floor = float(np.min(model.noise_diag_)) if model.noise_diag_.size else 0.0
     if model.noise == "multiplicative":
-        def fn(var):
-            return np.maximum(s2 * (fn.mean ** 2 + var), floor)
-        fn.mean = None
-        return fn
+        return _MultiplicativeNoise(s2, floor)
     return lambda var: np.full_like(var, max(s2, floor))
 
 
-def _prepare(pool, scored, b, need_mdp=False):
+def _prepare(pool: CandidatePool | ArrayLike, scored: ArrayLike | None, b: int,
+             need_mdp: bool = False
+             ) -> tuple[np.ndarray, TabularMDP | None, np.ndarray, np.ndarray]:
     if isinstance(pool, CandidatePool):
         X, mdp = pool.psi, pool.mdp
     else:
@@ -372,7 +407,8 @@ def _prepare(pool, scored, b, need_mdp=False):
     return X, mdp, scored, available
 
 
-def _argmax(values, available, tiebreak=None):
+def _argmax(values: np.ndarray, available: np.ndarray,
+            tiebreak: np.ndarray | None = None) -> int:
     v = np.where(available, values, -np.inf)
     best = np.max(v)
     if tiebreak is not None:
@@ -382,10 +418,11 @@ def _argmax(values, available, tiebreak=None):
     return int(np.argmax(v))
 
 
-def _fantasy_for(model, X, targets=None, prior_var=1.0):
+def _fantasy_for(model: BayesianDMIRL | None, X: np.ndarray, targets: np.ndarray | None = None,
+                 prior_var: float = 1.0) -> _Fantasy:
     gauss = _Gaussian.from_model(model, X.shape[1], prior_var)
     fn = _noise_fn(model)
-    if hasattr(fn, "mean"):
+    if isinstance(fn, _MultiplicativeNoise):
         fn.mean = X @ gauss.mean
     return _Fantasy(gauss, X, fn, targets)
 
@@ -399,7 +436,8 @@ class RandomSelection:
 
     name = "random"
 
-    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+    def select(self, pool: CandidatePool | ArrayLike, scored: ArrayLike | None,
+               model: BayesianDMIRL | None, b: int, rng: RNGLike = None) -> np.ndarray:
         X, _, _, available = _prepare(pool, scored, b)
         rng = check_rng(rng)
         return rng.choice(np.flatnonzero(available), size=int(b), replace=False)
@@ -421,13 +459,15 @@ class DOptimal:
     """
 
     name = "d-optimal"
+    lam: float
 
     def __init__(self, lam: float = 1e-3):
         if not (isinstance(lam, numbers.Real) and lam > 0):
             raise ValueError(f"lam: must be a positive number, got {lam!r}")
         self.lam = float(lam)
 
-    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+    def select(self, pool: CandidatePool | ArrayLike, scored: ArrayLike | None,
+               model: BayesianDMIRL | None, b: int, rng: RNGLike = None) -> np.ndarray:
         X, _, scored, available = _prepare(pool, scored, b)
         gauss = _Gaussian(X[scored], 1.0 / self.lam, np.ones(scored.size))
         fan = _Fantasy(gauss, X, lambda var: np.ones_like(var))
@@ -454,7 +494,8 @@ class MaxVariance:
     def __init__(self, prior_var: float = 1.0):
         self.prior_var = float(prior_var)
 
-    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+    def select(self, pool: CandidatePool | ArrayLike, scored: ArrayLike | None,
+               model: BayesianDMIRL | None, b: int, rng: RNGLike = None) -> np.ndarray:
         X, _, _, available = _prepare(pool, scored, b)
         fan = _fantasy_for(model, X, prior_var=self.prior_var)
         out = []
@@ -469,6 +510,9 @@ class MaxVariance:
 class _PolicyAware:
     """Shared part of the policy-aware rules: candidate optimal policies of Thompson samples."""
 
+    n_samples: int
+    prior_var: float
+
     def __init__(self, n_samples: int = 8, prior_var: float = 1.0):
         if isinstance(n_samples, bool) or not isinstance(n_samples, numbers.Integral) \
                 or n_samples < 1:
@@ -476,7 +520,8 @@ class _PolicyAware:
         self.n_samples = int(n_samples)
         self.prior_var = float(prior_var)
 
-    def _policies(self, mdp, model, rng):
+    def _policies(self, mdp: TabularMDP, model: BayesianDMIRL | None,
+                  rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """Distinct optimal policies ``(S, P)`` of the posterior mean (column 0) and samples,
         and their feature expectations ``(P, k)``."""
         k = mdp.n_features
@@ -516,8 +561,10 @@ class IDRL(_PolicyAware):
 
     name = "idrl"
 
-    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+    def select(self, pool: CandidatePool | ArrayLike, scored: ArrayLike | None,
+               model: BayesianDMIRL | None, b: int, rng: RNGLike = None) -> np.ndarray:
         X, mdp, _, available = _prepare(pool, scored, b, need_mdp=True)
+        assert mdp is not None  # need_mdp: _prepare raised otherwise
         rng = check_rng(rng)
         pol, mu = self._policies(mdp, model, rng)
         if mu.shape[0] < 2:
@@ -559,8 +606,10 @@ class ExpectedPolicyDivergence(_PolicyAware):
         super().__init__(n_samples, prior_var)
         self.n_quadrature = int(n_quadrature)
 
-    def select(self, pool, scored, model, b, rng=None) -> np.ndarray:
+    def select(self, pool: CandidatePool | ArrayLike, scored: ArrayLike | None,
+               model: BayesianDMIRL | None, b: int, rng: RNGLike = None) -> np.ndarray:
         X, mdp, _, available = _prepare(pool, scored, b, need_mdp=True)
+        assert mdp is not None  # need_mdp: _prepare raised otherwise
         rng = check_rng(rng)
         pol, mu = self._policies(mdp, model, rng)
         if mu.shape[0] < 2:
@@ -596,7 +645,7 @@ STRATEGIES = {
 }
 
 
-def make_strategy(name: str, **kwargs):
+def make_strategy(name: str, **kwargs: Any) -> Any:
     """A strategy by name: one of :data:`STRATEGIES` (``random``, ``d-optimal``,
     ``max-variance``, ``epd``, ``idrl``), with its keyword arguments."""
     if name not in STRATEGIES:
@@ -608,7 +657,7 @@ def make_strategy(name: str, **kwargs):
 # policies that cover what the scored trajectories cover least
 
 
-def difference_basis(Phi, tol=1e-10):
+def difference_basis(Phi: FeaturesLike, tol: float = 1e-10) -> np.ndarray:
     """Orthonormal basis (k, d) of span{phi(s) - phi(s')}: where mu's can differ.
 
     Every occupancy measure has total mass 1 / (1 - gamma), so two policies'
@@ -620,10 +669,11 @@ def difference_basis(Phi, tol=1e-10):
     C = dense - dense.mean(axis=0)
     _, s, Vt = np.linalg.svd(C, full_matrices=False)
     keep = s > tol * max(1.0, s.max() if s.size else 0.0)
-    return Vt[keep].T
+    basis: np.ndarray = Vt[keep].T
+    return basis
 
 
-def _null_directions(A, n, rng):
+def _null_directions(A: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
     """n random unit directions in the null space of A (r, k), k large.
 
     With more features than trajectories every null-space direction has
@@ -638,10 +688,11 @@ def _null_directions(A, n, rng):
     if np.any(norms < 1e-12):
         raise ValueError("M: has full column rank; pass max_features >= k to rank "
                          "covered directions")
-    return Z / norms
+    unit: np.ndarray = Z / norms
+    return unit
 
 
-def _as_M(M, name="M"):
+def _as_M(M: FeaturesLike, name: str = "M") -> np.ndarray:
     if sp.issparse(M):
         M = M.toarray()
     arr = as_float_array(M, name, ndim=2)
@@ -650,8 +701,9 @@ def _as_M(M, name="M"):
     return arr
 
 
-def propose_policies(mdp: TabularMDP, M, n: int, rng=None, reach: float = 0.9,
-                     max_features: int = 2000):
+def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = None,
+                     reach: float = 0.9,
+                     max_features: int = 2000) -> tuple[list[np.ndarray], np.ndarray]:
     """Randomised policies whose feature expectations cover what M covers least.
 
     The coverage of a unit direction u by the scored trajectories is

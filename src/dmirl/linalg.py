@@ -71,7 +71,7 @@ def numerical_rank(M) -> int:
     return int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
 
 
-def chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
+def chunked_matmul(A: Any, B: Any, chunk: int = 4096) -> np.ndarray:
     """``A @ B`` in float64 without a float64 copy of a wide float32 ``A`` (S, k).
 
     Parameters
@@ -92,7 +92,7 @@ def chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
     return out
 
 
-def gram(Phi, chunk: int = 4096) -> np.ndarray:
+def gram(Phi: Any, chunk: int = 4096) -> np.ndarray:
     """``Phi @ Phi.T`` in float64, accumulated over column chunks.
 
     Parameters
@@ -111,7 +111,7 @@ def gram(Phi, chunk: int = 4096) -> np.ndarray:
     return G
 
 
-def blocked_left_matmul(L, Phi, rows=None) -> np.ndarray:
+def blocked_left_matmul(L: np.ndarray, Phi: Any, rows: np.ndarray | None = None) -> np.ndarray:
     """``L @ Phi[rows]`` in float64, a block of columns of ``Phi`` at a time.
 
     Parameters
@@ -136,7 +136,7 @@ def blocked_left_matmul(L, Phi, rows=None) -> np.ndarray:
     return out
 
 
-def cholesky_if_well_conditioned(G: np.ndarray):
+def cholesky_if_well_conditioned(G: np.ndarray) -> tuple[np.ndarray, bool] | None:
     """Cholesky factor of a symmetric PSD ``G`` if cond(G) < 1 / (S eps), else None.
 
     Returns
@@ -191,7 +191,7 @@ def single_threaded_blas() -> contextlib.AbstractContextManager[object]:
     return _CONTROLLER[0].limit(limits=1, user_api="blas")
 
 
-def transposed_product(X, v):
+def transposed_product(X: Any, v: np.ndarray) -> np.ndarray:
     """``X^T v`` for a dense or scipy.sparse ``X``.
 
     Parameters

@@ -13,6 +13,8 @@ described in :mod:`dmirl.estimators.lasso`.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import scipy.linalg
 
@@ -30,7 +32,8 @@ _ILL = 1e-5
 _ILL_UPDATE = 1e-6
 
 
-def join_steps(lam, c, a, separate=False):
+def join_steps(lam: float | np.ndarray, c: np.ndarray, a: np.ndarray,
+               separate: bool = False) -> Any:
     """Decrease of the penalty at which each inactive column reaches the boundary.
 
     Along a segment ``c_j`` moves as ``c_j - g a_j`` and the penalty as
@@ -86,16 +89,16 @@ class HomotopyPath:
 
     _TINY = np.finfo(float).eps * 16
 
-    def __init__(self, G, b, n):
+    def __init__(self, G: np.ndarray, b: np.ndarray, n: int):
         self.n = n
         self.G = G
         self.b = b
         self.restart()
 
-    def restart(self):
+    def restart(self) -> None:
         # Segment k starts at penalty lams[k] with state (active, signs, w, Ginv),
         # moves w_A by +g * d for a decrease g of the penalty, and has length gams[k].
-        self.hist = []
+        self.hist: list[tuple[Any, ...]] = []
         c = self.b / self.n
         j0 = int(np.argmax(np.abs(c)))
         self.lam = float(abs(c[j0]))
@@ -104,8 +107,9 @@ class HomotopyPath:
         # explicitly and updated by blocks: O(a^2) per event, and cheaper in
         # call overhead than refactorising at this size.
         self.excluded = np.zeros(self.b.shape[0], dtype=bool)
-        self.skipped = []
-        self._last_schur = (None, None)  # (j, version) -> (v, schur), _schur
+        self.skipped: list[int] = []
+        # (j, version) -> (v, schur), _schur
+        self._last_schur: tuple[Any, tuple[np.ndarray, float]] = (None, (np.zeros(0), 0.0))
         self._version = 0  # bumped whenever the active set or its inverse changes
         self._reanchor = False
         self.dropped = -1
@@ -120,7 +124,7 @@ class HomotopyPath:
         self.Ginv = np.array([[1.0 / self.G[j0, j0]]])
         self.excluded[j0] = True
 
-    def _invert(self):
+    def _invert(self) -> None:
         """Recompute the Gram inverse of the active set from scratch."""
         A = self.active
         if A.size == 0:
@@ -134,7 +138,7 @@ class HomotopyPath:
         self.Ginv = (Ginv + Ginv.T) / 2
         self._version += 1
 
-    def _schur(self, j):
+    def _schur(self, j: int) -> tuple[np.ndarray, float]:
         """``(v, schur)``: ``G_AA^{-1} g_Aj`` and the Schur complement of column j.
 
         The explicit inverse drifts after joins of nearly dependent columns,
@@ -155,13 +159,13 @@ class HomotopyPath:
         self._last_schur = (key, (v, schur))
         return v, schur
 
-    def _dependent(self, j):
+    def _dependent(self, j: int) -> bool:
         """Whether column ``j`` is (numerically) in the span of the active columns."""
         if self.active.size >= self.n:
             return True
         return not self._schur(j)[1] > _COLLINEAR * self.G[j, j]
 
-    def _join(self, j):
+    def _join(self, j: int) -> bool:
         """Add column ``j`` (at zero weight) to the active set; False if degenerate."""
         G = self.G
         self.excluded[j] = True
@@ -204,12 +208,12 @@ class HomotopyPath:
         self.w = np.append(self.w, 0.0)
         return True
 
-    def _unskip(self):
+    def _unskip(self) -> None:
         for j in self.skipped:
             self.excluded[j] = False
         self.skipped = []
 
-    def _drop(self, k):
+    def _drop(self, k: int) -> None:
         self._unskip()
         self.dropped = int(self.active[k])  # stays excluded for one step
         self.dropped_sign = self.signs[k]
@@ -222,11 +226,11 @@ class HomotopyPath:
         if ill:  # the dropped column was nearly dependent: downdate not trusted
             self._invert()
 
-    def _refresh(self):
+    def _refresh(self) -> None:
         # Correlations from scratch, to stop rounding drift along the path.
         self.c = (self.b - self.w @ self.G[self.active]) / self.n
 
-    def run(self, alpha, max_steps):
+    def run(self, alpha: float, max_steps: int) -> int:
         """Follow the path down to penalty ``alpha``; returns steps taken."""
         n, G = self.n, self.G
         steps = 0
@@ -300,7 +304,7 @@ class HomotopyPath:
                 self._drop(idx)
         return steps
 
-    def at(self, alpha):
+    def at(self, alpha: float) -> tuple[np.ndarray, np.ndarray]:
         """Active positions and weights at penalty ``alpha >= self.lam``."""
         if alpha >= self.lam0 or not self.hist and self.active.size == 0:
             return np.zeros(0, dtype=np.intp), np.zeros(0)
@@ -311,7 +315,7 @@ class HomotopyPath:
                 return active, w + (lam - alpha) * d
         raise AssertionError("unreachable: alpha above the path start")
 
-    def extend(self, G, b):
+    def extend(self, G: np.ndarray, b: np.ndarray) -> None:
         """Add columns (positions ``m_old:``) and resume where the first would join.
 
         ``G`` and ``b`` are the Gram matrix and ``X^T y`` of the enlarged set,
@@ -364,7 +368,8 @@ class HomotopyPath:
         self._refresh()
 
 
-def polish(XA, y, signs, n, alpha):
+def polish(XA: np.ndarray, y: np.ndarray, signs: np.ndarray, n: int,
+           alpha: float) -> np.ndarray | None:
     """Weights of a fixed active set with signs ``signs``: (|A|,) ndarray or None.
 
     ``XA`` (n, |A|) holds the active columns, ``y`` (n,) the targets.
@@ -380,7 +385,8 @@ def polish(XA, y, signs, n, alpha):
     if diag.min() <= 1e-13 * diag.max():
         return None
     z = scipy.linalg.solve_triangular(R, signs, trans="T", check_finite=False)
-    w = scipy.linalg.solve_triangular(R, Q.T @ y - n * alpha * z, check_finite=False)
+    w: np.ndarray = scipy.linalg.solve_triangular(R, Q.T @ y - n * alpha * z,
+                                                  check_finite=False)
     if np.any(np.sign(w) != signs):
         return None
     return w

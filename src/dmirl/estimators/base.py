@@ -21,12 +21,15 @@ from __future__ import annotations
 import functools
 import numbers
 import warnings
+from collections.abc import Callable
+from typing import Any, TypeVar, cast, overload
 
 import numpy as np
 import scipy.sparse as sp
 from sklearn.base import RegressorMixin
 from sklearn.utils.validation import check_is_fitted, check_X_y, validate_data
 
+from .._typing import ArrayLike, FeaturesLike
 from .._validation import as_features, check_finite, describe_indices, validate_parameters
 
 __all__ = [
@@ -43,11 +46,20 @@ __all__ = [
 #: Default of a renamed parameter's former name: "not given".
 DEPRECATED = "deprecated"
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
 
 # -- M and the scores -------------------------------------------------------------------
 
 
-def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
+@overload
+def validate_scored(estimator: Any, X: Any, y: None = None, reset: bool = True, *,
+                    accept_sparse: bool = False) -> tuple[np.ndarray, None]: ...
+@overload
+def validate_scored(estimator: Any, X: Any, y: ArrayLike, reset: bool = True, *,
+                    accept_sparse: bool = False) -> tuple[np.ndarray, np.ndarray]: ...
+def validate_scored(estimator: Any, X: Any, y: ArrayLike | None = None, reset: bool = True,
+                    *, accept_sparse: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate ``M = X (r, k)`` and scores ``y (r,)`` for a score-based estimator.
 
     scikit-learn's conversions and checks (``validate_data``, which records
@@ -108,7 +120,7 @@ def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
     except ValueError as exc:
         msg = str(exc)
         if "inconsistent numbers of samples" in msg:
-            raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
+            raise ValueError(f"scores: got {np.shape(cast(Any, y))[0]} scores for "
                              f"{np.shape(X)[0]} trajectories (rows of M)") from None
         raise ValueError(f"M: {msg}") from None
     check_finite(M, "M")
@@ -117,7 +129,7 @@ def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
     return M, v
 
 
-def _check_array_kind(x, name, ndim, shape_word):
+def _check_array_kind(x: Any, name: str, ndim: int, shape_word: str) -> None:
     """One rule for ``M`` and ``scores`` before scikit-learn converts them.
 
     Numbers only (bool, integer, real; objects that are numbers, as
@@ -170,26 +182,28 @@ class ParameterConstraintsMixin:
     free of checks.
     """
 
-    _parameter_constraints: dict = {}
+    _parameter_constraints: dict[str, Any] = {}
+    #: scikit-learn's BaseEstimator.get_params (the estimators inherit both)
+    get_params: Callable[..., dict[str, Any]]
 
-    def _validate_params(self):
+    def _validate_params(self) -> None:
         """Raise :class:`dmirl._validation.InvalidParameterError` for a bad parameter."""
         validate_parameters(self.get_params(deep=False), self._parameter_constraints)
 
 
-def fit_context(fit):
+def fit_context(fit: _F) -> _F:
     """Decorate ``fit`` so that it validates the parameters before anything else."""
 
     @functools.wraps(fit)
-    def wrapper(estimator, *args, **kwargs):
+    def wrapper(estimator: Any, *args: Any, **kwargs: Any) -> Any:
         estimator._validate_params()
         return fit(estimator, *args, **kwargs)
 
-    return wrapper
+    return cast(_F, wrapper)
 
 
-def renamed_parameter(estimator, old: str, new: str, defaults: tuple, old_unset: tuple = (),
-                      stacklevel: int = 4):
+def renamed_parameter(estimator: Any, old: str, new: str, defaults: tuple[Any, ...],
+                      old_unset: tuple[Any, ...] = (), stacklevel: int = 4) -> Any:
     """The value of parameter ``new``, or of its former name ``old`` when that was set.
 
     A renamed parameter keeps its former name for one release, defaulting to
@@ -235,9 +249,9 @@ def renamed_parameter(estimator, old: str, new: str, defaults: tuple, old_unset:
     return old_value
 
 
-def _is_one_of(value, values) -> bool:
+def _is_one_of(value: Any, values: tuple[Any, ...]) -> bool:
     """``value`` is one of ``values`` (None, strings, numbers; an array never is)."""
-    def same(d):
+    def same(d: Any) -> bool:
         if value is d:
             return True
         if isinstance(value, str) and isinstance(d, str):
@@ -248,7 +262,7 @@ def _is_one_of(value, values) -> bool:
     return any(same(d) for d in values)
 
 
-def column_divisor(feature_scale, M) -> np.ndarray:
+def column_divisor(feature_scale: Any, M: np.ndarray) -> np.ndarray:
     """The per-feature divisor ``s`` (k,) that ``feature_scale`` names for ``M (r, k)``.
 
     Parameters
@@ -269,7 +283,7 @@ def column_divisor(feature_scale, M) -> np.ndarray:
     k = M.shape[1]
     if isinstance(feature_scale, str):
         if feature_scale == "max":
-            scale = np.abs(M).max(axis=0)
+            scale: np.ndarray = np.abs(M).max(axis=0)
             scale[scale == 0] = 1.0
             return scale
         return np.ones(k)
@@ -297,7 +311,10 @@ class RewardMixin:
     The estimator sets ``coef_ (k,)`` and ``n_features_in_`` when fitted.
     """
 
-    def reward(self, features) -> np.ndarray:
+    coef_: np.ndarray
+    n_features_in_: int
+
+    def reward(self, features: FeaturesLike) -> np.ndarray:
         """The learned state reward ``R_hat = Phi @ coef_``.
 
         Parameters
@@ -314,7 +331,7 @@ class RewardMixin:
         Phi = self._reward_features(features)
         return np.asarray(Phi @ self.coef_).ravel()
 
-    def _reward_features(self, features):
+    def _reward_features(self, features: FeaturesLike) -> np.ndarray | sp.csr_matrix:
         """``Phi`` checked against the fitted estimator (dense float32 kept as it is)."""
         check_is_fitted(self, "coef_")
         Phi = as_features(features, "features", keep_float32=True)
@@ -333,10 +350,10 @@ class ScoreRegressorMixin(RewardMixin, RegressorMixin):
     reward).
     """
 
-    def predict(self, X) -> np.ndarray:
+    def predict(self, X: ArrayLike) -> np.ndarray:
         """Predicted scores of trajectories: (r,) for ``X = M (r, k)``."""
         check_is_fitted(self, "coef_")
         M, _ = validate_scored(self, X, reset=False)
-        scores = M @ self.coef_
+        scores: np.ndarray = M @ self.coef_
         offset = getattr(self, "score_offset_", None)
         return scores if offset is None else scores + offset

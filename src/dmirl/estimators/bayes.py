@@ -35,6 +35,7 @@ uses that to replace a 63,000-column pool by at most S exact columns.
 from __future__ import annotations
 
 import numbers
+from typing import TYPE_CHECKING, Any, Literal, overload
 
 import numpy as np
 import scipy.linalg as sla
@@ -42,9 +43,13 @@ import scipy.sparse as sp
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted
 
+from .._typing import ArrayLike, FeaturesLike, RNGLike
 from .._validation import Interval, Options, check_finite, check_rng
 from ..evaluation import learning_score
 from .base import ParameterConstraintsMixin, RewardMixin, fit_context, validate_scored
+
+if TYPE_CHECKING:
+    from ..mdp import TabularMDP
 
 __all__ = ["BayesianDMIRL", "multiplicative_noise_var", "posterior_learning_scores"]
 
@@ -65,7 +70,8 @@ def multiplicative_noise_var(eta: float) -> float:
     return float(eta) ** 2 / 12.0
 
 
-def _log_evidence(log_tau2, log_s2, lam, y2, log_h_sum):
+def _log_evidence(log_tau2: ArrayLike, log_s2: ArrayLike, lam: np.ndarray, y2: np.ndarray,
+                  log_h_sum: float) -> np.ndarray:
     """Log evidence on the eigenbasis of the whitened Gram matrix.
 
     With ``D = diag(h)^{-1/2}``, ``D M M^T D = U diag(lam) U^T`` and ``y = U^T D v``:
@@ -76,11 +82,12 @@ def _log_evidence(log_tau2, log_s2, lam, y2, log_h_sum):
     tau2 = np.exp(np.asarray(log_tau2, dtype=float))[..., None]
     s2 = np.exp(np.asarray(log_s2, dtype=float))[..., None]
     d = s2 + tau2 * lam
-    return -0.5 * (np.log(d).sum(-1) + (y2 / d).sum(-1) + log_h_sum
-                   + lam.size * np.log(2 * np.pi))
+    ll: np.ndarray = -0.5 * (np.log(d).sum(-1) + (y2 / d).sum(-1) + log_h_sum
+                             + lam.size * np.log(2 * np.pi))
+    return ll
 
 
-def _given(value):
+def _given(value: Any) -> float | None:
     """A variance given as a number, or None for "evidence" (fit it)."""
     return None if isinstance(value, str) else float(value)
 
@@ -151,22 +158,22 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         "jitter": [Interval(numbers.Real, 0, None, closed="left")],
     }
 
-    def __init__(self, prior_var="evidence", noise_var="evidence", noise="homoscedastic",
-                 n_reweight=3, jitter=1e-10):
+    def __init__(self, prior_var: float | str = "evidence", noise_var: float | str = "evidence",
+                 noise: str = "homoscedastic", n_reweight: int = 3, jitter: float = 1e-10):
         self.prior_var = prior_var
         self.noise_var = noise_var
         self.noise = noise
         self.n_reweight = n_reweight
         self.jitter = jitter
 
-    def __sklearn_tags__(self):
+    def __sklearn_tags__(self) -> Any:
         tags = super().__sklearn_tags__()
         tags.input_tags.sparse = True  # M is densified: it is r x k with r small
         return tags
 
     # -- fitting --------------------------------------------------------------
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X: Any, y: ArrayLike) -> BayesianDMIRL:
         """Posterior of ``w`` given ``M = X (r, k)`` and scores ``y (r,)``; returns self.
 
         A scipy.sparse ``M`` is densified (``M`` is r x k with r small).
@@ -193,7 +200,9 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
                 h = np.maximum(mean ** 2 + var, floor)
         return self
 
-    def _hyper(self, G, v, h, tau2, s2, scale_G, start=None):
+    def _hyper(self, G: np.ndarray, v: np.ndarray, h: np.ndarray, tau2: float | None,
+               s2: float | None, scale_G: float,
+               start: tuple[float, float] | None = None) -> tuple[float, float]:
         """``(tau^2, sigma^2)``: the given ones, or those maximising the evidence."""
         if tau2 is not None and s2 is not None:
             return tau2, s2
@@ -237,7 +246,8 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         return (float(np.exp(ct)) if tau2 is None else tau2,
                 float(np.exp(cs)) if s2 is None else s2)
 
-    def _set_posterior(self, M, G, v, h, tau2, s2, scale_G):
+    def _set_posterior(self, M: np.ndarray, G: np.ndarray, v: np.ndarray, h: np.ndarray,
+                       tau2: float, s2: float, scale_G: float) -> None:
         r = M.shape[0]
         noise = s2 * h
         # plus a relative 1e-12 of tau^2 G's diagonal: keeps K numerically positive definite
@@ -257,14 +267,15 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
                                    - np.log(np.abs(np.diag(L))).sum()
                                    - 0.5 * r * np.log(2 * np.pi))
 
-    def _cov_diag_train(self, G):
+    def _cov_diag_train(self, G: np.ndarray) -> np.ndarray:
         """Posterior variances of ``psi_i . w`` at the training rows, from their Gram matrix."""
         tau2 = self.prior_var_
         B = sla.solve_triangular(self.chol_[0], G, lower=True)
-        return np.maximum(tau2 * np.diag(G) - tau2 ** 2 * (B ** 2).sum(0), 0.0)
+        var: np.ndarray = np.maximum(tau2 * np.diag(G) - tau2 ** 2 * (B ** 2).sum(0), 0.0)
+        return var
 
     # -- the posterior --------------------------------------------------------
-    def _rows(self, X, name="X"):
+    def _rows(self, X: Any, name: str = "X") -> Any:
         check_is_fitted(self, "coef_")
         if sp.issparse(X):
             A = sp.csr_matrix(X, dtype=np.float64)
@@ -280,7 +291,7 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
                              f"fitted with {self.n_features_in_} features")
         return A
 
-    def _cross(self, A):
+    def _cross(self, A: Any) -> tuple[np.ndarray, np.ndarray]:
         """``(M A^T)``: (r, n), and the squared norms of A's rows (n,)."""
         MA = np.asarray(self.X_fit_ @ A.T) if not sp.issparse(A) else \
             np.asarray((A @ self.X_fit_.T).T)
@@ -288,7 +299,7 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
             np.einsum("ij,ij->i", A, A)
         return MA, sq
 
-    def posterior_cov(self, A, B=None) -> np.ndarray:
+    def posterior_cov(self, A: Any, B: Any = None) -> np.ndarray:
         """Posterior covariance ``A Sigma B^T`` of linear functionals of w.
 
         Parameters
@@ -308,9 +319,10 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         MB = MA if B is A else self._cross(B)[0]
         AB = A @ B.T
         AB = AB.toarray() if sp.issparse(AB) else np.asarray(AB)
-        return tau2 * AB - tau2 ** 2 * (MA.T @ sla.cho_solve(self.chol_, MB))
+        cov: np.ndarray = tau2 * AB - tau2 ** 2 * (MA.T @ sla.cho_solve(self.chol_, MB))
+        return cov
 
-    def _mean_var(self, A):
+    def _mean_var(self, A: Any) -> tuple[np.ndarray, np.ndarray]:
         if not sp.issparse(A) and A.dtype != np.float64:
             # float32 pools (the expanded terrain): float64 a block of rows at a time,
             # so the prior-minus-data cancellation keeps its digits and no copy of
@@ -326,7 +338,17 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         var = np.maximum(tau2 * sq - tau2 ** 2 * (Bt ** 2).sum(0), 0.0)
         return mean, var
 
-    def predict(self, X, return_std=False, include_noise=False):
+    @overload
+    def predict(self, X: Any, return_std: Literal[False] = False,
+                include_noise: bool = False) -> np.ndarray: ...
+    @overload
+    def predict(self, X: Any, return_std: Literal[True],
+                include_noise: bool = False) -> tuple[np.ndarray, np.ndarray]: ...
+    @overload
+    def predict(self, X: Any, return_std: bool,
+                include_noise: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]: ...
+    def predict(self, X: Any, return_std: bool = False, include_noise: bool = False
+                ) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Posterior mean (and std) of the score of trajectories with ``psi = X``.
 
         Parameters
@@ -355,7 +377,7 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
                                            else 1.0)
         return mean, np.sqrt(var)
 
-    def reward_std(self, features) -> np.ndarray:
+    def reward_std(self, features: FeaturesLike) -> np.ndarray:
         """Posterior standard deviation of the reward of every state.
 
         Parameters
@@ -368,9 +390,10 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         (S,) ndarray
             ``sqrt(phi(s)^T Sigma phi(s))``, in the dual form (O(S r k)).
         """
-        return np.sqrt(self._mean_var(self._reward_features(features))[1])
+        std: np.ndarray = np.sqrt(self._mean_var(self._reward_features(features))[1])
+        return std
 
-    def sample_coef(self, n: int, rng=None) -> np.ndarray:
+    def sample_coef(self, n: int, rng: RNGLike = None) -> np.ndarray:
         """``n`` exact posterior samples of w by Matheron's rule (no (k, k) matrix).
 
         ``w = w0 + tau^2 M^T K^{-1} (v - M w0 - e0)`` with ``w0 ~ N(0, tau^2 I)``
@@ -396,15 +419,16 @@ class BayesianDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, Base
         resid = self.y_fit_ - W0 @ M.T - E0  # (n, r)
         return W0 + tau2 * sla.cho_solve(self.chol_, resid.T).T @ M
 
-    def sample_reward(self, features, n: int, rng=None) -> np.ndarray:
+    def sample_reward(self, features: FeaturesLike, n: int, rng: RNGLike = None) -> np.ndarray:
         """``(S, n)`` posterior samples of the state reward ``Phi w``."""
         Phi = self._reward_features(features)
         W = self.sample_coef(n, rng)
         return np.asarray(Phi @ W.T)
 
 
-def posterior_learning_scores(model: BayesianDMIRL, mdp, true_reward, n_samples: int = 100,
-                              features=None, rng=None) -> np.ndarray:
+def posterior_learning_scores(model: BayesianDMIRL, mdp: TabularMDP, true_reward: ArrayLike,
+                              n_samples: int = 100, features: FeaturesLike | None = None,
+                              rng: RNGLike = None) -> np.ndarray:
     """The posterior of the learning score f (docs/design.md, "The learning score").
 
     Each posterior sample ``w`` gives a reward ``Phi w``, its optimal policy

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -177,9 +178,9 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         **_COMMON_CONSTRAINTS,
     }
 
-    def __init__(self, method="l2", alpha=1e-3, column_scaling=DEPRECATED, tol=1e-6,
-                 max_iter=1000, warn_rank=True, warm_start=False, l1_ratio=0.5,
-                 feature_scale="auto"):
+    def __init__(self, method: str = "l2", alpha: float = 1e-3, column_scaling: Any = DEPRECATED,
+                 tol: float = 1e-6, max_iter: int = 1000, warn_rank: bool = True,
+                 warm_start: bool = False, l1_ratio: float = 0.5, feature_scale: Any = "auto"):
         self.method = method
         self.alpha = alpha
         self.column_scaling = column_scaling
@@ -387,9 +388,9 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         **_COMMON_CONSTRAINTS,
     }
 
-    def __init__(self, method="ridge", alphas=16, alpha_ratio=1e-6, cv=None,
-                 l1_ratio=0.5, feature_scale="auto", column_scaling=DEPRECATED, tol=1e-6,
-                 max_iter=1000):
+    def __init__(self, method: str = "ridge", alphas: Any = 16, alpha_ratio: float = 1e-6,
+                 cv: Any = None, l1_ratio: float = 0.5, feature_scale: Any = "auto",
+                 column_scaling: Any = DEPRECATED, tol: float = 1e-6, max_iter: int = 1000):
         self.method = method
         self.alphas = alphas
         self.alpha_ratio = alpha_ratio

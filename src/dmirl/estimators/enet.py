@@ -37,6 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from .._typing import ArrayLike
 from ..linalg import single_threaded_blas, transposed_product
 from .lasso import LassoConvergenceWarning
 
@@ -66,7 +67,7 @@ class ElasticNetResult:
     converged: bool
 
 
-def _penalties(alpha, l1_ratio):
+def _penalties(alpha: float, l1_ratio: float) -> tuple[float, float]:
     lam1 = float(alpha) * float(l1_ratio)
     lam2 = float(alpha) * (1.0 - float(l1_ratio))
     if not lam2 > 0:
@@ -76,7 +77,7 @@ def _penalties(alpha, l1_ratio):
     return lam1, lam2
 
 
-def ridge_dual(X, y, alpha) -> np.ndarray:
+def ridge_dual(X: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
     """``argmin_w ||y - X w||^2 / (2 n) + alpha / 2 ||w||^2`` in the dual form.
 
     Parameters
@@ -95,20 +96,24 @@ def ridge_dual(X, y, alpha) -> np.ndarray:
         K = X @ X.T
         K[np.diag_indices(n)] += n * float(alpha)
         u = scipy.linalg.solve(K, y, assume_a="pos")
-        return X.T @ u
+        coef: np.ndarray = X.T @ u
+        return coef
 
 
-def _dual_value(y, u, c, lam1, lam2, n):
+def _dual_value(y: np.ndarray, u: np.ndarray, c: np.ndarray, lam1: float, lam2: float,
+                n: int) -> float:
     excess = np.maximum(np.abs(c) - lam1, 0.0)
     return float(y @ u - 0.5 * n * (u @ u) - (excess @ excess) / (2.0 * lam2))
 
 
-def _primal_value(X, y, w, lam1, lam2, n):
+def _primal_value(X: np.ndarray, y: np.ndarray, w: np.ndarray, lam1: float, lam2: float,
+                  n: int) -> float:
     r = y - X @ w
     return float((r @ r) / (2.0 * n) + lam1 * np.abs(w).sum() + 0.5 * lam2 * (w @ w))
 
 
-def enet_duality_gap(X, y, coef, alpha, l1_ratio) -> float:
+def enet_duality_gap(X: np.ndarray, y: np.ndarray, coef: np.ndarray, alpha: float,
+                     l1_ratio: float) -> float:
     """Relative duality gap of ``coef`` for the elastic net (dual point from its residual).
 
     Parameters
@@ -133,7 +138,8 @@ def enet_duality_gap(X, y, coef, alpha, l1_ratio) -> float:
     return (P - D) / P if P > 0 else 0.0
 
 
-def _newton(X, y, u, lam1, lam2, tol, max_iter):
+def _newton(X: np.ndarray, y: np.ndarray, u: np.ndarray, lam1: float, lam2: float, tol: float,
+            max_iter: int) -> tuple[np.ndarray, int]:
     """Semismooth Newton ascent of the dual restricted to the columns of ``X``.
 
     Returns ``(u, steps)``; stops when the restricted relative gap is below
@@ -171,8 +177,8 @@ def _newton(X, y, u, lam1, lam2, tol, max_iter):
     return u, steps
 
 
-def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
-                warn=True) -> ElasticNetResult:
+def elastic_net(X: ArrayLike, y: ArrayLike, alpha: float, l1_ratio: float = 0.5, *,
+                tol: float = 1e-6, max_iter: int = 500, warn: bool = True) -> ElasticNetResult:
     """Elastic net by semismooth Newton on the dual, certified by the duality gap.
 
     A working set of columns keeps the Newton steps small: the dual is
@@ -240,6 +246,7 @@ def elastic_net(X, y, alpha, l1_ratio=0.5, *, tol=1e-6, max_iter=500,
     return ElasticNetResult(w, u, float(gap), int(steps), converged)
 
 
-def _primal_value_fast(y, Xw, w_nz, lam1, lam2, n):
+def _primal_value_fast(y: np.ndarray, Xw: np.ndarray, w_nz: np.ndarray, lam1: float,
+                       lam2: float, n: int) -> float:
     r = y - Xw
     return float((r @ r) / (2.0 * n) + lam1 * np.abs(w_nz).sum() + 0.5 * lam2 * (w_nz @ w_nz))

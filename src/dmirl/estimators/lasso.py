@@ -86,11 +86,13 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse
 from sklearn.exceptions import ConvergenceWarning
 
+from .._typing import ArrayLike
 from ..linalg import single_threaded_blas, transposed_product
 from ._homotopy import HomotopyPath, polish
 
@@ -176,7 +178,11 @@ class LassoPathResult:
 # validation
 
 
-def _check_X_y(X, y):
+#: ``X (n, p)``: a float64 ndarray or a scipy.sparse csc_array
+Matrix = Any
+
+
+def _check_X_y(X: Any, y: ArrayLike) -> tuple[Matrix, np.ndarray]:
     if scipy.sparse.issparse(X):
         if X.ndim != 2:
             raise ValueError(f"X: expected a 2-D matrix, got {X.ndim} dimensions")
@@ -213,7 +219,7 @@ def _check_X_y(X, y):
     return X, y
 
 
-def _check_alpha(alpha, name="alpha"):
+def _check_alpha(alpha: float, name: str = "alpha") -> float:
     try:
         alpha = float(alpha)
     except (TypeError, ValueError):
@@ -228,7 +234,7 @@ def _check_alpha(alpha, name="alpha"):
     return alpha
 
 
-def _check_tol(tol):
+def _check_tol(tol: float) -> float:
     tol = float(tol)
     if not (np.isfinite(tol) and tol > 0):
         raise ValueError(f"tol: must be a positive number, got {tol}")
@@ -239,7 +245,8 @@ def _check_tol(tol):
 # certificates
 
 
-def _gap(r, w_nz, c, c_inf, alpha, n):
+def _gap(r: np.ndarray, w_nz: np.ndarray, c: np.ndarray, c_inf: float, alpha: float,
+         n: int) -> tuple[float, float]:
     """Objective, duality gap of the scaled-residual dual point (module docstring)."""
     rr = float(r @ r)
     l1 = float(np.abs(w_nz).sum())
@@ -250,7 +257,7 @@ def _gap(r, w_nz, c, c_inf, alpha, n):
     return primal, max(gap, 0.0)
 
 
-def alpha_max(X, y):
+def alpha_max(X: Any, y: ArrayLike) -> float:
     """Smallest penalty for which ``w = 0`` solves the LASSO.
 
     Parameters
@@ -264,10 +271,11 @@ def alpha_max(X, y):
         ``||X^T y||_inf / n``.
     """
     X, y = _check_X_y(X, y)
-    return float(np.max(np.abs(transposed_product(X, y)))) / X.shape[0]
+    return float(np.max(np.abs(transposed_product(X, y)))) / int(X.shape[0])
 
 
-def duality_gap(X, y, coef, alpha):
+def duality_gap(X: Any, y: ArrayLike, coef: ArrayLike,
+                alpha: float) -> tuple[float, float, float]:
     """Certify any weights: primal objective, duality gap and relative gap.
 
     Parameters
@@ -298,10 +306,9 @@ def duality_gap(X, y, coef, alpha):
     return primal, gap, (gap / primal if primal > 0 else 0.0)
 
 
-def _columns(X, idx):
-    if scipy.sparse.issparse(X):
-        return X[:, idx].toarray()
-    return X[:, idx]
+def _columns(X: Matrix, idx: np.ndarray) -> np.ndarray:
+    cols: np.ndarray = X[:, idx].toarray() if scipy.sparse.issparse(X) else X[:, idx]
+    return cols
 
 
 # --------------------------------------------------------------------------------------
@@ -330,7 +337,8 @@ class _WorkingSet:
     product), again confirmed by comparison.
     """
 
-    def __init__(self, X, y, c_y, w0, n_init):
+    def __init__(self, X: Matrix, y: np.ndarray, c_y: np.ndarray, w0: np.ndarray | None,
+                 n_init: int):
         self.X, self.y, self.n = X, y, X.shape[0]
         # Odd multipliers of an exact, position-independent hash of a column's
         # bits (uint64 arithmetic wraps): copies have equal keys.
@@ -346,12 +354,13 @@ class _WorkingSet:
         self.path = HomotopyPath(self.XW.T @ self.XW, self.XW.T @ y, self.n)
         self.member[self.idx] = True
 
-    def _key(self, cols):
+    def _key(self, cols: np.ndarray) -> np.ndarray:
         """(m,) uint64 hash of the bits of each column of ``cols`` (n, m)."""
         bits = np.ascontiguousarray(cols, dtype=np.float64).view(np.uint64)
-        return (bits * self._mult[:, None]).sum(axis=0, dtype=np.uint64)
+        key: np.ndarray = (bits * self._mult[:, None]).sum(axis=0, dtype=np.uint64)
+        return key
 
-    def _initial(self, c_y, w0, n_init):
+    def _initial(self, c_y: np.ndarray, w0: np.ndarray | None, n_init: int) -> np.ndarray:
         """Seed: the columns most correlated with ``y`` (first on the path), one
         per group of duplicates, and the support of a warm start."""
         p = c_y.shape[0]
@@ -364,7 +373,7 @@ class _WorkingSet:
         top = self._unique(np.concatenate([warm, top]))
         return np.sort(top[: warm.size + n_init])
 
-    def _unique(self, cand):
+    def _unique(self, cand: np.ndarray) -> np.ndarray:
         """``cand`` (in priority order) without copies of ``W`` members or of an
         earlier candidate (equal hash keys, confirmed by comparing columns)."""
         if cand.size == 0:
@@ -388,7 +397,7 @@ class _WorkingSet:
             drop[dup[same]] = True
         return cand[~drop]
 
-    def add(self, new):
+    def add(self, new: np.ndarray) -> None:
         XV = _columns(self.X, new)
         cross = self.XW.T @ XV
         G = np.block([[self.path.G, cross], [cross.T, XV.T @ XV]])
@@ -399,13 +408,15 @@ class _WorkingSet:
         self.member[new] = True
         self.path.extend(G, b)
 
-    def correlations(self, alpha):
+    def correlations(self, alpha: float) -> np.ndarray:
         """``X^T r / n`` on all columns for the path's (unpolished) solution."""
         pos, w = self.path.at(alpha)
         r = self.y - self.XW[:, pos] @ w
-        return np.asarray(transposed_product(self.X, r)).ravel() / self.n
+        c: np.ndarray = np.asarray(transposed_product(self.X, r)).ravel() / self.n
+        return c
 
-    def certify(self, alpha):
+    def certify(self, alpha: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float]:
         """Solution at ``alpha`` read off the path, polished, with its certificate.
 
         Returns ``(support, w, c, primal, gap)`` with ``c = X^T r / n`` on all
@@ -427,7 +438,7 @@ class _WorkingSet:
         primal, gap = _gap(r, w, c[support], float(np.max(np.abs(c))), alpha, n)
         return support, w, c, primal, gap
 
-    def violators(self, c, alpha, n_add):
+    def violators(self, c: np.ndarray, alpha: float, n_add: int) -> np.ndarray:
         """Up to ``n_add`` columns outside ``W`` with the largest ``|c_j| > alpha``,
         one per group of duplicates (none duplicating a member of ``W``)."""
         absc = np.abs(c)
@@ -449,7 +460,8 @@ class _WorkingSet:
                 return out[:n_add]
             block *= 4
 
-    def spread(self, support, w, c):
+    def spread(self, support: np.ndarray, w: np.ndarray,
+               c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Share each weight equally among the exact copies of its column.
 
         Any split of a weight among identical columns is optimal (same ``X w``,
@@ -473,7 +485,8 @@ class _WorkingSet:
 
 
 
-def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
+def _solve_on(ws: _WorkingSet, alpha: float, tol: float, max_iter: int, n_add: int,
+              n_checkpoints: int = 0) -> LassoResult:
     """Working-set loop for one penalty; returns a LassoResult.
 
     With ``n_checkpoints`` > 0 the path first stops at that many penalties
@@ -523,7 +536,7 @@ def _solve_on(ws, alpha, tol, max_iter, n_add, n_checkpoints=0):
     )
 
 
-def _warn(res, alpha, tol, stacklevel=3):
+def _warn(res: LassoResult, alpha: float, tol: float, stacklevel: int = 3) -> None:
     warnings.warn(
         f"lasso: alpha={alpha:g} stopped after {res.n_iter} working-set iterations "
         f"at relative duality gap {res.relative_gap:.3g} > tol={tol:g}",
@@ -532,7 +545,8 @@ def _warn(res, alpha, tol, stacklevel=3):
     )
 
 
-def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
+def lasso(X: Any, y: ArrayLike, alpha: float, *, tol: float = 1e-6, max_iter: int = 50,
+          coef_init: ArrayLike | None = None) -> LassoResult:
     """Solve the LASSO exactly and certify the solution with a duality gap.
 
     Minimises ``||y - X w||^2 / (2 n) + alpha * ||w||_1`` (scikit-learn's
@@ -605,7 +619,8 @@ def lasso(X, y, alpha, *, tol=1e-6, max_iter=50, coef_init=None):
     return res
 
 
-def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
+def lasso_path(X: Any, y: ArrayLike, alphas: ArrayLike, *, tol: float = 1e-6,
+               max_iter: int = 50) -> LassoPathResult:
     """Solve the LASSO for several penalties with warm starts.
 
     Parameters
@@ -635,7 +650,8 @@ def lasso_path(X, y, alphas, *, tol=1e-6, max_iter=50):
         return _path(X, y, alphas, tol, int(max_iter))
 
 
-def _path(X, y, alphas, tol, max_iter):
+def _path(X: Matrix, y: np.ndarray, alphas: np.ndarray, tol: float,
+          max_iter: int) -> LassoPathResult:
     n, p = X.shape
     c_y = np.asarray(transposed_product(X, y)).ravel()
     coefs = np.zeros((p, alphas.size))

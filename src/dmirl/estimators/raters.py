@@ -63,6 +63,8 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from collections.abc import Iterable
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -71,6 +73,7 @@ from scipy.special import digamma, erfcx, gammaln, log_ndtr
 from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted
 
+from .._typing import ArrayLike, FeaturesLike, RNGLike
 from .._validation import Interval, Options, describe_indices
 from .base import ParameterConstraintsMixin, RewardMixin, fit_context, validate_scored
 from .bayes import BayesianDMIRL, _log_evidence
@@ -88,7 +91,7 @@ class UnderdeterminedJudgeWarning(UserWarning):
     """A judge gave fewer than 3 scores: its offset, scale and noise are the prior's."""
 
 
-def _judge_index(judges, n):
+def _judge_index(judges: ArrayLike | None, n: int) -> tuple[tuple[Any, ...], np.ndarray]:
     """``(labels, index)``: the sorted distinct judge labels and each score's judge."""
     if judges is None:
         return (0,), np.zeros(n, dtype=np.int64)
@@ -116,7 +119,8 @@ def _judge_index(judges, n):
     return tuple(labels.tolist()), index.astype(np.int64).ravel()
 
 
-def _truncated_ab(mu_a, mu_b, S_aa, S_ab, S_bb):
+def _truncated_ab(mu_a: np.ndarray, mu_b: np.ndarray, S_aa: np.ndarray, S_ab: np.ndarray,
+                  S_bb: np.ndarray) -> tuple[np.ndarray, ...]:
     """Moments and entropy of ``N((mu_a, mu_b), S)`` truncated to ``b > 0`` (per judge).
 
     Returns ``E a, E b, E a^2, E b^2, E ab, H``: ``b`` is a truncated normal, and
@@ -142,7 +146,8 @@ def _truncated_ab(mu_a, mu_b, S_aa, S_ab, S_bb):
     return Ea, Eb, Ea2, Eb2, Eab, H
 
 
-def _expansion(Eb, Eb2, sb2, A_over_tau2, k):
+def _expansion(Eb: np.ndarray, Eb2: np.ndarray, sb2: float, A_over_tau2: float | None,
+               k: int) -> tuple[float, float]:
     """The rescaling ``c`` of the parameter-expanded step and the bound's gain.
 
     Moving ``q`` along ``w -> c w``, ``b_j -> b_j / c`` changes the bound by
@@ -155,12 +160,12 @@ def _expansion(Eb, Eb2, sb2, A_over_tau2, k):
     J = Eb.size
     s1, s2 = float(Eb.sum()), float(Eb2.sum())
 
-    def gain(log_c):
+    def gain(log_c: float) -> float:
         u = np.exp(-log_c)
         g = -J * log_c - (u * u * s2 - 2 * u * s1 - s2 + 2 * s1) / (2 * sb2)
         if A_over_tau2 is not None:
             g += k * log_c - 0.5 * (np.exp(2 * log_c) - 1.0) * A_over_tau2
-        return g
+        return float(g)
 
     if A_over_tau2 is None:
         u = (s1 + np.sqrt(s1 * s1 + 4.0 * s2 * J * sb2)) / (2.0 * s2)
@@ -242,9 +247,10 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
         "tol": [Interval(numbers.Real, 0, None, closed="neither")],
     }
 
-    def __init__(self, prior_var="evidence", noise_var="fit", offset_prior_std=1.0,
-                 scale_prior_std=0.5, noise_prior_shape=1.0, noise_prior_scale=0.01,
-                 reference=None, max_iter=500, tol=1e-9):
+    def __init__(self, prior_var: float | str = "evidence", noise_var: float | str = "fit",
+                 offset_prior_std: float = 1.0, scale_prior_std: float = 0.5,
+                 noise_prior_shape: float = 1.0, noise_prior_scale: float = 0.01,
+                 reference: Any = None, max_iter: int = 500, tol: float = 1e-9):
         self.prior_var = prior_var
         self.noise_var = noise_var
         self.offset_prior_std = offset_prior_std
@@ -255,14 +261,14 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
         self.max_iter = max_iter
         self.tol = tol
 
-    def __sklearn_tags__(self):
+    def __sklearn_tags__(self) -> Any:
         tags = super().__sklearn_tags__()
         tags.input_tags.sparse = True  # M is densified: one row per score, few rows
         return tags
 
     # -- fitting --------------------------------------------------------------
     @fit_context
-    def fit(self, X, y, judges=None):
+    def fit(self, X: Any, y: ArrayLike, judges: ArrayLike | None = None) -> RaterDMIRL:
         """Fit ``q(w)`` and every judge's ``q(a, b)``, ``q(s2)``; returns self.
 
         Parameters
@@ -327,16 +333,15 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
             lam = np.full(J, 1.0 / (float(self.noise_prior_scale) * var_v))
             Elog = -np.log(lam)
         alpha_q = beta_q = None
-        tau2 = tau2_fixed
-        history = []
+        tau2: float | None = tau2_fixed
+        history: list[float] = []
         converged = False
         for _ in range(int(self.max_iter)):
             # q(w) (and tau^2): the Gaussian posterior for the effective scores
             D = lam[jid] * Eb2[jid]
             yeff = (Eb[jid] * v - Eab[jid]) / Eb2[jid]
             h = 1.0 / D
-            if tau2_fixed is None:
-                tau2 = self._best_tau2(G, yeff, h, tau2)
+            tau2 = self._best_tau2(G, yeff, h, tau2) if tau2_fixed is None else tau2_fixed
             # a relative floor of 1e-12 of tau^2 G's diagonal keeps K numerically
             # positive definite (as BayesianDMIRL's); it binds only for near-exact scores
             h = np.maximum(h, 1e-12 * tau2 * float(dG.max(initial=0.0)))
@@ -418,6 +423,7 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
             warnings.warn(f"RaterDMIRL: stopped after max_iter={self.max_iter} sweeps; the "
                           f"last raised the bound by {history[-1] - history[-2]:.3g}",
                           RaterConvergenceWarning, stacklevel=3)
+        assert tau2 is not None  # set by the first sweep (max_iter >= 1)
         # the final q(w), for the judges' final moments
         D = lam[jid] * Eb2[jid]
         yeff = (Eb[jid] * v - Eab[jid]) / Eb2[jid]
@@ -442,7 +448,8 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
         return self
 
     @staticmethod
-    def _best_tau2(G, y, h, current):
+    def _best_tau2(G: np.ndarray, y: np.ndarray, h: np.ndarray,
+                   current: float | None) -> float:
         """``tau^2`` maximising ``log N(y; 0, diag(h) + tau^2 G)`` (never worse than ``current``)."""
         d = 1.0 / np.sqrt(h)
         lam, U = np.linalg.eigh(G * d[:, None] * d[None, :])
@@ -466,13 +473,14 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
         return float(np.exp(best))
 
     # -- the posterior --------------------------------------------------------
-    def predict(self, X, return_std=False):
+    def predict(self, X: Any,
+                return_std: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
         """Posterior mean (and std) of ``psi . w`` for rows ``X (n, k)``: scores on the
         reward's scale (a judge with ``a = 0, b = 1``)."""
         check_is_fitted(self, "coef_")
         return self.posterior_.predict(X, return_std=return_std)
 
-    def predict_judge(self, X, judges):
+    def predict_judge(self, X: Any, judges: Iterable[Any]) -> np.ndarray:
         """Mean score ``E[a_j] + E[b_j] psi . E[w]`` of each row by its judge: (n,)."""
         check_is_fitted(self, "coef_")
         f = self.posterior_.predict(X)
@@ -486,15 +494,16 @@ class RaterDMIRL(ParameterConstraintsMixin, RewardMixin, RegressorMixin, BaseEst
                 idx[i] = labels.index(lab)
             except ValueError:
                 raise ValueError(f"judges: {lab!r} (at {i}) was not in the fit") from None
-        return self.offset_[idx] + self.scale_[idx] * f
+        mean: np.ndarray = self.offset_[idx] + self.scale_[idx] * f
+        return mean
 
-    def reward_std(self, features) -> np.ndarray:
+    def reward_std(self, features: FeaturesLike) -> np.ndarray:
         """Posterior standard deviation of the reward of every state: (S,) for
         ``features = Phi (S, k)`` (of ``q(w)``, see :meth:`BayesianDMIRL.reward_std`)."""
         check_is_fitted(self, "coef_")
         return self.posterior_.reward_std(features)
 
-    def sample_coef(self, n: int, rng=None) -> np.ndarray:
+    def sample_coef(self, n: int, rng: RNGLike = None) -> np.ndarray:
         """``(n, k)`` samples of ``w`` from ``q(w)``."""
         check_is_fitted(self, "coef_")
         return self.posterior_.sample_coef(n, rng)

@@ -25,9 +25,11 @@ The feature scale is always measured over the states of ``Phi``
 from __future__ import annotations
 
 import numbers
+from typing import Any
 
 import numpy as np
 
+from .._typing import ArrayLike, FeaturesLike
 from ..scaling import SCALING_METHODS
 from ..scaling import feature_scale as _feature_scale
 from .dmirl import DMIRL, DMIRLCV
@@ -66,16 +68,16 @@ class Recommendation:
 
     __slots__ = ("method", "feature_scale", "cv", "reason")
 
-    def __init__(self, method, feature_scale, cv, reason):
+    def __init__(self, method: str, feature_scale: str, cv: bool, reason: str):
         self.method, self.feature_scale, self.cv, self.reason = method, feature_scale, cv, reason
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"Recommendation(method={self.method!r}, feature_scale="
                 f"{self.feature_scale!r}, cv={self.cv!r})")
 
 
 def recommend(n_features: int, n_scores: int, method: str = "auto",
-              feature_scale: str = "auto", cv=None) -> Recommendation:
+              feature_scale: str = "auto", cv: bool | None = None) -> Recommendation:
     """Resolve ``"auto"`` / None choices for ``k`` features and ``r`` scores.
 
     Parameters
@@ -129,9 +131,11 @@ def recommend(n_features: int, n_scores: int, method: str = "auto",
     return Recommendation(method, feature_scale, use_cv, reason)
 
 
-def recommended_estimator(features, n_scores: int, method: str = "auto", *,
-                          feature_scale: str = "auto", states=None, cv=None, alpha=None,
-                          alphas=None, folds=None, l1_ratio: float = 0.5):
+def recommended_estimator(features: FeaturesLike, n_scores: int, method: str = "auto", *,
+                          feature_scale: str = "auto", states: ArrayLike | None = None,
+                          cv: bool | None = None, alpha: float | None = None,
+                          alphas: Any = None, folds: Any = None,
+                          l1_ratio: float = 0.5) -> DMIRL | DMIRLCV:
     """An unfitted estimator with the recommended defaults for these features.
 
     Parameters

@@ -26,10 +26,12 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator
 
+from .._typing import ArrayLike
 from .._validation import InstanceOf, Interval, Options, check_rng
 from ..linalg import numerical_rank, single_threaded_blas
 from ..scaling import FeatureScaler
@@ -50,7 +52,8 @@ _SCALE = [Options("max", "none"), "array-like",
           InstanceOf(FeatureScaler, "a fitted FeatureScaler")]
 
 
-def _lasso_coef(Ms, v, alpha, tol, max_iter):
+def _lasso_coef(Ms: np.ndarray, v: np.ndarray, alpha: float | str, tol: float,
+                max_iter: int) -> tuple[np.ndarray, float]:
     """LASSO weights on already scaled columns (``feature_scale="none"``), quietly."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ZeroWeightsWarning)
@@ -64,7 +67,7 @@ def _lasso_coef(Ms, v, alpha, tol, max_iter):
     return est.coef_, (est.alpha_ if alpha == "cv" else float(alpha))
 
 
-def _refit(Ms, v, support):
+def _refit(Ms: np.ndarray, v: np.ndarray, support: np.ndarray) -> np.ndarray:
     """(k,) minimum-norm least-squares weights on the columns ``support`` of ``Ms``."""
     u = np.zeros(Ms.shape[1])
     if support.size:
@@ -75,7 +78,8 @@ def _refit(Ms, v, support):
 class _SupportBase(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
     method = "lasso"
 
-    def _finish(self, M, v, u, scale, support):
+    def _finish(self, M: np.ndarray, v: np.ndarray, u: np.ndarray, scale: np.ndarray,
+                support: ArrayLike) -> Any:
         self.coef_ = u / scale
         self.scale_ = scale
         self.support_ = np.asarray(support, dtype=np.int64)
@@ -122,7 +126,8 @@ class RelaxedLasso(_SupportBase):
         "max_iter": [Interval(numbers.Integral, 1, None)],
     }
 
-    def __init__(self, alpha=1e-3, relax=1.0, feature_scale="max", tol=1e-6, max_iter=1000):
+    def __init__(self, alpha: float | str = 1e-3, relax: float = 1.0, feature_scale: Any = "max",
+                 tol: float = 1e-6, max_iter: int = 1000):
         self.alpha = alpha
         self.relax = relax
         self.feature_scale = feature_scale
@@ -130,7 +135,7 @@ class RelaxedLasso(_SupportBase):
         self.max_iter = max_iter
 
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X: Any, y: ArrayLike) -> Any:
         """Fit to ``M = X (r, k)`` and scores ``y (r,)``; returns self."""
         M, v = validate_scored(self, X, y)
         scale = column_divisor(self.feature_scale, M)
@@ -178,8 +183,8 @@ class AdaptiveLasso(_SupportBase):
         "max_iter": [Interval(numbers.Integral, 1, None)],
     }
 
-    def __init__(self, alpha=1e-3, gamma=1.0, refit=False, feature_scale="max", tol=1e-6,
-                 max_iter=1000):
+    def __init__(self, alpha: float | str = 1e-3, gamma: float = 1.0, refit: bool = False,
+                 feature_scale: Any = "max", tol: float = 1e-6, max_iter: int = 1000):
         self.alpha = alpha
         self.gamma = gamma
         self.refit = refit
@@ -188,7 +193,7 @@ class AdaptiveLasso(_SupportBase):
         self.max_iter = max_iter
 
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X: Any, y: ArrayLike) -> Any:
         """Fit to ``M = X (r, k)`` and scores ``y (r,)``; returns self."""
         M, v = validate_scored(self, X, y)
         scale = column_divisor(self.feature_scale, M)
@@ -255,9 +260,10 @@ class StabilitySelection(_SupportBase):
                 Interval(numbers.Integral, 0, None), None],
     }
 
-    def __init__(self, alpha=1e-3, n_subsamples=100, fraction=0.5, threshold=0.6,
-                 weakness=1.0, max_features=None, feature_scale="max", tol=1e-6,
-                 max_iter=1000, rng=None):
+    def __init__(self, alpha: float | str = 1e-3, n_subsamples: int = 100,
+                 fraction: float = 0.5, threshold: float = 0.6, weakness: float = 1.0,
+                 max_features: int | None = None, feature_scale: Any = "max",
+                 tol: float = 1e-6, max_iter: int = 1000, rng: Any = None):
         self.alpha = alpha
         self.n_subsamples = n_subsamples
         self.fraction = fraction
@@ -270,7 +276,7 @@ class StabilitySelection(_SupportBase):
         self.rng = rng
 
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X: Any, y: ArrayLike) -> Any:
         """Fit to ``M = X (r, k)`` and scores ``y (r,)``; returns self."""
         M, v = validate_scored(self, X, y)
         r, k = M.shape
@@ -337,8 +343,8 @@ class GroupLasso(_SupportBase):
         "max_iter": [Interval(numbers.Integral, 1, None)],
     }
 
-    def __init__(self, groups, alpha=1e-3, refit=False, feature_scale="max", tol=1e-6,
-                 max_iter=5000):
+    def __init__(self, groups: ArrayLike, alpha: float = 1e-3, refit: bool = False,
+                 feature_scale: Any = "max", tol: float = 1e-6, max_iter: int = 5000):
         self.groups = groups
         self.alpha = alpha
         self.refit = refit
@@ -347,7 +353,7 @@ class GroupLasso(_SupportBase):
         self.max_iter = max_iter
 
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X: Any, y: ArrayLike) -> Any:
         """Fit to ``M = X (r, k)`` and scores ``y (r,)``; returns self."""
         M, v = validate_scored(self, X, y)
         r, k = M.shape

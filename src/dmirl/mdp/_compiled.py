@@ -26,6 +26,9 @@ monkeypatching :func:`available`). ``benchmarks/bench_core.py`` measures both
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
+from types import ModuleType
+from typing import Any, Literal
 
 import numpy as np
 
@@ -38,7 +41,7 @@ __all__ = ["Ell", "available", "ell_from_csr", "policy_ell", "solve_chain_compil
 
 _OFF_VARIABLES = ("DMIRL_NO_NUMBA", "DMIRL_PURE_NUMPY")
 
-_loaded = None  # the kernel module once loaded, False if it cannot be used
+_loaded: ModuleType | Literal[False] | None = None  # the kernel module, False if unusable
 
 
 def _disabled_by_env() -> bool:
@@ -50,7 +53,7 @@ def available() -> bool:
     return _load() is not None
 
 
-def _load():
+def _load() -> ModuleType | None:
     """The kernel module, or None; the environment is read on the first call only."""
     global _loaded
     if _loaded is None:
@@ -66,6 +69,13 @@ def _load():
     return _loaded or None
 
 
+def _kernels() -> ModuleType:
+    """The kernel module, for the callers that checked :func:`available` first."""
+    mod = _load()
+    assert mod is not None, "the compiled path runs only when available() is True"
+    return mod
+
+
 def successor_table(mdp: TabularMDP) -> np.ndarray:
     """``(S, A)`` int64 successors of a deterministic MDP, state by state (cached on the MDP).
 
@@ -76,7 +86,7 @@ def successor_table(mdp: TabularMDP) -> np.ndarray:
 
 
 def solve_deterministic_compiled(succ_of: np.ndarray, R: np.ndarray, gamma: float,
-                                 max_iter: int):
+                                 max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Howard policy iteration with O(S) exact evaluation, compiled.
 
     Parameters
@@ -97,7 +107,7 @@ def solve_deterministic_compiled(succ_of: np.ndarray, R: np.ndarray, gamma: floa
     """
     RT = R.T if R.shape[1] == 1 and R.dtype == np.float64 else np.ascontiguousarray(
         R.T, dtype=np.float64)
-    V, pol, converged = _load().solve_batch(succ_of, np.ascontiguousarray(RT), float(gamma),
+    V, pol, converged = _kernels().solve_batch(succ_of, np.ascontiguousarray(RT), float(gamma),
                                             int(max_iter))
     return V.T, pol.T, converged
 
@@ -113,16 +123,17 @@ class Ell:
 
     __slots__ = ("ix", "d", "oip", "oix", "od")
 
-    def __init__(self, ix, d, oip, oix, od):
+    def __init__(self, ix: np.ndarray, d: np.ndarray, oip: np.ndarray, oix: np.ndarray,
+                 od: np.ndarray):
         self.ix, self.d, self.oip, self.oix, self.od = ix, d, oip, oix, od
 
     @property
-    def arrays(self):
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The five arrays, in the order the kernels take them."""
         return self.ix, self.d, self.oip, self.oix, self.od
 
 
-def ell_from_csr(mats) -> Ell:
+def ell_from_csr(mats: Sequence[Any]) -> Ell:
     """The ELL layout of A square CSR matrices ``mats[a] (S, S)``, rows interleaved.
 
     Output row ``s * A + a`` is row ``s`` of ``mats[a]`` (so one matrix gives
@@ -146,7 +157,7 @@ def ell_from_csr(mats) -> Ell:
     idx_dtype = np.int32 if S < 2**31 - 1 else np.int64
     out = Ell(np.empty((S * A, K), dtype=idx_dtype), np.empty((S * A, K)), oip,
               np.empty(int(oip[-1]), dtype=idx_dtype), np.empty(int(oip[-1])))
-    fill = _load().fill_ell
+    fill = _kernels().fill_ell
     for a, m in enumerate(mats):
         fill(m.indptr, m.indices, np.ascontiguousarray(m.data, dtype=np.float64), a, A,
              *out.arrays)
@@ -165,7 +176,9 @@ def stack_ell(mdp: TabularMDP) -> Ell:
 
 def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.ndarray,
                               gamma: float, tie_tol: np.ndarray, eval_tol: np.ndarray,
-                              max_iter: int, max_matvecs: int):
+                              max_iter: int, max_matvecs: int
+                              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                         np.ndarray]:
     """Modified policy iteration on the stacked transitions, compiled.
 
     Parameters
@@ -200,7 +213,7 @@ def solve_stochastic_compiled(stack: Ell, n_states: int, n_actions: int, R: np.n
 
     kernel = _policy_iteration.solve_stochastic_batch
 
-    def run(lo, hi):
+    def run(lo: int, hi: int) -> None:
         kernel(*stack.arrays, S, A, RT[lo:hi], float(gamma), tie_tol[lo:hi],
                eval_tol[lo:hi], V[lo:hi], pol[lo:hi], int(max_iter), int(max_matvecs),
                status[lo:hi], residual[lo:hi], gap[lo:hi])
@@ -217,13 +230,14 @@ def policy_ell(stack: Ell, n_states: int, n_actions: int, pol: np.ndarray) -> El
     out = Ell(np.empty((S, K), dtype=ix.dtype), np.empty((S, K)),
               np.empty(S + 1, dtype=np.int64), np.empty(oix.shape[0], dtype=oix.dtype),
               np.empty(oix.shape[0]))
-    _load().policy_rows(ix, d, oip, oix, od, S, A,
+    _kernels().policy_rows(ix, d, oip, oix, od, S, A,
                         np.ascontiguousarray(pol, dtype=np.int64), *out.arrays)
     return out
 
 
 def solve_chain_compiled(P: Ell, gamma: float, B: np.ndarray, tol: np.ndarray,
-                         max_matvecs: int, transpose: bool = False, one_norm: bool = False):
+                         max_matvecs: int, transpose: bool = False,
+                         one_norm: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """``(I - gamma P) X = B`` (or ``P^T``) by compiled BiCGSTAB, column by column.
 
     ``P`` is square (S, S) in ELL layout; with ``transpose`` its transpose is
@@ -234,14 +248,14 @@ def solve_chain_compiled(P: Ell, gamma: float, B: np.ndarray, tol: np.ndarray,
     """
     S, n = B.shape
     if transpose:
-        P = Ell(*_load().transpose(*P.arrays, S))
+        P = Ell(*_kernels().transpose(*P.arrays, S))
     BT = np.ascontiguousarray(np.asarray(B, dtype=np.float64).T)
     X = BT.copy()
     ok = np.zeros(n, dtype=np.bool_)
     tol = np.ascontiguousarray(tol, dtype=np.float64)
-    kernel = _load().evaluate_batch
+    kernel = _kernels().evaluate_batch
 
-    def run(lo, hi):
+    def run(lo: int, hi: int) -> None:
         kernel(*P.arrays, S, float(gamma), BT[lo:hi], X[lo:hi], tol[lo:hi],
                int(max_matvecs), bool(one_norm), ok[lo:hi])
 

@@ -11,7 +11,12 @@ iteration and receive the same budget and certificates from their callers.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
+
+#: ``x -> (I - gamma P) x`` (or its transpose) on vectors (S,) or rows (n, S)
+Operator = Callable[[np.ndarray], np.ndarray]
 
 __all__ = ["bicgstab", "bicgstab_rows", "evaluation_tolerance", "max_matvecs",
            "occupancy_tolerance"]
@@ -29,7 +34,8 @@ def evaluation_tolerance(scale: np.ndarray, gamma: float) -> np.ndarray:
     tolerance), unless that is below what float64 can certify, a few ulps of
     ``scale`` (only for gamma within about 0.02 of 1).
     """
-    return np.maximum(1e-13 * (1.0 - gamma) * scale, 16 * np.finfo(float).eps * scale)
+    tol: np.ndarray = np.maximum(1e-13 * (1.0 - gamma) * scale, 16 * np.finfo(float).eps * scale)
+    return tol
 
 
 def occupancy_tolerance(gamma: float) -> float:
@@ -44,7 +50,8 @@ def occupancy_tolerance(gamma: float) -> float:
     return max(1e-13, 16 * np.finfo(float).eps / (1.0 - gamma))
 
 
-def bicgstab(op, b, x, tol, max_matvecs, one_norm=False) -> bool:
+def bicgstab(op: Operator, b: np.ndarray, x: np.ndarray, tol: float, max_matvecs: int,
+             one_norm: bool = False) -> bool:
     """BiCGSTAB for one system ``op(x) = b`` (vectors (S,)), in place; the numpy twin
     of the compiled ``evaluate_stochastic`` (:mod:`dmirl.mdp._kernels`).
 
@@ -54,7 +61,7 @@ def bicgstab(op, b, x, tol, max_matvecs, one_norm=False) -> bool:
     only triggers that check, and a false alarm or a breakdown restarts the
     method from the current x. Returns whether it converged.
     """
-    def norm(v):
+    def norm(v: np.ndarray) -> float:
         return float(np.abs(v).sum() if one_norm else np.abs(v).max())
 
     r = b - op(x)
@@ -62,7 +69,9 @@ def bicgstab(op, b, x, tol, max_matvecs, one_norm=False) -> bool:
     res = norm(r)
     restart = True
     rho = alpha = omega = rho1 = 1.0
-    rhat = p = v = None
+    rhat: np.ndarray  # the three are set at the first iteration (restart is True)
+    p: np.ndarray
+    v: np.ndarray
     while res > tol and np.isfinite(res) and nmv < max_matvecs:
         if restart:
             rhat = r.copy()
@@ -101,7 +110,8 @@ def bicgstab(op, b, x, tol, max_matvecs, one_norm=False) -> bool:
     return bool(res <= tol)
 
 
-def bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
+def bicgstab_rows(op: Operator, B: np.ndarray, X: np.ndarray, tol: np.ndarray,
+                  max_matvecs: int, one_norm: bool = False) -> np.ndarray:
     """BiCGSTAB for n independent systems at once (rows of ``B, X (n, S)``), in place.
 
     Each row has its own scalars; a row stops when its true residual's
@@ -115,8 +125,9 @@ def bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
                       one_norm)
         return np.array([ok])
 
-    def norms(Y):
-        return np.abs(Y).sum(axis=1) if one_norm else np.abs(Y).max(axis=1)
+    def norms(Y: np.ndarray) -> np.ndarray:
+        out: np.ndarray = np.abs(Y).sum(axis=1) if one_norm else np.abs(Y).max(axis=1)
+        return out
 
     Rr = B - op(X)
     nmv = 1
@@ -129,8 +140,9 @@ def bicgstab_rows(op, B, X, tol, max_matvecs, one_norm=False):
     omega = np.ones(n)
     done_bad = np.zeros(n, dtype=bool)
 
-    def rows_dot(a, b):
-        return np.einsum("ij,ij->i", a, b)
+    def rows_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        dots: np.ndarray = np.einsum("ij,ij->i", a, b)
+        return dots
 
     while not done.all() and nmv < max_matvecs:
         act = ~done

@@ -18,6 +18,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .._typing import ArrayLike
 from .._validation import as_reward, describe_indices
 from . import _compiled
 from .bicgstab import bicgstab, bicgstab_rows, evaluation_tolerance, max_matvecs
@@ -38,10 +39,11 @@ class SolverConvergenceWarning(RuntimeWarning):
 def _greedy(Q: np.ndarray, tie_tol: np.ndarray) -> np.ndarray:
     """Lowest-index action whose Q is within ``tie_tol`` of the maximum: (S, n)."""
     qmax = Q.max(axis=0)
-    return np.argmax(Q >= (qmax - tie_tol)[None], axis=0)
+    best: np.ndarray = np.argmax(Q >= (qmax - tie_tol)[None], axis=0)
+    return best
 
 
-def solve(mdp: TabularMDP, reward, tol: float = 1e-10,
+def solve(mdp: TabularMDP, reward: ArrayLike, tol: float = 1e-10,
           max_iter: int = 10_000) -> tuple[np.ndarray, np.ndarray]:
     """Optimal values and a deterministic optimal policy for state reward(s).
 
@@ -153,7 +155,7 @@ def _warn_unconverged(converged: np.ndarray, max_iter: int) -> None:
 
 
 def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, tie_tol: np.ndarray,
-                      max_iter: int):
+                      max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Stochastic path of :func:`solve`: ``(V (S, n), pol (S, n), converged (n,))``.
 
     Inexact Howard policy iteration: each evaluation solves ``(I - gamma
@@ -187,14 +189,17 @@ def _solve_stochastic(mdp: TabularMDP, R: np.ndarray, tie_tol: np.ndarray,
     return _solve_stochastic_numpy(mdp, R, tie_tol, eval_tol, max_iter)
 
 
-def _solve_stochastic_numpy(mdp, R, tie_tol, eval_tol, max_iter):
+def _solve_stochastic_numpy(mdp: TabularMDP, R: np.ndarray, tie_tol: np.ndarray,
+                            eval_tol: np.ndarray,
+                            max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     gamma = mdp.gamma
     S, n = R.shape
     Pst = stacked_transitions(mdp)
 
-    def backup(V):
+    def backup(V: np.ndarray) -> np.ndarray:
         EV = (Pst @ V).reshape(mdp.n_actions, S, V.shape[1])
-        return R[None] + gamma * EV
+        Q: np.ndarray = R[None] + gamma * EV
+        return Q
 
     V = R.copy()
     pol = _greedy(backup(V), tie_tol)
@@ -242,7 +247,8 @@ def _policy_block_operator(mdp: TabularMDP, pol: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((sub.data, sub.indices + offs, sub.indptr), shape=(n * S, n * S))
 
 
-def _evaluate_stochastic_batch(mdp, pol, R, V0, tol):
+def _evaluate_stochastic_batch(mdp: TabularMDP, pol: np.ndarray, R: np.ndarray,
+                               V0: np.ndarray, tol: ArrayLike) -> np.ndarray:
     """Values of deterministic policies ``pol (S, n)``: ``||residual||_inf <= tol (n,)``.
 
     Batched BiCGSTAB warm-started from ``V0``, with a sparse LU fallback for
@@ -259,8 +265,9 @@ def _evaluate_stochastic_batch(mdp, pol, R, V0, tol):
     else:
         Pb = _policy_block_operator(mdp, pol)
 
-        def op(X):  # (I - gamma P_pi) X for the (n, S) layout
-            return X - gamma * (Pb @ X.ravel()).reshape(n, S)
+        def op(X: np.ndarray) -> np.ndarray:  # (I - gamma P_pi) X for the (n, S) layout
+            out: np.ndarray = X - gamma * (Pb @ X.ravel()).reshape(n, S)
+            return out
 
         B = np.ascontiguousarray(R.T)
         X = np.ascontiguousarray(V0.T, dtype=np.float64).copy()
@@ -278,8 +285,9 @@ def _policy_system(mdp: TabularMDP, pol: np.ndarray) -> sp.csc_matrix:
     return sp.csc_matrix(sp.identity(S, format="csr") - mdp.gamma * P_pi)
 
 
-def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
-                         vi_sweeps: int = 20):
+def _solve_deterministic(next_state: np.ndarray, R: np.ndarray, gamma: float,
+                         vi_tol: np.ndarray, tie_tol: np.ndarray, max_iter: int,
+                         vi_sweeps: int = 20) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Deterministic numpy path of :func:`solve`, batched over reward columns.
 
     A few value-iteration sweeps (stopped early by MacQueen's bound) warm-start
@@ -312,16 +320,17 @@ def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
     t_all = tie / max(gamma, 1e-300)
     states = np.arange(S)[None, :]
 
-    def canonical(Vb, t):
+    def canonical(Vb: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         Q = Vb[:, next_state]  # (m, A, S)
         qmax = Q.max(axis=1)
         return Q, qmax, np.argmax(Q >= (qmax - t)[:, None, :], axis=1)
 
-    def evaluate(rows, pol):
+    def evaluate(rows: np.ndarray, pol: np.ndarray) -> np.ndarray:
         m = rows.size
         offs = (np.arange(m) * S)[:, None]
         succ = (next_state[pol, states] + offs).ravel()
-        return flat_values_by_doubling(rT[rows].ravel(), succ, gamma).reshape(m, S)
+        V: np.ndarray = flat_values_by_doubling(rT[rows].ravel(), succ, gamma).reshape(m, S)
+        return V
 
     V_out = V.copy()
     pol_out = np.zeros((n, S), dtype=np.int64)
@@ -358,6 +367,7 @@ def _solve_deterministic(next_state, R, gamma, vi_tol, tie_tol, max_iter,
     return V_out.T, pol_out.T, converged
 
 
-def _shape_out(V, pol, was_1d):
+def _shape_out(V: np.ndarray, pol: np.ndarray,
+               was_1d: bool) -> tuple[np.ndarray, np.ndarray]:
     pol = pol.astype(np.int64)
     return (V[:, 0], pol[:, 0]) if was_1d else (V, pol)

@@ -13,6 +13,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .._typing import ArrayLike, FeaturesLike, PolicyLike
 from .._validation import as_features, as_policy, as_reward
 from . import _compiled
 from .bicgstab import bicgstab_rows, evaluation_tolerance, max_matvecs, occupancy_tolerance
@@ -24,7 +25,8 @@ __all__ = ["discounted_occupancy", "feature_expectations", "policy_values"]
 
 def _det_successors(mdp: TabularMDP, pol: np.ndarray) -> np.ndarray:
     """Successor of every state under deterministic policies ``pol (S, n)``."""
-    return mdp.next_state[pol, np.arange(mdp.n_states)[:, None]]
+    succ: np.ndarray = mdp.next_state[pol, np.arange(mdp.n_states)[:, None]]
+    return succ
 
 
 def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
@@ -46,6 +48,7 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
     B = np.asarray(B, dtype=np.float64)
     max_mv = max_matvecs(gamma)
     P = None
+    X: np.ndarray
     if _compiled.available():
         if kind == "det":
             E = _compiled.policy_ell(_compiled.stack_ell(mdp), S, mdp.n_actions, pol)
@@ -58,8 +61,9 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
         Pop = sp.csr_matrix(P.T) if transpose else P
         X = np.ascontiguousarray(B.T).copy()
 
-        def op(Y):
-            return Y - gamma * np.asarray(Pop @ Y.T).T
+        def op(Y: np.ndarray) -> np.ndarray:
+            out: np.ndarray = Y - gamma * np.asarray(Pop @ Y.T).T
+            return out
 
         ok = bicgstab_rows(op, np.ascontiguousarray(B.T), X, np.asarray(tol, float), max_mv,
                            one_norm)
@@ -73,7 +77,7 @@ def _solve_chain(mdp: TabularMDP, kind: str, pol: np.ndarray, B: np.ndarray,
     return X
 
 
-def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
+def policy_values(mdp: TabularMDP, policy: PolicyLike, reward: ArrayLike) -> np.ndarray:
     """Exact values of a fixed policy: ``V = (I - gamma P_pi)^{-1} R``.
 
     Parameters
@@ -115,8 +119,8 @@ def policy_values(mdp: TabularMDP, policy, reward) -> np.ndarray:
 
 
 
-def feature_expectations(mdp: TabularMDP, policy, per_state: bool = False,
-                         features=None) -> np.ndarray:
+def feature_expectations(mdp: TabularMDP, policy: PolicyLike, per_state: bool = False,
+                         features: FeaturesLike | None = None) -> np.ndarray:
     """Discounted feature expectations ``mu(pi)`` of a policy (the paper, Eq. 2).
 
     Parameters
@@ -148,14 +152,14 @@ def feature_expectations(mdp: TabularMDP, policy, per_state: bool = False,
     Phi = mdp.features if features is None else as_features(features, "features",
                                                             n_states=mdp.n_states)
     if per_state:
-        dense = Phi.toarray() if sp.issparse(Phi) else np.asarray(Phi)
+        dense = np.asarray(Phi) if isinstance(Phi, np.ndarray) else Phi.toarray()  # else CSR
         return policy_values(mdp, pol, dense)
     x = discounted_occupancy(mdp, pol)
     mu = Phi.T @ x
     return np.asarray(mu).ravel()
 
 
-def discounted_occupancy(mdp: TabularMDP, policy) -> np.ndarray:
+def discounted_occupancy(mdp: TabularMDP, policy: PolicyLike) -> np.ndarray:
     """Discounted state occupancy ``x = (I - gamma P_pi)^{-T} D`` of a policy.
 
     Parameters

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,6 +26,7 @@ from .._validation import (
 __all__ = ["TabularMDP", "cached_layout", "stacked_transitions"]
 
 _STOCHASTIC_ATOL = 1e-9
+_T = TypeVar("_T")
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:
@@ -34,7 +35,7 @@ def _readonly(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _classify_transitions(transitions):
+def _classify_transitions(transitions: Any) -> tuple[str, Any]:
     """Tell deterministic successors from stochastic matrices: ``("det", (A, S) int)``
     or ``("stoch", list of A matrices)``.
 
@@ -86,7 +87,7 @@ def _classify_transitions(transitions):
     return "det", as_int_array(arr, "transitions", ndim=2)
 
 
-def _as_start(start, n_states: int) -> np.ndarray:
+def _as_start(start: ArrayLike | None, n_states: int) -> np.ndarray:
     """The start distribution ``D`` (S,) from None, a state, states, or a distribution."""
     S = n_states
     if start is None:
@@ -263,33 +264,33 @@ class TabularMDP:
         return self._next_state is not None
 
     @property
-    def next_state(self):
+    def next_state(self) -> Any:
         """(A, S) int ndarray of deterministic successors, or None."""
         return self._next_state
 
     @property
-    def P(self) -> tuple:
+    def P(self) -> tuple[Any, ...]:
         """Transition matrices ``P[a]``: tuple of A csr ``(S, S)`` matrices."""
         if self._P is not None:
             return self._P
         return cached_layout(self, "P", _deterministic_matrices)
 
-    def with_features(self, features) -> TabularMDP:
+    def with_features(self, features: FeaturesLike) -> TabularMDP:
         """A new MDP with the same dynamics and another feature map (S, k')."""
         return TabularMDP(self._transitions(), features, self.gamma, self.start)
 
-    def with_start(self, start) -> TabularMDP:
+    def with_start(self, start: ArrayLike | None) -> TabularMDP:
         """A new MDP with another start distribution (S,)."""
         return TabularMDP(self._transitions(), self.features, self.gamma, start)
 
-    def with_gamma(self, gamma) -> TabularMDP:
+    def with_gamma(self, gamma: float) -> TabularMDP:
         """A new MDP with another discount factor."""
         return TabularMDP(self._transitions(), self.features, gamma, self.start)
 
-    def _transitions(self):
-        return self._next_state if self.is_deterministic else list(self._P)
+    def _transitions(self) -> Any:
+        return self._next_state if self.is_deterministic else list(self.P)
 
-    def transition_matrix(self, policy) -> sp.csr_matrix:
+    def transition_matrix(self, policy: ArrayLike) -> sp.csr_matrix:
         """The state-to-state matrix ``P_pi`` (S, S) of a policy.
 
         Parameters
@@ -324,11 +325,11 @@ class _Layouts:
 
     __slots__ = ("P", "stack", "ell", "successors", "cumsums")
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.P = self.stack = self.ell = self.successors = self.cumsums = None
 
 
-def cached_layout(mdp: TabularMDP, name: str, build: Callable[[TabularMDP], object]):
+def cached_layout(mdp: TabularMDP, name: str, build: Callable[[TabularMDP], _T]) -> _T:
     """The layout ``name`` of ``mdp``'s transitions: ``build(mdp)`` on first use, then kept.
 
     ``name`` is one of ``"P"`` (a deterministic MDP's matrices), ``"stack"``
@@ -338,14 +339,14 @@ def cached_layout(mdp: TabularMDP, name: str, build: Callable[[TabularMDP], obje
     The layout is shared by every caller: do not modify it.
     """
     cache = mdp._layouts
-    value = getattr(cache, name)
+    value: _T | None = getattr(cache, name)
     if value is None:
         value = build(mdp)
         setattr(cache, name, value)
     return value
 
 
-def _deterministic_matrices(mdp: TabularMDP) -> tuple:
+def _deterministic_matrices(mdp: TabularMDP) -> tuple[Any, ...]:
     S = mdp.n_states
     rows = np.arange(S)
     return tuple(
