@@ -285,7 +285,7 @@ def demonstration_statistics(mdp: TabularMDP, trajectories, use_actions="auto"):
     with_actions = traj.actions is not None and use_actions in ("auto", True)
     if use_actions is True and traj.actions is None:
         raise ValueError("trajectories: use_actions=True, but the trajectories have no actions")
-    if with_actions:
+    if with_actions and traj.actions is not None:  # (with_actions implies the actions)
         s = traj.states
         a = traj.actions
         if a.max() >= A:
@@ -475,7 +475,7 @@ class MaxEntIRL(ParameterConstraintsMixin, RewardMixin, BaseEstimator):
     def _features(self):
         Phi = self.mdp.features if self.features is None else as_features(
             self.features, "features", n_states=self.mdp.n_states)
-        if sp.issparse(Phi):
+        if not isinstance(Phi, np.ndarray):  # CSR
             Phi = Phi.toarray()
         return np.asarray(Phi, dtype=np.float64)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 _DEFAULT_BASE = "http://127.0.0.1:8000"
 #: The environment variable ``--db`` defaults to (keeps a password off the command line).
@@ -74,7 +75,7 @@ def _protocol(args, scale) -> tuple[dict, str | None]:
     for opt, v in (("--anchors", args.anchors), ("--practice", args.practice)):
         if v < 0 or v > 50:
             raise ValueError(f"{opt}: expected 0 to 50 walks, got {v}")
-    out = {"anchors": int(args.anchors), "practice": int(args.practice), "gold_block":
+    out: dict[str, Any] = {"anchors": int(args.anchors), "practice": int(args.practice), "gold_block":
            bool(args.gold_block)}
     if args.instructions is not None:
         if not args.instructions.exists():

@@ -54,7 +54,7 @@ def _bench(args) -> int:
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-    seconds = {}
+    seconds: dict[str, float] = {}
     for r in rows:
         seconds[r["method"]] = round(seconds.get(r["method"], 0.0) + r["seconds"], 3)
     meta = {"config": {k: list(v) if isinstance(v, tuple) else v

@@ -146,11 +146,13 @@ def _demo_domain(args):
     from . import UsageError
 
     if args.terrain != "grid":
+        names: tuple = ()
         try:
             from .. import terrain
         except ImportError:
-            terrain = None
-        names = terrain.available() if terrain is not None else ()
+            pass
+        else:
+            names = terrain.available()
         if args.terrain in names:
             t = terrain.load(args.terrain, gamma=args.gamma)
             return t.mdp, np.asarray(t.cell_reward, dtype=float), \

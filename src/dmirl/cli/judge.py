@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from . import judge_episodes
 from ._judge_common import (
@@ -22,6 +23,11 @@ from ._judge_common import (
     _print_links,
     _protocol,
 )
+
+if TYPE_CHECKING:  # the commands import them when run
+    import numpy as np
+
+    from ..terrain import Terrain
 
 __all__ = ["register"]
 
@@ -240,6 +246,7 @@ def _init(args) -> int:
                 param_names=[x.strip() for x in args.params.split(",") if x.strip()],
                 completion_code=args.completion_code, tasks_per_judge=args.tasks_per_judge,
                 min_view=args.min_view, protocol=protocol)
+    terrain: dict[str, Any] | Terrain
     if args.terrain_dir is not None:
         terrain = _terrain_from_dir(args.terrain_dir, args.image)
     else:
@@ -265,11 +272,12 @@ def _init(args) -> int:
                 n, g = args.trajectories, args.gold
                 trajs = rollout(mdp, "random", n + g, args.length, rng=args.seed)
                 ids = [f"t{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(g)]
-                golds = [None] * n
+                golds: list[float | None] = [None] * n
                 if g:
                     v = true_scores(trajs, terrain["true_reward"], terrain["gamma"])
                     golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]
                 storage.add_trajectories(ids, [list(t) for t in trajs], golds)
+                v_study: np.ndarray | list[float]
                 if terrain["true_reward"] is not None:
                     v_study = true_scores(trajs, terrain["true_reward"], terrain["gamma"])
                 else:
@@ -352,7 +360,7 @@ def _import(args) -> int:
     try:
         study = Study(storage)
         trajs, ids = dio.read_trajectories(args.trajectories, n_states=study.Phi.shape[0])
-        golds = [None] * len(ids)
+        golds: list[float | None] = [None] * len(ids)
         if args.gold_scores:
             rows, scores, _ = dio.read_scores(args.gold_scores, ids)
             if len(set(rows.tolist())) != rows.size:

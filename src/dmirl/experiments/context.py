@@ -96,10 +96,10 @@ class ExperimentContext:
 
     demonstrators: tuple
     train_reward: np.ndarray
-    train_features: object
+    train_features: np.ndarray | sp.csr_matrix
     eval_mdp: TabularMDP
     eval_reward: np.ndarray
-    eval_features: object
+    eval_features: np.ndarray | sp.csr_matrix
     baselines: dict = field(default_factory=dict)
     description: str = ""
     feature_scales: dict = field(default_factory=dict)
@@ -201,7 +201,7 @@ def compute_baselines(ctx: ExperimentContext, transfer: bool = False) -> dict:
     if transfer:
         rewards.append(linear_ceiling_reward(ctx.train_reward, ctx.train_features,
                                              ctx.eval_features))
-    f = learning_score(mdp, R, np.column_stack(rewards))
+    f = np.asarray(learning_score(mdp, R, np.column_stack(rewards)))  # (2,) or (1,)
     out["roof"] = float(f[0])
     if transfer:
         out["roof_transfer"] = float(f[1])
@@ -340,7 +340,7 @@ def trial_trajectories(ctx: ExperimentContext, n: int, length: int,
     demos = ctx.demonstrators
     D = len(demos)
     streams = ss.spawn(D)
-    parts = []
+    parts: list[TrajectorySet | None] = []
     for d, (demo, child) in enumerate(zip(demos, streams)):
         count = len(range(d, n, D))
         if count:
@@ -348,7 +348,7 @@ def trial_trajectories(ctx: ExperimentContext, n: int, length: int,
                                  rng=np.random.default_rng(child)))
         else:
             parts.append(None)
-    if D == 1:
+    if D == 1 and parts[0] is not None:
         return parts[0]
     # Block d holds trajectories d, d + D, ...: restore the round-robin order.
     order = np.concatenate([np.arange(d, n, D) for d in range(D)])

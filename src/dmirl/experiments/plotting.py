@@ -38,7 +38,7 @@ class Curve:
 
     x: np.ndarray
     y: np.ndarray
-    err: np.ndarray | None = None
+    err: np.ndarray | float | None = None
     label: str | None = None
     kind: str = "bars"
     style: dict = field(default_factory=dict)

@@ -203,10 +203,12 @@ class EpisodeSet:
         i = int(i) % r
         a, b = self.offsets[i], self.offsets[i + 1]
         c, d = self.action_offsets[i], self.action_offsets[i + 1]
+        terminated, truncated = self.terminated, self.truncated
+        assert terminated is not None and truncated is not None  # __post_init__ sets both
         return {"observations": self.observations[a:b], "features": self.features[a:b],
                 "actions": None if self.actions is None else self.actions[c:d],
                 "rewards": None if self.rewards is None else self.rewards[c:d],
-                "terminated": bool(self.terminated[i]), "truncated": bool(self.truncated[i])}
+                "terminated": bool(terminated[i]), "truncated": bool(truncated[i])}
 
     def to_trajectory_set(self, n_states: int | None = None):
         """A :class:`dmirl.TrajectorySet` of the observations, for discrete observation spaces.

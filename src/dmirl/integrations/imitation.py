@@ -84,8 +84,8 @@ def from_imitation(trajectories, feature_fn, gamma: float = 0.99) -> EpisodeSet:
     A = np.concatenate(acts) if sum(len(a) for a in acts) else None
     R = np.concatenate(rews) if have_rews and A is not None else None
     off = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-    term = np.asarray(term)
-    return EpisodeSet(O, off, F, g, A, R, term, ~term)
+    terminal = np.asarray(term)
+    return EpisodeSet(O, off, F, g, A, R, terminal, ~terminal)
 
 
 class _Traj:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 import sqlalchemy as sa
 
@@ -43,6 +45,11 @@ def _hash(token: str) -> str:
 
 class LifecycleStore:
     """Mixin of :class:`~dmirl.judge.storage.Storage` (uses its engines)."""
+
+    # set by Storage.__init__ (the engines of dmirl.judge.engines)
+    engine: sa.engine.Engine
+    read: Callable[[], AbstractContextManager[sa.engine.Connection]]
+    effective_rows: Callable[[sa.Table], sa.ColumnElement[bool]]
 
     # ---------------------------------------------------------------- state rows
     def state(self, key: str, default=None):
@@ -190,7 +197,7 @@ class LifecycleStore:
         now = time.time() if now is None else now
         sc, c, s, j = scores_table, cant_judge_table, slots_table, judges_table
         with self.read() as conn:
-            done = {}
+            done: dict[int, int] = {}
             for table in (sc, c):
                 for jid, n in conn.execute(sa.select(table.c.judge_id, sa.func.count())
                                            .where(effective(table))
@@ -200,7 +207,7 @@ class LifecycleStore:
             held = conn.execute(sa.select(s.c.judge_id, s.c.lease_expires_at).where(
                 s.c.done_kind.is_(None) & s.c.judge_id.is_not(None)
                 & (s.c.lease_expires_at >= now))).all()
-            per_traj = dict(conn.execute(
+            per_traj: dict[int, int] = dict(conn.execute(
                 sa.select(sc.c.trajectory_id, sa.func.count()).where(effective(sc))
                 .group_by(sc.c.trajectory_id)).all())
             ordinary = conn.execute(sa.select(s.c.trajectory_id).distinct().where(
@@ -219,7 +226,7 @@ class LifecycleStore:
                 counts["not_started"] += 1
             flagged = getattr(r, "flagged", None) if "flagged" in r._fields else None
             counts["flagged"] += bool(flagged)
-        by_n = {}
+        by_n: dict[str, int] = {}
         for t in ordinary:
             n = int(per_traj.get(t, 0))
             by_n[str(n)] = by_n.get(str(n), 0) + 1

@@ -40,6 +40,7 @@ from __future__ import annotations
 import logging
 import warnings
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -50,13 +51,8 @@ __all__ = ["RandomAssignment", "Assigner", "NextClaim", "SelectionStrategy"]
 
 log = logging.getLogger("dmirl.judge")
 
-try:  # typing only
-    from typing import Protocol
-
-    class SelectionStrategy(Protocol):
-        def select(self, pool, scored, model, b, rng): ...
-except ImportError:  # pragma: no cover
-    SelectionStrategy = object
+class SelectionStrategy(Protocol):  # typing only
+    def select(self, pool, scored, model, b, rng): ...
 
 
 class RandomAssignment:

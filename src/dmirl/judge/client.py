@@ -34,17 +34,22 @@ class JudgeClient:
         self.base = base.rstrip("/")
         self.http = httpx.Client(base_url=self.base, timeout=timeout)
         self.token = token
-        self.csrf = None
+        self.csrf: str | None = None
 
     def login(self):
         r = self.http.get(f"/join/{self.token}")
         r.raise_for_status()
         page = self.http.get("/judge")
         page.raise_for_status()
-        self.csrf = re.search(r'"csrf": "([^"]+)"', page.text).group(1)
+        found = re.search(r'"csrf": "([^"]+)"', page.text)
+        if found is None:
+            raise RuntimeError("the judge page carries no CSRF token")
+        self.csrf = found.group(1)
         return self
 
     def post(self, path, body):
+        if self.csrf is None:
+            raise RuntimeError("JudgeClient.post: log in first (login() reads the CSRF token)")
         return self.http.post(path, json=body, headers={"X-CSRF-Token": self.csrf})
 
     def next(self):

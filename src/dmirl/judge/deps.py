@@ -108,10 +108,11 @@ class AppContext:
         self.templates = Environment(loader=FileSystemLoader(str(package.joinpath("templates"))),
                                      autoescape=select_autoescape(["html"], default=True))
         self.templates.filters["stat"] = format_stat  # 1.84e-16 shows as 0
-        self.static = {name: package.joinpath("static", name).read_bytes()
+        self.static = {name: package.joinpath("static").joinpath(name).read_bytes()
                        for name in STATIC_FILES}
         self._assign_lock = threading.Lock()
-        self._consented = set()  # consent is never withdrawn: remember it, skip the query
+        # consent is never withdrawn: remember it, skip the query
+        self._consented: set[int] = set()
 
     def page(self, name: str, status: int = 200, **values) -> HTMLResponse:
         """The template ``name`` rendered with the study's title and the root path

@@ -65,7 +65,7 @@ def episode_instructions(scale: Scale, env_id: str) -> str:
             "not only its end.\n\nIf you cannot tell, press **Can't judge**.")
 
 
-def episode_rows(episodes, frames, first: int, stop: int, start_state: int = 0):
+def episode_rows(episodes, frames, first: int, stop: int, start_state: int | None = 0):
     """Per episode ``first .. stop - 1``: its learner states (Discrete: the observations
     minus the space's start; Box: its rows of the stacked ``Phi``) and its
     ``dmirl_episodes`` row without an owner."""
@@ -162,7 +162,7 @@ def study_from_episodes(storage, episodes, frames, *, scale: Scale, k: int, env:
     states, rows = episode_rows(episodes, frames, 0, n + gold, base)
     v = episodes.returns if episodes.returns is not None else np.zeros(r)
     ids = [f"e{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(gold)]
-    golds = [None] * n
+    golds: list[float | None] = [None] * n
     if gold:
         golds += [float(x) for x in gold_reference_scores(v[n:n + gold], v[:n + gold], scale)]
     first = len(storage.trajectories()[0])
@@ -171,7 +171,7 @@ def study_from_episodes(storage, episodes, frames, *, scale: Scale, k: int, env:
         row["trajectory_id"] = first + j
     records = EpisodeRecords(storage)
     records.add(rows)
-    picked = {"anchor": [], "practice": []}
+    picked: dict[str, list[int]] = {"anchor": [], "practice": []}
     if anchors or practice:
         if episodes.returns is None:
             raise ValueError("--anchors/--practice: the reference scores come from the "

@@ -552,6 +552,7 @@ def refit_summary(study, trajectory, values, *, method: str = "auto", alpha: flo
         "warnings": d["warnings"], "skipped": d["skipped"], "timings": d["timings"],
     }
     if fitted and t.size:  # predicted against given scores (the latest 2000), any study
+        assert est is not None  # a fit with status "ok" carries its estimator
         last = slice(max(0, t.size - 2000), None)
         summary["predicted"] = [float(x) for x in est.predict(psi[t[last]])]
         summary["given"] = [float(x) for x in v[last]]

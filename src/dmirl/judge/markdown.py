@@ -50,7 +50,10 @@ def _emphasis(s: str) -> str:
 
 def render_markdown(text: str) -> str:
     """HTML for ``text`` (see the module docstring for what is supported)."""
-    out, para, items, kind = [], [], [], None
+    out: list[str] = []
+    para: list[str] = []
+    items: list[str] = []
+    kind: str | None = None
 
     def flush():
         nonlocal para, items, kind
@@ -74,12 +77,12 @@ def render_markdown(text: str) -> str:
             flush()
             level = min(len(h.group(1)) + 1, 6)  # the page's own title is the h1
             out.append(f"<h{level}>{_inline(h.group(2))}</h{level}>")
-        elif b or n:
+        elif bn := b or n:
             want = "ul" if b else "ol"
             if para or (items and kind != want):
                 flush()
             kind = want
-            items.append((b or n).group(1))
+            items.append(bn.group(1))
         elif items and raw[:1] in (" ", "\t"):
             items[-1] += " " + line.strip()  # a list item's continuation line
         else:

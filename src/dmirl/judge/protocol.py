@@ -81,8 +81,8 @@ def completion_link(url, code):
 def parse_qualify(text: str) -> tuple[float, int]:
     """``--qualify TOL:M`` as ``(tol, m)``."""
     try:
-        tol, m = str(text).split(":")
-        tol, m = float(tol), int(m)
+        tol_text, m_text = str(text).split(":")
+        tol, m = float(tol_text), int(m_text)
     except ValueError:
         raise ValueError(f"--qualify: expected TOL:M such as 1.5:2, got {text!r}") from None
     if not math.isfinite(tol) or tol < 0 or m < 1:
@@ -218,7 +218,9 @@ class Protocol:
 
     def passes(self, answers) -> bool:
         """Whether practice ``(value, reference)`` answers qualify (True without a rule)."""
-        return not self.qualifying or qualifies(answers, self.qualify_tol, self.qualify_min)
+        if self.qualify_tol is None or self.qualify_min is None:  # no rule (not qualifying)
+            return True
+        return qualifies(answers, self.qualify_tol, self.qualify_min)
 
     def flagged(self, gold_answers) -> bool:
         """Whether a judge's ``(value, gold reference)`` answers miss too often."""

@@ -23,6 +23,7 @@ import secrets
 import threading
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -98,11 +99,11 @@ class Refitter:
         self._lock = threading.Lock()
         self._wake = threading.Event()
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: threading.Thread | None = None
         self._fit_no = 0
-        self._latest = None  # dict from compute_results plus fit metadata
-        self._seen = None  # (counter, calibration) of the latest fit
-        self.latest_model = None
+        self._latest: dict[str, Any] | None = None  # from compute_results plus fit metadata
+        self._seen: tuple | None = None  # (counter, calibration) of the latest fit
+        self.latest_model: Any = None
         #: Hooks of the live loop (:mod:`dmirl.judge.loop`): ``on_poll()`` in every
         #: process before each look for new scores, ``on_fit(snap, fit_no, model)``
         #: after a fit, still under the refit lease.
@@ -276,7 +277,7 @@ class Refitter:
         with self._lock:
             agreement = None if self._latest is None else \
                 self._latest["summary"].get("agreement")
-        per_judge = {}
+        per_judge: dict[Any, dict] = {}
         if agreement:
             for row in agreement.get("judges", []) or []:
                 per_judge[row.get("judge")] = row

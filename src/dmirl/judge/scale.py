@@ -49,7 +49,7 @@ class Scale:
     lo: float
     hi: float
     step: float | None = None
-    points: tuple = ()
+    points: tuple[tuple[float, str], ...] = ()
 
     # ------------------------------------------------------------------ values
     @property
@@ -57,8 +57,14 @@ class Scale:
         """Every allowed value, ascending."""
         if self.kind == "points":
             return [v for v, _ in self.points]
-        n = int(round((self.hi - self.lo) / self.step))
-        return [self._clean(self.lo + i * self.step) for i in range(n + 1)]
+        step = self._step()
+        n = int(round((self.hi - self.lo) / step))
+        return [self._clean(self.lo + i * step) for i in range(n + 1)]
+
+    def _step(self) -> float:
+        # a range scale always has its step (parse_scale and from_dict give one)
+        assert self.step is not None, "a range scale without a step"
+        return self.step
 
     @staticmethod
     def _clean(x: float) -> float:
@@ -88,10 +94,11 @@ class Scale:
                              f"({', '.join(f'{v:g}' for v, _ in self.points)})")
         if x < self.lo - 1e-9 or x > self.hi + 1e-9:
             raise ValueError(f"value: {x:g} is outside the scale {self.lo:g} to {self.hi:g}")
-        i = (x - self.lo) / self.step
+        step = self._step()
+        i = (x - self.lo) / step
         if abs(i - round(i)) > 1e-6:
-            raise ValueError(f"value: {x:g} is not on a step of {self.step:g} from {self.lo:g}")
-        return self._clean(self.lo + round(i) * self.step)
+            raise ValueError(f"value: {x:g} is not on a step of {step:g} from {self.lo:g}")
+        return self._clean(self.lo + round(i) * step)
 
     def describe(self) -> str:
         if self.kind == "points":
@@ -123,11 +130,11 @@ def parse_scale(text: str) -> Scale:
     """
     s = str(text).strip()
     if s.lower() in LIKERT:
-        pts = LIKERT[s.lower()]
-        return Scale("points", float(pts[0][0]), float(pts[-1][0]), None,
-                     tuple((float(v), label) for v, label in pts))
+        likert = LIKERT[s.lower()]
+        return Scale("points", float(likert[0][0]), float(likert[-1][0]), None,
+                     tuple((float(v), label) for v, label in likert))
     if "=" in s:
-        pts = []
+        pts: list[tuple[float, str]] = []
         for item in s.split(","):
             if "=" not in item:
                 raise ValueError(f"--scale: labelled point {item!r} needs the form value=label")

@@ -23,6 +23,7 @@ is of); the server is only talked to over HTTP.
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -138,7 +139,7 @@ def simulate_judges(storage, base_url, *, n_judges: int, eta: float = 0.25, bins
     gen = np.random.default_rng(rng)
     wait = study.protocol.min_view if pause is None else float(pause)
     rec = ProtocolRecords(storage)
-    report = {"n_scores": 0, "n_cant_judge": 0, "n_practice": 0, "judges": [], "errors": []}
+    report: dict[str, Any] = {"n_scores": 0, "n_cant_judge": 0, "n_practice": 0, "judges": [], "errors": []}
     # every judge exists before the first asks for a task: a share is counted over them
     made = [storage.add_judge(f"synthetic-{j + 1}") for j in range(int(n_judges))]
     for j, (jid, token) in enumerate(made):

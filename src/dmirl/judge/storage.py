@@ -52,6 +52,7 @@ import json
 import secrets
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import sqlalchemy as sa
 from sqlalchemy.exc import IntegrityError
@@ -178,7 +179,7 @@ def open_slot(now: float):
     return s.c.done_kind.is_(None) & (s.c.judge_id.is_(None) | (s.c.lease_expires_at < now))
 
 
-def held_by(judge_id: int, now: float):
+def held_by(judge_id: int | sa.BindParameter[Any], now: float | sa.BindParameter[Any]):
     """Slots the judge holds at ``now``: its claim, unfinished, the lease not over (rule 7)."""
     s = slots_table
     return (s.c.judge_id == judge_id) & s.c.done_kind.is_(None) & (s.c.lease_expires_at >= now)
@@ -246,7 +247,7 @@ class Storage(LifecycleStore):
         #: one connection for a request (:class:`dmirl.judge.engines.ReadPin`).
         self.read, self.write, self.pinned = self._pin.read, self._pin.write, self._pin.pinned
         self.migrate(create=create)
-        self._config = None
+        self._config: dict | None = None
 
     @property
     def reader(self):
@@ -353,7 +354,7 @@ class Storage(LifecycleStore):
             raise ValueError(f"origin: must be one of {', '.join(ITEM_ORIGINS)}, got {origin!r}")
         with self.engine.begin() as conn:
             start = conn.execute(sa.select(sa.func.coalesce(
-                sa.func.max(trajectories_table.c.id), -1))).scalar() + 1
+                sa.func.max(trajectories_table.c.id), -1))).scalar_one() + 1
             existing = set(conn.execute(sa.select(trajectories_table.c.ext_id)).scalars())
             dup = [e for e in ext_ids if str(e) in existing]
             if dup or len(set(map(str, ext_ids))) != len(ext_ids):
@@ -397,11 +398,12 @@ class Storage(LifecycleStore):
         """A new judge; returns ``(judge_id, token)`` (only the token's hash is stored)."""
         token = new_token()
         with self.engine.begin() as conn:
-            jid = conn.execute(judges_table.insert().values(
+            key = conn.execute(judges_table.insert().values(
                 name=str(name), token_hash=hash_token(token),
                 created_at=time.time() if now is None else now, params="{}")
-            ).inserted_primary_key[0]
-        return int(jid), token
+            ).inserted_primary_key
+        assert key is not None, "an INSERT of one row has its primary key"
+        return int(key[0]), token
 
     def add_admin(self) -> str:
         token = new_token()
@@ -562,7 +564,7 @@ class Storage(LifecycleStore):
         """Effective scores plus effective "can't judge" records of the judge."""
         with self.read() as conn:
             return sum(int(conn.execute(sa.select(sa.func.count()).select_from(table).where(
-                (table.c.judge_id == judge_id) & effective(table))).scalar())
+                (table.c.judge_id == judge_id) & effective(table))).scalar_one())
                 for table in (scores_table, cant_judge_table))
 
     # -------------------------------------------------------------- submissions
@@ -789,7 +791,7 @@ class Storage(LifecycleStore):
         """A number that grows with every stored submission (drives the refit)."""
         with self.read() as conn:
             return int(conn.execute(sa.select(sa.func.coalesce(
-                sa.func.max(submissions_table.c.id), 0))).scalar())
+                sa.func.max(submissions_table.c.id), 0))).scalar_one())
 
     def integrity_check(self) -> str:
         """``PRAGMA integrity_check`` on SQLite ("ok" when sound); "ok" elsewhere."""

@@ -193,7 +193,7 @@ def study_from_terrain(storage, terrain, *, n: int, length: int, k: int, scale: 
         trajs = rollout(mdp, "random", n + gold, length, rng=rng)
         seqs = [np.asarray(t) for t in trajs]
         ids = [f"t{i:04d}" for i in range(n)] + [f"gold{i:03d}" for i in range(gold)]
-        golds = [None] * n
+        golds: list[float | None] = [None] * n
         v = true_scores(trajs, terrain.cell_reward, terrain.gamma)
         if gold:
             golds += [float(x) for x in gold_reference_scores(v[n:], v, scale)]

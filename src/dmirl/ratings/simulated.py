@@ -75,7 +75,7 @@ def ecdf_rating(scores: ArrayLike, reference: ArrayLike, levels: int) -> np.ndar
 
 
 def _prob(x, name):
-    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not 0 <= x <= 1:
+    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not 0 <= float(x) <= 1:
         raise ValueError(f"{name}: must be a probability in [0, 1], got {x!r}")
     return float(x)
 
@@ -83,8 +83,9 @@ def _prob(x, name):
 def _finite(x, name, positive=False, allow_none=False):
     if x is None and allow_none:
         return None
-    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x) \
-            or (positive and x <= 0) or (not positive and name.endswith("_sd") and x < 0):
+    if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(float(x)) \
+            or (positive and float(x) <= 0) \
+            or (not positive and name.endswith("_sd") and float(x) < 0):
         need = "> 0" if positive else (">= 0" if name.endswith("_sd") else "finite")
         raise ValueError(f"{name}: must be a number {need}, got {x!r}")
     return float(x)
@@ -243,7 +244,7 @@ def affine_panel(reward: ArrayLike, gamma: float, n: int, offset_sd: float = 1.0
         raise ValueError(f"scale_range: need 0 < lo <= hi, got {scale_range!r}")
     offsets = rng.normal(0.0, offset_sd, n)
     scales = np.exp(rng.uniform(np.log(lo), np.log(hi), n))
-    return [SimulatedRater(reward, gamma, offset=float(a), scale=float(b), **kwargs)
+    return [SimulatedRater(np.asarray(reward), gamma, offset=float(a), scale=float(b), **kwargs)
             for a, b in zip(offsets, scales)]
 
 

@@ -231,7 +231,7 @@ class SyntheticJudge:
             val = getattr(self, name)
             if val is not None:
                 if isinstance(val, bool) or not isinstance(val, numbers.Real) \
-                        or not np.isfinite(val):
+                        or not np.isfinite(float(val)):
                     raise ValueError(f"{name}: must be a finite number or None, got {val!r}")
                 object.__setattr__(self, name, float(val))
         if self.low is not None and self.high is not None and self.low > self.high:

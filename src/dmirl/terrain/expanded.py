@@ -259,15 +259,16 @@ def expanded_feature_layout(cell: int = 25, params: ExpandedParams | None = None
     ]
     layout: dict[str, FeatureBlock] = {}
     start = 0
-    for name, shape, axes, regions, text in specs:
+    for name, shape, axes, pooled_over, text in specs:
         size = math.prod(shape)
         layout[name] = FeatureBlock(name, slice(start, start + size), tuple(int(v) for v in shape),
-                                    axes, regions, text)
+                                    axes, pooled_over, text)
         start += size
     return layout
 
 
-def _region_text(regions: RegionSet, i: int) -> str:
+def _region_text(regions: RegionSet | None, i: int) -> str:
+    assert regions is not None, "every block but gist is pooled over regions"
     window, split, a, b = regions.labels[i]
     where = "cell" if window == 1 else f"{window}x{window} window"
     return where if split == 1 else f"{where} block ({a}, {b}) of {split}x{split}"

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -179,6 +180,9 @@ class RegionPooler:
     pad : int
         Padding of the maps on each side; at least ``regions.margin``.
     """
+
+    #: the two 0/1 block-summing matrices of the last dtype (set by ``sums``)
+    _matrices: tuple[Any, Any]
 
     def __init__(self, regions: RegionSet, n_rows: int, n_cols: int, pad: int):
         if pad < regions.margin:

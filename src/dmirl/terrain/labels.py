@@ -457,6 +457,13 @@ def overlay(image, labels, alpha: float = 0.45) -> np.ndarray:
     return (np.asarray(image) * (1 - alpha) + col * alpha).round().astype(np.uint8)
 
 
+def _voc_text(obj, path, tag: str) -> str:
+    text = obj.findtext(tag)
+    if text is None:
+        raise ValueError(f"{path}: an <object> without <{tag}>")
+    return text
+
+
 def load_voc_boxes(path) -> np.ndarray:
     """``(n, 4)`` ``xmin, ymin, xmax, ymax`` of the objects of a Pascal-VOC .xml file."""
     import xml.etree.ElementTree as ET
@@ -464,6 +471,6 @@ def load_voc_boxes(path) -> np.ndarray:
     root = ET.parse(path).getroot()
     out = []
     for obj in root.iter("object"):
-        bb = obj.find("bndbox")
-        out.append([float(bb.find(k).text) for k in ("xmin", "ymin", "xmax", "ymax")])
+        out.append([float(_voc_text(obj, path, f"bndbox/{k}"))
+                    for k in ("xmin", "ymin", "xmax", "ymax")])
     return np.asarray(out, dtype=float).reshape(-1, 4)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from importlib import resources
+from typing import Any
 
 import numpy as np
 
@@ -212,7 +213,7 @@ class Terrain:
 
 # --------------------------------------------------------------------------- load
 def _data(path):
-    return resources.files("dmirl.terrain").joinpath("data", path)
+    return resources.files("dmirl.terrain").joinpath("data").joinpath(path)
 
 
 @functools.cache
@@ -273,7 +274,7 @@ def _colour_model_from_labels(image, labels, per_class, rng) -> ColourModel:
     gen = check_rng(rng)
     pix = image.reshape(-1, 3)
     lab = labels.ravel()
-    mixtures = []
+    mixtures: list[Any] = []  # a fitted GaussianMixture per class, None for a rare class
     for c in range(len(L.CLASS_NAMES)):
         idx = np.flatnonzero(lab == c)
         if len(idx) < 20:

@@ -39,6 +39,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -46,6 +47,7 @@ import scipy.sparse as sp
 from ...active import CandidatePool, gram_features, make_strategy, propose_policies
 from ...estimators import BayesianDMIRL
 from ...evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from ...mdp import TabularMDP
 from ...ratings import multiplicative_noise
 from ...trajectories import discounted_visitation, rollout, visitation_feature_sums
 from .. import context as _context
@@ -167,7 +169,7 @@ def load_active_config(path=None) -> ActiveConfig:
 class ActiveContext:
     """Terrain MDP, true reward, the pools' features and the run's proposed policies."""
 
-    mdp: object
+    mdp: TabularMDP
     reward: np.ndarray
     features: dict  # pool -> (S, d) float64
     mdps: dict      # pool -> TabularMDP with those features
@@ -351,6 +353,7 @@ def _se(x) -> float:
 class ActiveResult(Result):
     """Rows of the protocol, the baselines, timing and pick statistics."""
 
+    config: ActiveConfig
     policy_pick_fraction: dict = field(default_factory=dict)
 
     columns = CSV_COLUMNS
@@ -388,7 +391,7 @@ class ActiveResult(Result):
         random_at = random_at or self.config.max_scored
         sched = list(self.config.schedule)
         fr = self.f(pool, level, "random")[:, sched.index(random_at)]
-        out = dict(random=float(fr.mean()), random_se=_se(fr), rules={})
+        out: dict[str, Any] = dict(random=float(fr.mean()), random_se=_se(fr), rules={})
         for s in self.config.strategies:
             if s == "random":
                 continue
@@ -409,7 +412,8 @@ def run_active(cfg: ActiveConfig, context: ActiveContext | None = None, *, jobs:
     # small dense algebra in a loop: one BLAS thread per trial
     results = run_trials(_trial, [(inputs, t) for t in range(cfg.trials)], jobs=jobs,
                          blas_threads=1)
-    rows, picks = [], {}
+    rows: list[tuple] = []
+    picks: dict[tuple, list] = {}
     for r, pk in results:
         rows += r
         for key, val in pk.items():
@@ -452,7 +456,8 @@ def markdown_report(res: ActiveResult, command=None) -> str:
     """``active.md``: per pool and level, f at chosen counts and the counts to reach targets."""
     cfg = res.config
     sched = list(cfg.schedule)
-    label = lambda s: _LABELS.get(s, s)  # noqa: E731
+    def label(s: str) -> str:
+        return _LABELS.get(s, s)
     doc = Report(cfg.title)
     if command:
         doc.paragraph("```bash", command, "```")
@@ -581,7 +586,8 @@ def load_active_result(out_dir, name: str = "active") -> ActiveResult:
     """An :class:`ActiveResult` back from ``active.csv`` and ``active.json`` (re-table, re-plot)."""
     out = Path(out_dir)
     meta = json.loads((out / f"{name}.json").read_text(encoding="utf-8"))
-    conf = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()}
+    conf: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v
+                            for k, v in meta["config"].items()}
     cfg = ActiveConfig(**conf)
     rows = []
     lines = (out / f"{name}.csv").read_text(encoding="utf-8").splitlines()

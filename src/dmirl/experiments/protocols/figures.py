@@ -179,6 +179,7 @@ def _trial_task(inputs: _Inputs, trial: int):
                     seeds.append(seed)
     R_hat = _learned_rewards(ctx.eval_features, np.column_stack(W))
     f = np.atleast_1d(learning_score(ctx.eval_mdp, ctx.eval_reward, R_hat))
+    rows: list[tuple]
     if cfg.variants:
         rows = [(cfg.figure, cond, level, n, int(trial), int(s), float(fi), label)
                 for (level, n, label), s, fi in zip(keys, seeds, f)]
@@ -230,6 +231,7 @@ class ExperimentResult(Result):
         Backend, jobs, terrain description, ``fits_not_converged``.
     """
 
+    config: ExperimentConfig
     columns = CSV_COLUMNS
 
     def csv_columns(self) -> tuple:
@@ -423,7 +425,8 @@ def markdown_report(result: ExperimentResult, command: str | None = None) -> str
               caption='Floor and roof (docs/design.md, "The learning score"):')
     if cfg.variants:
         cells = [(lv, n) for lv in cfg.judge.levels for n in cfg.trajectories.counts]
-        by = {(s["estimator"], s["level"], s["n"]): s for s in result.summary_by_estimator()}
+        by: dict[tuple, dict] = {(s["estimator"], s["level"], s["n"]): s
+                                 for s in result.summary_by_estimator()}
         doc.table(["estimator"] + [f"{sym} = {level_label(cond, lv, short=True)}, n = {n}"
                                    for lv, n in cells],
                   [[est.label] + [mean_se(by[(est.label, lv, n)]["mean"],

@@ -41,17 +41,18 @@ import dataclasses
 import os
 import time
 import warnings
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..._outdir import OutputDir
 from ...estimators import DMIRL
 from ...evaluation import learning_score
+from ...mdp import TabularMDP
 from ...trajectories import discounted_visitation, visitation_feature_sums
 from ..config import (
     ConfigError,
@@ -296,7 +297,7 @@ class _Inputs:
     protocol: ProtocolConfig
     config: ExperimentConfig
     context: ExperimentContext
-    learner_mdp: object
+    learner_mdp: TabularMDP
     methods: tuple
 
 
@@ -351,7 +352,7 @@ def _protocol_trial(data: _Inputs, trial: int):
     # Score-filtered MaxEnt on a kept set already fitted in this trial (another
     # level or n with the same top trajectories) is that same fit: reuse it.
     by_kept = {}
-    inners = {}
+    inners: dict = {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", MaxEntConvergenceWarning)
         warnings.simplefilter("ignore", OrdinalConvergenceWarning)
@@ -398,13 +399,14 @@ def _protocol_trial(data: _Inputs, trial: int):
                     W.append(w)
     Phi = ctx.eval_features
     Wm = np.column_stack(W)
-    sub = Phi.toarray() if sp.issparse(Phi) else np.asarray(Phi, dtype=np.float64)
+    sub = np.asarray(Phi, dtype=np.float64) if isinstance(Phi, np.ndarray) else Phi.toarray()
     t0 = time.perf_counter()
     f = np.atleast_1d(learning_score(ctx.eval_mdp, ctx.eval_reward, sub @ Wm))
     if cfg.terrain.split == "halves":
         # f in the learner's own MDP of the demonstration half: in-domain, no transfer
         PhiT = ctx.train_features
-        subT = PhiT.toarray() if sp.issparse(PhiT) else np.asarray(PhiT, dtype=np.float64)
+        subT = (np.asarray(PhiT, dtype=np.float64) if isinstance(PhiT, np.ndarray)
+                else PhiT.toarray())
         f_train = np.atleast_1d(learning_score(data.learner_mdp, ctx.train_reward, subT @ Wm))
     else:
         f_train = f
@@ -436,6 +438,7 @@ class CompareResult(Result):
     method_fits : dict method -> number of fits
     """
 
+    config: CompareConfig
     experiments: dict = field(default_factory=dict)
     method_seconds: dict = field(default_factory=dict)
     method_fits: dict = field(default_factory=dict)
@@ -552,7 +555,7 @@ def run_compare(config: CompareConfig, *, terrain: str | None = None,
 
 def _method_rows(methods, cells, by) -> list:
     """Table rows: each method's ``mean ± se`` per cell, the best of each cell in bold."""
-    best = {c: max(by[(m, *c)]["mean"] for m in methods if (m, *c) in by) for c in cells}
+    best = {c: max(by[(m,) + tuple(c)]["mean"] for m in methods if (m, *c) in by) for c in cells}
     rows = []
     for name in methods:
         row = [name]
@@ -728,7 +731,7 @@ def output_files(result: CompareResult, command: str | None = None,
                            for k, v in result.experiments.items()},
                 **environment(), command=command)
     csv_name, md_name, json_name = _OUTPUT_FILES
-    files = {"csv": (csv_name, result.to_csv),
+    files: dict[str, tuple[str, Callable[..., Any]]] = {"csv": (csv_name, result.to_csv),
              "md": (md_name, text_writer(markdown_report(result, command))),
              "json": (json_name, json_writer(meta))}
     if plot:
