@@ -3,12 +3,18 @@
 Module-level functions so that numba's on-disk cache (``cache=True``) works.
 """
 
+from __future__ import annotations
+
 import numba
 import numpy as np
 
+# The annotations are for mypy: numba types the arguments itself when it compiles
+# (arrays of the dtypes the callers in dmirl.mdp._compiled pass).
+Arr = np.ndarray
+
 
 @numba.njit(cache=True)
-def evaluate(succ, r, gamma, V, color, path):  # pragma: no cover - compiled
+def evaluate(succ: Arr, r: Arr, gamma: float, V: Arr, color: Arr, path: Arr) -> None:  # pragma: no cover - compiled
     """Exact values of the chain ``s -> succ[s]`` with reward r: V (S,), in place."""
     S = succ.shape[0]
     for s in range(S):
@@ -48,7 +54,8 @@ def evaluate(succ, r, gamma, V, color, path):  # pragma: no cover - compiled
             color[p] = 2
 
 @numba.njit(cache=True)
-def _improve(succ_of, V, pol, succ, t, only_if_better):  # pragma: no cover
+def _improve(succ_of: Arr, V: Arr, pol: Arr, succ: Arr, t: float,
+             only_if_better: bool) -> bool:  # pragma: no cover
     """Greedy step on ``V[next]``: the lowest action within ``t`` of the best.
 
     ``succ_of (S, A)`` is the successor table state by state. With
@@ -97,7 +104,8 @@ def _improve(succ_of, V, pol, succ, t, only_if_better):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def solve_column(succ_of, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
+def solve_column(succ_of: Arr, r: Arr, gamma: float, tie: float, V: Arr, pol: Arr,
+                 max_iter: int) -> bool:  # pragma: no cover
     """Howard policy iteration for one reward; returns whether it converged.
 
     ``succ_of (S, A)`` is the successor table state by state. At most
@@ -138,7 +146,7 @@ def solve_column(succ_of, r, gamma, tie, V, pol, max_iter):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def solve_batch(succ_of, R, gamma, max_iter):  # pragma: no cover
+def solve_batch(succ_of: Arr, R: Arr, gamma: float, max_iter: int) -> tuple[Arr, Arr, Arr]:  # pragma: no cover
     """:func:`solve_column` for each row of ``R (n, S)``: ``(V, pol (n, S), converged (n,))``.
 
     Each reward's tie tolerance is ``1e-12 max|r| / (1 - gamma)`` (1e-12 if r is 0).
@@ -171,7 +179,8 @@ def solve_batch(succ_of, R, gamma, max_iter):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def fill_ell(indptr, indices, data, a, A, ix, d, oip, oix, od):  # pragma: no cover
+def fill_ell(indptr: Arr, indices: Arr, data: Arr, a: int, A: int, ix: Arr, d: Arr, oip: Arr,
+             oix: Arr, od: Arr) -> None:  # pragma: no cover
     """Rows ``s * A + a`` of an ELL layout from row s of one CSR matrix (S, S)."""
     S = indptr.shape[0] - 1
     K = ix.shape[1]
@@ -191,7 +200,8 @@ def fill_ell(indptr, indices, data, a, A, ix, d, oip, oix, od):  # pragma: no co
 
 
 @numba.njit(cache=True)
-def policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod):  # pragma: no cover
+def policy_rows(ix: Arr, d: Arr, oip: Arr, oix: Arr, od: Arr, S: int, A: int, pol: Arr,
+                pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr) -> None:  # pragma: no cover
     """Copy row ``s * A + pol[s]`` of the stack into the compact ``P_pi`` (S, K) + overflow."""
     K = ix.shape[1]
     n = 0
@@ -209,7 +219,8 @@ def policy_rows(ix, d, oip, oix, od, S, A, pol, pix, pd, poip, poix, pod):  # pr
 
 
 @numba.njit(cache=True)
-def _apply(pix, pd, poip, poix, pod, S, gamma, x, out):  # pragma: no cover
+def _apply(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int, gamma: float, x: Arr,
+           out: Arr) -> None:  # pragma: no cover
     """``out = (I - gamma P) x`` for a square ELL matrix (S, K) + overflow."""
     K = pix.shape[1]
     has_over = poix.shape[0] > 0
@@ -231,7 +242,7 @@ _REASSOC = {"reassoc", "contract", "nsz", "arcp"}
 
 
 @numba.njit(cache=True, fastmath=_REASSOC)
-def _dot(a, b):  # pragma: no cover
+def _dot(a: Arr, b: Arr) -> float:  # pragma: no cover
     acc = 0.0
     for i in range(a.shape[0]):
         acc += a[i] * b[i]
@@ -239,7 +250,7 @@ def _dot(a, b):  # pragma: no cover
 
 
 @numba.njit(cache=True, fastmath={"reassoc", "nnan", "ninf", "nsz"})
-def _fast_norm(a, one_norm):  # pragma: no cover
+def _fast_norm(a: Arr, one_norm: bool) -> float:  # pragma: no cover
     """max |a| (or sum |a|) for the convergence trigger (NaN: caught by the caller's dot)."""
     m = 0.0
     if one_norm:
@@ -252,7 +263,7 @@ def _fast_norm(a, one_norm):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _norm(x, one_norm):  # pragma: no cover
+def _norm(x: Arr, one_norm: bool) -> float:  # pragma: no cover
     """max |x| (or sum |x|, in order), or inf if an entry is not finite (a breakdown)."""
     m = 0.0
     for i in range(x.shape[0]):
@@ -267,7 +278,8 @@ def _norm(x, one_norm):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
+def transpose(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr,
+              S: int) -> tuple[Arr, Arr, Arr, Arr, Arr]:  # pragma: no cover
     """The transpose of a square ELL matrix, as ELL + overflow (zeros dropped).
 
     A counting sort by column: row j of the result lists the rows s with
@@ -322,8 +334,8 @@ def transpose(pix, pd, poip, poix, pod, S):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv,
-              one_norm):  # pragma: no cover
+def _residual(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int, gamma: float, b: Arr,
+              x: Arr, r: Arr, pv: Arr, one_norm: bool) -> float:  # pragma: no cover
     """``r = b - (I - gamma P) x`` and ``pv = P x``; returns ``||r||_inf`` or ``||r||_1``
     (inf if not finite)."""
     K = pix.shape[1]
@@ -341,8 +353,9 @@ def _residual(pix, pd, poip, poix, pod, S, gamma, b, x, r, pv,
 
 
 @numba.njit(cache=True)
-def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matvecs,
-                        one_norm, pv):  # pragma: no cover
+def evaluate_stochastic(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int,
+                        gamma: float, b: Arr, x: Arr, tol: float, max_matvecs: int,
+                        one_norm: bool, pv: Arr) -> tuple[bool, int, float]:  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB, warm-started from ``x``.
 
     Stops when the *true* residual ``||b - (I - gamma P) x|| <= tol``, in the
@@ -405,7 +418,7 @@ def evaluate_stochastic(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matve
 
 
 @numba.njit(cache=True)
-def gs_split(pix, pd, S, gamma):  # pragma: no cover
+def gs_split(pix: Arr, pd: Arr, S: int, gamma: float) -> tuple[Arr, Arr, Arr, Arr, Arr]:  # pragma: no cover
     """The Gauss-Seidel split of ``I - gamma P`` (P square ELL, no overflow), row-scaled.
 
     ``D = diag(I - gamma P)``; ``L', U'`` are the strictly lower and upper parts
@@ -455,7 +468,8 @@ def gs_split(pix, pd, S, gamma):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _eisenstat_apply(Lix, Ld, Uix, Ud, S, v, out, w, z):  # pragma: no cover
+def _eisenstat_apply(Lix: Arr, Ld: Arr, Uix: Arr, Ud: Arr, S: int, v: Arr, out: Arr, w: Arr,
+                     z: Arr) -> None:  # pragma: no cover
     """``out = (I + L')^{-1} D^{-1} (I - gamma P) (I + U')^{-1} v`` by Eisenstat's trick.
 
     With ``D^{-1} (I - gamma P) = (I + L') + (I + U') - I``: ``w = (I + U')^{-1} v``,
@@ -478,7 +492,7 @@ def _eisenstat_apply(Lix, Ld, Uix, Ud, S, v, out, w, z):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _unsplit(Uix, Ud, S, y, x):  # pragma: no cover
+def _unsplit(Uix: Arr, Ud: Arr, S: int, y: Arr, x: Arr) -> None:  # pragma: no cover
     """``x = (I + U')^{-1} y``: the preconditioned unknowns back to the values."""
     KU = Uix.shape[1]
     for s in range(S - 1, -1, -1):
@@ -489,8 +503,10 @@ def _unsplit(Uix, Ud, S, y, x):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma, b, x, tol,
-                       max_matvecs, one_norm):  # pragma: no cover
+def evaluate_eisenstat(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, Lix: Arr, Ld: Arr,
+                       Uix: Arr, Ud: Arr, dg: Arr, S: int, gamma: float, b: Arr, x: Arr,
+                       tol: float, max_matvecs: int,
+                       one_norm: bool) -> tuple[bool, int, float]:  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by BiCGSTAB with symmetric Gauss-Seidel.
 
     Split preconditioning (Eisenstat's trick): BiCGSTAB runs on ``y = (I + U')
@@ -595,8 +611,9 @@ def evaluate_eisenstat(pix, pd, poip, poix, pod, Lix, Ld, Uix, Ud, dg, S, gamma,
 
 
 @numba.njit(cache=True, nogil=True)
-def evaluate_batch(pix, pd, poip, poix, pod, S, gamma, B, X, tol, max_matvecs, one_norm,
-                   ok):  # pragma: no cover
+def evaluate_batch(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int, gamma: float,
+                   B: Arr, X: Arr, tol: Arr, max_matvecs: int, one_norm: bool,
+                   ok: Arr) -> None:  # pragma: no cover
     """Columns of ``(I - gamma P) X = B`` (``B, X (n, S)``, X the warm start), in place.
 
     Gauss-Seidel-preconditioned (:func:`evaluate_eisenstat`) when P has no

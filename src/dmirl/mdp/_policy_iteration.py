@@ -6,15 +6,19 @@ layouts (the padded stack and the compact ``P_pi``) and BiCGSTAB are those of
 :mod:`dmirl.mdp._kernels`.
 """
 
+from __future__ import annotations
+
 import numba
 import numpy as np
 
-from ._kernels import evaluate_stochastic, policy_rows
+from ._kernels import Arr, evaluate_stochastic, policy_rows
 
 
 @numba.njit(cache=True)
-def backup(ix, d, oip, oix, od, S, A, V, r, gamma, pol, t, howard, pix, pd, sync, margin,
-           stamp, drift, pv, w):  # pragma: no cover
+def backup(ix: Arr, d: Arr, oip: Arr, oix: Arr, od: Arr, S: int, A: int, V: Arr, r: Arr,
+           gamma: float, pol: Arr, t: float, howard: bool, pix: Arr, pd: Arr, sync: int,
+           margin: Arr, stamp: Arr, drift: float, pv: Arr, w: Arr
+           ) -> tuple[bool, bool, float, float, float, float, float, int]:  # pragma: no cover
     """One pass over every action's row: the greedy step and the Bellman residual.
 
     ``Q[a, s]`` (the expected next value) is row ``s * A + a`` times ``V``. With
@@ -127,8 +131,9 @@ SPAN_RATE_MAX = 0.5
 
 
 @numba.njit(cache=True)
-def evaluate_span(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matvecs, w, pv, dmin,
-                  dmax, res):  # pragma: no cover
+def evaluate_span(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int, gamma: float,
+                  b: Arr, x: Arr, tol: float, max_matvecs: int, w: Arr, pv: Arr, dmin: float,
+                  dmax: float, res: float) -> tuple[bool, bool, int, float]:  # pragma: no cover
     """Solve ``(I - gamma P) x = b`` in place by value iteration with the value correction.
 
     Starts from the true residual ``w = b - (I - gamma P) x`` of x, given with
@@ -188,8 +193,9 @@ def evaluate_span(pix, pd, poip, poix, pod, S, gamma, b, x, tol, max_matvecs, w,
 
 
 @numba.njit(cache=True)
-def evaluate_policy(pix, pd, poip, poix, pod, S, gamma, r, V, tol, max_matvecs, w, pv, dmin,
-                     dmax, res, slow):  # pragma: no cover
+def evaluate_policy(pix: Arr, pd: Arr, poip: Arr, poix: Arr, pod: Arr, S: int, gamma: float,
+                    r: Arr, V: Arr, tol: float, max_matvecs: int, w: Arr, pv: Arr,
+                    dmin: float, dmax: float, res: float, slow: bool) -> tuple[bool, bool]:  # pragma: no cover
     """One evaluation of the policy iteration, from the residual ``w`` the backup left.
 
     Value iteration with the value correction (:func:`evaluate_span`) unless an
@@ -210,7 +216,7 @@ def evaluate_policy(pix, pd, poip, poix, pod, S, gamma, r, V, tol, max_matvecs, 
 
 
 @numba.njit(cache=True)
-def span_change(V, Vold):  # pragma: no cover
+def span_change(V: Arr, Vold: Arr) -> float:  # pragma: no cover
     """``max(V - Vold) - min(V - Vold)``: how far any action's Q lead can shrink."""
     lo = np.inf
     hi = -np.inf
@@ -222,9 +228,11 @@ def span_change(V, Vold):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, V, pol,
-                            max_iter, max_matvecs, pix, pd, poip, poix, pod, margin, stamp,
-                            Vold, w, pv):  # pragma: no cover
+def solve_stochastic_column(ix: Arr, d: Arr, oip: Arr, oix: Arr, od: Arr, S: int, A: int,
+                            r: Arr, gamma: float, tie: float, eval_tol: float, V: Arr, pol: Arr,
+                            max_iter: int, max_matvecs: int, pix: Arr, pd: Arr, poip: Arr,
+                            poix: Arr, pod: Arr, margin: Arr, stamp: Arr, Vold: Arr, w: Arr,
+                            pv: Arr) -> tuple[int, float, float]:  # pragma: no cover
     """Inexact Howard policy iteration for one reward of a stochastic MDP.
 
     Modified policy iteration: each greedy step (:func:`backup`, which
@@ -315,8 +323,10 @@ def solve_stochastic_column(ix, d, oip, oix, od, S, A, r, gamma, tie, eval_tol, 
 
 
 @numba.njit(cache=True, nogil=True)
-def solve_stochastic_batch(ix, d, oip, oix, od, S, A, R, gamma, tie, eval_tol, V, pol,
-                           max_iter, max_matvecs, status, residual, gap):  # pragma: no cover
+def solve_stochastic_batch(ix: Arr, d: Arr, oip: Arr, oix: Arr, od: Arr, S: int, A: int,
+                           R: Arr, gamma: float, tie: Arr, eval_tol: Arr, V: Arr, pol: Arr,
+                           max_iter: int, max_matvecs: int, status: Arr, residual: Arr,
+                           gap: Arr) -> None:  # pragma: no cover
     K = ix.shape[1]
     pix = np.empty((S, K), dtype=ix.dtype)
     pd = np.empty((S, K))
