@@ -115,11 +115,16 @@ def test_player_plays_pauses_steps_and_the_score_is_stored(servers, browser, env
         page.keyboard.press(",")
         assert _frame(page) == target
         assert page.inner_text("#frame-no") == f"step {target} of {n - 1}"
+        # the page names what it shows: an episode, not a walk
+        assert "can't judge this episode" in page.inner_text(".keys")
+        assert "walk" not in page.inner_text(".keys") + page.get_attribute("#cant", "title")
         # a score by keyboard is stored
         page.keyboard.press("7")
         page.keyboard.press("Enter")
         page.wait_for_selector("#status:has-text('Saved'), #page-status:has-text('Saved')",
                                state="attached")
+        said = page.evaluate("(document.getElementById('status') || {}).textContent || ''")
+        assert said in ("", "Saved: 7 for the last episode."), said  # the last task ends the page
         st = Storage(db)
         try:
             assert [r.value for r in st.effective_scores()][-1] == 7.0

@@ -65,6 +65,19 @@ def test_init_env_frozenlake_stores_episodes_frames_and_one_hot_psi(tmp_path, ca
         # measured against the environment's own reward
         assert s.mdp.n_states == 17 and s.true_reward.shape == (17,)
         assert s.true_reward[15] == 1.0
+        # the page and the API name the task an episode
+        assert s.noun == "episode" and s.public_config()["noun"] == "episode"
+        from fastapi.testclient import TestClient
+
+        from dmirl.judge.app import create_app
+
+        c = TestClient(create_app(st, refit=False, rng=0))
+        token = st.add_judge("ada")[1]
+        c.get(f"/join/{token}")
+        csrf = c.get("/judge").text.split('"csrf": "')[1].split('"')[0]
+        r = c.post("/api/cant-judge", json={"task_id": "nope", "client_submission_id": "a1"},
+                   headers={"X-CSRF-Token": csrf})
+        assert r.status_code == 404 and r.json()["error"].endswith("load the next episode")
     finally:
         st.close()
 

@@ -235,6 +235,8 @@ class Study:
         self.gamma = float(self.config["gamma"])
         self._mdp = None
         self.kind = self.config.get("kind", "terrain")
+        #: What the judge is shown, as the page and the API's messages name it.
+        self.noun = "episode" if self.kind == "episodes" else "walk"
         self.protocol = Protocol.from_config(self.config, self.scale)
         self.reload_trajectories()
 
@@ -315,7 +317,7 @@ class Study:
         c = self.config
         out = {"title": c["title"], "scale": self.scale.to_dict(), "height": self.height,
                "width": self.width, "cell": self.cell,
-               "undo_window": float(c["undo_window"]), "kind": self.kind}
+               "undo_window": float(c["undo_window"]), "kind": self.kind, "noun": self.noun}
         if self.kind == "episodes":
             from .episode_config import public_episode_config
 

@@ -58,8 +58,9 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
     n_scores, n_cant = rec.n_effective(judge_id)
     out = _reply({"done": n_scores + min(n_cant, cap), "total": quota, "cant_judge": n_cant,
                   "cant_judge_max": cap})
+    noun = ctx.study.noun
     failed_msg = ("Thank you for your time. Your practice answers were too far from the "
-                  "expected scores, so there are no more walks for you in this study.")
+                  f"expected scores, so there are no more {noun}s for you in this study.")
     jp = rec.judge_protocol(judge_id)
     if jp is not None and jp.qualified is False:
         return _finished(out, "failed", failed_msg, proto.fail_code, proto.completion_url)
@@ -67,7 +68,7 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
     if practice is not None:
         answered = len(rec.practice_answers(judge_id))
         total = len(rec.protocol_items("practice"))
-        out.update(state="practice", message=f"Practice walk {answered + 1} of {total}",
+        out.update(state="practice", message=f"Practice {noun} {answered + 1} of {total}",
                    practice={"done": answered, "total": total})
         item = rec.practice_by_task(practice.task_id)
         out["task"] = {"task_id": practice.task_id, **_shown(ctx, item.states, practice=item),
@@ -78,7 +79,7 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
         if answers and not rec.decide_qualification(judge_id, proto.passes(answers), now):
             return _finished(out, "failed", failed_msg, proto.fail_code, proto.completion_url)
     if proto.gold_block and proto.flagged(rec.gold_answers(judge_id)):
-        return _finished(out, "failed", "Thank you for your time. There are no more walks "
+        return _finished(out, "failed", f"Thank you for your time. There are no more {noun}s "
                          "for you in this study.", proto.fail_code, proto.completion_url)
     with ctx.assigning():
         nxt = ctx.assigner.next_claim(judge_id, now, done=n_scores + n_cant)
@@ -92,7 +93,7 @@ def _task(ctx: AppContext, judge_id: int) -> dict:
             return out
         out.update(state="empty", poll_after=POLL_AFTER,
                    message="There is nothing left to score right now. Please wait a moment: "
-                           "walks others did not finish come back.")
+                           f"{noun}s others did not finish come back.")
         return out
     out["state"] = "task"
     if claim.trajectory_id >= len(ctx.study.sequences):  # added by the live loop just now
@@ -134,8 +135,8 @@ def _task_id(data: dict) -> str:
 def _watched(ctx: AppContext, since: float, now: float) -> None:
     wait = ctx.study.protocol.min_view
     if wait > 0 and now - since < wait:
-        raise JudgeAppError(425, f"please watch the walk first (at least {wait:g} s) before "
-                                 "you score it")
+        raise JudgeAppError(425, f"please watch the {ctx.study.noun} first (at least {wait:g} s) "
+                                 "before you score it")
 
 
 @router.post("/next")
@@ -175,7 +176,8 @@ async def api_score(request: Request, s: JudgeScorePost, data: Body,
         if held is None:
             practice = rec.practice_by_task(task_id)
             if practice is None or practice.judge_id != s.judge_id:
-                raise JudgeAppError(404, "task_id: no such task of yours; load the next walk")
+                raise JudgeAppError(404, "task_id: no such task of yours; load the next "
+                                         + ctx.study.noun)
             if practice.answered_at is None:
                 _watched(ctx, practice.issued_at, now)
             return rec.answer_practice(s.judge_id, task_id, value, csid, now)
@@ -204,11 +206,12 @@ async def api_cant(s: JudgePost, data: Body,
         rec = ProtocolRecords(ctx.storage)
         practice = rec.practice_by_task(task_id)
         if practice is not None and practice.judge_id == s.judge_id:
-            raise JudgeAppError(422, "task_id: a practice walk needs a score (practice "
+            raise JudgeAppError(422, f"task_id: a practice {ctx.study.noun} needs a score (practice "
                                      "answers never count)")
         held = rec.claim_for_task(s.judge_id, task_id)
         if held is None:
-            raise JudgeAppError(404, "task_id: no such task of yours; load the next walk")
+            raise JudgeAppError(404, "task_id: no such task of yours; load the next "
+                                     + ctx.study.noun)
         cap = cant_judge_cap(ctx.assigner.quota, ctx.study.protocol.max_cant_judge)
         ack, replayed = ctx.storage.submit_cant_judge(s.judge_id, held[0], csid, ctx.clock(),
                                                       cap=cap)

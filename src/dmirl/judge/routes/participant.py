@@ -151,7 +151,8 @@ def judge_page(request: Request, s: JudgeSession, ctx: Context):
             "undo_window": float(cfg["undo_window"]),
             "consent_required": bool(cfg.get("consent_text")) and j.consent_at is None,
             "instructions_first": not started,
-            "anchors": anchors, "min_view": study.protocol.min_view, "kind": study.kind}
+            "anchors": anchors, "min_view": study.protocol.min_view, "kind": study.kind,
+            "noun": study.noun}
     if episodes:
         from ..episode_config import public_episode_config
 

@@ -40,7 +40,7 @@
   svg.style.setProperty("--ar", String(W / H));
 
   // an episode study: the task is an episode played on a canvas (player.js), not a walk
-  const episodes = boot.kind === "episodes";
+  const episodes = boot.kind === "episodes", NOUN = boot.noun || "walk";
   const player = episodes ? window.DmirlPlayer({
     canvas: $("player"), fps: boot.episode.fps, scrubber: $("scrub"), onState: playerState,
   }) : null;
@@ -390,8 +390,8 @@
       lease.hidden = false;
       lease.classList.toggle("over", left <= 0);
       lease.textContent = left > 0
-        ? `Time left for this walk: ${left} s`
-        : "Time is up for this walk: a score for it can no longer be saved. Press Submit for the next walk.";
+        ? `Time left for this ${NOUN}: ${left} s`
+        : `Time is up for this ${NOUN}: a score for it can no longer be saved. Press Submit for the next ${NOUN}.`;
     } else {
       lease.hidden = true;
     }
@@ -416,7 +416,7 @@
       cantLeft = Math.max(0, p.cant_judge_max - (p.cant_judge || 0));
       $("cant-left").textContent = `(${cantLeft} left)`;
       $("cant").disabled = cantLeft <= 0;
-      $("cant").title = cantLeft > 0 ? "skip this walk: you cannot judge it (S)"
+      $("cant").title = cantLeft > 0 ? `skip this ${NOUN}: you cannot judge it (S)`
         : "you have used all your \"can't judge\" answers: please give a score";
     }
   }
@@ -585,8 +585,8 @@
     const near = diff <= (scale.hi - scale.lo) * 0.15;
     $("feedback-text").textContent = `You gave ${fmt(ack.value)}; the expected score was ` +
       `${fmt(ack.reference)}. ` + (diff < 1e-9 ? "Exactly right!" : near ? "Close." :
-      ack.value > ack.reference ? "This walk is worse than you thought." :
-      "This walk is better than you thought.");
+      ack.value > ack.reference ? `This ${NOUN} is worse than you thought.` :
+      `This ${NOUN} is better than you thought.`);
     $("feedback").className = "feedback " + (near ? "near" : "far");
     $("feedback").hidden = false;
     status("", "");
@@ -611,15 +611,15 @@
     } else if (r.status === 200) {
       lastAnswer = what;
       undoUntil = performance.now() + boot.undo_window * 1000;
-      status(what.kind === "score" ? `Saved: ${fmt(what.value)} for the last walk.`
-                                   : "Recorded: you can't judge the last walk.", "ok");
+      status(what.kind === "score" ? `Saved: ${fmt(what.value)} for the last ${NOUN}.`
+                                   : `Recorded: you can't judge the last ${NOUN}.`, "ok");
       await next();
       tick();
     } else if (r.status === 410) {
-      status(`Your claim on that walk expired, so ${score} was not saved. The next walk is loaded.`, "error");
+      status(`Your claim on that ${NOUN} expired, so ${score} was not saved. The next ${NOUN} is loaded.`, "error");
       await next();
     } else if (r.status === 409 || r.status === 404) {
-      status(plain(r) + " The next walk is loaded.", "error");
+      status(plain(r) + ` The next ${NOUN} is loaded.`, "error");
       await next();
     } else if (r.status === 0) {
       offline(() => answer(path, body, what),
@@ -652,11 +652,11 @@
   function cantJudge() {
     if (!task || busy || feedback) return;
     if (practice) {
-      status("Practice walks need a score: they help you learn the scale.", "error");
+      status(`Practice ${NOUN}s need a score: they help you learn the scale.`, "error");
       return;
     }
     if (cantLeft === 0) {
-      status("You have used all your \"can't judge\" answers: please give this walk a score.", "error");
+      status(`You have used all your "can't judge" answers: please give this ${NOUN} a score.`, "error");
       return;
     }
     answer("/api/cant-judge", {task_id: task.task_id, client_submission_id: newId()},
@@ -677,7 +677,7 @@
       const same = task && r.data.task_id && task.task_id === r.data.task_id;
       if (same && v !== null) setValue(v);
       status(`Undone: ${same && v !== null ? "your score " + fmt(v) : kind} was withdrawn` +
-             (same ? "; that walk is shown again." : "."), "ok");
+             (same ? `; that ${NOUN} is shown again.` : "."), "ok");
       tick();
     } else if (r.status === 0) {
       busy = false;
