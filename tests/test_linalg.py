@@ -59,3 +59,28 @@ def test_psd_solve_is_the_pseudo_inverse():
     C = rng.normal(size=(6, 3))
     G_low = C @ C.T
     np.testing.assert_allclose(psd_solve(G_low, R), np.linalg.pinv(G_low) @ R, atol=1e-8)
+
+
+def test_the_rank_memo_answers_only_for_the_same_matrix_bit_for_bit(monkeypatch):
+    import dmirl.linalg as L
+
+    monkeypatch.setattr(L, "_RANK_MEMO", type(L._RANK_MEMO)())
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(10, 20_000))
+    A[9] = A[0] + A[1]  # rank 9
+    evals = []
+    real = np.linalg.eigvalsh
+    monkeypatch.setattr(np.linalg, "eigvalsh", lambda G: (evals.append(1), real(G))[1])
+    assert numerical_rank(A) == 9
+    assert numerical_rank(A.copy()) == 9  # equal content: from the memo
+    assert len(evals) == 1
+    B = A.copy()
+    B[9, -1] += 1.0  # one entry past the compared head differs: full rank, computed
+    assert numerical_rank(B) == 10
+    A[9, 5] += 1.0  # the memo holds a copy: changing A in place is seen
+    assert numerical_rank(A) == 10
+    assert len(evals) == 3
+    small = rng.normal(size=(3, 4))  # too small to memoise
+    numerical_rank(small)
+    numerical_rank(small)
+    assert len(evals) == 5

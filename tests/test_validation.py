@@ -60,3 +60,45 @@ def test_long_values_are_cut_short_in_messages():
     with pytest.raises(InvalidParameterError) as info:
         validate_parameters({"a": "x" * 500}, {"a": [Options("y")]})
     assert len(str(info.value)) < 100 and str(info.value).endswith("...")
+
+
+def test_a_frozen_pool_is_checked_once_and_anything_writable_every_time(monkeypatch, tmp_path):
+    import dmirl._validation as V
+
+    calls = []
+    real = V.check_finite
+    monkeypatch.setattr(V, "check_finite", lambda a, n: (calls.append(n), real(a, n)))
+    Phi = np.ones((4, 3), dtype=np.float32)
+    Phi.setflags(write=False)
+    for _ in range(3):
+        assert V.as_features(Phi, "Phi", keep_float32=True) is Phi
+    assert calls == ["Phi"]  # frozen: read once
+    # a read-only view of a writable array is not frozen: its base can change under it
+    base = np.ones((4, 3))
+    view = base.view()
+    view.setflags(write=False)
+    assert not V.is_frozen(view)
+    V.as_features(view, "view")
+    base[1, 2] = np.nan
+    with pytest.raises(ValueError, match=r"view: 1 value is not finite"):
+        V.as_features(view, "view")
+    # a frozen array with a NaN is refused every time, never remembered as checked
+    bad = np.ones((4, 3))
+    bad[0, 0] = np.inf
+    bad.setflags(write=False)
+    for _ in range(2):
+        with pytest.raises(ValueError, match="not finite"):
+            V.as_features(bad, "bad")
+    # thawed and changed: checked again
+    Phi.setflags(write=True)
+    Phi[2, 1] = np.nan
+    with pytest.raises(ValueError, match="Phi: 1 value is not finite"):
+        V.as_features(Phi, "Phi", keep_float32=True)
+    # a read-only memory map (how joblib ships the expanded pool to workers) is frozen
+    path = tmp_path / "phi.npy"
+    np.save(path, np.ones((4, 3)))
+    assert V.is_frozen(np.load(path, mmap_mode="r"))
+    assert not V.is_frozen(np.load(path, mmap_mode="r+"))
+    over_writable = np.frombuffer(bytearray(24))  # read-only, but its buffer is not
+    over_writable.setflags(write=False)
+    assert not V.is_frozen(over_writable)

@@ -15,6 +15,7 @@ closed="left")], ...}``) and check them in ``fit`` with
 from __future__ import annotations
 
 import numbers
+import weakref
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -49,10 +50,12 @@ __all__ = [
     "as_policy",
     "as_reward",
     "check_finite",
+    "check_finite_frozen",
     "check_gamma",
     "check_positive_int",
     "check_rng",
     "describe_indices",
+    "is_frozen",
     "validate_parameters",
 ]
 
@@ -123,6 +126,51 @@ def check_finite(arr: np.ndarray, name: str) -> None:
         word = "value is" if n_bad == 1 else "values are"
         raise ValueError(f"{name}: {n_bad} {word} not finite (NaN or inf) "
                          f"({describe_indices(bad)})")
+
+
+#: Read-only arrays already found finite: ``id -> weakref`` (an entry leaves with
+#: its array). See :func:`check_finite_frozen`.
+_FINITE_FROZEN: dict[int, weakref.ref[np.ndarray]] = {}
+
+
+def is_frozen(arr: np.ndarray) -> bool:
+    """Whether nothing can write ``arr``'s data through numpy.
+
+    ``arr`` and every array it is a view of are read-only, and the buffer at the
+    bottom (if any: a read-only ``np.memmap``'s mmap, bytes) is read-only too.
+    A read-only view of a writable array is not frozen.
+    """
+    a: object = arr
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    if a is None:
+        return True
+    try:
+        return memoryview(a).readonly  # type: ignore[arg-type]
+    except TypeError:
+        return False
+
+
+def check_finite_frozen(arr: np.ndarray, name: str) -> None:
+    """:func:`check_finite`, once per frozen array (:func:`is_frozen`) and process.
+
+    A frozen array found finite is remembered by identity (weakly), so that
+    a feature pool checked by every trial of an experiment is read once: the
+    expanded pool is 1,350 x 63,056. An array that is writable, or a view of
+    one, is checked on every call. numpy lets the owner of an array switch
+    writing back on: the cache trusts whoever froze an array not to thaw it,
+    change it and freeze it again (it re-checks an array that is writable
+    now).
+    """
+    key = id(arr)
+    ref = _FINITE_FROZEN.get(key)
+    if ref is not None and ref() is arr and is_frozen(arr):
+        return
+    check_finite(arr, name)
+    if is_frozen(arr):
+        _FINITE_FROZEN[key] = weakref.ref(arr, lambda _r, k=key: _FINITE_FROZEN.pop(k, None))
 
 
 def as_float_array(
@@ -208,7 +256,9 @@ def as_features(features: object, name: str = "features", n_states: int | None =
                 keep_float32: bool = False) -> np.ndarray | sp.csr_matrix:
     """Validate a feature matrix ``Phi: (S, k)``, dense or scipy.sparse.
 
-    Returns a float64 ndarray, or a float64 CSR matrix for sparse input; with
+    A frozen dense array is checked for NaN and inf once per process
+    (:func:`check_finite_frozen`). Returns a float64 ndarray, or a float64
+    CSR matrix for sparse input; with
     ``keep_float32`` a dense float32 array is checked but not copied (callers
     that only read a few rows convert those).
     A 1-D array is rejected (ambiguous between one state and one feature).
@@ -221,9 +271,10 @@ def as_features(features: object, name: str = "features", n_states: int | None =
     elif keep_float32 and isinstance(features, np.ndarray) and features.dtype == np.float32:
         mat = features
         _check_ndim_shape(mat, name, 2, None)
-        check_finite(mat, name)
+        check_finite_frozen(mat, name)
     else:
-        mat = as_float_array(features, name, ndim=2)
+        mat = as_float_array(features, name, ndim=2, finite=False)
+        check_finite_frozen(mat, name)
     if mat.shape[0] == 0 or mat.shape[1] == 0:
         raise ValueError(f"{name}: expected shape (S, k) with S, k >= 1, got {mat.shape}")
     if n_states is not None and mat.shape[0] != n_states:

@@ -11,6 +11,8 @@ single-threaded BLAS context and ``X^T v`` product of the wide solvers
 from __future__ import annotations
 
 import contextlib
+import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -39,6 +41,47 @@ def rank_tolerance(shape: tuple) -> float:
     return float(np.sqrt(max(shape) * np.finfo(float).eps))
 
 
+#: Ranks of the last wide matrices :func:`numerical_rank` computed, keyed by
+#: content (a copy of each): a figure's trial fits the same ``M`` at every
+#: judge level and estimator (Fig. 1d: 24 fits, 6 distinct ``M`` of together
+#: 53 MB). Bounded to ``_RANK_MEMO_BYTES`` of copies, least recently used out.
+_RANK_MEMO: OrderedDict[int, tuple[np.ndarray, int]] = OrderedDict()
+_RANK_MEMO_BYTES = 1 << 27
+#: Matrices of fewer elements or a smaller side than this (their rank costs
+#: about as little as the comparison), or of more than a quarter of the
+#: budget, are not memoised.
+_RANK_MEMO_MIN_SIZE, _RANK_MEMO_MIN_SIDE = 1 << 17, 8
+_RANK_MEMO_LOCK = threading.Lock()
+_rank_memo_key = 0
+
+
+def _rank_memo_lookup(A: np.ndarray) -> int | None:
+    flat = A.reshape(-1)
+    with _RANK_MEMO_LOCK:
+        entries = list(_RANK_MEMO.items())
+    for key, (B, rank) in entries:
+        # the head first: two different matrices of one shape differ there
+        if B.shape == A.shape and np.array_equal(B.reshape(-1)[:1024], flat[:1024]) \
+                and np.array_equal(B, A):
+            with _RANK_MEMO_LOCK:
+                if key in _RANK_MEMO:
+                    _RANK_MEMO.move_to_end(key)
+            return rank
+    return None
+
+
+def _rank_memo_store(A: np.ndarray, rank: int) -> None:
+    global _rank_memo_key
+    copy = np.array(A, dtype=np.float64, copy=True)
+    with _RANK_MEMO_LOCK:
+        _rank_memo_key += 1
+        _RANK_MEMO[_rank_memo_key] = (copy, rank)
+        total = sum(B.nbytes for B, _ in _RANK_MEMO.values())
+        while total > _RANK_MEMO_BYTES and len(_RANK_MEMO) > 1:
+            _, (B, _) = _RANK_MEMO.popitem(last=False)
+            total -= B.nbytes
+
+
 def numerical_rank(M) -> int:
     """Numerical rank of ``M``: singular values above ``sigma_max * rank_tolerance``.
 
@@ -56,19 +99,28 @@ def numerical_rank(M) -> int:
         wide M; squaring limits the resolvable relative singular values to about
         sqrt(eps), hence this tolerance (looser than numpy's ``matrix_rank``):
         directions weaker than ``tau`` times the strongest count as missing.
-        Always computed, whatever the size.
+        Always computed, whatever the size; the rank of a large matrix equal
+        (bit for bit) to one of the last few is not computed again
+        (``_RANK_MEMO``: the comparison costs a few percent of the Gram product).
     """
     from threadpoolctl import threadpool_limits
 
     A = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=np.float64)
     if A.ndim != 2 or A.size == 0:
         return 0
+    memo = (A.size >= _RANK_MEMO_MIN_SIZE and min(A.shape) >= _RANK_MEMO_MIN_SIDE
+            and A.size * 8 <= _RANK_MEMO_BYTES // 4)
+    if memo:
+        known = _rank_memo_lookup(A)
+        if known is not None:
+            return known
     with threadpool_limits(1):
         G = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
         lam = np.linalg.eigvalsh(G)
-    if lam[-1] <= 0:
-        return 0
-    return int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
+    rank = 0 if lam[-1] <= 0 else int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
+    if memo:
+        _rank_memo_store(A, rank)
+    return rank
 
 
 def chunked_matmul(A, B, chunk: int = 4096) -> np.ndarray:
