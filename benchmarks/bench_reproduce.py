@@ -1,4 +1,4 @@
-"""Wall time of ``dmirl reproduce all`` (target: < 60 s warm, < 90 s cold on 2 cores).
+"""Wall time of ``dmirl reproduce all`` (target: <= 20 s warm, <= 40 s cold on 2 cores).
 
 Runs the command in fresh subprocesses: first with an empty feature cache
 (``DMIRL_CACHE_DIR`` pointing to a new directory: "cold", the expanded pools are
@@ -55,8 +55,8 @@ def main(argv=None):
     mc, mw = statistics.median(cold), statistics.median(warm)
     print(f"reproduce all, jobs={args.jobs}, trials={args.trials or 'paper'}"
           f"{', quick' if args.quick else ''}, {os.cpu_count()} cores")
-    print(f"  cold cache: median {mc:7.1f} s  (target < 90 s)")
-    print(f"  warm cache: median {mw:7.1f} s  (target < 60 s)")
+    print(f"  cold cache: median {mc:7.1f} s  (target <= 40 s)")
+    print(f"  warm cache: median {mw:7.1f} s  (target <= 20 s)")
     print(f"  cold / warm: {mc / mw:.2f}")
     for fig in sorted(per_fig[0]):
         print(f"  {fig}: median {statistics.median(f[fig] for f in per_fig):6.1f} s (warm, "
