@@ -102,3 +102,24 @@ def test_a_frozen_pool_is_checked_once_and_anything_writable_every_time(monkeypa
     over_writable = np.frombuffer(bytearray(24))  # read-only, but its buffer is not
     over_writable.setflags(write=False)
     assert not V.is_frozen(over_writable)
+
+
+def test_a_read_only_memory_map_is_checked_once_per_file_region(monkeypatch, tmp_path):
+    # joblib maps the pool anew for every task: the file, not the object, is remembered
+    import dmirl._validation as V
+
+    calls = []
+    real = V.check_finite
+    monkeypatch.setattr(V, "check_finite", lambda a, n: (calls.append(a.shape), real(a, n)))
+    path = tmp_path / "phi.npy"
+    np.save(path, np.ones((6, 4), dtype=np.float32))
+    for _ in range(3):
+        V.as_features(np.load(path, mmap_mode="r"), "Phi", keep_float32=True)
+    assert calls == [(6, 4)]
+    V.as_features(np.load(path, mmap_mode="r")[2:], "Phi", keep_float32=True)  # another region
+    assert calls == [(6, 4), (4, 4)]
+    bad = np.ones((6, 4), dtype=np.float32)
+    bad[5, 3] = np.nan
+    np.save(path, bad)  # the file rewritten: a new file, checked again
+    with pytest.raises(ValueError, match=r"Phi: 1 value is not finite .*\(at \(5, 3\)\)"):
+        V.as_features(np.load(path, mmap_mode="r"), "Phi", keep_float32=True)

@@ -14,7 +14,9 @@ closed="left")], ...}``) and check them in ``fit`` with
 
 from __future__ import annotations
 
+import mmap
 import numbers
+import os
 import weakref
 from typing import Any, Literal, Protocol
 
@@ -131,6 +133,9 @@ def check_finite(arr: np.ndarray, name: str) -> None:
 #: Read-only arrays already found finite: ``id -> weakref`` (an entry leaves with
 #: its array). See :func:`check_finite_frozen`.
 _FINITE_FROZEN: dict[int, weakref.ref[np.ndarray]] = {}
+#: Regions of read-only memory-mapped files already found finite (the same
+#: file mapped again, as joblib does for every task of a worker).
+_FINITE_FILES: set[tuple[object, ...]] = set()
 
 
 def is_frozen(arr: np.ndarray) -> bool:
@@ -153,24 +158,54 @@ def is_frozen(arr: np.ndarray) -> bool:
         return False
 
 
+def _mapped_region(arr: np.ndarray) -> tuple[object, ...] | None:
+    """``arr``'s place in a read-only memory-mapped file, or None if it is not one.
+
+    The file (path, inode, size, modification time), the byte offset of
+    ``arr``'s first element in it, and shape, strides and dtype.
+    """
+    root: object = arr
+    while isinstance(root, np.ndarray) and isinstance(root.base, np.ndarray):
+        root = root.base
+    if not (isinstance(root, np.memmap) and getattr(root, "filename", None)
+            and isinstance(root.base, mmap.mmap)):
+        return None
+    try:
+        st = os.stat(root.filename)
+    except OSError:
+        return None
+    start = int(root.offset) + (arr.ctypes.data - root.ctypes.data)
+    return (root.filename, st.st_ino, st.st_size, st.st_mtime_ns, start, arr.shape,
+            arr.strides, arr.dtype.str)
+
+
 def check_finite_frozen(arr: np.ndarray, name: str) -> None:
     """:func:`check_finite`, once per frozen array (:func:`is_frozen`) and process.
 
     A frozen array found finite is remembered by identity (weakly), so that
     a feature pool checked by every trial of an experiment is read once: the
-    expanded pool is 1,350 x 63,056. An array that is writable, or a view of
+    expanded pool is 1,350 x 63,056. A read-only memory map is remembered by
+    its file and place in it (:func:`_mapped_region`): joblib maps the pool
+    anew for every task a worker runs. An array that is writable, or a view of
     one, is checked on every call. numpy lets the owner of an array switch
     writing back on: the cache trusts whoever froze an array not to thaw it,
     change it and freeze it again (it re-checks an array that is writable
-    now).
+    now), and a mapped file not to be changed in place by another process.
     """
+    if not is_frozen(arr):
+        check_finite(arr, name)
+        return
     key = id(arr)
     ref = _FINITE_FROZEN.get(key)
-    if ref is not None and ref() is arr and is_frozen(arr):
+    if ref is not None and ref() is arr:
+        return
+    region = _mapped_region(arr)
+    if region is not None and region in _FINITE_FILES:
         return
     check_finite(arr, name)
-    if is_frozen(arr):
-        _FINITE_FROZEN[key] = weakref.ref(arr, lambda _r, k=key: _FINITE_FROZEN.pop(k, None))
+    if region is not None:
+        _FINITE_FILES.add(region)
+    _FINITE_FROZEN[key] = weakref.ref(arr, lambda _r, k=key: _FINITE_FROZEN.pop(k, None))
 
 
 def as_float_array(

@@ -42,22 +42,3 @@ def test_moved_names_warn_and_are_the_new_objects():
         warnings.simplefilter("error")
         with pytest.raises(AttributeError):
             runner.no_such_name  # noqa: B018
-
-
-def test_the_trials_of_a_worker_share_one_inputs_object_and_a_new_call_starts_afresh():
-    # the task appends to its inputs: a worker that kept one object sees its earlier trials
-    def task(inputs, trial):
-        import os
-        inputs.append(trial)
-        return os.getpid(), list(inputs)
-
-    for _ in range(2):  # the second call must not see the first call's inputs
-        inputs = []
-        work = [(inputs, t) for t in range(8)]  # one inputs object for every trial
-        seen = {}
-        for pid, got in runner.run_trials(task, work, jobs=2):
-            seen.setdefault(pid, []).append(got)
-        for lists in seen.values():
-            # each worker's lists grow: trial t's list is the previous one plus t
-            assert all(b[:-1] == a for a, b in zip(lists, lists[1:]))
-        assert sorted(t for lists in seen.values() for t in lists[-1]) == list(range(8))

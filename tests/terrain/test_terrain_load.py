@@ -110,3 +110,14 @@ def test_build_from_cell_reward_grid_or_vector():
 def test_build_errors_say_what_is_wrong(kwargs, msg):
     with pytest.raises(ValueError, match=msg):
         T.build(**kwargs)
+
+
+def test_feature_pools_are_frozen_with_the_arrays_they_view(road):
+    # frozen all the way down: the validation then checks a pool for NaN once per process
+    from dmirl._validation import is_frozen
+
+    left, _ = road.split_halves()
+    for phi in (road.features("small"), left.features("small")):
+        assert is_frozen(phi)
+        with pytest.raises(ValueError, match="read-only"):
+            phi[0, 0] = 1.0

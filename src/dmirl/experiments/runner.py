@@ -12,12 +12,7 @@ the same way wherever it runs.
 * ``backend = "loky"``: ``jobs`` joblib worker processes (``-1``: all cores),
   each running its solvers with :func:`dmirl.mdp.worker_solver_threads`
   threads so that the workers do not oversubscribe the cores; joblib
-  memory-maps the large feature arrays to the workers, and each worker keeps
-  the first copy of an ``inputs`` it receives for the rest of the call
-  (:class:`_Shared`), so the trials of one worker share one object: what a
-  protocol caches on it, and what is checked once per object (a frozen
-  feature pool's finiteness, :func:`dmirl._validation.check_finite_frozen`),
-  is computed once per worker, not once per trial;
+  memory-maps the large feature arrays to the workers;
 * ``backend = "dask"``: a dask.distributed cluster (the optional ``dask``
   extra); every distinct ``inputs`` is scattered to all workers once.
 
@@ -29,7 +24,6 @@ only contend with the other workers.
 from __future__ import annotations
 
 import importlib
-import uuid
 import warnings
 from collections.abc import Callable, Sequence
 
@@ -58,38 +52,6 @@ def _progress(total: int, desc: str, enabled):
     # disable=None: tqdm shows the bar only when stderr is a terminal.
     return tqdm(total=total, desc=desc, unit="run",
                 disable=None if enabled is None else not enabled, leave=False)
-
-
-#: In a worker: the ``inputs`` of the current :func:`run_trials` call, by
-#: ``(call id, index)``; a new call's first task empties it (old inputs may hold
-#: memory maps of joblib's deleted temporary files).
-_WORKER_INPUTS: dict = {}
-
-
-def _shared_inputs(call: str, index: int, inputs):
-    """Unpickling a :class:`_Shared`: the copy of ``inputs`` this process kept."""
-    if any(key[0] != call for key in _WORKER_INPUTS):
-        _WORKER_INPUTS.clear()
-    return _WORKER_INPUTS.setdefault((call, index), inputs)
-
-
-class _Shared:
-    """An ``inputs`` shipped to loky workers, unpickled there as one object per worker.
-
-    Every task still carries the pickled ``inputs`` (joblib memory-maps its
-    large arrays, so that is cheap), but a worker returns the copy it kept
-    from its first task of the same :func:`run_trials` call: the trials of a
-    worker see the same objects, as they do with ``jobs = 1``. Sound because
-    the inputs are immutable (a protocol's caches on them are pure).
-    """
-
-    __slots__ = ("call", "index", "inputs")
-
-    def __init__(self, call: str, index: int, inputs):
-        self.call, self.index, self.inputs = call, index, inputs
-
-    def __reduce__(self):
-        return _shared_inputs, (self.call, self.index, self.inputs)
 
 
 def _call(task, inputs, trial, blas_threads):
@@ -152,14 +114,9 @@ def run_trials(task: Callable, work: Sequence, *, jobs: int = 1, backend: str = 
 
         from ..mdp import call_with_solver_threads, worker_solver_threads
         threads = worker_solver_threads(jobs)
-        call = uuid.uuid4().hex
-        shared: dict = {}
-        for inputs, _ in work:
-            shared.setdefault(id(inputs), _Shared(call, len(shared), inputs))
         par = Parallel(n_jobs=jobs, backend="loky", return_as="generator")
         results = []
-        for res in par(delayed(call_with_solver_threads)(threads, _call, task,
-                                                         shared[id(inputs)], trial,
+        for res in par(delayed(call_with_solver_threads)(threads, _call, task, inputs, trial,
                                                          blas_threads)
                        for inputs, trial in work):
             results.append(res)

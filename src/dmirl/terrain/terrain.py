@@ -136,10 +136,14 @@ class Terrain:
                 from .expanded import expanded_features
 
                 phi = expanded_features(self.image, self.cell, cache_dir=cache_dir)
-            if isinstance(phi, np.ndarray):
-                # phi was made here (computed, loaded or gathered): freeze it in
-                # place rather than copy it, the expanded pool is hundreds of MB
-                phi.setflags(write=False)
+            # phi was made here (computed, loaded or gathered): freeze it in
+            # place rather than copy it, the expanded pool is hundreds of MB;
+            # the arrays it views too (nothing else holds them), so that it is
+            # frozen for dmirl._validation.is_frozen and checked once per process
+            a = phi
+            while isinstance(a, np.ndarray):
+                a.setflags(write=False)
+                a = a.base
             store[kind] = phi
         return store[kind]
 
