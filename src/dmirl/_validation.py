@@ -14,6 +14,7 @@ closed="left")], ...}``) and check them in ``fit`` with
 
 from __future__ import annotations
 
+import functools
 import mmap
 import numbers
 import os
@@ -205,7 +206,12 @@ def check_finite_frozen(arr: np.ndarray, name: str) -> None:
     check_finite(arr, name)
     if region is not None:
         _FINITE_FILES.add(region)
-    _FINITE_FROZEN[key] = weakref.ref(arr, lambda _r, k=key: _FINITE_FROZEN.pop(k, None))
+    _FINITE_FROZEN[key] = weakref.ref(arr, functools.partial(_forget_frozen, key))
+
+
+def _forget_frozen(key: int, _ref: object) -> None:
+    """An array of :data:`_FINITE_FROZEN` died: its id may be reused, drop the entry."""
+    _FINITE_FROZEN.pop(key, None)
 
 
 def as_float_array(
