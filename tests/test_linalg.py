@@ -84,3 +84,28 @@ def test_the_rank_memo_answers_only_for_the_same_matrix_bit_for_bit(monkeypatch)
     numerical_rank(small)
     numerical_rank(small)
     assert len(evals) == 5
+
+
+def test_a_full_rank_memo_keeps_the_matrices_of_a_cycle_it_holds(monkeypatch):
+    # a trial cycling through more matrices than fit: the first ones stay and are hit
+    import dmirl.linalg as L
+
+    monkeypatch.setattr(L, "_RANK_MEMO", type(L._RANK_MEMO)())
+    rng = np.random.default_rng(1)
+    mats = [rng.normal(size=(8, 20_000)) for _ in range(6)]  # 1.28 MB each
+    monkeypatch.setattr(L, "_RANK_MEMO_BYTES", 4 * mats[0].nbytes)  # room for 4
+    evals = []
+    real = np.linalg.eigvalsh
+    monkeypatch.setattr(np.linalg, "eigvalsh", lambda G: (evals.append(1), real(G))[1])
+    for _level in range(4):
+        for A in mats:
+            assert numerical_rank(A) == 8
+    assert len(evals) == 6 + 3 * 2  # the first level computes all; then the 2 that did not fit
+    # matrices no longer used make room again
+    for A in [rng.normal(size=(8, 20_000)) for _ in range(4)]:
+        for _ in range(12):
+            numerical_rank(rng.normal(size=(8, 20_000)))  # lookups pass: old entries age
+        numerical_rank(A)
+        numerical_rank(A)
+    assert len(L._RANK_MEMO) == 4
+    assert not any(np.array_equal(e[0], A) for e in L._RANK_MEMO.values() for A in mats)

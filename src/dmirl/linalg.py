@@ -44,8 +44,13 @@ def rank_tolerance(shape: tuple) -> float:
 #: Ranks of the last wide matrices :func:`numerical_rank` computed, keyed by
 #: content (a copy of each): a figure's trial fits the same ``M`` at every
 #: judge level and estimator (Fig. 1d: 24 fits, 6 distinct ``M`` of together
-#: 53 MB). Bounded to ``_RANK_MEMO_BYTES`` of copies, least recently used out.
-_RANK_MEMO: OrderedDict[int, tuple[np.ndarray, int]] = OrderedDict()
+#: 53 MB). Bounded to ``_RANK_MEMO_BYTES`` of copies. Entries: ``[copy, rank,
+#: clock of the last use]``, least recently used first. A full memo makes room
+#: only by dropping entries unused for ``2 x len(memo)`` lookups, and otherwise
+#: does not store: a trial that cycles through more matrices than fit (a
+#: companion figure's 4 scalings x 5 prefixes) keeps the first ones and hits
+#: them on every later level, where dropping the oldest would miss every time.
+_RANK_MEMO: OrderedDict[int, list[Any]] = OrderedDict()
 _RANK_MEMO_BYTES = 1 << 27
 #: Matrices of fewer elements or a smaller side than this (their rank costs
 #: about as little as the comparison), or of more than a quarter of the
@@ -53,33 +58,42 @@ _RANK_MEMO_BYTES = 1 << 27
 _RANK_MEMO_MIN_SIZE, _RANK_MEMO_MIN_SIDE = 1 << 17, 8
 _RANK_MEMO_LOCK = threading.Lock()
 _rank_memo_key = 0
+_rank_memo_clock = 0
 
 
 def _rank_memo_lookup(A: np.ndarray) -> int | None:
+    global _rank_memo_clock
     flat = A.reshape(-1)
     with _RANK_MEMO_LOCK:
+        _rank_memo_clock += 1
         entries = list(_RANK_MEMO.items())
-    for key, (B, rank) in entries:
+    for key, entry in entries:
+        B = entry[0]
         # the head first: two different matrices of one shape differ there
         if B.shape == A.shape and np.array_equal(B.reshape(-1)[:1024], flat[:1024]) \
                 and np.array_equal(B, A):
             with _RANK_MEMO_LOCK:
                 if key in _RANK_MEMO:
                     _RANK_MEMO.move_to_end(key)
-            return rank
+                    entry[2] = _rank_memo_clock
+            return int(entry[1])
     return None
 
 
 def _rank_memo_store(A: np.ndarray, rank: int) -> None:
     global _rank_memo_key
+    with _RANK_MEMO_LOCK:
+        total = sum(e[0].nbytes for e in _RANK_MEMO.values()) + A.size * 8
+        while total > _RANK_MEMO_BYTES:
+            oldest = next(iter(_RANK_MEMO.values()))
+            if _rank_memo_clock - oldest[2] <= 2 * len(_RANK_MEMO):
+                return  # full of matrices in use: keep them
+            _RANK_MEMO.popitem(last=False)
+            total -= oldest[0].nbytes
     copy = np.array(A, dtype=np.float64, copy=True)
     with _RANK_MEMO_LOCK:
         _rank_memo_key += 1
-        _RANK_MEMO[_rank_memo_key] = (copy, rank)
-        total = sum(B.nbytes for B, _ in _RANK_MEMO.values())
-        while total > _RANK_MEMO_BYTES and len(_RANK_MEMO) > 1:
-            _, (B, _) = _RANK_MEMO.popitem(last=False)
-            total -= B.nbytes
+        _RANK_MEMO[_rank_memo_key] = [copy, rank, _rank_memo_clock]
 
 
 def numerical_rank(M) -> int:
