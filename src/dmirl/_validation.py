@@ -14,7 +14,11 @@ closed="left")], ...}``) and check them in ``fit`` with
 
 from __future__ import annotations
 
+import functools
+import mmap
 import numbers
+import os
+import weakref
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -49,10 +53,12 @@ __all__ = [
     "as_policy",
     "as_reward",
     "check_finite",
+    "check_finite_frozen",
     "check_gamma",
     "check_positive_int",
     "check_rng",
     "describe_indices",
+    "is_frozen",
     "validate_parameters",
 ]
 
@@ -123,6 +129,89 @@ def check_finite(arr: np.ndarray, name: str) -> None:
         word = "value is" if n_bad == 1 else "values are"
         raise ValueError(f"{name}: {n_bad} {word} not finite (NaN or inf) "
                          f"({describe_indices(bad)})")
+
+
+#: Read-only arrays already found finite: ``id -> weakref`` (an entry leaves with
+#: its array). See :func:`check_finite_frozen`.
+_FINITE_FROZEN: dict[int, weakref.ref[np.ndarray]] = {}
+#: Regions of read-only memory-mapped files already found finite (the same
+#: file mapped again, as joblib does for every task of a worker).
+_FINITE_FILES: set[tuple[object, ...]] = set()
+
+
+def is_frozen(arr: np.ndarray) -> bool:
+    """Whether nothing can write ``arr``'s data through numpy.
+
+    ``arr`` and every array it is a view of are read-only, and the buffer at the
+    bottom (if any: a read-only ``np.memmap``'s mmap, bytes) is read-only too.
+    A read-only view of a writable array is not frozen.
+    """
+    a: object = arr
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    if a is None:
+        return True
+    try:
+        return memoryview(a).readonly  # type: ignore[arg-type]
+    except TypeError:
+        return False
+
+
+def _mapped_region(arr: np.ndarray) -> tuple[object, ...] | None:
+    """``arr``'s place in a read-only memory-mapped file, or None if it is not one.
+
+    The file (path, inode, size, modification time), the byte offset of
+    ``arr``'s first element in it, and shape, strides and dtype.
+    """
+    root: object = arr
+    while isinstance(root, np.ndarray) and isinstance(root.base, np.ndarray):
+        root = root.base
+    if not (isinstance(root, np.memmap) and getattr(root, "filename", None)
+            and isinstance(root.base, mmap.mmap)):
+        return None
+    try:
+        st = os.stat(root.filename)
+    except OSError:
+        return None
+    start = int(root.offset) + (arr.ctypes.data - root.ctypes.data)
+    return (root.filename, st.st_ino, st.st_size, st.st_mtime_ns, start, arr.shape,
+            arr.strides, arr.dtype.str)
+
+
+def check_finite_frozen(arr: np.ndarray, name: str) -> None:
+    """:func:`check_finite`, once per frozen array (:func:`is_frozen`) and process.
+
+    A frozen array found finite is remembered by identity (weakly), so that
+    a feature pool checked by every trial of an experiment is read once: the
+    expanded pool is 1,350 x 63,056. A read-only memory map is remembered by
+    its file and place in it (:func:`_mapped_region`): joblib maps the pool
+    anew for every task a worker runs. An array that is writable, or a view of
+    one, is checked on every call. numpy lets the owner of an array switch
+    writing back on: the cache trusts whoever froze an array not to thaw it,
+    change it and freeze it again (it re-checks an array that is writable
+    now), and a mapped file not to be changed in place by another process.
+    """
+    if not is_frozen(arr):
+        check_finite(arr, name)
+        return
+    key = id(arr)
+    ref = _FINITE_FROZEN.get(key)
+    if ref is not None and ref() is arr:
+        return
+    region = _mapped_region(arr)
+    if region is not None and region in _FINITE_FILES:
+        return
+    check_finite(arr, name)
+    if region is not None:
+        _FINITE_FILES.add(region)
+    _FINITE_FROZEN[key] = weakref.ref(arr, functools.partial(_forget_frozen, key))
+
+
+def _forget_frozen(key: int, _ref: object) -> None:
+    """An array of :data:`_FINITE_FROZEN` died: its id may be reused, drop the entry."""
+    _FINITE_FROZEN.pop(key, None)
 
 
 def as_float_array(
@@ -208,7 +297,9 @@ def as_features(features: object, name: str = "features", n_states: int | None =
                 keep_float32: bool = False) -> np.ndarray | sp.csr_matrix:
     """Validate a feature matrix ``Phi: (S, k)``, dense or scipy.sparse.
 
-    Returns a float64 ndarray, or a float64 CSR matrix for sparse input; with
+    A frozen dense array is checked for NaN and inf once per process
+    (:func:`check_finite_frozen`). Returns a float64 ndarray, or a float64
+    CSR matrix for sparse input; with
     ``keep_float32`` a dense float32 array is checked but not copied (callers
     that only read a few rows convert those).
     A 1-D array is rejected (ambiguous between one state and one feature).
@@ -221,9 +312,10 @@ def as_features(features: object, name: str = "features", n_states: int | None =
     elif keep_float32 and isinstance(features, np.ndarray) and features.dtype == np.float32:
         mat = features
         _check_ndim_shape(mat, name, 2, None)
-        check_finite(mat, name)
+        check_finite_frozen(mat, name)
     else:
-        mat = as_float_array(features, name, ndim=2)
+        mat = as_float_array(features, name, ndim=2, finite=False)
+        check_finite_frozen(mat, name)
     if mat.shape[0] == 0 or mat.shape[1] == 0:
         raise ValueError(f"{name}: expected shape (S, k) with S, k >= 1, got {mat.shape}")
     if n_states is not None and mat.shape[0] != n_states:

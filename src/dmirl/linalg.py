@@ -11,6 +11,8 @@ single-threaded BLAS context and ``X^T v`` product of the wide solvers
 from __future__ import annotations
 
 import contextlib
+import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -39,6 +41,61 @@ def rank_tolerance(shape: tuple) -> float:
     return float(np.sqrt(max(shape) * np.finfo(float).eps))
 
 
+#: Ranks of the last wide matrices :func:`numerical_rank` computed, keyed by
+#: content (a copy of each): a figure's trial fits the same ``M`` at every
+#: judge level and estimator (Fig. 1d: 24 fits, 6 distinct ``M`` of together
+#: 53 MB). Bounded to ``_RANK_MEMO_BYTES`` of copies. Entries: ``[copy, rank,
+#: clock of the last use]``, least recently used first. A full memo makes room
+#: only by dropping entries unused for ``2 x len(memo)`` lookups, and otherwise
+#: does not store: a trial that cycles through more matrices than fit (a
+#: companion figure's 4 scalings x 5 prefixes) keeps the first ones and hits
+#: them on every later level, where dropping the oldest would miss every time.
+_RANK_MEMO: OrderedDict[int, list[Any]] = OrderedDict()
+_RANK_MEMO_BYTES = 1 << 27
+#: Matrices of fewer elements or a smaller side than this (their rank costs
+#: about as little as the comparison), or of more than a quarter of the
+#: budget, are not memoised.
+_RANK_MEMO_MIN_SIZE, _RANK_MEMO_MIN_SIDE = 1 << 17, 8
+_RANK_MEMO_LOCK = threading.Lock()
+_rank_memo_key = 0
+_rank_memo_clock = 0
+
+
+def _rank_memo_lookup(A: np.ndarray) -> int | None:
+    global _rank_memo_clock
+    flat = A.reshape(-1)
+    with _RANK_MEMO_LOCK:
+        _rank_memo_clock += 1
+        entries = list(_RANK_MEMO.items())
+    for key, entry in entries:
+        B = entry[0]
+        # the head first: two different matrices of one shape differ there
+        if B.shape == A.shape and np.array_equal(B.reshape(-1)[:1024], flat[:1024]) \
+                and np.array_equal(B, A):
+            with _RANK_MEMO_LOCK:
+                if key in _RANK_MEMO:
+                    _RANK_MEMO.move_to_end(key)
+                    entry[2] = _rank_memo_clock
+            return int(entry[1])
+    return None
+
+
+def _rank_memo_store(A: np.ndarray, rank: int) -> None:
+    global _rank_memo_key
+    with _RANK_MEMO_LOCK:
+        total = sum(e[0].nbytes for e in _RANK_MEMO.values()) + A.size * 8
+        while total > _RANK_MEMO_BYTES:
+            oldest = next(iter(_RANK_MEMO.values()))
+            if _rank_memo_clock - oldest[2] <= 2 * len(_RANK_MEMO):
+                return  # full of matrices in use: keep them
+            _RANK_MEMO.popitem(last=False)
+            total -= oldest[0].nbytes
+    copy = np.array(A, dtype=np.float64, copy=True)
+    with _RANK_MEMO_LOCK:
+        _rank_memo_key += 1
+        _RANK_MEMO[_rank_memo_key] = [copy, rank, _rank_memo_clock]
+
+
 def numerical_rank(M) -> int:
     """Numerical rank of ``M``: singular values above ``sigma_max * rank_tolerance``.
 
@@ -56,19 +113,28 @@ def numerical_rank(M) -> int:
         wide M; squaring limits the resolvable relative singular values to about
         sqrt(eps), hence this tolerance (looser than numpy's ``matrix_rank``):
         directions weaker than ``tau`` times the strongest count as missing.
-        Always computed, whatever the size.
+        Always computed, whatever the size; the rank of a large matrix equal
+        (bit for bit) to one of the last few is not computed again
+        (``_RANK_MEMO``: the comparison costs a few percent of the Gram product).
     """
     from threadpoolctl import threadpool_limits
 
     A = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=np.float64)
     if A.ndim != 2 or A.size == 0:
         return 0
+    memo = (A.size >= _RANK_MEMO_MIN_SIZE and min(A.shape) >= _RANK_MEMO_MIN_SIDE
+            and A.size * 8 <= _RANK_MEMO_BYTES // 4)
+    if memo:
+        known = _rank_memo_lookup(A)
+        if known is not None:
+            return known
     with threadpool_limits(1):
         G = A @ A.T if A.shape[0] <= A.shape[1] else A.T @ A
         lam = np.linalg.eigvalsh(G)
-    if lam[-1] <= 0:
-        return 0
-    return int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
+    rank = 0 if lam[-1] <= 0 else int(np.sum(lam > lam[-1] * rank_tolerance(A.shape) ** 2))
+    if memo:
+        _rank_memo_store(A, rank)
+    return rank
 
 
 def chunked_matmul(A: Any, B: Any, chunk: int = 4096) -> np.ndarray:
