@@ -1,13 +1,18 @@
 """``dmirl bench``: every rating method on the same tasks, raters and budgets (a door).
 
-Calls :func:`dmirl.experiments.protocols.rating_bench.run_bench` and writes
-``bench.csv`` (one row per fit, the same for the same seeds), ``bench.json``
-(the config and timing) and
-``bench.md`` (median regret, EPIC and Kendall's tau with bootstrap intervals)
-into ``--out``. No algorithm lives here.
+Calls :func:`dmirl.experiments.protocols.rating_bench.run_bench` (through the
+runner of ``dmirl reproduce``: ``--jobs``, ``--backend dask``, ``--scheduler``)
+and :func:`~dmirl.experiments.protocols.rating_bench.report.write_bench_outputs`:
+``bench.csv`` (one row per fit, the same for the same seeds),
+``bench_thresholds.csv``, ``bench_paired.csv``, ``bench.json`` (the config,
+timing and targets), ``bench.md`` and the figures, into ``--out``
+(docs/benchmark.md). No algorithm lives here.
 """
 
 from __future__ import annotations
+
+import shlex
+import sys
 
 __all__ = ["register"]
 
@@ -17,60 +22,79 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "bench",
         help="benchmark of learning from ratings (DM-IRL, rater-aware DM-IRL, baselines)",
-        description="Fit every method on walks rated by simulated raters, on small "
-                    "tabular tasks and several budgets, and write bench.csv, bench.json "
-                    "and bench.md (regret 1 - f, EPIC distance, Kendall's tau) into --out.",
+        description="Fit every method on walks rated by simulated raters, on seven tabular "
+                    "tasks (IDRL's chain and junction, an objectworld, FrozenLake, the "
+                    "yell-road terrain with its small and expanded pools, yell-meadow) and "
+                    "budgets 5 to 100, and write bench.csv, bench.json, bench.md and figures "
+                    "(regret 1 - f, EPIC distance, Kendall's tau, queries to reach regret "
+                    "0.1 and 0.05, paired differences) into --out.",
     )
     p.add_argument("--quick", action="store_true",
                    help="a smoke run: affine raters, budgets 10 and 30, 2 seeds")
     p.add_argument("--seeds", type=int, default=None, help="seeds per task (default 10; "
                    "2 with --quick)")
     p.add_argument("--seed", type=int, default=0, help="base seed")
+    p.add_argument("--tasks", default=None, metavar="LIST",
+                   help="comma-separated subset of the tasks (default: all seven)")
+    p.add_argument("--jobs", type=int, default=1,
+                   help="parallel workers (-1 = all cores); results do not depend on it")
+    p.add_argument("--backend", choices=("loky", "dask"), default="loky",
+                   help="loky processes on this machine, or a Dask cluster")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="address of an existing Dask scheduler (with --backend dask)")
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument("--progress", dest="progress", action="store_const", const=True,
+                   default=None, help="always show the progress bar")
+    p.add_argument("--no-progress", dest="progress", action="store_const", const=False,
+                   help="never show the progress bar (default: only on a terminal)")
     p.add_argument("--out", default="results_bench", metavar="DIR",
                    help="output directory (default ./results_bench)")
     p.set_defaults(func=_bench)
 
 
 def _bench(args) -> int:
-    import csv
-    import json
-    import os
+    import dataclasses
     import time
 
-    from ..experiments.protocols.rating_bench import BenchConfig, run_bench, summary_table
+    from ..experiments.protocols.rating_bench import TASKS, BenchConfig, run_bench
+    from ..experiments.protocols.rating_bench.report import write_bench_outputs
+    from ..experiments.runner import check_jobs
     from . import UsageError
 
     if args.seeds is not None and args.seeds < 1:
         raise UsageError(f"--seeds: must be a positive integer, got {args.seeds}")
+    if args.scheduler is not None and args.backend != "dask":
+        raise UsageError("--scheduler: only meaningful with --backend dask")
+    try:
+        check_jobs(args.jobs)
+    except ValueError as exc:
+        raise UsageError(f"--jobs: {exc}") from None
     config = BenchConfig.quick(args.seeds or 2) if args.quick else \
         BenchConfig(seeds=args.seeds or 10)
+    if args.tasks is not None:
+        tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
+        bad = [t for t in tasks if t not in TASKS]
+        if bad or not tasks:
+            raise UsageError(f"--tasks: unknown {', '.join(bad) or '(none given)'}; choose "
+                             f"from {', '.join(TASKS)}")
+        config = dataclasses.replace(config, tasks=tasks)
     t0 = time.perf_counter()
-    rows = run_bench(config, seed=args.seed)
+    rows = run_bench(config, seed=args.seed, jobs=args.jobs, backend=args.backend,
+                     scheduler=args.scheduler, progress=args.progress)
     wall = time.perf_counter() - t0
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "bench.csv"), "w", newline="", encoding="utf-8") as fh:
-        # timings go to bench.json: the CSV depends on the seeds only
-        fields = [k for k in rows[0] if k != "seconds"]
-        writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
-        writer.writeheader()
-        writer.writerows(rows)
-    seconds = {}
-    for r in rows:
-        seconds[r["method"]] = round(seconds.get(r["method"], 0.0) + r["seconds"], 3)
-    meta = {"config": {k: list(v) if isinstance(v, tuple) else v
-                       for k, v in vars(config).items()},
-            "seed": args.seed, "wall_seconds": round(wall, 2), "n_fits": len(rows),
-            "fit_seconds_by_method": seconds}
-    with open(os.path.join(args.out, "bench.json"), "w", encoding="utf-8") as fh:
-        json.dump(meta, fh, indent=2)
-    md = [f"# dmirl bench{' --quick' if args.quick else ''}", "",
-          f"{len(rows)} fits in {wall:.1f} s. Median [bootstrap 95% interval] over "
-          f"{config.seeds} seeds.", ""]
-    for metric, what in (("regret", "Regret 1 - f (lower is better)"),
-                         ("epic", "EPIC distance to the true reward (lower is better)"),
-                         ("tau", "Kendall's tau on held-out walks (higher is better)")):
-        md += [f"## {what}", "", summary_table(rows, metric), ""]
-    with open(os.path.join(args.out, "bench.md"), "w", encoding="utf-8") as fh:
-        fh.write("\n".join(md))
+    command = None
+    if sys.argv and "bench" in sys.argv[1:]:
+        command = "dmirl " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    meta = {"seed": args.seed, "wall_seconds": round(wall, 2), "jobs": args.jobs,
+            "backend": args.backend, "command": command}
+    tg = write_bench_outputs(rows, args.out, config=config, meta=meta, quick=args.quick,
+                             figures=not args.no_figures)
     print(f"dmirl bench: {len(rows)} fits in {wall:.1f} s; wrote {args.out}/bench.md")
+    for base, v in tg["ratio"].items():
+        print(f"  rater-aware / {base} regret at {tg['budget']} ratings ({tg['raters']}): "
+              f"{v['ratio']:.2f} [{v['lo']:.2f}, {v['hi']:.2f}]")
+    b = tg["best"].get(tg["raters"])
+    if b:
+        print(f"  best DM-IRL variant within the best method's interval on {b['n_within']} "
+              f"of {b['n_tasks']} tasks")
     return 0
