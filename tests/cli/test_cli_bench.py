@@ -62,3 +62,20 @@ def test_bad_options_are_usage_errors(tmp_path, capsys):
     assert "--jobs" in capsys.readouterr().err
     assert main(["bench", "--scheduler", "tcp://x:1", "--out", str(tmp_path / "b")]) == 2
     assert "--scheduler" in capsys.readouterr().err
+
+
+def test_chunks_merge_into_the_run_of_all_seeds(tmp_path, capsys):
+    tiny = ["bench", "--quick", "--tasks", "junction", "--no-figures"]
+    assert main(tiny + ["--seeds", "2", "--out", str(tmp_path / "all")]) == 0
+    assert main(tiny + ["--seeds", "1", "--out", str(tmp_path / "a")]) == 0
+    assert main(tiny + ["--seeds", "1", "--first-seed", "1", "--out", str(tmp_path / "b")]) == 0
+    merged = tmp_path / "merged"
+    assert main(["bench", "--no-figures", "--from-results",
+                 f"{tmp_path / 'a'},{tmp_path / 'b'}", "--out", str(merged)]) == 0
+    for name in ("bench_thresholds.csv", "bench_paired.csv"):
+        assert (merged / name).read_bytes() == (tmp_path / "all" / name).read_bytes()
+    assert sorted(open(merged / "bench.csv").readlines()) == \
+        sorted(open(tmp_path / "all" / "bench.csv").readlines())
+    assert main(["bench", "--from-results", f"{tmp_path / 'a'},{tmp_path / 'a'}",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "repeats seeds [0]" in capsys.readouterr().err

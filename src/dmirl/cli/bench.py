@@ -34,6 +34,11 @@ def register(subparsers) -> None:
     p.add_argument("--seeds", type=int, default=None, help="seeds per task (default 10; "
                    "2 with --quick)")
     p.add_argument("--seed", type=int, default=0, help="base seed")
+    p.add_argument("--first-seed", type=int, default=0, metavar="N",
+                   help="run seeds N .. N + seeds - 1 (to run a benchmark in chunks)")
+    p.add_argument("--from-results", default=None, metavar="DIRS",
+                   help="run nothing: merge the bench.csv of these comma-separated output "
+                        "directories (chunks of one run) and write every summary into --out")
     p.add_argument("--tasks", default=None, metavar="LIST",
                    help="comma-separated subset of the tasks (default: all seven)")
     p.add_argument("--jobs", type=int, default=1,
@@ -61,6 +66,8 @@ def _bench(args) -> int:
     from ..experiments.runner import check_jobs
     from . import UsageError
 
+    if args.from_results is not None:
+        return _merge(args)
     if args.seeds is not None and args.seeds < 1:
         raise UsageError(f"--seeds: must be a positive integer, got {args.seeds}")
     if args.scheduler is not None and args.backend != "dask":
@@ -78,6 +85,9 @@ def _bench(args) -> int:
             raise UsageError(f"--tasks: unknown {', '.join(bad) or '(none given)'}; choose "
                              f"from {', '.join(TASKS)}")
         config = dataclasses.replace(config, tasks=tasks)
+    if args.first_seed < 0:
+        raise UsageError(f"--first-seed: must be >= 0, got {args.first_seed}")
+    config = dataclasses.replace(config, first_seed=args.first_seed)
     t0 = time.perf_counter()
     rows = run_bench(config, seed=args.seed, jobs=args.jobs, backend=args.backend,
                      scheduler=args.scheduler, progress=args.progress)
@@ -90,6 +100,49 @@ def _bench(args) -> int:
     tg = write_bench_outputs(rows, args.out, config=config, meta=meta, quick=args.quick,
                              figures=not args.no_figures)
     print(f"dmirl bench: {len(rows)} fits in {wall:.1f} s; wrote {args.out}/bench.md")
+    _print_targets(tg)
+    return 0
+
+
+def _merge(args) -> int:
+    """``--from-results``: the chunks' rows (distinct seeds) summarised as one run."""
+    import dataclasses
+    import json
+    import os
+
+    from ..experiments.protocols.rating_bench import BenchConfig
+    from ..experiments.protocols.rating_bench.report import read_bench_rows, write_bench_outputs
+    from . import UsageError
+
+    rows, wall, cfg, seen = [], 0.0, None, set()
+    for d in (x.strip() for x in args.from_results.split(",") if x.strip()):
+        try:
+            part = read_bench_rows(os.path.join(d, "bench.csv"))
+            meta = json.load(open(os.path.join(d, "bench.json"), encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise UsageError(f"--from-results: {exc}") from None
+        seeds = {r["seed"] for r in part}
+        if seeds & seen:
+            raise UsageError(f"--from-results: {d} repeats seeds {sorted(seeds & seen)}")
+        seen |= seeds
+        rows += part
+        wall += float(meta["wall_seconds"])
+        c = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()}
+        cfg = cfg or BenchConfig(**c)
+    if cfg is None:
+        raise UsageError("--from-results: no directories given")
+    cfg = dataclasses.replace(cfg, seeds=len(seen), first_seed=min(seen))
+    meta = {"seed": args.seed, "wall_seconds": round(wall, 2), "merged_from":
+            args.from_results, "command": None}
+    tg = write_bench_outputs(rows, args.out, config=cfg, meta=meta, quick=args.quick,
+                             figures=not args.no_figures)
+    print(f"dmirl bench: merged {len(rows)} fits ({len(seen)} seeds, {wall:.1f} s of runs); "
+          f"wrote {args.out}/bench.md")
+    _print_targets(tg)
+    return 0
+
+
+def _print_targets(tg) -> None:
     for base, v in tg["ratio"].items():
         print(f"  rater-aware / {base} regret at {tg['budget']} ratings ({tg['raters']}): "
               f"{v['ratio']:.2f} [{v['lo']:.2f}, {v['hi']:.2f}]")
@@ -97,4 +150,3 @@ def _bench(args) -> int:
     if b:
         print(f"  best DM-IRL variant within the best method's interval on {b['n_within']} "
               f"of {b['n_tasks']} tasks")
-    return 0

@@ -55,13 +55,15 @@ class BenchConfig:
 
     tasks: tuple = TASKS
     raters: tuple = ("affine", "affine-k3", "ecdf", "mistakes")
-    budgets: tuple = (5, 10, 30, 60, 100)
+    budgets: tuple = (5, 10, 30, 100)
     methods: tuple = METHODS
     seeds: int = 10
+    #: the trials are seeds ``first_seed .. first_seed + seeds - 1`` (runs in chunks merge)
+    first_seed: int = 0
     gamma: float = 0.9
     panel_size: int = 5
-    #: RaterDMIRL's sweep cap (its default is 500; the bench records the warnings)
-    rater_max_iter: int = 200
+    #: RaterDMIRL's sweep cap (its default is 500; ``warned`` records fits that stop there)
+    rater_max_iter: int = 100
 
     @classmethod
     def quick(cls, seeds: int = 2) -> BenchConfig:
@@ -76,6 +78,8 @@ class BenchConfig:
                                  if bad else f"{name}: empty")
         if not self.budgets or min(self.budgets) < 2:
             raise ValueError(f"budgets: need budgets >= 2, got {self.budgets!r}")
+        if self.first_seed < 0:
+            raise ValueError(f"first_seed: must be >= 0, got {self.first_seed}")
         if self.seeds < 1:
             raise ValueError(f"seeds: must be >= 1, got {self.seeds}")
         return self
@@ -201,7 +205,8 @@ def run_bench(config: BenchConfig, seed: int = 0, *, jobs: int = 1, backend: str
     from ...runner import run_trials
 
     config.check()
-    work = [((config, task, seed), s) for task in config.tasks for s in range(config.seeds)]
+    seeds = range(config.first_seed, config.first_seed + config.seeds)
+    work = [((config, task, seed), s) for task in config.tasks for s in seeds]
     # one tuple object per task: the Dask backend scatters each once
     by_task = {}
     work = [(by_task.setdefault(inp[1], inp), s) for inp, s in work]

@@ -45,6 +45,8 @@ def plot_regret_curves(rows, path, raters="affine"):
             line, = ax.plot(b, q[:, 1], marker="o", ms=3, label=m, color=f"C{i}")
             ax.fill_between(b, q[:, 0], q[:, 2], color=line.get_color(), alpha=0.12)
         ax.set_xscale("log")
+        ax.set_xticks(b, [str(x) for x in b])
+        ax.minorticks_off()
         ax.set_title(task, fontsize=9)
         ax.set_xlabel("rated walks", fontsize=8)
         ax.set_ylabel("regret 1 - f", fontsize=8)

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 
 from .summary import (
@@ -21,10 +20,28 @@ from .summary import (
     threshold_table,
 )
 
-__all__ = ["QUICK_SECONDS", "FULL_SECONDS", "write_bench_outputs"]
+__all__ = ["QUICK_SECONDS", "FULL_SECONDS", "read_bench_rows", "write_bench_outputs"]
 
 #: The time targets: the quick run under 5 minutes, the full run under 60 (2 cores).
 QUICK_SECONDS, FULL_SECONDS = 300.0, 3600.0
+
+
+_INT = ("k", "budget", "seed", "n_scores", "warned")
+_FLOAT = ("regret", "epic", "tau", "seconds")
+
+
+def read_bench_rows(path):
+    """The rows of a ``bench.csv`` (as :func:`run_bench` returns them; ``seconds`` = 0)."""
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    if not rows or not {"task", "raters", "budget", "method", "seed", "regret"} <= set(rows[0]):
+        raise ValueError(f"{path}: not a bench.csv (no rows, or missing columns)")
+    for r in rows:
+        for k in _INT:
+            r[k] = int(r[k])
+        for k in _FLOAT:
+            r[k] = float(r.get(k) or 0.0)
+    return rows
 
 
 def _write_csv(path, rows, drop=()):
@@ -32,9 +49,8 @@ def _write_csv(path, rows, drop=()):
         fields = [k for k in rows[0] if k not in drop]
         writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
-        for r in rows:
-            writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) and math.isfinite(v)
-                                 else v) for k, v in r.items()})
+        # floats at full precision: a merge of chunks (read back) gives the same summaries
+        writer.writerows(rows)
 
 
 def _paired_table(paired, budget, metric="regret"):

@@ -20,7 +20,7 @@ and the terrains it is not, and every linear method is mis-specified there.
 * ``frozenlake``: Gymnasium's FrozenLake 8 x 8 (slippery) through
   :func:`dmirl.integrations.gym.mdp_from_gymnasium`, walks started uniformly;
   features: hole, goal, row, column (0 on the end state); reward ``-1`` on a
-  hole, ``+1`` on the goal, a small random slope in row and column.
+  hole, ``+1`` on the goal, a random slope in row and column (sd 0.5).
 * ``road-small``, ``road-expanded``: the paper's terrain yell-road
   (:mod:`dmirl.terrain`) with its true cell rewards, learned on the small pool
   (5 features) or the expanded pool (63,056 features, read from the disk cache
@@ -140,7 +140,7 @@ def _frozenlake(rng, gamma):
     start[frozen] = 1.0 / frozen.size
     mdp = mdp_from_gymnasium(env, features=Phi, gamma=gamma, start=start)
     env.close()
-    w = np.array([-1.0, 1.0, 0.0, 0.0]) + np.r_[0, 0, 0.1 * rng.normal(size=2)]
+    w = np.r_[-1.0, 1.0, 0.5 * rng.normal(size=2)]
     Phi = np.asarray(mdp.features if not hasattr(mdp.features, "toarray")
                      else mdp.features.toarray())
     return BenchTask("frozenlake", mdp, Phi, Phi @ w, 20)
