@@ -153,3 +153,16 @@ def test_tiny_run_is_paired_nested_and_reproducible():
     assert strip == [{k: v for k, v in r.items() if k != "seconds"} for r in again]
     other = run_bench(cfg, seed=4)
     assert [r["regret"] for r in other] != [r["regret"] for r in rows]
+
+
+def test_bradley_terry_in_the_row_space_is_the_same_reward():
+    from dmirl.baselines import BradleyTerry
+    from dmirl.experiments.protocols.rating_bench.core import _fit
+
+    rng = np.random.default_rng(0)
+    Phi = rng.random((30, 40))
+    X = rng.random((12, 40))  # more features than walks: the bench fits in X's row space
+    v = X @ rng.normal(size=40) + 0.1 * rng.normal(size=12)
+    direct = BradleyTerry().fit(X, v).reward(Phi)
+    np.testing.assert_allclose(_fit("bradley-terry", X, v, None, None, Phi, 0.9), direct,
+                               rtol=1e-4, atol=1e-4 * np.abs(direct).max())

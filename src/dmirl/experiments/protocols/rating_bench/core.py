@@ -113,6 +113,13 @@ def _fit(method, X, v, judges, walks, Phi, gamma, rater_max_iter=500):
     if method == "raters":
         return dmirl.RaterDMIRL(max_iter=rater_max_iter).fit(X, v, judges=judges).reward(Phi)
     if method == "bradley-terry":
+        if X.shape[1] > X.shape[0]:
+            # more features than walks: fit in the walks' row space (X = Z V^T, V
+            # orthonormal). The L2-penalised optimum lies in that span (its gradient is
+            # a combination of pair differences of rows of X), so the reward Phi V w' is
+            # the same as the fit on X gives, at r columns instead of k.
+            V = np.linalg.svd(X, full_matrices=False)[2].T
+            return (Phi @ V) @ BradleyTerry().fit(X @ V, v).coef_
         return BradleyTerry().fit(X, v).reward(Phi)
     if method == "rating-rl":
         return RatingRL(n_classes=5).fit(X, v).reward(Phi)
