@@ -78,4 +78,4 @@ def test_chunks_merge_into_the_run_of_all_seeds(tmp_path, capsys):
         sorted(open(tmp_path / "all" / "bench.csv").readlines())
     assert main(["bench", "--from-results", f"{tmp_path / 'a'},{tmp_path / 'a'}",
                  "--out", str(tmp_path / "x")]) == 2
-    assert "repeats seeds [0]" in capsys.readouterr().err
+    assert "repeats (raters, seed) [('affine', 0)]" in capsys.readouterr().err

@@ -41,6 +41,9 @@ def register(subparsers) -> None:
                         "directories (chunks of one run) and write every summary into --out")
     p.add_argument("--tasks", default=None, metavar="LIST",
                    help="comma-separated subset of the tasks (default: all seven)")
+    p.add_argument("--raters", default=None, metavar="LIST",
+                   help="comma-separated subset of the rater panels (default: affine, "
+                        "affine-k3, ecdf, mistakes; also: myopic)")
     p.add_argument("--jobs", type=int, default=1,
                    help="parallel workers (-1 = all cores); results do not depend on it")
     p.add_argument("--backend", choices=("loky", "dask"), default="loky",
@@ -61,7 +64,7 @@ def _bench(args) -> int:
     import dataclasses
     import time
 
-    from ..experiments.protocols.rating_bench import TASKS, BenchConfig, run_bench
+    from ..experiments.protocols.rating_bench import RATERS, TASKS, BenchConfig, run_bench
     from ..experiments.protocols.rating_bench.report import write_bench_outputs
     from ..experiments.runner import check_jobs
     from . import UsageError
@@ -85,6 +88,13 @@ def _bench(args) -> int:
             raise UsageError(f"--tasks: unknown {', '.join(bad) or '(none given)'}; choose "
                              f"from {', '.join(TASKS)}")
         config = dataclasses.replace(config, tasks=tasks)
+    if args.raters is not None:
+        raters = tuple(t.strip() for t in args.raters.split(",") if t.strip())
+        bad = [t for t in raters if t not in RATERS]
+        if bad or not raters:
+            raise UsageError(f"--raters: unknown {', '.join(bad) or '(none given)'}; choose "
+                             f"from {', '.join(RATERS)}")
+        config = dataclasses.replace(config, raters=raters)
     if args.first_seed < 0:
         raise UsageError(f"--first-seed: must be >= 0, got {args.first_seed}")
     config = dataclasses.replace(config, first_seed=args.first_seed)
@@ -105,7 +115,7 @@ def _bench(args) -> int:
 
 
 def _merge(args) -> int:
-    """``--from-results``: the chunks' rows (distinct seeds) summarised as one run."""
+    """``--from-results``: the chunks' rows (distinct (panel, seed)) summarised as one run."""
     import dataclasses
     import json
     import os
@@ -114,24 +124,28 @@ def _merge(args) -> int:
     from ..experiments.protocols.rating_bench.report import read_bench_rows, write_bench_outputs
     from . import UsageError
 
-    rows, wall, cfg, seen = [], 0.0, None, set()
+    rows, wall, cfg, seen, panels = [], 0.0, None, set(), []
     for d in (x.strip() for x in args.from_results.split(",") if x.strip()):
         try:
             part = read_bench_rows(os.path.join(d, "bench.csv"))
             meta = json.load(open(os.path.join(d, "bench.json"), encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise UsageError(f"--from-results: {exc}") from None
-        seeds = {r["seed"] for r in part}
+        seeds = {(r["raters"], r["seed"]) for r in part}
         if seeds & seen:
-            raise UsageError(f"--from-results: {d} repeats seeds {sorted(seeds & seen)}")
+            raise UsageError(f"--from-results: {d} repeats (raters, seed) "
+                             f"{sorted(seeds & seen)}")
         seen |= seeds
         rows += part
         wall += float(meta["wall_seconds"])
         c = {k: tuple(v) if isinstance(v, list) else v for k, v in meta["config"].items()}
         cfg = cfg or BenchConfig(**c)
+        panels += [p for p in c["raters"] if p not in panels]
     if cfg is None:
         raise UsageError("--from-results: no directories given")
-    cfg = dataclasses.replace(cfg, seeds=len(seen), first_seed=min(seen))
+    n_seeds = len({s for _, s in seen})
+    cfg = dataclasses.replace(cfg, raters=tuple(panels), seeds=n_seeds,
+                              first_seed=min(s for _, s in seen))
     meta = {"seed": args.seed, "wall_seconds": round(wall, 2), "merged_from":
             args.from_results, "command": None}
     tg = write_bench_outputs(rows, args.out, config=cfg, meta=meta, quick=args.quick,
