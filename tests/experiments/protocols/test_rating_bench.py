@@ -140,12 +140,15 @@ def test_unknown_task_and_bad_config_are_named():
 
 # ---------------------------------------------------------------- a tiny run
 def test_tiny_run_is_paired_nested_and_reproducible():
-    cfg = BenchConfig(tasks=("chain", "frozenlake"), raters=("affine", "affine-k3"),
+    cfg = BenchConfig(tasks=("chain", "frozenlake"), raters=("affine", "affine-k3", "myopic"),
                       budgets=(5, 10), methods=("dmirl", "bayes"), seeds=2)
     rows = run_bench(cfg, seed=3)
-    assert len(rows) == 2 * 2 * 2 * 2 * 2
+    assert len(rows) == 2 * 3 * 2 * 2 * 2
     k3 = [r for r in rows if r["raters"] == "affine-k3"]
     assert {r["k"] for r in k3} == {3} and max(r["n_scores"] for r in k3) == 30
+    # myopic raters skip some walks; the affine ones rate every walk once
+    assert any(r["n_scores"] < r["budget"] for r in rows if r["raters"] == "myopic")
+    assert all(r["n_scores"] == r["budget"] for r in rows if r["raters"] == "affine")
     for r in rows:
         assert 0.0 <= r["regret"] <= 1.0 and 0.0 <= r["epic"] <= 1.0
     again = run_bench(cfg, seed=3)
