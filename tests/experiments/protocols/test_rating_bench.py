@@ -82,6 +82,20 @@ def test_bootstrap_ci_brackets_the_median_and_handles_inf():
     assert lo in (5.0, 10.0, math.inf) and hi == math.inf
 
 
+def test_threshold_table_gives_budgets_not_averages():
+    from dmirl.experiments.protocols.rating_bench.summary import threshold_table
+
+    # 4 seeds reach 0.1 at 5, 10, 30, 100: an interpolated median would be 20
+    rows = [dict(task="t", raters="affine", budget=b, method="a", seed=s,
+                 regret=0.0 if b >= first else 0.5)
+            for s, first in enumerate((5, 10, 30, 100)) for b in (5, 10, 30, 100)]
+    line = threshold_table(rows, 0.1).splitlines()[-1]
+    cell = line.split("|")[3].strip()
+    med, lo, hi = cell.replace("[", "").replace(",", "").replace("]", "").split()[:3]
+    assert med == "10" and {lo, hi} <= {"5", "10", "30", "100"}
+    assert cell.endswith("(4/4)")
+
+
 def test_targets_ratio_and_best_variant():
     rows = (_rows([[0.4, 0.2], [0.4, 0.2]], "bayes") + _rows([[0.4, 0.1], [0.4, 0.1]], "raters")
             + _rows([[0.4, 0.2], [0.4, 0.2]], "dmirl") + _rows([[0.4, 0.05], [0.4, 0.05]], "gp"))

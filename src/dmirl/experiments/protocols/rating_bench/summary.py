@@ -10,9 +10,10 @@ difference between two methods on the same seed is paired.
   curve is not made monotone: a budget that reaches the threshold counts even
   if a larger one falls back above it.
 * Intervals are percentile bootstrap 95% intervals of the median (or mean)
-  over seeds; for queries-to-threshold, which may be ``inf``, the quantiles
-  are taken without interpolation (``method="inverted_cdf"``) so an interval
-  is always a pair of budgets or ``inf``.
+  over seeds; for queries-to-threshold, which may be ``inf``, the median is
+  the lower median and the quantiles are taken without interpolation
+  (``method="inverted_cdf"``), so the median and both ends are budgets or
+  ``inf``.
 """
 
 from __future__ import annotations
@@ -21,14 +22,25 @@ from collections import defaultdict
 
 import numpy as np
 
-__all__ = ["bootstrap_ci", "paired_differences", "queries_to_threshold", "summary_table",
+__all__ = ["bootstrap_ci", "lower_median", "paired_differences", "queries_to_threshold", "summary_table",
            "targets", "threshold_rows", "threshold_table"]
 
 THRESHOLDS = (0.1, 0.05)
 
 
-def bootstrap_ci(x, stat=np.median, n: int = 2000, rng=0, level: float = 0.95):
-    """``(lo, hi)``: percentile bootstrap interval of ``stat`` over the entries of ``x (n,)``."""
+def lower_median(x, axis=None):
+    """The median without interpolation (the lower middle value): always one of the data."""
+    return np.quantile(x, 0.5, axis=axis, method="inverted_cdf")
+
+
+def bootstrap_ci(x, stat=np.median, n: int = 2000, rng=0, level: float = 0.95,
+                 exact: bool = False):
+    """``(lo, hi)``: percentile bootstrap interval of ``stat`` over the entries of ``x (n,)``.
+
+    ``exact``: take the quantiles without interpolation (so with
+    :func:`lower_median` the ends are values of ``x``, e.g. budgets); also used
+    whenever a resample's statistic is not finite.
+    """
     x = np.asarray(x, dtype=float)
     if x.size == 0:
         raise ValueError("x: no values to bootstrap")
@@ -37,7 +49,7 @@ def bootstrap_ci(x, stat=np.median, n: int = 2000, rng=0, level: float = 0.95):
     with np.errstate(invalid="ignore"):
         s = stat(x[idx], axis=1)
     q = [(1 - level) / 2, (1 + level) / 2]
-    if not np.all(np.isfinite(s)):
+    if exact or not np.all(np.isfinite(s)):
         return tuple(float(v) for v in np.quantile(s, q, method="inverted_cdf"))
     return tuple(float(v) for v in np.quantile(s, q))
 
@@ -120,8 +132,8 @@ def threshold_table(rows, threshold: float) -> str:
         out = []
         for m in methods:
             x = np.array([g[key] for g in cells.get((task, raters, m), [])])
-            lo, hi = bootstrap_ci(x)
-            med = float(np.quantile(x, 0.5, method="inverted_cdf"))
+            lo, hi = bootstrap_ci(x, lower_median, exact=True)
+            med = float(lower_median(x))
             out.append(f"{_fmt(med, lo, hi, 0)} ({int(np.isfinite(x).sum())}/{x.size})")
         lines.append(f"| {task} | {raters} | " + " | ".join(out) + " |")
     return "\n".join(lines)
