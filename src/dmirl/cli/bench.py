@@ -128,7 +128,8 @@ def _merge(args) -> int:
     for d in (x.strip() for x in args.from_results.split(",") if x.strip()):
         try:
             part = read_bench_rows(os.path.join(d, "bench.csv"))
-            meta = json.load(open(os.path.join(d, "bench.json"), encoding="utf-8"))
+            with open(os.path.join(d, "bench.json"), encoding="utf-8") as fh:
+                meta = json.load(fh)
         except (OSError, ValueError) as exc:
             raise UsageError(f"--from-results: {exc}") from None
         seeds = {(r["raters"], r["seed"]) for r in part}
@@ -150,7 +151,7 @@ def _merge(args) -> int:
             args.from_results, "command": None}
     tg = write_bench_outputs(rows, args.out, config=cfg, meta=meta, quick=args.quick,
                              figures=not args.no_figures)
-    print(f"dmirl bench: merged {len(rows)} fits ({len(seen)} seeds, {wall:.1f} s of runs); "
+    print(f"dmirl bench: merged {len(rows)} fits ({n_seeds} seeds, {wall:.1f} s of runs); "
           f"wrote {args.out}/bench.md")
     _print_targets(tg)
     return 0
