@@ -183,3 +183,17 @@ def test_bradley_terry_in_the_row_space_is_the_same_reward():
     direct = BradleyTerry().fit(X, v).reward(Phi)
     np.testing.assert_allclose(_fit("bradley-terry", X, v, None, None, Phi, 0.9), direct,
                                rtol=1e-4, atol=1e-4 * np.abs(direct).max())
+
+
+def test_dask_backend_gives_the_rows_of_the_local_run():
+    distributed = pytest.importorskip("distributed")
+    cfg = BenchConfig(tasks=("chain",), raters=("affine",), budgets=(5, 10),
+                      methods=("dmirl", "bayes"), seeds=2)
+    local = run_bench(cfg)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = run_bench(cfg, backend="dask", scheduler=cluster.scheduler_address)
+
+    def strip(rows):
+        return [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
+    assert strip(remote) == strip(local)
