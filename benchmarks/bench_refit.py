@@ -20,9 +20,16 @@ import io
 import os
 import statistics
 import time
-from types import SimpleNamespace
 
 import numpy as np
+
+
+class _Study:
+    """A study as the app's: hashable and weak-referenceable, so the per-study caches hold
+    (a ``SimpleNamespace`` is neither, and every refit rebuilt them)."""
+
+    def __init__(self, **attrs):
+        self.__dict__.update(attrs)
 
 
 def _study(features: str, n_traj: int, length: int, seed: int):
@@ -40,8 +47,8 @@ def _study(features: str, n_traj: int, length: int, seed: int):
 
     buf = io.BytesIO()
     Image.fromarray(np.asarray(inputs["image"], dtype=np.uint8)).save(buf, format="PNG")
-    study = SimpleNamespace(mdp=mdp, psi=psi, height=ter.height, width=ter.width,
-                            true_reward=inputs["true_reward"], image_png=buf.getvalue())
+    study = _Study(mdp=mdp, psi=psi, height=ter.height, width=ter.width,
+                   true_reward=inputs["true_reward"], image_png=buf.getvalue())
     true_v = discounted_feature_sums(trajs, np.asarray(inputs["true_reward"])[:, None],
                                      mdp.gamma)[:, 0]
     return study, true_v

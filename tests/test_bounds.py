@@ -453,9 +453,9 @@ def test_bound_report_rank_is_computed_whatever_the_size(monkeypatch):
     mdp, _, M, v, _, est = _grid_setting(seed=3)
     seen = []
 
-    def spy(A):
+    def spy(A, **kw):
         seen.append(A.shape)
-        return numerical_rank(A)
+        return numerical_rank(A, **kw)
     monkeypatch.setattr(bounds_module, "numerical_rank", spy)
     rep = BoundReport.from_fit(est, M, v, mdp, delta=0.0)
     assert seen == [M.shape] and rep.rank == est.rank_ == numerical_rank(M)
@@ -581,3 +581,36 @@ def test_a_point_outside_a_wide_row_space_is_refused_without_the_lp(monkeypatch)
     # a point in the row space, off by roundoff only, still goes to the LP
     assert np.isfinite(representation_cost(M, inside * (1 + 1e-13)))
     assert calls
+
+
+@pytest.mark.parametrize("method", ["l2", "ridge"])
+def test_bound_report_with_the_fit_s_design_and_policy_equals_the_report_without(method):
+    """Wide M with repeated rows (the judge app's refit): sharing the fit's RowDesign
+    and its policy gives the same report."""
+    from dmirl.linalg import RowDesign
+    rng = np.random.default_rng(4)
+    H, W, k = 5, 6, 60
+    Phi = rng.random((H * W, 6)) @ rng.random((6, k))  # rank 6: mu_hat is in the row space
+    mdp = grid_mdp(H, W, Phi, 0.9)
+    traj = rollout(mdp, "random", 8, 12, rng)
+    M0 = discounted_feature_sums(traj, Phi, mdp.gamma)
+    ids = np.concatenate([np.arange(8), rng.integers(0, 8, size=16)])
+    M = M0[ids]
+    v = M @ rng.normal(size=k) + 0.05 * rng.standard_normal(ids.size)
+    s = rng.uniform(0.5, 2.0, size=k)
+    est = DMIRL(method, alpha=0.01, feature_scale=s, warn_rank=False).fit(M, v)
+    plain = BoundReport.from_fit(est, M, v, mdp)
+    design = RowDesign(M)
+    _, pol = solve(mdp, Phi @ est.coef_)
+    shared = BoundReport.from_fit(est, M, v, mdp, design=design, policy=pol)
+    assert design._grams  # the report used the design's Gram matrices
+    assert shared.rank == plain.rank == est.rank_ == 6
+    assert np.isfinite(plain.alpha_hat)  # the LP ran: the row-space test let mu_hat in
+    assert shared.delta_source == plain.delta_source == "repeats"
+    assert shared.delta == pytest.approx(plain.delta, rel=1e-12)
+    assert shared.eps == pytest.approx(plain.eps, rel=1e-10)
+    assert shared.alpha_hat == pytest.approx(plain.alpha_hat, rel=1e-9)
+    assert shared.in_hull == plain.in_hull
+    np.testing.assert_allclose(shared.mu_hat, plain.mu_hat, rtol=1e-12)
+    with pytest.raises(ValueError, match="design: expected the dmirl.linalg.RowDesign"):
+        BoundReport.from_fit(est, M, v, mdp, design=RowDesign(M[:5]))

@@ -5,12 +5,14 @@ import pytest
 import scipy.sparse as sp
 
 from dmirl.linalg import (
+    RowDesign,
     blocked_left_matmul,
     chunked_matmul,
     gram,
     numerical_rank,
     psd_solve,
     rank_tolerance,
+    repeated_rows,
 )
 
 
@@ -59,3 +61,29 @@ def test_psd_solve_is_the_pseudo_inverse():
     C = rng.normal(size=(6, 3))
     G_low = C @ C.T
     np.testing.assert_allclose(psd_solve(G_low, R), np.linalg.pinv(G_low) @ R, atol=1e-8)
+
+
+def test_row_design_gram_is_the_product_of_the_scaled_distinct_rows_made_once():
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(6, 40))
+    M = X[[0, 1, 1, 2, 3, 0, 4, 5]]
+    s = rng.uniform(0.5, 2.0, size=40)
+    design = RowDesign(M)
+    assert all(np.array_equal(a, b) for a, b in zip(design.repeats, repeated_rows(M)))
+    X = M[design.repeats[0]]
+    np.testing.assert_array_equal(design.distinct, X)
+    G = design.gram(s)
+    np.testing.assert_allclose(G, (X / s) @ (X / s).T, rtol=1e-13)
+    np.testing.assert_allclose(design.gram(), X @ X.T, rtol=1e-13)
+    assert design.gram(s.copy()) is G and design.gram(np.ones(40)) is design.gram()
+    d, U = design.eigh(s)
+    np.testing.assert_allclose((U * d) @ U.T, G, atol=1e-12 * np.abs(G).max())
+    assert numerical_rank(design.distinct, gram=design.gram()) == numerical_rank(X) == 6
+
+
+def test_row_design_with_repeats_trusts_the_given_groups():
+    M = np.arange(12.0).reshape(3, 4)
+    design = RowDesign.with_repeats(M[[0, 0, 2]], (np.array([0, 2]), np.array([0, 0, 1]),
+                                                   np.array([2, 1])))
+    np.testing.assert_array_equal(design.distinct, M[[0, 2]])
+    assert design.shape == (3, 4) and design.gram().shape == (2, 2)

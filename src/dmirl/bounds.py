@@ -64,9 +64,15 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ._typing import ArrayLike
-from ._validation import as_float_array
+from ._validation import as_float_array, check_finite
 from .credible import CredibleBound, PosteriorDraws, credible_bound, posterior_draws
-from .linalg import numerical_rank, rank_tolerance, repeated_rows, single_threaded_blas
+from .linalg import (
+    RowDesign,
+    numerical_rank,
+    rank_tolerance,
+    repeated_rows,
+    single_threaded_blas,
+)
 from .mdp import TabularMDP, feature_expectations, solve
 
 __all__ = [
@@ -168,14 +174,23 @@ def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: boo
     groups = repeated_rows(A)
     if groups is not None:
         first = groups[0]
-        rep = representation_weights(A[first], q, nonnegative_features)
+        rep = _distinct_representation(A[first], q, nonnegative_features)
         if rep.weights is None:
             return rep
         w = np.zeros(r)
         w[first] = rep.weights
         return Representation(rep.cost, w)
+    return _distinct_representation(A, q, nonnegative_features)
+
+
+def _distinct_representation(A: np.ndarray, q: np.ndarray, nonnegative_features: bool,
+                             eig: tuple[np.ndarray, np.ndarray] | None = None
+                             ) -> Representation:
+    """:func:`representation_weights` for distinct rows ``A (r, k)`` and a point ``q (k,)``;
+    ``eig``: the eigendecomposition of ``A A^T`` when already made."""
+    r = A.shape[0]
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
-    if _outside_row_space(A, q, scale):
+    if _outside_row_space(A, q, scale, eig):
         return Representation(np.inf, None)
     rows = A if nonnegative_features else np.vstack([A, -A])
     res = linprog(np.ones(rows.shape[0]), A_eq=rows.T / scale, b_eq=q / scale,
@@ -267,9 +282,16 @@ def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     groups = repeated_rows(A)
     if groups is not None:
         A = A[groups[0]]  # the hull of the distinct rows
+    return _in_distinct_hull(A, q)
+
+
+def _in_distinct_hull(A: np.ndarray, q: np.ndarray,
+                      eig: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+    """:func:`in_convex_hull` for distinct rows ``A (r, k)``; ``eig`` as for
+    :func:`_distinct_representation`."""
     r = A.shape[0]
     scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
-    if _outside_row_space(A, q, scale):
+    if _outside_row_space(A, q, scale, eig):
         return False  # the hull lies in the row space
     A_eq = np.vstack([A.T / scale, np.ones((1, r))])
     b_eq = np.concatenate([q / scale, [1.0]])
@@ -281,7 +303,8 @@ def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     raise RuntimeError(f"in_convex_hull: the LP solver failed ({res.message})")
 
 
-def _outside_row_space(A: np.ndarray, q: np.ndarray, scale: float) -> bool:
+def _outside_row_space(A: np.ndarray, q: np.ndarray, scale: float,
+                       eig: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Whether ``q (k,)`` is clearly outside the row space of a wide ``A (r, k)``.
 
     With more features than rows the LPs' ``k`` equalities in ``r`` unknowns are
@@ -292,13 +315,14 @@ def _outside_row_space(A: np.ndarray, q: np.ndarray, scale: float) -> bool:
     Only a distance above ``_SPAN_RTOL * scale * sqrt(k)`` counts: ten times the
     largest violation HiGHS's feasibility tolerance allows. A point whose
     representation would need directions weaker than the rank tolerance counts as
-    outside, as it does for the rank. Tall ``A`` goes to the LP directly.
+    outside, as it does for the rank. Tall ``A`` goes to the LP directly. ``eig``:
+    ``numpy.linalg.eigh(A A^T)`` when already made (:meth:`dmirl.linalg.RowDesign.eigh`).
     """
     r, k = A.shape
     if r >= k:
         return False
     with single_threaded_blas():  # threads only contend on shared cores
-        d, U = np.linalg.eigh(A @ A.T)
+        d, U = np.linalg.eigh(A @ A.T) if eig is None else eig
         keep = d > max(float(d[-1]), 0.0) * rank_tolerance(A.shape) ** 2
         if not keep.any():
             return bool(np.linalg.norm(q) > _SPAN_RTOL * scale * np.sqrt(k))
@@ -521,7 +545,9 @@ class BoundReport:
                  delta: float | None = None, groups: ArrayLike | None = None,
                  nonnegative_features: bool | None = False,
                  true_weights: ArrayLike | None = None, posterior: Any = None,
-                 n_samples: int = 1000, rng: Any = None) -> BoundReport:
+                 n_samples: int = 1000, rng: Any = None,
+                 design: RowDesign | None = None,
+                 policy: ArrayLike | None = None) -> BoundReport:
         """Evaluate the bounds for a fitted :class:`~dmirl.DMIRL`.
 
         Parameters
@@ -562,11 +588,26 @@ class BoundReport:
             Posterior samples behind the credible suboptimality bound.
         rng : Generator, int or None
             Seeds the posterior samples.
+        design : dmirl.linalg.RowDesign, optional
+            ``RowDesign(M)`` of this very ``M``, shared with the fit
+            (:meth:`dmirl.DMIRL.fit`): the repeated rows, the rank's Gram matrix
+            (with the estimator's ``scale_``) and the unscaled one of the row-space
+            tests are then made once for both. Made here when omitted; the report is
+            the same either way, to rounding.
+        policy : (S,) int array, optional
+            The optimal policy of ``mdp`` for the reward ``Phi @ coef_``
+            (``dmirl.solve``), when the caller has solved it already; solved here
+            when omitted.
         """
         coef = getattr(estimator, "coef_", None)
         if coef is None:
             raise ValueError("estimator: is not fitted (no coef_); call fit(M, v) first")
-        A = _as_M(M)
+        if isinstance(design, RowDesign) and design.shape == np.shape(M):
+            # every row of M is one of the design's distinct rows: check those
+            A = as_float_array(M, "M", ndim=2, finite=False)
+            check_finite(design.distinct, "M")
+        else:
+            A = _as_M(M)
         r, k = A.shape
         scores = as_float_array(v, "v", shape=(r,))
         if mdp.n_features != k or coef.shape != (k,):
@@ -574,10 +615,17 @@ class BoundReport:
                              f"and the estimator {coef.shape[0]} weights")
         if nonnegative_features is None:
             nonnegative_features = bool(np.all(A >= 0))
-        eps = float(np.abs(A @ coef - scores).max())
+        if design is None:
+            design = RowDesign(A)
+        elif not isinstance(design, RowDesign) or design.shape != A.shape:
+            raise ValueError(f"design: expected the dmirl.linalg.RowDesign of M (shape "
+                             f"{A.shape}), got {design!r}")
         # a trajectory scored again is one row for the LPs and the rank
-        repeats = repeated_rows(A)
-        distinct = A if repeats is None else A[repeats[0]]
+        repeats = design.repeats
+        distinct = design.distinct
+        fitted = distinct @ coef
+        eps = float(np.abs((fitted if repeats is None else fitted[repeats[1]])
+                           - scores).max())
         if delta is not None:
             delta, source = _nonneg_scalar(delta, "delta"), "given"
         else:
@@ -587,17 +635,23 @@ class BoundReport:
                 labels = np.arange(r) if repeats is None else repeats[1]
             delta = estimate_delta(scores, labels)
             source = "unknown" if delta is None else "repeats"
-        reward = np.asarray(mdp.features @ coef).ravel()
-        _, pol = solve(mdp, reward)
+        if policy is None:
+            _, pol = solve(mdp, np.asarray(mdp.features @ coef).ravel())
+        else:
+            pol = policy
         mu_hat = feature_expectations(mdp, pol)
-        a_hat = representation_cost(distinct, mu_hat, nonnegative_features)
-        hull = in_convex_hull(distinct, mu_hat)
+        # both row-space tests project with the eigendecomposition of one Gram matrix
+        eig = design.eigh() if distinct.shape[0] < k else None
+        q_hat = _as_point(mu_hat, k, "mu_hat")
+        a_hat = _distinct_representation(distinct, q_hat, nonnegative_features, eig).cost
+        hull = _in_distinct_hull(distinct, q_hat, eig)
         a_star = t_eval = t_sub = None
         if true_weights is not None:
             w_true = as_float_array(true_weights, "true_weights", shape=(k,))
             _, pol_star = solve(mdp, np.asarray(mdp.features @ w_true).ravel())
             mu_star = feature_expectations(mdp, pol_star)
-            a_star = representation_cost(distinct, mu_star, nonnegative_features)
+            a_star = _distinct_representation(distinct, _as_point(mu_star, k, "mu_star"),
+                                              nonnegative_features, eig).cost
             t_eval = float(abs(w_true @ mu_hat - coef @ mu_hat))
             t_sub = float(w_true @ mu_star - w_true @ mu_hat)
         ev = sub = None
@@ -605,8 +659,11 @@ class BoundReport:
             ev = _times(a_hat, delta + eps)
             sub = _times(a_hat + (1.0 if a_star is None else a_star), delta + eps)
         scale = getattr(estimator, "scale_", None)
-        scaled = distinct / scale if scale is not None and np.shape(scale) == (k,) else distinct
-        rank = numerical_rank(scaled)
+        if scale is None or np.shape(scale) != (k,):
+            scale = None
+        wide = distinct.shape[0] <= k  # else the rank's Gram matrix is M^T M (k, k)
+        rank = numerical_rank(distinct / scale if scale is not None and not wide else distinct,
+                              gram=design.gram(scale) if wide else None)
         mu_hat = np.array(mu_hat)
         mu_hat.setflags(write=False)
         draws = None

@@ -26,6 +26,7 @@ __all__ = [
     "psd_solve",
     "rank_tolerance",
     "repeated_rows",
+    "RowDesign",
     "single_threaded_blas",
     "transposed_product",
 ]
@@ -39,12 +40,15 @@ def rank_tolerance(shape: tuple) -> float:
     return float(np.sqrt(max(shape) * np.finfo(float).eps))
 
 
-def numerical_rank(M) -> int:
+def numerical_rank(M, *, gram: np.ndarray | None = None) -> int:
     """Numerical rank of ``M``: singular values above ``sigma_max * rank_tolerance``.
 
     Parameters
     ----------
     M : (r, k) array or scipy.sparse matrix
+    gram : (r, r) array, optional
+        ``M M^T`` when already made (e.g. :meth:`RowDesign.gram`), for a wide ``M``
+        (``r <= k``): then ``M`` is only read for its shape.
 
     Returns
     -------
@@ -60,6 +64,11 @@ def numerical_rank(M) -> int:
     """
     from threadpoolctl import threadpool_limits
 
+    if gram is not None and 0 < M.shape[0] <= M.shape[1]:
+        lam = np.linalg.eigvalsh(gram)
+        if lam[-1] <= 0:
+            return 0
+        return int(np.sum(lam > lam[-1] * rank_tolerance(M.shape) ** 2))
     A = M.toarray() if sp.issparse(M) else np.asarray(M, dtype=np.float64)
     if A.ndim != 2 or A.size == 0:
         return 0
@@ -242,3 +251,115 @@ def repeated_rows(M: np.ndarray, direction: np.ndarray | None = None
     rank[order] = np.arange(order.size)
     inverse = rank[inverse]
     return first[order], inverse, np.bincount(inverse, minlength=order.size)
+
+
+class RowDesign:
+    """The distinct rows of one ``M (r, k)`` and their Gram matrices, computed once.
+
+    A fit, its rank and its bound report all work on the distinct rows of the same
+    ``M`` (a trajectory scored by several judges is a repeated row, see
+    :func:`repeated_rows`) and on products ``X X^T`` of those rows; with a wide ``M``
+    (the expanded pool: ``k`` about 63,000) each product is the dominant cost, so this
+    object makes each at most once and hands it to every consumer
+    (:meth:`dmirl.DMIRL.fit`, :meth:`dmirl.DMIRLCV.fit`,
+    :meth:`dmirl.bounds.BoundReport.from_fit`, their ``design=`` keyword).
+
+    Parameters
+    ----------
+    M : (r, k) float64 ndarray
+        Kept by reference (not copied): it must not change while the design is used.
+
+    Use :meth:`with_repeats` when the groups are already known (from trajectory ids).
+
+    Attributes
+    ----------
+    M : (r, k) ndarray
+    repeats : (first (q,), inverse (r,), counts (q,)) or None
+        None when every row is distinct.
+    distinct : (q, k) ndarray
+        The distinct rows in order of first occurrence (``M`` itself when none repeats).
+    """
+
+    def __init__(self, M: np.ndarray) -> None:
+        self._set(M, repeated_rows(M))
+
+    @classmethod
+    def with_repeats(cls, M: np.ndarray,
+                     repeats: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> RowDesign:
+        """The design of ``M`` with its groups given, trusted, not recomputed.
+
+        Parameters
+        ----------
+        M : (r, k) float64 ndarray
+        repeats : (first (q,), inverse (r,), counts (q,)) or None
+            Exactly what :func:`repeated_rows` returns for ``M`` (groups of identical
+            rows in order of first occurrence; None when every row is distinct).
+
+        Returns
+        -------
+        RowDesign
+        """
+        design = cls.__new__(cls)
+        design._set(M, repeats)
+        return design
+
+    def _set(self, M: np.ndarray,
+             repeats: tuple[np.ndarray, np.ndarray, np.ndarray] | None) -> None:
+        self.M = M
+        self.repeats = repeats
+        self.distinct = M if repeats is None else M[repeats[0]]
+        self._grams: dict[bytes | None, np.ndarray] = {}
+        self._eighs: dict[bytes | None, tuple[np.ndarray, np.ndarray]] = {}
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(r, k)`` of ``M``."""
+        return (int(self.M.shape[0]), int(self.M.shape[1]))
+
+    def gram(self, scale: np.ndarray | None = None) -> np.ndarray:
+        """``X X^T`` of the distinct rows ``X = distinct / scale``, made once per ``scale``.
+
+        Parameters
+        ----------
+        scale : (k,) array, optional
+            A per-feature divisor (the estimators' ``scale_``); None or all ones: unscaled.
+
+        Returns
+        -------
+        G : (q, q) float64 ndarray
+            Read-only; shared by every caller with the same ``scale``.
+        """
+        s = None if scale is None else np.asarray(scale, dtype=np.float64)
+        if s is not None and bool(np.all(s == 1.0)):
+            s = None
+        key = None if s is None else s.tobytes()
+        G = self._grams.get(key)
+        if G is None:
+            X = self.distinct if s is None else self.distinct / s
+            with single_threaded_blas():  # one BLAS-3 product: threads only contend
+                G = X @ X.T
+            G.setflags(write=False)
+            self._grams[key] = G
+        return G
+
+    def eigh(self, scale: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The eigendecomposition of :meth:`gram`, made once per ``scale``.
+
+        Returns
+        -------
+        d : (q,) ndarray
+            Eigenvalues, ascending (``numpy.linalg.eigh``).
+        U : (q, q) ndarray
+            Orthonormal eigenvectors, column ``i`` for ``d[i]``. Both read-only.
+        """
+        G = self.gram(scale)
+        key = None if scale is None or bool(np.all(np.asarray(scale) == 1.0)) \
+            else np.asarray(scale, dtype=np.float64).tobytes()
+        eig = self._eighs.get(key)
+        if eig is None:
+            with single_threaded_blas():
+                d, U = np.linalg.eigh(G)
+            d.setflags(write=False)
+            U.setflags(write=False)
+            eig = self._eighs[key] = (d, U)
+        return eig

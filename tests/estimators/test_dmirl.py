@@ -524,3 +524,62 @@ def test_cv_leaves_a_trajectory_scored_several_times_out_whole():
             err += ((M[test] @ w - v[test]) ** 2).sum()
         brute.append(err / v.size)
     np.testing.assert_allclose(cv5.cv_mse_, brute, rtol=1e-8)
+
+
+def _wide_repeated(seed=0, q=12, k=300, reps=40):
+    """A wide M (reps rows of q distinct ones, k features) and noisy scores."""
+    rng = np.random.default_rng(seed)
+    X = rng.random((q, k))
+    ids = np.concatenate([np.arange(q), rng.integers(0, q, size=reps - q)])
+    M = X[ids]
+    v = M @ rng.normal(size=k) + 0.1 * rng.standard_normal(reps)
+    return M, v, rng.uniform(0.5, 2.0, size=k)
+
+
+@pytest.mark.parametrize("method", ["l2", "ridge", "linf"])
+@pytest.mark.parametrize("repeats", [True, False])
+@pytest.mark.parametrize("via_gram", [True, False])
+def test_fit_with_a_shared_design_equals_the_fit_without(method, repeats, via_gram,
+                                                          monkeypatch):
+    """RowDesign's Gram matrix (scaled, weighted by the repeats) stands in for the ones
+    the fit makes itself: the same weights, rank and residual to rounding."""
+    import dmirl.estimators.dmirl as module
+    from dmirl.linalg import RowDesign
+    if via_gram:  # the minimum-norm solve through the Gram matrix, as on a large pool
+        monkeypatch.setattr(module, "_QR_WORK", 0)
+    M, v, s = _wide_repeated()
+    if not repeats:
+        M, v = M[:12], v[:12]
+    kw = dict(method=method, feature_scale=s, warn_rank=False, alpha=0.01)
+    plain = DMIRL(**kw).fit(M, v)
+    design = RowDesign(M)
+    shared = DMIRL(**kw).fit(M, v, design=design)
+    assert (design.repeats is not None) == repeats and design._grams
+    np.testing.assert_allclose(shared.coef_, plain.coef_, rtol=1e-10,
+                               atol=1e-10 * np.abs(plain.coef_).max())
+    assert shared.rank_ == plain.rank_ == 12
+    assert shared.residual_ == pytest.approx(plain.residual_, rel=1e-10, abs=1e-12)
+
+
+@pytest.mark.parametrize("repeats", [True, False])
+def test_cv_with_a_shared_design_equals_the_cv_without(repeats):
+    from dmirl.linalg import RowDesign
+    M, v, s = _wide_repeated(seed=1)
+    if not repeats:
+        M, v = M[:12], v[:12]
+    plain = DMIRLCV(method="ridge", feature_scale=s).fit(M, v)
+    shared = DMIRLCV(method="ridge", feature_scale=s).fit(M, v, design=RowDesign(M))
+    np.testing.assert_allclose(shared.cv_mse_, plain.cv_mse_, rtol=1e-10)
+    np.testing.assert_allclose(shared.alphas_, plain.alphas_, rtol=1e-10)
+    assert shared.alpha_ == pytest.approx(plain.alpha_, rel=1e-10)
+    np.testing.assert_allclose(shared.coef_, plain.coef_, rtol=1e-10,
+                               atol=1e-10 * np.abs(plain.coef_).max())
+
+
+def test_a_design_of_another_m_is_refused():
+    from dmirl.linalg import RowDesign
+    M, v, _ = _wide_repeated()
+    with pytest.raises(ValueError, match="design: made for M of shape"):
+        DMIRL().fit(M, v, design=RowDesign(M[:20]))
+    with pytest.raises(TypeError, match="design: expected a dmirl.linalg.RowDesign"):
+        DMIRLCV().fit(M, v, design=M)

@@ -1,6 +1,7 @@
 """The live fit of the admin page, against dense linear algebra and value iteration."""
 
 import io
+import warnings
 
 import numpy as np
 import pytest
@@ -234,3 +235,45 @@ def test_default_refit_is_the_door_default_ridge_loo_on_a_wide_pool():
         dmirl.discounted_feature_sums(traj, Phi, GAMMA), v)
     np.testing.assert_allclose(res.coef, ref.coef_, rtol=1e-10)
     assert fit_live(mdp, traj, v, render=False, method="l2").method == "l2"
+
+
+@pytest.mark.parametrize("method", ["auto", "l2"])
+def test_refit_summary_on_a_wide_pool_equals_the_unshared_fit_and_report(method):
+    """The refit shares one RowDesign (groups from the trajectory ids, one Gram matrix)
+    between the fit and the bound report: the same weights and report as the estimator
+    and BoundReport.from_fit called alone, two ids with the same walk grouped too."""
+    from dmirl.bounds import BoundReport
+    from dmirl.estimators import recommended_estimator
+    from dmirl.judge.live import _design_from_ids, refit_summary
+
+    from dmirl.linalg import repeated_rows
+
+    rng = np.random.default_rng(6)
+    Phi = rng.random((H * W, 40))
+    mdp = dmirl.grid_mdp(H, W, Phi, GAMMA)
+    traj = dmirl.rollout(mdp, "random", 8, 10, rng=rng)
+    psi = dmirl.discounted_feature_sums(traj, Phi, GAMMA)
+    psi[7] = psi[2]  # the same walk under two ids
+    ids = np.array([0, 1, 2, 3, 4, 5, 6, 7, 0, 1, 7, 3, 0])
+    vals = psi[ids] @ rng.normal(size=40) + 0.1 * rng.standard_normal(ids.size)
+    # the unshared path groups rows by a random projection, which can miss a repeat
+    # (rounding differs by position in M); with this seed it finds all of them
+    assert all(repeated_rows(X)[0].size == 7 for X in (psi[ids], psi[ids] / Phi.std(axis=0)))
+    design = _design_from_ids(psi[ids], ids, psi)
+    assert design.repeats[0].tolist() == [0, 1, 2, 3, 4, 5, 6]
+    assert design.repeats[1].tolist() == [0, 1, 2, 3, 4, 5, 6, 2, 0, 1, 2, 3, 0]
+    study = _Study(mdp, psi, Phi @ rng.normal(size=40), np.zeros((H, W, 3), np.uint8))
+    s = refit_summary(study, ids, vals, method=method)["summary"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # rank deficiency, as the refit records
+        est = recommended_estimator(Phi, ids.size, method).fit(psi[ids], vals)
+    np.testing.assert_allclose(s["weights"], est.coef_, rtol=1e-10,
+                               atol=1e-10 * np.abs(est.coef_).max())
+    assert s["rank"] == est.rank_ and s["residual_inf"] == pytest.approx(est.residual_)
+    rep = BoundReport.from_fit(est, psi[ids], vals, mdp).to_dict()
+    assert rep["delta_source"] == s["bounds"]["delta_source"] == "repeats"
+    for key, value in rep.items():
+        if isinstance(value, float):
+            assert s["bounds"][key] == pytest.approx(value, rel=1e-9), key
+        elif not isinstance(value, list):
+            assert s["bounds"][key] == value, key

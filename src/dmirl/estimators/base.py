@@ -47,7 +47,8 @@ DEPRECATED = "deprecated"
 # -- M and the scores -------------------------------------------------------------------
 
 
-def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
+def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False,
+                    distinct: np.ndarray | None = None):
     """Validate ``M = X (r, k)`` and scores ``y (r,)`` for a score-based estimator.
 
     scikit-learn's conversions and checks (``validate_data``, which records
@@ -69,6 +70,9 @@ def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
     accept_sparse : bool
         Densify a scipy.sparse ``M`` (an estimator that works on ``M M^T``) instead
         of refusing it.
+    distinct : (q, k) array, optional
+        The distinct rows of ``M`` (a :class:`dmirl.linalg.RowDesign`'s): every row
+        of ``M`` is one of them, so only they are checked for finiteness.
 
     Returns
     -------
@@ -111,7 +115,7 @@ def validate_scored(estimator, X, y=None, reset=True, *, accept_sparse=False):
             raise ValueError(f"scores: got {np.shape(y)[0]} scores for "
                              f"{np.shape(X)[0]} trajectories (rows of M)") from None
         raise ValueError(f"M: {msg}") from None
-    check_finite(M, "M")
+    check_finite(M if distinct is None else distinct, "M")
     if v is not None:
         check_finite(v, "scores")
     return M, v

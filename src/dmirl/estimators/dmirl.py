@@ -21,7 +21,13 @@ from scipy.optimize import linprog
 from sklearn.base import BaseEstimator
 
 from .._validation import Hidden, InstanceOf, Interval, Options
-from ..linalg import numerical_rank, rank_tolerance, repeated_rows, single_threaded_blas
+from ..linalg import (
+    RowDesign,
+    numerical_rank,
+    rank_tolerance,
+    repeated_rows,
+    single_threaded_blas,
+)
 from ..scaling import FeatureScaler
 from .base import (
     DEPRECATED,
@@ -191,7 +197,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         self.feature_scale = feature_scale
 
     @fit_context
-    def fit(self, X, y) -> DMIRL:
+    def fit(self, X, y, *, design: RowDesign | None = None) -> DMIRL:
         """Fit ``w_hat`` to scores.
 
         Parameters
@@ -201,6 +207,11 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             :func:`dmirl.discounted_feature_sums`).
         y : (r,) array
             The judge's scores ``v``.
+        design : dmirl.linalg.RowDesign, optional
+            ``RowDesign(M)`` of this very ``X``, shared with other consumers of the
+            same ``M`` (the bound report, a cross-validation): its groups of repeated
+            rows and its Gram matrices are used instead of being made again. The
+            result is the same as without it, to rounding.
 
         Returns
         -------
@@ -210,54 +221,70 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         if self.method in _PENALISED and self.alpha == 0:
             raise ValueError(f"alpha: must be > 0 for method={self.method!r} (alpha = 0 "
                              "is least squares: use method='l2')")
-        M, v = validate_scored(self, X, y)
+        M, v = validate_scored(self, X, y, distinct=_design_rows(design, X))
+        _check_design(design, M)
         with single_threaded_blas():  # tiny BLAS calls: threads only contend
-            return self._fit(M, v, column_divisor(scaling, M))
+            return self._fit(M, v, column_divisor(scaling, M), design)
 
-    def _fit(self, M, v, scale):
+    def _fit(self, M, v, scale, design=None):
         r, k = M.shape
-        Ms = M / scale
         self.duality_gap_ = None
         self.n_iter_ = 1
         self.converged_ = True
         # A trajectory scored by several judges is a row repeated in M. For the
         # closed-form fits the repeats collapse exactly (same minimisers), so the
         # dense work scales with the distinct trajectories, not with the scores.
-        rows = repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
+        G = None  # the Gram matrix of the scaled distinct rows, when shared
+        if self.method in ("l2", "linf", "ridge") and design is not None:
+            rows = design.repeats
+            Ms = design.distinct / scale  # (q, k): only the distinct rows are scaled
+            if Ms.shape[0] <= k:  # wide: the rank and the solves work on X X^T (q, q)
+                G = design.gram(scale)
+        else:
+            Ms = M / scale
+            rows = repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
         if rows is None:
-            self.rank_ = numerical_rank(Ms)
+            self.rank_ = numerical_rank(Ms, gram=G)
+        distinct = design is not None
         if self.method == "l2":
             if rows is None:
-                w = _min_norm_lstsq(Ms, v)
+                w = _min_norm_lstsq(Ms, v, gram=G)
             else:
-                Mc, vc = _collapse_squares(Ms, v, rows)
-                self.rank_ = numerical_rank(Mc)
-                w = _min_norm_lstsq(Mc, vc)
+                Mc, vc = _collapse_squares(Ms, v, rows, distinct)
+                Kc = _weighted_gram(G, rows[2])
+                self.rank_ = numerical_rank(Mc, gram=Kc)
+                w = _min_norm_lstsq(Mc, vc, gram=Kc)
         elif self.method == "linf":
             if rows is None:
                 w = _chebyshev_fit(Ms, v)
             else:
-                Mc, vc = _collapse_extremes(Ms, v, rows)
-                self.rank_ = numerical_rank(Mc[: len(rows[0])])
+                Mc, vc = _collapse_extremes(Ms, v, rows, distinct)
+                self.rank_ = numerical_rank(Mc[: len(rows[0])], gram=G)
                 w = _chebyshev_fit(Mc, vc)
         elif self.method == "ridge":
             if rows is None:
-                w = ridge_dual(Ms, v, float(self.alpha))
+                w = ridge_dual(Ms, v, float(self.alpha), gram=G)
             else:
-                Mc, vc = _collapse_squares(Ms, v, rows)
-                self.rank_ = numerical_rank(Mc)
+                Mc, vc = _collapse_squares(Ms, v, rows, distinct)
+                Kc = _weighted_gram(G, rows[2])
+                self.rank_ = numerical_rank(Mc, gram=Kc)
                 # sum_i c_i (m_i w - vbar_i)^2 / (2 r): the rows scaled by sqrt(c_i q / r)
                 # keep ridge_dual's 1 / (2 q) normalisation equal to the original 1 / (2 r)
                 q = Mc.shape[0]
                 f = np.sqrt(q / r)
-                w = ridge_dual(Mc * f, vc * f, float(self.alpha))
+                w = ridge_dual(Mc * f, vc * f, float(self.alpha),
+                               gram=None if Kc is None else Kc * (f * f))
         elif self.method == "enet":
             w = self._fit_enet(Ms, v)
         else:
             w = self._fit_lasso(Ms, v, scale)
         self.coef_ = w / scale
         self.scale_ = scale
-        self.residual_ = float(np.abs(M @ self.coef_ - v).max())
+        if design is not None and design.repeats is not None:
+            fitted = (design.distinct @ self.coef_)[design.repeats[1]]
+        else:
+            fitted = M @ self.coef_
+        self.residual_ = float(np.abs(fitted - v).max())
         if self.warn_rank and self.method in ("l2", "linf") and self.rank_ < k:
             need = k - self.rank_
             warnings.warn(
@@ -422,7 +449,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         return np.geomspace(hi, hi * float(self.alpha_ratio), int(self.alphas))
 
     @fit_context
-    def fit(self, X, y):
+    def fit(self, X, y, *, design: RowDesign | None = None):
         """Choose ``alpha`` on the scores, then refit on all trajectories.
 
         Parameters
@@ -431,32 +458,54 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             ``M``.
         y : (r,) array
             The scores ``v``.
+        design : dmirl.linalg.RowDesign, optional
+            ``RowDesign(M)`` of this very ``X``: its repeated rows and Gram matrices
+            are used by the leave-one-out and by the refit (see :meth:`DMIRL.fit`).
 
         Returns
         -------
         self
         """
         scaling = _feature_scale(self)
-        M, v = validate_scored(self, X, y)
+        M, v = validate_scored(self, X, y, distinct=_design_rows(design, X))
+        _check_design(design, M)
         scale = column_divisor(scaling, M)
-        Ms = M / scale
+        r = M.shape[0]
         # A trajectory scored several times is left out whole: otherwise its other
         # scores stay in the training rows and the error left out looks too small.
-        rows = repeated_rows(Ms)
+        loo = self.cv is None and self.method == "ridge"
+        if design is not None and loo:
+            rows, Ms = design.repeats, None  # only the distinct rows are needed
+        else:
+            Ms = M / scale
+            rows = repeated_rows(Ms) if design is None else design.repeats
         with single_threaded_blas():  # tiny BLAS calls: threads only contend
-            if rows is not None and self.cv is None and self.method == "ridge":
+            if rows is not None and loo:
                 # leave-one-trajectory-out = leave-one-out on the collapsed rows (the
                 # count-weighted means, scaled by sqrt(q / r) to keep the 1 / (2 r)
                 # normalisation), plus the scores' spread within trajectories
-                Mc, vc = _collapse_squares(Ms, v, rows)
-                f = np.sqrt(Mc.shape[0] / Ms.shape[0])
+                if design is not None:
+                    Mc, vc = _collapse_squares(design.distinct / scale, v, rows, True)
+                else:
+                    Mc, vc = _collapse_squares(Ms, v, rows)
+                f = np.sqrt(Mc.shape[0] / r)
                 Mc, vc = Mc * f, vc * f
-                K = Mc @ Mc.T
+                if design is not None:
+                    K = _weighted_gram(design.gram(scale), rows[2]) * (f * f)
+                else:
+                    K = Mc @ Mc.T
                 alphas = self._grid(Mc, vc, K)
                 within = v - (vc / f / np.sqrt(rows[2]))[rows[1]]
-                mse = _ridge_loo_mse(K, vc, alphas) + float(within @ within) / Ms.shape[0]
+                mse = _ridge_loo_mse(K, vc, alphas) + float(within @ within) / r
             else:
-                K = Ms @ Ms.T
+                if Ms is None:  # design given, no repeated rows
+                    Ms = design.distinct / scale
+                if self.method != "ridge":
+                    K = None  # only ridge's grid uses it
+                elif design is not None and rows is None:
+                    K = design.gram(scale)
+                else:
+                    K = Ms @ Ms.T
                 alphas = self._grid(Ms, v, K)
                 if self.cv is None and self.method == "ridge":
                     mse = _ridge_loo_mse(K, v, alphas)
@@ -469,7 +518,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         est = self._base(self.alpha_, scaling)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ZeroWeightsWarning)
-            est.fit(M, v)
+            est.fit(M, v, design=design)
         self.best_estimator_ = est
         for name in ("coef_", "scale_", "residual_", "rank_", "duality_gap_",
                      "converged_", "n_iter_"):
@@ -541,45 +590,76 @@ def _ridge_loo_mse(K, v, alphas) -> np.ndarray:
     return (loo ** 2).mean(axis=1)
 
 
-def _collapse_squares(M, v, rows):
+def _design_rows(design: RowDesign | None, X: object) -> np.ndarray | None:
+    """The distinct rows of a plausible ``design`` of ``X`` (same shape), else None."""
+    if isinstance(design, RowDesign) and design.shape == np.shape(X):
+        return design.distinct
+    return None
+
+
+def _check_design(design: RowDesign | None, M: np.ndarray) -> None:
+    """Refuse a ``design`` that is not a :class:`~dmirl.linalg.RowDesign` of ``M``'s shape."""
+    if design is None:
+        return
+    if not isinstance(design, RowDesign):
+        raise TypeError(f"design: expected a dmirl.linalg.RowDesign, got "
+                        f"{type(design).__name__}")
+    if design.shape != M.shape:
+        raise ValueError(f"design: made for M of shape {design.shape}, but M has shape "
+                         f"{M.shape}")
+
+
+def _weighted_gram(G: np.ndarray | None, counts: np.ndarray) -> np.ndarray | None:
+    """``diag(sqrt c) G diag(sqrt c)``: the Gram matrix of the collapsed rows
+    ``sqrt(c_i) x_i`` (:func:`_collapse_squares`) from that of the ``x_i``; None stays None."""
+    if G is None:
+        return None
+    root = np.sqrt(counts)
+    return G * root[:, None] * root[None, :]
+
+
+def _collapse_squares(M, v, rows, distinct: bool = False):
     """Distinct rows for a sum of squares: ``sqrt(c_i) m_i`` and ``sqrt(c_i) vbar_i``.
 
     ``sum_j (m_i w - v_ij)^2 = c_i (m_i w - vbar_i)^2 + const`` for the ``c_i`` repeats
     of row ``m_i`` with mean score ``vbar_i``: the same minimisers, hence the same
-    minimum-norm solution, from q instead of r rows.
+    minimum-norm solution, from q instead of r rows. ``distinct``: ``M`` is already
+    the ``(q, k)`` distinct rows (``M[first]``).
     """
     first, inverse, counts = rows
     vbar = np.bincount(inverse, weights=v, minlength=counts.size) / counts
     root = np.sqrt(counts)
-    return M[first] * root[:, None], vbar * root
+    return (M if distinct else M[first]) * root[:, None], vbar * root
 
 
-def _collapse_extremes(M, v, rows):
+def _collapse_extremes(M, v, rows, distinct: bool = False):
     """Distinct rows for a maximum of ``|m_i w - v_ij|``: each with its lowest and highest
-    score (``max_j |m w - v_j| = max(|m w - min_j v_j|, |m w - max_j v_j|)``)."""
+    score (``max_j |m w - v_j| = max(|m w - min_j v_j|, |m w - max_j v_j|)``).
+    ``distinct``: ``M`` is already the distinct rows."""
     first, inverse, counts = rows
     lo = np.full(counts.size, np.inf)
     hi = np.full(counts.size, -np.inf)
     np.minimum.at(lo, inverse, v)
     np.maximum.at(hi, inverse, v)
-    Mq = M[first]
+    Mq = M if distinct else M[first]
     return np.vstack([Mq, Mq]), np.concatenate([lo, hi])
 
 
-def _min_norm_lstsq(M, v) -> np.ndarray:
+def _min_norm_lstsq(M, v, gram: np.ndarray | None = None) -> np.ndarray:
     """Minimum-norm least squares ``pinv(M) @ v`` (numpy's ``lstsq`` cut-off).
 
     For a wide ``M (r, k)``, ``k > r``: with ``M^T = Q R`` (thin QR, ``Q (k, r)``),
     ``M = R^T Q^T``; the minimum-norm solution lies in the range of ``Q`` and is
     ``Q z`` with ``z`` the minimum-norm solution of the ``r x r`` system ``R^T z = v``
     (an SVD of ``R``). This costs O(k r^2) instead of an SVD of the wide matrix.
+    ``gram``, ``M M^T`` when already made, is used where the Gram path is taken.
     """
     r, k = M.shape
     rcond = np.finfo(float).eps * max(r, k)
     if k <= r:
         return np.linalg.lstsq(M, v, rcond=rcond)[0]
     if k * r * r > _QR_WORK:
-        return _min_norm_by_gram(M, v)
+        return _min_norm_by_gram(M, v, gram)
     Q, R = scipy.linalg.qr(M.T, mode="economic", check_finite=False)
     return Q @ np.linalg.lstsq(R.T, v, rcond=rcond)[0]
 
@@ -590,16 +670,17 @@ def _min_norm_lstsq(M, v) -> np.ndarray:
 _QR_WORK = 2e9
 
 
-def _min_norm_by_gram(M, v) -> np.ndarray:
+def _min_norm_by_gram(M, v, gram: np.ndarray | None = None) -> np.ndarray:
     """``pinv(M) @ v = M^T G^+ v`` for a large wide ``M (r, k)``, ``G = M M^T (r, r)``.
 
     ``G^+`` keeps the directions :func:`~dmirl.linalg.numerical_rank` counts (singular
     values above ``sqrt(max(r, k) eps)`` times the largest), so weaker directions,
     which the rank already calls missing, carry no weight (the QR path's cut-off is
     ``max(r, k) eps``). One step of iterative refinement (semi-normal equations)
-    brings the residual to the QR's accuracy in the directions kept.
+    brings the residual to the QR's accuracy in the directions kept. ``gram`` is
+    ``G`` when already made.
     """
-    d, U = np.linalg.eigh(M @ M.T)
+    d, U = np.linalg.eigh(M @ M.T if gram is None else gram)
     keep = d > max(float(d[-1]), 0.0) * rank_tolerance(M.shape) ** 2
     if not keep.any():
         return np.zeros(M.shape[1])

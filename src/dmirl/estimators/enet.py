@@ -76,7 +76,7 @@ def _penalties(alpha, l1_ratio):
     return lam1, lam2
 
 
-def ridge_dual(X, y, alpha) -> np.ndarray:
+def ridge_dual(X, y, alpha, *, gram: np.ndarray | None = None) -> np.ndarray:
     """``argmin_w ||y - X w||^2 / (2 n) + alpha / 2 ||w||^2`` in the dual form.
 
     Parameters
@@ -84,6 +84,8 @@ def ridge_dual(X, y, alpha) -> np.ndarray:
     X : (n, p) ndarray
     y : (n,) ndarray
     alpha : float > 0
+    gram : (n, n) ndarray, optional
+        ``X X^T`` when already made (not modified).
 
     Returns
     -------
@@ -92,7 +94,7 @@ def ridge_dual(X, y, alpha) -> np.ndarray:
     """
     n = X.shape[0]
     with single_threaded_blas():
-        K = X @ X.T
+        K = X @ X.T if gram is None else np.array(gram, dtype=np.float64)
         K[np.diag_indices(n)] += n * float(alpha)
         u = scipy.linalg.solve(K, y, assume_a="pos")
         return X.T @ u

@@ -131,7 +131,8 @@ def recommend(n_features: int, n_scores: int, method: str = "auto",
 
 def recommended_estimator(features, n_scores: int, method: str = "auto", *,
                           feature_scale: str = "auto", states=None, cv=None, alpha=None,
-                          alphas=None, folds=None, l1_ratio: float = 0.5):
+                          alphas=None, folds=None, l1_ratio: float = 0.5,
+                          scale_cache: dict[tuple[str, int], np.ndarray] | None = None):
     """An unfitted estimator with the recommended defaults for these features.
 
     Parameters
@@ -155,6 +156,10 @@ def recommended_estimator(features, n_scores: int, method: str = "auto", *,
         ridge, 5 folds for the LASSO and the elastic net.
     l1_ratio : float
         The elastic net's L1 share.
+    scale_cache : dict, optional
+        A memo of measured divisors, read and filled here, keyed by the scaling's
+        name and ``id(features)``: a caller refitting on the same ``Phi`` (the judge
+        app, once per study) measures the scale once. Not used with ``states``.
 
     Returns
     -------
@@ -172,8 +177,16 @@ def recommended_estimator(features, n_scores: int, method: str = "auto", *,
         raise ValueError("alphas, folds: only with cross-validation (cv=True)")
     if folds is not None and not (isinstance(folds, numbers.Integral) and int(folds) >= 2):
         raise ValueError(f"folds: must be an integer >= 2, got {folds!r}")
-    scale = "none" if rec.feature_scale == "none" else \
-        _feature_scale(features, rec.feature_scale, states)
+    scale: str | np.ndarray
+    if rec.feature_scale == "none":
+        scale = "none"
+    elif scale_cache is not None and states is None:
+        key = (rec.feature_scale, id(features))
+        if key not in scale_cache:
+            scale_cache[key] = _feature_scale(features, rec.feature_scale)
+        scale = scale_cache[key]
+    else:
+        scale = _feature_scale(features, rec.feature_scale, states)
     if rec.cv:
         return DMIRLCV(method=rec.method, alphas=16 if alphas is None else
                        np.asarray(alphas, dtype=np.float64), cv=folds, l1_ratio=l1_ratio,

@@ -47,11 +47,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 
-from .._validation import as_float_array
+from .._validation import as_float_array, check_finite
 from ..bounds import BoundReport
 from ..estimators import DMIRL, DMIRLCV, recommend, recommended_estimator
 from ..evaluation import learning_score, linear_ceiling_reward, policy_score, random_policy
+from ..linalg import RowDesign, chunked_matmul, repeated_rows
 from ..mdp import GRID_ACTIONS, TabularMDP, grid_next_states, solve
 from ..trajectories import as_trajectory_set, discounted_feature_sums
 
@@ -207,7 +209,9 @@ def terrain_inputs(terrain, features: str = "small", cache_dir=None) -> dict:
 def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=None,
              true_reward=None, method: str = "auto", alpha: float = 1e-3,
              fit_number: int = 1, time_budget: float = 10.0, delta=None,
-             reference=None, render: bool = True, psi=None) -> LiveResult:
+             reference=None, render: bool = True, psi=None,
+             design: RowDesign | None = None,
+             scale_cache: dict[tuple[str, int], np.ndarray] | None = None) -> LiveResult:
     """Fit DM-IRL to the scores so far and report everything the admin page shows.
 
     Parameters
@@ -250,6 +254,15 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         ``M``), instead of computing them from ``trajectories``. Rows may
         repeat (one row per score of a trajectory scored several times): the
         bound report then estimates the judges' noise from the repeats.
+    design : dmirl.linalg.RowDesign, optional
+        ``RowDesign(psi)`` when the caller knows the repeated rows (e.g. from
+        trajectory ids, :meth:`~dmirl.linalg.RowDesign.with_repeats`); used when
+        every row is scored, made here otherwise. The fit and the bound report share
+        it: its Gram matrices are made once per refit.
+    scale_cache : dict, optional
+        A memo of the feature scales measured over ``mdp.features``
+        (:func:`~dmirl.estimators.recommended_estimator`'s ``scale_cache``), kept by
+        the caller across the refits of one study.
 
     Returns
     -------
@@ -260,7 +273,12 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         raise TypeError(f"mdp: expected a dmirl.TabularMDP, got {type(mdp).__name__}")
     S = mdp.n_states
     if psi is not None:
-        M_all = as_float_array(psi, "psi", ndim=2)
+        if design is not None and design.shape == np.shape(psi):
+            # every row of psi is one of the design's distinct rows: check those
+            M_all = as_float_array(psi, "psi", ndim=2, finite=False)
+            check_finite(design.distinct, "psi")
+        else:
+            M_all = as_float_array(psi, "psi", ndim=2)
         if M_all.shape[1] != mdp.n_features:
             raise ValueError(f"psi: has {M_all.shape[1]} columns, but the MDP has "
                              f"{mdp.n_features} features")
@@ -307,19 +325,21 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     v = v_all[scored]
     t = time.perf_counter()
     if psi is not None:
-        M = M_all[scored]
+        M = M_all if n == n_traj else M_all[scored]  # no copy when every row is scored
     else:
         M = discounted_feature_sums(traj.subset(scored), mdp.features, mdp.gamma)
+    if design is None or psi is None or n != n_traj or design.shape != M.shape:
+        design = RowDesign(M)  # the repeated rows and Gram matrices, once per refit
     # the same defaults as dmirl learn (dmirl.estimators.recommended): the feature scale
     # from Phi's states; with more features than scores, ridge with alpha by leave-one-out
     rec = recommend(mdp.n_features, n, method)
     est = recommended_estimator(mdp.features, n, method,
                                 alpha=alpha if rec.method in ("lasso", "ridge", "enet")
-                                and not rec.cv else None)
+                                and not rec.cv else None, scale_cache=scale_cache)
     method = rec.method
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        est.fit(M, v)
+        est.fit(M, v, design=design)
     notes = [str(w.message) for w in caught]
     if np.ptp(v) <= 1e-12 * max(1.0, float(np.abs(v).max())):
         notes.append(f"all {n} scores are equal ({v[0]:.6g}): they carry no information "
@@ -327,7 +347,10 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
     timings["fit"] = time.perf_counter() - t
 
     t = time.perf_counter()
-    reward = est.reward(mdp.features)
+    # Phi was checked when the MDP was made; a float32 pool is read in blocks, never
+    # upcast whole (est.reward would check and upcast 63,056 columns again)
+    reward = chunked_matmul(mdp.features, est.coef_) if not sp.issparse(mdp.features) \
+        else est.reward(mdp.features)
     _, policy = solve(mdp, reward)
     timings["policy"] = time.perf_counter() - t
 
@@ -351,7 +374,8 @@ def fit_live(mdp: TabularMDP, trajectories, scores, *, grid_shape=None, image=No
         t = time.perf_counter()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            bounds = BoundReport.from_fit(est, M, v, mdp, delta=delta)
+            bounds = BoundReport.from_fit(est, M, v, mdp, delta=delta, design=design,
+                                          policy=policy)
         notes.extend(str(w.message) for w in caught)
         timings["bounds"] = time.perf_counter() - t
     else:
@@ -459,7 +483,10 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
         ax.set_title(title, fontsize=9)
     fig.tight_layout(pad=0.3)
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05)
+    # zlib's fastest level: encoding the aerial image at the default level 6 takes
+    # about as long as drawing the figure, for a file only about 8% smaller
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05,
+                pil_kwargs={"compress_level": 1})
     return buf.getvalue()
 
 
@@ -471,6 +498,29 @@ def _study_cache(study) -> dict:
         return _STUDY_CACHE.setdefault(study, {})
     except TypeError:  # not weak-referenceable: no caching
         return {}
+
+
+def _design_from_ids(M: np.ndarray, trajectory: np.ndarray, psi: np.ndarray) -> RowDesign:
+    """``RowDesign(M)`` for ``M = psi[trajectory] (m, k)``, its groups read off the ids.
+
+    Scores of one trajectory are identical rows; two different trajectories may still
+    have identical ``psi`` rows (the same walk twice), so the rows of the distinct ids
+    are grouped too (:func:`dmirl.linalg.repeated_rows` on ``q`` rows, not ``m``), and
+    the groups are exactly those :func:`~dmirl.linalg.repeated_rows` finds for ``M``:
+    in order of first occurrence.
+    """
+    _, first, inverse = np.unique(trajectory, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")  # distinct ids by first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    first, inverse = first[order], rank[inverse.ravel()]
+    same = repeated_rows(psi[trajectory[first]])
+    if same is not None:  # ids with identical rows: one group each
+        first, inverse = first[same[0]], same[1][inverse]
+    if first.size == trajectory.size:
+        return RowDesign.with_repeats(M, None)
+    return RowDesign.with_repeats(M, (first, inverse,
+                                      np.bincount(inverse, minlength=first.size)))
 
 
 def refit_summary(study, trajectory, values, *, method: str = "auto", alpha: float = 1e-3,
@@ -525,11 +575,14 @@ def refit_summary(study, trajectory, values, *, method: str = "auto", alpha: flo
         cache["reference"] = study_reference(mdp, true_reward)
     grid = getattr(study, "grid_shape", (study.height, study.width))
     cells = None if grid is None else int(grid[0]) * int(grid[1])
-    res = fit_live(mdp, None, v, psi=psi[t] if t.size else np.zeros((0, psi.shape[1])),
+    M = psi[t] if t.size else np.zeros((0, psi.shape[1]))
+    design = _design_from_ids(M, t, psi) if t.size else None
+    res = fit_live(mdp, None, v, psi=M, design=design,
                    grid_shape=grid if cells == mdp.n_states else None, image=cache["image"],
                    true_reward=true_reward, method=method, alpha=alpha,
                    fit_number=fit_number, time_budget=time_budget, delta=delta,
-                   reference=cache.get("reference"))
+                   reference=cache.get("reference"),
+                   scale_cache=cache.setdefault("scales", {}))
     d = res.to_dict()
     fitted = res.status == "ok"
     png = res.png
@@ -553,6 +606,7 @@ def refit_summary(study, trajectory, values, *, method: str = "auto", alpha: flo
     }
     if fitted and t.size:  # predicted against given scores (the latest 2000), any study
         last = slice(max(0, t.size - 2000), None)
-        summary["predicted"] = [float(x) for x in est.predict(psi[t[last]])]
+        ids, where = np.unique(t[last], return_inverse=True)  # each trajectory once
+        summary["predicted"] = [float(x) for x in est.predict(psi[ids])[where.ravel()]]
         summary["given"] = [float(x) for x in v[last]]
     return {"summary": summary, "png": png, "model": est}
