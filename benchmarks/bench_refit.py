@@ -20,6 +20,7 @@ import io
 import os
 import statistics
 import time
+import warnings
 
 import numpy as np
 
@@ -85,7 +86,9 @@ def main(argv=None):
             stages.setdefault(k, []).append(v)
         peer = clone(out["model"])  # the refit's own estimator, fitted alone
         t0 = time.perf_counter()
-        peer.fit(study.psi[ids], values)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # rank deficiency: the refit records it too
+            peer.fit(study.psi[ids], values)
         fits.append(time.perf_counter() - t0)
     S, k = study.mdp.features.shape
     mt, mf = statistics.median(totals), statistics.median(fits)

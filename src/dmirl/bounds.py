@@ -638,7 +638,7 @@ class BoundReport:
         if policy is None:
             _, pol = solve(mdp, np.asarray(mdp.features @ coef).ravel())
         else:
-            pol = policy
+            pol = np.asarray(policy)
         mu_hat = feature_expectations(mdp, pol)
         # both row-space tests project with the eigendecomposition of one Gram matrix
         eig = design.eigh() if distinct.shape[0] < k else None

@@ -92,3 +92,27 @@ def test_admin_page_shows_icc_and_alpha_with_intervals_in_a_browser(tmp_path, tm
     lo, hi = agreement["alpha_ci"]
     assert f"{format_stat(agreement['alpha'])} [{format_stat(lo)}, {format_stat(hi)}]" in text
     assert "Krippendorff's alpha, ordinal" in text and "e-16" not in text
+
+
+def test_agreement_is_reused_while_the_scores_are_the_same(monkeypatch):
+    """A refit for another calibration sees the same raw scores: the agreement
+    statistics (the slowest part of a refit's bookkeeping) are not computed again."""
+    import dmirl.ratings as ratings
+    from dmirl.judge.snapshot import Snapshot
+
+    calls = []
+    real = ratings.agreement_summary
+    monkeypatch.setattr(ratings, "agreement_summary",
+                        lambda r: calls.append(1) or real(r))
+    rng = np.random.default_rng(0)
+    judge, item = np.repeat(np.arange(3), 6), np.tile(np.arange(6), 3)
+    value = rng.uniform(0, 10, 18)
+    snap = Snapshot(judge, item, value, np.full(18, np.nan), counter=1)
+    first = agreement_of(snap)
+    first["judges"] = "changed by the caller"  # callers get copies
+    again = agreement_of(Snapshot(judge, item, value.copy(), np.full(18, np.nan), counter=2))
+    assert len(calls) == 1 and again["judges"] != "changed by the caller"
+    assert again == agreement_of(snap)
+    value[0] += 1.0
+    agreement_of(Snapshot(judge, item, value, np.full(18, np.nan), counter=3))
+    assert len(calls) == 2

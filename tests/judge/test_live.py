@@ -245,7 +245,6 @@ def test_refit_summary_on_a_wide_pool_equals_the_unshared_fit_and_report(method)
     from dmirl.bounds import BoundReport
     from dmirl.estimators import recommended_estimator
     from dmirl.judge.live import _design_from_ids, refit_summary
-
     from dmirl.linalg import repeated_rows
 
     rng = np.random.default_rng(6)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numbers
 import warnings
+from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -234,18 +235,69 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         # A trajectory scored by several judges is a row repeated in M. For the
         # closed-form fits the repeats collapse exactly (same minimisers), so the
         # dense work scales with the distinct trajectories, not with the scores.
-        G = None  # the Gram matrix of the scaled distinct rows, when shared
-        if self.method in ("l2", "linf", "ridge") and design is not None:
-            rows = design.repeats
-            Ms = design.distinct / scale  # (q, k): only the distinct rows are scaled
-            if Ms.shape[0] <= k:  # wide: the rank and the solves work on X X^T (q, q)
-                G = design.gram(scale)
+        closed = self.method in ("l2", "linf", "ridge")
+        Ms = None
+        if closed and design is not None:
+            q = design.distinct.shape[0]
+            if self.method != "linf" and q <= k:  # wide: everything from X X^T (q, q)
+                w = self._fit_shared(design, v, scale)
+            else:  # only the distinct rows are scaled
+                w = self._fit_closed(M, design.distinct / scale, v, design.repeats,
+                                     design.gram(scale) if q <= k else None, True)
+        elif closed:
+            Ms = M / scale
+            w = self._fit_closed(M, Ms, v, repeated_rows(Ms), None, False)
         else:
             Ms = M / scale
-            rows = repeated_rows(Ms) if self.method in ("l2", "linf", "ridge") else None
+            self.rank_ = numerical_rank(Ms)
+            w = self._fit_enet(Ms, v) if self.method == "enet" else \
+                self._fit_lasso(Ms, v, scale)
+        self.coef_ = w / scale
+        self.scale_ = scale
+        if design is not None and design.repeats is not None:
+            fitted = (design.distinct @ self.coef_)[design.repeats[1]]
+        else:
+            fitted = M @ self.coef_
+        self.residual_ = float(np.abs(fitted - v).max())
+        self._warn(M, v, w, Ms if self.method in ("lasso", "enet") else None)
+        return self
+
+    def _fit_shared(self, design: RowDesign, v: np.ndarray, scale: np.ndarray) -> np.ndarray:
+        """l2 or ridge from a wide design's Gram matrix (q <= k), on the scaled units.
+
+        The collapsed rows ``sqrt(c_i) x_i / s`` (:func:`_collapse_squares`) are never
+        formed: their products are ``X^T (sqrt(c) z) / s`` and ``sqrt(c) (X (w / s))``
+        with ``X = design.distinct`` (q, k), and their Gram matrix is the design's,
+        weighted (:func:`_weighted_gram`).
+        """
+        X, rows = design.distinct, design.repeats
+        q, k = X.shape
+        G = design.gram(scale)
+        if rows is None:
+            vc, root, Kc = v, None, G
+        else:
+            vc, root = _collapsed_scores(v, rows)
+            Kc = _weighted_gram(G, rows[2])
+        self.rank_ = numerical_rank(X, gram=Kc)
+        if self.method == "l2":
+            if k * q * q > _QR_WORK:
+                return _min_norm_by_gram(X, vc, Kc, row_weight=root, scale=scale)
+            Mc = X / scale if root is None else (X / scale) * root[:, None]
+            return _min_norm_lstsq(Mc, vc, gram=Kc)
+        # ridge: as ridge_dual on the rows scaled by sqrt(q / r) (see _fit)
+        f = 1.0 if rows is None else float(np.sqrt(q / v.size))
+        K = Kc * (f * f)
+        K[np.diag_indices(q)] += q * float(self.alpha)
+        u = scipy.linalg.solve(K, vc * f, assume_a="pos")
+        z = u * f if root is None else u * (f * root)
+        return (X.T @ z) / scale
+
+    def _fit_closed(self, M, Ms, v, rows, G, distinct):
+        """l2, linf or ridge on ``Ms`` (the scaled rows, or the distinct ones when
+        ``distinct``), collapsing the repeated ``rows``; ``G``: Ms's Gram, if shared."""
+        r = M.shape[0]
         if rows is None:
             self.rank_ = numerical_rank(Ms, gram=G)
-        distinct = design is not None
         if self.method == "l2":
             if rows is None:
                 w = _min_norm_lstsq(Ms, v, gram=G)
@@ -274,17 +326,12 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                 f = np.sqrt(q / r)
                 w = ridge_dual(Mc * f, vc * f, float(self.alpha),
                                gram=None if Kc is None else Kc * (f * f))
-        elif self.method == "enet":
-            w = self._fit_enet(Ms, v)
-        else:
-            w = self._fit_lasso(Ms, v, scale)
-        self.coef_ = w / scale
-        self.scale_ = scale
-        if design is not None and design.repeats is not None:
-            fitted = (design.distinct @ self.coef_)[design.repeats[1]]
-        else:
-            fitted = M @ self.coef_
-        self.residual_ = float(np.abs(fitted - v).max())
+        return w
+
+    def _warn(self, M, v, w, Ms=None):
+        """The rank-deficiency and all-zero-weights warnings of a fit (``w`` and ``Ms``,
+        the penalised fits' scaled M, in the scaled units)."""
+        r, k = M.shape
         if self.warn_rank and self.method in ("l2", "linf") and self.rank_ < k:
             need = k - self.rank_
             warnings.warn(
@@ -292,7 +339,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                 f"from these {r} trajectories (the minimum-norm / an arbitrary optimal "
                 f"solution is returned). Score at least {need} more trajectories with "
                 "linearly independent discounted feature sums, or use method='lasso'.",
-                RankDeficiencyWarning, stacklevel=4)
+                RankDeficiencyWarning, stacklevel=5)
         if self.method in ("lasso", "enet") and not np.any(w):
             l1 = 1.0 if self.method == "lasso" else float(self.l1_ratio)
             amax = _alpha_max(Ms, v) / l1 if l1 > 0 else np.inf
@@ -302,8 +349,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                     f"the largest useful alpha is ||M^T v||_inf / r"
                     + ("" if l1 == 1 else " / l1_ratio")
                     + f" = {amax:.4g} for these scores (in the scaled units): choose "
-                    "alpha below it", ZeroWeightsWarning, stacklevel=4)
-        return self
+                    "alpha below it", ZeroWeightsWarning, stacklevel=5)
 
     def _fit_lasso(self, Ms, v, scale):
         r, k = Ms.shape
@@ -484,21 +530,21 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                 # leave-one-trajectory-out = leave-one-out on the collapsed rows (the
                 # count-weighted means, scaled by sqrt(q / r) to keep the 1 / (2 r)
                 # normalisation), plus the scores' spread within trajectories
-                if design is not None:
-                    Mc, vc = _collapse_squares(design.distinct / scale, v, rows, True)
+                f = np.sqrt(rows[0].size / r)
+                if design is not None:  # the collapsed rows are not needed, their Gram is
+                    vc = _collapsed_scores(v, rows)[0] * f
+                    K = _weighted_gram(design.gram(scale), rows[2]) * (f * f)
+                    Mc = design.distinct  # ridge's grid reads only its shape (q, k)
                 else:
                     Mc, vc = _collapse_squares(Ms, v, rows)
-                f = np.sqrt(Mc.shape[0] / r)
-                Mc, vc = Mc * f, vc * f
-                if design is not None:
-                    K = _weighted_gram(design.gram(scale), rows[2]) * (f * f)
-                else:
+                    Mc, vc = Mc * f, vc * f
                     K = Mc @ Mc.T
                 alphas = self._grid(Mc, vc, K)
                 within = v - (vc / f / np.sqrt(rows[2]))[rows[1]]
                 mse = _ridge_loo_mse(K, vc, alphas) + float(within @ within) / r
             else:
                 if Ms is None:  # design given, no repeated rows
+                    assert design is not None
                     Ms = design.distinct / scale
                 if self.method != "ridge":
                     K = None  # only ridge's grid uses it
@@ -590,7 +636,7 @@ def _ridge_loo_mse(K, v, alphas) -> np.ndarray:
     return (loo ** 2).mean(axis=1)
 
 
-def _design_rows(design: RowDesign | None, X: object) -> np.ndarray | None:
+def _design_rows(design: RowDesign | None, X: Any) -> np.ndarray | None:
     """The distinct rows of a plausible ``design`` of ``X`` (same shape), else None."""
     if isinstance(design, RowDesign) and design.shape == np.shape(X):
         return design.distinct
@@ -618,6 +664,16 @@ def _weighted_gram(G: np.ndarray | None, counts: np.ndarray) -> np.ndarray | Non
     return G * root[:, None] * root[None, :]
 
 
+def _collapsed_scores(v: np.ndarray, rows: tuple[np.ndarray, np.ndarray, np.ndarray]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """``sqrt(c_i) vbar_i`` (q,) and ``sqrt(c_i)`` (q,): :func:`_collapse_squares`'s
+    scores and row weights, without the rows."""
+    _, inverse, counts = rows
+    vbar = np.bincount(inverse, weights=v, minlength=counts.size) / counts
+    root = np.sqrt(counts)
+    return vbar * root, root
+
+
 def _collapse_squares(M, v, rows, distinct: bool = False):
     """Distinct rows for a sum of squares: ``sqrt(c_i) m_i`` and ``sqrt(c_i) vbar_i``.
 
@@ -626,10 +682,8 @@ def _collapse_squares(M, v, rows, distinct: bool = False):
     minimum-norm solution, from q instead of r rows. ``distinct``: ``M`` is already
     the ``(q, k)`` distinct rows (``M[first]``).
     """
-    first, inverse, counts = rows
-    vbar = np.bincount(inverse, weights=v, minlength=counts.size) / counts
-    root = np.sqrt(counts)
-    return (M if distinct else M[first]) * root[:, None], vbar * root
+    vc, root = _collapsed_scores(v, rows)
+    return (M if distinct else M[rows[0]]) * root[:, None], vc
 
 
 def _collapse_extremes(M, v, rows, distinct: bool = False):
@@ -670,7 +724,9 @@ def _min_norm_lstsq(M, v, gram: np.ndarray | None = None) -> np.ndarray:
 _QR_WORK = 2e9
 
 
-def _min_norm_by_gram(M, v, gram: np.ndarray | None = None) -> np.ndarray:
+def _min_norm_by_gram(M, v, gram: np.ndarray | None = None,
+                      row_weight: np.ndarray | None = None,
+                      scale: np.ndarray | None = None) -> np.ndarray:
     """``pinv(M) @ v = M^T G^+ v`` for a large wide ``M (r, k)``, ``G = M M^T (r, r)``.
 
     ``G^+`` keeps the directions :func:`~dmirl.linalg.numerical_rank` counts (singular
@@ -678,8 +734,20 @@ def _min_norm_by_gram(M, v, gram: np.ndarray | None = None) -> np.ndarray:
     which the rank already calls missing, carry no weight (the QR path's cut-off is
     ``max(r, k) eps``). One step of iterative refinement (semi-normal equations)
     brings the residual to the QR's accuracy in the directions kept. ``gram`` is
-    ``G`` when already made.
+    ``G`` when already made. ``row_weight (r,)`` and ``scale (k,)``: the matrix is
+    ``diag(row_weight) M diag(1 / scale)``, applied without forming it (``gram`` is
+    then required, and is that matrix's).
     """
+    a, s = row_weight, scale
+
+    def times(w):  # the matrix times w (k,)
+        out = M @ (w if s is None else w / s)
+        return out if a is None else a * out
+
+    def transposed(z):  # the matrix transposed times z (r,)
+        out = M.T @ (z if a is None else a * z)
+        return out if s is None else out / s
+
     d, U = np.linalg.eigh(M @ M.T if gram is None else gram)
     keep = d > max(float(d[-1]), 0.0) * rank_tolerance(M.shape) ** 2
     if not keep.any():
@@ -688,10 +756,10 @@ def _min_norm_by_gram(M, v, gram: np.ndarray | None = None) -> np.ndarray:
     Ud = Uk / d[keep]
 
     def solve(rhs):
-        return M.T @ (Ud @ (Uk.T @ rhs))
+        return transposed(Ud @ (Uk.T @ rhs))
 
     w = solve(v)
-    return w + solve(v - M @ w)
+    return w + solve(v - times(w))
 
 
 def _alpha_max(M, v) -> float:

@@ -7,7 +7,10 @@ calibrated values and agreement statistics off it (:mod:`dmirl.ratings`).
 
 from __future__ import annotations
 
+import copy
+import hashlib
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -75,14 +78,34 @@ def calibrated_values(snap: Snapshot, mode: str, scale=None):
                             items=snap.trajectory)
 
 
+#: The latest ``(digest of the scores, agreement)``: a refit whose scores did not change
+#: (another calibration chosen) reuses it.
+_LATEST_AGREEMENT: list[tuple[bytes, dict[str, Any]]] = []
+
+
 def agreement_of(snap: Snapshot) -> dict:
     """:func:`dmirl.ratings.agreement_summary` of the snapshot (a judge's repeats averaged;
-    the bootstrap seeded, so the same scores give the same intervals)."""
+    the bootstrap seeded, so the same scores give the same intervals).
+
+    The statistics depend on the raw scores only, so the latest result is kept and
+    returned again (a copy) while the ``(judge, trajectory, value)`` rows are the same.
+    """
     from ..ratings import agreement_summary, ratings_from_rows
 
     if snap.value.size == 0:
         return {"judges": [], "alpha": None, "alpha_ci": None, "alpha_note": "no scores yet",
                 "icc_reml": None, "icc_reml_note": "no scores yet", "icc": None,
                 "icc_note": "", "warnings": []}
+    digest = hashlib.sha256()
+    for a in (snap.judge, snap.trajectory, snap.value):
+        arr = np.ascontiguousarray(a)
+        digest.update(f"{arr.dtype.str}{arr.shape}".encode())
+        digest.update(arr.tobytes())
+    key = digest.digest()
+    latest = _LATEST_AGREEMENT[0] if _LATEST_AGREEMENT else None
+    if latest is not None and latest[0] == key:
+        return copy.deepcopy(latest[1])
     rows = zip(snap.judge.tolist(), snap.trajectory.tolist(), snap.value.tolist())
-    return agreement_summary(ratings_from_rows(rows, duplicates="mean"))
+    out = agreement_summary(ratings_from_rows(rows, duplicates="mean"))
+    _LATEST_AGREEMENT[:] = [(key, copy.deepcopy(out))]
+    return out
