@@ -617,15 +617,18 @@ class BoundReport:
             nonnegative_features = bool(np.all(A >= 0))
         if design is None:
             design = RowDesign(A)
+            fitted = A @ coef
         elif not isinstance(design, RowDesign) or design.shape != A.shape:
             raise ValueError(f"design: expected the dmirl.linalg.RowDesign of M (shape "
                              f"{A.shape}), got {design!r}")
+        else:  # one product per distinct row
+            fitted = design.distinct @ coef
+            if design.repeats is not None:
+                fitted = fitted[design.repeats[1]]
+        eps = float(np.abs(fitted - scores).max())
         # a trajectory scored again is one row for the LPs and the rank
         repeats = design.repeats
         distinct = design.distinct
-        fitted = distinct @ coef
-        eps = float(np.abs((fitted if repeats is None else fitted[repeats[1]])
-                           - scores).max())
         if delta is not None:
             delta, source = _nonneg_scalar(delta, "delta"), "given"
         else:

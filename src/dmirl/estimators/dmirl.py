@@ -273,11 +273,12 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         X, rows = design.distinct, design.repeats
         q, k = X.shape
         G = design.gram(scale)
-        if rows is None:
-            vc, root, Kc = v, None, G
-        else:
+        root: np.ndarray | None = None
+        Kc: np.ndarray = G
+        vc = v
+        if rows is not None:
             vc, root = _collapsed_scores(v, rows)
-            Kc = _weighted_gram(G, rows[2])
+            Kc = G * root[:, None] * root[None, :]  # _weighted_gram
         self.rank_ = numerical_rank(X, gram=Kc)
         if self.method == "l2":
             if k * q * q > _QR_WORK:
