@@ -184,12 +184,14 @@ def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: boo
 
 
 def _distinct_representation(A: np.ndarray, q: np.ndarray, nonnegative_features: bool,
-                             eig: tuple[np.ndarray, np.ndarray] | None = None
-                             ) -> Representation:
+                             eig: tuple[np.ndarray, np.ndarray] | None = None,
+                             a_max: float | None = None) -> Representation:
     """:func:`representation_weights` for distinct rows ``A (r, k)`` and a point ``q (k,)``;
-    ``eig``: the eigendecomposition of ``A A^T`` when already made."""
+    ``eig``: the eigendecomposition of ``A A^T`` and ``a_max`` the largest ``|A_ij|``,
+    when already made."""
     r = A.shape[0]
-    scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    a_max = float(np.abs(A).max()) if a_max is None else a_max
+    scale = max(1.0, float(np.abs(q).max()), a_max)
     if _outside_row_space(A, q, scale, eig):
         return Representation(np.inf, None)
     rows = A if nonnegative_features else np.vstack([A, -A])
@@ -286,11 +288,13 @@ def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
 
 
 def _in_distinct_hull(A: np.ndarray, q: np.ndarray,
-                      eig: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
+                      eig: tuple[np.ndarray, np.ndarray] | None = None,
+                      a_max: float | None = None) -> bool:
     """:func:`in_convex_hull` for distinct rows ``A (r, k)``; ``eig`` as for
     :func:`_distinct_representation`."""
     r = A.shape[0]
-    scale = max(1.0, float(np.abs(q).max()), float(np.abs(A).max()))
+    a_max = float(np.abs(A).max()) if a_max is None else a_max
+    scale = max(1.0, float(np.abs(q).max()), a_max)
     if _outside_row_space(A, q, scale, eig):
         return False  # the hull lies in the row space
     A_eq = np.vstack([A.T / scale, np.ones((1, r))])
@@ -646,15 +650,17 @@ class BoundReport:
         # both row-space tests project with the eigendecomposition of one Gram matrix
         eig = design.eigh() if distinct.shape[0] < k else None
         q_hat = _as_point(mu_hat, k, "mu_hat")
-        a_hat = _distinct_representation(distinct, q_hat, nonnegative_features, eig).cost
-        hull = _in_distinct_hull(distinct, q_hat, eig)
+        a_max = float(np.abs(distinct).max())
+        a_hat = _distinct_representation(distinct, q_hat, nonnegative_features, eig,
+                                         a_max).cost
+        hull = _in_distinct_hull(distinct, q_hat, eig, a_max)
         a_star = t_eval = t_sub = None
         if true_weights is not None:
             w_true = as_float_array(true_weights, "true_weights", shape=(k,))
             _, pol_star = solve(mdp, np.asarray(mdp.features @ w_true).ravel())
             mu_star = feature_expectations(mdp, pol_star)
             a_star = _distinct_representation(distinct, _as_point(mu_star, k, "mu_star"),
-                                              nonnegative_features, eig).cost
+                                              nonnegative_features, eig, a_max).cost
             t_eval = float(abs(w_true @ mu_hat - coef @ mu_hat))
             t_sub = float(w_true @ mu_star - w_true @ mu_hat)
         ev = sub = None
