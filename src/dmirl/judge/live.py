@@ -483,8 +483,8 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
         ax.set_title(title, fontsize=9)
     fig.tight_layout(pad=0.3)
     buf = io.BytesIO()
-    # zlib's fastest level: encoding the aerial image at the default level 6 takes
-    # about as long as drawing the figure, for a file only about 8% smaller
+    # zlib's fastest level: the aerial image compresses only a little better at the
+    # default level, at several times the encoding time
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05,
                 pil_kwargs={"compress_level": 1})
     return buf.getvalue()
