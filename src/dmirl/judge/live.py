@@ -445,7 +445,11 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
     H, W = h * ch, w * cw
     extent = (0, W, H, 0)
     width_in = 7.0
-    fig = Figure(figsize=(width_in, width_in * H / W + (0.45 if title else 0.1)), dpi=dpi)
+    # the axes' share of the width (the colour bar takes the rest), so that the image
+    # fills the height too
+    share = 0.87 if reward is not None else 0.99
+    fig = Figure(figsize=(width_in, width_in * share * H / W + (0.45 if title else 0.1)),
+                 dpi=dpi)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     ax.set_axis_off()
@@ -481,12 +485,16 @@ def render_reward_png(reward, grid_shape, *, image=None, policy=None, blend: flo
     ax.set_ylim(H, 0)
     if title:
         ax.set_title(title, fontsize=9)
-    fig.tight_layout(pad=0.3)
+    # Fixed margins (room on the right for the colour bar's labels, on top for the
+    # title) instead of tight_layout and bbox_inches="tight": those lay the figure
+    # out and draw it once more, the aerial image included, to measure it.
+    fig_h = fig.get_figheight()
+    fig.subplots_adjust(left=0.005, right=0.915 if reward is not None else 0.995,
+                        bottom=0.05 / fig_h, top=1.0 - (0.4 if title else 0.05) / fig_h)
     buf = io.BytesIO()
     # zlib's fastest level: the aerial image compresses only a little better at the
     # default level, at several times the encoding time
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight", pad_inches=0.05,
-                pil_kwargs={"compress_level": 1})
+    fig.savefig(buf, format="png", dpi=dpi, pil_kwargs={"compress_level": 1})
     return buf.getvalue()
 
 
