@@ -54,12 +54,15 @@ _F = TypeVar("_F", bound=Callable[..., Any])
 
 @overload
 def validate_scored(estimator: Any, X: Any, y: None = None, reset: bool = True, *,
-                    accept_sparse: bool = False) -> tuple[np.ndarray, None]: ...
+                    accept_sparse: bool = False,
+                    distinct: np.ndarray | None = None) -> tuple[np.ndarray, None]: ...
 @overload
 def validate_scored(estimator: Any, X: Any, y: ArrayLike, reset: bool = True, *,
-                    accept_sparse: bool = False) -> tuple[np.ndarray, np.ndarray]: ...
+                    accept_sparse: bool = False,
+                    distinct: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]: ...
 def validate_scored(estimator: Any, X: Any, y: ArrayLike | None = None, reset: bool = True,
-                    *, accept_sparse: bool = False) -> tuple[np.ndarray, np.ndarray | None]:
+                    *, accept_sparse: bool = False,
+                    distinct: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
     """Validate ``M = X (r, k)`` and scores ``y (r,)`` for a score-based estimator.
 
     scikit-learn's conversions and checks (``validate_data``, which records
@@ -81,6 +84,9 @@ def validate_scored(estimator: Any, X: Any, y: ArrayLike | None = None, reset: b
     accept_sparse : bool
         Densify a scipy.sparse ``M`` (an estimator that works on ``M M^T``) instead
         of refusing it.
+    distinct : (q, k) array, optional
+        The distinct rows of ``M`` (a :class:`dmirl.linalg.RowDesign`'s): every row
+        of ``M`` is one of them, so only they are checked for finiteness.
 
     Returns
     -------
@@ -123,7 +129,7 @@ def validate_scored(estimator: Any, X: Any, y: ArrayLike | None = None, reset: b
             raise ValueError(f"scores: got {np.shape(cast(Any, y))[0]} scores for "
                              f"{np.shape(X)[0]} trajectories (rows of M)") from None
         raise ValueError(f"M: {msg}") from None
-    check_finite(M, "M")
+    check_finite(M if distinct is None else distinct, "M")
     if v is not None:
         check_finite(v, "scores")
     return M, v

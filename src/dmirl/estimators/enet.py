@@ -77,7 +77,8 @@ def _penalties(alpha: float, l1_ratio: float) -> tuple[float, float]:
     return lam1, lam2
 
 
-def ridge_dual(X: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
+def ridge_dual(X: np.ndarray, y: np.ndarray, alpha: float, *,
+               gram: np.ndarray | None = None) -> np.ndarray:
     """``argmin_w ||y - X w||^2 / (2 n) + alpha / 2 ||w||^2`` in the dual form.
 
     Parameters
@@ -85,6 +86,8 @@ def ridge_dual(X: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
     X : (n, p) ndarray
     y : (n,) ndarray
     alpha : float > 0
+    gram : (n, n) ndarray, optional
+        ``X X^T`` when already made (not modified).
 
     Returns
     -------
@@ -93,7 +96,7 @@ def ridge_dual(X: np.ndarray, y: np.ndarray, alpha: float) -> np.ndarray:
     """
     n = X.shape[0]
     with single_threaded_blas():
-        K = X @ X.T
+        K = X @ X.T if gram is None else np.array(gram, dtype=np.float64)
         K[np.diag_indices(n)] += n * float(alpha)
         u = scipy.linalg.solve(K, y, assume_a="pos")
         coef: np.ndarray = X.T @ u
