@@ -137,3 +137,27 @@ def test_row_design_with_repeats_trusts_the_given_groups():
                                                    np.array([2, 1])))
     np.testing.assert_array_equal(design.distinct, M[[0, 2]])
     assert design.shape == (3, 4) and design.gram().shape == (2, 2)
+
+
+def test_identical_rows_are_grouped_even_when_their_projections_round_apart():
+    """BLAS may round the projections of two identical rows differently (by their
+    position in M): a difference within rounding still groups them, and a run of
+    near-equal projections of different rows is settled exactly."""
+    from dmirl.linalg import _group_rows
+
+    rng = np.random.default_rng(0)
+    M = rng.normal(size=(9, 40))
+    M[[4, 7]] = M[1]
+    d = rng.normal(size=40)
+    p, size = M @ d, np.abs(M) @ np.abs(d)
+    p[7] = np.nextafter(p[7], np.inf)  # one ulp apart, as a blocked product may give
+    first, inverse, counts = _group_rows(M, p, size)
+    assert first.tolist() == [0, 1, 2, 3, 5, 6, 8]
+    assert inverse[1] == inverse[4] == inverse[7] and counts[inverse[1]] == 3
+    # two different rows whose projections tie: not merged
+    q = p.copy()
+    q[2] = q[3]
+    first2, inverse2, _ = _group_rows(M, q, size)
+    assert inverse2[2] != inverse2[3] and np.array_equal(first2, first)
+    assert _group_rows(M[[0, 2, 3]], p[[0, 2, 3]], size[[0, 2, 3]]) is None
+    assert repeated_rows(M)[0].tolist() == first.tolist()

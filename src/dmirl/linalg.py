@@ -294,24 +294,40 @@ def repeated_rows(M: np.ndarray, direction: np.ndarray | None = None
 
     Returns ``(first, inverse, counts)``: ``first (q,)`` the index of each distinct row's
     first occurrence, in order of first occurrence; ``inverse (r,)`` the group of every
-    row; ``counts (q,)``. Rows are grouped by their projection on a fixed random
-    ``direction (k,)`` (one pass over ``M``); if two different rows share a projection,
-    they are grouped exactly instead (a sort of the rows).
+    row; ``counts (q,)``. Rows are screened by their projection on a fixed random
+    ``direction (k,)`` (one pass over ``M``): rows whose projections are all apart
+    are distinct. BLAS may round the projections of two identical rows differently
+    (by their position in ``M``), so projections within a rounding tolerance of each
+    other are settled exactly, by a sort of the rows.
     """
     r = M.shape[0]
     if r < 2:
         return None
     if direction is None:
         direction = np.random.default_rng(0).standard_normal(size=int(M.shape[1]))
-    _, first, inverse = np.unique(M @ direction, return_index=True, return_inverse=True)
-    inverse = inverse.ravel()
-    if first.size == r:
+    return _group_rows(M, M @ direction, np.abs(M) @ np.abs(direction))
+
+
+def _group_rows(M: np.ndarray, p: np.ndarray, size: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`repeated_rows` from the rows' projections ``p (r,)``, each with the size
+    ``size (r,)`` of its terms (``|M| @ |direction|``), which bounds its rounding."""
+    r = M.shape[0]
+    order = np.argsort(p, kind="stable")
+    # a dot product of k terms is exact to about k eps times the sum of its terms' sizes
+    tol = 4 * M.shape[1] * np.finfo(float).eps * np.maximum(size[order][1:], size[order][:-1])
+    starts = np.concatenate([[True], np.diff(p[order]) > tol])
+    if starts.all():
         return None
-    if not np.array_equal(M[first[inverse]], M):
+    inverse = np.empty(r, dtype=np.int64)
+    inverse[order] = np.cumsum(starts) - 1              # runs of near-equal projections
+    first = np.full(int(starts.sum()), r, dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(r))
+    if not np.array_equal(M[first[inverse]], M):        # a run of different rows: exactly
         _, first, inverse = np.unique(M, axis=0, return_index=True, return_inverse=True)
         inverse = inverse.ravel()
-        if first.size == r:
-            return None
+    if first.size == r:
+        return None
     order = np.argsort(first, kind="stable")           # groups by first occurrence
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
