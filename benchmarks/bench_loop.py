@@ -33,8 +33,10 @@ Tasks: ``terrain-small`` (yell-road, the 5 named features, 60 random walks of 50
 states), ``terrain-expanded`` (the same walks, the expanded pool through its exact
 Gram factor, :func:`dmirl.experiments.protocols.active_selection.scaled_gram_factor`,
 1,350 columns), ``frozenlake`` (FrozenLake 8x8 slippery, 40 random episodes of at
-most 100 steps, one-hot features) and ``cliffwalking`` (CliffWalking, 40 random
-episodes of at most 50 steps; its random episodes differ in how often they fall).
+most 100 steps, one-hot features). (CliffWalking's random episodes differ, but its
+reward is no state reward, -100 for a step into the cliff, which lands on the start,
+so a study of it has no true reward over the states and no f; Taxi's depends on the
+action.)
 
 Output: a table of the mean f per arm and budget with t 95% intervals over seeds,
 and per task the paired difference "loop at 10 minus random at 30" with its paired
@@ -62,7 +64,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 BUDGETS = (5, 10, 20, 30)
 ARMS = ("random", "active", "loop")
-TASKS = ("terrain-small", "terrain-expanded", "frozenlake", "cliffwalking")
+TASKS = ("terrain-small", "terrain-expanded", "frozenlake")
 LOOP_EVERY, LOOP_ADD = 5, 5
 
 
@@ -159,9 +161,6 @@ def make_study(task: str, db: Path, seed: int, gram=None, log=None) -> None:
         _dmirl("judge", "init", "--env", "FrozenLake-v1", "--env-kwargs",
                '{"map_name": "8x8", "is_slippery": true}', "--episodes", "40",
                "--max-steps", "100", "--seed", str(seed), *_COMMON, "--db", str(db), log=log)
-    elif task == "cliffwalking":
-        _dmirl("judge", "init", "--env", "CliffWalking-v1", "--episodes", "40",
-               "--max-steps", "50", "--seed", str(seed), *_COMMON, "--db", str(db), log=log)
     else:
         raise ValueError(f"--tasks: unknown task {task!r} (one of {', '.join(TASKS)})")
 
@@ -243,7 +242,7 @@ def _arm_args(arm: str, seed: int) -> list:
     return args
 
 
-def run_judge(st, base, budget, v_range, eta, rng, loop: bool, timeout=300.0) -> dict:
+def run_judge(st, base, budget, v_range, eta, rng, loop: bool, timeout=1200.0) -> dict:
     """One synthetic judge scores ``budget`` items through the server at ``base``."""
     from dmirl.judge.client import JudgeClient
     from dmirl.judge.loop import ROUNDS_KEY
