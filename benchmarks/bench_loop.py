@@ -41,7 +41,9 @@ action.)
 Output: a table of the mean f per arm and budget with t 95% intervals over seeds,
 and per task the paired difference "loop at 10 minus random at 30" with its paired
 t 95% interval; ``loop.csv`` (one row per task, arm, seed, budget), ``loop.json``
-(the table, the paired differences, timings, load) and ``loop.png`` in ``--out``.
+(the table, the paired differences, every run, timings, load) and ``loop.png`` in
+``--out``, rewritten after every seed (so a run stopped early leaves the seeds done).
+``--combine DIR...`` merges the runs of processes that ran different tasks.
 """
 
 from __future__ import annotations
@@ -527,7 +529,6 @@ def _write(out, results, summary, budgets, args, load0, timing, total):
             "timing_median_s": {k: float(np.median(v)) for k, v in timing.items()},
             "total_s": round(total, 1), "load_before": load0, "load_after": os.getloadavg()}
     (out / "loop.json").write_text(json.dumps(info, indent=1))
-    (out / "loop.md").write_text(markdown(summary, budgets))
     figure(summary, budgets, out / "loop.png")
 
 
