@@ -441,6 +441,8 @@ def figure(summary, budgets, path: Path) -> None:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=0,
+                    help="seeds first-seed, ..., first-seed + seeds - 1 (to split a run)")
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--arms", default=",".join(ARMS))
     ap.add_argument("--budgets", default=",".join(map(str, BUDGETS)))
@@ -474,7 +476,7 @@ def main(argv=None):
 
         gram = scaled_gram_factor(load("yell-road").features("expanded"))
     results, t_start, timing = [], time.time(), {}
-    for seed in range(args.seeds):
+    for seed in range(args.first_seed, args.first_seed + args.seeds):
         for task in tasks:
             t0 = time.time()
             base = work / f"{task}-{seed}.sqlite"
@@ -504,7 +506,10 @@ def combine(dirs, out: Path) -> None:
     results = [r for info in infos for r in info["runs"]]
     summary = summarise(results, budgets)
     out.mkdir(parents=True, exist_ok=True)
-    timing = {k: [v] for info in infos for k, v in info["timing_median_s"].items()}
+    timing: dict = {}
+    for info in infos:
+        for k, v in info["timing_median_s"].items():
+            timing.setdefault(k, []).append(v)
     args = argparse.Namespace(seeds=max(len(s["seeds"]) for s in summary.values()),
                               tasks=",".join(summary), eta=infos[0]["eta"])
     _write(out, results, summary, budgets, args, tuple(infos[0]["load_before"]), timing,
