@@ -500,10 +500,15 @@ def main(argv=None):
 
 
 def combine(dirs, out: Path) -> None:
-    """Merge the runs of several ``loop.json`` files (disjoint tasks) into ``out``."""
+    """Merge the runs of several ``loop.json`` files into ``out`` (a task, arm and seed
+    that two of them ran is taken from the first)."""
     infos = [json.loads((d / "loop.json").read_text()) for d in dirs]
     budgets = infos[0]["budgets"]
-    results = [r for info in infos for r in info["runs"]]
+    results, seen = [], set()
+    for r in (r for info in infos for r in info["runs"]):
+        if (r["task"], r["arm"], r["seed"]) not in seen:  # a seed two runs both did
+            seen.add((r["task"], r["arm"], r["seed"]))
+            results.append(r)
     summary = summarise(results, budgets)
     out.mkdir(parents=True, exist_ok=True)
     timing: dict = {}
