@@ -377,9 +377,10 @@ def summarise(results, budgets) -> dict:
                  for arm, F in f.items()}
         paired = {}
         j = {n: i for i, n in enumerate(budgets)}
-        if "loop" in f and "random" in f and 10 in j and 30 in j:
-            paired["loop@10 - random@30"] = paired_interval(f["loop"][:, j[10]],
-                                                            f["random"][:, j[30]])
+        for arm in ("loop", "active"):
+            if arm in f and "random" in f and 10 in j and 30 in j:
+                paired[f"{arm}@10 - random@30"] = paired_interval(f[arm][:, j[10]],
+                                                                 f["random"][:, j[30]])
         for arm in ("loop", "active"):
             if arm in f and "random" in f and 10 in j:
                 paired[f"{arm}@10 - random@10"] = paired_interval(f[arm][:, j[10]],
