@@ -426,10 +426,12 @@ def figure(summary, budgets, path: Path) -> None:
             hi = np.array([row[str(n)][2] for n in budgets])
             ax.plot(budgets, m, "o-", color=colors[arm], label=arm)
             ax.fill_between(budgets, lo, hi, color=colors[arm], alpha=0.15)
+        means = [row[str(n)][0] for row in summary[task]["table"].values() for n in budgets]
+        ax.set_ylim(max(-0.02, np.nanmin(means) - 0.15), 1.02)  # f is in [0, 1]
         ax.set_title(f"{task} ({len(summary[task]['seeds'])} seeds)", fontsize=9)
         ax.set_xlabel("scores")
         ax.set_xticks(budgets)
-    axes[0][0].set_ylabel("f (learned reward's policy)")
+    axes[0][0].set_ylabel("f, mean and t 95% interval")
     axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
