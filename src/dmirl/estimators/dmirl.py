@@ -68,7 +68,7 @@ _COMMON_CONSTRAINTS = {
 }
 
 
-def _feature_scale(estimator):
+def _feature_scale(estimator: Any) -> Any:
     """``feature_scale`` (or its former name ``column_scaling``) with "auto" resolved."""
     scaling = renamed_parameter(estimator, "column_scaling", "feature_scale",
                                 defaults=("auto", None), old_unset=("auto",), stacklevel=5)
@@ -198,7 +198,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         self.feature_scale = feature_scale
 
     @fit_context
-    def fit(self, X, y, *, design: RowDesign | None = None) -> DMIRL:
+    def fit(self, X: Any, y: Any, *, design: RowDesign | None = None) -> DMIRL:
         """Fit ``w_hat`` to scores.
 
         Parameters
@@ -227,9 +227,10 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         with single_threaded_blas():  # tiny BLAS calls: threads only contend
             return self._fit(M, v, column_divisor(scaling, M), design)
 
-    def _fit(self, M, v, scale, design=None):
+    def _fit(self, M: np.ndarray, v: np.ndarray, scale: np.ndarray,
+             design: RowDesign | None = None) -> DMIRL:
         r, k = M.shape
-        self.duality_gap_ = None
+        self.duality_gap_: float | None = None
         self.n_iter_ = 1
         self.converged_ = True
         # A trajectory scored by several judges is a row repeated in M. For the
@@ -293,7 +294,8 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         z = u * f if root is None else u * (f * root)
         return (X.T @ z) / scale
 
-    def _fit_closed(self, M, Ms, v, rows, G, distinct):
+    def _fit_closed(self, M: np.ndarray, Ms: np.ndarray, v: np.ndarray, rows: Any,
+                    G: np.ndarray | None, distinct: bool) -> np.ndarray:
         """l2, linf or ridge on ``Ms`` (the scaled rows, or the distinct ones when
         ``distinct``), collapsing the repeated ``rows``; ``G``: Ms's Gram, if shared."""
         r = M.shape[0]
@@ -329,7 +331,8 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                                gram=None if Kc is None else Kc * (f * f))
         return w
 
-    def _warn(self, M, v, w, Ms=None):
+    def _warn(self, M: np.ndarray, v: np.ndarray, w: np.ndarray,
+              Ms: np.ndarray | None = None) -> None:
         """The rank-deficiency and all-zero-weights warnings of a fit (``w`` and ``Ms``,
         the penalised fits' scaled M, in the scaled units)."""
         r, k = M.shape
@@ -343,6 +346,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                 RankDeficiencyWarning, stacklevel=5)
         if self.method in ("lasso", "enet") and not np.any(w):
             l1 = 1.0 if self.method == "lasso" else float(self.l1_ratio)
+            assert Ms is not None  # the penalised fits pass their scaled M
             amax = _alpha_max(Ms, v) / l1 if l1 > 0 else np.inf
             if np.any(v) and amax <= self.alpha:
                 warnings.warn(
@@ -352,7 +356,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                     + f" = {amax:.4g} for these scores (in the scaled units): choose "
                     "alpha below it", ZeroWeightsWarning, stacklevel=5)
 
-    def _fit_lasso(self, Ms, v, scale):
+    def _fit_lasso(self, Ms: np.ndarray, v: np.ndarray, scale: np.ndarray) -> np.ndarray:
         r, k = Ms.shape
         # Columns that are zero in every trajectory have weight 0 at the
         # optimum; leaving them out of the solve changes nothing but time.
@@ -373,7 +377,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         self.converged_ = bool(res.converged)
         return w
 
-    def _fit_enet(self, Ms, v):
+    def _fit_enet(self, Ms: np.ndarray, v: np.ndarray) -> np.ndarray:
         k = Ms.shape[1]
         used = np.flatnonzero(np.any(Ms != 0, axis=0))
         w = np.zeros(k)
@@ -474,12 +478,12 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         self.tol = tol
         self.max_iter = max_iter
 
-    def _base(self, alpha, scaling):
+    def _base(self, alpha: float, scaling: Any) -> DMIRL:
         return DMIRL(method=self.method, alpha=float(alpha), l1_ratio=self.l1_ratio,
                      feature_scale=scaling, tol=self.tol, max_iter=self.max_iter,
                      warn_rank=False)
 
-    def _grid(self, Ms, v, K):
+    def _grid(self, Ms: np.ndarray, v: np.ndarray, K: np.ndarray | None) -> np.ndarray:
         if not isinstance(self.alphas, numbers.Integral):
             alphas = np.asarray(self.alphas, dtype=np.float64).ravel()
             if alphas.size == 0 or not np.all(np.isfinite(alphas) & (alphas > 0)):
@@ -488,6 +492,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             return np.sort(alphas)[::-1]
         r = Ms.shape[0]
         if self.method == "ridge":
+            assert K is not None  # ridge's grid comes from the Gram matrix it is given
             hi = float(np.linalg.eigvalsh(K)[-1]) / r
         else:
             l1 = 1.0 if self.method == "lasso" else max(float(self.l1_ratio), 1e-3)
@@ -496,7 +501,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         return np.geomspace(hi, hi * float(self.alpha_ratio), int(self.alphas))
 
     @fit_context
-    def fit(self, X, y, *, design: RowDesign | None = None):
+    def fit(self, X: Any, y: Any, *, design: RowDesign | None = None) -> DMIRLCV:
         """Choose ``alpha`` on the scores, then refit on all trajectories.
 
         Parameters
@@ -537,6 +542,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                     K = _weighted_gram(design.gram(scale), rows[2]) * (f * f)
                     Mc = design.distinct  # ridge's grid reads only its shape (q, k)
                 else:
+                    assert Ms is not None  # made above when there is no design
                     Mc, vc = _collapse_squares(Ms, v, rows)
                     Mc, vc = Mc * f, vc * f
                     K = Mc @ Mc.T
@@ -572,7 +578,8 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             setattr(self, name, getattr(est, name))
         return self
 
-    def _kfold_mse(self, Ms, v, alphas, cv, groups=None):
+    def _kfold_mse(self, Ms: np.ndarray, v: np.ndarray, alphas: np.ndarray, cv: int,
+                   groups: np.ndarray | None = None) -> np.ndarray:
         from sklearn.model_selection import GroupKFold, KFold
         r = Ms.shape[0]
         if r < 2:
@@ -595,7 +602,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
             err += ((Ms[test] @ W - v[test][:, None]) ** 2).sum(axis=0)
         return err / r
 
-    def _fold_coefs(self, Ms, v, alphas):
+    def _fold_coefs(self, Ms: np.ndarray, v: np.ndarray, alphas: np.ndarray) -> np.ndarray:
         """(k, q) weights on the scaled features for every alpha, one fold."""
         k = Ms.shape[1]
         used = np.flatnonzero(np.any(Ms != 0, axis=0))
@@ -618,7 +625,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         return W
 
 
-def _ridge_loo_mse(K, v, alphas) -> np.ndarray:
+def _ridge_loo_mse(K: np.ndarray, v: np.ndarray, alphas: np.ndarray) -> np.ndarray:
     """Exact leave-one-out MSE of the dual ridge for every alpha (one eigendecomposition).
 
     With the Gram matrix of the scaled ``M``, ``K = M M^T = U diag(d) U^T``, the hat
@@ -675,7 +682,8 @@ def _collapsed_scores(v: np.ndarray, rows: tuple[np.ndarray, np.ndarray, np.ndar
     return vbar * root, root
 
 
-def _collapse_squares(M, v, rows, distinct: bool = False):
+def _collapse_squares(M: np.ndarray, v: np.ndarray, rows: Any, distinct: bool = False
+                      ) -> tuple[np.ndarray, np.ndarray]:
     """Distinct rows for a sum of squares: ``sqrt(c_i) m_i`` and ``sqrt(c_i) vbar_i``.
 
     ``sum_j (m_i w - v_ij)^2 = c_i (m_i w - vbar_i)^2 + const`` for the ``c_i`` repeats
@@ -687,7 +695,8 @@ def _collapse_squares(M, v, rows, distinct: bool = False):
     return (M if distinct else M[rows[0]]) * root[:, None], vc
 
 
-def _collapse_extremes(M, v, rows, distinct: bool = False):
+def _collapse_extremes(M: np.ndarray, v: np.ndarray, rows: Any, distinct: bool = False
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Distinct rows for a maximum of ``|m_i w - v_ij|``: each with its lowest and highest
     score (``max_j |m w - v_j| = max(|m w - min_j v_j|, |m w - max_j v_j|)``).
     ``distinct``: ``M`` is already the distinct rows."""
@@ -700,7 +709,8 @@ def _collapse_extremes(M, v, rows, distinct: bool = False):
     return np.vstack([Mq, Mq]), np.concatenate([lo, hi])
 
 
-def _min_norm_lstsq(M, v, gram: np.ndarray | None = None) -> np.ndarray:
+def _min_norm_lstsq(M: np.ndarray, v: np.ndarray, gram: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Minimum-norm least squares ``pinv(M) @ v`` (numpy's ``lstsq`` cut-off).
 
     For a wide ``M (r, k)``, ``k > r``: with ``M^T = Q R`` (thin QR, ``Q (k, r)``),
@@ -725,7 +735,7 @@ def _min_norm_lstsq(M, v, gram: np.ndarray | None = None) -> np.ndarray:
 _QR_WORK = 2e9
 
 
-def _min_norm_by_gram(M, v, gram: np.ndarray | None = None,
+def _min_norm_by_gram(M: np.ndarray, v: np.ndarray, gram: np.ndarray | None = None,
                       row_weight: np.ndarray | None = None,
                       scale: np.ndarray | None = None) -> np.ndarray:
     """``pinv(M) @ v = M^T G^+ v`` for a large wide ``M (r, k)``, ``G = M M^T (r, r)``.
@@ -741,11 +751,11 @@ def _min_norm_by_gram(M, v, gram: np.ndarray | None = None,
     """
     a, s = row_weight, scale
 
-    def times(w):  # the matrix times w (k,)
+    def times(w: np.ndarray) -> np.ndarray:  # the matrix times w (k,)
         out = M @ (w if s is None else w / s)
         return out if a is None else a * out
 
-    def transposed(z):  # the matrix transposed times z (r,)
+    def transposed(z: np.ndarray) -> np.ndarray:  # the matrix transposed times z (r,)
         out = M.T @ (z if a is None else a * z)
         return out if s is None else out / s
 
@@ -756,14 +766,14 @@ def _min_norm_by_gram(M, v, gram: np.ndarray | None = None,
     Uk = U[:, keep]
     Ud = Uk / d[keep]
 
-    def solve(rhs):
+    def solve(rhs: np.ndarray) -> np.ndarray:
         return transposed(Ud @ (Uk.T @ rhs))
 
     w = solve(v)
     return w + solve(v - times(w))
 
 
-def _alpha_max(M, v) -> float:
+def _alpha_max(M: np.ndarray, v: np.ndarray) -> float:
     """``||M^T v||_inf / r``: the smallest L1 penalty with all-zero weights."""
     return float(np.abs(M.T @ v).max() / M.shape[0]) if M.size else 0.0
 
