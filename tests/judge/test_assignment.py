@@ -54,3 +54,40 @@ def test_random_selection_is_a_deprecated_alias_of_random_assignment():
     assert alias is RandomAssignment
     picks = RandomAssignment().select([[0.0]] * 5, [0, 1], None, 5, 0)
     assert sorted(picks.tolist()) == [0, 1, 2, 3, 4]  # scored candidates too
+
+
+@pytest.mark.parametrize("name", ["IDRL", "ExpectedPolicyDivergence", "MaxVariance", "DOptimal"])
+def test_the_active_strategies_order_the_queue_in_the_app(sqlite_url, caplog, name):
+    """Each strategy of dmirl.active gets what it needs from the study (the pool with the
+    learner's MDP, a posterior on the scores so far) and orders the queue itself: the
+    app never falls back to random order for it."""
+    import time
+
+    import numpy as np
+
+    import dmirl.active as active
+
+    st = make_study(sqlite_url, n=12, k=1, length=6)
+    study = Study(st)
+    picked = []
+
+    class Recording(getattr(active, name)):
+        def select(self, pool, scored, model, b, rng):
+            idx = super().select(pool, scored, model, b, rng)
+            picked.append((type(pool).__name__, model is not None, list(idx)))
+            return idx
+
+    a = Assigner(st, study.psi, lease=600, quota=12, rng=0,
+                 strategy=Recording(), mdp=study.mdp)
+    jid = st.add_judge("ada")[0]
+    for _ in range(3):  # score a few, so that the posterior exists
+        claim = a.next_claim(jid, time.time()).claim
+        st.submit_score(jid, claim.trajectory_id, float(claim.trajectory_id % 5),
+                        f"s{claim.trajectory_id}", time.time())
+    with caplog.at_level("WARNING", logger="dmirl.judge"):
+        claim = a.next_claim(jid, time.time()).claim
+    assert "selection strategy failed" not in caplog.text
+    pool_kind, had_model, idx = picked[-1]
+    assert pool_kind == "CandidatePool" and had_model
+    assert claim is not None and idx and np.all(np.asarray(idx) >= 0)
+    st.close()

@@ -94,7 +94,8 @@ def create_app(db, *, clock=time.time, strategy=None, rng=None, max_body: int = 
     refitter = Refitter(storage, study, poll=refit_poll)
     assigner = Assigner(storage, study.psi, cfg["lease_seconds"] if lease is None else lease,
                         study.quota(), cfg.get("gold_rate", 0.0), strategy,
-                        model=refitter.model, rng=rng)
+                        model=refitter.model, rng=rng,
+                        mdp=None if strategy is None else study.mdp)
     from .loop import SPEC_KEY, LiveLoop
 
     if loop is not None:

@@ -11,12 +11,16 @@ strategy*: any object with a method
     ``select(pool, scored, model, b, rng) -> (b,) int array``
 
 * ``pool`` : ``(N, k)`` array -- the discounted feature sums ``psi(tau)``
-  (docs/design.md, "Conventions") of the candidates: the trajectories this judge may claim now, followed
-  by the other trajectories that already have a score;
+  (docs/design.md, "Conventions") of the candidates: the trajectories this judge may
+  claim now, followed by the other trajectories that already have a score (for the
+  strategies of :mod:`dmirl.active`, a :class:`~dmirl.active.CandidatePool` of them
+  with the learner's MDP, which IDRL and ExpectedPolicyDivergence plan with);
 * ``scored`` : ``(m,)`` int array -- indices into ``pool`` of the candidates
   that already have at least one score (never to be picked);
-* ``model`` : the latest fitted estimator (a :class:`dmirl.DMIRL`, or None
-  before the first fit);
+* ``model`` : the latest fitted estimator (a :class:`dmirl.DMIRL`, or None before the
+  first fit; for the strategies of :mod:`dmirl.active`, which read a posterior, a
+  :class:`~dmirl.BayesianDMIRL` on the scores so far unless the fit is one, refitted
+  when the scores change, None before the first score);
 * ``b`` : how many to pick (up to 8: the app tries them in order when another
   judge claims the first one first);
 * ``rng`` : a :class:`numpy.random.Generator`.
@@ -104,10 +108,13 @@ class Assigner:
     strategy : object with ``select`` (see the module docstring), optional
     model : callable returning the latest fitted estimator or None, optional
     rng : Generator, int or None
+    mdp : TabularMDP, optional
+        The learner's MDP (features of psi's columns), for the strategies that plan
+        with it (:class:`dmirl.active.IDRL`, ``ExpectedPolicyDivergence``).
     """
 
     def __init__(self, storage, psi, lease, quota, gold_rate=0.0, strategy=None,
-                 model=None, rng=None):
+                 model=None, rng=None, mdp=None):
         self.storage = storage
         self.psi = np.asarray(psi, dtype=np.float64)
         self.lease = float(lease)
@@ -116,6 +123,42 @@ class Assigner:
         self.strategy = RandomAssignment() if strategy is None else strategy
         self.model = model if model is not None else (lambda: None)
         self.rng = check_rng(rng)
+        self.mdp = mdp
+        self._posterior: tuple = (None, None)  # (the scores it was fitted on, the model)
+
+    def _strategy_inputs(self, union, rows):
+        """The pool (with the MDP when psi's columns are its features) and a posterior
+        for the strategy: see the module docstring."""
+        from .. import active
+
+        X, model = self.psi[union], self.model()
+        if not isinstance(self.strategy, (active.DOptimal, active.MaxVariance,
+                                          active.IDRL, active.ExpectedPolicyDivergence)):
+            return X, model  # a strategy of the user's own: the documented plain inputs
+        mdp = self.mdp
+        pool = active.CandidatePool(X, mdp) if mdp is not None and \
+            getattr(mdp, "n_features", None) == X.shape[1] else X
+        if model is None or not hasattr(model, "X_fit_"):
+            model = self._posterior_of(rows)
+        return pool, model
+
+    def _posterior_of(self, rows):
+        """:class:`~dmirl.BayesianDMIRL` on the effective scores ``rows`` (the mean
+        score of each scored trajectory), kept while they are unchanged."""
+        from ..estimators import BayesianDMIRL
+
+        key = tuple((r.trajectory_id, float(r.value)) for r in rows)
+        if not key:
+            return None
+        if self._posterior[0] != key:
+            ids = np.array([t for t, _ in key], dtype=np.int64)
+            vals = np.array([v for _, v in key])
+            uniq, inv = np.unique(ids, return_inverse=True)
+            mean = np.bincount(inv, weights=vals) / np.bincount(inv)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # few scores: rank deficiency is expected
+                self._posterior = (key, BayesianDMIRL().fit(self.psi[uniq], mean))
+        return self._posterior[1]
 
     def _order(self, pool):
         if len(pool) <= 1:
@@ -123,7 +166,8 @@ class Assigner:
         if isinstance(self.strategy, RandomAssignment):  # needs no scores: skip the query
             return [pool[i] for i in self.rng.permutation(len(pool))]
         in_pool = set(pool)
-        scored_ids = sorted({r.trajectory_id for r in self.storage.effective_scores()})
+        rows = self.storage.effective_scores()
+        scored_ids = sorted({r.trajectory_id for r in rows})
         union = list(pool) + [t for t in scored_ids if t not in in_pool]
         scored_set = set(scored_ids)
         scored_pos = np.array([i for i, t in enumerate(union) if t in scored_set],
@@ -132,8 +176,8 @@ class Assigner:
         ordered = []
         if b > 0:
             try:
-                idx = np.asarray(self.strategy.select(self.psi[union], scored_pos,
-                                                      self.model(), b, self.rng),
+                cands, model = self._strategy_inputs(union, rows)
+                idx = np.asarray(self.strategy.select(cands, scored_pos, model, b, self.rng),
                                  dtype=np.int64).ravel()
                 if idx.size == 0 or idx.min() < 0 or idx.max() >= len(union):
                     raise ValueError(f"select returned invalid indices {idx[:8]!r}")
