@@ -292,7 +292,7 @@ class DMIRL(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
         K[np.diag_indices(q)] += q * float(self.alpha)
         u = scipy.linalg.solve(K, vc * f, assume_a="pos")
         z = u * f if root is None else u * (f * root)
-        return (X.T @ z) / scale
+        return np.asarray((X.T @ z) / scale)
 
     def _fit_closed(self, M: np.ndarray, Ms: np.ndarray, v: np.ndarray, rows: Any,
                     G: np.ndarray | None, distinct: bool) -> np.ndarray:
@@ -600,7 +600,7 @@ class DMIRLCV(ParameterConstraintsMixin, ScoreRegressorMixin, BaseEstimator):
                 warnings.simplefilter("ignore", ZeroWeightsWarning)
                 W = self._fold_coefs(Ms[train], v[train], alphas)
             err += ((Ms[test] @ W - v[test][:, None]) ** 2).sum(axis=0)
-        return err / r
+        return np.asarray(err / r)
 
     def _fold_coefs(self, Ms: np.ndarray, v: np.ndarray, alphas: np.ndarray) -> np.ndarray:
         """(k, q) weights on the scaled features for every alpha, one fold."""
@@ -641,7 +641,7 @@ def _ridge_loo_mse(K: np.ndarray, v: np.ndarray, alphas: np.ndarray) -> np.ndarr
     fitted = (G * Uv[None, :]) @ U.T                            # (q, r)
     H_ii = G @ (U.T ** 2)                                       # (q, r)
     loo = (v[None, :] - fitted) / np.maximum(1.0 - H_ii, 1e-15)
-    return (loo ** 2).mean(axis=1)
+    return np.asarray((loo ** 2).mean(axis=1))
 
 
 def _design_rows(design: RowDesign | None, X: Any) -> np.ndarray | None:
@@ -669,7 +669,7 @@ def _weighted_gram(G: np.ndarray | None, counts: np.ndarray) -> np.ndarray | Non
     if G is None:
         return None
     root = np.sqrt(counts)
-    return G * root[:, None] * root[None, :]
+    return np.asarray(G * root[:, None] * root[None, :])
 
 
 def _collapsed_scores(v: np.ndarray, rows: tuple[np.ndarray, np.ndarray, np.ndarray]
@@ -722,11 +722,11 @@ def _min_norm_lstsq(M: np.ndarray, v: np.ndarray, gram: np.ndarray | None = None
     r, k = M.shape
     rcond = np.finfo(float).eps * max(r, k)
     if k <= r:
-        return np.linalg.lstsq(M, v, rcond=rcond)[0]
+        return np.asarray(np.linalg.lstsq(M, v, rcond=rcond)[0])
     if k * r * r > _QR_WORK:
         return _min_norm_by_gram(M, v, gram)
     Q, R = scipy.linalg.qr(M.T, mode="economic", check_finite=False)
-    return Q @ np.linalg.lstsq(R.T, v, rcond=rcond)[0]
+    return np.asarray(Q @ np.linalg.lstsq(R.T, v, rcond=rcond)[0])
 
 
 #: Above this ``k r^2``, the wide minimum-norm solve uses the Gram matrix (one BLAS-3
@@ -753,11 +753,11 @@ def _min_norm_by_gram(M: np.ndarray, v: np.ndarray, gram: np.ndarray | None = No
 
     def times(w: np.ndarray) -> np.ndarray:  # the matrix times w (k,)
         out = M @ (w if s is None else w / s)
-        return out if a is None else a * out
+        return np.asarray(out if a is None else a * out)
 
     def transposed(z: np.ndarray) -> np.ndarray:  # the matrix transposed times z (r,)
         out = M.T @ (z if a is None else a * z)
-        return out if s is None else out / s
+        return np.asarray(out if s is None else out / s)
 
     d, U = np.linalg.eigh(M @ M.T if gram is None else gram)
     keep = d > max(float(d[-1]), 0.0) * rank_tolerance(M.shape) ** 2
@@ -770,7 +770,7 @@ def _min_norm_by_gram(M: np.ndarray, v: np.ndarray, gram: np.ndarray | None = No
         return transposed(Ud @ (Uk.T @ rhs))
 
     w = solve(v)
-    return w + solve(v - times(w))
+    return np.asarray(w + solve(v - times(w)))
 
 
 def _alpha_max(M: np.ndarray, v: np.ndarray) -> float:
@@ -790,5 +790,5 @@ def _chebyshev_fit(M: np.ndarray, v: np.ndarray) -> np.ndarray:
     res = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs")
     if res.status != 0:
         raise RuntimeError(f"linf fit: the LP solver failed ({res.message})")
-    return res.x[:k]
+    return np.asarray(res.x[:k])
 
