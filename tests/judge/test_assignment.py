@@ -88,6 +88,10 @@ def test_the_active_strategies_order_the_queue_in_the_app(sqlite_url, caplog, na
         claim = a.next_claim(jid, time.time()).claim
     assert "selection strategy failed" not in caplog.text
     pool_kind, had_model, idx = picked[-1]
-    assert pool_kind == "CandidatePool" and had_model
+    if name == "DOptimal":  # needs psi only: the plain inputs, no posterior fitted
+        assert pool_kind == "ndarray" and a._posterior == (None, None)
+    else:
+        assert had_model
+        assert pool_kind == ("ndarray" if name == "MaxVariance" else "CandidatePool")
     assert claim is not None and idx and np.all(np.asarray(idx) >= 0)
     st.close()

@@ -13,14 +13,14 @@ strategy*: any object with a method
 * ``pool`` : ``(N, k)`` array -- the discounted feature sums ``psi(tau)``
   (docs/design.md, "Conventions") of the candidates: the trajectories this judge may
   claim now, followed by the other trajectories that already have a score (for the
-  strategies of :mod:`dmirl.active`, a :class:`~dmirl.active.CandidatePool` of them
-  with the learner's MDP, which IDRL and ExpectedPolicyDivergence plan with);
+  planning strategies of :mod:`dmirl.active`, IDRL and ExpectedPolicyDivergence, a
+  :class:`~dmirl.active.CandidatePool` of them with the learner's MDP);
 * ``scored`` : ``(m,)`` int array -- indices into ``pool`` of the candidates
   that already have at least one score (never to be picked);
 * ``model`` : the latest fitted estimator (a :class:`dmirl.DMIRL`, or None before the
-  first fit; for the strategies of :mod:`dmirl.active`, which read a posterior, a
-  :class:`~dmirl.BayesianDMIRL` on the scores so far unless the fit is one, refitted
-  when the scores change, None before the first score);
+  first fit; for MaxVariance, IDRL and ExpectedPolicyDivergence of :mod:`dmirl.active`,
+  which read a posterior, a :class:`~dmirl.BayesianDMIRL` on the scores so far unless
+  the fit is one, refitted when the scores change, None before the first score);
 * ``b`` : how many to pick (up to 8: the app tries them in order when another
   judge claims the first one first);
 * ``rng`` : a :class:`numpy.random.Generator`.
@@ -132,12 +132,12 @@ class Assigner:
         from .. import active
 
         X, model = self.psi[union], self.model()
-        if not isinstance(self.strategy, (active.DOptimal, active.MaxVariance,
-                                          active.IDRL, active.ExpectedPolicyDivergence)):
-            return X, model  # a strategy of the user's own: the documented plain inputs
+        planning = (active.IDRL, active.ExpectedPolicyDivergence)
+        if not isinstance(self.strategy, (active.MaxVariance, *planning)):
+            return X, model  # DOptimal, or a strategy of the user's own: the plain inputs
         mdp = self.mdp
-        pool = active.CandidatePool(X, mdp) if mdp is not None and \
-            getattr(mdp, "n_features", None) == X.shape[1] else X
+        pool = active.CandidatePool(X, mdp) if isinstance(self.strategy, planning) and \
+            mdp is not None and getattr(mdp, "n_features", None) == X.shape[1] else X
         if model is None or not hasattr(model, "X_fit_"):
             model = self._posterior_of(rows)
         return pool, model
