@@ -81,7 +81,9 @@ def test_simulate_completes_a_frozenlake_study_and_the_export_fits(tmp_path, cap
     capsys.readouterr()
     server = Server(db, log=tmp_log).start()
     try:
-        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=3,
+        # 4 judges, not 3: with "can't judge" at 10 %, two of three judges can both
+        # pass on one item, which then needs a judge who has not seen it
+        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=4,
                                                     gamma="0.99")
     finally:
         server.stop()
