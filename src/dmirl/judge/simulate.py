@@ -31,7 +31,7 @@ import sqlalchemy as sa
 from ..ratings.synthetic import multiplicative_noise, quantise, true_scores
 from .client import JudgeClient
 from .episode_store import EpisodeRecords
-from .loop import round_due
+from .loop import SPEC_KEY
 from .protocol_store import ProtocolRecords
 from .schema import slots_table
 from .study import Study
@@ -227,12 +227,14 @@ def _complete(storage, study) -> tuple[bool, int]:
 
 
 def _settled(storage) -> bool:
-    """No claim is held (so none can be answered or released) and the served loop
-    owes no round (so no item is about to join the pool)."""
+    """No claim is held (so none can be answered or released) and no loop is served
+    (so no item is about to join the pool)."""
     s = slots_table
     now = time.time()
     with storage.read() as conn:
         held = conn.execute(sa.select(sa.func.count()).select_from(s).where(
             s.c.done_kind.is_(None) & s.c.judge_id.is_not(None)
             & (s.c.lease_expires_at >= now))).scalar()
-    return not held and not round_due(storage, len(storage.effective_scores()))
+    # with a served loop, wait as long as asked: a round's items reach the other
+    # workers only when they next reload the pool
+    return not held and not (storage.state(SPEC_KEY, "") or "")
