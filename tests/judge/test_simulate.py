@@ -40,6 +40,10 @@ def _scores(path):
 
 
 def _simulate_export_learn(tmp_path, capsys, db, server, k, judges, gamma):
+    # k=2 with "can't judge" at 10 %: an item passed by judges - 1 of them can never
+    # get its two scores (with 4 judges CI met it: three passes on one item), so the
+    # studies have 6 judges; the judges run one after another, and the last ones only
+    # see what is left, so the extra judges cost little
     assert main(["judge", "simulate", "--db", str(db), "--url", server.base, "--judges",
                  str(judges), "--noise", "0.2", "--bias", "0.05", "--seed", "1",
                  "--cant-judge-rate", "0.1"]) == 0
@@ -81,9 +85,7 @@ def test_simulate_completes_a_frozenlake_study_and_the_export_fits(tmp_path, cap
     capsys.readouterr()
     server = Server(db, log=tmp_log).start()
     try:
-        # 4 judges, not 3: with "can't judge" at 10 %, two of three judges can both
-        # pass on one item, which then needs a judge who has not seen it
-        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=4,
+        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=6,
                                                     gamma="0.99")
     finally:
         server.stop()
@@ -100,7 +102,7 @@ def test_simulate_completes_a_terrain_study_and_the_export_fits(tmp_path, capsys
     capsys.readouterr()
     server = Server(db, log=tmp_log).start()
     try:
-        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=4,
+        est, out_dir, _ = _simulate_export_learn(tmp_path, capsys, db, server, k=2, judges=6,
                                                     gamma=str(_study_gamma(db)))
     finally:
         server.stop()
