@@ -29,6 +29,7 @@ def test_init_on_a_shipped_terrain_prints_links(tmp_path, capsys):
     assert len(s.ext_ids) == 8 and sum(g is not None for g in s.gold_scores) == 2
     assert s.Phi.shape == (1350, 5) and s.true_reward.shape == (1350,)
     assert s.quota() == 6 * 2 // 3 + 2
+    assert s.public_config()["title"] == "Score the walks"  # the page's word for an item
     for link in links:
         assert st.principal_for_token(link.rsplit("/", 1)[1]) is not None
     st.close()

@@ -67,6 +67,7 @@ def test_init_env_frozenlake_stores_episodes_frames_and_one_hot_psi(tmp_path, ca
         assert s.true_reward[15] == 1.0
         # the page and the API name the task an episode
         assert s.noun == "episode" and s.public_config()["noun"] == "episode"
+        assert s.public_config()["title"] == "Score the episodes"
         from fastapi.testclient import TestClient
 
         from dmirl.judge.app import create_app

@@ -71,8 +71,9 @@ def register(sub) -> None:
                    help="seconds during which a judge can undo an answer (default 30)")
     i.add_argument("--tasks-per-judge", type=int, default=None,
                    help="tasks per judge (default: an even share of N x K plus the gold items)")
-    i.add_argument("--title", default="Score the trajectories",
-                   help="study title shown to the judges")
+    i.add_argument("--title", default=None,
+                   help="study title shown to the judges (default: 'Score the walks', "
+                        "or 'Score the episodes' for an episode study)")
     i.add_argument("--consent-file", type=Path, help="text shown once, to be accepted first")
     i.add_argument("--params", default="PROLIFIC_PID,STUDY_ID,SESSION_ID",
                    help="query parameters of the invitation link stored with the judge")

@@ -59,8 +59,9 @@ def load_callable(spec: str, option: str):
 def episode_instructions(scale: Scale, env_id: str) -> str:
     """The default instructions of an episode study (Markdown)."""
     return (f"# Score the episodes\n\nEach task is one episode of **{env_id}**: watch it "
-            "(it plays by itself; **space** pauses, **,** and **.** step one frame back "
-            "and forward, the slider moves anywhere in it), then give it one score for "
+            "(it plays by itself; **Pause** stops it, **◀▮** and **▮▶** step one frame "
+            "back and forward, the slider moves anywhere in it; on a keyboard: space, "
+            "comma and period), then give it one score for "
             f"how well it went, on the scale {scale.describe()}. Judge the whole episode, "
             "not only its end.\n\nIf you cannot tell, press **Can't judge**.")
 

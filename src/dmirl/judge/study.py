@@ -68,7 +68,7 @@ def gold_reference_scores(v_true_gold, v_true_all, scale: Scale) -> np.ndarray:
 
 
 def new_study(storage, *, image, features, height, width, cell, gamma, scale: Scale, k: int,
-              title: str = "Score the trajectories", true_reward=None, terrain_name=None,
+              title: str | None = None, true_reward=None, terrain_name=None,
               lease_seconds: float = 600.0, undo_window: float = 30.0,
               gold_rate: float = 0.1, consent_text: str | None = None,
               param_names=DEFAULT_PARAM_NAMES, completion_code: str | None = None,
@@ -76,13 +76,17 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
               protocol: dict | None = None, extra: dict | None = None) -> None:
     """Write a new study's configuration and assets into ``storage`` (no trajectories yet).
 
-    ``min_view`` is the seconds a walk must be on screen before its score is
+    ``title`` defaults to "Score the walks" ("Score the episodes" for an episode
+    study), the word the page uses for its items. ``min_view`` is the seconds a walk must be on screen before its score is
     accepted (0: off); ``protocol`` holds the other protocol settings, keys of
     :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see :class:`~dmirl.judge.protocol.Protocol`);
     ``extra`` more configuration (an episode study's ``kind`` and environment,
     :mod:`dmirl.judge.episode_study`; its image is a poster frame of any size).
     """
     extra = dict(extra or {})
+    if title is None:
+        title = ("Score the episodes" if extra.get("kind") == "episodes"
+                 else "Score the walks")
     protocol = dict(protocol or {})
     unknown = sorted(set(protocol) - set(PROTOCOL_KEYS))
     if unknown:
