@@ -20,7 +20,10 @@ to the scale's bottom, its highest to the top, as ``judge simulate`` does):
   the loop made; the pool's random items in id order, which is a random order as
   they are i.i.d.). The judge waits after every 5th score until the loop's round
   for it is in the database, as a person would (a person takes longer per item
-  than a refit).
+  than a refit);
+* ``proposed``: the same with ``source=proposed``: the loop's walks follow
+  :func:`dmirl.active.propose_policies`' policies, aimed at the feature directions
+  the scored walks cover least, instead of the learned reward's policy.
 
 After the run the study is exported (:func:`dmirl.judge.export.export_study`, what
 ``dmirl judge export --out --psi`` writes) and, for each
@@ -65,7 +68,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 BUDGETS = (5, 10, 20, 30)
-ARMS = ("random", "active", "loop")
+ARMS = ("random", "active", "loop", "proposed")
+LOOP_ARMS = {"loop": "learned", "proposed": "proposed"}  # arm: the loop's source
 TASKS = ("terrain-small", "terrain-expanded", "frozenlake")
 LOOP_EVERY, LOOP_ADD = 5, 5
 
@@ -238,8 +242,8 @@ def _arm_args(arm: str, seed: int) -> list:
     args = ["--seed", str(seed)]
     if arm == "active":
         args += ["--strategy", "dmirl.active:DOptimal"]
-    elif arm == "loop":
-        args += ["--loop", f"every={LOOP_EVERY},add={LOOP_ADD},source=learned",
+    elif arm in LOOP_ARMS:
+        args += ["--loop", f"every={LOOP_EVERY},add={LOOP_ADD},source={LOOP_ARMS[arm]}",
                  "--strategy", "bench_loop:NewestFirst"]
     return args
 
@@ -337,7 +341,7 @@ def run_arm(task, arm, base_db, work: Path, seed, budgets, eta) -> dict:
     server = _Server(db, _arm_args(arm, seed), log)
     try:
         got = run_judge(st, server.base, max(budgets), v_range, eta,
-                        np.random.default_rng([seed, 7]), loop=(arm == "loop"))
+                        np.random.default_rng([seed, 7]), loop=(arm in LOOP_ARMS))
     finally:
         server.stop()
     t_run = time.time() - t0
@@ -377,11 +381,11 @@ def summarise(results, budgets) -> dict:
                  for arm, F in f.items()}
         paired = {}
         j = {n: i for i, n in enumerate(budgets)}
-        for arm in ("loop", "active"):
+        for arm in ("loop", "proposed", "active"):
             if arm in f and "random" in f and 10 in j and 30 in j:
                 paired[f"{arm}@10 - random@30"] = paired_interval(f[arm][:, j[10]],
                                                                  f["random"][:, j[30]])
-        for arm in ("loop", "active"):
+        for arm in ("loop", "proposed", "active"):
             if arm in f and "random" in f and 10 in j:
                 paired[f"{arm}@10 - random@10"] = paired_interval(f[arm][:, j[10]],
                                                                  f["random"][:, j[10]])
@@ -418,7 +422,8 @@ def figure(summary, budgets, path: Path) -> None:
 
     tasks = list(summary)
     fig, axes = plt.subplots(1, len(tasks), figsize=(3.6 * len(tasks), 3.2), squeeze=False)
-    colors = {"random": "0.45", "active": "tab:blue", "loop": "tab:red"}
+    colors = {"random": "0.45", "active": "tab:blue", "loop": "tab:red",
+              "proposed": "tab:orange"}
     for ax, task in zip(axes[0], tasks):
         for arm, row in summary[task]["table"].items():
             m = np.array([row[str(n)][0] for n in budgets])
@@ -538,7 +543,7 @@ def _write(out, results, summary, budgets, args, load0, timing, total):
         f"--{k} {v}" for k, v in (("seeds", args.seeds), ("tasks", args.tasks),
                                   ("eta", args.eta))),
             "budgets": budgets, "eta": args.eta, "loop": f"every={LOOP_EVERY},add={LOOP_ADD},"
-            "source=learned", "summary": summary, "runs": results,
+            "source=learned (arm loop) or source=proposed (arm proposed)", "summary": summary, "runs": results,
             "timing_median_s": {k: float(np.median(v)) for k, v in timing.items()},
             "total_s": round(total, 1), "load_before": load0, "load_after": os.getloadavg()}
     (out / "loop.json").write_text(json.dumps(info, indent=1))

@@ -296,3 +296,26 @@ def test_propose_policies_extends_each_direction_along_its_further_side():
         # and the policy moves along u, no further than the set reaches
         step = (dmirl.feature_expectations(mdp, pol) - c) @ u
         assert 0 < step <= further + 1e-9
+
+
+def test_many_features_aim_along_few_directions_and_still_reach_out():
+    """Above ``lp_directions`` features the LP matches mu along u and a few more
+    least-covered directions only; each policy still moves out along its u, as far
+    as the unprojected program takes it (within 5 %), and ``None`` is that program."""
+    from dmirl.active import propose_policies
+
+    Phi = np.random.default_rng(1).random((36, 12))
+    mdp = dmirl.grid_mdp(6, 6, Phi, gamma=0.9)
+    M = np.random.default_rng(2).random((5, 12))
+    c = dmirl.feature_expectations(mdp, np.full((36, 4), 0.25))
+    few, dirs = propose_policies(mdp, M, 4, rng=0, lp_directions=3)
+    full, dirs_full = propose_policies(mdp, M, 4, rng=0, lp_directions=None)
+    np.testing.assert_array_equal(dirs, dirs_full)  # the same aims
+    for u, p, q in zip(dirs, few, full):
+        step = (dmirl.feature_expectations(mdp, p) - c) @ u
+        step_full = (dmirl.feature_expectations(mdp, q) - c) @ u
+        assert step_full > 0 and step >= 0.95 * step_full
+        _, best = dmirl.solve(mdp, Phi @ u)  # the furthest any policy goes along u
+        assert step <= (dmirl.feature_expectations(mdp, best) - c) @ u + 1e-9
+    with pytest.raises(ValueError, match="lp_directions"):
+        propose_policies(mdp, M, 1, lp_directions=0)

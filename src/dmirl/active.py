@@ -692,6 +692,19 @@ def _null_directions(A: np.ndarray, n: int, rng: np.random.Generator) -> np.ndar
     return unit
 
 
+def _aim_basis(u: np.ndarray, dirs: np.ndarray, j: int, m: int) -> np.ndarray:
+    """(k, m') orthonormal columns, m' <= m: u first, then the least-covered
+    directions after row j of ``dirs`` (d, k), cycling, as far as they add rank."""
+    d = dirs.shape[0]
+    cand = np.vstack([u[None, :]] + [dirs[(j + i) % d][None, :]
+                                     for i in range(1, min(m, d))])
+    Q, R = np.linalg.qr(cand.T)
+    keep = np.abs(np.diag(R)) > 1e-10 * max(1.0, float(np.abs(R[0, 0])))
+    keep[0] = True
+    Q = Q[:, keep]
+    return Q if Q[:, 0] @ u > 0 else -Q
+
+
 def _as_M(M: FeaturesLike, name: str = "M") -> np.ndarray:
     if sp.issparse(M):
         M = M.toarray()
@@ -702,8 +715,8 @@ def _as_M(M: FeaturesLike, name: str = "M") -> np.ndarray:
 
 
 def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = None,
-                     reach: float = 0.9,
-                     max_features: int = 2000) -> tuple[list[np.ndarray], np.ndarray]:
+                     reach: float = 0.9, max_features: int = 2000,
+                     lp_directions: int | None = 32) -> tuple[list[np.ndarray], np.ndarray]:
     """Randomised policies whose feature expectations cover what M covers least.
 
     The coverage of a unit direction u by the scored trajectories is
@@ -719,7 +732,13 @@ def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = No
     one whose ``mu`` is L1-closest to that target, from the occupancy LP of
     :func:`dmirl.targeting.target_policy` -- typically a strict mixture, which
     is why randomisation matters here: aiming a *deterministic* policy at a
-    point is NP-hard (the paper, Theorem 3).
+    point is NP-hard (the paper, Theorem 3). With more than ``lp_directions``
+    features the LP matches the target only along u and the next least-covered
+    directions (``lp_directions`` of them in all): the policy reaches out along
+    u, stays at the centre along the other poorly covered directions and is
+    free along the well-covered ones, and the LP has that many dense rows
+    instead of k (on a 1,350-state grid with 1,350 features: seconds, not ten
+    minutes, per policy).
 
     Parameters
     ----------
@@ -736,6 +755,9 @@ def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = No
         Above this k (large feature pools, k > r) the directions are random
         unit vectors of the null space of M, all of which have coverage 0;
         the (k, k) eigenproblem and the feature-difference span are skipped.
+    lp_directions : int or None
+        Above this k the occupancy LP matches the target in this many
+        directions only (see above); None: in all k coordinates, however many.
 
     Returns
     -------
@@ -755,6 +777,8 @@ def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = No
     if not (isinstance(reach, numbers.Real) and 0 < reach <= 1):
         raise ValueError(f"reach: must lie in (0, 1], got {reach!r}")
     rng = check_rng(rng)
+    if lp_directions is not None:
+        lp_directions = check_positive_int(lp_directions, "lp_directions")
     if k <= max_features:
         B = difference_basis(mdp.features)
         if B.shape[1] == 0:
@@ -785,6 +809,9 @@ def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = No
         else:
             e = ext[0]
         target = c + reach * max(e, 0.0) * u
-        policies.append(target_policy(mdp, target, closest=True))
+        basis = None
+        if lp_directions is not None and k > lp_directions:
+            basis = _aim_basis(u, dirs, j % d, lp_directions)
+        policies.append(target_policy(mdp, target, closest=True, basis=basis))
         chosen.append(u)
     return policies, np.array(chosen)

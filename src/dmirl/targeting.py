@@ -100,7 +100,7 @@ def _max_occupancy(mdp: TabularMDP, sweeps: int = 12) -> np.ndarray:
 
 def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
                   atol: float = 1e-7, closest: bool = False,
-                  time_limit: float | None = None):
+                  time_limit: float | None = None, basis=None):
     """A policy whose feature expectation equals ``target`` (docs/design.md, "Hardness").
 
     Randomised (``deterministic=False``): the linear program over discounted
@@ -137,6 +137,12 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
         closest to it in L1 (instead of None).
     time_limit : float, optional
         Seconds allowed to the MILP; hitting it raises ``TimeoutError``.
+    basis : (k, m) array, optional
+        Match ``mu`` to the target only in these coordinates: the programs use
+        ``basis^T G x = basis^T target`` (m rows instead of k) and ``atol`` is
+        measured on ``basis^T (mu(pi) - target)``. With many features the k dense
+        rows of G make the LP slow (1,350 features on a 1,350-state grid: minutes
+        per policy); a few chosen directions keep it small.
 
     Returns
     -------
@@ -149,7 +155,21 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
     if not (np.isfinite(atol) and atol > 0):
         raise ValueError(f"atol: must be a positive number, got {atol!r}")
     cols_s, cols_a, F, G = _occupancy_program(mdp)
-    S, k, n = mdp.n_states, mdp.n_features, cols_s.size
+    Q = None
+    if basis is not None:
+        Q = as_float_array(basis, "basis", ndim=2)
+        if Q.shape[0] != mdp.n_features or Q.shape[1] == 0:
+            raise ValueError(f"basis: expected shape ({mdp.n_features}, m) with m >= 1, "
+                             f"got {Q.shape}")
+        G, tgt_full, tgt = Q.T @ G, tgt, Q.T @ tgt
+    else:
+        tgt_full = tgt
+
+    def miss(pol) -> float:  # max |mu(pi) - target| in the matched coordinates
+        d = feature_expectations(mdp, pol) - tgt_full
+        return float(np.abs(d if Q is None else Q.T @ d).max())
+
+    S, k, n = mdp.n_states, tgt.size, cols_s.size
     D = np.asarray(mdp.start, dtype=np.float64)
     if not deterministic:
         # variables [x (n), s_plus (k), s_minus (k)]
@@ -162,8 +182,7 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
         if res.status != 0:
             raise RuntimeError(f"target_policy: the occupancy LP failed ({res.message})")
         pol = _policy_from_occupancy(mdp, cols_s, cols_a, res.x[:n])
-        err = np.abs(feature_expectations(mdp, pol) - tgt).max()
-        return pol if (err <= atol or closest) else None
+        return pol if (closest or miss(pol) <= atol) else None
 
     # deterministic: binaries for states with more than one distinct action
     n_choice = np.bincount(cols_s, minlength=S)
@@ -228,7 +247,7 @@ def target_policy(mdp: TabularMDP, target, deterministic: bool = False,
             if val > best[s]:
                 best[s] = val
                 pol[s] = cols_a[col]
-    err = np.abs(feature_expectations(mdp, pol) - tgt).max()
+    err = miss(pol)
     if err <= atol or closest:
         return pol
     raise RuntimeError(
