@@ -155,6 +155,11 @@ def _no_gold_named(p, db):
         assert not any(f'"{e}"' in text for e in ext_ids), text
 
 
+def _shot(p, name):
+    if os.environ.get("DMIRL_SCREENSHOT_DIR"):
+        p.page.screenshot(path=os.path.join(os.environ["DMIRL_SCREENSHOT_DIR"], name))
+
+
 def test_a_quick_reader_goes_from_the_link_to_the_completion_url(study, browser):
     server, db = study
     p = Participant(browser, server, "quickreader")
@@ -190,9 +195,11 @@ def test_a_quick_reader_goes_from_the_link_to_the_completion_url(study, browser)
             p.wait_text("status", "Saved")
         p.wait_visible("exit")
         assert not p.visible("completion")  # the code comes after the exit question
+        _shot(p, "judge_exit.png")
         p.page.fill("#exit-answer", "the arrows were clear")
         p.page.click("#exit-send")
         p.wait_visible("completion")
+        _shot(p, "judge_completion.png")
         assert p.text("completion-code") == "REAL-CODE"
         p.page.wait_for_url(SITE + "?cc=REAL-CODE", timeout=TIMEOUT_MS)
         _no_gold_named(p, db)
