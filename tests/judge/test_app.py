@@ -96,6 +96,12 @@ def test_invitation_sets_httponly_strict_cookie_and_redirects_without_token(setu
     page = c.get(target)
     assert page.status_code == 200 and tokens[0] not in page.text
     assert "script-src 'self'" in page.headers["content-security-policy"]
+    # every script the page loads is served, as JavaScript
+    scripts = re.findall(r'<script src="([^"]+)"', page.text)
+    assert {"/static/scale.js", "/static/judge.js"} <= set(scripts)
+    for src in scripts:
+        r = c.get(src)
+        assert r.status_code == 200 and "javascript" in r.headers["content-type"], src
 
 
 def test_requests_without_a_session_get_401(setup):

@@ -43,7 +43,8 @@ __all__ = ["ADMIN_COOKIE", "JUDGE_COOKIE", "AppContext", "JudgeAppError", "admin
 JUDGE_COOKIE = "dmirl_judge"
 ADMIN_COOKIE = "dmirl_admin"
 STATIC_FILES = {"judge.js": "text/javascript", "admin.js": "text/javascript",
-                "player.js": "text/javascript", "style.css": "text/css"}
+                "player.js": "text/javascript", "scale.js": "text/javascript",
+                "style.css": "text/css"}
 #: Seconds after which the judge page asks again when paused or the pool is empty.
 POLL_AFTER = 30
 _CSID = re.compile(r"^[A-Za-z0-9_.:\-]{1,100}$")
