@@ -22,7 +22,7 @@ to the scale's bottom, its highest to the top, as ``judge simulate`` does):
   for it is in the database, as a person would (a person takes longer per item
   than a refit);
 * ``proposed``: the same with ``source=proposed``: the loop's walks follow
-  :func:`dmirl.active.propose_policies`' policies, aimed at the feature directions
+  :func:`dmirl.proposals.propose_policies`' policies, aimed at the feature directions
   the scored walks cover least, instead of the learned reward's policy.
 
 After the run the study is exported (:func:`dmirl.judge.export.export_study`, what

@@ -99,6 +99,7 @@ PUBLIC_PACKAGES = [
     "dmirl.scaling",
     "dmirl.evaluation",
     "dmirl.trajectories",
+    "dmirl.proposals",
     "dmirl.bounds",
     "dmirl.hardness",
     "dmirl.targeting",

@@ -9,7 +9,7 @@ next to the true errors they bound.
 
 Prints one :class:`dmirl.bounds.BoundReport`, the number of runs and bound
 violations (must be 0), the l2 / linf residuals, and a small illustration of
-:func:`dmirl.bounds.propose_policies`. Writes
+:func:`dmirl.proposals.propose_policies`. Writes
 ``docs/img/theory-bounds.png`` (bound vs true error) and
 ``docs/img/theory-bounds-vs-r.png`` (median bound and true error vs the
 number of trajectories).

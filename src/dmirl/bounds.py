@@ -775,6 +775,6 @@ class BoundReport:
         return "\n".join(lines)
 
 
-# Query design (which policies to have scored next) lives in dmirl.active;
+# Query design (which policies to have scored next) lives in dmirl.proposals;
 # the name stays importable from here too.
-from .active import propose_policies  # noqa: E402,F401
+from .proposals import propose_policies  # noqa: E402,F401

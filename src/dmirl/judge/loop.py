@@ -10,7 +10,7 @@ paper's motivation for its hardness section; docs/design.md, "The judge app"):
   state a uniformly random action with probability ``epsilon`` (default
   :data:`EPSILON`), else the optimal one, so that the walks do not all repeat
   one path;
-* ``source=proposed``: one walk of each of :func:`dmirl.active.propose_policies`'
+* ``source=proposed``: one walk of each of :func:`dmirl.proposals.propose_policies`'
   targeted policies, aimed at the directions the scored trajectories cover
   least;
 * ``source=both``: half of each (the extra one learned).
@@ -178,7 +178,7 @@ def loop_policies(study, model, M, spec: LoopSpec, n: int, rng) -> list:
         The latest fit; the ``learned`` items need it (None: no learned items).
     M : (m, k) array
         psi of the scored trajectories (rows of the design matrix), for
-        :func:`~dmirl.active.propose_policies`.
+        :func:`~dmirl.proposals.propose_policies`.
     spec : LoopSpec
     n : int
     rng : Generator

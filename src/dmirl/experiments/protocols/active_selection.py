@@ -5,7 +5,7 @@ f against the number of scored trajectories, for each rule of
 
 For every trial, a candidate pool is drawn on the learner's terrain MDP:
 ``n_random`` uniform-random rollouts and ``per_policy`` rollouts of each of
-``n_policies`` randomised policies of :func:`dmirl.active.propose_policies`.
+``n_policies`` randomised policies of :func:`dmirl.proposals.propose_policies`.
 The policies are proposed once per run (from ``n_random`` seeded random
 rollouts; their occupancy LPs are the slow part) and rolled out afresh in
 every trial. The judge's scores of every candidate are drawn once per
