@@ -373,6 +373,9 @@ def test_consent_is_asked_once_and_prolific_params_are_stored(db_url):
     assert json.loads(j.params) == {"PROLIFIC_PID": "abc123", "STUDY_ID": "s9"}
     assert j.consent_at is not None
     assert '"consent_required": false' in c.get("/judge").text
+    st.add_judge("b")  # has not opened the link yet
+    table = {r["name"]: r["consent"] for r in app.state.refitter.judge_table()}
+    assert table == {"a": True, "b": False}
     st.close()
 
 
@@ -413,6 +416,7 @@ def test_admin_endpoints(setup):
     res = a.get("/admin/api/results").json()
     assert res["results"]["fit_no"] == 1 and res["results"]["n_scores"] == 3
     assert res["judges"][0]["n_scores"] == 3
+    assert res["judges"][0]["consent"] is None  # the study asks for none: "not asked"
     png = a.get("/admin/reward.png")
     assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
     h = {"X-CSRF-Token": csrf}

@@ -273,7 +273,8 @@ class Refitter:
         return png
 
     def judge_table(self) -> list:
-        """Per judge: name, counts, can't-judge count, gold count, bias and scale."""
+        """Per judge: name, counts, can't-judge count, gold count, bias and scale, and
+        whether they consented (None when the study asks for no consent)."""
         with self._lock:
             agreement = None if self._latest is None else \
                 self._latest["summary"].get("agreement")
@@ -283,6 +284,7 @@ class Refitter:
                 per_judge[row.get("judge")] = row
         scores = self.storage.effective_scores()
         cant = self.storage.effective_cant_judge()
+        asks_consent = bool(self.study.config.get("consent_text"))
         out = []
         for j in self.storage.judges():
             mine = [r for r in scores if r.judge_id == j.id]
@@ -292,7 +294,7 @@ class Refitter:
                         "n_cant_judge": sum(r.judge_id == j.id for r in cant),
                         "bias": row.get("bias"), "scale": row.get("scale"),
                         "spread": row.get("spread"), "n_shared": row.get("n_shared"),
-                        "consent": j.consent_at is not None})
+                        "consent": (j.consent_at is not None) if asks_consent else None})
         return out
 
 

@@ -103,7 +103,7 @@
     for (const j of judges) {
       const tr = document.createElement("tr");
       for (const [v, cls] of [[j.judge], [j.name, "name"], [j.n_scores], [j.n_gold], [j.n_cant_judge],
-                               [fmt(j.bias)], [fmt(j.scale)], [j.consent ? "yes" : "no"]]) {
+                               [fmt(j.bias)], [fmt(j.scale)], [j.consent === null ? "not asked" : (j.consent ? "yes" : "no")]]) {
         const td = document.createElement("td");
         td.textContent = String(v);
         if (cls) td.className = cls;
