@@ -139,6 +139,8 @@ def _practice(p, db, far=False, first_early=False):
         p.wait_visible("feedback")
         fb = p.text("feedback-text")
         assert re.search(rf"You gave {v:g}; the expected score was {ref:g}", fb), fb
+        # only "Next" is left to press: the scale and Submit are greyed
+        assert p.page.is_disabled("#submit") and p.page.is_disabled("#score-range")
         if i == 0 and os.environ.get("DMIRL_SCREENSHOT_DIR") and p.pid == "quickreader":
             p.page.screenshot(path=os.path.join(os.environ["DMIRL_SCREENSHOT_DIR"],
                                                 "judge_practice.png"))

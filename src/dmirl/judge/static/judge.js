@@ -527,6 +527,7 @@
     practice = d.state === "practice";
     feedback = false;
     $("feedback").hidden = true;
+    lockAnswer(false);
     $("practice-note").hidden = !practice;
     if (practice) {
       $("practice-note").textContent = `${d.message} (does not count): after your answer ` +
@@ -547,6 +548,11 @@
     return true;
   }
 
+  // the scale and Submit, greyed while a practice answer's feedback is on screen
+  function lockAnswer(on) {
+    $("scale-form").querySelector("fieldset").disabled = on;
+    $("submit").disabled = on;
+  }
   // after a practice answer: the expected score beside the judge's, until Next
   function showFeedback(ack) {
     feedback = true;
@@ -558,6 +564,7 @@
       `This ${NOUN} is better than you thought.`);
     $("feedback").className = "feedback " + (near ? "near" : "far");
     $("feedback").hidden = false;
+    lockAnswer(true);  // the answer is given: only "Next" is left to press
     status("", "");
   }
 
