@@ -385,10 +385,11 @@ def summarise(results, budgets) -> dict:
             if arm in f and "random" in f and 10 in j and 30 in j:
                 paired[f"{arm}@10 - random@30"] = paired_interval(f[arm][:, j[10]],
                                                                  f["random"][:, j[30]])
-        for arm in ("loop", "proposed", "active"):
-            if arm in f and "random" in f and 10 in j:
-                paired[f"{arm}@10 - random@10"] = paired_interval(f[arm][:, j[10]],
-                                                                 f["random"][:, j[10]])
+        for n in (10, 30):  # the same budget: does the arm's order beat random's?
+            for arm in ("loop", "proposed", "active"):
+                if arm in f and "random" in f and n in j:
+                    paired[f"{arm}@{n} - random@{n}"] = paired_interval(f[arm][:, j[n]],
+                                                                       f["random"][:, j[n]])
         out[task] = {"seeds": seeds, "table": table, "paired": paired}
     return out
 
