@@ -77,9 +77,10 @@ def new_study(storage, *, image, features, height, width, cell, gamma, scale: Sc
     """Write a new study's configuration and assets into ``storage`` (no trajectories yet).
 
     ``title`` defaults to "Score the walks" ("Score the episodes" for an episode
-    study), the word the page uses for its items. ``min_view`` is the seconds a walk must be on screen before its score is
-    accepted (0: off); ``protocol`` holds the other protocol settings, keys of
-    :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see :class:`~dmirl.judge.protocol.Protocol`);
+    study), the word the page uses for its items. ``min_view`` is the seconds a walk
+    must be on screen before its score is accepted (0: off); ``protocol`` holds the
+    other protocol settings, keys of :data:`~dmirl.judge.protocol.PROTOCOL_KEYS` (see
+    :class:`~dmirl.judge.protocol.Protocol`);
     ``extra`` more configuration (an episode study's ``kind`` and environment,
     :mod:`dmirl.judge.episode_study`; its image is a poster frame of any size).
     """
