@@ -285,6 +285,21 @@ def test_the_phone_shows_the_instructions_and_examples(study, browser):
         p.page.click("#instructions-close")
         p.wait_visible("practice-note")
         assert p.page.evaluate("document.documentElement.scrollWidth") <= 390
+        # a practice answer by touch: tap the scale, wait, tap Submit; the feedback and
+        # its Next button are then on screen, not above it
+        p.page.wait_for_timeout(MIN_VIEW * 1000 + 100)
+        box = p.page.locator("#score-range").bounding_box()
+        p.page.touchscreen.tap(box["x"] + 0.75 * box["width"], box["y"] + box["height"] / 2)
+        assert p.text("score-value") != "not set"
+        p.page.locator("#submit").tap()
+        p.wait_visible("feedback")
+        p.page.wait_for_timeout(300)
+        shown = p.page.evaluate("""() => { const r = document.getElementById('feedback-next')
+            .getBoundingClientRect(); return r.top >= 0 && r.bottom <= window.innerHeight; }""")
+        if os.environ.get("DMIRL_SCREENSHOT_DIR"):
+            p.page.screenshot(path=os.path.join(os.environ["DMIRL_SCREENSHOT_DIR"],
+                                                "judge_practice_phone.png"))
+        assert shown, "the practice feedback's Next button is off screen on a phone"
         assert not p.errors, p.errors
     finally:
         p.close()
