@@ -123,3 +123,21 @@ def test_a_read_only_memory_map_is_checked_once_per_file_region(monkeypatch, tmp
     np.save(path, bad)  # the file rewritten: a new file, checked again
     with pytest.raises(ValueError, match=r"Phi: 1 value is not finite .*\(at \(5, 3\)\)"):
         V.as_features(np.load(path, mmap_mode="r"), "Phi", keep_float32=True)
+
+
+def test_feature_sums_are_dense_finite_and_non_empty():
+    import scipy.sparse as sp
+
+    from dmirl._validation import as_feature_sums
+
+    M = np.arange(6.0).reshape(2, 3)
+    for given in (M, sp.csr_matrix(M), sp.csr_array(M), M.tolist()):
+        out = as_feature_sums(given)
+        assert isinstance(out, np.ndarray) and out.dtype == np.float64
+        np.testing.assert_array_equal(out, M)
+    with pytest.raises(ValueError, match=r"M: expected shape \(r, k\) with r, k >= 1"):
+        as_feature_sums(np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="psi: .*not finite"):
+        as_feature_sums([[np.nan, 1.0]], "psi")
+    with pytest.raises(ValueError, match="M"):
+        as_feature_sums(np.ones(3))  # one trajectory must be a (1, k) row, not (k,)

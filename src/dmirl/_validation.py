@@ -325,6 +325,16 @@ def as_features(features: object, name: str = "features", n_states: int | None =
     return mat
 
 
+def as_feature_sums(M: object, name: str = "M") -> np.ndarray:
+    """Validate ``M: (r, k)``, the discounted feature sums of r trajectories (dense or
+    scipy.sparse, returned dense float64, finite, with r, k >= 1)."""
+    dense = M.toarray() if isinstance(M, sp.spmatrix | sp.sparray) else M
+    arr = as_float_array(dense, name, ndim=2)
+    if arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got {arr.shape}")
+    return arr
+
+
 def as_policy(mdp: _HasSizes, policy: object,
               name: str = "policy") -> tuple[Literal["det", "stoch"], np.ndarray]:
     """Classify and validate a policy of ``mdp`` (anything with ``n_states``, ``n_actions``).

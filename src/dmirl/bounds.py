@@ -60,11 +60,10 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
-import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from ._typing import ArrayLike
-from ._validation import as_float_array, check_finite
+from ._validation import as_feature_sums, as_float_array, check_finite
 from .credible import CredibleBound, PosteriorDraws, credible_bound, posterior_draws
 from .linalg import (
     RowDesign,
@@ -94,15 +93,6 @@ _REP_RTOL = 1e-7
 #: A point farther than this (relative, 2-norm, times sqrt(k)) from the row space of M
 #: is not representable: ten times what HiGHS's feasibility tolerance lets through.
 _SPAN_RTOL = 1e-6
-
-
-def _as_M(M: Any, name: str = "M") -> np.ndarray:
-    if sp.issparse(M):
-        M = M.toarray()
-    arr = as_float_array(M, name, ndim=2)
-    if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got {arr.shape}")
-    return arr
 
 
 def _as_point(p: ArrayLike, k: int, name: str = "p") -> np.ndarray:
@@ -164,7 +154,7 @@ def representation_weights(M: ArrayLike, p: ArrayLike, nonnegative_features: boo
     >>> representation_weights(M, [2.0, -1.0])    # a negative weight: the negated row
     Representation(cost=3.0, weights=array([ 2., -1.]))
     """
-    A = _as_M(M)
+    A = as_feature_sums(M)
     r, k = A.shape
     q = _as_point(p, k)
     if nonnegative_features is None:
@@ -279,7 +269,7 @@ def in_convex_hull(M: ArrayLike, p: ArrayLike) -> bool:
     >>> in_convex_hull(M, [0.5, 0.5]), in_convex_hull(M, [1.0, 1.0])
     (True, False)
     """
-    A = _as_M(M)
+    A = as_feature_sums(M)
     q = _as_point(p, A.shape[1])
     groups = repeated_rows(A)
     if groups is not None:
@@ -611,7 +601,7 @@ class BoundReport:
             A = as_float_array(M, "M", ndim=2, finite=False)
             check_finite(design.distinct, "M")
         else:
-            A = _as_M(M)
+            A = as_feature_sums(M)
         r, k = A.shape
         scores = as_float_array(v, "v", shape=(r,))
         if mdp.n_features != k or coef.shape != (k,):

@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.sparse as sp
 
-from ._validation import as_float_array, check_positive_int, check_rng
+from ._validation import as_feature_sums, check_positive_int, check_rng
 from .mdp import TabularMDP, feature_expectations, solve
 
 if TYPE_CHECKING:
@@ -81,15 +81,6 @@ def _aim_basis(u: np.ndarray, dirs: np.ndarray, j: int, m: int) -> np.ndarray:
     return Q if Q[:, 0] @ u > 0 else -Q
 
 
-def _as_M(M: FeaturesLike, name: str = "M") -> np.ndarray:
-    if sp.issparse(M):
-        M = M.toarray()
-    arr = as_float_array(M, name, ndim=2)
-    if arr.shape[0] == 0 or arr.shape[1] == 0:
-        raise ValueError(f"{name}: expected shape (r, k) with r, k >= 1, got {arr.shape}")
-    return arr
-
-
 def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = None,
                      reach: float = 0.9, max_features: int = 2000,
                      lp_directions: int | None = 32) -> tuple[list[np.ndarray], np.ndarray]:
@@ -145,7 +136,7 @@ def propose_policies(mdp: TabularMDP, M: FeaturesLike, n: int, rng: RNGLike = No
     from .evaluation import random_policy
     from .targeting import target_policy
 
-    A = _as_M(M)
+    A = as_feature_sums(M)
     k = A.shape[1]
     if mdp.n_features != k:
         raise ValueError(f"M: has {k} columns but the MDP has {mdp.n_features} features")
